@@ -1,0 +1,104 @@
+/*
+ * One control tick of the wheel controller, pure: command, encoder counts,
+ * currents and supply in; four motor voltages (and PWM duty) plus every
+ * telemetry value out. The application layer calls agv_control_step() once
+ * per tick; the host tests call it directly with no HAL at all.
+ *
+ * Pipeline per tick:
+ *   encoders -> wheel speeds W (observer)            [wheel_encoder]
+ *   W -> measured twist (FK), slip residual, pose    [kinematics, odometry]
+ *   command -> body twist (field-oriented if asked) -> saturation -> ramp
+ *          -> wheel references (IK)                  [kinematics]
+ *   references -> PID + feed-forward -> voltages     [speed_pid, motor_model]
+ *   W, currents -> torques, body forces, margins     [estimator]
+ */
+#ifndef AGV_CONTROL_H
+#define AGV_CONTROL_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "agv/estimator.h"
+#include "agv/kinematics.h"
+#include "agv/motor_model.h"
+#include "agv/odometry.h"
+#include "agv/params.h"
+#include "agv/speed_pid.h"
+#include "agv/wheel_encoder.h"
+
+/* What the command asks for. */
+typedef enum {
+    AGV_CMD_STOP = 0,        /* zero twist, at the normal ramp */
+    AGV_CMD_TWIST_BODY = 1,  /* twist in the body frame */
+    AGV_CMD_TWIST_WORLD = 2, /* twist in the world frame (field-oriented) */
+    AGV_CMD_WHEELS = 3       /* direct per-wheel speeds */
+} agv_cmd_kind_t;
+
+/* limited_by bits: why the output is not what was asked (cf. moteus). */
+#define AGV_LIMIT_WHEEL_SPEED (1u << 0) /* twist scaled to respect the wheel limit */
+#define AGV_LIMIT_ACCEL       (1u << 1) /* acceleration ramp active */
+#define AGV_LIMIT_VOLTAGE     (1u << 2) /* some PID output at the supply clamp */
+#define AGV_LIMIT_CURRENT     (1u << 3) /* some PID output at the current-limit clamp */
+#define AGV_LIMIT_STOPPING    (1u << 4) /* ramping to standstill (command timeout) */
+
+typedef struct {
+    agv_kinematics_t kin;
+    agv_motor_params_t motor;         /* the controller's own motor model */
+    agv_pid_config_t pid;
+    agv_feedforward_t feedforward;
+    agv_encoder_config_t encoder[AGV_WHEEL_COUNT];
+    float motor_polarity[AGV_WHEEL_COUNT]; /* +1 or -1 (wiring) */
+    agv_estimator_config_t estimator;
+    agv_accel_limits_t accel;         /* normal ramp */
+    agv_accel_limits_t stop_decel;    /* ramp used when stopping on timeout */
+    float wheel_limit_rad_s;
+    float current_limit_a;            /* 0: off */
+    float max_duty;
+    float dt_s;
+} agv_control_config_t;
+
+typedef struct {
+    agv_encoder_state_t encoder[AGV_WHEEL_COUNT];
+    agv_pid_state_t pid[AGV_WHEEL_COUNT];
+    agv_twist_t twist_ref;                /* ramped body twist reference */
+    float wheel_cmd_ref[AGV_WHEEL_COUNT]; /* ramped direct wheel reference */
+    agv_odometry_t odom;
+    bool enabled;                          /* outputs were enabled last tick */
+} agv_control_state_t;
+
+typedef struct {
+    agv_cmd_kind_t kind;
+    agv_twist_t twist;                     /* for TWIST_BODY / TWIST_WORLD */
+    float wheel_rad_s[AGV_WHEEL_COUNT];    /* for WHEELS */
+    bool outputs_enabled;                  /* false: voltages 0, PIDs track */
+    bool stopping;                         /* ramp to zero at stop_decel */
+    uint32_t encoder_counts[AGV_WHEEL_COUNT];
+    float current_a[AGV_WHEEL_COUNT];
+    float supply_v;
+} agv_control_input_t;
+
+typedef struct {
+    float voltage_v[AGV_WHEEL_COUNT];      /* demanded motor voltage */
+    float duty[AGV_WHEEL_COUNT];           /* voltage / supply, in [-max_duty, max_duty] */
+    float wheel_ref_rad_s[AGV_WHEEL_COUNT];
+    float wheel_rad_s[AGV_WHEEL_COUNT];    /* measured */
+    agv_twist_t twist_ref;                 /* body frame, after saturation and ramp */
+    agv_twist_t twist_meas;                /* body frame, FK of measured wheels */
+    agv_pose_t pose;
+    agv_wheel_torques_t torques;
+    agv_body_force_t force;                /* world frame */
+    float slip_residual_rad_s;
+    uint8_t limited_by;                    /* AGV_LIMIT_* */
+} agv_control_output_t;
+
+/* Builds the runtime configuration from the parameter table (config time:
+ * kinematics, ZOH, observers). Returns 0 or -EINVAL (cfg untouched). */
+int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t *p);
+
+/* Resets every state; the pose becomes the origin. */
+void agv_control_reset(agv_control_state_t *s);
+
+void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
+                      const agv_control_input_t *in, agv_control_output_t *out);
+
+#endif /* AGV_CONTROL_H */

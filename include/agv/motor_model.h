@@ -1,0 +1,84 @@
+/*
+ * Brushed DC motor (paper Eq 15-21), referred to the wheel shaft (gearbox
+ * included): speed w [rad/s], armature current i [A].
+ *
+ *   J dw/dt = Kt i - b w - T_load
+ *   L di/dt = V - R i - Ke w
+ *
+ * Kt and Ke are kept separate: at the wheel shaft they differ by the gear
+ * efficiency. The exact zero-order-hold discretisation for a sample time is
+ * computed once at configuration time; stepping is then 6 multiply-adds.
+ */
+#ifndef AGV_MOTOR_MODEL_H
+#define AGV_MOTOR_MODEL_H
+
+typedef struct {
+    float resistance_ohm;        /* R */
+    float inductance_h;          /* L (> 0) */
+    float torque_const_nm_a;     /* Kt at the wheel shaft */
+    float back_emf_v_s_rad;      /* Ke at the wheel shaft */
+    float inertia_kg_m2;         /* J at the wheel shaft (> 0) */
+    float viscous_nm_s_rad;      /* b */
+    float supply_v;              /* nominal supply Vs */
+    float no_load_speed_rad_s;   /* Wmax of Eq 22 at Vs */
+} agv_motor_params_t;
+
+/* Table 1 of the paper (textbook motor: L = 0.5 H, K = Kt = Ke = 0.01,
+ * J = 0.01, b = 0.1, R = 1, Vs = 24 V). no_load_speed is the datasheet row
+ * (13.09 rad/s) used by Eq 22, but this model itself only reaches
+ * 0.0999 rad/s/V * 24 V = 2.3976 rad/s (23.98 A): the two halves of Table 1
+ * describe different motors. */
+void agv_motor_params_paper(agv_motor_params_t *p);
+/* Datasheet-consistent 24 V, 24:1 motor at the output shaft, derived from
+ * the datasheet rows: R = Vs / I_stall, Kt = T_stall / I_stall,
+ * Ke = (Vs - R I_noload) / Wmax, b = Kt I_noload / Wmax; L = 0.5 mH and
+ * J = 0.0576 kg m^2 are assumptions. Reproduces 13.09 rad/s and 1.68 A at no
+ * load, 136.6 A and 174.3 N m at stall; DC gain = Wmax / Vs, so Eq 22 is its
+ * exact static inverse. */
+void agv_motor_params_default(agv_motor_params_t *p);
+
+/* 0 if all fields are finite, R, L, J, Kt, Ke > 0 and b >= 0; else -EINVAL.
+ * The steady-state helpers below assume parameters that pass this check. */
+int agv_motor_params_validate(const agv_motor_params_t *p);
+
+typedef struct {
+    float speed_rad_s;
+    float current_a;
+} agv_motor_state_t;
+
+/* x[k+1] = Ad x[k] + Bv V + Bl T_load, x = [w, i]. */
+typedef struct {
+    float ad[2][2];
+    float b_voltage[2];
+    float b_load[2];
+    float dt_s;
+} agv_motor_zoh_t;
+
+/* Exact ZOH of the continuous model for sample time dt_s (V and T_load held
+ * over the interval): [Ad, Bd] is the top of exp([[A, B], [0, 0]] dt),
+ * computed in float by scaling and squaring (||M dt|| / 2^s < 0.5, at most
+ * 40 squarings) with a 10-term Taylor series. Returns 0, or -EINVAL (zoh left
+ * untouched) for parameters failing agv_motor_params_validate, dt <= 0 or
+ * non-finite, or a non-finite result. */
+int agv_motor_zoh_init(agv_motor_zoh_t *zoh, const agv_motor_params_t *p, float dt_s);
+
+void agv_motor_zoh_step(const agv_motor_zoh_t *zoh, agv_motor_state_t *x,
+                        float voltage_v, float load_torque_nm);
+
+/* Continuous-time derivative (for sub-stepped or test integrators). */
+agv_motor_state_t agv_motor_derivative(const agv_motor_params_t *p,
+                                       agv_motor_state_t x, float voltage_v,
+                                       float load_torque_nm);
+
+/* Steady-state speed per volt at no load: Kt / (b R + Kt Ke) [rad/s/V]. */
+float agv_motor_dc_gain(const agv_motor_params_t *p);
+/* Steady state at voltage V and load T. */
+agv_motor_state_t agv_motor_steady_state(const agv_motor_params_t *p,
+                                         float voltage_v, float load_torque_nm);
+/* Static inverse: voltage that holds speed w against load T. */
+float agv_motor_steady_voltage(const agv_motor_params_t *p, float speed_rad_s,
+                               float load_torque_nm);
+/* Shaft torque Kt i [N m]. */
+float agv_motor_torque(const agv_motor_params_t *p, float current_a);
+
+#endif /* AGV_MOTOR_MODEL_H */

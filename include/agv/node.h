@@ -1,0 +1,165 @@
+/*
+ * The CAN node: everything the firmware decides, as one pure step function.
+ *
+ * Per tick the application layer (src/app/app.c, the only HAL caller)
+ * collects the received frames and sensor readings into agv_node_input_t,
+ * calls agv_node_step(), and applies agv_node_output_t: bridge mode and
+ * duties, frames to send, storage and bus-recovery requests, LED. The node
+ * owns the state machine, the command watchdog, E2E checking, the parameter
+ * service, the control step and the telemetry schedule. No HAL, no clock:
+ * time enters only as the tick count, so host tests drive it directly.
+ *
+ * State machine:  BOOT -> IDLE (outputs off) <-> ENABLED;  any -> FAULT
+ * (latched, outputs off) -> IDLE on clear_faults once no fault condition
+ * remains. See docs/can-protocol.md for the behaviour on every input.
+ */
+#ifndef AGV_NODE_H
+#define AGV_NODE_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "agv/can_frame.h"
+#include "agv/can_protocol.h"
+#include "agv/control.h"
+#include "agv/params.h"
+
+/* Faults: latched, outputs off until clear_faults (HEARTBEAT faults). */
+#define AGV_FAULT_ESTOP_CMD    (1u << 0)  /* MODE_CMD estop */
+#define AGV_FAULT_ESTOP_INPUT  (1u << 1)  /* e-stop input asserted */
+#define AGV_FAULT_CMD_TIMEOUT  (1u << 2)  /* watchdog expired with timeout_latches */
+#define AGV_FAULT_UNDERVOLTAGE (1u << 3)
+#define AGV_FAULT_OVERVOLTAGE  (1u << 4)
+#define AGV_FAULT_OVERCURRENT  (1u << 5)
+#define AGV_FAULT_STALL        (1u << 6)  /* high duty, no wheel motion: locked rotor or dead encoder */
+#define AGV_FAULT_SENSOR       (1u << 7)  /* current/supply conversion failed */
+#define AGV_FAULT_TICK         (1u << 8)  /* control tick missing */
+#define AGV_FAULT_CAN_INIT     (1u << 9)  /* CAN controller did not start */
+#define AGV_FAULT_CONFIG       (1u << 10) /* parameters do not form a valid configuration */
+
+/* Warnings: live conditions, not latched (HEARTBEAT warnings). */
+#define AGV_WARN_CMD_TIMEOUT   (1u << 0)  /* no fresh command: ramping to / holding standstill */
+#define AGV_WARN_SLIP          (1u << 1)  /* |FK residual| above slip_warn_rad_s */
+#define AGV_WARN_OVERDRIVE     (1u << 2)  /* a wheel demands more torque than traction allows */
+#define AGV_WARN_CAN_PASSIVE   (1u << 3)  /* bus error-passive or worse */
+#define AGV_WARN_BUS_OFF_SEEN  (1u << 4)  /* a bus-off happened since boot (recovered) */
+#define AGV_WARN_NV_DEFAULTS   (1u << 5)  /* stored parameters missing or invalid: defaults in use */
+#define AGV_WARN_CLOCK_FALLBACK (1u << 6) /* running on the internal oscillator */
+#define AGV_WARN_RESET_CAUSE   (1u << 7)  /* last reset by watchdog or after a hard fault */
+#define AGV_WARN_CMD_REJECTED  (1u << 8)  /* a command frame was rejected in the last second */
+
+#define AGV_NODE_RX_MAX 16 /* frames handled per tick; the rest wait */
+#define AGV_NODE_TX_MAX 8  /* frames the node may emit per tick */
+
+typedef struct {
+    uint32_t crc;
+    uint32_t counter;   /* repeated or jumped alive counter */
+    uint32_t dlc;
+    uint32_t range;     /* bad enum, reserved bits, NaN marker, non-finite param */
+    uint32_t unknown;   /* our node id, but no such message (or one we send) */
+    uint32_t state;     /* valid command refused in this state */
+    uint32_t clamped;   /* command accepted but limited (wheel-speed saturation) */
+} agv_node_rejects_t;
+
+typedef struct {
+    agv_params_t params;
+    agv_control_config_t control_cfg;
+    agv_control_state_t control;
+    agv_can_ctrl_state_t state;
+    uint16_t faults;
+    uint16_t persistent_faults;       /* conditions clear_faults cannot clear */
+    uint16_t warnings_sticky;         /* boot findings, bus-off seen */
+    agv_preset_t factory;             /* what restore_defaults loads */
+    uint32_t period_us;               /* control tick */
+    uint32_t now_us;                  /* time since init, from the tick count */
+    bool clear_requested;
+    uint8_t node_id;
+
+    /* command intake */
+    agv_e2e_rx_state_t e2e[3];        /* MODE, TWIST, WHEEL */
+    uint32_t e2e_last_us[3];          /* time of the last accepted frame */
+    agv_cmd_kind_t cmd_kind;
+    agv_twist_t cmd_twist;
+    float cmd_wheels[AGV_WHEEL_COUNT];
+    uint32_t last_cmd_us;             /* time of the last valid, fresh command */
+    bool timed_out;
+    uint32_t last_reject_us;
+    bool any_reject;
+
+    /* fault debouncing */
+    uint16_t overcurrent_ticks;
+    uint16_t stall_ticks;
+
+    /* parameter service */
+    bool save_pending;                /* waiting for the application to store */
+    agv_msg_param_t pending_rsp;      /* PARAM_RSP of a save, sent when done */
+    bool rsp_pending;
+
+    /* bus */
+    uint32_t bus_off_since_us;
+    bool bus_off;
+
+    /* telemetry */
+    uint32_t tick;
+    uint32_t next_due_ms[16];         /* telemetry schedule, by table index */
+    uint8_t heartbeat_counter;
+    agv_node_rejects_t rejects;
+    uint32_t cmd_timeouts;
+    uint32_t tx_dropped;
+    agv_control_output_t last;        /* last control output (telemetry source) */
+    float supply_v;
+    float current_a[AGV_WHEEL_COUNT];
+} agv_node_t;
+
+typedef struct {
+    const agv_can_frame_t *rx;        /* frames received since the last tick */
+    uint8_t rx_count;                 /* at most AGV_NODE_RX_MAX are read */
+    uint32_t encoder_counts[AGV_WHEEL_COUNT];
+    float current_a[AGV_WHEEL_COUNT]; /* NaN when the conversion failed */
+    float supply_v;
+    bool estop_input;
+    bool tick_late;                   /* the tick source missed a period */
+    /* CAN controller status (as the HAL reports it) */
+    uint8_t bus_state;                /* 0 active, 1 warning, 2 passive, 3 bus-off */
+    uint8_t tec;
+    uint8_t rec;
+    uint32_t bus_off_count;
+    uint32_t tx_dropped;              /* frames the HAL could not queue */
+    uint32_t rx_overflow;             /* frames the HAL lost */
+} agv_node_input_t;
+
+typedef struct {
+    bool drive;                          /* false: bridges off (coast) */
+    float duty[AGV_WHEEL_COUNT];         /* signed, hardware polarity */
+    agv_can_frame_t tx[AGV_NODE_TX_MAX];
+    uint8_t tx_count;
+    bool can_recover;                    /* ask the HAL to leave bus-off */
+    bool save_params;                    /* store agv_node_params() in both slots,
+                                            then call agv_node_storage_done() */
+    bool state_changed;                  /* for a log line */
+} agv_node_output_t;
+
+/*
+ * Initialises the node with the parameters to run (normally loaded from
+ * storage by the application; `from_storage` false raises
+ * AGV_WARN_NV_DEFAULTS), the preset restore_defaults returns to, the boot
+ * findings as AGV_WARN_* bits (the application maps the HAL's) and the CAN
+ * start result (0 or -errno). The node starts in BOOT and leaves it on the first step: to FAULT
+ * if CAN did not start or the parameters do not form a valid configuration
+ * (then the default preset runs the estimator and telemetry), else to IDLE.
+ */
+void agv_node_init(agv_node_t *node, const agv_params_t *params, bool from_storage,
+                   agv_preset_t factory, uint16_t boot_warnings, int can_start_result);
+
+void agv_node_step(agv_node_t *node, const agv_node_input_t *in, agv_node_output_t *out);
+
+/* Result of a storage request (0 or -errno); answers the pending PARAM_RSP. */
+void agv_node_storage_done(agv_node_t *node, int result);
+
+/* The parameter image to store (valid after a save request). */
+const agv_params_t *agv_node_params(const agv_node_t *node);
+
+/* Acceptance filters for this node's commands: (id & mask) == match. */
+void agv_node_can_filter(uint8_t node_id, uint16_t *match, uint16_t *mask);
+
+#endif /* AGV_NODE_H */

@@ -1,0 +1,36 @@
+/*
+ * Dead-reckoning odometry: integrates the forward-kinematics body twist into
+ * a world-frame pose. Pure: state in, state out.
+ */
+#ifndef AGV_ODOMETRY_H
+#define AGV_ODOMETRY_H
+
+#include "agv/kinematics.h"
+
+typedef struct {
+    agv_pose_t pose;
+    float distance_m; /* path length travelled, for diagnostics */
+    /* Internal: compensated-summation remainders (what float rounding dropped
+     * from each sum). Without them a 1 kHz update at 1 m/s 100 m from the
+     * origin loses 0.35 % of the distance. Cleared by reset; set clears the
+     * pose ones. */
+    float comp_x_m;
+    float comp_y_m;
+    float comp_theta_rad;
+    float comp_distance_m;
+} agv_odometry_t;
+
+void agv_odom_reset(agv_odometry_t *odom);
+/* Sets the pose (theta wrapped); distance is kept. */
+void agv_odom_set(agv_odometry_t *odom, agv_pose_t pose);
+
+/*
+ * Integrates a body twist held constant over dt_s exactly along the arc
+ * (the twist is constant in the body frame, so the path is a circle or a
+ * line); falls back to the series form when |wz dt| is tiny so the
+ * result stays accurate in single precision. Theta is wrapped to (-pi, pi].
+ * A non-finite twist or dt_s <= 0 (or non-finite) leaves odom unchanged.
+ */
+void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s);
+
+#endif /* AGV_ODOMETRY_H */

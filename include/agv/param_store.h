@@ -1,0 +1,40 @@
+/*
+ * The stored parameter image: a header, (id, value) pairs and a CRC-32.
+ *
+ * Values are matched by id on load, so an image written by an older
+ * firmware still loads (missing ids keep their defaults, unknown ids are
+ * skipped) and every value is range-checked before use. Two copies live in
+ * two storage slots; the valid one with the highest sequence number wins,
+ * so a power loss while one slot is written leaves the other usable.
+ */
+#ifndef AGV_PARAM_STORE_H
+#define AGV_PARAM_STORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "agv/params.h"
+
+#define AGV_PARAM_STORE_MAGIC 0x50564741u /* "AGVP" */
+#define AGV_PARAM_STORE_VERSION 1u
+
+/* Bytes needed for the current table. */
+size_t agv_param_store_size(void);
+
+/* Writes the image; returns its length or -ENOSPC. */
+int agv_param_store_encode(const agv_params_t *p, uint32_t sequence, uint8_t *buf,
+                           size_t capacity);
+
+/*
+ * Reads an image over `base` (normally the default preset): returns 0 and
+ * the sequence number, or -EBADMSG (bad magic, version, length or CRC). A
+ * value that fails its range check keeps the base value and is counted in
+ * *rejected (may be NULL).
+ */
+int agv_param_store_decode(const uint8_t *buf, size_t len, agv_params_t *base,
+                           uint32_t *sequence, uint16_t *rejected);
+
+/* CRC-32 (IEEE 802.3, reflected, init and final xor 0xFFFFFFFF). */
+uint32_t agv_crc32(const uint8_t *data, size_t len);
+
+#endif /* AGV_PARAM_STORE_H */

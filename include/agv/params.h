@@ -1,0 +1,160 @@
+/*
+ * The parameter table: every tunable value of the controller, in one place.
+ *
+ * AGV_PARAM_TABLE(X) is the single list. It generates the agv_params_t
+ * struct, the descriptor table the CAN parameter service walks (id, name,
+ * unit, type, range, both presets, flags), and the storage image. The
+ * `default` preset is the datasheet-consistent motor on the vehicle of
+ * model-facts; `paper` is the paper's Table 1 motor with the textbook PID
+ * and the paper's estimator, for reproducing its analysis.
+ *
+ * X(id, field, type, unit, min, max, default, paper, flags, description)
+ *   type:  F32 (float), U32 (unsigned integer), BOOL (0/1), ENUM (integer
+ *          code within [min, max]); all travel over CAN as float32.
+ *   flags: AGV_PF_LIVE: may change while the motors are enabled.
+ */
+#ifndef AGV_PARAMS_H
+#define AGV_PARAMS_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#define AGV_PF_NONE 0u
+#define AGV_PF_LIVE 1u /* writable while the motors are enabled */
+
+/* Values from model-facts.md; derived motor constants as computed there. */
+#define AGV_PARAM_TABLE(X)                                                                   \
+    /* vehicle geometry and mass (paper layout; model-facts assumed values) */               \
+    X(0x0101, wheel_radius_m,      F32, "m",       0.01f, 1.0f,    0.0762f, 0.0762f, AGV_PF_NONE, "wheel radius r") \
+    X(0x0102, half_wheelbase_m,    F32, "m",       0.01f, 5.0f,    0.30f,   0.30f,   AGV_PF_NONE, "half wheelbase a (centre to axle)") \
+    X(0x0103, half_track_m,        F32, "m",       0.01f, 5.0f,    0.25f,   0.25f,   AGV_PF_NONE, "half track b (centre to wheel)") \
+    X(0x0104, body_mass_kg,        F32, "kg",      1.0f,  5000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "platform mass incl. payload m_b") \
+    X(0x0105, wheel_mass_kg,       F32, "kg",      0.01f, 100.0f,  2.0f,    2.0f,    AGV_PF_NONE, "mass of one wheel m_w") \
+    X(0x0106, rolling_mu,          F32, "1",       0.0f,  1.0f,    0.05f,   0.05f,   AGV_PF_LIVE, "rolling-resistance coefficient mu (Eq 7)") \
+    X(0x0107, traction_mu,         F32, "1",       0.01f, 2.0f,    0.5f,    0.5f,    AGV_PF_LIVE, "grip coefficient for the traction margin") \
+    X(0x0108, wheel_polarity_mask, U32, "bits",    0.0f,  15.0f,   0.0f,    0.0f,    AGV_PF_NONE, "bit i: wheel i+1 motor and encoder wired reversed") \
+    /* controller's motor model, at the wheel shaft (gearbox included) */                    \
+    X(0x0201, motor_r_ohm,         F32, "ohm",     1e-3f, 100.0f,  0.1756955f, 1.0f, AGV_PF_NONE, "armature resistance R") \
+    X(0x0202, motor_l_h,           F32, "H",       1e-6f, 10.0f,   0.5e-3f, 0.5f,    AGV_PF_NONE, "armature inductance L") \
+    X(0x0203, motor_kt_nm_a,       F32, "N m/A",   1e-4f, 100.0f,  1.2759883f, 0.01f, AGV_PF_NONE, "torque constant Kt") \
+    X(0x0204, motor_ke_v_s_rad,    F32, "V s/rad", 1e-4f, 100.0f,  1.8109115f, 0.01f, AGV_PF_NONE, "back-emf constant Ke") \
+    X(0x0205, motor_j_kg_m2,       F32, "kg m^2",  1e-6f, 100.0f,  0.0576f, 0.01f,   AGV_PF_NONE, "inertia J") \
+    X(0x0206, motor_b_nm_s_rad,    F32, "N m s/rad", 0.0f, 100.0f, 0.1637632f, 0.1f, AGV_PF_NONE, "viscous friction b") \
+    X(0x0207, supply_nominal_v,    F32, "V",       1.0f,  100.0f,  24.0f,   24.0f,   AGV_PF_NONE, "nominal supply Vs") \
+    X(0x0208, wheel_no_load_rad_s, F32, "rad/s",   0.1f,  1000.0f, 13.09f,  13.09f,  AGV_PF_NONE, "datasheet no-load speed Wmax (Eq 22)") \
+    /* encoders */                                                                           \
+    X(0x0301, enc_counts_per_rev,  U32, "counts",  4.0f,  1048576.0f, 4096.0f, 4096.0f, AGV_PF_NONE, "counts per motor revolution after x4 decoding") \
+    X(0x0302, gear_ratio,          F32, "1",       1.0f,  1000.0f, 24.0f,   24.0f,   AGV_PF_NONE, "motor revolutions per wheel revolution") \
+    X(0x0303, enc_counter_bits,    ENUM, "bits",   16.0f, 32.0f,   16.0f,   16.0f,   AGV_PF_NONE, "hardware counter width (16 or 32)") \
+    X(0x0304, enc_observer_bw_rad_s, F32, "rad/s", 0.0f,  5000.0f, 150.0f,  150.0f,  AGV_PF_NONE, "speed observer bandwidth; 0 = count difference") \
+    /* speed controller */                                                                   \
+    X(0x0401, pid_kp,              F32, "V s/rad", 0.0f,  1000.0f, 1.0f,    100.0f,  AGV_PF_LIVE, "proportional gain Kp") \
+    X(0x0402, pid_ki,              F32, "V/rad",   0.0f,  10000.0f, 40.0f,  200.0f,  AGV_PF_LIVE, "integral gain Ki") \
+    X(0x0403, pid_kd,              F32, "V s^2/rad", 0.0f, 100.0f, 0.0f,    10.0f,   AGV_PF_LIVE, "derivative gain Kd") \
+    X(0x0404, pid_d_tau_s,         F32, "s",       0.0f,  1.0f,    0.002f,  0.0f,    AGV_PF_LIVE, "derivative filter time constant") \
+    X(0x0405, pid_d_on_error,      BOOL, "bool",   0.0f,  1.0f,    0.0f,    1.0f,    AGV_PF_NONE, "derivative on error (1) or on measurement (0)") \
+    X(0x0406, pid_antiwindup,      ENUM, "enum",   0.0f,  2.0f,    1.0f,    1.0f,    AGV_PF_NONE, "0 none, 1 clamp, 2 back-calculation") \
+    X(0x0407, pid_backcalc_tt_s,   F32, "s",       1e-4f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "back-calculation tracking time") \
+    X(0x0408, pid_feedforward,     ENUM, "enum",   0.0f,  2.0f,    2.0f,    0.0f,    AGV_PF_NONE, "0 none, 1 Eq 22, 2 motor-model static inverse") \
+    X(0x0409, control_period_us,   U32, "us",      250.0f, 10000.0f, 1000.0f, 1000.0f, AGV_PF_NONE, "control tick period") \
+    /* limits */                                                                             \
+    X(0x0501, wheel_limit_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 12.5f,   2.3f,    AGV_PF_LIVE, "wheel speed limit for kinematic saturation") \
+    X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "ramp limit on vx (0 = none)") \
+    X(0x0503, accel_y_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "ramp limit on vy (0 = none)") \
+    X(0x0504, accel_wz_rad_s2,     F32, "rad/s^2", 0.0f,  100.0f,  2.0f,    0.0f,    AGV_PF_LIVE, "ramp limit on wz (0 = none)") \
+    X(0x0505, stop_decel_m_s2,     F32, "m/s^2",   0.01f, 50.0f,   1.5f,    1.5f,    AGV_PF_LIVE, "deceleration to standstill on command timeout") \
+    X(0x0506, stop_decel_rad_s2,   F32, "rad/s^2", 0.01f, 100.0f,  3.0f,    3.0f,    AGV_PF_LIVE, "yaw deceleration on command timeout") \
+    X(0x0507, current_limit_a,     F32, "A",       0.0f,  500.0f,  60.0f,   0.0f,    AGV_PF_LIVE, "model-based current limit per motor (0 = off)") \
+    X(0x0508, max_duty,            F32, "1",       0.1f,  1.0f,    1.0f,    1.0f,    AGV_PF_LIVE, "largest PWM duty magnitude") \
+    /* estimator */                                                                          \
+    X(0x0601, est_variant,         ENUM, "enum",   0.0f,  1.0f,    1.0f,    0.0f,    AGV_PF_LIVE, "0 paper Eq 4-8 as printed, 1 physical") \
+    X(0x0602, est_sign_speed_rad_s, F32, "rad/s",  1e-4f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "smooth-sign speed scale (physical)") \
+    X(0x0603, slip_warn_rad_s,     F32, "rad/s",   0.0f,  100.0f,  0.5f,    0.5f,    AGV_PF_LIVE, "FK residual above which SLIP is warned") \
+    /* command interface and watchdog */                                                     \
+    X(0x0701, node_id,             U32, "1",       0.0f,  7.0f,    1.0f,    1.0f,    AGV_PF_NONE, "CAN node id") \
+    X(0x0702, can_bitrate_kbps,    ENUM, "kbit/s", 125.0f, 1000.0f, 500.0f, 500.0f,  AGV_PF_NONE, "125, 250, 500 or 1000 (applies after save and reboot)") \
+    X(0x0703, e2e_enable,          BOOL, "bool",   0.0f,  1.0f,    1.0f,    1.0f,    AGV_PF_NONE, "check alive counter and CRC on commands") \
+    X(0x0704, e2e_counter_window,  U32, "1",       1.0f,  14.0f,   3.0f,    3.0f,    AGV_PF_LIVE, "largest accepted alive-counter step") \
+    X(0x0705, cmd_timeout_ms,      U32, "ms",      5.0f,  10000.0f, 100.0f, 100.0f,  AGV_PF_LIVE, "command watchdog timeout") \
+    X(0x0706, timeout_latches,     BOOL, "bool",   0.0f,  1.0f,    0.0f,    0.0f,    AGV_PF_LIVE, "1: timeout latches FAULT; 0: ramp to stop, resume on fresh command") \
+    /* supply and current protection */                                                      \
+    X(0x0801, undervoltage_v,      F32, "V",       0.0f,  100.0f,  18.0f,   18.0f,   AGV_PF_LIVE, "supply below this: FAULT") \
+    X(0x0802, overvoltage_v,       F32, "V",       1.0f,  120.0f,  30.0f,   30.0f,   AGV_PF_LIVE, "supply above this: FAULT") \
+    X(0x0803, overcurrent_a,       F32, "A",       1.0f,  1000.0f, 120.0f,  60.0f,   AGV_PF_LIVE, "measured current above this: FAULT") \
+    /* telemetry periods (0 = off) */                                                        \
+    X(0x0901, period_heartbeat_ms, U32, "ms",      10.0f, 1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "HEARTBEAT period") \
+    X(0x0902, period_wheel_ref_ms, U32, "ms",      0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "WHEEL_REF period") \
+    X(0x0903, period_wheel_speed_ms, U32, "ms",    0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "WHEEL_SPEED period") \
+    X(0x0904, period_wheel_torque_ms, U32, "ms",   0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "WHEEL_TORQUE period") \
+    X(0x0905, period_motor_voltage_ms, U32, "ms",  0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "MOTOR_VOLTAGE period") \
+    X(0x0906, period_motor_current_ms, U32, "ms",  0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "MOTOR_CURRENT period") \
+    X(0x0907, period_body_twist_ms, U32, "ms",     0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "BODY_TWIST period") \
+    X(0x0908, period_body_force_ms, U32, "ms",     0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "BODY_FORCE period") \
+    X(0x0909, period_odom_ms,      U32, "ms",      0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "ODOM_POSE period") \
+    X(0x090A, period_bus_status_ms, U32, "ms",     0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "BUS_STATUS period") \
+    X(0x090B, period_diag_ms,      U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "DIAG period")
+
+typedef enum {
+    AGV_PT_F32 = 0,
+    AGV_PT_U32 = 1,
+    AGV_PT_BOOL = 2,
+    AGV_PT_ENUM = 3
+} agv_param_type_t;
+
+/* All values are held as float: integers up to 2^24 are exact, which covers
+ * every integer parameter's range. */
+typedef struct {
+#define AGV_PARAM_FIELD(id, field, type, unit, min, max, def, paper, flags, desc) float field;
+    AGV_PARAM_TABLE(AGV_PARAM_FIELD)
+#undef AGV_PARAM_FIELD
+} agv_params_t;
+
+typedef struct {
+    uint16_t id;
+    agv_param_type_t type;
+    uint8_t flags;
+    float min;
+    float max;
+    float default_value;
+    float paper_value;
+    uint16_t offset; /* byte offset of the field in agv_params_t */
+    const char *name;
+    const char *unit;
+    const char *description;
+} agv_param_desc_t;
+
+typedef enum {
+    AGV_PRESET_DEFAULT = 0,
+    AGV_PRESET_PAPER = 1
+} agv_preset_t;
+
+/* Result of a checked write. */
+typedef enum {
+    AGV_PARAM_OK = 0,
+    AGV_PARAM_UNKNOWN = 1,
+    AGV_PARAM_OUT_OF_RANGE = 2,
+    AGV_PARAM_NOT_LIVE = 3,   /* not writable while enabled */
+    AGV_PARAM_NOT_A_NUMBER = 6
+} agv_param_status_t;
+
+size_t agv_param_count(void);
+const agv_param_desc_t *agv_param_desc_at(size_t index);
+const agv_param_desc_t *agv_param_find(uint16_t id);
+const agv_param_desc_t *agv_param_find_name(const char *name);
+
+void agv_params_load_preset(agv_params_t *p, agv_preset_t preset);
+float agv_param_get(const agv_params_t *p, const agv_param_desc_t *d);
+
+/* Validates (finite, in range, integral for non-F32, 16/32 for counter
+ * bits, one of 125/250/500/1000 for the bit rate, live flag when enabled)
+ * and writes only if valid. */
+agv_param_status_t agv_param_set(agv_params_t *p, uint16_t id, float value,
+                                 bool motors_enabled);
+
+/* Checks every entry: returns 0 when the whole set is valid, else -EINVAL
+ * and *bad_id (if non-NULL) names the first offender. Used on load from
+ * storage so a corrupt image never becomes the running configuration. */
+int agv_params_validate(const agv_params_t *p, uint16_t *bad_id);
+
+#endif /* AGV_PARAMS_H */

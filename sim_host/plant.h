@@ -1,0 +1,282 @@
+/*
+ * Simulated physical plant for the host simulation: four brushed DC motors
+ * behind H-bridges driving a rigid four-mecanum-wheel vehicle, with encoder,
+ * current and supply sensors and fault injection.
+ *
+ * The plant is deliberately independent of the controller's model
+ * (include/agv/motor_model.h): its own parameters, its own dynamics, so
+ * parameter mismatch, noise and faults are simulated honestly. Host-only code:
+ * the physics runs in double precision, and every quantity in this interface
+ * is SI, as double (callers holding floats cast explicitly).
+ *
+ * Conventions (as the controller's, docs and include/agv/kinematics.h):
+ *  - World frame X forward, Y left, theta counter-clockwise; body twist
+ *    nu = [vx, vy, wz] = R(theta) [Xdot, Ydot, thetadot].
+ *  - Wheel index 0..3 is the paper's W1..W4. Wheel speed W_i, motor voltage
+ *    and current are in the paper's W_i sign; spin_i (+1 left, -1 right for
+ *    the paper layout) maps it to forward rolling: w_fwd_i = spin_i W_i.
+ *  - Row i of the (forward-positive) inverse kinematics is
+ *    k_i = [1, h_i, h_i x_i - y_i]; no-slip rolling means r w_fwd_i = k_i . nu.
+ *
+ * Model (per wheel, referred to the wheel shaft):
+ *    J W' = Kt i - b W - spin r g - tau_roll - T_ext       (J = J_m + I_w)
+ *    L i' = V_term - R i - Ke W
+ *  slip s_i = r w_fwd_i - k_i . nu (m/s; sqrt(2) times the slip along the
+ *  roller axis), contact force g_i = g_max tanh(s_i / s0) with
+ *  g_max = traction_mu N_i / sqrt(2) (force along the roller axis limited by
+ *  mu N; g is its forward component), acting on the body as the generalised
+ *  force g_i k_i (body frame) and on the wheel as the torque r g_i.
+ *  Rolling resistance tau_roll = rolling_mu N_i r tanh(W / w_s).
+ *  Body: M = m_b + 4 m_w, I_z = I_b + 4 m_w (a^2 + b^2), Newton-Euler in
+ *  the world frame.
+ *  Bridge: DRIVE V_term = duty V_bus (duty clamped to [-1, 1], NaN -> 0);
+ *  BRAKE V_term = 0; COAST: open bridge, current through the freewheel
+ *  diodes V_term = -sign(i) (V_bus + 2 V_diode) until it reaches zero (it
+ *  never changes sign), then i = 0 and the rotor spins freely; only a
+ *  back-EMF above V_bus + 2 V_diode would make the diodes conduct again.
+ *  Supply: V_bus = V_source - R_internal I_supply, I_supply = sum of the
+ *  averaged bridge input currents (duty i in DRIVE, -|i| for diode
+ *  conduction into the supply).
+ *
+ * Integration: each call of sim_plant_step() advances by a control period in
+ * equal sub-steps of at most max_substep_s, each one step of the
+ * L-stable, second-order Rosenbrock method ROS2 (Verwer et al. 1999) on the
+ * whole coupled state, with the analytic Jacobian of the wheel/motor/body
+ * velocities. It is stable for the stiff contact and electrical modes at any
+ * sub-step, and second order for the smooth motion. Discrete events (bridge
+ * mode, diode conduction ending, faults) take effect at sub-step boundaries.
+ *
+ * Sensors are latched at the end of every step (and at init/reset); reading
+ * them does not change the plant. Noise comes from a seeded splitmix64
+ * generator owned by the plant (Box-Muller for Gaussian values): the same
+ * seed and the same calls give bit-identical results.
+ */
+#ifndef SIM_PLANT_H
+#define SIM_PLANT_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "agv/kinematics.h"
+#include "agv_hal.h"
+
+#define SIM_WHEELS 4
+
+typedef enum {
+    SIM_PRESET_DEFAULT = 0, /* datasheet-consistent motor (agv_motor_params_default) */
+    SIM_PRESET_PAPER = 1    /* Table 1 textbook motor (agv_motor_params_paper) */
+} sim_plant_preset_t;
+
+typedef enum {
+    SIM_ON_GROUND = 0,  /* wheels on the floor: contact and rolling resistance */
+    SIM_JACK_STAND = 1  /* body held, wheels in the air: inertia and bearings only */
+} sim_support_t;
+
+/* One motor + gearbox, at the wheel shaft. */
+typedef struct {
+    double resistance_ohm;      /* R */
+    double inductance_h;        /* L */
+    double torque_const_nm_a;   /* Kt */
+    double back_emf_v_s_rad;    /* Ke */
+    double inertia_kg_m2;       /* J_m: rotor + gearbox reflected to the wheel */
+    double viscous_nm_s_rad;    /* b */
+} sim_motor_params_t;
+
+typedef struct {
+    /* drive train */
+    sim_motor_params_t motor[SIM_WHEELS];
+    double wheel_inertia_kg_m2;     /* I_w, added to J_m (0 = controller's exact J) */
+    double supply_v;                /* ideal source voltage */
+    double supply_resistance_ohm;   /* internal resistance (0 = ideal) */
+    double diode_drop_v;            /* freewheel diode forward drop */
+    double jack_bearing_nm_s_rad;   /* viscous bearing friction on the jack stand */
+
+    /* vehicle */
+    agv_kin_geometry_t geometry;    /* r, a, b and per-wheel signs */
+    double body_mass_kg;            /* m_b */
+    double wheel_mass_kg;           /* m_w */
+    double body_yaw_inertia_kg_m2;  /* I_b */
+    double gravity_m_s2;
+    double normal_load_n[SIM_WHEELS]; /* per-wheel N_i; <= 0: M g / 4 (centred) */
+    double rolling_mu;              /* rolling-resistance coefficient */
+    double rolling_sign_speed_rad_s;/* w_s of tanh(W / w_s) */
+    double traction_mu;             /* grip along the roller axis */
+    double slip_speed_m_s;          /* s0 of tanh(s / s0) */
+
+    /* sensors */
+    uint32_t counts_per_motor_rev;  /* after x4 quadrature decoding */
+    double gear_ratio;              /* motor revs per wheel rev */
+    uint8_t counter_bits;           /* 16 or 32 */
+    int8_t encoder_polarity[SIM_WHEELS];  /* +1: counts up for positive W_i */
+    uint32_t encoder_offset[SIM_WHEELS];  /* counter value at angle 0 */
+    double current_noise_sigma_a;   /* Gaussian noise on each current sample */
+    double current_lsb_a;           /* ADC quantisation step (0 = none) */
+    double current_full_scale_a;    /* ADC clips at +-this (0 = none) */
+    double supply_noise_sigma_v;
+    double supply_lsb_v;
+
+    /* integration and noise */
+    double max_substep_s;           /* (0, 1e-3]; default SIM_DEFAULT_SUBSTEP_S */
+    uint64_t seed;
+} sim_plant_params_t;
+
+#define SIM_DEFAULT_SUBSTEP_S 50e-6
+
+/* Faults; set through the sim_plant_fault_* functions at any time. */
+typedef struct {
+    bool encoder_dead[SIM_WHEELS];      /* counter frozen at its last value */
+    bool motor_stalled[SIM_WHEELS];     /* rotor locked: W = 0 */
+    uint32_t encoder_jitter_counts[SIM_WHEELS]; /* uniform +-n counts per sample */
+    int64_t encoder_glitch_counts[SIM_WHEELS];  /* accumulated counter jumps */
+    double current_spike_a[SIM_WHEELS];
+    int64_t current_spike_start_ns[SIM_WHEELS];
+    int64_t current_spike_end_ns[SIM_WHEELS];
+    double sag_supply_v;
+    int64_t sag_start_ns;
+    int64_t sag_end_ns;                 /* INT64_MAX: until cleared */
+} sim_plant_faults_t;
+
+/* Latched sensor values (what the HAL would read). */
+typedef struct {
+    uint32_t encoder_counts[SIM_WHEELS];/* zero-extended raw counter */
+    double current_a[SIM_WHEELS];       /* W_i sign */
+    double supply_v;
+} sim_plant_sensors_t;
+
+/* Ground truth at the current instant. */
+typedef struct {
+    double time_s;
+    double x_m, y_m, theta_rad;         /* theta wrapped to (-pi, pi] */
+    double theta_unwrapped_rad;
+    double xdot_m_s, ydot_m_s, thetadot_rad_s;   /* world frame */
+    double vx_m_s, vy_m_s, wz_rad_s;             /* body frame */
+    double wheel_rad_s[SIM_WHEELS];     /* W_i (paper sign) */
+    double wheel_angle_rad[SIM_WHEELS]; /* integral of W_i */
+    double current_a[SIM_WHEELS];
+    double terminal_v[SIM_WHEELS];      /* V_term applied to each motor */
+    double bus_v;                       /* V_bus after the internal resistance */
+    double supply_current_a;            /* I_supply */
+    double contact_force_n[SIM_WHEELS]; /* g_i */
+    double slip_m_s[SIM_WHEELS];        /* s_i */
+    double rolling_torque_nm[SIM_WHEELS];/* tau_roll (or bearing torque on the stand) */
+    double motor_torque_nm[SIM_WHEELS]; /* Kt i */
+    double force_world_n[2];            /* net force on the body, world frame */
+    double moment_nm;                   /* net yaw moment */
+    double force_body_n[2];             /* the same force in the body frame */
+    double kinetic_energy_j;            /* body + wheel spin + 1/2 L i^2 */
+} sim_plant_truth_t;
+
+typedef struct {
+    sim_plant_params_t p;
+
+    /* derived at init */
+    double mass_kg, yaw_inertia_kg_m2;
+    double wheel_j_kg_m2[SIM_WHEELS];
+    double k_row[SIM_WHEELS][3];
+    double spin[SIM_WHEELS];
+    double normal_n[SIM_WHEELS];
+    double g_max_n[SIM_WHEELS];
+    double rad_per_count;
+
+    /* state */
+    double w_rad_s[SIM_WHEELS];
+    double i_a[SIM_WHEELS];
+    double phi_rad[SIM_WHEELS];
+    double pose[3];     /* X, Y, theta (unwrapped) */
+    double qdot[3];     /* Xdot, Ydot, thetadot */
+    int64_t time_ns;
+
+    /* inputs */
+    agv_bridge_mode_t mode[SIM_WHEELS];
+    double duty[SIM_WHEELS];
+    double load_torque_nm[SIM_WHEELS];
+    sim_support_t support;
+
+    sim_plant_faults_t faults;
+    sim_plant_sensors_t sensors;
+    uint64_t rng;
+    double gauss_spare;
+    bool gauss_has_spare;
+} sim_plant_t;
+
+/* Fills p for a preset (vehicle of model-facts: r = 0.0762, a = 0.30,
+ * b = 0.25, m_b = 100, m_w = 2, I_w = 0.5 m_w r^2, I_b = 9.417,
+ * rolling mu 0.05, traction mu 0.5, g = 9.81, 4096 counts/motor rev, 24:1,
+ * 16-bit counters, no noise, ideal 24 V supply). Returns 0 or -EINVAL. */
+int sim_plant_params_from_preset(sim_plant_params_t *p, sim_plant_preset_t preset);
+
+/* 0 if the parameters are usable, else -EINVAL. */
+int sim_plant_params_check(const sim_plant_params_t *p);
+
+/* Validates and copies p, resets to rest at the origin on the ground with
+ * every bridge coasting, no faults, RNG seeded from p->seed. 0 or -EINVAL. */
+int sim_plant_init(sim_plant_t *plant, const sim_plant_params_t *p);
+/* Back to the state just after init (same seed), keeping the parameters. */
+void sim_plant_reset(sim_plant_t *plant);
+
+/* ---- inputs -------------------------------------------------------------- */
+void sim_plant_set_bridge(sim_plant_t *plant, unsigned wheel, agv_bridge_mode_t mode,
+                          double duty);
+/* All four at once, as hal_motor_output(). */
+void sim_plant_set_bridges(sim_plant_t *plant, agv_bridge_mode_t mode,
+                           const double duty[SIM_WHEELS]);
+/* External load torque on the wheel [N m], opposing positive W_i like the
+ * controller model's T_load. */
+void sim_plant_set_load_torque(sim_plant_t *plant, unsigned wheel, double torque_nm);
+/* Switching to the jack stand stops the body (it is held). */
+void sim_plant_set_support(sim_plant_t *plant, sim_support_t support);
+
+/* ---- state set-up (tests, scenarios) ---------------------------------------- */
+void sim_plant_set_pose(sim_plant_t *plant, double x_m, double y_m, double theta_rad);
+void sim_plant_set_world_velocity(sim_plant_t *plant, double xdot_m_s, double ydot_m_s,
+                                  double thetadot_rad_s);
+void sim_plant_set_wheel_speeds(sim_plant_t *plant, const double w_rad_s[SIM_WHEELS]);
+/* Sets every W_i to the no-slip speed of the current body twist. */
+void sim_plant_match_wheels_to_body(sim_plant_t *plant);
+void sim_plant_set_wheel_angle(sim_plant_t *plant, unsigned wheel, double angle_rad);
+void sim_plant_set_currents(sim_plant_t *plant, const double i_a[SIM_WHEELS]);
+/* Re-latches the sensors from the present state (draws noise). */
+void sim_plant_sample_sensors(sim_plant_t *plant);
+
+/* ---- simulation ------------------------------------------------------------ */
+/* Advances by dt_s (0 < dt_s <= 1 s) in ceil(dt_s / max_substep_s) equal
+ * sub-steps, then latches the sensors. Returns 0 or -EINVAL (nothing done). */
+int sim_plant_step(sim_plant_t *plant, double dt_s);
+double sim_plant_time_s(const sim_plant_t *plant);
+/* Sub-steps per step of dt_s. */
+unsigned sim_plant_substeps(const sim_plant_t *plant, double dt_s);
+
+/* ---- sensors (latched) -------------------------------------------------------- */
+const sim_plant_sensors_t *sim_plant_sensors(const sim_plant_t *plant);
+void sim_plant_read_encoders(const sim_plant_t *plant, uint32_t counts[SIM_WHEELS]);
+void sim_plant_read_currents(const sim_plant_t *plant, double current_a[SIM_WHEELS]);
+double sim_plant_read_supply(const sim_plant_t *plant);
+/* Wheel angle per encoder count [rad]. */
+double sim_plant_rad_per_count(const sim_plant_t *plant);
+
+/* ---- ground truth ------------------------------------------------------------- */
+void sim_plant_truth(const sim_plant_t *plant, sim_plant_truth_t *truth);
+double sim_plant_mass_kg(const sim_plant_t *plant);
+double sim_plant_yaw_inertia_kg_m2(const sim_plant_t *plant);
+/* J_m + I_w of one wheel. */
+double sim_plant_wheel_inertia_kg_m2(const sim_plant_t *plant, unsigned wheel);
+/* Traction limit of |g_i|: traction_mu N_i / sqrt(2). */
+double sim_plant_traction_limit_n(const sim_plant_t *plant, unsigned wheel);
+
+/* ---- faults (effective immediately; windows start at the present time) --------- */
+void sim_plant_fault_encoder_dead(sim_plant_t *plant, unsigned wheel, bool dead);
+void sim_plant_fault_motor_stall(sim_plant_t *plant, unsigned wheel, bool stalled);
+/* Adds spike_a to the measured current of the samples taken within the next
+ * duration_s (a 5 ms spike shows in 5 samples at 1 kHz). */
+void sim_plant_fault_current_spike(sim_plant_t *plant, unsigned wheel, double spike_a,
+                                   double duration_s);
+/* The source drops to supply_v for duration_s (INFINITY: until cleared;
+ * <= 0 clears). */
+void sim_plant_fault_supply_sag(sim_plant_t *plant, double supply_v, double duration_s);
+/* The counter jumps by counts (spurious or lost edges), permanently. */
+void sim_plant_fault_encoder_glitch(sim_plant_t *plant, unsigned wheel, int32_t counts);
+/* Each sample gets a uniform random error in [-counts, +counts]. */
+void sim_plant_fault_encoder_jitter(sim_plant_t *plant, unsigned wheel, uint32_t counts);
+void sim_plant_fault_clear_all(sim_plant_t *plant);
+
+#endif /* SIM_PLANT_H */

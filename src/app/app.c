@@ -1,0 +1,211 @@
+/*
+ * The application layer: the only code that calls the HAL. It loads the
+ * stored parameters, starts the node and runs the tick loop:
+ *   wait tick -> drain CAN (bounded) -> read sensors -> node step
+ *   -> motor outputs -> send frames -> storage / bus recovery -> watchdog.
+ * Identical on the board and in the host simulation.
+ */
+#include "agv/app.h"
+
+#include <errno.h>
+#include <math.h>
+#include <string.h>
+
+#include "agv/node.h"
+#include "agv/param_store.h"
+#include "agv_hal.h"
+
+#define NV_IMAGE_CAPACITY 1024u
+
+/* One node per board; static so the stack stays small and the RAM budget
+ * is visible in the map file. */
+static agv_node_t app_node;
+static uint8_t nv_image[NV_IMAGE_CAPACITY];
+static uint32_t nv_sequence;
+static unsigned nv_newest_slot;
+
+/* Appends "0x" and four hex digits. */
+static char *put_hex16(char *p, uint16_t v)
+{
+    static const char digits[] = "0123456789abcdef";
+    *p++ = '0';
+    *p++ = 'x';
+    for (int shift = 12; shift >= 0; shift -= 4) {
+        *p++ = digits[(v >> shift) & 0xFu];
+    }
+    return p;
+}
+
+static char *put_str(char *p, const char *s)
+{
+    while (*s != '\0') {
+        *p++ = *s++;
+    }
+    return p;
+}
+
+static void log_state(const agv_node_t *n)
+{
+    static const char *const names[] = {"BOOT", "IDLE", "ENABLED", "FAULT"};
+    char line[64];
+    char *p = put_str(line, "agv: state ");
+    p = put_str(p, names[n->state & 3u]);
+    p = put_str(p, " faults=");
+    p = put_hex16(p, n->faults);
+    *p = '\0';
+    hal_log(line);
+}
+
+/* Picks the valid stored image with the highest sequence number. */
+static bool load_params(agv_params_t *params)
+{
+    bool found = false;
+    const size_t size = agv_param_store_size();
+    if (size > NV_IMAGE_CAPACITY || size > hal_nv_slot_size()) {
+        return false;
+    }
+    for (unsigned slot = 0; slot < AGV_HAL_NV_SLOTS; slot++) {
+        agv_params_t candidate;
+        uint32_t sequence = 0;
+        agv_params_load_preset(&candidate, AGV_PRESET_DEFAULT);
+        if (hal_nv_read(slot, nv_image, size) != 0 ||
+            agv_param_store_decode(nv_image, size, &candidate, &sequence, NULL) != 0) {
+            continue;
+        }
+        if (!found || (int32_t)(sequence - nv_sequence) > 0) {
+            *params = candidate;
+            nv_sequence = sequence;
+            nv_newest_slot = slot;
+            found = true;
+        }
+    }
+    return found;
+}
+
+/* Writes both copies, the older slot first: a power loss at any moment
+ * leaves at least one valid image (the old or the new one). */
+static int save_params(const agv_params_t *params)
+{
+    const int len = agv_param_store_encode(params, nv_sequence + 1u, nv_image, sizeof nv_image);
+    if (len < 0) {
+        return len;
+    }
+    const unsigned first = nv_newest_slot ^ 1u;
+    int rc = hal_nv_write(first, nv_image, (size_t)len);
+    if (rc == 0) {
+        rc = hal_nv_write(first ^ 1u, nv_image, (size_t)len);
+    }
+    if (rc == 0) {
+        nv_sequence++;
+        nv_newest_slot = first ^ 1u;
+    }
+    return rc;
+}
+
+static uint16_t boot_warnings(uint32_t boot)
+{
+    uint16_t w = 0;
+    if (boot & AGV_HAL_BOOT_CLOCK_FALLBACK) {
+        w |= AGV_WARN_CLOCK_FALLBACK;
+    }
+    if (boot & (AGV_HAL_BOOT_WATCHDOG_RESET | AGV_HAL_BOOT_HARDFAULT_SEEN)) {
+        w |= AGV_WARN_RESET_CAUSE;
+    }
+    return w;
+}
+
+static agv_led_pattern_t led_for(agv_can_ctrl_state_t state)
+{
+    switch (state) {
+    case AGV_CAN_STATE_IDLE:
+        return AGV_LED_IDLE;
+    case AGV_CAN_STATE_ENABLED:
+        return AGV_LED_ENABLED;
+    case AGV_CAN_STATE_FAULT:
+        return AGV_LED_FAULT;
+    case AGV_CAN_STATE_BOOT:
+    default:
+        return AGV_LED_OFF;
+    }
+}
+
+static uint32_t bitrate_bps(float kbps) { return (uint32_t)kbps * 1000u; }
+
+int agv_app_main(void)
+{
+    static const float zero_duty[AGV_HAL_WHEELS] = {0.0f, 0.0f, 0.0f, 0.0f};
+    (void)hal_init();
+    hal_motor_output(AGV_BRIDGE_COAST, zero_duty);
+    hal_log("agv: MHeLFAGV wheel controller, CAN protocol v1");
+
+    agv_params_t params;
+    const bool from_storage = load_params(&params);
+    if (!from_storage) {
+        agv_params_load_preset(&params, AGV_PRESET_DEFAULT);
+        hal_log("agv: no valid stored parameters, using defaults");
+    }
+
+    int can_rc = hal_tick_configure((uint32_t)params.control_period_us);
+    if (can_rc == 0) {
+        can_rc = hal_can_start(bitrate_bps(params.can_bitrate_kbps));
+    }
+    if (can_rc == 0) {
+        agv_can_filter_t filter;
+        agv_node_can_filter((uint8_t)params.node_id, &filter.match, &filter.mask);
+        can_rc = hal_can_set_filters(&filter, 1);
+    }
+    if (can_rc != 0) {
+        hal_log("agv: CAN did not start: outputs stay off (FAULT CAN_INIT)");
+    }
+    agv_node_init(&app_node, &params, from_storage, AGV_PRESET_DEFAULT,
+                  boot_warnings(hal_boot_status()), can_rc);
+
+    for (;;) {
+        const int tick_rc = hal_wait_tick();
+        if (tick_rc == -ECANCELED) {
+            hal_motor_output(AGV_BRIDGE_COAST, zero_duty);
+            return 0;
+        }
+
+        agv_can_frame_t rx[AGV_NODE_RX_MAX];
+        agv_node_input_t in;
+        memset(&in, 0, sizeof in);
+        while (in.rx_count < AGV_NODE_RX_MAX && hal_can_receive(&rx[in.rx_count]) == 0) {
+            in.rx_count++;
+        }
+        in.rx = rx;
+        in.tick_late = tick_rc == -ETIMEDOUT;
+        hal_encoder_read(in.encoder_counts);
+        if (hal_analog_read(in.current_a, &in.supply_v) != 0) {
+            in.supply_v = NAN; /* SENSOR fault; never drive blind */
+        }
+        in.estop_input = hal_estop_active();
+        agv_can_status_t bus;
+        hal_can_status(&bus);
+        in.bus_state = (uint8_t)bus.state;
+        in.tec = bus.tec;
+        in.rec = bus.rec;
+        in.bus_off_count = bus.bus_off_count;
+        in.tx_dropped = bus.tx_dropped;
+        in.rx_overflow = bus.rx_overflow;
+
+        agv_node_output_t out;
+        agv_node_step(&app_node, &in, &out);
+
+        hal_motor_output(out.drive ? AGV_BRIDGE_DRIVE : AGV_BRIDGE_COAST, out.duty);
+        for (uint8_t k = 0; k < out.tx_count; k++) {
+            (void)hal_can_send(&out.tx[k]); /* a full queue is counted by the HAL */
+        }
+        if (out.can_recover) {
+            (void)hal_can_recover();
+        }
+        if (out.save_params) {
+            agv_node_storage_done(&app_node, save_params(agv_node_params(&app_node)));
+        }
+        if (out.state_changed) {
+            log_state(&app_node);
+        }
+        hal_led_set(led_for(app_node.state));
+        hal_watchdog_kick();
+    }
+}

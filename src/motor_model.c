@@ -1,0 +1,270 @@
+/*
+ * Brushed DC motor model (paper Eq 15-21): parameter presets, exact
+ * zero-order-hold discretisation, steady state and its static inverse.
+ */
+#include "agv/motor_model.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stddef.h>
+
+void agv_motor_params_paper(agv_motor_params_t *p)
+{
+    if (p == NULL) {
+        return;
+    }
+    /* Table 1 electrical/mechanical rows (K = Kt = Ke). This is the textbook
+     * DC-motor-speed example, not the datasheet motor of the same table:
+     * its DC gain is K / (b R + K^2) = 0.0999 rad/s/V, so 24 V gives only
+     * 2.3976 rad/s (23.98 A), far from the 13.09 rad/s no-load speed of the
+     * datasheet rows kept below for Eq 22. */
+    p->resistance_ohm = 1.0f;
+    p->inductance_h = 0.5f;
+    p->torque_const_nm_a = 0.01f;
+    p->back_emf_v_s_rad = 0.01f;
+    p->inertia_kg_m2 = 0.01f;
+    p->viscous_nm_s_rad = 0.1f;
+    p->supply_v = 24.0f;
+    p->no_load_speed_rad_s = 13.09f; /* datasheet row, 125 rpm at the wheel */
+}
+
+void agv_motor_params_default(agv_motor_params_t *p)
+{
+    if (p == NULL) {
+        return;
+    }
+    /* Datasheet rows of Table 1 (24 V, 24:1), referred to the output shaft. */
+    const float vs_v = 24.0f;
+    const float stall_current_a = 136.6f;
+    const float stall_torque_nm = 174.3f;
+    const float no_load_current_a = 1.68f;
+    const float no_load_speed_rad_s = 13.09f;
+
+    /* Stall (w = 0): all of Vs drops across R and Kt converts the current. */
+    const float r_ohm = vs_v / stall_current_a;
+    const float kt_nm_a = stall_torque_nm / stall_current_a;
+    /* No load: the back-EMF takes what R leaves, and the no-load current
+     * only covers viscous loss. Kt / Ke = 0.70 is the gear efficiency. */
+    const float ke_v_s_rad = (vs_v - r_ohm * no_load_current_a) / no_load_speed_rad_s;
+    const float b_nm_s_rad = kt_nm_a * no_load_current_a / no_load_speed_rad_s;
+
+    p->resistance_ohm = r_ohm;
+    p->inductance_h = 0.5e-3f;    /* not on the datasheet: assumed */
+    p->torque_const_nm_a = kt_nm_a;
+    p->back_emf_v_s_rad = ke_v_s_rad;
+    p->inertia_kg_m2 = 0.0576f;   /* reflected rotor, assumed */
+    p->viscous_nm_s_rad = b_nm_s_rad;
+    p->supply_v = vs_v;
+    p->no_load_speed_rad_s = no_load_speed_rad_s;
+}
+
+int agv_motor_params_validate(const agv_motor_params_t *p)
+{
+    if (p == NULL) {
+        return -EINVAL;
+    }
+    const float v[] = {p->resistance_ohm, p->inductance_h, p->torque_const_nm_a,
+                       p->back_emf_v_s_rad, p->inertia_kg_m2, p->viscous_nm_s_rad,
+                       p->supply_v, p->no_load_speed_rad_s};
+    for (size_t k = 0; k < sizeof v / sizeof v[0]; ++k) {
+        if (!isfinite(v[k])) {
+            return -EINVAL;
+        }
+    }
+    if (!(p->resistance_ohm > 0.0f) || !(p->inductance_h > 0.0f) ||
+        !(p->torque_const_nm_a > 0.0f) || !(p->back_emf_v_s_rad > 0.0f) ||
+        !(p->inertia_kg_m2 > 0.0f) || !(p->viscous_nm_s_rad >= 0.0f)) {
+        return -EINVAL;
+    }
+    return 0;
+}
+
+/* Augmented system [[A, B], [0, 0]]: 2 states (w, i) + 2 held inputs (V, T). */
+#define ZOH_N 4
+/* Taylor terms after scaling to ||X||_inf < 0.5: the remainder is below
+ * 0.5^11 / 11! ~ 1e-11, far under float epsilon (1.2e-7). */
+#define ZOH_TAYLOR_TERMS 10
+/* 2^40 * 0.5 covers any ||M dt|| a float configuration can reasonably give;
+ * more squarings would only amplify rounding. */
+#define ZOH_MAX_SQUARINGS 40
+
+typedef struct {
+    float m[ZOH_N][ZOH_N];
+} mat4_t;
+
+static mat4_t mat4_mul(const mat4_t *a, const mat4_t *b)
+{
+    mat4_t out;
+    for (int r = 0; r < ZOH_N; ++r) {
+        for (int c = 0; c < ZOH_N; ++c) {
+            float acc = 0.0f;
+            for (int k = 0; k < ZOH_N; ++k) {
+                acc += a->m[r][k] * b->m[k][c];
+            }
+            out.m[r][c] = acc;
+        }
+    }
+    return out;
+}
+
+int agv_motor_zoh_init(agv_motor_zoh_t *zoh, const agv_motor_params_t *p, float dt_s)
+{
+    if (zoh == NULL || agv_motor_params_validate(p) != 0 || !isfinite(dt_s) ||
+        !(dt_s > 0.0f)) {
+        return -EINVAL;
+    }
+
+    const float inv_j = 1.0f / p->inertia_kg_m2;
+    const float inv_l = 1.0f / p->inductance_h;
+    /* M = [[A, B], [0, 0]]; scaled in place to X below. */
+    mat4_t x = {{
+        {-p->viscous_nm_s_rad * inv_j, p->torque_const_nm_a * inv_j, 0.0f, -inv_j},
+        {-p->back_emf_v_s_rad * inv_l, -p->resistance_ohm * inv_l, inv_l, 0.0f},
+        {0.0f, 0.0f, 0.0f, 0.0f},
+        {0.0f, 0.0f, 0.0f, 0.0f},
+    }};
+
+    /* Scaling: X = M dt / 2^s with ||X||_inf < 0.5. */
+    float norm = 0.0f;
+    for (int r = 0; r < ZOH_N; ++r) {
+        float row = 0.0f;
+        for (int c = 0; c < ZOH_N; ++c) {
+            row += fabsf(x.m[r][c]);
+        }
+        norm = fmaxf(norm, row);
+    }
+    norm *= dt_s;
+    if (!isfinite(norm)) {
+        return -EINVAL;
+    }
+    int squarings = 0;
+    float scale = dt_s;
+    while (norm >= 0.5f) {
+        if (squarings >= ZOH_MAX_SQUARINGS) {
+            return -EINVAL;
+        }
+        norm *= 0.5f;
+        scale *= 0.5f;
+        ++squarings;
+    }
+    for (int r = 0; r < ZOH_N; ++r) {
+        for (int c = 0; c < ZOH_N; ++c) {
+            x.m[r][c] *= scale;
+        }
+    }
+
+    /* Work with F = exp(X) - I rather than exp(X): the entries of exp(M dt)
+     * that matter are small corrections to I, and keeping I out of the sums
+     * avoids rounding them against 1 at every stage.
+     * Horner form of the truncated Taylor series:
+     * F = X (I + X/2 (I + X/3 (... (I + X/N)))). */
+    mat4_t f;
+    for (int r = 0; r < ZOH_N; ++r) {
+        for (int c = 0; c < ZOH_N; ++c) {
+            f.m[r][c] = (r == c) ? 1.0f : 0.0f;
+        }
+    }
+    for (int k = ZOH_TAYLOR_TERMS; k >= 2; --k) {
+        const mat4_t xf = mat4_mul(&x, &f);
+        const float inv_k = 1.0f / (float)k;
+        for (int r = 0; r < ZOH_N; ++r) {
+            for (int c = 0; c < ZOH_N; ++c) {
+                f.m[r][c] = ((r == c) ? 1.0f : 0.0f) + xf.m[r][c] * inv_k;
+            }
+        }
+    }
+    f = mat4_mul(&x, &f);
+
+    /* Squaring: (I + F)^2 = I + (2 F + F^2), so exp(M dt) = I + F after s
+     * doublings. */
+    for (int k = 0; k < squarings; ++k) {
+        const mat4_t ff = mat4_mul(&f, &f);
+        for (int r = 0; r < ZOH_N; ++r) {
+            for (int c = 0; c < ZOH_N; ++c) {
+                f.m[r][c] = 2.0f * f.m[r][c] + ff.m[r][c];
+            }
+        }
+    }
+
+    mat4_t e = f;
+    for (int r = 0; r < ZOH_N; ++r) {
+        e.m[r][r] += 1.0f;
+    }
+
+    for (int r = 0; r < 2; ++r) {
+        for (int c = 0; c < ZOH_N; ++c) {
+            if (!isfinite(e.m[r][c])) {
+                return -EINVAL;
+            }
+        }
+    }
+
+    /* Top row block of exp: [Ad, Bd]; Bd columns are voltage and load. */
+    for (int r = 0; r < 2; ++r) {
+        zoh->ad[r][0] = e.m[r][0];
+        zoh->ad[r][1] = e.m[r][1];
+        zoh->b_voltage[r] = e.m[r][2];
+        zoh->b_load[r] = e.m[r][3];
+    }
+    zoh->dt_s = dt_s;
+    return 0;
+}
+
+void agv_motor_zoh_step(const agv_motor_zoh_t *zoh, agv_motor_state_t *x,
+                        float voltage_v, float load_torque_nm)
+{
+    const float w = x->speed_rad_s;
+    const float i = x->current_a;
+    x->speed_rad_s = zoh->ad[0][0] * w + zoh->ad[0][1] * i +
+                     zoh->b_voltage[0] * voltage_v + zoh->b_load[0] * load_torque_nm;
+    x->current_a = zoh->ad[1][0] * w + zoh->ad[1][1] * i +
+                   zoh->b_voltage[1] * voltage_v + zoh->b_load[1] * load_torque_nm;
+}
+
+agv_motor_state_t agv_motor_derivative(const agv_motor_params_t *p,
+                                       agv_motor_state_t x, float voltage_v,
+                                       float load_torque_nm)
+{
+    agv_motor_state_t d;
+    d.speed_rad_s = (p->torque_const_nm_a * x.current_a -
+                     p->viscous_nm_s_rad * x.speed_rad_s - load_torque_nm) /
+                    p->inertia_kg_m2;
+    d.current_a = (voltage_v - p->resistance_ohm * x.current_a -
+                   p->back_emf_v_s_rad * x.speed_rad_s) /
+                  p->inductance_h;
+    return d;
+}
+
+float agv_motor_dc_gain(const agv_motor_params_t *p)
+{
+    return p->torque_const_nm_a /
+           (p->viscous_nm_s_rad * p->resistance_ohm +
+            p->torque_const_nm_a * p->back_emf_v_s_rad);
+}
+
+agv_motor_state_t agv_motor_steady_state(const agv_motor_params_t *p,
+                                         float voltage_v, float load_torque_nm)
+{
+    /* From 0 = Kt i - b w - T and 0 = V - R i - Ke w. */
+    agv_motor_state_t x;
+    x.speed_rad_s = (p->torque_const_nm_a * voltage_v - p->resistance_ohm * load_torque_nm) /
+                    (p->viscous_nm_s_rad * p->resistance_ohm +
+                     p->torque_const_nm_a * p->back_emf_v_s_rad);
+    x.current_a = (p->viscous_nm_s_rad * x.speed_rad_s + load_torque_nm) /
+                  p->torque_const_nm_a;
+    return x;
+}
+
+float agv_motor_steady_voltage(const agv_motor_params_t *p, float speed_rad_s,
+                               float load_torque_nm)
+{
+    /* Current that balances viscous loss plus load, then Ohm plus back-EMF. */
+    const float i_a = (p->viscous_nm_s_rad * speed_rad_s + load_torque_nm) /
+                      p->torque_const_nm_a;
+    return p->resistance_ohm * i_a + p->back_emf_v_s_rad * speed_rad_s;
+}
+
+float agv_motor_torque(const agv_motor_params_t *p, float current_a)
+{
+    return p->torque_const_nm_a * current_a;
+}

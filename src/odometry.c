@@ -1,0 +1,109 @@
+/*
+ * Dead-reckoning odometry by exact arc integration of a body twist.
+ *
+ * The pose is float and grows without bound while the per-tick increments
+ * are tiny (1 mm at 1 m/s and 1 kHz), so every sum is compensated (Kahan):
+ * the rounding error of each addition is kept and fed into the next one.
+ */
+#include "agv/odometry.h"
+
+#include <math.h>
+#include <stddef.h>
+
+/* Below this |wz dt| the series of sin(d)/d and (1-cos d)/d is used: its
+ * truncation error is < d^4/120 < 1e-14, far below float resolution. */
+#define ODOM_SERIES_MAX_RAD 1e-3f
+
+#define ODOM_PI_F     3.14159265358979f
+#define ODOM_TWO_PI_F 6.28318530717959f
+/* 2 pi minus its float value: a wrap by ODOM_TWO_PI_F alone would leave
+ * this much error per turn. */
+#define ODOM_TWO_PI_LO_F (-1.7484555e-7f)
+
+/* sum += inc with the lost low-order part carried in *comp
+ * (true sum = *sum - *comp). */
+static void add_compensated(float *sum, float *comp, float inc)
+{
+    const float y = inc - *comp;
+    const float t = *sum + y;
+    *comp = (t - *sum) - y;
+    *sum = t;
+}
+
+void agv_odom_reset(agv_odometry_t *odom)
+{
+    odom->pose.x_m = 0.0f;
+    odom->pose.y_m = 0.0f;
+    odom->pose.theta_rad = 0.0f;
+    odom->distance_m = 0.0f;
+    odom->comp_x_m = 0.0f;
+    odom->comp_y_m = 0.0f;
+    odom->comp_theta_rad = 0.0f;
+    odom->comp_distance_m = 0.0f;
+}
+
+void agv_odom_set(agv_odometry_t *odom, agv_pose_t pose)
+{
+    odom->pose.x_m = pose.x_m;
+    odom->pose.y_m = pose.y_m;
+    odom->pose.theta_rad = agv_wrap_angle(pose.theta_rad);
+    odom->comp_x_m = 0.0f;
+    odom->comp_y_m = 0.0f;
+    odom->comp_theta_rad = 0.0f;
+}
+
+void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
+{
+    if (!isfinite(dt_s) || !(dt_s > 0.0f) || !isfinite(body.vx_m_s) ||
+        !isfinite(body.vy_m_s) || !isfinite(body.wz_rad_s)) {
+        return; /* never poison the pose with a bad sample */
+    }
+    const float d = body.wz_rad_s * dt_s; /* heading change over the step */
+
+    /* The start-frame velocity is R(wz t)[vx, vy]; integrated over dt it is
+     * dt * [S vx - C vy, C vx + S vy] with S = sin(d)/d, C = (1 - cos d)/d. */
+    float s_over_d;
+    float c_over_d;
+    if (fabsf(d) < ODOM_SERIES_MAX_RAD) {
+        const float d2 = d * d;
+        s_over_d = 1.0f - d2 / 6.0f;
+        c_over_d = d * (0.5f - d2 / 24.0f);
+    } else {
+        /* 1 - cos d = 2 sin^2(d/2) avoids cancellation for small d. */
+        const float sh = sinf(0.5f * d);
+        s_over_d = sinf(d) / d;
+        c_over_d = 2.0f * sh * sh / d;
+    }
+    const float dx_body = dt_s * (s_over_d * body.vx_m_s - c_over_d * body.vy_m_s);
+    const float dy_body = dt_s * (c_over_d * body.vx_m_s + s_over_d * body.vy_m_s);
+
+    const float theta0 = odom->pose.theta_rad;
+    const float c0 = cosf(theta0);
+    const float s0 = sinf(theta0);
+    add_compensated(&odom->pose.x_m, &odom->comp_x_m, c0 * dx_body - s0 * dy_body);
+    add_compensated(&odom->pose.y_m, &odom->comp_y_m, s0 * dx_body + c0 * dy_body);
+
+    /* Heading: whole turns of a long step first (rare), then the compensated
+     * sum stays within (-2 pi, 2 pi] and one exact correction wraps it; the
+     * part of 2 pi that the float constant misses goes into the remainder. */
+    float theta = theta0;
+    float comp = odom->comp_theta_rad;
+    add_compensated(&theta, &comp, agv_wrap_angle(d));
+    if (theta > ODOM_PI_F) {
+        theta -= ODOM_TWO_PI_F; /* exact (Sterbenz) */
+        comp += ODOM_TWO_PI_LO_F;
+    } else if (theta <= -ODOM_PI_F) {
+        theta += ODOM_TWO_PI_F;
+        comp -= ODOM_TWO_PI_LO_F;
+    }
+    if (!(theta > -ODOM_PI_F && theta <= ODOM_PI_F)) {
+        /* theta0 was written out of range by hand: plain wrap */
+        theta = agv_wrap_angle(theta);
+        comp = 0.0f;
+    }
+    odom->pose.theta_rad = theta;
+    odom->comp_theta_rad = comp;
+
+    add_compensated(&odom->distance_m, &odom->comp_distance_m,
+                    hypotf(body.vx_m_s, body.vy_m_s) * dt_s);
+}

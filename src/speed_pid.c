@@ -1,0 +1,125 @@
+/*
+ * Per-wheel discrete PID speed controller (see include/agv/speed_pid.h for
+ * the conventions: backward-Euler integral, exact first-order derivative
+ * filter, clamp, anti-windup, fault handling and bumpless activation).
+ */
+#include "agv/speed_pid.h"
+
+#include <math.h>
+#include <stddef.h>
+
+void agv_pid_reset(agv_pid_state_t *s)
+{
+    if (s == NULL) {
+        return;
+    }
+    s->integral_v = 0.0f;
+    s->prev_meas_rad_s = 0.0f;
+    s->prev_error_rad_s = 0.0f;
+    s->derivative_v = 0.0f;
+    s->output_v = 0.0f;
+    s->active = false;
+}
+
+void agv_pid_activate(agv_pid_state_t *s, float meas_rad_s, float output_v)
+{
+    if (s == NULL) {
+        return;
+    }
+    agv_pid_reset(s);
+    if (!isfinite(meas_rad_s) || !isfinite(output_v)) {
+        return; /* stays inactive: nothing sane to continue from */
+    }
+    /* With zero error and no feed-forward P = 0 and D = 0 on the first step
+     * (measurement unchanged, e_prev = 0 = e), so u = I = output_v. */
+    s->integral_v = output_v;
+    s->prev_meas_rad_s = meas_rad_s;
+    s->prev_error_rad_s = 0.0f;
+    s->derivative_v = 0.0f;
+    s->output_v = output_v;
+    s->active = true;
+}
+
+static float clampf(float x, float lo, float hi)
+{
+    return (x > hi) ? hi : ((x < lo) ? lo : x);
+}
+
+agv_pid_result_t agv_pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
+                              float ref_rad_s, float meas_rad_s, float ff_v,
+                              float out_min_v, float out_max_v, float dt_s)
+{
+    agv_pid_result_t res = {0.0f, false};
+    if (s == NULL) {
+        return res;
+    }
+    if (c == NULL || !isfinite(ref_rad_s) || !isfinite(meas_rad_s) || !isfinite(ff_v) ||
+        !isfinite(out_min_v) || !isfinite(out_max_v) || !(out_min_v <= out_max_v) ||
+        !isfinite(dt_s) || !(dt_s > 0.0f)) {
+        agv_pid_reset(s); /* fault: 0 V and inactive until re-activated */
+        return res;
+    }
+    if (!s->active) {
+        /* Track so that the state never holds stale history. */
+        agv_pid_reset(s);
+        s->prev_meas_rad_s = meas_rad_s;
+        return res;
+    }
+
+    const float e = ref_rad_s - meas_rad_s;
+
+    /* Raw derivative by backward difference. */
+    float d_raw;
+    if (c->derivative_on_error) {
+        d_raw = c->kd_v_s2_rad * (e - s->prev_error_rad_s) / dt_s;
+    } else {
+        d_raw = -c->kd_v_s2_rad * (meas_rad_s - s->prev_meas_rad_s) / dt_s;
+    }
+    /* First-order lag tau dD/dt + D = d_raw, discretised exactly for d_raw
+     * held over the step: alpha = 1 - exp(-dt / tau). */
+    float alpha = 1.0f;
+    if (isfinite(c->derivative_tau_s) && c->derivative_tau_s > 0.0f) {
+        alpha = 1.0f - expf(-dt_s / c->derivative_tau_s);
+    }
+    const float d = s->derivative_v + alpha * (d_raw - s->derivative_v);
+
+    const float p = c->kp_v_s_rad * e;
+    const float di = c->ki_v_rad * e * dt_s;
+    float integral = s->integral_v + di; /* backward Euler: used this step */
+    float u_unsat = ff_v + p + integral + d;
+
+    if (c->antiwindup == AGV_AW_CLAMP &&
+        ((u_unsat > out_max_v && di > 0.0f) || (u_unsat < out_min_v && di < 0.0f))) {
+        /* Integrating would push further into the limit: hold I. */
+        integral = s->integral_v;
+        u_unsat = ff_v + p + integral + d;
+    }
+
+    const float u = clampf(u_unsat, out_min_v, out_max_v);
+
+    if (c->antiwindup == AGV_AW_BACK_CALC) {
+        /* Bleed I towards the limit; the gain dt / Tt is capped at 1 (a
+         * larger gain over-corrects in one step) and used as 1 when Tt is
+         * not a positive number. */
+        float k_bc = 1.0f;
+        if (isfinite(c->backcalc_tt_s) && c->backcalc_tt_s > dt_s) {
+            k_bc = dt_s / c->backcalc_tt_s;
+        }
+        integral += (u - u_unsat) * k_bc;
+    }
+
+    if (!isfinite(u_unsat) || !isfinite(integral) || !isfinite(d)) {
+        agv_pid_reset(s); /* overflow or corrupt state/config: fail safe */
+        return res;
+    }
+
+    s->integral_v = integral;
+    s->derivative_v = d;
+    s->prev_meas_rad_s = meas_rad_s;
+    s->prev_error_rad_s = e;
+    s->output_v = u;
+
+    res.output_v = u;
+    res.saturated = (u_unsat > out_max_v) || (u_unsat < out_min_v);
+    return res;
+}
