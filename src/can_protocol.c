@@ -488,6 +488,7 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
         }
     }
     unsigned char *base = msg;
+    memset(base, 0, d->struct_size); /* fields without a signal read as 0 */
     for (uint8_t i = 0; i < d->n_signals; i++) {
         const agv_can_signal_t *s = &d->signals[i];
         const uint32_t u = agv_can_get_bits(in->data, s->start_bit, s->length_bit);

@@ -273,7 +273,8 @@ void agv_can_set_bits(uint8_t data[8], uint8_t start_bit, uint8_t length, uint32
  * Returns 0, or (msg untouched): -EINVAL null pointer, reserved bits set
  * (every bit below dlc * 8 no signal covers must be 0), enumeration out of
  * range; -ENOMSG the id is not this message (any node is accepted);
- * -EBADMSG dlc differs from the message's. It does not check E2E. */
+ * -EBADMSG dlc differs from the message's. Struct fields the message has no
+ * signal for (PARAM_REQ status) are set to 0. It does not check E2E. */
 int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
                    agv_can_frame_t *out);
 int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void *msg);

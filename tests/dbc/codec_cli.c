@@ -72,6 +72,12 @@ static const char *role_name(uint8_t r)
     return r == AGV_SIG_COUNTER ? "counter" : (r == AGV_SIG_CRC ? "crc" : "value");
 }
 
+static const char *field_name(uint8_t k)
+{
+    return k == AGV_FIELD_FLOAT ? "float" : (k == AGV_FIELD_UINT ? "uint" : "none");
+}
+
+/* field=<kind><bytes>: what encode accepts for the signal (uint4 up to 2^32-1). */
 static void cmd_list(void)
 {
     for (size_t i = 0; i < agv_can_msg_count(); i++) {
@@ -83,10 +89,12 @@ static void cmd_list(void)
         for (uint8_t k = 0; k < d->n_signals; k++) {
             const agv_can_signal_t *s = &d->signals[k];
             const double factor = s->raw_per_unit == 0u ? 1.0 : 1.0 / (double)s->raw_per_unit;
-            printf("SIG %s %s start=%u len=%u enc=%s factor=%.10g role=%s values=%u unit=%s\n",
+            printf("SIG %s %s start=%u len=%u enc=%s factor=%.10g role=%s values=%u field=%s%u "
+                   "unit=%s\n",
                    d->name, s->name, (unsigned)s->start_bit, (unsigned)s->length_bit,
                    encoding_name(s->encoding), factor, role_name(s->role),
-                   (unsigned)s->n_values, s->unit);
+                   (unsigned)s->n_values, field_name(s->field_kind), (unsigned)s->field_size,
+                   s->unit);
         }
     }
 }

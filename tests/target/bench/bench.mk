@@ -1,0 +1,83 @@
+# Executed instructions per control tick on Cortex-M4F, counted exactly
+# under QEMU (-icount shift=0: TIM2 advances once per instruction on the
+# netduinoplus2 model; calibrated against known instruction blocks).
+#
+#   make bench-target       -Os (the firmware's CFLAGS_ARM) and -O2 numbers,
+#                           plus a per-function profile of one tick (-Os)
+#   make test-bench-target  fails when the -Os full-tick median exceeds
+#                           BENCH_TICK_BUDGET or the calibration is off
+ifndef TARGET_BENCH_MK_INCLUDED
+TARGET_BENCH_MK_INCLUDED := 1
+
+include tests/target/unit/unit.mk
+
+# Measured 2025-12 at -Os: see the report; ~25 % headroom over the median.
+BENCH_TICK_BUDGET ?= 4000
+
+BENCH_DIR    := tests/target/bench
+BENCH_OUT    := $(TGT)/bench
+BENCH_QEMU   := timeout 120 $(TGT_QEMU) -M netduinoplus2 -icount shift=0 \
+                -semihosting-config enable=on,target=native \
+                -nographic -monitor none -serial null
+# The bench images respect the chip's 128 KiB of SRAM (the linker default).
+BENCH_LDFLAGS:= $(TGT_LDFLAGS)
+BENCH_O2_CORE:= $(CORE_SRC:src/%.c=$(BENCH_OUT)/o2/core/%.o)
+
+.PHONY: bench-target test-bench-target bench-target-images
+
+# -Os: the firmware's flags exactly (core objects shared with test-target-unit).
+$(BENCH_OUT)/os/bench.o: $(BENCH_DIR)/bench.c $(TGT_HDR) | $(BENCH_OUT)/os
+	$(ARM_CC) $(CFLAGS_ARM) -DBENCH_OPT='"-Os"' -c $< -o $@
+$(BENCH_OUT)/os/bench_prof.o: $(BENCH_DIR)/bench.c $(TGT_HDR) | $(BENCH_OUT)/os
+	$(ARM_CC) $(CFLAGS_ARM) -DBENCH_OPT='"-Os"' -DBENCH_PROFILE -c $< -o $@
+# -O2: the same flags with -O2 last (it overrides -Os), core rebuilt too.
+$(BENCH_OUT)/o2/core/%.o: src/%.c $(TGT_HDR) | $(BENCH_OUT)/o2/core
+	$(ARM_CC) $(CFLAGS_ARM) -O2 -c $< -o $@
+$(BENCH_OUT)/o2/bench.o: $(BENCH_DIR)/bench.c $(TGT_HDR) | $(BENCH_OUT)/o2
+	$(ARM_CC) $(CFLAGS_ARM) -O2 -DBENCH_OPT='"-O2"' -c $< -o $@
+$(BENCH_OUT)/o2/bench_prof.o: $(BENCH_DIR)/bench.c $(TGT_HDR) | $(BENCH_OUT)/o2
+	$(ARM_CC) $(CFLAGS_ARM) -O2 -DBENCH_OPT='"-O2"' -DBENCH_PROFILE -c $< -o $@
+
+$(BENCH_OUT)/bench-os.elf: $(BENCH_OUT)/os/bench.o $(TGT)/rt/startup.o $(TGT_CORE_OBJ) \
+                           $(TGT_DIR)/target_image.ld
+	$(ARM_CC) $(BENCH_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
+$(BENCH_OUT)/bench-prof-os.elf: $(BENCH_OUT)/os/bench_prof.o $(TGT)/rt/startup.o \
+                                $(TGT_CORE_OBJ) $(TGT_DIR)/target_image.ld
+	$(ARM_CC) $(BENCH_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
+$(BENCH_OUT)/bench-o2.elf: $(BENCH_OUT)/o2/bench.o $(TGT)/rt/startup.o $(BENCH_O2_CORE) \
+                           $(TGT_DIR)/target_image.ld
+	$(ARM_CC) $(BENCH_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
+$(BENCH_OUT)/bench-prof-o2.elf: $(BENCH_OUT)/o2/bench_prof.o $(TGT)/rt/startup.o \
+                                $(BENCH_O2_CORE) $(TGT_DIR)/target_image.ld
+	$(ARM_CC) $(BENCH_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
+
+.SECONDARY: $(BENCH_O2_CORE)
+
+BENCH_ELF := $(BENCH_OUT)/bench-os.elf $(BENCH_OUT)/bench-o2.elf \
+             $(BENCH_OUT)/bench-prof-os.elf $(BENCH_OUT)/bench-prof-o2.elf
+bench-target-images: $(BENCH_ELF)
+
+bench-target: $(BENCH_ELF)
+	@$(BENCH_QEMU) -kernel $(BENCH_OUT)/bench-os.elf 2>&1
+	@$(BENCH_QEMU) -kernel $(BENCH_OUT)/bench-o2.elf 2>&1
+	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-Os $(BENCH_OUT)/bench-prof-os.elf
+	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-O2 $(BENCH_OUT)/bench-prof-o2.elf
+
+test-bench-target: $(BENCH_OUT)/bench-os.elf
+	@$(BENCH_QEMU) -kernel $< > $(BENCH_OUT)/bench-os.txt 2>&1; rc=$$?; \
+	  cat $(BENCH_OUT)/bench-os.txt; \
+	  if [ $$rc -ne 0 ]; then echo "test-bench-target: FAILED (image exit $$rc:" \
+	    "calibration or codec errors)"; exit 1; fi; \
+	  med=$$(sed -n 's/.*full-tick-median=\([0-9]*\).*/\1/p' $(BENCH_OUT)/bench-os.txt); \
+	  if [ -z "$$med" ]; then echo "test-bench-target: FAILED (no median)"; exit 1; fi; \
+	  if [ $$med -gt $(BENCH_TICK_BUDGET) ]; then \
+	    echo "test-bench-target: FAILED: median $$med > budget $(BENCH_TICK_BUDGET) instructions"; \
+	    exit 1; fi; \
+	  echo "test-bench-target: median $$med <= budget $(BENCH_TICK_BUDGET) instructions: OK"
+
+$(BENCH_OUT)/os $(BENCH_OUT)/o2 $(BENCH_OUT)/o2/core:
+	@mkdir -p $@
+
+TEST_SUITES += test-bench-target
+
+endif

@@ -1,0 +1,493 @@
+/*
+ * Host implementation of the HAL (hal/agv_hal.h): the simulated board.
+ * See sim_board.h for the model of time and the CAN options.
+ */
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "agv_hal.h"
+#include "sim_board.h"
+#include "socketcan.h"
+
+#define RX_QUEUE_LEN 256u            /* power of two */
+#define NV_SLOT_BYTES 16384u         /* like one 16 KiB flash sector */
+#define CATCH_UP_LIMIT_S 0.05        /* real time: drop a backlog longer than this */
+#define SOCKET_RX_PER_TICK 64u       /* bounded drain of the socket per tick */
+
+typedef struct {
+    sim_board_config_t cfg;
+    sim_plant_t plant;
+    uint32_t period_us;
+    bool started;
+    volatile int stop_requested;     /* set from signal handlers */
+
+    /* CAN */
+    int fd;                          /* SocketCAN socket, -1: in-process bus */
+    bool can_started;
+    agv_can_filter_t filters[8];
+    size_t filter_count;
+    agv_can_frame_t rxq[RX_QUEUE_LEN];
+    uint32_t rx_head, rx_tail;
+    agv_can_status_t can_status;
+    bool bus_off_fault_active;
+    uint64_t rng;
+
+    /* storage */
+    uint8_t nv[AGV_HAL_NV_SLOTS][NV_SLOT_BYTES];
+    int nv_writes;
+
+    /* time */
+    struct timespec wall_start;
+    struct timespec next_deadline;
+
+    sim_tick_hook_t hook;
+    void *hook_ctx;
+    sim_frame_observer_t observer;
+    void *observer_ctx;
+    agv_led_pattern_t led;
+    sim_board_stats_t stats;
+} sim_board_t;
+
+static sim_board_t board = {.fd = -1};
+
+/* ---- helpers -------------------------------------------------------------- */
+
+static double now_s(void) { return sim_plant_time_s(&board.plant); }
+
+/* splitmix64: the board's own generator for CAN fault injection, so the
+ * plant's noise sequence does not depend on bus traffic. */
+static double uniform01(void)
+{
+    uint64_t z = (board.rng += 0x9E3779B97F4A7C15ull);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    z ^= z >> 31;
+    return (double)(z >> 11) * 0x1.0p-53;
+}
+
+static double timespec_s(const struct timespec *t) { return (double)t->tv_sec + (double)t->tv_nsec * 1e-9; }
+
+static void timespec_add_ns(struct timespec *t, long ns)
+{
+    t->tv_nsec += ns;
+    while (t->tv_nsec >= 1000000000L) {
+        t->tv_nsec -= 1000000000L;
+        t->tv_sec++;
+    }
+}
+
+static bool filters_pass(uint16_t id)
+{
+    for (size_t k = 0; k < board.filter_count; k++) {
+        if ((id & board.filters[k].mask) == (board.filters[k].match & board.filters[k].mask)) {
+            return true;
+        }
+    }
+    return false;
+}
+
+static bool in_window(double t, double start, double length)
+{
+    return start >= 0.0 && t >= start && t < start + length;
+}
+
+static void nv_flush(void)
+{
+    if (board.cfg.nv_path == NULL) {
+        return;
+    }
+    FILE *f = fopen(board.cfg.nv_path, "wb");
+    if (f == NULL || fwrite(board.nv, sizeof board.nv, 1, f) != 1) {
+        fprintf(stderr, "agv_sim: cannot write storage file %s\n", board.cfg.nv_path);
+    }
+    if (f != NULL) {
+        fclose(f);
+    }
+}
+
+/* ---- simulator controls ---------------------------------------------------------- */
+
+int sim_board_configure(const sim_board_config_t *cfg)
+{
+    board.cfg = *cfg;
+    board.fd = -1;
+    board.rng = cfg->plant.seed ^ 0xC0FFEEull;
+    if (sim_plant_init(&board.plant, &cfg->plant) != 0) {
+        fprintf(stderr, "agv_sim: invalid plant parameters\n");
+        return -EINVAL;
+    }
+    sim_plant_set_support(&board.plant, cfg->support);
+    memset(board.nv, 0xFF, sizeof board.nv); /* erased flash reads all ones */
+    bool loaded = false;
+    if (cfg->nv_path != NULL) {
+        FILE *f = fopen(cfg->nv_path, "rb");
+        if (f != NULL) {
+            loaded = fread(board.nv, sizeof board.nv, 1, f) == 1;
+            fclose(f);
+        }
+    }
+    if (!loaded && cfg->nv_initial != NULL && cfg->nv_initial_len <= NV_SLOT_BYTES) {
+        memcpy(board.nv[0], cfg->nv_initial, cfg->nv_initial_len);
+    }
+    if (cfg->can_iface != NULL) {
+        const int rc = agv_sc_open(cfg->can_iface, &board.fd);
+        if (rc != 0) {
+            fprintf(stderr, "agv_sim: cannot open CAN interface %s: %s\n", cfg->can_iface,
+                    strerror(-rc));
+            return rc;
+        }
+    }
+    return 0;
+}
+
+void sim_board_set_tick_hook(sim_tick_hook_t hook, void *ctx)
+{
+    board.hook = hook;
+    board.hook_ctx = ctx;
+}
+
+void sim_board_set_frame_observer(sim_frame_observer_t observer, void *ctx)
+{
+    board.observer = observer;
+    board.observer_ctx = ctx;
+}
+
+int sim_board_inject_rx(const agv_can_frame_t *frame)
+{
+    if (!board.can_started || board.bus_off_fault_active || !filters_pass(frame->id)) {
+        return 0; /* the controller would not have seen it */
+    }
+    if (uniform01() < board.cfg.faults.rx_drop_probability) {
+        board.stats.rx_dropped_fault++;
+        return 0;
+    }
+    agv_can_frame_t f = *frame;
+    if (f.dlc > 0 && uniform01() < board.cfg.faults.rx_corrupt_probability) {
+        const unsigned bit = (unsigned)(uniform01() * 8.0 * f.dlc);
+        f.data[bit / 8u] ^= (uint8_t)(1u << (bit % 8u));
+        board.stats.rx_corrupted_fault++;
+    }
+    if (board.rx_head - board.rx_tail >= RX_QUEUE_LEN) {
+        board.can_status.rx_overflow++;
+        return -EAGAIN;
+    }
+    board.rxq[board.rx_head++ % RX_QUEUE_LEN] = f;
+    return 0;
+}
+
+int sim_board_host_send(const agv_can_frame_t *frame)
+{
+    if (board.fd >= 0) {
+        (void)agv_sc_send(board.fd, frame); /* let other bus users see it */
+    }
+    return sim_board_inject_rx(frame);
+}
+
+void sim_board_request_stop(void) { board.stop_requested = 1; }
+
+sim_plant_t *sim_board_plant(void) { return &board.plant; }
+
+double sim_board_time_s(void) { return now_s(); }
+
+void sim_board_stats(sim_board_stats_t *stats)
+{
+    *stats = board.stats;
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    stats->wall_s = timespec_s(&t) - timespec_s(&board.wall_start);
+}
+
+void sim_board_shutdown(void)
+{
+    if (board.fd >= 0) {
+        agv_sc_close(board.fd);
+        board.fd = -1;
+    }
+}
+
+/* ---- HAL: boot and time --------------------------------------------------------- */
+
+int hal_init(void)
+{
+    clock_gettime(CLOCK_MONOTONIC, &board.wall_start);
+    board.period_us = 1000u;
+    board.can_status.state = AGV_CAN_ERROR_ACTIVE;
+    return 0;
+}
+
+uint32_t hal_boot_status(void) { return 0; }
+
+uint32_t hal_time_us(void) { return (uint32_t)(board.plant.time_ns / 1000); }
+
+int hal_tick_configure(uint32_t period_us)
+{
+    if (period_us < 250u || period_us > 10000u) {
+        return -EINVAL;
+    }
+    board.period_us = period_us;
+    return 0;
+}
+
+/* Real time: sleeps to the absolute deadline of this tick; a backlog
+ * (host too slow) is worked off back to back, and dropped past a limit. */
+static void pace_real_time(void)
+{
+    if (!board.started) {
+        clock_gettime(CLOCK_MONOTONIC, &board.next_deadline);
+    }
+    timespec_add_ns(&board.next_deadline, (long)board.period_us * 1000L);
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    const double late = timespec_s(&now) - timespec_s(&board.next_deadline);
+    if (late > 0.0) {
+        board.stats.overruns++;
+        if (late > board.stats.max_lateness_s) {
+            board.stats.max_lateness_s = late;
+        }
+        if (late > CATCH_UP_LIMIT_S) {
+            board.next_deadline = now;
+        }
+        return;
+    }
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &board.next_deadline, NULL) == EINTR) {
+        if (board.stop_requested) {
+            return;
+        }
+    }
+}
+
+/* A real CAN interface reports its controller state in error frames. */
+static void apply_bus_event(const agv_sc_event_t *ev)
+{
+    agv_can_status_t *st = &board.can_status;
+    if (ev->flags & AGV_SC_EV_COUNTERS) {
+        st->tec = ev->tx_errors;
+        st->rec = ev->rx_errors;
+    }
+    if (ev->flags & AGV_SC_EV_BUS_OFF) {
+        st->state = AGV_CAN_BUS_OFF;
+        st->bus_off_count++;
+    } else if (ev->flags & AGV_SC_EV_ERROR_PASSIVE) {
+        st->state = AGV_CAN_ERROR_PASSIVE;
+    } else if (ev->flags & AGV_SC_EV_ERROR_WARNING) {
+        st->state = AGV_CAN_ERROR_WARNING;
+    } else if (ev->flags & (AGV_SC_EV_ERROR_ACTIVE | AGV_SC_EV_RESTARTED)) {
+        st->state = AGV_CAN_ERROR_ACTIVE;
+    }
+}
+
+static void poll_socket(void)
+{
+    if (board.fd < 0) {
+        return;
+    }
+    for (unsigned k = 0; k < SOCKET_RX_PER_TICK; k++) {
+        agv_can_frame_t f;
+        agv_sc_event_t ev;
+        const int rc = agv_sc_recv(board.fd, &f, &ev, NULL);
+        if (rc == 1) {
+            if (filters_pass(f.id) && board.observer != NULL) {
+                board.observer(board.observer_ctx, now_s(), &f, true);
+            }
+            (void)sim_board_inject_rx(&f);
+        } else if (rc == AGV_SC_RX_EVENT) {
+            apply_bus_event(&ev);
+        } else if (rc < 0) {
+            return; /* -EAGAIN: drained; other errors: try again next tick */
+        }
+    }
+}
+
+static void update_bus_fault(void)
+{
+    const sim_board_faults_t *fl = &board.cfg.faults;
+    const bool off = in_window(now_s(), fl->bus_off_at_s, fl->bus_off_for_s);
+    if (off && !board.bus_off_fault_active) {
+        board.can_status.state = AGV_CAN_BUS_OFF;
+        board.can_status.tec = 255;
+        board.can_status.bus_off_count++;
+        board.rx_tail = board.rx_head; /* the controller lost what it had */
+    }
+    board.bus_off_fault_active = off;
+}
+
+int hal_wait_tick(void)
+{
+    if (board.stop_requested ||
+        (board.cfg.duration_s > 0.0 && now_s() >= board.cfg.duration_s - 1e-9)) {
+        return -ECANCELED;
+    }
+    if (!board.cfg.lockstep) {
+        pace_real_time();
+    }
+    board.started = true;
+    if (sim_plant_step(&board.plant, (double)board.period_us * 1e-6) != 0) {
+        return -ECANCELED;
+    }
+    board.stats.ticks++;
+    update_bus_fault();
+    poll_socket();
+    if (board.hook != NULL) {
+        board.hook(board.hook_ctx, now_s());
+    }
+    return 0;
+}
+
+/* ---- HAL: motors and sensors ----------------------------------------------------- */
+
+void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS])
+{
+    double d[SIM_WHEELS];
+    for (int i = 0; i < SIM_WHEELS; i++) {
+        d[i] = (double)duty[i];
+    }
+    sim_plant_set_bridges(&board.plant, mode, d);
+}
+
+void hal_encoder_read(uint32_t counts[AGV_HAL_WHEELS])
+{
+    sim_plant_read_encoders(&board.plant, counts);
+}
+
+int hal_analog_read(float current_a[AGV_HAL_WHEELS], float *supply_v)
+{
+    double i[SIM_WHEELS];
+    sim_plant_read_currents(&board.plant, i);
+    for (int k = 0; k < SIM_WHEELS; k++) {
+        current_a[k] = (float)i[k];
+    }
+    *supply_v = (float)sim_plant_read_supply(&board.plant);
+    return 0;
+}
+
+bool hal_estop_active(void)
+{
+    return in_window(now_s(), board.cfg.faults.estop_at_s, board.cfg.faults.estop_for_s);
+}
+
+/* ---- HAL: CAN -------------------------------------------------------------------- */
+
+int hal_can_start(uint32_t bitrate_bps)
+{
+    if (bitrate_bps != 125000u && bitrate_bps != 250000u && bitrate_bps != 500000u &&
+        bitrate_bps != 1000000u) {
+        return -EINVAL;
+    }
+    board.can_started = true; /* SocketCAN: the interface's bit rate is set by ip link */
+    return 0;
+}
+
+int hal_can_set_filters(const agv_can_filter_t *filters, size_t count)
+{
+    if (count > sizeof board.filters / sizeof board.filters[0]) {
+        return -EINVAL;
+    }
+    memcpy(board.filters, filters, count * sizeof *filters);
+    board.filter_count = count;
+    if (board.fd >= 0) {
+        uint16_t match[8];
+        uint16_t mask[8];
+        for (size_t k = 0; k < count; k++) {
+            match[k] = filters[k].match;
+            mask[k] = filters[k].mask;
+        }
+        (void)agv_sc_set_filters(board.fd, match, mask, count);
+    }
+    return 0;
+}
+
+int hal_can_send(const agv_can_frame_t *frame)
+{
+    if (frame->id > 0x7FFu || frame->dlc > 8u) {
+        return -EINVAL;
+    }
+    if (!board.can_started || board.can_status.state == AGV_CAN_BUS_OFF) {
+        return -ENETDOWN;
+    }
+    if (board.fd >= 0) {
+        const int rc = agv_sc_send(board.fd, frame);
+        if (rc == -EAGAIN) {
+            board.can_status.tx_dropped++;
+            return rc;
+        }
+        if (rc != 0) {
+            return rc;
+        }
+    }
+    board.stats.tx_frames++;
+    if (board.observer != NULL) {
+        board.observer(board.observer_ctx, now_s(), frame, false);
+    }
+    return 0;
+}
+
+int hal_can_receive(agv_can_frame_t *frame)
+{
+    if (board.rx_tail == board.rx_head) {
+        return -EAGAIN;
+    }
+    *frame = board.rxq[board.rx_tail++ % RX_QUEUE_LEN];
+    board.stats.rx_frames++;
+    if (board.fd < 0 && board.observer != NULL) {
+        board.observer(board.observer_ctx, now_s(), frame, true);
+    }
+    return 0;
+}
+
+void hal_can_status(agv_can_status_t *status) { *status = board.can_status; }
+
+int hal_can_recover(void)
+{
+    if (board.can_status.state != AGV_CAN_BUS_OFF) {
+        return -EALREADY;
+    }
+    if (!board.bus_off_fault_active) {
+        board.can_status.state = AGV_CAN_ERROR_ACTIVE;
+        board.can_status.tec = 0;
+    }
+    return 0;
+}
+
+/* ---- HAL: storage, supervision ---------------------------------------------------- */
+
+size_t hal_nv_slot_size(void) { return NV_SLOT_BYTES; }
+
+int hal_nv_read(unsigned slot, void *buf, size_t len)
+{
+    if (slot >= AGV_HAL_NV_SLOTS || len > NV_SLOT_BYTES) {
+        return -EINVAL;
+    }
+    memcpy(buf, board.nv[slot], len);
+    return 0;
+}
+
+int hal_nv_write(unsigned slot, const void *buf, size_t len)
+{
+    if (slot >= AGV_HAL_NV_SLOTS || len > NV_SLOT_BYTES) {
+        return -EINVAL;
+    }
+    board.nv_writes++;
+    memset(board.nv[slot], 0xFF, NV_SLOT_BYTES);
+    if (board.nv_writes == board.cfg.faults.nv_tear_write) {
+        /* Power lost half way through programming. */
+        memcpy(board.nv[slot], buf, len / 2u);
+        nv_flush();
+        return -EIO;
+    }
+    memcpy(board.nv[slot], buf, len);
+    nv_flush();
+    return 0;
+}
+
+void hal_watchdog_kick(void) { board.stats.watchdog_kicks++; }
+
+void hal_led_set(agv_led_pattern_t pattern) { board.led = pattern; }
+
+void hal_log(const char *line)
+{
+    fprintf(stderr, "[%9.3f] %s\n", now_s(), line);
+}

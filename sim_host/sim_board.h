@@ -1,0 +1,87 @@
+/*
+ * The simulated wheel-controller board: the host implementation of
+ * hal/agv_hal.h (sim_host/hal_sim.c) plus the controls a simulator needs
+ * around it. The firmware application links against the HAL functions and
+ * cannot tell it is not on the board; agv_sim configures the board, then
+ * calls agv_app_main().
+ *
+ * Time is virtual and owned by the board: every hal_wait_tick() advances the
+ * plant by one control period (plant step -> sensors latched -> hooks ->
+ * application step -> actuators latched for the next period). In lock-step
+ * the loop runs as fast as the host allows and is deterministic; in real
+ * time each tick is additionally paced to an absolute wall-clock deadline.
+ *
+ * CAN: either a SocketCAN interface (sim_host/socketcan.c) or an in-process
+ * bus where the simulator injects frames and observes what the node sends.
+ */
+#ifndef SIM_BOARD_H
+#define SIM_BOARD_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "agv/can_frame.h"
+#include "plant.h"
+
+/* Fault injection on the board's CAN controller and storage. */
+typedef struct {
+    double rx_drop_probability;     /* received frames silently lost */
+    double rx_corrupt_probability;  /* one payload bit flipped */
+    double bus_off_at_s;            /* < 0: never */
+    double bus_off_for_s;           /* how long the bus stays unusable */
+    int nv_tear_write;              /* the N-th storage write (1-based) is torn; 0: never */
+    double estop_at_s;              /* e-stop input asserted from here ... */
+    double estop_for_s;             /* ... for this long */
+} sim_board_faults_t;
+
+typedef struct {
+    sim_plant_params_t plant;
+    sim_support_t support;
+    bool lockstep;
+    double duration_s;              /* <= 0: until stopped by a signal */
+    const char *can_iface;          /* NULL: in-process bus */
+    const char *nv_path;            /* NULL: storage lives in memory only */
+    const uint8_t *nv_initial;      /* image placed in slot 0 when storage is empty */
+    uint32_t nv_initial_len;
+    sim_board_faults_t faults;
+} sim_board_config_t;
+
+typedef struct {
+    uint64_t ticks;
+    uint64_t overruns;              /* real time: ticks that started late */
+    uint64_t rx_frames, tx_frames;
+    uint64_t rx_dropped_fault, rx_corrupted_fault;
+    uint64_t watchdog_kicks;
+    double max_lateness_s;
+    double wall_s;
+} sim_board_stats_t;
+
+/* Called once per tick after the plant step, before the application step,
+ * with the virtual time of the tick. */
+typedef void (*sim_tick_hook_t)(void *ctx, double t_s);
+/* Sees every frame the node receives (to_node true) or sends. */
+typedef void (*sim_frame_observer_t)(void *ctx, double t_s, const agv_can_frame_t *frame,
+                                     bool to_node);
+
+/* Returns 0 or -errno (with a message on stderr). */
+int sim_board_configure(const sim_board_config_t *cfg);
+void sim_board_set_tick_hook(sim_tick_hook_t hook, void *ctx);
+void sim_board_set_frame_observer(sim_frame_observer_t observer, void *ctx);
+
+/* Queues a frame as if it had arrived from the bus (in-process bus or in
+ * addition to SocketCAN). Returns 0 or -EAGAIN when the queue is full. */
+int sim_board_inject_rx(const agv_can_frame_t *frame);
+/* Sends a frame onto the bus as another node would (in-process: straight
+ * into the node's queue; SocketCAN: onto the interface). */
+int sim_board_host_send(const agv_can_frame_t *frame);
+
+/* Ends the run at the next tick (signal handlers may call it). */
+void sim_board_request_stop(void);
+
+sim_plant_t *sim_board_plant(void);
+double sim_board_time_s(void);
+void sim_board_stats(sim_board_stats_t *stats);
+/* Releases the socket and flushes storage. */
+void sim_board_shutdown(void);
+
+#endif /* SIM_BOARD_H */

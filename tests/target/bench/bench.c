@@ -1,0 +1,510 @@
+/*
+ * Executed instructions per control tick on Cortex-M4F, counted exactly
+ * under qemu-system-arm -M netduinoplus2 -icount shift=0.
+ *
+ * Counting method: with -icount shift=0 the virtual clock advances 1 ns per
+ * executed guest instruction, and QEMU 7.2's STM32F405 clocks TIM2 at
+ * 1 GHz, so with PSC = 0 TIM2->CNT advances once per instruction (a QEMU
+ * model detail, not true on silicon, where CNT counts timer clocks). I/O
+ * reads end a translation block under icount, so a read sees the exact
+ * count. A window is "read CNT, run code, read CNT"; the count of an empty
+ * window (the read itself) is subtracted. The calibration below checks the
+ * method against straight-line blocks of N NOPs and a counted loop, and
+ * the image fails (exit 1) if any of them is off by more than 2.
+ *
+ * Representative busy tick (public core APIs only):
+ *   decode  : parse id, find the descriptor, E2E fields + check (CRC-8,
+ *             alive counter), decode one TWIST_CMD frame;
+ *   control : build the control input, agv_control_step() on the default
+ *             preset, all four wheels enabled and moving (encoders, FK,
+ *             slip, odometry, saturation, ramp, IK, 4 PIDs + feed-forward,
+ *             estimator, body force are inside);
+ *   encode  : pack one WHEEL_SPEED telemetry frame.
+ * The wheels follow the reference through a first-order lag (20 ms) that
+ * feeds back encoder counts and armature currents; the command alternates
+ * between two twists every 250 ticks, so the measured ticks include ramping
+ * and steady ones. Optionally also the whole CAN node (agv_node_step with
+ * one TWIST_CMD per tick and its telemetry schedule).
+ *
+ * Build with -DBENCH_PROFILE for the profiling image: a short warm-up, then
+ * exactly one full tick between bench_profile_begin() and
+ * bench_profile_end(), for tests/target/bench/profile.py to attribute every
+ * instruction of that tick to a function from a -singlestep trace.
+ */
+#include <math.h>
+#include <stdbool.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "agv/can_protocol.h"
+#include "agv/control.h"
+#include "agv/node.h"
+#include "agv/params.h"
+
+#ifndef BENCH_OPT
+#define BENCH_OPT "?"
+#endif
+
+/* ---- instruction counter (TIM2) ------------------------------------------ */
+#define REG32(addr) (*(volatile uint32_t *)(uintptr_t)(addr))
+#define RCC_APB1ENR REG32(0x40023840u)
+#define TIM2_CR1 REG32(0x40000000u)
+#define TIM2_EGR REG32(0x40000014u)
+#define TIM2_CNT REG32(0x40000024u)
+#define TIM2_PSC REG32(0x40000028u)
+#define TIM2_ARR REG32(0x4000002Cu)
+
+#define BARRIER() __asm__ volatile("" ::: "memory")
+
+static inline __attribute__((always_inline, unused)) uint32_t count_now(void)
+{
+    BARRIER();
+    const uint32_t v = TIM2_CNT;
+    BARRIER();
+    return v;
+}
+
+static __attribute__((unused)) void counter_start(void)
+{
+    RCC_APB1ENR |= 1u;     /* TIM2EN (a placeholder register in QEMU) */
+    TIM2_CR1 = 0u;
+    TIM2_PSC = 0u;
+    TIM2_ARR = 0xFFFFFFFFu;
+    TIM2_EGR = 1u;         /* UG: load PSC now */
+    TIM2_CR1 = 1u;         /* CEN */
+}
+
+#ifndef BENCH_PROFILE
+/* ---- calibration ------------------------------------------------------------ */
+#define STR_(x) #x
+#define STR(x) STR_(x)
+
+static uint32_t g_overhead; /* count of an empty window */
+
+static __attribute__((noinline)) uint32_t window_empty(void)
+{
+    const uint32_t t0 = count_now();
+    const uint32_t t1 = count_now();
+    return t1 - t0;
+}
+
+#define NOP_WINDOW(n)                                                  \
+    static __attribute__((noinline)) uint32_t window_nops_##n(void)    \
+    {                                                                  \
+        const uint32_t t0 = count_now();                               \
+        __asm__ volatile(".rept " STR(n) "\n\tnop\n\t.endr" ::: "memory"); \
+        const uint32_t t1 = count_now();                               \
+        return t1 - t0;                                                \
+    }
+NOP_WINDOW(1)
+NOP_WINDOW(10)
+NOP_WINDOW(100)
+NOP_WINDOW(1000)
+
+/* mov + k x (subs, bne): 1 + 2k instructions. */
+static __attribute__((noinline)) uint32_t window_loop(uint32_t k)
+{
+    const uint32_t t0 = count_now();
+    __asm__ volatile("mov r0, %0\n"
+                     "1: subs r0, r0, #1\n"
+                     "bne 1b\n"
+                     :
+                     : "r"(k)
+                     : "r0", "cc", "memory");
+    const uint32_t t1 = count_now();
+    return t1 - t0;
+}
+
+static bool calibrate(void)
+{
+    bool ok = true;
+    g_overhead = window_empty();
+    for (int i = 0; i < 9; i++) {
+        if (window_empty() != g_overhead) {
+            ok = false; /* the empty window must be deterministic */
+        }
+    }
+    struct {
+        const char *name;
+        uint32_t expected;
+        uint32_t measured;
+    } c[] = {
+        {"1 nop", 1u, window_nops_1() - g_overhead},
+        {"10 nop", 10u, window_nops_10() - g_overhead},
+        {"100 nop", 100u, window_nops_100() - g_overhead},
+        {"1000 nop", 1000u, window_nops_1000() - g_overhead},
+        {"loop 2*500+1", 1001u, window_loop(500u) - g_overhead},
+        {"loop 2*5000+1", 10001u, window_loop(5000u) - g_overhead},
+    };
+    printf("bench-target [%s]: calibration (empty window %lu):", BENCH_OPT,
+           (unsigned long)g_overhead);
+    for (size_t i = 0; i < sizeof c / sizeof c[0]; i++) {
+        const int32_t err = (int32_t)(c[i].measured - c[i].expected);
+        printf(" %s=%lu", c[i].name, (unsigned long)c[i].measured);
+        if (err > 2 || err < -2) {
+            ok = false;
+        }
+    }
+    printf(" -> %s\n", ok ? "OK (each within +-2)" : "FAILED");
+    return ok;
+}
+#endif /* !BENCH_PROFILE */
+
+/* ---- synthetic plant ---------------------------------------------------------- */
+#define NODE_ID 1u
+#define PLANT_TAU_S 0.02f
+
+typedef struct {
+    float w_rad_s[AGV_WHEEL_COUNT];
+    int32_t counts[AGV_WHEEL_COUNT];
+    float frac[AGV_WHEEL_COUNT];
+    float current_a[AGV_WHEEL_COUNT];
+    float counts_per_rad;
+    float r_ohm;
+    float ke;
+} plant_t;
+
+static void plant_init(plant_t *p, const agv_params_t *prm)
+{
+    memset(p, 0, sizeof *p);
+    p->counts_per_rad = prm->enc_counts_per_rev * prm->gear_ratio / 6.2831853f;
+    p->r_ohm = prm->motor_r_ohm;
+    p->ke = prm->motor_ke_v_s_rad;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        p->counts[i] = 1000 * i; /* arbitrary, distinct start counts */
+    }
+}
+
+/* Wheels lag the reference; counts integrate the speed; current from the
+ * armature equation at steady state, clamped. */
+static void plant_step(plant_t *p, const float w_ref[AGV_WHEEL_COUNT],
+                       const float volt[AGV_WHEEL_COUNT], float dt)
+{
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        p->w_rad_s[i] += (w_ref[i] - p->w_rad_s[i]) * (dt / PLANT_TAU_S);
+        const float dc = p->w_rad_s[i] * p->counts_per_rad * dt + p->frac[i];
+        const float whole = floorf(dc);
+        p->frac[i] = dc - whole;
+        p->counts[i] += (int32_t)whole;
+        const float ia = (volt[i] - p->ke * p->w_rad_s[i]) / p->r_ohm;
+        p->current_a[i] = fmaxf(-60.0f, fminf(60.0f, ia));
+    }
+}
+
+/* ---- the measured parts -------------------------------------------------------- */
+typedef struct {
+    agv_params_t params;
+    agv_control_config_t cfg;
+    agv_control_state_t st;
+    agv_control_input_t in;
+    agv_control_output_t out;
+    agv_e2e_rx_state_t e2e;
+    plant_t plant;
+    agv_can_frame_t rx;
+    agv_can_frame_t tx;
+    agv_msg_twist_cmd_t cmd;
+    int decode_rc;
+    int encode_rc;
+} bench_t;
+
+static bench_t g_b;
+
+static __attribute__((noinline)) void part_decode(bench_t *b)
+{
+    const agv_can_frame_t *f = &b->rx;
+    uint8_t node = 0;
+    agv_msg_code_t code = AGV_MSG_MODE_CMD;
+    uint8_t crc_index = 0;
+    uint8_t counter = 0;
+    if (agv_can_parse_id(f->id, &node, &code) != 0 || node != NODE_ID) {
+        b->decode_rc = -1;
+        return;
+    }
+    const agv_can_msg_desc_t *d = agv_can_msg_find(code);
+    if (d == NULL || code != AGV_MSG_TWIST_CMD) {
+        b->decode_rc = -2;
+        return;
+    }
+    if (agv_can_e2e_fields(d, f, &crc_index, &counter) != 0) {
+        b->decode_rc = -3;
+        return;
+    }
+    if (agv_e2e_check(&b->e2e, f, crc_index, counter, AGV_E2E_WINDOW_DEFAULT, true) !=
+        AGV_E2E_OK) {
+        b->decode_rc = -4;
+        return;
+    }
+    b->decode_rc = agv_decode_twist_cmd(f, &b->cmd);
+}
+
+static __attribute__((noinline)) void part_control(bench_t *b)
+{
+    agv_control_input_t *in = &b->in;
+    in->kind = b->cmd.world_frame ? AGV_CMD_TWIST_WORLD : AGV_CMD_TWIST_BODY;
+    in->twist.vx_m_s = b->cmd.vx_m_s;
+    in->twist.vy_m_s = b->cmd.vy_m_s;
+    in->twist.wz_rad_s = b->cmd.wz_rad_s;
+    in->outputs_enabled = true;
+    in->stopping = false;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        in->encoder_counts[i] = (uint32_t)b->plant.counts[i] & 0xFFFFu; /* 16-bit timers */
+        in->current_a[i] = b->plant.current_a[i];
+    }
+    in->supply_v = 24.0f;
+    agv_control_step(&b->st, &b->cfg, in, &b->out);
+}
+
+static __attribute__((noinline)) void part_encode(bench_t *b)
+{
+    agv_msg_wheel_speeds_t m;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        m.w_rad_s[i] = b->out.wheel_rad_s[i];
+    }
+    b->encode_rc = agv_encode_wheel_speed(&m, (uint8_t)NODE_ID, &b->tx);
+}
+
+/* The command the host would send on tick k (built outside the windows). */
+static void host_command(uint32_t k, agv_can_frame_t *f)
+{
+    agv_msg_twist_cmd_t c;
+    memset(&c, 0, sizeof c);
+    if ((k / 250u) % 2u == 0u) {
+        c.vx_m_s = 0.40f;
+        c.vy_m_s = 0.20f;
+        c.wz_rad_s = 0.30f;
+    } else {
+        c.vx_m_s = -0.20f;
+        c.vy_m_s = 0.30f;
+        c.wz_rad_s = -0.50f;
+    }
+    c.counter = (uint8_t)k;
+    c.world_frame = false;
+    (void)agv_encode_twist_cmd(&c, (uint8_t)NODE_ID, f);
+}
+
+static int bench_setup(bench_t *b)
+{
+    memset(b, 0, sizeof *b);
+    agv_params_load_preset(&b->params, AGV_PRESET_DEFAULT);
+    if (agv_control_config_from_params(&b->cfg, &b->params) != 0) {
+        printf("bench-target: agv_control_config_from_params failed\n");
+        return -1;
+    }
+    agv_control_reset(&b->st);
+    agv_e2e_reset(&b->e2e);
+    plant_init(&b->plant, &b->params);
+    return 0;
+}
+
+static uint32_t g_errors;
+
+static void after_tick(bench_t *b, uint32_t k)
+{
+    if (b->decode_rc != 0 || b->encode_rc < 0) {
+        if (g_errors < 5u) {
+            printf("bench-target: tick %lu: decode %d encode %d\n", (unsigned long)k,
+                   b->decode_rc, b->encode_rc);
+        }
+        g_errors++;
+    }
+    plant_step(&b->plant, b->out.wheel_ref_rad_s, b->out.voltage_v, b->cfg.dt_s);
+}
+
+/* ---- statistics ------------------------------------------------------------------ */
+#define WARMUP_TICKS 1000u
+#define MEASURED_TICKS 1000u
+
+typedef struct {
+    uint32_t min;
+    uint32_t median;
+    uint32_t max;
+    uint32_t mean;
+} stats_t;
+
+static uint32_t g_sort[MEASURED_TICKS];
+
+static __attribute__((unused)) stats_t stats_of(const uint32_t *v, size_t n)
+{
+    memcpy(g_sort, v, n * sizeof v[0]);
+    for (size_t i = 1; i < n; i++) { /* insertion sort: n is small */
+        const uint32_t x = g_sort[i];
+        size_t j = i;
+        while (j > 0u && g_sort[j - 1u] > x) {
+            g_sort[j] = g_sort[j - 1u];
+            j--;
+        }
+        g_sort[j] = x;
+    }
+    uint64_t sum = 0;
+    for (size_t i = 0; i < n; i++) {
+        sum += v[i];
+    }
+    /* Median of an even count: the lower middle value (an actual tick). */
+    const stats_t s = {g_sort[0], g_sort[(n - 1u) / 2u], g_sort[n - 1u],
+                       (uint32_t)((sum + n / 2u) / n)};
+    return s;
+}
+
+static __attribute__((unused)) void print_stats(const char *what, stats_t s)
+{
+    printf("bench-target [%s]: %-34s min %6lu  median %6lu  max %6lu  mean %6lu\n",
+           BENCH_OPT, what, (unsigned long)s.min, (unsigned long)s.median,
+           (unsigned long)s.max, (unsigned long)s.mean);
+}
+
+#ifdef BENCH_PROFILE
+/* Markers for profile.py: the traced tick runs between these two calls. */
+void bench_profile_begin(void);
+void bench_profile_end(void);
+__attribute__((noinline)) void bench_profile_begin(void)
+{
+    BARRIER();
+}
+__attribute__((noinline)) void bench_profile_end(void)
+{
+    BARRIER();
+}
+
+int main(void)
+{
+    bench_t *b = &g_b;
+    if (bench_setup(b) != 0) {
+        return 1;
+    }
+    const uint32_t warmup = 100u; /* moving and ramping; short to keep the trace small */
+    for (uint32_t k = 0; k <= warmup; k++) {
+        host_command(k, &b->rx);
+        if (k == warmup) {
+            bench_profile_begin();
+        }
+        part_decode(b);
+        part_control(b);
+        part_encode(b);
+        if (k == warmup) {
+            bench_profile_end();
+        }
+        after_tick(b, k);
+    }
+    return g_errors != 0u;
+}
+#else
+
+static uint32_t g_dec[MEASURED_TICKS];
+static uint32_t g_ctl[MEASURED_TICKS];
+static uint32_t g_enc[MEASURED_TICKS];
+static uint32_t g_all[MEASURED_TICKS];
+
+static void run_core_bench(void)
+{
+    bench_t *b = &g_b;
+    for (uint32_t k = 0; k < WARMUP_TICKS + MEASURED_TICKS; k++) {
+        host_command(k, &b->rx);
+        const uint32_t t0 = count_now();
+        part_decode(b);
+        const uint32_t t1 = count_now();
+        part_control(b);
+        const uint32_t t2 = count_now();
+        part_encode(b);
+        const uint32_t t3 = count_now();
+        if (k >= WARMUP_TICKS) {
+            const uint32_t j = k - WARMUP_TICKS;
+            g_dec[j] = t1 - t0 - g_overhead;
+            g_ctl[j] = t2 - t1 - g_overhead;
+            g_enc[j] = t3 - t2 - g_overhead;
+            g_all[j] = t3 - t0 - 3u * g_overhead;
+        }
+        after_tick(b, k);
+    }
+    printf("bench-target [%s]: %u ticks after %u warm-up, executed instructions per tick\n",
+           BENCH_OPT, (unsigned)MEASURED_TICKS, (unsigned)WARMUP_TICKS);
+    print_stats("decode TWIST_CMD (id, E2E, decode)", stats_of(g_dec, MEASURED_TICKS));
+    print_stats("agv_control_step (+ input)", stats_of(g_ctl, MEASURED_TICKS));
+    print_stats("encode WHEEL_SPEED", stats_of(g_enc, MEASURED_TICKS));
+    const stats_t all = stats_of(g_all, MEASURED_TICKS);
+    print_stats("full tick", all);
+    printf("bench-target [%s]: full-tick-median=%lu\n", BENCH_OPT, (unsigned long)all.median);
+    printf("bench-target [%s]: state after the run: wheel 1 %.3f rad/s (ref %.3f), "
+           "pose x %.3f m y %.3f m theta %.3f rad, limited_by 0x%02x\n",
+           BENCH_OPT, (double)b->out.wheel_rad_s[0], (double)b->out.wheel_ref_rad_s[0],
+           (double)b->out.pose.x_m, (double)b->out.pose.y_m, (double)b->out.pose.theta_rad,
+           b->out.limited_by);
+}
+
+/* The whole CAN node: one TWIST_CMD per tick, telemetry on its schedule. */
+static agv_node_t g_node;
+
+static void node_frame_mode(agv_can_frame_t *f, uint8_t counter)
+{
+    agv_msg_mode_cmd_t m = {AGV_CAN_MODE_ENABLE, counter};
+    (void)agv_encode_mode_cmd(&m, (uint8_t)NODE_ID, f);
+}
+
+static void run_node_bench(void)
+{
+    bench_t *b = &g_b;
+    agv_node_t *n = &g_node;
+    agv_node_input_t in;
+    agv_node_output_t out;
+    agv_can_frame_t rx[2];
+    agv_node_init(n, &b->params, true, AGV_PRESET_DEFAULT, 0u, 0);
+    plant_init(&b->plant, &b->params);
+    memset(&out, 0, sizeof out);
+    uint32_t tx_frames = 0;
+    uint32_t tx_ticks = 0;
+    uint32_t quiet_max = 0;
+    for (uint32_t k = 0; k < WARMUP_TICKS + MEASURED_TICKS; k++) {
+        memset(&in, 0, sizeof in);
+        uint8_t nrx = 0;
+        if (k < 3u) {
+            node_frame_mode(&rx[nrx++], (uint8_t)k); /* BOOT -> IDLE -> ENABLED */
+        }
+        host_command(k, &rx[nrx++]);
+        in.rx = rx;
+        in.rx_count = nrx;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            in.encoder_counts[i] = (uint32_t)b->plant.counts[i] & 0xFFFFu;
+            in.current_a[i] = b->plant.current_a[i];
+        }
+        in.supply_v = 24.0f;
+        const uint32_t t0 = count_now();
+        agv_node_step(n, &in, &out);
+        const uint32_t t1 = count_now();
+        if (k >= WARMUP_TICKS) {
+            const uint32_t j = k - WARMUP_TICKS;
+            g_all[j] = t1 - t0 - g_overhead;
+            tx_frames += out.tx_count;
+            if (out.tx_count != 0u) {
+                tx_ticks++;
+            } else if (g_all[j] > quiet_max) {
+                quiet_max = g_all[j];
+            }
+        }
+        plant_step(&b->plant, n->last.wheel_ref_rad_s, n->last.voltage_v, b->cfg.dt_s);
+    }
+    const bool enabled = n->state == AGV_CAN_STATE_ENABLED;
+    printf("bench-target [%s]: agv_node_step, %u ticks: state %s, drive %d, %lu frames sent "
+           "on %lu ticks, wheel 1 %.3f rad/s\n",
+           BENCH_OPT, (unsigned)MEASURED_TICKS, enabled ? "ENABLED" : "NOT ENABLED", out.drive,
+           (unsigned long)tx_frames, (unsigned long)tx_ticks, (double)n->last.wheel_rad_s[0]);
+    print_stats("agv_node_step (all ticks)", stats_of(g_all, MEASURED_TICKS));
+    printf("bench-target [%s]: %-34s max %6lu\n", BENCH_OPT, "agv_node_step (ticks sending none)",
+           (unsigned long)quiet_max);
+}
+
+int main(void)
+{
+    counter_start();
+    const bool calibrated = calibrate();
+    if (bench_setup(&g_b) != 0) {
+        return 1;
+    }
+    run_core_bench();
+    run_node_bench();
+    if (g_errors != 0u) {
+        printf("bench-target [%s]: %lu ticks with codec errors\n", BENCH_OPT,
+               (unsigned long)g_errors);
+    }
+    return (calibrated && g_errors == 0u) ? 0 : 1;
+}
+#endif

@@ -1,0 +1,142 @@
+#!/usr/bin/env python3
+"""Per-function instruction profile of one control tick on Cortex-M4F.
+
+Runs the profiling bench image (bench.c built with -DBENCH_PROFILE) under
+qemu-system-arm -singlestep -d exec,nochain: every executed instruction is
+then its own translation block and is logged once, with its PC. The
+instructions between the return from bench_profile_begin() and the call of
+bench_profile_end() (one full tick: decode, control step, encode) are
+attributed to the function containing each PC (from the ELF symbol table):
+'self' counts instructions in the function itself, 'incl' also those of
+its callees (call stack rebuilt from entries into function start addresses
+and returns into functions already on the stack), 'calls' counts entries.
+
+usage: profile.py [--qemu QEMU] [--label L] [--top N] IMAGE.elf
+"""
+import argparse
+import bisect
+import re
+import subprocess
+import sys
+
+TRACE = re.compile(r"^Trace \d+: \S+ \[[0-9a-f]+/([0-9a-f]+)/")
+
+
+def symbols(elf):
+    out = subprocess.run(["arm-none-eabi-nm", "-n", "--defined-only", elf],
+                         stdout=subprocess.PIPE, text=True, check=True).stdout
+    addrs, names = [], []
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) != 3 or parts[1] not in "tTwW" or parts[2].startswith("$"):
+            continue
+        a = int(parts[0], 16) & ~1
+        if addrs and addrs[-1] == a:
+            continue  # alias: keep the first name
+        addrs.append(a)
+        names.append(parts[2])
+    return addrs, names
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--qemu", default="qemu-system-arm")
+    ap.add_argument("--label", default="")
+    ap.add_argument("--top", type=int, default=40)
+    ap.add_argument("elf")
+    args = ap.parse_args()
+
+    addrs, names = symbols(args.elf)
+    entry = {n: a for a, n in zip(addrs, names)}
+    for marker in ("bench_profile_begin", "bench_profile_end"):
+        if marker not in entry:
+            sys.exit(f"profile: {marker} not in {args.elf}")
+    begin, end = entry["bench_profile_begin"], entry["bench_profile_end"]
+    starts = set(addrs)
+
+    def func(pc):
+        i = bisect.bisect_right(addrs, pc) - 1
+        return names[i] if i >= 0 else "?"
+
+    cmd = ["timeout", "300", args.qemu, "-M", "netduinoplus2",
+           "-semihosting-config", "enable=on,target=native",
+           "-nographic", "-monitor", "none", "-serial", "null",
+           "-singlestep", "-d", "exec,nochain", "-kernel", args.elf]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, errors="replace")
+    state = "before"  # -> "in_begin" -> "inside" -> "done"
+    self_n, incl_n, calls, edge = {}, {}, {}, {}
+    stack = []
+    total = 0
+    for line in proc.stderr:
+        m = TRACE.match(line)
+        if not m:
+            continue
+        pc = int(m.group(1), 16)
+        if state == "before":
+            if pc == begin:
+                state = "in_begin"
+            continue
+        f = func(pc)
+        if state == "in_begin":
+            if f == "bench_profile_begin":
+                continue
+            state = "inside"
+            stack = [f]
+        if pc == end:
+            state = "done"
+            break
+        if f != stack[-1]:
+            if pc in starts:
+                stack.append(f)                    # call or tail call
+                calls[f] = calls.get(f, 0) + 1
+            elif f in stack:
+                while stack[-1] != f:              # return
+                    stack.pop()
+            else:
+                stack.append(f)                    # entered mid-function
+        total += 1
+        self_n[f] = self_n.get(f, 0) + 1
+        for g in set(stack):
+            incl_n[g] = incl_n.get(g, 0) + 1
+        for pair in set(zip(stack, stack[1:])):
+            edge[pair] = edge.get(pair, 0) + 1
+    for _ in proc.stderr:
+        pass
+    proc.wait()
+    if state != "done":
+        sys.exit(f"profile: markers not found in the trace of {args.elf} (state {state})")
+
+    label = f" [{args.label}]" if args.label else ""
+    print(f"bench-profile{label}: one full tick = {total} instructions "
+          "(decode + control + encode, incl. call glue)")
+    def children(parent, indent):
+        kids = sorted(((c, n) for (p, c), n in edge.items() if p == parent),
+                      key=lambda kv: -kv[1])
+        own = self_n.get(parent, 0)
+        print(f"bench-profile{label}: {indent}{parent:<{40 - len(indent)}} {incl_n[parent]:6d}"
+              f"  (self {own})")
+        return kids
+
+    # Call tree of the tick down to the core API calls (inclusive counts).
+    for part in sorted((f for f in incl_n if f.startswith("part_")),
+                       key=lambda f: -incl_n[f]):
+        for child, _ in children(part, "  "):
+            grand = children(child, "    ")
+            if child == "agv_control_step":
+                for g, _ in grand:
+                    children(g, "      ")
+    print(f"bench-profile{label}: flat profile")
+    print(f"bench-profile{label}: {'function':<34} {'self':>6} {'incl':>6} {'calls':>5}  self%")
+    rows = sorted(self_n.items(), key=lambda kv: -kv[1])
+    for f, n in rows[:args.top]:
+        print(f"bench-profile{label}: {f:<34} {n:6d} {incl_n.get(f, 0):6d} "
+              f"{calls.get(f, 0):5d}  {100.0 * n / total:5.1f}")
+    if len(rows) > args.top:
+        rest = sum(n for _, n in rows[args.top:])
+        print(f"bench-profile{label}: ({len(rows) - args.top} more functions: {rest})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
