@@ -153,7 +153,7 @@ typedef struct {
     double wheel_rad_s[SIM_WHEELS];     /* W_i (paper sign) */
     double wheel_angle_rad[SIM_WHEELS]; /* integral of W_i */
     double current_a[SIM_WHEELS];
-    double terminal_v[SIM_WHEELS];      /* V_term applied to each motor */
+    double terminal_v[SIM_WHEELS];      /* V_term (open bridge: the back-EMF Ke W) */
     double bus_v;                       /* V_bus after the internal resistance */
     double supply_current_a;            /* I_supply */
     double contact_force_n[SIM_WHEELS]; /* g_i */
@@ -201,8 +201,13 @@ typedef struct {
 
 /* Fills p for a preset (vehicle of model-facts: r = 0.0762, a = 0.30,
  * b = 0.25, m_b = 100, m_w = 2, I_w = 0.5 m_w r^2, I_b = 9.417,
- * rolling mu 0.05, traction mu 0.5, g = 9.81, 4096 counts/motor rev, 24:1,
- * 16-bit counters, no noise, ideal 24 V supply). Returns 0 or -EINVAL. */
+ * rolling mu 0.05 (w_s = 0.05 rad/s), traction mu 0.5 (s0 = 5 mm/s),
+ * g = 9.81, 4096 counts/motor rev after x4, 24:1, 16-bit counters, no
+ * noise, ideal 24 V supply, 0.7 V diodes, sub-step 50 us, seed 1).
+ * Note: the paper preset's Table 1 motor stalls at 0.24 N m, below the
+ * 1.01 N m rolling resistance of each wheel: on the ground it barely creeps
+ * (use the jack stand to reproduce its step responses).
+ * Returns 0 or -EINVAL. */
 int sim_plant_params_from_preset(sim_plant_params_t *p, sim_plant_preset_t preset);
 
 /* 0 if the parameters are usable, else -EINVAL. */
@@ -227,9 +232,12 @@ void sim_plant_set_load_torque(sim_plant_t *plant, unsigned wheel, double torque
 void sim_plant_set_support(sim_plant_t *plant, sim_support_t support);
 
 /* ---- state set-up (tests, scenarios) ---------------------------------------- */
+/* Non-finite values are ignored throughout. */
 void sim_plant_set_pose(sim_plant_t *plant, double x_m, double y_m, double theta_rad);
+/* Ignored on the jack stand (the body is held). */
 void sim_plant_set_world_velocity(sim_plant_t *plant, double xdot_m_s, double ydot_m_s,
                                   double thetadot_rad_s);
+/* A stalled wheel keeps W = 0. */
 void sim_plant_set_wheel_speeds(sim_plant_t *plant, const double w_rad_s[SIM_WHEELS]);
 /* Sets every W_i to the no-slip speed of the current body twist. */
 void sim_plant_match_wheels_to_body(sim_plant_t *plant);

@@ -26,7 +26,7 @@ uint16_t agv_can_id(uint8_t node, agv_msg_code_t code)
 
 int agv_can_parse_id(uint16_t id, uint8_t *node, agv_msg_code_t *code)
 {
-    if (id > 0x7FFu || (id & 0x70u) != ID_LOW_BITS) {
+    if (id > 0x7FFu || (id & ID_LOW_BITS) != ID_LOW_BITS) {
         return -EINVAL;
     }
     const unsigned c = (((unsigned)id >> 3) & 1u) << 4 | ((unsigned)id >> 7);
@@ -345,8 +345,8 @@ static int64_t raw_max(const agv_can_signal_t *s)
 }
 
 /* Physical float -> raw: round to nearest, saturate. Returns 1 when the
- * value was clamped or NaN-zeroed, 0 when exact to the LSB, -ERANGE for a
- * non-finite command value. */
+ * value was clamped or NaN-zeroed, else 0; -ERANGE for a non-finite command
+ * value. */
 static int scaled_to_raw(float v, const agv_can_signal_t *s, bool command, uint32_t *raw)
 {
     if (!isfinite(v) && command) {
@@ -403,8 +403,7 @@ static int signal_to_raw(const agv_can_signal_t *s, const unsigned char *msg, bo
         if (command) {
             return -EINVAL;
         }
-        u = max;
-        *raw = u;
+        *raw = max;
         return 1;
     }
     *raw = u;

@@ -239,11 +239,17 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     const float v_max = supply_ok ? cfg->max_duty * in->supply_v : 0.0f;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         out->wheel_ref_rad_s[i] = w_ref[i];
-        /* Activation is bumpless: integral 0, so the first output is the
-         * feed-forward of a reference equal to the measured speed. It also
-         * re-arms a PID that dropped out on a non-finite input. */
+        const float ff_v = in->outputs_enabled ? feedforward_v(cfg, w_ref[i]) : 0.0f;
+        /* Activation is bumpless: for a reference equal to the measured
+         * speed W the first output is the back-emf Ke W, what a coasting
+         * motor's terminals show (zero current), whatever the feed-forward
+         * (0 V would brake a spinning wheel with -Ke W / R). From rest this
+         * is integral 0. It also re-arms a PID that dropped out on a
+         * non-finite input. */
         if (in->outputs_enabled && !s->pid[i].active) {
-            agv_pid_activate(&s->pid[i], out->wheel_rad_s[i], 0.0f);
+            agv_pid_activate(&s->pid[i], out->wheel_rad_s[i],
+                             cfg->motor.back_emf_v_s_rad * out->wheel_rad_s[i] -
+                                 feedforward_v(cfg, out->wheel_rad_s[i]));
         } else if (!in->outputs_enabled && s->enabled) {
             agv_pid_reset(&s->pid[i]);
         }
@@ -263,8 +269,7 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
             }
         }
         const agv_pid_result_t r =
-            agv_pid_step(&s->pid[i], &cfg->pid, w_ref[i], out->wheel_rad_s[i],
-                         in->outputs_enabled ? feedforward_v(cfg, w_ref[i]) : 0.0f, lo, hi, dt);
+            agv_pid_step(&s->pid[i], &cfg->pid, w_ref[i], out->wheel_rad_s[i], ff_v, lo, hi, dt);
         const float v = in->outputs_enabled && supply_ok ? r.output_v : 0.0f;
         if (in->outputs_enabled && r.saturated) {
             const bool at_supply = fabsf(v) >= v_max * 0.999f;

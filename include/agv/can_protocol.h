@@ -265,7 +265,7 @@ void agv_can_set_bits(uint8_t data[8], uint8_t start_bit, uint8_t length, uint32
  * from zero) of value * raw_per_unit, saturated to the raw range; for
  * telemetry NaN encodes as 0. E2E messages get their CRC (always computed).
  * Returns >= 0 on success: a bit mask, bit i set when signal i was saturated
- * or NaN-zeroed (0 = every value exact to the LSB). Errors (out untouched):
+ * or NaN-zeroed (0 = every value within range). Errors (out untouched):
  * -EINVAL null pointer, node > 7, enumeration out of range, integer command
  * field wider than its signal; -ERANGE non-finite scaled value in a command.
  *

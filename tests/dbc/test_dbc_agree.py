@@ -19,6 +19,7 @@ Run with /usr/bin/python3 (Debian's canmatrix). The last line is
 """
 import argparse
 import decimal
+import logging
 import math
 import random
 import re
@@ -27,7 +28,8 @@ import subprocess
 import sys
 import traceback
 
-import canmatrix.formats
+logging.getLogger("canmatrix").setLevel(logging.ERROR)  # silence "ldf is not supported"
+import canmatrix.formats  # noqa: E402
 
 D = decimal.Decimal
 

@@ -484,6 +484,18 @@ static void test_ground_straight_steady(void **state)
     assert_near(t.y_m, 0.0, 1e-9);
     assert_near(t.theta_rad, 0.0, 1e-9);
     assert_true(t.x_m > 1.0);
+
+    /* Pure +Y (paper A column 2: W ~ [1, -1, -1, 1]): the same steady wheel
+     * speed by symmetry, vy = r W, no X or yaw motion. */
+    static const double LEFT[4] = {1.0, -1.0, -1.0, 1.0};
+    make(&pl, &p);
+    drive(&pl, LEFT, 0.5);
+    run(&pl, 3.0, 1e-3);
+    t = truth(&pl);
+    assert_near(t.vy_m_s, r * w, 1e-6);
+    assert_near(t.vx_m_s, 0.0, 1e-9);
+    assert_near(t.wz_rad_s, 0.0, 1e-9);
+    assert_true(t.y_m > 1.0);
 }
 
 static void test_ground_pure_rotation(void **state)
@@ -737,6 +749,54 @@ static void test_substep_convergence(void **state)
     /* Pose within 1 mm / 1 mrad of the fine reference at either sub-step. */
     assert_true(e[0] < 1e-3);
     assert_true(e[1] < 1e-3);
+}
+
+/* The manoeuvre of test_stiff_stability: sinusoidal differential drive
+ * with slip (turning ~50 degrees), then a steady straight push. */
+static sim_plant_truth_t stiff_run(double h, double s0, double *max_g, double *g_lim)
+{
+    sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    p.max_substep_s = h;
+    p.slip_speed_m_s = s0;
+    sim_plant_t pl;
+    make(&pl, &p);
+    *max_g = 0.0;
+    *g_lim = sim_plant_traction_limit_n(&pl, 0);
+    for (int s = 0; s < 5000; s++) {
+        double u = 0.5 * sin(2.0 * PI * s / 1500.0);
+        double d[4] = {0.3 + u, 0.3 - u, -0.3 + u, -0.3 - u};
+        if (s > 3000) d[0] = d[1] = d[2] = d[3] = 0.25;
+        sim_plant_set_bridges(&pl, AGV_BRIDGE_DRIVE, d);
+        sim_plant_step(&pl, 1e-3);
+        sim_plant_truth_t t = truth(&pl);
+        for (int k = 0; k < 4; k++) *max_g = fmax(*max_g, fabs(t.contact_force_n[k]));
+    }
+    return truth(&pl);
+}
+
+static void test_stiff_stability(void **state)
+{
+    (void)state;
+    /* Contact 10x stiffer than the default (s0 = 0.5 mm/s: contact time
+     * constant J / (r^2 g_max / s0) = 17 us) integrated with one 1 ms
+     * sub-step per step, i.e. h / tau = 58: an explicit scheme would blow
+     * up; the L-stable scheme stays bounded and close to a 20 us reference. */
+    double mg_ref, mg_big, lim;
+    sim_plant_truth_t ref = stiff_run(20e-6, 0.0005, &mg_ref, &lim);
+    sim_plant_truth_t big = stiff_run(1e-3, 0.0005, &mg_big, &lim);
+    double e = fmax(fabs(big.x_m - ref.x_m), fmax(fabs(big.y_m - ref.y_m),
+                                                  fabs(big.theta_unwrapped_rad - ref.theta_unwrapped_rad)));
+    print_message("stiff contact, h = 1 ms: pose error %.3g m|rad after 5 s (pose %.4f, %.4f, "
+                  "%.4f), max |g| %.3f N (limit %.3f)\n",
+                  e, ref.x_m, ref.y_m, ref.theta_unwrapped_rad, mg_big, lim);
+    assert_true(isfinite(big.x_m) && isfinite(big.wheel_rad_s[0]));
+    /* The force never overshoots the traction limit (tanh bounds it) and the
+     * end state agrees to 1 % of the 0.82 m travelled. */
+    assert_true(mg_big <= lim);
+    assert_true(e < 0.01 * 0.82);
+    /* Steady end phase: wheel speeds identical to the reference (the steady
+     * state does not depend on the sub-step). */
+    assert_near(big.wheel_rad_s[0], ref.wheel_rad_s[0], 1e-6);
 }
 
 /* ---- sensors ---------------------------------------------------------------------- */
@@ -1147,6 +1207,7 @@ int main(void)
         cmocka_unit_test(test_net_force_equals_mass_acceleration),
         cmocka_unit_test(test_energy_balance),
         cmocka_unit_test(test_substep_convergence),
+        cmocka_unit_test(test_stiff_stability),
         cmocka_unit_test(test_encoder_counts_and_wrap),
         cmocka_unit_test(test_current_noise_statistics),
         cmocka_unit_test(test_determinism),

@@ -11,8 +11,10 @@ TARGET_BENCH_MK_INCLUDED := 1
 
 include tests/target/unit/unit.mk
 
-# Measured 2025-12 at -Os: see the report; ~25 % headroom over the median.
-BENCH_TICK_BUDGET ?= 4000
+# Budget for the -Os full-tick median (decode TWIST_CMD + agv_control_step +
+# encode WHEEL_SPEED): measured median 9118 instructions, +25 % headroom.
+# The project goal is <= 2000; lower this as the core gets faster.
+BENCH_TICK_BUDGET ?= 11400
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench

@@ -4,7 +4,8 @@
 # with the core compiled for the target and newlib's semihosting library,
 # and run under qemu-system-arm -M netduinoplus2.
 #
-#   make test-target-unit    build and run every image, aggregate result
+#   make test-target-unit         build and run every image, aggregate result
+#   make target-float-crosscheck  host vs target bit comparison (report only)
 ifndef TARGET_UNIT_MK_INCLUDED
 TARGET_UNIT_MK_INCLUDED := 1
 
@@ -62,6 +63,20 @@ target-unit-images: $(TGT_UNIT_ELF)
 
 test-target-unit: $(TGT_UNIT_ELF)
 	@$(PY) $(TGT_DIR)/run_target.py --timeout $(TGT_TIMEOUT) --qemu $(TGT_QEMU) $^
+
+# Host-versus-target float comparison (informational: prints differences,
+# fails only if a run fails). Same source, host libm versus newlib.
+$(TGT)/crosscheck-host: $(TGT_DIR)/crosscheck.c $(HOST)/libagvcore.a $(TGT_HDR) | $(TGT)/unit
+	$(CC) $(CFLAGS_HOST) $< $(HOST)/libagvcore.a -lm -o $@
+$(TGT)/unit/crosscheck.o: $(TGT_DIR)/crosscheck.c $(TGT_HDR) | $(TGT)/unit
+	$(ARM_CC) $(TGT_CFLAGS) -c $< -o $@
+$(TGT)/unit/crosscheck.elf: $(TGT)/unit/crosscheck.o $(TGT)/rt/startup.o $(TGT_CORE_OBJ) \
+                            $(TGT_DIR)/target_image.ld
+	$(ARM_CC) $(TGT_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
+
+.PHONY: target-float-crosscheck
+target-float-crosscheck: $(TGT)/crosscheck-host $(TGT)/unit/crosscheck.elf
+	@$(PY) $(TGT_DIR)/crosscheck.py --qemu $(TGT_QEMU) $^
 
 $(TGT)/core $(TGT)/rt $(TGT)/support $(TGT)/unit:
 	@mkdir -p $@

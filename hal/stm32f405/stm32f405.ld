@@ -1,0 +1,126 @@
+/*
+ * STM32F405RG (1 MiB flash, 128 KiB SRAM, 64 KiB CCM) for the wheel-controller
+ * image. Budgets: 64 KiB of flash, 16 KiB of static RAM (.stack + .data +
+ * .bss + .noinit + .fault_stack, everything the image reserves in SRAM).
+ *
+ * Flash sectors 2 and 3 (0x08008000, 2 x 16 KiB) hold the two parameter slots
+ * (hal_nv_*), so the image lives in sectors 0-1 (32 KiB) and, if it ever
+ * grows past them, continues in the first 32 KiB of sector 4. Linked with
+ * --enable-non-contiguous-regions, input sections spill from .text into
+ * .text_hi by themselves.
+ */
+ENTRY(Reset_Handler)
+
+MEMORY
+{
+    FLASH_LO (rx)  : ORIGIN = 0x08000000, LENGTH = 32K  /* sectors 0-1 */
+    NV_SLOTS (r)   : ORIGIN = 0x08008000, LENGTH = 32K  /* sectors 2-3, never linked */
+    FLASH_HI (rx)  : ORIGIN = 0x08010000, LENGTH = 32K  /* first half of sector 4 */
+    RAM (rwx)      : ORIGIN = 0x20000000, LENGTH = 128K /* SRAM1 112 KiB + SRAM2 16 KiB */
+    CCM (rw)       : ORIGIN = 0x10000000, LENGTH = 64K  /* core-coupled RAM, unused */
+}
+
+AGV_MAIN_STACK = DEFINED(AGV_MAIN_STACK) ? AGV_MAIN_STACK : 4096;
+AGV_FAULT_STACK = 512;
+AGV_RAM_BUDGET = 16K;
+AGV_FLASH_BUDGET = 64K;
+
+SECTIONS
+{
+    .isr_vector :
+    {
+        KEEP(*(.isr_vector))
+    } > FLASH_LO
+
+    /* The main stack sits at the bottom of SRAM: an overflow runs off the
+     * start of RAM into unmapped space and faults at once instead of
+     * silently overwriting data. */
+    .stack (NOLOAD) :
+    {
+        . = ALIGN(8);
+        __stack_bottom = .;
+        . = . + AGV_MAIN_STACK;
+        . = ALIGN(8);
+        __stack_top = .;
+    } > RAM
+
+    /* Initialised data, with the flash routines that must run from RAM. */
+    .data :
+    {
+        . = ALIGN(4);
+        _sdata = .;
+        *(.ramfunc .ramfunc.*)
+        *(.data .data.*)
+        . = ALIGN(4);
+        _edata = .;
+    } > RAM AT > FLASH_LO
+    _sidata = LOADADDR(.data);
+
+    .bss (NOLOAD) :
+    {
+        . = ALIGN(4);
+        _sbss = .;
+        *(.bss .bss.*)
+        *(COMMON)
+        . = ALIGN(4);
+        _ebss = .;
+    } > RAM
+
+    /* Survives a reset (not zeroed): the fault record. */
+    .noinit (NOLOAD) :
+    {
+        . = ALIGN(4);
+        *(.noinit .noinit.*)
+        . = ALIGN(4);
+    } > RAM
+
+    /* The fault handler's own stack (the main one may be what failed). */
+    .fault_stack (NOLOAD) :
+    {
+        . = ALIGN(8);
+        __fault_stack_bottom = .;
+        . = . + AGV_FAULT_STACK;
+        __fault_stack_top = .;
+    } > RAM
+    __static_ram_end = .;
+
+    .text :
+    {
+        . = ALIGN(4);
+        *(.text .text.*)
+        *(.rodata .rodata.*)
+        . = ALIGN(4);
+    } > FLASH_LO
+
+    .text_hi :
+    {
+        . = ALIGN(4);
+        *(.text .text.*)
+        *(.rodata .rodata.*)
+        . = ALIGN(4);
+    } > FLASH_HI
+
+    .ARM.exidx :
+    {
+        *(.ARM.exidx* .gnu.linkonce.armexidx.*)
+    } > FLASH_LO
+
+    /* Nothing runs constructors: there must be none. */
+    .init_array :
+    {
+        KEEP(*(.init_array* .preinit_array* .fini_array*))
+    } > FLASH_LO
+
+    /DISCARD/ :
+    {
+        *(.ARM.extab* .gnu.linkonce.armextab.*)
+    }
+}
+
+ASSERT(__stack_bottom == ORIGIN(RAM), "the main stack must start SRAM (overflow detection)")
+ASSERT(__static_ram_end - ORIGIN(RAM) <= AGV_RAM_BUDGET,
+       "static RAM (stack + data + bss + noinit + fault stack) exceeds 16 KiB")
+ASSERT(SIZEOF(.isr_vector) + SIZEOF(.data) + SIZEOF(.text) + SIZEOF(.text_hi) +
+       SIZEOF(.ARM.exidx) + SIZEOF(.init_array) <= AGV_FLASH_BUDGET,
+       "flash image exceeds 64 KiB")
+ASSERT(SIZEOF(.init_array) == 0, "constructors are not supported")
