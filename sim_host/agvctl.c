@@ -82,6 +82,7 @@ static void errmsg(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
 static void errmsg(const char *fmt, ...)
 {
     va_list ap;
+    fflush(stdout); /* keep the order of output and messages */
     va_start(ap, fmt);
     fprintf(stderr, "%s: ", g_prog);
     vfprintf(stderr, fmt, ap);
@@ -576,10 +577,31 @@ static int bus_send(bus_t *b, const agv_can_frame_t *f, const char *what)
     }
 }
 
+/* Drops what the socket queued under the previous filters, keeping any
+ * error event it held. */
+static int bus_drain(bus_t *b)
+{
+    agv_sc_event_t ev = { 0u, 0u, 0u };
+    const int r = agv_sc_drain(b->fd, &ev);
+    if (r < 0) {
+        errmsg("reading %s: %s", b->iface, r == -ENETDOWN ? "interface went down" : strerror(-r));
+        return EX_BUS;
+    }
+    if (ev.flags != 0u) {
+        bus_event(b, &ev);
+        if (b->bus_off) {
+            bus_off_message(b);
+            return EX_BUS;
+        }
+    }
+    return EX_OK;
+}
+
 /* No data frames: only error events reach the socket. */
 static void bus_filter_none(bus_t *b)
 {
     (void)agv_sc_set_filters(b->fd, NULL, NULL, 0u);
+    (void)bus_drain(b);
 }
 
 /* Protocol frames of the node (any code), or of every node. */
@@ -592,7 +614,7 @@ static int bus_filter_node(bus_t *b, bool all_nodes)
         errmsg("setting receive filters on %s: %s", b->iface, strerror(-r));
         return EX_BUS;
     }
-    return EX_OK;
+    return bus_drain(b);
 }
 
 /* ---- frame building ------------------------------------------------------------- */
@@ -879,6 +901,7 @@ static int resolve_param(const char *arg, uint16_t *id, const agv_param_desc_t *
 }
 
 typedef struct {
+    uint16_t rsp_id;
     uint8_t op;
     uint16_t param;
     bool match_param;
@@ -891,6 +914,9 @@ static int on_param_rsp(void *ctx, const agv_can_frame_t *f, uint64_t ts)
     param_wait_t *w = ctx;
     (void)ts;
     agv_msg_param_t m;
+    if (f->id != w->rsp_id) {
+        return 0;
+    }
     if (agv_decode_param_rsp(f, &m) != 0) {
         errmsg("warning: ignoring a malformed PARAM_RSP (id 0x%03X, dlc %u)", f->id, f->dlc);
         return 0;
@@ -908,10 +934,15 @@ static int param_transaction(bus_t *b, agv_can_param_op_t op, uint16_t param, fl
 {
     const uint16_t rsp_id = agv_can_id(b->node, AGV_MSG_PARAM_RSP);
     const uint16_t mask = 0x7FFu;
-    int e = agv_sc_set_filters(b->fd, &rsp_id, &mask, 1u); /* before sending: no race */
+    /* filter before sending: the answer cannot be missed; anything queued
+     * before is older than the request and dropped */
+    int e = agv_sc_set_filters(b->fd, &rsp_id, &mask, 1u);
     if (e < 0) {
         errmsg("setting receive filters on %s: %s", b->iface, strerror(-e));
         return EX_BUS;
+    }
+    if ((e = bus_drain(b)) != EX_OK) {
+        return e;
     }
     const agv_msg_param_t req = { .op = op, .param = param, .status = AGV_CAN_PST_OK,
                                   .value = value };
@@ -923,7 +954,7 @@ static int param_transaction(bus_t *b, agv_can_param_op_t op, uint16_t param, fl
     if ((e = bus_send(b, &f, "PARAM_REQ")) != EX_OK) {
         return e;
     }
-    param_wait_t w = { .op = (uint8_t)op, .param = param,
+    param_wait_t w = { .rsp_id = rsp_id, .op = (uint8_t)op, .param = param,
                        .match_param = op == AGV_CAN_OP_READ || op == AGV_CAN_OP_WRITE };
     const uint64_t deadline = mono_ns() + (uint64_t)timeout_ms * 1000000ull;
     while (!w.got) {
@@ -1144,6 +1175,7 @@ static void print_frame_line(uint64_t t_rel_ns, const agv_can_frame_t *f)
     uint8_t node;
     agv_msg_code_t code;
     const agv_can_msg_desc_t *d = NULL;
+    bool raw = true; /* bytes too, when the frame could not be decoded */
     if (agv_can_parse_id(f->id, &node, &code) != 0) {
         printf("(not a protocol id)");
     } else if ((d = agv_can_msg_find(code)) == NULL) {
@@ -1157,7 +1189,6 @@ static void print_frame_line(uint64_t t_rel_ns, const agv_can_frame_t *f)
         const int r = d->struct_size <= sizeof msg ? agv_can_decode(d, f, &msg) : -EINVAL;
         if (r == -EBADMSG) {
             printf(" (bad dlc %u, want %u)", f->dlc, d->dlc);
-            d = NULL;
         } else {
             for (uint8_t i = 0; i < d->n_signals; i++) {
                 char v[48];
@@ -1174,11 +1205,12 @@ static void print_frame_line(uint64_t t_rel_ns, const agv_can_frame_t *f)
             }
             if (r != 0) {
                 printf(" (invalid: %s)", r == -EINVAL ? "reserved bits or enumeration" : "?");
+            } else {
+                raw = false;
             }
-            d = NULL;
         }
     }
-    if (d == NULL) {
+    if (raw) {
         printf(" [%u]", f->dlc);
         for (uint8_t i = 0; i < f->dlc && i < 8u; i++) {
             printf(" %02X", f->data[i]);
@@ -1366,6 +1398,7 @@ static int cmd_monitor(const opts_t *o)
 
 typedef struct {
     const sim_scenario_t *scn;
+    uint8_t node;
     unsigned hb_count;
     uint8_t hb_state;
     uint16_t hb_faults;
@@ -1383,7 +1416,8 @@ static int on_drive_frame(void *ctx, const agv_can_frame_t *f, uint64_t ts)
     drive_t *dr = ctx;
     (void)ts;
     agv_msg_code_t code;
-    if (agv_can_parse_id(f->id, NULL, &code) != 0) {
+    uint8_t node;
+    if (agv_can_parse_id(f->id, &node, &code) != 0 || node != dr->node) {
         return 0;
     }
     if (code == AGV_MSG_HEARTBEAT) {
@@ -1473,7 +1507,7 @@ static int cmd_drive(const opts_t *o)
         return e;
     }
     install_signals();
-    drive_t dr = { .scn = &scn };
+    drive_t dr = { .scn = &scn, .node = b.node };
     char desc[160];
     sim_scenario_describe(&scn, desc, sizeof desc);
     printf("drive %s: node %u on %s, %g Hz, %.2f s\n", desc, b.node, b.iface, rate,

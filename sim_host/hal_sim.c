@@ -15,7 +15,7 @@
 
 #define RX_QUEUE_LEN 256u            /* power of two */
 #define NV_SLOT_BYTES 16384u         /* like one 16 KiB flash sector */
-#define CATCH_UP_LIMIT_S 0.05        /* real time: drop a backlog longer than this */
+#define CATCH_UP_LIMIT_S 1.0         /* real time: a backlog longer than this is dropped (debugger stop) */
 #define SOCKET_RX_PER_TICK 64u       /* bounded drain of the socket per tick */
 
 typedef struct {

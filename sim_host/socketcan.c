@@ -281,6 +281,31 @@ int agv_sc_recv(int fd, agv_can_frame_t *f, agv_sc_event_t *ev, uint64_t *timest
     return AGV_SC_RX_SKIPPED;
 }
 
+int agv_sc_drain(int fd, agv_sc_event_t *ev)
+{
+    if (fd < 0) {
+        return -EINVAL;
+    }
+    int n = 0;
+    while (n < 65536) {
+        agv_sc_event_t e;
+        const int r = agv_sc_recv(fd, NULL, &e, NULL);
+        if (r == -EAGAIN) {
+            break;
+        }
+        if (r < 0) {
+            return r;
+        }
+        if (r == AGV_SC_RX_EVENT && ev != NULL) {
+            ev->flags |= e.flags;
+            ev->tx_errors = e.tx_errors;
+            ev->rx_errors = e.rx_errors;
+        }
+        n++;
+    }
+    return n;
+}
+
 int agv_sc_wait(int fd, int timeout_ms)
 {
     if (fd < 0) {

@@ -78,6 +78,15 @@ int agv_sc_set_filters(int fd, const uint16_t *match, const uint16_t *mask, size
  * automatic restart); -EIO short write; other -errno from write(2). */
 int agv_sc_send(int fd, const agv_can_frame_t *f);
 
+/* Discards every frame already queued on the socket, e.g. frames that
+ * arrived under the previous filters (the socket receives everything from
+ * agv_sc_open until agv_sc_set_filters). Error frames are discarded too, but
+ * their flags are ORed into ev->flags (ev may be NULL; its counters are
+ * those of the last error frame). Reads at most 65536 frames.
+ * Returns the number of frames discarded, or -EINVAL bad fd, -ENETDOWN,
+ * other -errno from recvmsg(2). */
+int agv_sc_drain(int fd, agv_sc_event_t *ev);
+
 /* Receives one pending frame without blocking. Returns
  *   AGV_SC_RX_DATA (1): *f holds a classic data frame;
  *   AGV_SC_RX_EVENT (2): *ev holds an error event (its flags are never 0);

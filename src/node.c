@@ -10,7 +10,7 @@
 #define REJECT_WARN_US 1000000u       /* CMD_REJECTED stays up this long */
 #define OVERCURRENT_DEBOUNCE_TICKS 2u /* one noisy sample never trips */
 #define STALL_TIME_US 500000u
-#define STALL_DUTY 0.5f
+#define STALL_DUTY 0.5f               /* share of the drive window at standstill */
 #define STALL_SPEED_RAD_S 0.2f
 
 enum { E2E_MODE = 0, E2E_TWIST = 1, E2E_WHEEL = 2 };
@@ -30,6 +30,12 @@ static int apply_params(agv_node_t *n)
     agv_control_config_t cfg;
     const int rc = agv_control_config_from_params(&cfg, &n->params);
     if (rc == 0) {
+        if (n->period_us != 0u) {
+            /* The tick runs at the period the application configured at
+             * boot: a written control_period_us applies after save and
+             * reboot (like the bit rate), never to the running loop. */
+            cfg.dt_s = (float)n->period_us * 1e-6f;
+        }
         n->control_cfg = cfg;
     }
     return rc;
@@ -377,11 +383,19 @@ static uint16_t fault_conditions(agv_node_t *n, const agv_node_input_t *in)
         n->overcurrent_ticks = OVERCURRENT_DEBOUNCE_TICKS;
     }
     /* A wheel driven hard that does not turn: locked rotor or dead encoder.
-     * Either way the loop is open and must stop. */
+     * Either way the loop is open and must stop. "Hard" is relative to the
+     * window the speed loop has at standstill: supply times max duty,
+     * narrowed by the current limit to R I_max (duty 0.44 with the
+     * defaults, so a fixed duty threshold of 0.5 would never trip). */
     bool stalled = false;
     if (n->state == AGV_CAN_STATE_ENABLED) {
+        const agv_control_config_t *c = &n->control_cfg;
+        float window_v = c->max_duty * in->supply_v;
+        if (c->current_limit_a > 0.0f) {
+            window_v = fminf(window_v, c->motor.resistance_ohm * c->current_limit_a);
+        }
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            stalled = stalled || (fabsf(n->last.duty[i]) > STALL_DUTY &&
+            stalled = stalled || (fabsf(n->last.voltage_v[i]) > STALL_DUTY * window_v &&
                                   fabsf(n->last.wheel_rad_s[i]) < STALL_SPEED_RAD_S);
         }
     }

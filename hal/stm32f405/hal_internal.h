@@ -102,6 +102,7 @@ void fault_init(void);            /* enables fault handlers, sets priorities */
 bool fault_report_previous(void); /* prints and clears a surviving record */
 uint32_t reset_cause_read_and_clear(void); /* RCC_CSR flags as read */
 void watchdog_start(void);
+void hal_status_maybe_log(void);  /* periodic "hal: alive" line, main context */
 /* Records a software-detected fatal condition like a fault, then resets. */
 __attribute__((noreturn)) void fault_reset(uint32_t kind);
 #define FAULT_KIND_APP_RETURNED 0x100u /* agv_app_main() came back */
@@ -111,8 +112,10 @@ __attribute__((noreturn)) void fault_entry(const uint32_t *frame, uint32_t exc_r
 /* ---- peripherals ---------------------------------------------------------- */
 void motor_init(void);
 void motor_safe_off(void);        /* all bridges coast; callable anywhere */
+agv_bridge_mode_t motor_last_mode(void);
 void encoder_init(void);
-int analog_init(void);            /* 0 or -EIO (no conversions) */
+void analog_init(void);           /* before motor_init: catches the first trigger */
+int analog_calibrate(void);       /* 0, -EIO (no conversions) or -ERANGE (offset) */
 void can_early_init(void);        /* pins and transceiver held passive */
 int nv_init(void);                /* 0 or -EIO (controller not answering) */
 uint32_t stack_free_bytes(void);  /* unused main stack (painted at reset) */

@@ -33,6 +33,7 @@ static const int8_t k_enc_pol[AGV_HAL_WHEELS] = BOARD_ENCODER_POLARITY;
 
 static uint32_t s_arr;        /* PWM half period in timer counts */
 static bool s_motor_ready;
+static agv_bridge_mode_t s_last_mode = AGV_BRIDGE_COAST;
 
 /* Compare values for one wheel: IN1 on the odd channel, IN2 on the even. */
 typedef struct {
@@ -129,6 +130,7 @@ void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS])
     if (mode != AGV_BRIDGE_COAST && mode != AGV_BRIDGE_BRAKE && mode != AGV_BRIDGE_DRIVE) {
         mode = AGV_BRIDGE_COAST;
     }
+    s_last_mode = mode;
     ccr_pair_t c[AGV_HAL_WHEELS];
     for (unsigned i = 0u; i < AGV_HAL_WHEELS; i++) {
         float d = (duty != NULL) ? duty[i] * (float)k_motor_pol[i] : 0.0f;
@@ -164,8 +166,14 @@ void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS])
     irq_restore(pm);
 }
 
+agv_bridge_mode_t motor_last_mode(void)
+{
+    return s_last_mode;
+}
+
 void motor_safe_off(void)
 {
+    s_last_mode = AGV_BRIDGE_COAST;
     for (unsigned k = 0u; k < 2u; k++) {
         for (uint32_t ch = 1u; ch <= 4u; ch++) {
             TIM_CCR(k_pwm_tim[k], ch) = 0u;

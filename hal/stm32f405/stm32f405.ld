@@ -4,10 +4,12 @@
  * .bss + .noinit + .fault_stack, everything the image reserves in SRAM).
  *
  * Flash sectors 2 and 3 (0x08008000, 2 x 16 KiB) hold the two parameter slots
- * (hal_nv_*), so the image lives in sectors 0-1 (32 KiB) and, if it ever
- * grows past them, continues in the first 32 KiB of sector 4. Linked with
- * --enable-non-contiguous-regions, input sections spill from .text into
- * .text_hi by themselves.
+ * (hal_nv_*), so the image is split around them: sectors 0-1 (FLASH_LO,
+ * 32 KiB) take the vector table, the HAL and the library code; sector 4
+ * (FLASH_HI, from 0x08010000) takes the control core and the application.
+ * The split is by input file because ld cannot spill sections between
+ * regions reliably (--enable-non-contiguous-regions breaks on merged string
+ * sections). The 64 KiB budget is for both parts together.
  */
 ENTRY(Reset_Handler)
 
@@ -15,7 +17,7 @@ MEMORY
 {
     FLASH_LO (rx)  : ORIGIN = 0x08000000, LENGTH = 32K  /* sectors 0-1 */
     NV_SLOTS (r)   : ORIGIN = 0x08008000, LENGTH = 32K  /* sectors 2-3, never linked */
-    FLASH_HI (rx)  : ORIGIN = 0x08010000, LENGTH = 32K  /* first half of sector 4 */
+    FLASH_HI (rx)  : ORIGIN = 0x08010000, LENGTH = 64K  /* sector 4 */
     RAM (rwx)      : ORIGIN = 0x20000000, LENGTH = 128K /* SRAM1 112 KiB + SRAM2 16 KiB */
     CCM (rw)       : ORIGIN = 0x10000000, LENGTH = 64K  /* core-coupled RAM, unused */
 }
@@ -84,14 +86,18 @@ SECTIONS
     } > RAM
     __static_ram_end = .;
 
+    /* Sectors 0-1: HAL (with start-up) and library members. */
     .text :
     {
         . = ALIGN(4);
-        *(.text .text.*)
-        *(.rodata .rodata.*)
+        *hal/stm32f405/*.o(.text .text.* .rodata .rodata.*)
+        *libm.a:*(.text .text.* .rodata .rodata.*)
+        *libc_nano.a:*(.text .text.* .rodata .rodata.*)
+        *libgcc.a:*(.text .text.* .rodata .rodata.*)
         . = ALIGN(4);
     } > FLASH_LO
 
+    /* Sector 4: everything else (control core, application). */
     .text_hi :
     {
         . = ALIGN(4);

@@ -773,13 +773,13 @@ static void test_polarity_mask(void **state)
         assert_true((r->plant.w[k] > 0.0) == (want[k] * r->plant.sign[k] > 0.0));
     }
     assert_near(r->out.twist_meas.vx_m_s, 0.3, 0.002);
-    /* The estimator sees currents in kinematic terms: the developed torques
-     * of a base at constant speed have the sign of W (viscous loss
-     * removed, rolling friction driven). Only the sign is checked. */
+    /* The estimator sees currents in kinematic terms. Free-running at
+     * constant speed the motor current only covers the viscous loss, so the
+     * physical tau_c = Kt i - b W is 0 on every wheel; a reversed wheel
+     * whose current sign were not folded would read -2 b W = -+1.29 N m.
+     * 0.05 N m: current ripple of the quantised loop. */
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        assert_true(isfinite(r->out.torques.tau_c_nm[k]));
-        assert_true((r->out.torques.tau_c_nm[k] >= -1e-3f) == (want[k] > 0.0) ||
-                    fabsf(r->out.torques.tau_c_nm[k]) < 0.05f);
+        assert_near(r->out.torques.tau_c_nm[k], 0.0, 0.05);
     }
 }
 

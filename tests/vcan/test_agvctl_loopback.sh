@@ -147,10 +147,10 @@ else
     bad "twist 0.5 0 0 (rc=$rc)" t1.frames t1.out t1.err
 fi
 # the counter nibble is (ms since epoch) & 15 at some moment of the run
-ctr=$((16#$(cut -c 16 t1.frames 2>/dev/null || echo 0)))
+# ("0F1#" + 12 hex digits, then byte 6 = frame bit << 4 | counter: char 18)
+ctr=$((16#$(cut -c 18 t1.frames 2>/dev/null || echo 0)))
 if [ $((t_after - t_before)) -ge 16 ]; then
-    echo "note - twist took $((t_after - t_before)) ms (>= 16): any counter value is consistent"
-    ok "twist counter nibble $ctr (not checkable against the clock: slow start)"
+    echo "skip - counter nibble $ctr vs the clock: agvctl took $((t_after - t_before)) ms (>= 16), every nibble is consistent"
 else
     found=0
     for ((t = t_before; t <= t_after; t++)); do
@@ -229,7 +229,7 @@ i=0
 while read -r fr; do
     i=$((i + 1))
     [ "$(e2e_check "$fr")" = ok ] || good=0
-    c=$((16#${fr:15:1}))
+    c=$((16#${fr:17:1}))
     if [ -n "$prev" ] && [ $(((c - prev + 16) % 16)) != 1 ]; then good=0; fi
     prev=$c
     if [ $i -lt 11 ]; then [[ $fr =~ ^0F1#C800000000000 ]] || good=0; else [[ $fr =~ ^0F1#000000000000 ]] || good=0; fi
@@ -285,20 +285,54 @@ else
     bad "monitor (rc=$rc)" t9.out t9.err t9.csv
 fi
 
-# 10. bad arguments are refused before touching the bus (exit 2)
-run t10a "$agvctl" --iface "$iface" twist 1 2
+# 10. a minimal PARAM responder (Python's own AF_CAN socket, standing in for
+#     the controller): a good answer is printed as 'name = value unit', a
+#     status != 0 is named and gives exit 1
+cat >responder.py <<'EOF'
+import socket, struct, sys
+s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+s.bind((sys.argv[1],))
+s.settimeout(10)
+open("responder.ready", "w").close()
+for _ in range(2):
+    while True:
+        ident, dlc, data = struct.unpack("=IB3x8s", s.recv(16))
+        if ident == 0x271 and dlc == 8:
+            break
+    op, param = data[0], data[1] | data[2] << 8
+    status, value = (0, 100.0) if param == 0x0705 else (1, 0.0)
+    payload = bytes([op, param & 0xFF, param >> 8, status]) + struct.pack("<f", value)
+    s.send(struct.pack("=IB3x8s", 0x2F1, 8, payload))   # PARAM_RSP node 1
+EOF
+"$py" responder.py "$iface" >t10.rsp.out 2>t10.rsp.err &
+rsp=$!
+for k in $(seq 1 100); do [ -e responder.ready ] && break; sleep 0.05; done
+run t10a "$agvctl" --iface "$iface" get cmd_timeout_ms --timeout 2000
 r1=$rc
-run t10b "$agvctl" --iface "$iface" set cmd_timeout_ms 5000000
+run t10b "$agvctl" --iface "$iface" get 0x0999 --timeout 2000
 r2=$rc
-run t10c "$agvctl" --iface "$iface" get no_such_param
+wait "$rsp" 2>/dev/null
+if [ $r1 = 0 ] && [ "$(cat t10a.out)" = "cmd_timeout_ms = 100 ms" ] && [ $r2 = 1 ] &&
+    grep -q 'refused: status 1 (unknown param)' t10b.err; then
+    ok "get with a responder: 'cmd_timeout_ms = 100 ms'; unknown id -> exit 1, 'status 1 (unknown param)'"
+else
+    bad "get with a responder ($r1 $r2)" t10a.out t10a.err t10b.err t10.rsp.err
+fi
+
+# 11. bad arguments are refused before touching the bus (exit 2)
+run t11a "$agvctl" --iface "$iface" twist 1 2
+r1=$rc
+run t11b "$agvctl" --iface "$iface" set cmd_timeout_ms 5000000
+r2=$rc
+run t11c "$agvctl" --iface "$iface" get no_such_param
 r3=$rc
-run t10d "$agvctl" --iface "$iface" drive turning:sideways
+run t11d "$agvctl" --iface "$iface" drive turning:sideways
 r4=$rc
-if [ $r1 = 2 ] && [ $r2 = 2 ] && [ $r3 = 2 ] && [ $r4 = 2 ] && grep -q 'outside the range' t10b.err &&
-    grep -q "unknown parameter 'no_such_param'" t10c.err && grep -q "unknown option 'sideways'" t10d.err; then
+if [ $r1 = 2 ] && [ $r2 = 2 ] && [ $r3 = 2 ] && [ $r4 = 2 ] && grep -q 'outside the range' t11b.err &&
+    grep -q "unknown parameter 'no_such_param'" t11c.err && grep -q "unknown option 'sideways'" t11d.err; then
     ok "bad arguments: exit 2 with reasons (arg count, range, unknown param, bad scenario)"
 else
-    bad "bad arguments ($r1 $r2 $r3 $r4)" t10a.err t10b.err t10c.err t10d.err
+    bad "bad arguments ($r1 $r2 $r3 $r4)" t11a.err t11b.err t11c.err t11d.err
 fi
 
 echo "$passed passed, $failed failed"

@@ -1,0 +1,77 @@
+# STM32F405 wheel-controller image (included by the top Makefile).
+#   make firmware          build/stm32f405/agv_fw.{elf,bin,hex,map} + checks
+#   make flash             program the board with openocd + ST-Link
+#   make test-target-boot  boot the same image under qemu-system-arm
+#
+# The image links the control core (src/*.c), the application (src/app/*.c)
+# and this HAL, all with CFLAGS_ARM (warnings are errors), newlib's libm and
+# the nano libc for memcpy/memset only. fw_check.py then enforces: flash use
+# <= 64 KiB, static RAM (.stack + .data + .bss + .noinit + .fault_stack)
+# <= 16 KiB, no malloc/free/printf-family or double-precision helpers in the
+# image, and the worst-case stack (call graph + interrupt nesting) within
+# the reserved main stack.
+
+FW         := $(BUILD)/stm32f405
+FW_ELF     := $(FW)/agv_fw.elf
+FW_BIN     := $(FW)/agv_fw.bin
+FW_HEX     := $(FW)/agv_fw.hex
+FW_MAP     := $(FW)/agv_fw.map
+FW_HAL_DIR := hal/stm32f405
+FW_STACK   := 4096
+FW_VERSION ?= $(shell git describe --always --dirty 2>/dev/null || echo dev)
+
+FW_APP_SRC := $(wildcard src/app/*.c)
+FW_SRC     := $(CORE_SRC) $(FW_APP_SRC) $(wildcard $(FW_HAL_DIR)/*.c)
+FW_OBJ     := $(FW_SRC:%.c=$(FW)/obj/%.o)
+FW_HDR     := $(CORE_HDR) $(wildcard $(FW_HAL_DIR)/*.h)
+
+FW_CFLAGS  := $(CFLAGS_ARM) -g -I$(FW_HAL_DIR) -fstack-usage -fcallgraph-info=su \
+              -DAGV_FW_VERSION='"$(FW_VERSION)"'
+FW_LDFLAGS := $(ARM_FLAGS) -nostdlib -T $(FW_HAL_DIR)/stm32f405.ld \
+              -Wl,--defsym=AGV_MAIN_STACK=$(FW_STACK) -Wl,--gc-sections \
+              -Wl,-Map=$(FW_MAP) \
+              -Wl,--print-memory-usage -Wl,--fatal-warnings -Wl,--no-warn-rwx-segments
+FW_LIBS    := -Wl,--start-group -lm -lc_nano -lgcc -Wl,--end-group
+ARM_PREFIX := $(ARM_CC:%gcc=%)
+
+.PHONY: firmware flash test-target-boot
+
+firmware: $(FW)/check.ok $(FW_BIN) $(FW_HEX)
+
+ifeq ($(FW_APP_SRC),)
+$(FW_ELF): fw-no-app
+.PHONY: fw-no-app
+fw-no-app:
+	@echo "firmware: src/app/*.c is empty; the image needs the application (agv_app_main)" >&2
+	@false
+endif
+
+$(FW)/obj/%.o: %.c $(FW_HDR)
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(FW_CFLAGS) -c $< -o $@
+
+$(FW_ELF): $(FW_OBJ) $(FW_HAL_DIR)/stm32f405.ld
+	$(ARM_CC) $(FW_LDFLAGS) $(FW_OBJ) $(FW_LIBS) -o $@
+	$(ARM_PREFIX)size $@
+
+# .bin spans everything loadable; the gap over the parameter sectors is
+# filled with 0xFF. Program the .elf or .hex, which leave those sectors alone.
+$(FW_BIN): $(FW_ELF)
+	$(ARM_PREFIX)objcopy -O binary --gap-fill 0xFF $< $@
+$(FW_HEX): $(FW_ELF)
+	$(ARM_PREFIX)objcopy -O ihex $< $@
+
+$(FW)/check.ok: $(FW_ELF) $(FW_HAL_DIR)/fw_check.py $(FW_HAL_DIR)/stack_check.py
+	$(PY) $(FW_HAL_DIR)/fw_check.py --elf $(FW_ELF) --objdir $(FW)/obj \
+	  --board $(FW_HAL_DIR)/board.h --tool-prefix $(ARM_PREFIX) \
+	  --flash-budget 65536 --ram-budget 16384 --report $(FW)/report.txt
+	@touch $@
+
+flash: firmware
+	openocd -f interface/stlink.cfg -f target/stm32f4x.cfg \
+	  -c "program $(FW_ELF) verify reset exit"
+
+test-target-boot: firmware
+	$(PY) tests/target/boot/test_boot.py --elf $(FW_ELF) --seconds 20
+
+TEST_SUITES += test-target-boot

@@ -1,0 +1,1380 @@
+/*
+ * Unit tests for the CAN node (src/node.c), driven through agv_node_step()
+ * with synthetic inputs, the way the application layer drives it.
+ *
+ * Frames are built with the codec (agv_encode_*) the way a host builds them:
+ * an alive counter that increments per message type and the E2E CRC; the
+ * node's replies are decoded with the codec. Inputs default to a healthy
+ * base at standstill: supply 24 V, currents 0, encoder counts constant,
+ * bus error-active. Where wheel motion is needed (so that the stall
+ * supervision does not mistake a commanded but frozen base for a locked
+ * rotor), an ideal plant moves the encoder counts at exactly the node's
+ * wheel reference of the previous tick.
+ *
+ * Truth: the protocol spec (docs/can-protocol.md, briefs), the header
+ * comments of node.h, counts of frames against the configured periods, and
+ * the parameter table's own defaults.
+ */
+#include "support/test_support.h"
+
+#include <errno.h>
+#include <string.h>
+
+#include "agv/can_protocol.h"
+#include "agv/node.h"
+#include "agv/params.h"
+
+#define NODE 1u
+#define OTHER_NODE 2u
+#define TICK_S 1e-3
+
+#define P_E2E_ENABLE 0x0703u
+#define P_E2E_WINDOW 0x0704u
+#define P_TIMEOUT_MS 0x0705u
+#define P_TIMEOUT_LATCHES 0x0706u
+#define P_KP 0x0401u
+#define P_WHEEL_RADIUS 0x0101u
+#define P_CONTROL_PERIOD 0x0409u
+
+/* ---- fixture ---------------------------------------------------------------- */
+
+typedef struct {
+    agv_node_t node;
+    agv_node_input_t in;
+    agv_node_output_t out;
+    agv_can_frame_t rx[32];
+    uint8_t rx_n;
+    /* host side alive counters */
+    uint8_t ctr_mode, ctr_twist, ctr_wheel;
+    /* ideal plant: encoder counts follow the wheel reference */
+    bool ideal_plant;
+    double enc_pos[AGV_WHEEL_COUNT];
+    double rad_per_count;
+    /* from the last step */
+    bool hb_valid;
+    agv_msg_heartbeat_t hb; /* last HEARTBEAT seen (any step) */
+    unsigned hb_count;
+    unsigned rsp_in_step;
+    agv_msg_param_t rsp; /* last PARAM_RSP seen */
+    unsigned steps;
+} fx_t;
+
+static fx_t g;
+
+static void fx_init_with(const agv_params_t *p, bool from_storage, uint16_t boot_warnings,
+                         int can_rc)
+{
+    memset(&g, 0, sizeof g);
+    agv_node_init(&g.node, p, from_storage, AGV_PRESET_DEFAULT, boot_warnings, can_rc);
+    g.in.supply_v = 24.0f;
+    g.rad_per_count = 2.0 * M_PI / ((double)p->enc_counts_per_rev * (double)p->gear_ratio);
+}
+
+static void fx_init(void)
+{
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    fx_init_with(&p, true, 0u, 0);
+}
+
+static void queue(agv_can_frame_t f)
+{
+    assert_true(g.rx_n < sizeof g.rx / sizeof g.rx[0]);
+    g.rx[g.rx_n++] = f;
+}
+
+static void step(void)
+{
+    if (g.ideal_plant) {
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            g.enc_pos[k] += (double)g.node.last.wheel_ref_rad_s[k] * TICK_S / g.rad_per_count;
+            g.in.encoder_counts[k] = (uint32_t)((uint64_t)(int64_t)floor(g.enc_pos[k]) & 0xFFFFu);
+        }
+    }
+    g.in.rx = g.rx;
+    g.in.rx_count = g.rx_n;
+    agv_node_step(&g.node, &g.in, &g.out);
+    g.rx_n = 0;
+    g.steps++;
+    assert_true(g.out.tx_count <= AGV_NODE_TX_MAX);
+    /* Outputs never drive unless ENABLED. */
+    if (g.node.state != AGV_CAN_STATE_ENABLED) {
+        assert_false(g.out.drive);
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            assert_true(g.out.duty[k] == 0.0f);
+        }
+    } else {
+        assert_true(g.out.drive);
+    }
+    g.rsp_in_step = 0;
+    for (uint8_t k = 0; k < g.out.tx_count; k++) {
+        const agv_can_frame_t *f = &g.out.tx[k];
+        uint8_t node = 0xFF;
+        agv_msg_code_t code;
+        assert_int_equal(agv_can_parse_id(f->id, &node, &code), 0);
+        assert_int_equal(node, NODE);
+        if (code == AGV_MSG_HEARTBEAT) {
+            assert_int_equal(agv_decode_heartbeat(f, &g.hb), 0);
+            g.hb_valid = true;
+            g.hb_count++;
+        } else if (code == AGV_MSG_PARAM_RSP) {
+            assert_int_equal(agv_decode_param_rsp(f, &g.rsp), 0);
+            g.rsp_in_step++;
+        }
+    }
+}
+
+static void steps(unsigned n)
+{
+    for (unsigned k = 0; k < n; k++) {
+        step();
+    }
+}
+
+/* Steps until the next HEARTBEAT (at most one period plus one). */
+static const agv_msg_heartbeat_t *next_heartbeat(void)
+{
+    const unsigned before = g.hb_count;
+    for (unsigned k = 0; k < 1100u && g.hb_count == before; k++) {
+        step();
+    }
+    assert_true(g.hb_count > before);
+    return &g.hb;
+}
+
+/* ---- host-side frame builders -------------------------------------------------- */
+
+static agv_can_frame_t mode_frame_c(agv_can_mode_t mode, uint8_t counter)
+{
+    const agv_msg_mode_cmd_t m = {.mode = mode, .counter = counter};
+    agv_can_frame_t f;
+    assert_true(agv_encode_mode_cmd(&m, NODE, &f) >= 0);
+    return f;
+}
+
+static agv_can_frame_t mode_frame(agv_can_mode_t mode) { return mode_frame_c(mode, g.ctr_mode++); }
+
+static agv_can_frame_t twist_frame_c(float vx, float vy, float wz, bool world, uint8_t counter)
+{
+    const agv_msg_twist_cmd_t m = {.vx_m_s = vx, .vy_m_s = vy, .wz_rad_s = wz,
+                                   .counter = counter, .world_frame = world};
+    agv_can_frame_t f;
+    assert_true(agv_encode_twist_cmd(&m, NODE, &f) >= 0);
+    return f;
+}
+
+static agv_can_frame_t twist_frame(float vx, float vy, float wz)
+{
+    return twist_frame_c(vx, vy, wz, false, g.ctr_twist++);
+}
+
+static agv_can_frame_t wheel_frame(const float w[AGV_WHEEL_COUNT])
+{
+    agv_msg_wheel_cmd_t m = {.counter = g.ctr_wheel++};
+    memcpy(m.w_rad_s, w, sizeof m.w_rad_s);
+    agv_can_frame_t f;
+    assert_true(agv_encode_wheel_cmd(&m, NODE, &f) >= 0);
+    return f;
+}
+
+static agv_can_frame_t param_frame(unsigned op, uint16_t id, float value)
+{
+    const agv_msg_param_t m = {.op = (agv_can_param_op_t)op, .param = id, .value = value};
+    agv_can_frame_t f;
+    assert_true(agv_encode_param_req(&m, NODE, &f) >= 0);
+    return f;
+}
+
+/* Sends one PARAM_REQ and returns the reply of that step. */
+static agv_msg_param_t param_call(unsigned op, uint16_t id, float value)
+{
+    queue(param_frame(op, id, value));
+    step();
+    assert_int_equal(g.rsp_in_step, 1);
+    assert_int_equal(g.rsp.op, op);
+    assert_int_equal(g.rsp.param, id);
+    return g.rsp;
+}
+
+static void enable(void)
+{
+    queue(mode_frame(AGV_CAN_MODE_ENABLE));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+}
+
+static uint32_t float_bits(float v)
+{
+    uint32_t b;
+    memcpy(&b, &v, sizeof b);
+    return b;
+}
+
+static bool twist_ref_is_zero(void)
+{
+    return g.node.last.twist_ref.vx_m_s == 0.0f && g.node.last.twist_ref.vy_m_s == 0.0f &&
+           g.node.last.twist_ref.wz_rad_s == 0.0f;
+}
+
+/* ---- state machine ------------------------------------------------------------------ */
+
+static void test_boot_to_idle(void **state)
+{
+    (void)state;
+    fx_init();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_BOOT);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    assert_true(g.out.state_changed);
+    assert_int_equal(g.node.faults, 0);
+    step();
+    assert_false(g.out.state_changed);
+    const agv_msg_heartbeat_t *hb = next_heartbeat();
+    assert_int_equal(hb->state, AGV_CAN_STATE_IDLE);
+    assert_int_equal(hb->faults, 0);
+    assert_int_equal(hb->protocol_version, AGV_CAN_PROTOCOL_VERSION);
+    assert_int_equal(hb->warnings & AGV_WARN_NV_DEFAULTS, 0);
+}
+
+static void test_boot_warnings_reported(void **state)
+{
+    (void)state;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    fx_init_with(&p, false, AGV_WARN_CLOCK_FALLBACK | AGV_WARN_RESET_CAUSE, 0);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE); /* warnings do not stop it */
+    const agv_msg_heartbeat_t *hb = next_heartbeat();
+    assert_true((hb->warnings & AGV_WARN_NV_DEFAULTS) != 0u);
+    assert_true((hb->warnings & AGV_WARN_CLOCK_FALLBACK) != 0u);
+    assert_true((hb->warnings & AGV_WARN_RESET_CAUSE) != 0u);
+}
+
+static void test_can_init_fault_is_persistent(void **state)
+{
+    (void)state;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    fx_init_with(&p, true, 0u, -ETIMEDOUT);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_CAN_INIT) != 0u);
+    for (int k = 0; k < 300; k++) {
+        if (k % 10 == 0) {
+            queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+            queue(mode_frame(AGV_CAN_MODE_ENABLE));
+            queue(twist_frame(0.3f, 0.0f, 0.0f));
+        }
+        step(); /* step() asserts no drive outside ENABLED */
+        assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+        assert_true((g.node.faults & AGV_FAULT_CAN_INIT) != 0u);
+    }
+    assert_true(g.node.rejects.state >= 30u); /* enable and twist refused */
+    const agv_msg_heartbeat_t *hb = next_heartbeat();
+    assert_int_equal(hb->state, AGV_CAN_STATE_FAULT);
+    assert_true((hb->faults & AGV_FAULT_CAN_INIT) != 0u);
+}
+
+static void test_config_fault(void **state)
+{
+    (void)state;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    p.wheel_radius_m = NAN; /* a corrupt set reaching init */
+    fx_init_with(&p, true, 0u, 0);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_CONFIG) != 0u);
+    /* The factory preset runs instead (telemetry stays meaningful). */
+    assert_true(agv_node_params(&g.node)->wheel_radius_m == 0.0762f);
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    queue(mode_frame(AGV_CAN_MODE_ENABLE));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+}
+
+static void test_mode_transitions(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    enable();
+    assert_true(g.out.drive);
+    assert_true(g.out.state_changed);
+    /* enable while enabled: stays */
+    queue(mode_frame(AGV_CAN_MODE_ENABLE));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    queue(mode_frame(AGV_CAN_MODE_DISABLE));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    assert_false(g.out.drive);
+    enable();
+    /* estop */
+    queue(mode_frame(AGV_CAN_MODE_ESTOP));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_false(g.out.drive);
+    assert_true((g.node.faults & AGV_FAULT_ESTOP_CMD) != 0u);
+    const agv_msg_heartbeat_t *hb = next_heartbeat();
+    assert_int_equal(hb->state, AGV_CAN_STATE_FAULT);
+    assert_true((hb->faults & AGV_FAULT_ESTOP_CMD) != 0u);
+    /* motion and enable refused in FAULT */
+    const uint32_t rs = g.node.rejects.state;
+    queue(twist_frame(0.3f, 0.0f, 0.0f));
+    step();
+    assert_int_equal(g.node.rejects.state, rs + 1u);
+    const float w[AGV_WHEEL_COUNT] = {1.0f, 1.0f, -1.0f, -1.0f};
+    queue(wheel_frame(w));
+    step();
+    assert_int_equal(g.node.rejects.state, rs + 2u);
+    queue(mode_frame(AGV_CAN_MODE_ENABLE));
+    step();
+    assert_int_equal(g.node.rejects.state, rs + 3u);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    /* disable in FAULT changes nothing */
+    queue(mode_frame(AGV_CAN_MODE_DISABLE));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    /* clear -> IDLE (not ENABLED) */
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    assert_int_equal(g.node.faults, 0);
+    hb = next_heartbeat();
+    assert_int_equal(hb->state, AGV_CAN_STATE_IDLE);
+    assert_int_equal(hb->faults, 0);
+    /* estop from IDLE as well */
+    queue(mode_frame(AGV_CAN_MODE_ESTOP));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+}
+
+static void test_estop_input(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    enable();
+    g.in.estop_input = true;
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_ESTOP_INPUT) != 0u);
+    for (int k = 0; k < 5; k++) {
+        queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT); /* still asserted */
+        assert_true((g.node.faults & AGV_FAULT_ESTOP_INPUT) != 0u);
+    }
+    g.in.estop_input = false;
+    steps(10);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT); /* latched until cleared */
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    assert_int_equal(g.node.faults, 0);
+}
+
+/* ---- E2E ------------------------------------------------------------------------------ */
+
+static void test_e2e_bad_crc(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    queue(twist_frame(0.3f, 0.0f, 0.0f));
+    step();
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+    /* Corrupted frames every 10 ms: CRC byte wrong, or a payload bit
+     * flipped under the original CRC. Counted, not acted on, and they do not
+     * feed the watchdog. */
+    unsigned sent = 0;
+    for (unsigned k = 1; k <= 150; k++) {
+        if (k % 10 == 0) {
+            agv_can_frame_t f = twist_frame(0.9f, 0.0f, 0.0f);
+            if ((k / 10) % 2 == 0) {
+                f.data[7] ^= 0x5Au;
+            } else {
+                f.data[0] ^= 0x01u;
+            }
+            queue(f);
+            sent++;
+        }
+        step();
+        assert_near(g.node.cmd_twist.vx_m_s, 0.3, 1e-7);
+        if (k < 100) {
+            assert_false(g.node.timed_out);
+        }
+    }
+    assert_int_equal(g.node.rejects.crc, sent);
+    assert_true(g.node.timed_out);
+    assert_int_equal(g.node.cmd_timeouts, 1);
+    const agv_msg_heartbeat_t *hb = next_heartbeat();
+    assert_true((hb->warnings & AGV_WARN_CMD_TIMEOUT) != 0u);
+    assert_true((hb->warnings & AGV_WARN_CMD_REJECTED) != 0u);
+    /* A corrupted estop is not acted on either. */
+    agv_can_frame_t f = mode_frame(AGV_CAN_MODE_ESTOP);
+    f.data[2] ^= 0x01u;
+    queue(f);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    assert_int_equal(g.node.rejects.crc, sent + 1u);
+    /* The E2E counter also appears in BUS_STATUS (rej_crc). */
+    bool seen = false;
+    for (unsigned k = 0; k < 200u && !seen; k++) {
+        step();
+        for (uint8_t j = 0; j < g.out.tx_count; j++) {
+            agv_msg_bus_status_t bs;
+            if (agv_decode_bus_status(&g.out.tx[j], &bs) == 0) {
+                assert_int_equal(bs.rej_crc, sent + 1u);
+                seen = true;
+            }
+        }
+    }
+    assert_true(seen);
+}
+
+static void test_e2e_counter(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    /* vx encodes which frame got applied. */
+    queue(twist_frame_c(0.005f, 0, 0, false, 5)); /* first after enable: any counter */
+    step();
+    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    queue(twist_frame_c(0.105f, 0, 0, false, 5)); /* repeated */
+    step();
+    assert_int_equal(g.node.rejects.counter, 1);
+    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    queue(twist_frame_c(0.009f, 0, 0, false, 9)); /* delta 4 > window 3 */
+    step();
+    assert_int_equal(g.node.rejects.counter, 2);
+    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    queue(twist_frame_c(0.008f, 0, 0, false, 8)); /* delta 3: accepted */
+    step();
+    assert_near(g.node.cmd_twist.vx_m_s, 0.008, 1e-7);
+    for (uint8_t c = 9; c <= 15; c++) {
+        queue(twist_frame_c(0.001f * c, 0, 0, false, c));
+        step();
+        assert_near(g.node.cmd_twist.vx_m_s, 0.001 * c, 1e-7); /* decode: raw / 1000 */
+    }
+    queue(twist_frame_c(0.016f, 0, 0, false, 0)); /* wrap 15 -> 0 */
+    step();
+    assert_near(g.node.cmd_twist.vx_m_s, 0.016, 1e-7);
+    queue(twist_frame_c(0.017f, 0, 0, false, 1));
+    step();
+    assert_near(g.node.cmd_twist.vx_m_s, 0.017, 1e-7);
+    queue(twist_frame_c(0.099f, 0, 0, false, 15)); /* going back: delta 14 */
+    step();
+    assert_int_equal(g.node.rejects.counter, 3);
+    assert_int_equal(g.node.rejects.crc, 0);
+    /* Window 1: only the very next counter. */
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_E2E_WINDOW, 1.0f).status, AGV_CAN_PST_OK);
+    queue(twist_frame_c(0.099f, 0, 0, false, 3)); /* delta 2 */
+    step();
+    assert_int_equal(g.node.rejects.counter, 4);
+    queue(twist_frame_c(0.002f, 0, 0, false, 2));
+    step();
+    assert_near(g.node.cmd_twist.vx_m_s, 0.002, 1e-7);
+    /* The three message types keep separate counters: a WHEEL_CMD and a
+     * MODE_CMD with counter 2 are not "repeated". */
+    const float w[AGV_WHEEL_COUNT] = {0.5f, 0.5f, -0.5f, -0.5f};
+    agv_msg_wheel_cmd_t wm = {.counter = 2};
+    memcpy(wm.w_rad_s, w, sizeof w);
+    agv_can_frame_t f;
+    assert_true(agv_encode_wheel_cmd(&wm, NODE, &f) >= 0);
+    queue(f);
+    step();
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_WHEELS);
+    assert_int_equal(g.node.rejects.counter, 4);
+}
+
+/* After more than cmd_timeout_ms without an accepted frame of a type, the
+ * next good frame re-synchronises (a restarted host). Within the timeout a
+ * jump is still refused. */
+static void test_e2e_resync_after_silence(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    queue(twist_frame_c(0.01f, 0, 0, false, 3));
+    step();
+    steps(50);
+    queue(twist_frame_c(0.02f, 0, 0, false, 10)); /* jump within the timeout */
+    step();
+    assert_int_equal(g.node.rejects.counter, 1);
+    steps(60); /* 111 ms since the accepted frame */
+    queue(twist_frame_c(0.03f, 0, 0, false, 10));
+    step();
+    assert_int_equal(g.node.rejects.counter, 1);
+    assert_near(g.node.cmd_twist.vx_m_s, 0.03, 1e-7);
+}
+
+static void test_e2e_disabled_by_parameter(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    /* e2e_enable is not LIVE: refused while enabled, taken in IDLE. */
+    enable();
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_E2E_ENABLE, 0.0f).status,
+                     AGV_CAN_PST_READ_ONLY_WHILE_ENABLED);
+    queue(mode_frame(AGV_CAN_MODE_DISABLE));
+    step();
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_E2E_ENABLE, 0.0f).status, AGV_CAN_PST_OK);
+    assert_true(g.rsp.value == 0.0f);
+    /* Any counter and any CRC now. */
+    agv_can_frame_t f = mode_frame_c(AGV_CAN_MODE_ENABLE, 0);
+    f.data[2] = 0x00u;
+    queue(f);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    for (int k = 0; k < 10; k++) {
+        agv_can_frame_t t = twist_frame_c(0.01f * (float)(k + 1), 0, 0, false, 7);
+        t.data[7] = (uint8_t)(0x11u * (unsigned)k); /* arbitrary CRC byte */
+        queue(t);
+        step();
+        assert_near(g.node.cmd_twist.vx_m_s, 0.01 * (k + 1), 1e-7);
+    }
+    assert_int_equal(g.node.rejects.crc, 0);
+    assert_int_equal(g.node.rejects.counter, 0);
+    /* Re-enabled: checks apply again. */
+    queue(mode_frame_c(AGV_CAN_MODE_DISABLE, 9));
+    step();
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_E2E_ENABLE, 1.0f).status, AGV_CAN_PST_OK);
+    f = mode_frame_c(AGV_CAN_MODE_ENABLE, 4);
+    f.data[2] ^= 0xFFu;
+    queue(f);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    assert_int_equal(g.node.rejects.crc, 1);
+}
+
+/* ---- frame filtering ----------------------------------------------------------------- */
+
+static void test_dlc_unknown_and_foreign(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    enable();
+    /* Wrong DLC: counted as such (not as CRC). */
+    agv_can_frame_t f = twist_frame(0.3f, 0.0f, 0.0f);
+    f.dlc = 7;
+    queue(f);
+    f = mode_frame(AGV_CAN_MODE_DISABLE);
+    f.dlc = 8;
+    queue(f);
+    f = param_frame(AGV_CAN_OP_READ, P_KP, 0.0f);
+    f.dlc = 4;
+    queue(f);
+    step();
+    assert_int_equal(g.node.rejects.dlc, 3);
+    assert_int_equal(g.node.rejects.crc, 0);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    assert_int_equal(g.rsp_in_step, 0);
+
+    /* Our node id but a code we only send, or no message at all. */
+    agv_can_frame_t u = {.id = agv_can_id(NODE, AGV_MSG_BODY_TWIST), .dlc = 8};
+    queue(u);
+    u.id = agv_can_id(NODE, AGV_MSG_HEARTBEAT);
+    queue(u);
+    u.id = agv_can_id(NODE, (agv_msg_code_t)0x11);
+    assert_true(u.id != 0u);
+    queue(u);
+    step();
+    assert_int_equal(g.node.rejects.unknown, 3);
+
+    /* Reserved bits set under a valid CRC: a range reject. */
+    f = twist_frame(0.2f, 0.0f, 0.0f);
+    f.data[6] |= 0x80u; /* bit 55: reserved u3 @53 */
+    f.data[7] = agv_e2e_crc(f.id, f.data, f.dlc, 7);
+    queue(f);
+    step();
+    assert_int_equal(g.node.rejects.range, 1);
+    assert_true(g.node.cmd_twist.vx_m_s != 0.2f);
+
+    /* Another controller's commands and other devices' traffic: ignored
+     * and not counted. */
+    const agv_node_rejects_t before = g.node.rejects;
+    const agv_msg_mode_cmd_t m = {.mode = AGV_CAN_MODE_ESTOP, .counter = 1};
+    assert_true(agv_encode_mode_cmd(&m, OTHER_NODE, &f) >= 0);
+    queue(f);
+    const agv_msg_twist_cmd_t t = {.vx_m_s = 0.5f, .counter = 1};
+    assert_true(agv_encode_twist_cmd(&t, OTHER_NODE, &f) >= 0);
+    queue(f);
+    f.id = agv_can_id(OTHER_NODE, AGV_MSG_BODY_TWIST);
+    queue(f);
+    const uint16_t foreign[] = {0x181u, 0x701u, 0x000u, 0x080u, 0x601u, 0x7E5u,
+                                0x7F1u /* code nibble 0x0F */, 0x7FFu, 0x0171u | 0x800u};
+    for (size_t k = 0; k < sizeof foreign / sizeof foreign[0]; k++) {
+        agv_can_frame_t x = {.id = foreign[k], .dlc = 8};
+        queue(x);
+    }
+    step();
+    assert_memory_equal(&g.node.rejects, &before, sizeof before);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    /* Every twist of this test was refused: nothing is commanded. */
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
+    assert_true(twist_ref_is_zero());
+}
+
+static void test_rx_max_per_tick(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    for (int k = 0; k < 20; k++) {
+        agv_can_frame_t f = twist_frame(0.1f, 0.0f, 0.0f);
+        f.data[7] ^= 0xFFu;
+        queue(f);
+    }
+    step();
+    assert_int_equal(g.node.rejects.crc, AGV_NODE_RX_MAX);
+}
+
+static void test_can_filter(void **state)
+{
+    (void)state;
+    uint16_t match = 0;
+    uint16_t mask = 0;
+    agv_node_can_filter(NODE, &match, &mask);
+    for (unsigned code = 0; code <= 0x1Eu; code++) {
+        if ((code & 0x0Fu) == 0x0Fu) {
+            continue;
+        }
+        const uint16_t ours = agv_can_id(NODE, (agv_msg_code_t)code);
+        const uint16_t theirs = agv_can_id(OTHER_NODE, (agv_msg_code_t)code);
+        assert_true((ours & mask) == match);
+        assert_false((theirs & mask) == match);
+    }
+    assert_false((0x181u & mask) == match); /* CANopen TPDO1 of node 1 */
+    assert_false((0x701u & mask) == match); /* CANopen heartbeat of node 1 */
+    assert_false((0x601u & mask) == match); /* CANopen SDO of node 1 */
+}
+
+/* ---- watchdog --------------------------------------------------------------------------- */
+
+static void test_watchdog_timeout_and_resume(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    queue(twist_frame(0.3f, 0.0f, 0.0f));
+    step(); /* the command arrives at t0 */
+    for (unsigned k = 1; k < 100; k++) {
+        step();
+        assert_false(g.node.timed_out);
+        assert_true((g.node.last.limited_by & AGV_LIMIT_STOPPING) == 0u);
+    }
+    /* Ramping at 1 m/s^2 for 0.1 s: 0.1 m/s (float ramp accumulation). */
+    assert_near(g.node.last.twist_ref.vx_m_s, 0.1, 2e-3);
+    steps(2); /* > 100 ms without a command */
+    assert_true(g.node.timed_out);
+    assert_int_equal(g.node.cmd_timeouts, 1);
+    assert_true((g.node.last.limited_by & AGV_LIMIT_STOPPING) != 0u);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED); /* not latched by default */
+    /* Down at stop_decel 1.5 m/s^2: 0.1 m/s in about 67 ms. */
+    double prev = (double)g.node.last.twist_ref.vx_m_s;
+    unsigned to_zero = 0;
+    for (unsigned k = 0; k < 100; k++) {
+        step();
+        const double vx = (double)g.node.last.twist_ref.vx_m_s;
+        assert_true(vx <= prev && prev - vx <= 1.5e-3 + 1e-6);
+        if (vx == 0.0 && to_zero == 0) {
+            to_zero = k + 1;
+        }
+        prev = vx;
+    }
+    assert_in_range(to_zero, 60, 70);
+    assert_true(twist_ref_is_zero());
+    const agv_msg_heartbeat_t *hb = next_heartbeat();
+    assert_true((hb->warnings & AGV_WARN_CMD_TIMEOUT) != 0u);
+    assert_true((hb->limited_by & AGV_LIMIT_STOPPING) != 0u);
+    assert_int_equal(g.node.cmd_timeouts, 1); /* counted once per timeout */
+    /* A fresh command resumes. */
+    queue(twist_frame(0.3f, 0.0f, 0.0f));
+    step();
+    assert_false(g.node.timed_out);
+    steps(50);
+    assert_true(g.node.last.twist_ref.vx_m_s > 0.04f);
+    hb = next_heartbeat();
+    assert_int_equal(hb->warnings & AGV_WARN_CMD_TIMEOUT, 0);
+    /* DIAG carries cmd_timeouts. */
+    bool seen = false;
+    for (unsigned k = 0; k < 200u && !seen; k++) {
+        if (k % 20 == 0) {
+            queue(twist_frame(0.3f, 0.0f, 0.0f));
+        }
+        step();
+        for (uint8_t j = 0; j < g.out.tx_count; j++) {
+            agv_msg_diag_t dg;
+            if (agv_decode_diag(&g.out.tx[j], &dg) == 0) {
+                assert_int_equal(dg.cmd_timeouts, 1);
+                assert_near(dg.supply_v, 24.0, 0.005);
+                seen = true;
+            }
+        }
+    }
+    assert_true(seen);
+    /* Commands every 20 ms never time out. */
+    for (unsigned k = 0; k < 1000; k++) {
+        if (k % 20 == 0) {
+            queue(twist_frame(0.3f, 0.0f, 0.0f));
+        }
+        step();
+        assert_false(g.node.timed_out);
+    }
+    assert_int_equal(g.node.cmd_timeouts, 1);
+}
+
+static void test_watchdog_timeout_parameter_and_latch(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_TIMEOUT_MS, 50.0f).status, AGV_CAN_PST_OK);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_TIMEOUT_LATCHES, 1.0f).status,
+                     AGV_CAN_PST_OK);
+    enable();
+    queue(twist_frame(0.3f, 0.0f, 0.0f));
+    step();
+    steps(48);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    steps(3);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_CMD_TIMEOUT) != 0u);
+    assert_false(g.out.drive);
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+}
+
+static void test_twist_in_idle_not_applied(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    queue(twist_frame(0.3f, 0.0f, 0.0f));
+    step();
+    assert_int_equal(g.node.rejects.state, 1);
+    const float w[AGV_WHEEL_COUNT] = {1.0f, 1.0f, -1.0f, -1.0f};
+    queue(wheel_frame(w));
+    step();
+    assert_int_equal(g.node.rejects.state, 2);
+    enable();
+    for (unsigned k = 0; k < 300; k++) {
+        if (k % 50 == 0) {
+            queue(mode_frame(AGV_CAN_MODE_ENABLE)); /* keeps the watchdog fed */
+        }
+        step();
+        assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
+        assert_true(twist_ref_is_zero());
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            assert_true(g.node.last.wheel_ref_rad_s[i] == 0.0f);
+        }
+    }
+    /* A twist while enabled is applied. */
+    queue(twist_frame(0.3f, 0.0f, 0.0f));
+    step();
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+    assert_true(g.node.last.twist_ref.vx_m_s > 0.0f);
+}
+
+static void test_wheel_cmd_and_clamp(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    const float w[AGV_WHEEL_COUNT] = {2.0f, -1.0f, 3.0f, 0.5f};
+    for (unsigned k = 0; k < 600; k++) {
+        if (k % 20 == 0) {
+            queue(wheel_frame(w));
+        }
+        step();
+    }
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_WHEELS);
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        assert_near(g.node.last.wheel_ref_rad_s[i], w[i], 1e-5);
+    }
+    assert_int_equal(g.node.rejects.clamped, 0);
+    /* Beyond the 12.5 rad/s limit: accepted, counted as clamped, saturated. */
+    const float big[AGV_WHEEL_COUNT] = {20.0f, -10.0f, 5.0f, 0.0f};
+    queue(wheel_frame(big));
+    step();
+    assert_int_equal(g.node.rejects.clamped, 1);
+    assert_true((g.node.last.limited_by & AGV_LIMIT_WHEEL_SPEED) != 0u);
+    /* A twist beyond the limit too: vx = 2 m/s needs 26 rad/s. */
+    queue(twist_frame(2.0f, 0.0f, 0.0f));
+    step();
+    assert_int_equal(g.node.rejects.clamped, 2);
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+}
+
+/* ---- parameter service ------------------------------------------------------------------- */
+
+static void test_param_read_every_entry(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    for (size_t i = 0; i < agv_param_count(); i++) {
+        const agv_param_desc_t *d = agv_param_desc_at(i);
+        const agv_msg_param_t r = param_call(AGV_CAN_OP_READ, d->id, 0.0f);
+        assert_int_equal(r.status, AGV_CAN_PST_OK);
+        assert_int_equal(float_bits(r.value), float_bits(d->default_value));
+    }
+    /* Also while enabled (reads are always allowed). */
+    enable();
+    const agv_msg_param_t r = param_call(AGV_CAN_OP_READ, P_WHEEL_RADIUS, 0.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_OK);
+    assert_true(r.value == 0.0762f);
+}
+
+static void test_param_write_statuses(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    agv_msg_param_t r = param_call(AGV_CAN_OP_WRITE, P_KP, 2.5f);
+    assert_int_equal(r.status, AGV_CAN_PST_OK);
+    assert_true(r.value == 2.5f);
+    assert_true(g.node.control_cfg.pid.kp_v_s_rad == 2.5f); /* applied */
+    r = param_call(AGV_CAN_OP_READ, P_KP, 0.0f);
+    assert_true(r.value == 2.5f);
+
+    r = param_call(AGV_CAN_OP_WRITE, P_KP, 2000.0f); /* max 1000 */
+    assert_int_equal(r.status, AGV_CAN_PST_OUT_OF_RANGE);
+    assert_true(r.value == 2.5f); /* reply carries the value in force */
+    r = param_call(AGV_CAN_OP_WRITE, P_KP, -1.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_OUT_OF_RANGE);
+
+    const uint32_t range_before = g.node.rejects.range;
+    r = param_call(AGV_CAN_OP_WRITE, P_KP, NAN);
+    assert_int_equal(r.status, AGV_CAN_PST_NOT_A_NUMBER);
+    assert_int_equal(g.node.rejects.range, range_before + 1u);
+    assert_true(r.value == 2.5f);
+    r = param_call(AGV_CAN_OP_WRITE, P_KP, INFINITY);
+    assert_int_equal(r.status, AGV_CAN_PST_NOT_A_NUMBER);
+
+    r = param_call(AGV_CAN_OP_WRITE, 0x0403u, 0.5f); /* kd: fine */
+    assert_int_equal(r.status, AGV_CAN_PST_OK);
+    r = param_call(AGV_CAN_OP_WRITE, 0x0303u, 24.0f); /* counter bits 16/32 only */
+    assert_int_equal(r.status, AGV_CAN_PST_OUT_OF_RANGE);
+    r = param_call(AGV_CAN_OP_WRITE, 0x0301u, 4096.5f); /* U32 not integral */
+    assert_int_equal(r.status, AGV_CAN_PST_OUT_OF_RANGE);
+
+    r = param_call(AGV_CAN_OP_READ, 0x9999u, 0.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_UNKNOWN_PARAM);
+    r = param_call(AGV_CAN_OP_WRITE, 0x9999u, 1.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_UNKNOWN_PARAM);
+    r = param_call(7u, P_KP, 1.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_BAD_OP);
+    r = param_call(0xFFu, P_KP, 1.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_BAD_OP);
+    assert_true(agv_node_params(&g.node)->pid_kp == 2.5f);
+
+    /* Enabled: LIVE parameters yes, others 3. */
+    enable();
+    r = param_call(AGV_CAN_OP_WRITE, P_WHEEL_RADIUS, 0.08f);
+    assert_int_equal(r.status, AGV_CAN_PST_READ_ONLY_WHILE_ENABLED);
+    assert_true(r.value == 0.0762f);
+    r = param_call(AGV_CAN_OP_WRITE, 0x0201u, 0.2f); /* motor R */
+    assert_int_equal(r.status, AGV_CAN_PST_READ_ONLY_WHILE_ENABLED);
+    r = param_call(AGV_CAN_OP_WRITE, P_KP, 3.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_OK);
+    assert_true(g.node.control_cfg.pid.kp_v_s_rad == 3.0f);
+    r = param_call(AGV_CAN_OP_SAVE, 0u, 0.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_READ_ONLY_WHILE_ENABLED);
+    assert_false(g.out.save_params);
+    r = param_call(AGV_CAN_OP_RESTORE_DEFAULTS, 0u, 0.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_READ_ONLY_WHILE_ENABLED);
+    assert_true(agv_node_params(&g.node)->pid_kp == 3.0f);
+}
+
+static void test_param_save_and_restore(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_KP, 2.5f).status, AGV_CAN_PST_OK);
+    /* save: request to the application, no reply yet */
+    queue(param_frame(AGV_CAN_OP_SAVE, 0u, 0.0f));
+    step();
+    assert_true(g.out.save_params);
+    assert_int_equal(g.rsp_in_step, 0);
+    assert_true(agv_node_params(&g.node)->pid_kp == 2.5f); /* what gets stored */
+    step();
+    assert_false(g.out.save_params);
+    assert_int_equal(g.rsp_in_step, 0);
+    agv_node_storage_done(&g.node, 0);
+    step();
+    assert_int_equal(g.rsp_in_step, 1);
+    assert_int_equal(g.rsp.op, AGV_CAN_OP_SAVE);
+    assert_int_equal(g.rsp.status, AGV_CAN_PST_OK);
+    step();
+    assert_int_equal(g.rsp_in_step, 0); /* answered once */
+
+    /* storage error */
+    queue(param_frame(AGV_CAN_OP_SAVE, 0u, 0.0f));
+    step();
+    assert_true(g.out.save_params);
+    agv_node_storage_done(&g.node, -EIO);
+    step();
+    assert_int_equal(g.rsp_in_step, 1);
+    assert_int_equal(g.rsp.op, AGV_CAN_OP_SAVE);
+    assert_int_equal(g.rsp.status, AGV_CAN_PST_STORAGE_ERROR);
+
+    /* A completion nobody asked for is ignored. */
+    agv_node_storage_done(&g.node, 0);
+    step();
+    assert_int_equal(g.rsp_in_step, 0);
+
+    /* restore_defaults */
+    agv_msg_param_t r = param_call(AGV_CAN_OP_RESTORE_DEFAULTS, 0u, 0.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_OK);
+    r = param_call(AGV_CAN_OP_READ, P_KP, 0.0f);
+    assert_true(r.value == 1.0f);
+    assert_true(g.node.control_cfg.pid.kp_v_s_rad == 1.0f);
+}
+
+/* control_period_us is the tick the application configured at boot
+ * (hal_tick_configure); writing it must not desynchronise the control
+ * step's dt from the real tick. Truth: with counts advancing 61 per 1 ms
+ * tick the measured speed is 61 * rad_per_count / 1 ms = 3.899 rad/s. */
+static void test_control_period_write_keeps_tick(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    const double rpc = g.rad_per_count;
+    const double want = 61.0 * rpc / TICK_S;
+    for (unsigned k = 0; k < 300; k++) {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            g.in.encoder_counts[i] += 61u;
+        }
+        step();
+    }
+    assert_near(g.node.last.wheel_rad_s[0], want, 1e-3 * want);
+    const agv_msg_param_t r = param_call(AGV_CAN_OP_WRITE, P_CONTROL_PERIOD, 2000.0f);
+    assert_int_equal(r.status, AGV_CAN_PST_OK); /* stored, applies after reboot */
+    for (unsigned k = 0; k < 300; k++) {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            g.in.encoder_counts[i] += 61u;
+        }
+        step();
+    }
+    assert_near(g.node.last.wheel_rad_s[0], want, 1e-3 * want);
+    assert_near(g.node.control_cfg.dt_s, 1e-3, 1e-9);
+}
+
+/* ---- telemetry ------------------------------------------------------------------------------- */
+
+typedef struct {
+    unsigned count[0x20];
+    unsigned max_per_tick;
+    unsigned max_same_code_per_tick;
+} tally_t;
+
+static tally_t run_tally(unsigned n)
+{
+    tally_t t;
+    memset(&t, 0, sizeof t);
+    for (unsigned k = 0; k < n; k++) {
+        step();
+        unsigned here[0x20] = {0};
+        for (uint8_t j = 0; j < g.out.tx_count; j++) {
+            const agv_can_frame_t *f = &g.out.tx[j];
+            agv_msg_code_t code;
+            assert_int_equal(agv_can_parse_id(f->id, NULL, &code), 0);
+            assert_true((unsigned)code < 0x20u);
+            const agv_can_msg_desc_t *d = agv_can_msg_find(code);
+            assert_non_null(d);
+            assert_int_equal(f->dlc, d->dlc);
+            t.count[code]++;
+            here[code]++;
+            if (here[code] > t.max_same_code_per_tick) {
+                t.max_same_code_per_tick = here[code];
+            }
+        }
+        if (g.out.tx_count > t.max_per_tick) {
+            t.max_per_tick = g.out.tx_count;
+        }
+    }
+    return t;
+}
+
+static const agv_msg_code_t ten_ms_codes[] = {
+    AGV_MSG_WHEEL_REF,     AGV_MSG_WHEEL_SPEED, AGV_MSG_WHEEL_TORQUE, AGV_MSG_MOTOR_VOLTAGE,
+    AGV_MSG_MOTOR_CURRENT, AGV_MSG_BODY_TWIST,  AGV_MSG_BODY_FORCE,   AGV_MSG_ODOM_POSE,
+};
+
+static void test_telemetry_schedule(void **state)
+{
+    (void)state;
+    fx_init();
+    steps(3);
+    /* Any 1000 consecutive 1 ms ticks: the configured rates exactly. */
+    tally_t t = run_tally(1000);
+    assert_int_equal(t.count[AGV_MSG_HEARTBEAT], 10);
+    for (size_t k = 0; k < sizeof ten_ms_codes / sizeof ten_ms_codes[0]; k++) {
+        assert_int_equal(t.count[ten_ms_codes[k]], 100);
+    }
+    assert_int_equal(t.count[AGV_MSG_BUS_STATUS], 10);
+    assert_int_equal(t.count[AGV_MSG_DIAG], 10);
+    assert_int_equal(t.count[AGV_MSG_PARAM_RSP], 0);
+    unsigned total = 0;
+    for (unsigned c = 0; c < 0x20u; c++) {
+        total += t.count[c];
+    }
+    assert_int_equal(total, 10 + 800 + 10 + 10);
+    assert_true(t.max_per_tick <= AGV_NODE_TX_MAX);
+    print_message("telemetry: at most %u frames per tick\n", t.max_per_tick);
+    assert_int_equal(g.node.tx_dropped, 0);
+    /* A burst of 16 requests in one tick: at most AGV_NODE_TX_MAX frames
+     * leave, the rest are counted as dropped. */
+    const uint32_t dropped0 = g.node.tx_dropped;
+    for (int k = 0; k < AGV_NODE_RX_MAX; k++) {
+        queue(param_frame(AGV_CAN_OP_READ, P_KP, 0.0f));
+    }
+    step();
+    assert_int_equal(g.out.tx_count, AGV_NODE_TX_MAX);
+    assert_true(g.node.tx_dropped >= dropped0 + (uint32_t)(AGV_NODE_RX_MAX - AGV_NODE_TX_MAX));
+    /* The same in ENABLED and in FAULT. */
+    enable();
+    t = run_tally(1000);
+    assert_int_equal(t.count[AGV_MSG_HEARTBEAT], 10);
+    assert_int_equal(t.count[AGV_MSG_WHEEL_SPEED], 100);
+    queue(mode_frame(AGV_CAN_MODE_ESTOP));
+    t = run_tally(1000);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_int_equal(t.count[AGV_MSG_HEARTBEAT], 10);
+    assert_int_equal(t.count[AGV_MSG_ODOM_POSE], 100);
+}
+
+static void test_telemetry_period_change(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0902u, 20.0f).status, AGV_CAN_PST_OK);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0909u, 0.0f).status, AGV_CAN_PST_OK);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0901u, 50.0f).status, AGV_CAN_PST_OK);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x090Au, 1000.0f).status, AGV_CAN_PST_OK);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x090Bu, 0.0f).status, AGV_CAN_PST_OK);
+    /* heartbeat cannot be switched off (min 10 ms) */
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0901u, 0.0f).status,
+                     AGV_CAN_PST_OUT_OF_RANGE);
+    steps(1000); /* let the old schedule run out */
+    tally_t t = run_tally(1000);
+    assert_int_equal(t.count[AGV_MSG_WHEEL_REF], 50);
+    assert_int_equal(t.count[AGV_MSG_ODOM_POSE], 0);
+    assert_int_equal(t.count[AGV_MSG_HEARTBEAT], 20);
+    assert_int_equal(t.count[AGV_MSG_BUS_STATUS], 1);
+    assert_int_equal(t.count[AGV_MSG_DIAG], 0);
+    assert_int_equal(t.count[AGV_MSG_WHEEL_SPEED], 100);
+    /* Back on after a long pause: no burst of the missed frames. */
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0909u, 10.0f).status, AGV_CAN_PST_OK);
+    t = run_tally(1000);
+    assert_true(t.max_same_code_per_tick <= 1u);
+    assert_in_range(t.count[AGV_MSG_ODOM_POSE], 99, 101);
+    t = run_tally(1000);
+    assert_int_equal(t.count[AGV_MSG_ODOM_POSE], 100);
+}
+
+static void test_heartbeat_counter_and_content(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    const agv_msg_heartbeat_t *hb = next_heartbeat();
+    uint8_t prev = hb->counter;
+    for (int k = 0; k < 40; k++) {
+        hb = next_heartbeat();
+        assert_int_equal(hb->counter, (uint8_t)((prev + 1u) & 0x0Fu));
+        assert_int_equal(hb->state, g.node.state);
+        assert_int_equal(hb->protocol_version, 1);
+        prev = hb->counter;
+    }
+}
+
+/* Telemetry content follows the control step (decoded with the codec;
+ * tolerance = one LSB of each signal). */
+static void test_telemetry_content(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    for (unsigned k = 0; k < 800; k++) {
+        if (k % 20 == 0) {
+            queue(twist_frame(0.3f, 0.0f, 0.0f));
+        }
+        step();
+    }
+    bool ref_seen = false;
+    bool odom_seen = false;
+    for (unsigned k = 0; k < 20; k++) {
+        step();
+        for (uint8_t j = 0; j < g.out.tx_count; j++) {
+            agv_msg_wheel_speeds_t ws;
+            agv_msg_odom_pose_t op;
+            if (agv_can_parse_id(g.out.tx[j].id, NULL, NULL) != 0) {
+                continue;
+            }
+            if (g.out.tx[j].id == agv_can_id(NODE, AGV_MSG_WHEEL_REF)) {
+                assert_int_equal(agv_decode_wheel_ref(&g.out.tx[j], &ws), 0);
+                const double w = 0.3 / 0.0762;
+                assert_near(ws.w_rad_s[0], w, 0.001);
+                assert_near(ws.w_rad_s[1], w, 0.001);
+                assert_near(ws.w_rad_s[2], -w, 0.001);
+                assert_near(ws.w_rad_s[3], -w, 0.001);
+                ref_seen = true;
+            } else if (g.out.tx[j].id == agv_can_id(NODE, AGV_MSG_ODOM_POSE)) {
+                assert_int_equal(agv_decode_odom_pose(&g.out.tx[j], &op), 0);
+                assert_near(op.x_m, g.node.last.pose.x_m, 1e-4);
+                assert_true(op.x_m > 0.1f);
+                odom_seen = true;
+            }
+        }
+    }
+    assert_true(ref_seen && odom_seen);
+}
+
+/* ---- supervision ------------------------------------------------------------------------------ */
+
+static void expect_fault_then_clear(uint16_t bit)
+{
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & bit) != 0u);
+}
+
+static void test_supply_and_sensor_faults(void **state)
+{
+    (void)state;
+    struct {
+        float supply;
+        float current;
+        bool tick_late;
+        uint16_t fault;
+    } cases[] = {
+        {17.0f, 0.0f, false, AGV_FAULT_UNDERVOLTAGE},
+        {31.0f, 0.0f, false, AGV_FAULT_OVERVOLTAGE},
+        {NAN, 0.0f, false, AGV_FAULT_SENSOR},
+        {24.0f, NAN, false, AGV_FAULT_SENSOR},
+        {24.0f, 0.0f, true, AGV_FAULT_TICK},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        for (int from_enabled = 0; from_enabled < 2; from_enabled++) {
+            fx_init();
+            step();
+            if (from_enabled) {
+                enable();
+            }
+            g.in.supply_v = cases[c].supply;
+            g.in.current_a[2] = cases[c].current;
+            g.in.tick_late = cases[c].tick_late;
+            expect_fault_then_clear(cases[c].fault);
+            assert_false(g.out.drive); /* in that very tick */
+            /* clear refused while the condition lasts */
+            queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+            step();
+            assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+            /* condition gone: still latched, then cleared */
+            g.in.supply_v = 24.0f;
+            g.in.current_a[2] = 0.0f;
+            g.in.tick_late = false;
+            steps(5);
+            assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+            queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+            step();
+            assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+        }
+    }
+    /* Limits are the parameters' (18 V / 30 V): just inside is fine. */
+    fx_init();
+    step();
+    g.in.supply_v = 18.0f;
+    steps(5);
+    g.in.supply_v = 30.0f;
+    steps(5);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+}
+
+static void test_overcurrent_debounce(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    enable();
+    for (int k = 0; k < 5; k++) {
+        g.in.current_a[1] = (k % 2 == 0) ? 121.0f : -121.0f; /* one sample */
+        step();
+        g.in.current_a[1] = 0.0f;
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    }
+    g.in.current_a[1] = 120.0f; /* at the limit is not above it */
+    steps(5);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    g.in.current_a[3] = -121.0f;
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_OVERCURRENT) != 0u);
+}
+
+/* Enabled, twist commanded, encoder counts frozen: a locked rotor or dead
+ * encoder. The loop drives the wheel as hard as its window allows (with
+ * the default 60 A current limit at standstill that is R I_max = 10.5 V,
+ * duty 0.44) and the node must trip STALL after 0.5 s of it. */
+static void test_stall(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    enable();
+    unsigned k = 0;
+    for (; k < 2000 && g.node.state == AGV_CAN_STATE_ENABLED; k++) {
+        if (k % 20 == 0) {
+            queue(twist_frame(0.5f, 0.0f, 0.0f));
+        }
+        step();
+    }
+    print_message("stall: FAULT after %u ms\n", k);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_STALL) != 0u);
+    assert_in_range(k, 500, 700);
+    /* Same with the current limit off (the supply window): duty 1. */
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    p.current_limit_a = 0.0f;
+    fx_init_with(&p, true, 0u, 0);
+    step();
+    enable();
+    for (k = 0; k < 2000 && g.node.state == AGV_CAN_STATE_ENABLED; k++) {
+        if (k % 20 == 0) {
+            queue(twist_frame(0.5f, 0.0f, 0.0f));
+        }
+        step();
+    }
+    print_message("stall without current limit: FAULT after %u ms\n", k);
+    assert_true((g.node.faults & AGV_FAULT_STALL) != 0u);
+    assert_in_range(k, 500, 700);
+}
+
+/* A moving base at the same command never trips STALL. */
+static void test_no_stall_when_moving(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    for (unsigned k = 0; k < 3000; k++) {
+        if (k % 20 == 0) {
+            queue(twist_frame(0.5f, 0.0f, 0.0f));
+        }
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    }
+}
+
+static void test_bus_off_recovery(void **state)
+{
+    (void)state;
+    fx_init();
+    steps(10);
+    const agv_msg_heartbeat_t *hb = next_heartbeat();
+    assert_int_equal(hb->warnings & (AGV_WARN_BUS_OFF_SEEN | AGV_WARN_CAN_PASSIVE), 0);
+    g.in.bus_state = 3;
+    g.in.bus_off_count = 1;
+    unsigned recovers[8];
+    unsigned n_rec = 0;
+    unsigned hb_passive = 0;
+    const unsigned hb0 = g.hb_count;
+    for (unsigned k = 0; k < 450; k++) {
+        step();
+        if (g.out.can_recover) {
+            assert_true(n_rec < 8u);
+            recovers[n_rec++] = k;
+        }
+        if (g.hb_count > hb0 && (g.hb.warnings & AGV_WARN_CAN_PASSIVE) != 0u) {
+            hb_passive++;
+        }
+    }
+    /* First request 100 ms after bus-off, then every 100 ms. */
+    assert_int_equal(n_rec, 4);
+    for (unsigned j = 0; j < n_rec; j++) {
+        assert_int_equal(recovers[j], 100u * (j + 1u));
+    }
+    assert_true(hb_passive > 0u);
+    assert_true((g.hb.warnings & AGV_WARN_BUS_OFF_SEEN) != 0u);
+    /* Recovered: no more requests; BUS_OFF_SEEN stays, CAN_PASSIVE goes. */
+    g.in.bus_state = 0;
+    for (unsigned k = 0; k < 300; k++) {
+        step();
+        assert_false(g.out.can_recover);
+    }
+    hb = next_heartbeat();
+    assert_true((hb->warnings & AGV_WARN_BUS_OFF_SEEN) != 0u);
+    assert_int_equal(hb->warnings & AGV_WARN_CAN_PASSIVE, 0);
+    /* Bus-off does not stop the base by itself (the watchdog does). */
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_boot_to_idle),
+        cmocka_unit_test(test_boot_warnings_reported),
+        cmocka_unit_test(test_can_init_fault_is_persistent),
+        cmocka_unit_test(test_config_fault),
+        cmocka_unit_test(test_mode_transitions),
+        cmocka_unit_test(test_estop_input),
+        cmocka_unit_test(test_e2e_bad_crc),
+        cmocka_unit_test(test_e2e_counter),
+        cmocka_unit_test(test_e2e_resync_after_silence),
+        cmocka_unit_test(test_e2e_disabled_by_parameter),
+        cmocka_unit_test(test_dlc_unknown_and_foreign),
+        cmocka_unit_test(test_rx_max_per_tick),
+        cmocka_unit_test(test_can_filter),
+        cmocka_unit_test(test_watchdog_timeout_and_resume),
+        cmocka_unit_test(test_watchdog_timeout_parameter_and_latch),
+        cmocka_unit_test(test_twist_in_idle_not_applied),
+        cmocka_unit_test(test_wheel_cmd_and_clamp),
+        cmocka_unit_test(test_param_read_every_entry),
+        cmocka_unit_test(test_param_write_statuses),
+        cmocka_unit_test(test_param_save_and_restore),
+        cmocka_unit_test(test_control_period_write_keeps_tick),
+        cmocka_unit_test(test_telemetry_schedule),
+        cmocka_unit_test(test_telemetry_period_change),
+        cmocka_unit_test(test_heartbeat_counter_and_content),
+        cmocka_unit_test(test_telemetry_content),
+        cmocka_unit_test(test_supply_and_sensor_faults),
+        cmocka_unit_test(test_overcurrent_debounce),
+        cmocka_unit_test(test_stall),
+        cmocka_unit_test(test_no_stall_when_moving),
+        cmocka_unit_test(test_bus_off_recovery),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
