@@ -294,10 +294,14 @@ static void handle_param(agv_node_t *n, const agv_can_frame_t *f, agv_node_outpu
     case AGV_CAN_OP_SAVE:
         if (enabled) {
             rsp.status = AGV_CAN_PST_READ_ONLY_WHILE_ENABLED; /* flash erase stalls the CPU */
-        } else if (!n->save_pending) {
-            n->save_pending = true;
-            n->pending_rsp = rsp;
-            out->save_params = true;
+        } else {
+            /* A second save while one is pending joins it: one answer, with
+             * the real storage result, when the write is done. */
+            if (!n->save_pending) {
+                n->save_pending = true;
+                n->pending_rsp = rsp;
+                out->save_params = true;
+            }
             return; /* answered by agv_node_storage_done */
         }
         break;

@@ -82,6 +82,7 @@ void led_tick(uint32_t period_us); /* from the tick interrupt */
 
 /* ---- log (log.c) --------------------------------------------------------- */
 void log_init(void);
+void log_poll(void); /* bounded polled drain, once per tick */
 uint32_t log_dropped(void);
 /* A fixed-size line builder: no printf in the image. */
 typedef struct {

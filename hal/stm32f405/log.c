@@ -1,8 +1,11 @@
 /*
  * Debug log on USART2 (PA2, 115200 8N1). hal_log() copies the line into a
  * ring buffer and returns; the TXE interrupt drains it. A line that does not
- * fit is dropped whole and counted. No printf: ll_*() build lines from
- * numbers and strings.
+ * fit is dropped whole and counted. log_poll(), called once per tick, also
+ * moves a bounded number of bytes while TXE is set: on the board it rarely
+ * finds TXE set (the interrupt keeps the transmitter busy), but it keeps the
+ * log flowing where TXE raises no interrupt (QEMU 7.2's USART model).
+ * No printf: ll_*() build lines from numbers and strings.
  */
 #include <errno.h>
 
@@ -11,6 +14,7 @@
 #define LOG_RING_BYTES 2048u /* power of two */
 #define LOG_LINE_MAX   160u  /* longer lines are cut */
 #define LOG_ISR_BURST  32u   /* bytes per interrupt entry at most */
+#define LOG_POLL_BURST 64u   /* bytes per log_poll() at most */
 
 _Static_assert((LOG_RING_BYTES & (LOG_RING_BYTES - 1u)) == 0u, "ring size must be 2^n");
 
@@ -80,9 +84,11 @@ void hal_log(const char *line)
     irq_restore(pm);
 }
 
-void USART2_IRQHandler(void)
+/* Moves up to max bytes while the transmitter takes them. Callers exclude
+ * each other (the interrupt, or main context with interrupts masked). */
+static void drain(uint32_t max)
 {
-    for (uint32_t i = 0u; i < LOG_ISR_BURST; i++) {
+    for (uint32_t i = 0u; i < max; i++) {
         if ((USART_SR(USART2_BASE) & USART_SR_TXE) == 0u) {
             return;
         }
@@ -94,6 +100,21 @@ void USART2_IRQHandler(void)
         USART_DR(USART2_BASE) = (uint8_t)s_ring[t & (LOG_RING_BYTES - 1u)];
         s_tail = t + 1u;
     }
+}
+
+void USART2_IRQHandler(void)
+{
+    drain(LOG_ISR_BURST);
+}
+
+void log_poll(void)
+{
+    if (!s_ready) {
+        return;
+    }
+    uint32_t pm = irq_save();
+    drain(LOG_POLL_BURST);
+    irq_restore(pm);
 }
 
 /* ---- line builder ------------------------------------------------------------ */

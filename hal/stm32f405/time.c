@@ -153,6 +153,7 @@ int hal_tick_configure(uint32_t period_us)
 int hal_wait_tick(void)
 {
     hal_status_maybe_log();
+    log_poll();
     uint32_t seen = s_seen_seq;
     uint32_t now_seq = s_tick_seq;
     if (now_seq != seen) {

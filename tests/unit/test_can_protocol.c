@@ -720,10 +720,12 @@ static void test_command_encode_errors(void **state)
     assert_int_equal(back.op, 9);
     /* an integer wider than its signal: refused in a command, saturated
      * (and flagged, bit 0 = op) in telemetry */
-    q.op = (agv_can_param_op_t)300;
-    assert_int_equal(agv_encode_param_req(&q, 1, &f), -EINVAL);
-    assert_int_equal(agv_encode_param_rsp(&q, 1, &f), 0x01);
-    assert_int_equal(f.data[0], 0xFF);
+    if (sizeof q.op > 1) { /* arm-none-eabi uses 1-byte enums: 300 does not fit there */
+        q.op = (agv_can_param_op_t)300;
+        assert_int_equal(agv_encode_param_req(&q, 1, &f), -EINVAL);
+        assert_int_equal(agv_encode_param_rsp(&q, 1, &f), 0x01);
+        assert_int_equal(f.data[0], 0xFF);
+    }
     /* PARAM_RSP status is an enumeration */
     q.status = (agv_can_param_status_t)7;
     assert_int_equal(agv_encode_param_rsp(&q, 1, &f), -EINVAL);
