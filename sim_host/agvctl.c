@@ -27,7 +27,6 @@
 #include <time.h>
 
 #include "agv/can_protocol.h"
-#include "agv/control.h"
 #include "agv/node.h"
 #include "agv/params.h"
 #include "scenario.h"

@@ -5,6 +5,7 @@ demo: setup $(HOST)/agv_sim $(HOST)/agvctl
 	@sim_host/with-vcan sim_host/tools/demo.sh
 	@$(PY) sim_host/tools/plot_run.py out/demo/sim.csv out/demo --title "demo over vcan0" >/dev/null
 	@$(PY) sim_host/tools/summary.py out/demo/sim.csv
+	@$(PY) sim_host/tools/busload.py out/demo/candump.log
 	@echo "demo: results in out/demo/: candump.log (bus, candump -L), telemetry.csv (decoded"
 	@echo "      by agvctl monitor), sim.csv (telemetry + plant truth), path.png,"
 	@echo "      wheel_speeds.png, torques.png, forces.png, agv_sim.log, drive.log"

@@ -90,6 +90,13 @@ int agv_sc_open(const char *iface, int *fd)
     }
     /* Kernel receive timestamps; not fatal if refused (recv falls back). */
     (void)setsockopt(s, SOL_SOCKET, SO_TIMESTAMPNS, &on, sizeof on);
+    /* A large receive buffer: a monitor that is briefly descheduled (one CPU
+     * under User-Mode Linux) must not lose telemetry at ~900 frames/s. As
+     * root the size is forced past rmem_max; otherwise the kernel caps it. */
+    const int rcvbuf = 4 * 1024 * 1024;
+    if (setsockopt(s, SOL_SOCKET, SO_RCVBUFFORCE, &rcvbuf, sizeof rcvbuf) < 0) {
+        (void)setsockopt(s, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof rcvbuf);
+    }
 
     struct sockaddr_can addr;
     memset(&addr, 0, sizeof addr);

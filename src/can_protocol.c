@@ -8,6 +8,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "agv/inline_util.h"
+
 /* ---- identifiers --------------------------------------------------------- */
 
 #define ID_LOW_BITS   0x70u /* bits 4..6 of every protocol id */
@@ -231,22 +233,41 @@ const agv_can_msg_desc_t *agv_can_msg_find(agv_msg_code_t code)
 }
 
 /* ---- bit packer -----------------------------------------------------------
- * The frame as one 64-bit little-endian word: Intel bit n is word bit n. */
+ * The frame as one 64-bit little-endian word (Intel bit n is word bit n),
+ * kept as two 32-bit halves: lo = bytes 0..3, hi = bytes 4..7. The
+ * Cortex-M4 has no 64-bit shifts, and a signal lies in one half or
+ * straddles the middle once. The codec assembles the word from the bytes
+ * once per frame, not once per signal; the byte-wise form is portable and
+ * compilers turn it into one load or store on little-endian targets. */
 
-static uint64_t load_word(const uint8_t data[8])
+typedef struct {
+    uint32_t lo; /* Intel bits 0..31 */
+    uint32_t hi; /* Intel bits 32..63 */
+} frame_word_t;
+
+static uint32_t load_le32(const uint8_t *p)
 {
-    uint64_t w = 0u;
-    for (unsigned i = 0; i < 8u; i++) {
-        w |= (uint64_t)data[i] << (8u * i);
-    }
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static void store_le32(uint8_t *p, uint32_t v)
+{
+    p[0] = (uint8_t)v;
+    p[1] = (uint8_t)(v >> 8);
+    p[2] = (uint8_t)(v >> 16);
+    p[3] = (uint8_t)(v >> 24);
+}
+
+AGV_ALWAYS_INLINE frame_word_t load_word(const uint8_t data[8])
+{
+    const frame_word_t w = { load_le32(data), load_le32(data + 4) };
     return w;
 }
 
-static void store_word(uint8_t data[8], uint64_t w)
+AGV_ALWAYS_INLINE void store_word(uint8_t data[8], frame_word_t w)
 {
-    for (unsigned i = 0; i < 8u; i++) {
-        data[i] = (uint8_t)(w >> (8u * i));
-    }
+    store_le32(data, w.lo);
+    store_le32(data + 4, w.hi);
 }
 
 static bool bits_valid(uint8_t start_bit, uint8_t length)
@@ -254,9 +275,56 @@ static bool bits_valid(uint8_t start_bit, uint8_t length)
     return length >= 1u && length <= 32u && (unsigned)start_bit + length <= 64u;
 }
 
-static uint64_t bit_mask(uint8_t length)
+/* The low `length` bits set, length 1..32. */
+AGV_ALWAYS_INLINE uint32_t low_mask(unsigned length)
 {
-    return ((uint64_t)1u << length) - 1u;
+    return 0xFFFFFFFFu >> (32u - length);
+}
+
+/* Bits start..start+length-1 of the word (lo, hi); (start, length) must be
+ * bits_valid. */
+AGV_ALWAYS_INLINE uint32_t word_get(uint32_t lo, uint32_t hi, unsigned start, unsigned length)
+{
+    uint32_t v;
+    if (start >= 32u) {
+        v = hi >> (start - 32u);
+    } else if (start == 0u) {
+        v = lo; /* a shift by 32 would be undefined */
+    } else {
+        v = (lo >> start) | (hi << (32u - start));
+    }
+    return v & low_mask(length);
+}
+
+/* Replaces bits start..start+length-1 of *w by the low bits of raw;
+ * (start, length) must be bits_valid. */
+AGV_ALWAYS_INLINE void word_set(frame_word_t *w, unsigned start, unsigned length, uint32_t raw)
+{
+    const uint32_t m = low_mask(length);
+    const uint32_t v = raw & m;
+    if (start >= 32u) {
+        const unsigned s = start - 32u;
+        w->hi = (w->hi & ~(m << s)) | (v << s);
+        return;
+    }
+    w->lo = (w->lo & ~(m << start)) | (v << start);
+    if (start + length > 32u) {
+        /* straddles the middle (start >= 1 here): the upper part goes to hi */
+        const unsigned s = 32u - start;
+        w->hi = (w->hi & ~(m >> s)) | (v >> s);
+    }
+}
+
+/* Two's complement of the low `length` bits of u (length 1..32), without
+ * implementation-defined conversions or shifts. */
+AGV_ALWAYS_INLINE int32_t sign_extend(uint32_t u, unsigned length)
+{
+    const uint32_t sign = (uint32_t)1u << (length - 1u);
+    const uint32_t x = (u & low_mask(length)) ^ sign; /* value + sign, in [0, 2 sign) */
+    if (x >= sign) {
+        return (int32_t)(x - sign);
+    }
+    return -(int32_t)(sign - 1u - x) - 1; /* sign - 1 - x in [0, sign - 1] */
 }
 
 uint32_t agv_can_get_bits(const uint8_t data[8], uint8_t start_bit, uint8_t length)
@@ -264,7 +332,8 @@ uint32_t agv_can_get_bits(const uint8_t data[8], uint8_t start_bit, uint8_t leng
     if (!bits_valid(start_bit, length)) {
         return 0u;
     }
-    return (uint32_t)((load_word(data) >> start_bit) & bit_mask(length));
+    const frame_word_t w = load_word(data);
+    return word_get(w.lo, w.hi, start_bit, length);
 }
 
 int32_t agv_can_get_bits_signed(const uint8_t data[8], uint8_t start_bit, uint8_t length)
@@ -272,10 +341,8 @@ int32_t agv_can_get_bits_signed(const uint8_t data[8], uint8_t start_bit, uint8_
     if (!bits_valid(start_bit, length)) {
         return 0;
     }
-    const uint32_t u = agv_can_get_bits(data, start_bit, length);
-    const uint32_t sign = (uint32_t)1u << (length - 1u);
-    /* (u ^ sign) - sign sign-extends without implementation-defined shifts */
-    return (int32_t)((int64_t)(u ^ sign) - (int64_t)sign);
+    const frame_word_t w = load_word(data);
+    return sign_extend(word_get(w.lo, w.hi, start_bit, length), length);
 }
 
 void agv_can_set_bits(uint8_t data[8], uint8_t start_bit, uint8_t length, uint32_t raw)
@@ -283,8 +350,8 @@ void agv_can_set_bits(uint8_t data[8], uint8_t start_bit, uint8_t length, uint32
     if (!bits_valid(start_bit, length)) {
         return;
     }
-    const uint64_t m = bit_mask(length) << start_bit;
-    const uint64_t w = (load_word(data) & ~m) | (((uint64_t)raw << start_bit) & m);
+    frame_word_t w = load_word(data);
+    word_set(&w, start_bit, length, raw);
     store_word(data, w);
 }
 
@@ -333,15 +400,25 @@ static void write_uint_field(unsigned char *base, const agv_can_signal_t *s, uin
     }
 }
 
-static int64_t raw_min(const agv_can_signal_t *s)
+/* Largest raw value of a signal (length 1..32). */
+static uint32_t raw_max(const agv_can_signal_t *s)
 {
-    return s->encoding == AGV_SIG_SIGNED ? -((int64_t)1 << (s->length_bit - 1u)) : 0;
+    return s->encoding == AGV_SIG_SIGNED ? ((uint32_t)1u << (s->length_bit - 1u)) - 1u
+                                         : low_mask(s->length_bit);
 }
 
-static int64_t raw_max(const agv_can_signal_t *s)
+/* roundf(x) (nearest, ties away from zero) for |x| <= 2^24, as an integer:
+ * t = trunc(x) is exact there, and so is x - t (|x - t| < 1, same sign). */
+static int32_t round_to_int(float x)
 {
-    return s->encoding == AGV_SIG_SIGNED ? ((int64_t)1 << (s->length_bit - 1u)) - 1
-                                         : (int64_t)bit_mask(s->length_bit);
+    int32_t t = (int32_t)x;
+    const float frac = x - (float)t;
+    if (frac >= 0.5f) {
+        t++;
+    } else if (frac <= -0.5f) {
+        t--;
+    }
+    return t;
 }
 
 /* Physical float -> raw: round to nearest, saturate. Returns 1 when the
@@ -356,9 +433,10 @@ static int scaled_to_raw(float v, const agv_can_signal_t *s, bool command, uint3
         *raw = 0u;
         return 1;
     }
-    /* scaled signals are at most 24 bits wide: the bounds are exact floats */
-    const float lo = (float)(int32_t)raw_min(s);
-    const float hi = (float)(int32_t)raw_max(s);
+    /* scaled signals are at most 24 bits wide (checked by the unit tests):
+     * the bounds are exact floats */
+    const float hi = (float)raw_max(s);
+    const float lo = s->encoding == AGV_SIG_SIGNED ? -hi - 1.0f : 0.0f;
     float x = v * (float)s->raw_per_unit;
     int clamped = 0;
     if (x < lo) {
@@ -368,8 +446,8 @@ static int scaled_to_raw(float v, const agv_can_signal_t *s, bool command, uint3
         x = hi;
         clamped = 1;
     }
-    /* two's complement in the low bits; set_bits masks to the length */
-    *raw = (uint32_t)(int32_t)roundf(x);
+    /* two's complement in the low bits; word_set masks to the length */
+    *raw = (uint32_t)round_to_int(x);
     return clamped;
 }
 
@@ -391,7 +469,7 @@ static int signal_to_raw(const agv_can_signal_t *s, const unsigned char *msg, bo
         return scaled_to_raw(v, s, command, raw);
     }
     uint32_t u = read_uint_field(msg, s);
-    const uint32_t max = (uint32_t)raw_max(s);
+    const uint32_t max = raw_max(s);
     if (s->role == AGV_SIG_COUNTER) {
         *raw = u & max;
         return 0;
@@ -433,6 +511,7 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
     }
     const bool command = (d->flags & AGV_CAN_MSG_FROM_HOST) != 0u;
     agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
+    frame_word_t w = { 0u, 0u };
     int saturated = 0;
     for (uint8_t i = 0; i < d->n_signals; i++) {
         const agv_can_signal_t *s = &d->signals[i];
@@ -442,8 +521,9 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
             return r;
         }
         saturated |= r << i;
-        agv_can_set_bits(f.data, s->start_bit, s->length_bit, raw);
+        word_set(&w, s->start_bit, s->length_bit, raw); /* tables: bits_valid */
     }
+    store_word(f.data, w);
     if ((d->flags & AGV_CAN_MSG_E2E) != 0u) {
         const uint8_t k = crc_byte_of(d);
         f.data[k] = agv_e2e_crc(id, f.data, f.dlc, k);
@@ -452,15 +532,17 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
     return saturated;
 }
 
-/* Bits of the first dlc bytes that no signal covers (must be zero). */
-static uint64_t reserved_mask(const agv_can_msg_desc_t *d)
+/* The bits of the first dlc bytes (dlc <= 8). */
+static frame_word_t dlc_mask(uint8_t dlc)
 {
-    uint64_t used = 0u;
-    for (uint8_t i = 0; i < d->n_signals; i++) {
-        used |= bit_mask(d->signals[i].length_bit) << d->signals[i].start_bit;
+    frame_word_t m = { 0xFFFFFFFFu, 0xFFFFFFFFu };
+    if (dlc < 8u) {
+        m.hi = dlc > 4u ? low_mask(8u * (dlc - 4u)) : 0u;
+        if (dlc < 4u) {
+            m.lo = dlc > 0u ? low_mask(8u * dlc) : 0u;
+        }
     }
-    const uint64_t in_dlc = d->dlc >= 8u ? ~(uint64_t)0u : bit_mask((uint8_t)(8u * d->dlc));
-    return in_dlc & ~used;
+    return m;
 }
 
 int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void *msg)
@@ -475,22 +557,28 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
     if (in->dlc != d->dlc) {
         return -EBADMSG;
     }
-    if ((load_word(in->data) & reserved_mask(d)) != 0u) {
-        return -EINVAL;
-    }
-    /* validate everything before writing, so msg stays untouched on error */
+    const frame_word_t w = load_word(in->data); /* once per frame */
+    /* Validate everything before writing, so msg stays untouched on error:
+     * enumerations in range, and every bit of the first dlc bytes that no
+     * signal covers (reserved) zero. The tables keep every signal
+     * bits_valid (checked by the unit tests). */
+    frame_word_t used = { 0u, 0u };
     for (uint8_t i = 0; i < d->n_signals; i++) {
         const agv_can_signal_t *s = &d->signals[i];
-        if (s->n_values != 0u &&
-            agv_can_get_bits(in->data, s->start_bit, s->length_bit) >= s->n_values) {
+        word_set(&used, s->start_bit, s->length_bit, 0xFFFFFFFFu);
+        if (s->n_values != 0u && word_get(w.lo, w.hi, s->start_bit, s->length_bit) >= s->n_values) {
             return -EINVAL;
         }
+    }
+    const frame_word_t in_dlc = dlc_mask(d->dlc);
+    if (((w.lo & in_dlc.lo & ~used.lo) | (w.hi & in_dlc.hi & ~used.hi)) != 0u) {
+        return -EINVAL;
     }
     unsigned char *base = msg;
     memset(base, 0, d->struct_size); /* fields without a signal read as 0 */
     for (uint8_t i = 0; i < d->n_signals; i++) {
         const agv_can_signal_t *s = &d->signals[i];
-        const uint32_t u = agv_can_get_bits(in->data, s->start_bit, s->length_bit);
+        const uint32_t u = word_get(w.lo, w.hi, s->start_bit, s->length_bit);
         if (s->field_kind == AGV_FIELD_UINT) {
             write_uint_field(base, s, u);
         } else if (s->field_kind == AGV_FIELD_FLOAT) {
@@ -498,10 +586,8 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
             if (s->encoding == AGV_SIG_FLOAT32) {
                 memcpy(&v, &u, sizeof v);
             } else {
-                const int32_t r = s->encoding == AGV_SIG_SIGNED
-                                      ? agv_can_get_bits_signed(in->data, s->start_bit,
-                                                                s->length_bit)
-                                      : (int32_t)u;
+                const int32_t r =
+                    s->encoding == AGV_SIG_SIGNED ? sign_extend(u, s->length_bit) : (int32_t)u;
                 /* |raw| < 2^24 and raw_per_unit is exact: the quotient is the
                  * float nearest to raw * factor */
                 v = (float)r / (float)s->raw_per_unit;
@@ -526,21 +612,55 @@ AGV_CAN_MESSAGES(AGV_CAN_DEFINE_CODEC)
 #undef AGV_CAN_DEFINE_CODEC
 
 /* ---- CRC-8/SAE-J1850 and E2E --------------------------------------------------
- * Bitwise, no table: 8 shift/xor steps per byte, about 10 bytes per command
- * frame, so a few hundred cycles per frame at command rates of at most 1 kHz;
- * not worth 256 bytes of flash and a table to keep right. */
+ * Table-driven, one lookup per byte (the CRC of every command frame is on
+ * the control tick's path). k_crc8[i] is the CRC register after shifting
+ * the byte i through the generator with no input following: start with
+ * c = i, then 8 times c = (c & 0x80) ? ((c << 1) ^ 0x1D) & 0xFF : (c << 1) & 0xFF
+ * (poly 0x1D, MSB first, no reflection). Generated offline with exactly
+ * that loop; tests/unit/test_can_protocol.c checks the CRC against an
+ * independent bitwise polynomial division. */
 
-#define CRC8_POLY 0x1Du
 #define CRC8_INIT 0xFFu
 #define CRC8_XOROUT 0xFFu
 
+static const uint8_t k_crc8[256] = {
+    0x00u, 0x1Du, 0x3Au, 0x27u, 0x74u, 0x69u, 0x4Eu, 0x53u,
+    0xE8u, 0xF5u, 0xD2u, 0xCFu, 0x9Cu, 0x81u, 0xA6u, 0xBBu,
+    0xCDu, 0xD0u, 0xF7u, 0xEAu, 0xB9u, 0xA4u, 0x83u, 0x9Eu,
+    0x25u, 0x38u, 0x1Fu, 0x02u, 0x51u, 0x4Cu, 0x6Bu, 0x76u,
+    0x87u, 0x9Au, 0xBDu, 0xA0u, 0xF3u, 0xEEu, 0xC9u, 0xD4u,
+    0x6Fu, 0x72u, 0x55u, 0x48u, 0x1Bu, 0x06u, 0x21u, 0x3Cu,
+    0x4Au, 0x57u, 0x70u, 0x6Du, 0x3Eu, 0x23u, 0x04u, 0x19u,
+    0xA2u, 0xBFu, 0x98u, 0x85u, 0xD6u, 0xCBu, 0xECu, 0xF1u,
+    0x13u, 0x0Eu, 0x29u, 0x34u, 0x67u, 0x7Au, 0x5Du, 0x40u,
+    0xFBu, 0xE6u, 0xC1u, 0xDCu, 0x8Fu, 0x92u, 0xB5u, 0xA8u,
+    0xDEu, 0xC3u, 0xE4u, 0xF9u, 0xAAu, 0xB7u, 0x90u, 0x8Du,
+    0x36u, 0x2Bu, 0x0Cu, 0x11u, 0x42u, 0x5Fu, 0x78u, 0x65u,
+    0x94u, 0x89u, 0xAEu, 0xB3u, 0xE0u, 0xFDu, 0xDAu, 0xC7u,
+    0x7Cu, 0x61u, 0x46u, 0x5Bu, 0x08u, 0x15u, 0x32u, 0x2Fu,
+    0x59u, 0x44u, 0x63u, 0x7Eu, 0x2Du, 0x30u, 0x17u, 0x0Au,
+    0xB1u, 0xACu, 0x8Bu, 0x96u, 0xC5u, 0xD8u, 0xFFu, 0xE2u,
+    0x26u, 0x3Bu, 0x1Cu, 0x01u, 0x52u, 0x4Fu, 0x68u, 0x75u,
+    0xCEu, 0xD3u, 0xF4u, 0xE9u, 0xBAu, 0xA7u, 0x80u, 0x9Du,
+    0xEBu, 0xF6u, 0xD1u, 0xCCu, 0x9Fu, 0x82u, 0xA5u, 0xB8u,
+    0x03u, 0x1Eu, 0x39u, 0x24u, 0x77u, 0x6Au, 0x4Du, 0x50u,
+    0xA1u, 0xBCu, 0x9Bu, 0x86u, 0xD5u, 0xC8u, 0xEFu, 0xF2u,
+    0x49u, 0x54u, 0x73u, 0x6Eu, 0x3Du, 0x20u, 0x07u, 0x1Au,
+    0x6Cu, 0x71u, 0x56u, 0x4Bu, 0x18u, 0x05u, 0x22u, 0x3Fu,
+    0x84u, 0x99u, 0xBEu, 0xA3u, 0xF0u, 0xEDu, 0xCAu, 0xD7u,
+    0x35u, 0x28u, 0x0Fu, 0x12u, 0x41u, 0x5Cu, 0x7Bu, 0x66u,
+    0xDDu, 0xC0u, 0xE7u, 0xFAu, 0xA9u, 0xB4u, 0x93u, 0x8Eu,
+    0xF8u, 0xE5u, 0xC2u, 0xDFu, 0x8Cu, 0x91u, 0xB6u, 0xABu,
+    0x10u, 0x0Du, 0x2Au, 0x37u, 0x64u, 0x79u, 0x5Eu, 0x43u,
+    0xB2u, 0xAFu, 0x88u, 0x95u, 0xC6u, 0xDBu, 0xFCu, 0xE1u,
+    0x5Au, 0x47u, 0x60u, 0x7Du, 0x2Eu, 0x33u, 0x14u, 0x09u,
+    0x7Fu, 0x62u, 0x45u, 0x58u, 0x0Bu, 0x16u, 0x31u, 0x2Cu,
+    0x97u, 0x8Au, 0xADu, 0xB0u, 0xE3u, 0xFEu, 0xD9u, 0xC4u,
+};
+
 static uint8_t crc8_update(uint8_t crc, uint8_t byte)
 {
-    crc ^= byte;
-    for (unsigned b = 0; b < 8u; b++) {
-        crc = (crc & 0x80u) != 0u ? (uint8_t)((crc << 1) ^ CRC8_POLY) : (uint8_t)(crc << 1);
-    }
-    return crc;
+    return k_crc8[(uint8_t)(crc ^ byte)];
 }
 
 uint8_t agv_crc8_j1850(const uint8_t *data, size_t len)

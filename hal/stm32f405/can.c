@@ -27,6 +27,7 @@
  */
 #include <errno.h>
 
+#include "can_timing.h"
 #include "hal_internal.h"
 
 #define RX_RING 32u
@@ -38,13 +39,6 @@
 _Static_assert((RX_RING & (RX_RING - 1u)) == 0u && (TX_RING & (TX_RING - 1u)) == 0u,
                "ring sizes must be 2^n");
 
-typedef struct {
-    uint32_t brp; /* 1..1024 */
-    uint32_t ts1; /* 1..16 tq */
-    uint32_t ts2; /* 1..8 tq */
-    uint32_t sjw; /* 1..4 tq */
-    uint32_t sp_permille;
-} can_timing_t;
 
 static agv_can_frame_t s_rx[RX_RING];
 static volatile uint32_t s_rx_head; /* RX interrupts */
@@ -65,46 +59,6 @@ void CAN1_RX0_IRQHandler(void);
 void CAN1_RX1_IRQHandler(void);
 void CAN1_SCE_IRQHandler(void);
 
-static int can_timing(uint32_t pclk_hz, uint32_t bitrate, can_timing_t *out)
-{
-    bool found = false;
-    uint32_t best_err = 0u;
-    for (uint32_t ntq = 8u; ntq <= 25u; ntq++) {
-        uint32_t per_bit = bitrate * ntq;
-        if (pclk_hz % per_bit != 0u) {
-            continue;
-        }
-        uint32_t brp = pclk_hz / per_bit;
-        if (brp < 1u || brp > 1024u) {
-            continue;
-        }
-        uint32_t ts2 = (ntq + 4u) / 8u; /* round(ntq * 12.5 %) */
-        if (ts2 < 2u) {
-            ts2 = 2u;
-        }
-        uint32_t ts1 = ntq - 1u - ts2;
-        if (ts1 > 16u) {
-            ts1 = 16u;
-            ts2 = ntq - 1u - ts1;
-        }
-        if (ts2 > 8u) {
-            continue;
-        }
-        uint32_t sp = 1000u * (ntq - ts2) / ntq;
-        uint32_t err = (sp > 875u) ? sp - 875u : 875u - sp;
-        if (!found || err < best_err) {
-            found = true;
-            best_err = err;
-            out->brp = brp;
-            out->ts1 = ts1;
-            out->ts2 = ts2;
-            out->sjw = (ts2 < 4u) ? ts2 : 4u;
-            out->sp_permille = sp;
-        }
-    }
-    return found ? 0 : -EINVAL;
-}
-
 void can_early_init(void)
 {
     /* Transceiver passive until the controller is up; the controller pins
@@ -124,14 +78,30 @@ static void irqs_off(void)
     nvic_disable(IRQ_CAN1_SCE);
 }
 
-static int start_failed(uint32_t bitrate, int rc, const char *why)
+/* "hal: CAN start 500000 bit/s (BRP 6 TS1 11 TS2 2 SJW 2 SP 857 permille): " */
+static void log_start(logline_t *l, uint32_t bitrate, const can_timing_t *t)
+{
+    ll_init(l, "hal: CAN start ");
+    ll_u32(l, bitrate);
+    ll_str(l, " bit/s (BRP ");
+    ll_u32(l, t->brp);
+    ll_str(l, " TS1 ");
+    ll_u32(l, t->ts1);
+    ll_str(l, " TS2 ");
+    ll_u32(l, t->ts2);
+    ll_str(l, " SJW ");
+    ll_u32(l, t->sjw);
+    ll_str(l, " SP ");
+    ll_u32(l, t->sp_permille);
+    ll_str(l, " permille): ");
+}
+
+static int start_failed(uint32_t bitrate, const can_timing_t *t, int rc, const char *why)
 {
     gpio_write(PIN_CAN_STB, true);
     hal_boot_flag(AGV_HAL_BOOT_CAN_INIT_FAILED);
     logline_t l;
-    ll_init(&l, "hal: CAN start ");
-    ll_u32(&l, bitrate);
-    ll_str(&l, " bit/s: ");
+    log_start(&l, bitrate, t);
     ll_errno(&l, rc);
     ll_str(&l, " (");
     ll_str(&l, why);
@@ -151,7 +121,7 @@ int hal_can_start(uint32_t bitrate_bps)
     }
     can_timing_t t = {0u, 0u, 0u, 0u, 0u};
     if (can_timing(g_clk.pclk1_hz, bitrate_bps, &t) != 0) {
-        return start_failed(bitrate_bps, -EINVAL, "no exact bit timing at this PCLK1");
+        return start_failed(bitrate_bps, &t, -EINVAL, "no exact bit timing at this PCLK1");
     }
 
     irqs_off();
@@ -164,7 +134,7 @@ int hal_can_start(uint32_t bitrate_bps)
     /* Leave sleep, request initialisation. */
     CAN_MCR = CAN_MCR_DBF | CAN_MCR_INRQ;
     if (!hal_poll_reg(&CAN_MSR, CAN_MSR_INAK | CAN_MSR_SLAK, CAN_MSR_INAK, ENTER_INIT_TIMEOUT_US)) {
-        return start_failed(bitrate_bps, -ETIMEDOUT,
+        return start_failed(bitrate_bps, &t, -ETIMEDOUT,
                             "no INAK: controller did not enter initialisation mode");
     }
     gpio_config(PIN_CAN_RX, GPIO_MODE_AF, GPIO_PULL_UP, AF_CAN1);
@@ -187,7 +157,7 @@ int hal_can_start(uint32_t bitrate_bps)
     CAN_MCR = CAN_MCR_DBF | CAN_MCR_TXFP;
     if (!hal_poll_reg(&CAN_MSR, CAN_MSR_INAK, 0u, LEAVE_INIT_TIMEOUT_US)) {
         CAN_MCR = CAN_MCR_DBF | CAN_MCR_INRQ;
-        return start_failed(bitrate_bps, -ETIMEDOUT,
+        return start_failed(bitrate_bps, &t, -ETIMEDOUT,
                             "INAK stuck: no 11 recessive bits on the bus");
     }
     s_started = true;
@@ -197,19 +167,8 @@ int hal_can_start(uint32_t bitrate_bps)
     nvic_enable(IRQ_CAN1_SCE, PRIO_CAN);
 
     logline_t l;
-    ll_init(&l, "hal: CAN start ");
-    ll_u32(&l, bitrate_bps);
-    ll_str(&l, " bit/s: 0 (BRP ");
-    ll_u32(&l, t.brp);
-    ll_str(&l, " TS1 ");
-    ll_u32(&l, t.ts1);
-    ll_str(&l, " TS2 ");
-    ll_u32(&l, t.ts2);
-    ll_str(&l, " SJW ");
-    ll_u32(&l, t.sjw);
-    ll_str(&l, " SP ");
-    ll_u32(&l, t.sp_permille);
-    ll_str(&l, " permille)");
+    log_start(&l, bitrate_bps, &t);
+    ll_str(&l, "0");
     ll_emit(&l);
     return 0;
 }
@@ -400,6 +359,11 @@ void hal_can_status(agv_can_status_t *status)
     status->bus_off_count = s_bus_off_count;
     status->rx_overflow = s_rx_overflow;
     status->tx_dropped = s_tx_dropped;
+}
+
+uint32_t can_last_error_code(void)
+{
+    return s_started ? (CAN_ESR >> CAN_ESR_LEC_Pos) & 7u : 0u;
 }
 
 int hal_can_recover(void)

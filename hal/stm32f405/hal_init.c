@@ -176,6 +176,12 @@ void hal_status_maybe_log(void)
     ll_u32(&l, hal_estop_active() ? 1u : 0u);
     ll_str(&l, " can=");
     ll_str(&l, bus[cs.state & 3u]);
+    ll_str(&l, " tec=");
+    ll_u32(&l, cs.tec);
+    ll_str(&l, " rec=");
+    ll_u32(&l, cs.rec);
+    ll_str(&l, " lec=");
+    ll_u32(&l, can_last_error_code());
     ll_str(&l, " boot=");
     ll_hex(&l, s_boot_status);
     ll_str(&l, " stack_free=");

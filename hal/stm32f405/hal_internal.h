@@ -86,7 +86,7 @@ void log_poll(void); /* bounded polled drain, once per tick */
 uint32_t log_dropped(void);
 /* A fixed-size line builder: no printf in the image. */
 typedef struct {
-    char buf[120];
+    char buf[160];
     size_t len;
 } logline_t;
 void ll_init(logline_t *l, const char *prefix);
@@ -118,6 +118,7 @@ void encoder_init(void);
 void analog_init(void);           /* before motor_init: catches the first trigger */
 int analog_calibrate(void);       /* 0, -EIO (no conversions) or -ERANGE (offset) */
 void can_early_init(void);        /* pins and transceiver held passive */
+uint32_t can_last_error_code(void); /* ESR.LEC: 0 none, 1 stuff .. 6 CRC, 7 set by software */
 int nv_init(void);                /* 0 or -EIO (controller not answering) */
 uint32_t stack_free_bytes(void);  /* unused main stack (painted at reset) */
 

@@ -12,7 +12,7 @@
 #include "hal_internal.h"
 
 #define LOG_RING_BYTES 2048u /* power of two */
-#define LOG_LINE_MAX   160u  /* longer lines are cut */
+#define LOG_LINE_MAX   200u  /* longer lines are cut */
 #define LOG_ISR_BURST  32u   /* bytes per interrupt entry at most */
 #define LOG_POLL_BURST 64u   /* bytes per log_poll() at most */
 

@@ -18,7 +18,7 @@ FW_HEX     := $(FW)/agv_fw.hex
 FW_MAP     := $(FW)/agv_fw.map
 FW_HAL_DIR := hal/stm32f405
 FW_STACK   := 4096
-FW_VERSION ?= $(shell git describe --always --dirty 2>/dev/null || echo dev)
+FW_VERSION  = $(shell git describe --always --dirty 2>/dev/null || echo dev)
 
 FW_APP_SRC := $(wildcard src/app/*.c)
 FW_SRC     := $(CORE_SRC) $(FW_APP_SRC) $(wildcard $(FW_HAL_DIR)/*.c)
@@ -46,11 +46,20 @@ fw-no-app:
 	@false
 endif
 
+# The banner carries the version: rebuild hal_init.o when it changes.
+$(FW)/version.stamp: fw-version-check
+	@mkdir -p $(@D); v='$(FW_VERSION)'; [ "$$(cat $@ 2>/dev/null)" = "$$v" ] || echo "$$v" > $@
+$(FW)/obj/$(FW_HAL_DIR)/hal_init.o: $(FW)/version.stamp
+# Relink when the link options change (stack size, script).
+$(FW)/ldflags.stamp: fw-version-check
+	@mkdir -p $(@D); v='$(FW_LDFLAGS)'; [ "$$(cat $@ 2>/dev/null)" = "$$v" ] || echo "$$v" > $@
+.PHONY: fw-version-check
+
 $(FW)/obj/%.o: %.c $(FW_HDR)
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(FW_CFLAGS) -c $< -o $@
 
-$(FW_ELF): $(FW_OBJ) $(FW_HAL_DIR)/stm32f405.ld
+$(FW_ELF): $(FW_OBJ) $(FW_HAL_DIR)/stm32f405.ld $(FW)/ldflags.stamp
 	$(ARM_CC) $(FW_LDFLAGS) $(FW_OBJ) $(FW_LIBS) -o $@
 	$(ARM_PREFIX)size $@
 
@@ -71,7 +80,14 @@ flash: firmware
 	openocd -f interface/stlink.cfg -f target/stm32f4x.cfg \
 	  -c "program $(FW_ELF) verify reset exit"
 
-test-target-boot: firmware
-	$(PY) tests/target/boot/test_boot.py --elf $(FW_ELF) --seconds 20
+# The bit-timing search, built for the host and compared with the table.
+$(FW)/can_timing_table: tests/target/boot/can_timing_table.c $(FW_HAL_DIR)/can_timing.c \
+                        $(FW_HAL_DIR)/can_timing.h
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_HOST) -I$(FW_HAL_DIR) $(filter %.c,$^) -o $@
+
+test-target-boot: firmware $(FW)/can_timing_table
+	$(PY) tests/target/boot/test_boot.py --elf $(FW_ELF) --seconds 20 \
+	  --timing-table $(FW)/can_timing_table
 
 TEST_SUITES += test-target-boot

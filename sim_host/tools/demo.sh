@@ -11,8 +11,8 @@ mkdir -p "$OUT"
 rm -f "$OUT"/*.png "$OUT"/*.csv "$OUT"/*.log
 
 # One CPU inside User-Mode Linux: the controller and its commander come
-# first, the recorders after them.
-nice -n 5 candump -L vcan0 > "$OUT/candump.log" &
+# first; the recorders have large socket buffers so they lose nothing.
+candump -L -r 8000000 vcan0 > "$OUT/candump.log" &
 dump_pid=$!
 nice -n -10 build/host/agv_sim --can vcan0 --log "$OUT/sim.csv" 2> "$OUT/agv_sim.log" &
 sim_pid=$!

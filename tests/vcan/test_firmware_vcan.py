@@ -12,6 +12,7 @@ is 'N passed, M failed'.
 import argparse
 import math
 import os
+import socket
 import subprocess
 import sys
 import tempfile
@@ -50,10 +51,18 @@ class Host:
 
     def __init__(self, dbc_path, channel):
         self.db = canmatrix.formats.loadp_flat(dbc_path)
+        self.channel = channel
         self.bus = can.Bus(interface="socketcan", channel=channel)
+        # ~900 telemetry frames/s: a large buffer so that a descheduled test
+        # (one CPU in User-Mode Linux) loses none.
+        try:
+            self.bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUFFORCE, 4 << 20)
+        except (AttributeError, OSError):
+            self.bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.counters = {}
         self.latest = {}
         self.history = {}
+        self.kernel_times = {}
         self.lock = threading.Lock()
         self.running = True
         self.thread = threading.Thread(target=self._rx, daemon=True)
@@ -74,6 +83,9 @@ class Host:
             with self.lock:
                 self.latest[name] = entry
                 self.history.setdefault(name, []).append(entry)
+                recent = self.kernel_times.setdefault(name, [])
+                recent.append((msg.timestamp, entry[1]))  # kernel receive time
+                del recent[:-64]
 
     def decode(self, name, data):
         frame = self.db.frame_by_name(name)
@@ -205,7 +217,7 @@ def heartbeat_and_idle(h, fw):
 @check
 def twist_settles_to_inverse_kinematics(h, fw):
     h.send("MODE_CMD", mode=1)
-    h.wait_for(lambda: h.state() == STATE_ENABLED, 1.0, "ENABLED")
+    h.wait_for(lambda: h.state() == STATE_ENABLED, 3.0, "ENABLED")
     vx, vy, wz = 0.3, 0.1, 0.2
     h.stream_twist(vx, vy, wz, 2.0)
     want = inverse_kinematics(vx, vy, wz)
@@ -247,9 +259,9 @@ def odometry_integrates_the_measured_twist(h, fw):
 def watchdog_stops_the_base_and_a_fresh_command_resumes(h, fw):
     h.stream_twist(0.3, 0.0, 0.0, 0.5)
     # silence: after 100 ms the warning, then a ramp to standstill
-    h.wait_for(lambda: int(h.get("HEARTBEAT")["warnings"]) & WARN_CMD_TIMEOUT, 1.0,
+    h.wait_for(lambda: int(h.get("HEARTBEAT")["warnings"]) & WARN_CMD_TIMEOUT, 3.0,
                "CMD_TIMEOUT warning")
-    h.wait_for(lambda: all(abs(h.get("WHEEL_REF")["w%d" % i]) < 1e-3 for i in range(1, 5)), 1.5,
+    h.wait_for(lambda: all(abs(h.get("WHEEL_REF")["w%d" % i]) < 1e-3 for i in range(1, 5)), 3.0,
                "wheel references at zero")
     assert h.state() == STATE_ENABLED  # not latched by default
     h.stream_twist(0.2, 0.0, 0.0, 0.5)
@@ -300,7 +312,7 @@ def parameter_write_save_restart_read_back(h, fw):
     status, _ = h.param(2, 0)                  # save while enabled
     assert status == 3, status
     h.send("MODE_CMD", mode=0)
-    h.wait_for(lambda: h.state() == STATE_IDLE, 1.0, "IDLE")
+    h.wait_for(lambda: h.state() == STATE_IDLE, 3.0, "IDLE")
     status, _ = h.param(2, 0)
     assert status == 0, status
     fw.stop()
@@ -319,7 +331,7 @@ def parameter_write_save_restart_read_back(h, fw):
 @check
 def estop_latches_until_clear(h, fw):
     h.send("MODE_CMD", mode=1)
-    h.wait_for(lambda: h.state() == STATE_ENABLED, 1.0, "ENABLED")
+    h.wait_for(lambda: h.state() == STATE_ENABLED, 3.0, "ENABLED")
     h.send("MODE_CMD", mode=2)
     h.wait_for(lambda: h.state() == STATE_FAULT, 3.0, "FAULT after estop")
     assert int(h.get("HEARTBEAT")["faults"]) & FAULT_ESTOP_CMD
@@ -331,8 +343,52 @@ def estop_latches_until_clear(h, fw):
     time.sleep(0.3)
     assert h.state() == STATE_FAULT
     h.send("MODE_CMD", mode=3)
-    h.wait_for(lambda: h.state() == STATE_IDLE, 1.0, "IDLE after clear_faults")
+    h.wait_for(lambda: h.state() == STATE_IDLE, 3.0, "IDLE after clear_faults")
     assert int(h.get("HEARTBEAT")["faults"]) == 0
+
+
+@check
+def command_to_wheel_reference_latency(h, fw):
+    """Time from a TWIST_CMD leaving this host to the first WHEEL_REF that
+    reflects it, with WHEEL_REF sent every tick (1 ms) for the measurement.
+    A second socket receives only WHEEL_REF (kernel filter), so the test's
+    own speed does not enter the figure; times are the kernel's."""
+    ref_id, _ = h.frame_bytes("WHEEL_REF")
+    probe = can.Bus(interface="socketcan", channel=h.channel,
+                    can_filters=[{"can_id": ref_id, "can_mask": 0x7FF}])
+    # The main socket stops taking the 1 kHz WHEEL_REF meanwhile.
+    h.bus.set_filters([{"can_id": f.arbitration_id.id, "can_mask": 0x7FF}
+                       for f in h.db.frames if f.arbitration_id.id != ref_id])
+    status, _ = h.param(1, 0x0902, 1.0)  # period_wheel_ref_ms
+    assert status == 0, status
+    h.send("MODE_CMD", mode=1)
+    h.wait_for(lambda: h.state() == STATE_ENABLED, 3.0, "ENABLED")
+    latencies = []
+    try:
+        for k in range(12):
+            h.stream_twist(0.0, 0.0, 0.0, 0.35)  # at rest: the stop ramp takes 0.3 s
+            while probe.recv(0.0) is not None:
+                pass
+            sent = time.time()
+            h.send("TWIST_CMD", vx=0.3, vy=0.0, wz=0.0)
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline:
+                msg = probe.recv(0.5)
+                if msg is not None and h.decode("WHEEL_REF", bytes(msg.data))["w1"] > 0.0:
+                    latencies.append((msg.timestamp - sent) * 1e3)
+                    break
+            else:
+                raise AssertionError("no WHEEL_REF reflected the command")
+    finally:
+        probe.shutdown()
+        h.stream_twist(0.0, 0.0, 0.0, 0.1)
+        h.param(1, 0x0902, 10.0)
+        h.bus.set_filters(None)
+    latencies.sort()
+    print("     command -> WHEEL_REF latency over vcan: median %.2f ms, p90 %.2f ms, max %.2f ms "
+          "(%d samples)" % (latencies[len(latencies) // 2], latencies[int(len(latencies) * 0.9)],
+                            latencies[-1], len(latencies)))
+    assert latencies[len(latencies) // 2] < 10.0, latencies
 
 
 def main():

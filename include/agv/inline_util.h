@@ -1,0 +1,50 @@
+/*
+ * Small helpers for the control core's hot path, inlined at every use.
+ *
+ * Why: newlib's fmaxf/fminf are out-of-line calls that classify both
+ * operands (__fpclassifyf twice), about 30 instructions each on the
+ * Cortex-M4 for what is one compare; the control tick calls them a few
+ * dozen times. These have exactly the C99 semantics of fmaxf/fminf for
+ * NaN (a NaN operand is ignored: the other one is returned; NaN only when
+ * both are NaN), so they are drop-in replacements. For two zeros of
+ * opposite sign they return the first operand when the comparison is
+ * false (C99 leaves that choice open; newlib does the same).
+ *
+ * Internal to the core (src/); not part of any module's API.
+ */
+#ifndef AGV_INLINE_UTIL_H
+#define AGV_INLINE_UTIL_H
+
+/* -Os does not inline small static functions called from several places;
+ * the few helpers below are worth it on the tick path. */
+#if defined(__GNUC__)
+#define AGV_ALWAYS_INLINE static inline __attribute__((always_inline))
+#else
+#define AGV_ALWAYS_INLINE static inline
+#endif
+
+/* fmaxf: the larger operand; a NaN operand is ignored. */
+AGV_ALWAYS_INLINE float agv_fmaxf(float x, float y)
+{
+    if (x != x) {
+        return y;
+    }
+    if (y != y) {
+        return x;
+    }
+    return x > y ? x : y;
+}
+
+/* fminf: the smaller operand; a NaN operand is ignored. */
+AGV_ALWAYS_INLINE float agv_fminf(float x, float y)
+{
+    if (x != x) {
+        return y;
+    }
+    if (y != y) {
+        return x;
+    }
+    return x < y ? x : y;
+}
+
+#endif /* AGV_INLINE_UTIL_H */
