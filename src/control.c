@@ -15,6 +15,8 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
         return -EINVAL;
     }
 
+    const float dt_s = (float)(uint32_t)p->control_period_us * 1e-6f;
+
     agv_kin_geometry_t geometry;
     agv_kin_geometry_paper(&geometry, p->wheel_radius_m, p->half_wheelbase_m,
                            p->half_track_m);
@@ -42,6 +44,7 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
         .antiwindup = (agv_antiwindup_t)(int)p->pid_antiwindup,
         .backcalc_tt_s = p->pid_backcalc_tt_s,
     };
+    agv_pid_config_prepare(&c.pid, dt_s);
     c.feedforward = (agv_feedforward_t)(int)p->pid_feedforward;
 
     const uint32_t polarity_mask = (uint32_t)p->wheel_polarity_mask;
@@ -55,7 +58,7 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
             .direction = reversed ? -1 : 1,
             .observer_bandwidth_rad_s = p->enc_observer_bw_rad_s,
         };
-        if (agv_encoder_config_check(&c.encoder[i]) != 0) {
+        if (agv_encoder_config_prepare(&c.encoder[i], dt_s) != 0) {
             return -EINVAL;
         }
     }
@@ -82,10 +85,19 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     c.wheel_limit_rad_s = p->wheel_limit_rad_s;
     c.current_limit_a = p->current_limit_a;
     c.max_duty = p->max_duty;
-    c.dt_s = (float)(uint32_t)p->control_period_us * 1e-6f;
+    c.dt_s = dt_s;
 
     *cfg = c;
     return 0;
+}
+
+void agv_control_config_set_dt(agv_control_config_t *cfg, float dt_s)
+{
+    cfg->dt_s = dt_s;
+    agv_pid_config_prepare(&cfg->pid, dt_s);
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        (void)agv_encoder_config_prepare(&cfg->encoder[i], dt_s); /* checked when built */
+    }
 }
 
 void agv_control_reset(agv_control_state_t *s)

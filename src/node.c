@@ -34,7 +34,7 @@ static int apply_params(agv_node_t *n)
             /* The tick runs at the period the application configured at
              * boot: a written control_period_us applies after save and
              * reboot (like the bit rate), never to the running loop. */
-            cfg.dt_s = (float)n->period_us * 1e-6f;
+            agv_control_config_set_dt(&cfg, (float)n->period_us * 1e-6f);
         }
         n->control_cfg = cfg;
     }

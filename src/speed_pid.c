@@ -40,6 +40,32 @@ void agv_pid_activate(agv_pid_state_t *s, float meas_rad_s, float output_v)
     s->active = true;
 }
 
+/* Derivative filter coefficient: the first-order lag tau dD/dt + D = d_raw
+ * discretised exactly for d_raw held over the step; tau <= 0 (or not
+ * finite) is no filter. */
+static float pid_d_alpha(float tau_s, float dt_s)
+{
+    if (isfinite(tau_s) && tau_s > 0.0f) {
+        return 1.0f - expf(-dt_s / tau_s);
+    }
+    return 1.0f;
+}
+
+void agv_pid_config_prepare(agv_pid_config_t *c, float nominal_dt_s)
+{
+    if (c == NULL) {
+        return;
+    }
+    c->prepared_dt_s = 0.0f;
+    c->prepared_tau_s = 0.0f;
+    c->d_alpha = 1.0f;
+    if (isfinite(nominal_dt_s) && nominal_dt_s > 0.0f) {
+        c->d_alpha = pid_d_alpha(c->derivative_tau_s, nominal_dt_s);
+        c->prepared_dt_s = nominal_dt_s;
+        c->prepared_tau_s = c->derivative_tau_s;
+    }
+}
+
 static float clampf(float x, float lo, float hi)
 {
     return (x > hi) ? hi : ((x < lo) ? lo : x);
@@ -69,19 +95,25 @@ agv_pid_result_t agv_pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
     const float e = ref_rad_s - meas_rad_s;
 
     /* Raw derivative by backward difference. */
-    float d_raw;
-    if (c->derivative_on_error) {
-        d_raw = c->kd_v_s2_rad * (e - s->prev_error_rad_s) / dt_s;
+    const float diff = c->derivative_on_error ? e - s->prev_error_rad_s
+                                              : meas_rad_s - s->prev_meas_rad_s;
+    float d;
+    if (c->kd_v_s2_rad == 0.0f && s->derivative_v == 0.0f && isfinite(diff)) {
+        /* No derivative action and no filtered D left to decay (Kd may be
+         * set to 0 live): D is exactly +0, what the general path gives
+         * here, without its division and filter. */
+        d = 0.0f;
     } else {
-        d_raw = -c->kd_v_s2_rad * (meas_rad_s - s->prev_meas_rad_s) / dt_s;
+        const float d_raw = c->derivative_on_error ? c->kd_v_s2_rad * diff / dt_s
+                                                   : -c->kd_v_s2_rad * diff / dt_s;
+        /* First-order lag tau dD/dt + D = d_raw, discretised exactly for
+         * d_raw held over the step: alpha = 1 - exp(-dt / tau), from the
+         * configuration for the nominal tick. */
+        const float alpha = (dt_s == c->prepared_dt_s && c->derivative_tau_s == c->prepared_tau_s)
+                                ? c->d_alpha
+                                : pid_d_alpha(c->derivative_tau_s, dt_s);
+        d = s->derivative_v + alpha * (d_raw - s->derivative_v);
     }
-    /* First-order lag tau dD/dt + D = d_raw, discretised exactly for d_raw
-     * held over the step: alpha = 1 - exp(-dt / tau). */
-    float alpha = 1.0f;
-    if (isfinite(c->derivative_tau_s) && c->derivative_tau_s > 0.0f) {
-        alpha = 1.0f - expf(-dt_s / c->derivative_tau_s);
-    }
-    const float d = s->derivative_v + alpha * (d_raw - s->derivative_v);
 
     const float p = c->kp_v_s_rad * e;
     const float di = c->ki_v_rad * e * dt_s;

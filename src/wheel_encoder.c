@@ -11,6 +11,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "agv/inline_util.h"
+
 #define ENC_TWO_PI_F 6.28318530717958647692f
 
 /* Standstill snap: once the counter has not moved this tick and the observer
@@ -86,9 +88,51 @@ int agv_encoder_config_check(const agv_encoder_config_t *c)
     return 0;
 }
 
-float agv_encoder_rad_per_count(const agv_encoder_config_t *c)
+AGV_ALWAYS_INLINE float enc_rad_per_count(const agv_encoder_config_t *c)
 {
     return ENC_TWO_PI_F / enc_counts_per_wheel_rev(c);
+}
+
+float agv_encoder_rad_per_count(const agv_encoder_config_t *c)
+{
+    return enc_rad_per_count(c);
+}
+
+/*
+ * Gains of the alpha-beta tracking loop, i.e. the discrete form of the
+ * type-2 PLL x' = v + kp e, v' = ki e with kp = 2 bw, ki = bw^2. The gains
+ * put both discrete poles exactly at p = e^{-bw dt} (critically damped for
+ * every dt): alpha = 1 - p^2, beta = (1 - p)^2. For small bw dt this is
+ * alpha = kp dt, beta = ki dt^2; for large bw dt it tends to the plain
+ * difference, so a late tick cannot make the loop unstable. expm1f keeps
+ * 1 - p accurate when bw dt is small. u = bw dt.
+ */
+static void enc_observer_gains(float u, float dt_s, float *alpha, float *beta_per_s)
+{
+    const float one_minus_p = -expm1f(-u);
+    *alpha = -expm1f(-2.0f * u);
+    *beta_per_s = one_minus_p * one_minus_p / dt_s;
+}
+
+int agv_encoder_config_prepare(agv_encoder_config_t *c, float nominal_dt_s)
+{
+    const int rc = agv_encoder_config_check(c);
+    if (rc != 0) {
+        return rc;
+    }
+    c->prepared_dt_s = 0.0f;
+    c->prepared_bw_rad_s = 0.0f;
+    c->obs_alpha = 0.0f;
+    c->obs_beta_per_s = 0.0f;
+    const float bw = c->observer_bandwidth_rad_s;
+    const float u = bw * nominal_dt_s;
+    /* The same conditions as the observer path of agv_encoder_update. */
+    if (nominal_dt_s > 0.0f && isfinite(nominal_dt_s) && bw > 0.0f && u < ENC_DEADBEAT_U) {
+        enc_observer_gains(u, nominal_dt_s, &c->obs_alpha, &c->obs_beta_per_s);
+        c->prepared_dt_s = nominal_dt_s;
+        c->prepared_bw_rad_s = bw;
+    }
+    return 0;
 }
 
 void agv_encoder_reset(agv_encoder_state_t *s)
@@ -160,7 +204,7 @@ static float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc)
 /* Moves whole counts of *frac into *pos so that *frac stays in [0, 1). */
 static void enc_normalize(int32_t *pos, float *frac)
 {
-    float whole = floorf(*frac);
+    float whole = agv_floorf(*frac);
     if (!(whole >= -ENC_MAX_STEP_COUNTS)) {
         whole = -ENC_MAX_STEP_COUNTS; /* also NaN: the caller's finiteness check resets */
     } else if (whole > ENC_MAX_STEP_COUNTS) {
@@ -184,7 +228,7 @@ float agv_encoder_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
     if (s == NULL || c == NULL) {
         return 0.0f;
     }
-    const float rpc = agv_encoder_rad_per_count(c);
+    const float rpc = enc_rad_per_count(c);
     if (c->counter_bits == 16u) {
         raw_count &= 0xFFFFu; /* upper bits of a 16-bit timer register are not counts */
     }
@@ -213,18 +257,16 @@ float agv_encoder_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
         return s->speed_est_counts_s * rpc;
     }
 
-    /*
-     * Alpha-beta tracking loop, i.e. the discrete form of the type-2 PLL
-     * x' = v + kp e, v' = ki e with kp = 2 bw, ki = bw^2. The gains put both
-     * discrete poles exactly at p = e^{-bw dt} (critically damped for every
-     * dt): alpha = 1 - p^2, beta = (1 - p)^2. For small bw dt this is
-     * alpha = kp dt, beta = ki dt^2; for large bw dt it tends to the plain
-     * difference, so a late tick cannot make the loop unstable. expm1f
-     * keeps 1 - p accurate when bw dt is small.
-     */
-    const float one_minus_p = -expm1f(-u);
-    const float alpha = -expm1f(-2.0f * u);
-    const float beta_per_s = one_minus_p * one_minus_p / dt_s;
+    /* Alpha-beta tracking loop (see enc_observer_gains); the gains of the
+     * nominal tick come precomputed with the configuration. */
+    float alpha;
+    float beta_per_s;
+    if (dt_s == c->prepared_dt_s && bw == c->prepared_bw_rad_s) {
+        alpha = c->obs_alpha;
+        beta_per_s = c->obs_beta_per_s;
+    } else {
+        enc_observer_gains(u, dt_s, &alpha, &beta_per_s);
+    }
 
     int32_t pos = s->pos_est_count;
     float frac = s->pos_est_frac + s->speed_est_counts_s * dt_s; /* predict */

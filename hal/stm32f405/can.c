@@ -10,8 +10,9 @@
  * (42 MHz has no exact 16-tq divider for 250 k..1 M; 85.7 % is within the
  * CiA 85..90 % band.)
  *
- * Receive: filters (16-bit mask mode, 2 per bank, banks 0..13) all feed
- * FIFO0 so frames keep their arrival order; FIFO0 and FIFO1 interrupts (same
+ * Receive: filters (16-bit mask mode, 2 per bank, banks 0..13; kept in RAM
+ * and re-applied by hal_can_start) all feed FIFO0 so frames keep their
+ * arrival order; FIFO0 and FIFO1 interrupts (same
  * priority, hence one producer) copy standard data frames into a ring that
  * hal_can_receive() (main context, the one consumer) empties.
  * Transmit: a software queue (producer: hal_can_send in main context)
@@ -53,7 +54,12 @@ static volatile uint32_t s_bus_off_count;
 static volatile uint32_t s_rx_overflow;
 static volatile uint32_t s_tx_dropped;
 static bool s_pins_ready;
+/* The installed filters, re-applied after the controller reset in
+ * hal_can_start(), so the call order does not matter. */
+static agv_can_filter_t s_filters[2u * CAN_FILTER_BANKS_CAN1];
+static size_t s_filter_count;
 
+static void filters_apply(void);
 void CAN1_TX_IRQHandler(void);
 void CAN1_RX0_IRQHandler(void);
 void CAN1_RX1_IRQHandler(void);
@@ -147,6 +153,7 @@ int hal_can_start(uint32_t bitrate_bps)
               ((t.ts2 - 1u) << CAN_BTR_TS2_Pos) | ((t.sjw - 1u) << CAN_BTR_SJW_Pos);
     CAN_IER = CAN_IER_TMEIE | CAN_IER_FMPIE0 | CAN_IER_FOVIE0 | CAN_IER_FMPIE1 |
               CAN_IER_FOVIE1 | CAN_IER_EWGIE | CAN_IER_EPVIE | CAN_IER_BOFIE | CAN_IER_ERRIE;
+    filters_apply(); /* the reset above cleared the filter banks */
     s_rx_head = 0u;
     s_rx_tail = 0u;
     s_tx_head = 0u;
@@ -182,28 +189,37 @@ static uint32_t filter_word(const agv_can_filter_t *f)
     return (mask << 16) | id;
 }
 
-int hal_can_set_filters(const agv_can_filter_t *filters, size_t count)
+static void filters_apply(void)
 {
-    if (count > CAN_FILTERS_MAX || (count > 0u && filters == NULL)) {
-        return -EINVAL;
-    }
     const uint32_t banks_mask = (1u << CAN_FILTER_BANKS_CAN1) - 1u;
-    RCC_APB1ENR |= RCC_APB1ENR_CAN1EN;
-    (void)RCC_APB1ENR;
     CAN_FMR = (CAN_FMR & ~CAN_FMR_CAN2SB_Msk) | (CAN_FILTER_BANKS_CAN1 << CAN_FMR_CAN2SB_Pos) |
               CAN_FMR_FINIT;
     CAN_FA1R &= ~banks_mask;
     CAN_FM1R &= ~banks_mask;  /* mask mode */
     CAN_FS1R &= ~banks_mask;  /* two 16-bit filters per bank */
     CAN_FFA1R &= ~banks_mask; /* FIFO0 */
-    for (size_t b = 0u; 2u * b < count; b++) {
-        const agv_can_filter_t *f0 = &filters[2u * b];
-        const agv_can_filter_t *f1 = (2u * b + 1u < count) ? &filters[2u * b + 1u] : f0;
+    for (size_t b = 0u; 2u * b < s_filter_count; b++) {
+        const agv_can_filter_t *f0 = &s_filters[2u * b];
+        const agv_can_filter_t *f1 = (2u * b + 1u < s_filter_count) ? &s_filters[2u * b + 1u] : f0;
         CAN_FR1(b) = filter_word(f0);
         CAN_FR2(b) = filter_word(f1);
         CAN_FA1R |= 1u << b;
     }
     CAN_FMR &= ~CAN_FMR_FINIT;
+}
+
+int hal_can_set_filters(const agv_can_filter_t *filters, size_t count)
+{
+    if (count > CAN_FILTERS_MAX || (count > 0u && filters == NULL)) {
+        return -EINVAL;
+    }
+    for (size_t i = 0u; i < count; i++) {
+        s_filters[i] = filters[i];
+    }
+    s_filter_count = count;
+    RCC_APB1ENR |= RCC_APB1ENR_CAN1EN;
+    (void)RCC_APB1ENR;
+    filters_apply();
     return 0;
 }
 

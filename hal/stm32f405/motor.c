@@ -111,6 +111,9 @@ static ccr_pair_t wheel_ccr(agv_bridge_mode_t mode, float duty)
         d = fminf(fmaxf(d, -1.0f), 1.0f);
         /* The other input is high for (1 - |d|) of the period. */
         uint32_t low_side = (uint32_t)((1.0f - fabsf(d)) * (float)s_arr + 0.5f);
+        if (low_side >= s_arr) {
+            low_side = full; /* d = 0: a true brake, not a one-count drive pulse at the peak */
+        }
         if (d >= 0.0f) {
             c.in1 = full;
             c.in2 = low_side;

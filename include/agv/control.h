@@ -95,6 +95,11 @@ typedef struct {
  * kinematics, ZOH, observers). Returns 0 or -EINVAL (cfg untouched). */
 int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t *p);
 
+/* Sets the tick of a built configuration and re-derives what depends on it
+ * (observer and derivative-filter gains). A cfg->dt_s changed by hand
+ * still works: the tick then computes those gains itself (slower). */
+void agv_control_config_set_dt(agv_control_config_t *cfg, float dt_s);
+
 /* Resets every state; the pose becomes the origin. */
 void agv_control_reset(agv_control_state_t *s);
 

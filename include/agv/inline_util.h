@@ -15,6 +15,9 @@
 #ifndef AGV_INLINE_UTIL_H
 #define AGV_INLINE_UTIL_H
 
+#include <math.h>
+#include <stdint.h>
+
 /* -Os does not inline small static functions called from several places;
  * the few helpers below are worth it on the tick path. */
 #if defined(__GNUC__)
@@ -45,6 +48,21 @@ AGV_ALWAYS_INLINE float agv_fminf(float x, float y)
         return x;
     }
     return x < y ? x : y;
+}
+
+/* floorf, exactly (-0 stays -0, NaN and infinities pass through): below
+ * 2^23 the truncation through int32_t is exact, and from 2^23 on every
+ * float is an integer already. */
+AGV_ALWAYS_INLINE float agv_floorf(float x)
+{
+    if (!(fabsf(x) < 8388608.0f)) {
+        return x;
+    }
+    const float t = (float)(int32_t)x;
+    if (t > x) {
+        return t - 1.0f; /* negative, not an integer */
+    }
+    return t == x ? x : t; /* x itself keeps the sign of a zero */
 }
 
 #endif /* AGV_INLINE_UTIL_H */

@@ -48,6 +48,13 @@ typedef struct {
     bool derivative_on_error;  /* false: on measurement (no setpoint kick) */
     agv_antiwindup_t antiwindup;
     float backcalc_tt_s;       /* tracking time constant for AGV_AW_BACK_CALC */
+    /* Derived by agv_pid_config_prepare() for the nominal tick (an expf
+     * that is constant per configuration). A step with another dt or tau
+     * (or a config filled by hand, where these are 0) computes the filter
+     * coefficient itself, with the same result. */
+    float prepared_dt_s;       /* tick d_alpha is for; 0 = none */
+    float prepared_tau_s;      /* derivative_tau_s d_alpha is for */
+    float d_alpha;             /* 1 - exp(-dt / tau); 1 when unfiltered */
 } agv_pid_config_t;
 
 typedef struct {
@@ -63,6 +70,11 @@ typedef struct {
     float output_v;     /* clamped output */
     bool saturated;     /* the clamp was active this step */
 } agv_pid_result_t;
+
+/* Fills the derived fields of c for steps of nominal_dt_s (a dt that is not
+ * finite and > 0 leaves them unset). Call it again after changing
+ * derivative_tau_s or the tick. */
+void agv_pid_config_prepare(agv_pid_config_t *c, float nominal_dt_s);
 
 /* Clears all state; the controller becomes inactive. */
 void agv_pid_reset(agv_pid_state_t *s);

@@ -20,6 +20,14 @@ typedef struct {
     uint8_t counter_bits;          /* 16 or 32 */
     int8_t direction;              /* +1 or -1: maps counter direction to W sign */
     float observer_bandwidth_rad_s;/* PLL bandwidth; 0 = plain difference */
+    /* Derived by agv_encoder_config_prepare() for the nominal tick: the
+     * observer gains (two expm1f) are constant per configuration. An update
+     * with another dt or bandwidth (or a config filled by hand, where these
+     * are 0) computes them itself, with the same result. */
+    float prepared_dt_s;           /* tick the gains are for; 0 = none */
+    float prepared_bw_rad_s;       /* bandwidth the gains are for */
+    float obs_alpha;               /* 1 - p^2, p = e^{-bw dt} */
+    float obs_beta_per_s;          /* (1 - p)^2 / dt [1/s] */
 } agv_encoder_config_t;
 
 typedef struct {
@@ -35,6 +43,12 @@ typedef struct {
 /* Validates (bits 16/32, direction +-1, positive counts and ratio, at least
  * one count per wheel rev, finite bandwidth >= 0). Returns 0 or -EINVAL. */
 int agv_encoder_config_check(const agv_encoder_config_t *c);
+
+/* agv_encoder_config_check, then fills the derived fields for ticks of
+ * nominal_dt_s (a dt that is not finite and > 0 leaves them unset).
+ * Returns 0 or -EINVAL (derived fields untouched). Call it again after
+ * changing the bandwidth or the tick. */
+int agv_encoder_config_prepare(agv_encoder_config_t *c, float nominal_dt_s);
 
 /* rad at the wheel per count. */
 float agv_encoder_rad_per_count(const agv_encoder_config_t *c);

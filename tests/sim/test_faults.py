@@ -1,0 +1,135 @@
+#!/usr/bin/python3
+"""Fault injection on the simulated board, in lock-step: each fault gets its
+documented reaction (docs/can-protocol.md, "State machine and faults"). The
+firmware's view comes from its own telemetry (the CSV is decoded from the
+frames it sent); the last line is 'N passed, M failed'."""
+import os
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+
+SIM = sys.argv[1] if len(sys.argv) > 1 else "build/host/agv_sim"
+STEP = "step:vx=0.3,t0=0.5,duration=6"
+ENABLED, FAULT = 2, 3
+F_ESTOP_INPUT, F_UNDERVOLTAGE, F_OVERCURRENT, F_STALL = 1 << 1, 1 << 3, 1 << 5, 1 << 6
+W_CMD_TIMEOUT, W_BUS_OFF_SEEN = 1 << 0, 1 << 4
+
+
+def run(*faults, scenario=STEP):
+    with tempfile.TemporaryDirectory() as tmp:
+        log = os.path.join(tmp, "run.csv")
+        cmd = [SIM, "--scenario", scenario, "--lockstep", "--log", log]
+        for f in faults:
+            cmd += ["--fault", f]
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                       timeout=120)
+        return np.genfromtxt(log, delimiter=",", names=True)
+
+
+def first(d, mask):
+    idx = np.nonzero(mask)[0]
+    return d["t"][idx[0]] if len(idx) else None
+
+
+def faulted_with(d, bit, after, within):
+    """The outputs go off within `within` s of the fault (MOTOR_VOLTAGE comes
+    every 10 ms), and HEARTBEAT (every 100 ms) reports FAULT with the bit."""
+    rows = d["t"] >= after
+    off = np.all([np.abs(d["v%d" % i]) < 1e-6 for i in range(1, 5)], axis=0) & rows
+    t_off = first(d, off)
+    assert t_off is not None, "motors never switched off"
+    assert t_off - after <= within + 0.011, "motors off only %.3f s after the fault" % (t_off - after)
+    t = first(d, (d["state"] == FAULT) & ((d["faults"].astype(int) & bit) != 0) & rows)
+    assert t is not None, "no FAULT with bit 0x%x" % bit
+    assert t - t_off <= 0.11, "HEARTBEAT reported the FAULT %.3f s late" % (t - t_off)
+    later = d["t"] >= t
+    assert np.all(d["state"][later] == FAULT), "left FAULT without clear_faults"
+    for i in range(1, 5):
+        assert np.all(np.abs(d["v%d" % i][later]) < 1e-6), "motor %d driven again in FAULT" % i
+    return t_off
+
+
+def test_locked_rotor_trips_stall():
+    d = run("stall:1@3")
+    t = faulted_with(d, F_STALL, 3.0, 0.7)
+    print("     locked rotor: STALL after %.3f s" % (t - 3.0))
+
+
+def test_dead_encoder_trips_stall():
+    d = run("encoder-dead:2@3")
+    t = faulted_with(d, F_STALL, 3.0, 0.7)
+    print("     dead encoder: STALL after %.3f s" % (t - 3.0))
+
+
+def test_current_spike_trips_overcurrent():
+    d = run("current-spike:1:200@3+0.005")
+    faulted_with(d, F_OVERCURRENT, 3.0, 0.02)
+
+
+def test_single_sample_spike_does_not_trip():
+    d = run("current-spike:1:200@3+0.001")
+    assert np.all(d["state"][d["t"] > 1.0] == ENABLED) or np.all(d["faults"] == 0), "1 ms spike tripped"
+    assert int(np.bitwise_or.reduce(d["faults"].astype(int))) == 0
+
+
+def test_supply_sag_trips_undervoltage():
+    d = run("supply-sag:15@3+0.5")
+    faulted_with(d, F_UNDERVOLTAGE, 3.0, 0.02)
+
+
+def test_estop_input_latches():
+    d = run("estop@3+0.2")
+    faulted_with(d, F_ESTOP_INPUT, 3.0, 0.02)
+
+
+def test_bus_off_stops_then_recovers():
+    d = run("bus-off@3+0.5")
+    assert int(np.bitwise_or.reduce(d["faults"].astype(int))) == 0, "bus-off must not latch a fault"
+    # Deaf while bus-off: the watchdog (100 ms) ramps the base to standstill
+    # (1.5 m/s^2). Telemetry cannot leave either, so judge by the plant.
+    stopped = (d["t"] > 3.4) & (d["t"] < 3.5)
+    assert np.abs(d["vx_true"][stopped]).max() < 0.02, "base still moving during bus-off"
+    # Recovery after 100 ms retries; the next TWIST_CMD resumes the motion.
+    after = (d["t"] > 4.5) & (d["t"] < 6.0)
+    assert np.all(d["state"][after] == ENABLED)
+    assert np.all((d["warnings"][after].astype(int) & W_BUS_OFF_SEEN) != 0), "BUS_OFF_SEEN missing"
+    assert np.abs(d["vx_true"][after] - 0.3).max() < 0.01, "did not resume after recovery"
+
+
+def test_dropped_frames_are_tolerated():
+    d = run("can-drop:0.2", scenario="turning:left")
+    assert int(np.bitwise_or.reduce(d["faults"].astype(int))) == 0
+    err = np.hypot(d["x"][-1] - d["x_true"][-1], d["y"][-1] - d["y_true"][-1])
+    assert err < 0.05, "odometry error %.3f m" % err
+
+
+def test_corrupted_frames_are_rejected_not_applied():
+    # 30 % of the frames get one bit flipped. The CRC catches every single-bit
+    # error, so nothing corrupt is applied: the base still follows the turn.
+    clean = run(scenario="turning:left")
+    d = run("can-corrupt:0.3", scenario="turning:left")
+    if d["state"].max() < ENABLED:
+        # the single MODE enable was among the corrupted frames: never enabled
+        assert np.all(np.abs(d["v1"]) < 1e-6)
+        return
+    moving = d["state"] == ENABLED
+    dev = np.abs(d["w_ref1"][moving] - clean["w_ref1"][:len(d)][moving]).max()
+    assert dev < 1.5, "a corrupted command was applied (reference deviates %.2f rad/s)" % dev
+
+
+TESTS = [v for k, v in sorted(globals().items()) if k.startswith("test_")]
+
+if __name__ == "__main__":
+    passed = failed = 0
+    for t in TESTS:
+        try:
+            t()
+            passed += 1
+            print("PASS", t.__name__)
+        except AssertionError as e:
+            failed += 1
+            print("FAIL", t.__name__, e)
+    print("faults: %d passed, %d failed" % (passed, failed))
+    sys.exit(1 if failed else 0)
