@@ -115,13 +115,16 @@ int hal_can_set_filters(const agv_can_filter_t *filters, size_t count);
  * counted), -ENETDOWN (bus-off or not started), -EINVAL (bad id or dlc). */
 int hal_can_send(const agv_can_frame_t *frame);
 
-/* Takes the oldest received frame. Returns 0, or -EAGAIN when none. */
+/* Takes the oldest received frame. Returns 0, or -EAGAIN when none (also
+ * for a NULL frame). */
 int hal_can_receive(agv_can_frame_t *frame);
 
 void hal_can_status(agv_can_status_t *status);
 
 /* Requests recovery from bus-off (after the 128 x 11 recessive bits the
- * standard requires). Returns 0, -EALREADY if not bus-off. */
+ * standard requires). Returns 0 (request issued), -EALREADY if not bus-off,
+ * -ENETDOWN if the controller never started, -ETIMEDOUT if it did not
+ * leave initialisation mode in time. */
 int hal_can_recover(void);
 
 /* ---- non-volatile storage -------------------------------------------------

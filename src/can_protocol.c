@@ -245,12 +245,12 @@ typedef struct {
     uint32_t hi; /* Intel bits 32..63 */
 } frame_word_t;
 
-static uint32_t load_le32(const uint8_t *p)
+AGV_ALWAYS_INLINE uint32_t load_le32(const uint8_t *p)
 {
     return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
 }
 
-static void store_le32(uint8_t *p, uint32_t v)
+AGV_ALWAYS_INLINE void store_le32(uint8_t *p, uint32_t v)
 {
     p[0] = (uint8_t)v;
     p[1] = (uint8_t)(v >> 8);
@@ -426,12 +426,14 @@ static int32_t round_to_int(float x)
  * value. */
 static int scaled_to_raw(float v, const agv_can_signal_t *s, bool command, uint32_t *raw)
 {
-    if (!isfinite(v) && command) {
-        return -ERANGE;
-    }
-    if (isnan(v)) {
-        *raw = 0u;
-        return 1;
+    if (!isfinite(v)) {
+        if (command) {
+            return -ERANGE;
+        }
+        if (isnan(v)) {
+            *raw = 0u;
+            return 1;
+        }
     }
     /* scaled signals are at most 24 bits wide (checked by the unit tests):
      * the bounds are exact floats */
@@ -545,6 +547,16 @@ static frame_word_t dlc_mask(uint8_t dlc)
     return m;
 }
 
+/* Decoding goes through a staging copy of the message struct, so that one
+ * pass over the signals can both validate and convert, and msg is written
+ * only when the whole frame is valid. */
+#define STAGING_WORDS 8u
+#define AGV_CAN_STAGING_CHECK(CODE, name, type)                                   \
+    _Static_assert(sizeof(type) <= 4u * STAGING_WORDS,                           \
+                   #type " does not fit the decode staging buffer");
+AGV_CAN_MESSAGES(AGV_CAN_STAGING_CHECK)
+#undef AGV_CAN_STAGING_CHECK
+
 int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void *msg)
 {
     if (d == NULL || in == NULL || msg == NULL) {
@@ -557,28 +569,26 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
     if (in->dlc != d->dlc) {
         return -EBADMSG;
     }
+    const size_t size = d->struct_size;
+    const size_t n_words = (size + 3u) / 4u;
+    if (size > 4u * STAGING_WORDS) {
+        return -EINVAL; /* not reached: every table's struct fits (asserted above) */
+    }
+    uint32_t staging[STAGING_WORDS];
+    for (size_t k = 0; k < n_words; k++) {
+        staging[k] = 0u; /* fields without a signal read as 0 */
+    }
+    unsigned char *base = (unsigned char *)staging;
     const frame_word_t w = load_word(in->data); /* once per frame */
-    /* Validate everything before writing, so msg stays untouched on error:
-     * enumerations in range, and every bit of the first dlc bytes that no
-     * signal covers (reserved) zero. The tables keep every signal
-     * bits_valid (checked by the unit tests). */
+    /* The tables keep every signal bits_valid (checked by the unit tests). */
     frame_word_t used = { 0u, 0u };
     for (uint8_t i = 0; i < d->n_signals; i++) {
         const agv_can_signal_t *s = &d->signals[i];
-        word_set(&used, s->start_bit, s->length_bit, 0xFFFFFFFFu);
-        if (s->n_values != 0u && word_get(w.lo, w.hi, s->start_bit, s->length_bit) >= s->n_values) {
-            return -EINVAL;
-        }
-    }
-    const frame_word_t in_dlc = dlc_mask(d->dlc);
-    if (((w.lo & in_dlc.lo & ~used.lo) | (w.hi & in_dlc.hi & ~used.hi)) != 0u) {
-        return -EINVAL;
-    }
-    unsigned char *base = msg;
-    memset(base, 0, d->struct_size); /* fields without a signal read as 0 */
-    for (uint8_t i = 0; i < d->n_signals; i++) {
-        const agv_can_signal_t *s = &d->signals[i];
         const uint32_t u = word_get(w.lo, w.hi, s->start_bit, s->length_bit);
+        word_set(&used, s->start_bit, s->length_bit, 0xFFFFFFFFu);
+        if (s->n_values != 0u && u >= s->n_values) {
+            return -EINVAL; /* enumeration out of range */
+        }
         if (s->field_kind == AGV_FIELD_UINT) {
             write_uint_field(base, s, u);
         } else if (s->field_kind == AGV_FIELD_FLOAT) {
@@ -594,6 +604,19 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
             }
             memcpy(base + s->field_offset, &v, sizeof v);
         }
+    }
+    /* Every bit of the first dlc bytes that no signal covers must be 0. */
+    const frame_word_t in_dlc = dlc_mask(d->dlc);
+    if (((w.lo & in_dlc.lo & ~used.lo) | (w.hi & in_dlc.hi & ~used.hi)) != 0u) {
+        return -EINVAL;
+    }
+    unsigned char *out = msg;
+    size_t k = 0;
+    for (; k + 4u <= size; k += 4u) {
+        memcpy(out + k, base + k, 4u); /* one word store each */
+    }
+    for (; k < size; k++) {
+        out[k] = base[k];
     }
     return 0;
 }
@@ -694,14 +717,23 @@ int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
     if (in->dlc != d->dlc) {
         return -EBADMSG;
     }
+    /* One pass: the counter, and the first CRC signal as crc_byte_of. */
+    const frame_word_t w = load_word(in->data);
+    uint8_t crc_index = 0u;
+    bool crc_found = false;
     for (uint8_t i = 0; i < d->n_signals; i++) {
         const agv_can_signal_t *s = &d->signals[i];
-        if (s->role == AGV_SIG_COUNTER && counter != NULL) {
-            *counter = (uint8_t)agv_can_get_bits(in->data, s->start_bit, s->length_bit);
+        if (s->role == AGV_SIG_COUNTER) {
+            if (counter != NULL) {
+                *counter = (uint8_t)word_get(w.lo, w.hi, s->start_bit, s->length_bit);
+            }
+        } else if (s->role == AGV_SIG_CRC && !crc_found) {
+            crc_index = (uint8_t)(s->start_bit / 8u);
+            crc_found = true;
         }
     }
     if (crc_byte_index != NULL) {
-        *crc_byte_index = crc_byte_of(d);
+        *crc_byte_index = crc_index;
     }
     return 0;
 }

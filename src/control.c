@@ -5,6 +5,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "agv/inline_util.h"
+
 #define GRAVITY_M_S2 9.81f
 
 int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t *p)
@@ -124,7 +126,7 @@ static bool wheel_ramp(float current[AGV_WHEEL_COUNT], const float target[AGV_WH
     float largest = 0.0f;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         delta[i] = target[i] - current[i];
-        largest = fmaxf(largest, fabsf(delta[i]));
+        largest = agv_fmaxf(largest, fabsf(delta[i]));
     }
     const bool limit = max_step_rad_s > 0.0f && largest > max_step_rad_s;
     const float scale = limit ? max_step_rad_s / largest : 1.0f;
@@ -172,7 +174,7 @@ static uint8_t wheel_reference(agv_control_state_t *s, const agv_control_config_
     bool finite = true;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         finite = finite && isfinite(in->wheel_rad_s[i]);
-        largest = fmaxf(largest, fabsf(in->wheel_rad_s[i]));
+        largest = agv_fmaxf(largest, fabsf(in->wheel_rad_s[i]));
     }
     if (!in->stopping && finite) {
         const float scale = largest > cfg->wheel_limit_rad_s ? cfg->wheel_limit_rad_s / largest
@@ -186,7 +188,7 @@ static uint8_t wheel_reference(agv_control_state_t *s, const agv_control_config_
     }
     /* The wheel ramp uses the tighter linear limit, expressed at the rim. */
     const agv_accel_limits_t *ramp = in->stopping ? &cfg->stop_decel : &cfg->accel;
-    const float rim_accel = fminf(ramp->ax_m_s2, ramp->ay_m_s2);
+    const float rim_accel = agv_fminf(ramp->ax_m_s2, ramp->ay_m_s2);
     const float step = rim_accel > 0.0f ? rim_accel / cfg->kin.wheel_radius_m * cfg->dt_s : 0.0f;
     if (wheel_ramp(s->wheel_cmd_ref, target, step)) {
         limited |= AGV_LIMIT_ACCEL;
@@ -212,7 +214,9 @@ static float feedforward_v(const agv_control_config_t *cfg, float w_ref)
 void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
                       const agv_control_input_t *in, agv_control_output_t *out)
 {
-    memset(out, 0, sizeof *out);
+    /* Every field of *out is written below (no memset of the whole struct
+     * on the tick path); limited_by collects bits. */
+    out->limited_by = 0u;
     const float dt = cfg->dt_s;
 
     /* Measurement: wheel speeds (wiring polarity folded into the encoder
@@ -272,11 +276,11 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
             const float emf = cfg->motor.back_emf_v_s_rad * out->wheel_rad_s[i];
             const float headroom = cfg->motor.resistance_ohm * cfg->current_limit_a;
             if (emf - headroom > lo) {
-                lo = fminf(emf - headroom, hi);
+                lo = agv_fminf(emf - headroom, hi);
                 current_clamp = true;
             }
             if (emf + headroom < hi) {
-                hi = fmaxf(emf + headroom, lo);
+                hi = agv_fmaxf(emf + headroom, lo);
                 current_clamp = true;
             }
         }

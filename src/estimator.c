@@ -66,6 +66,22 @@ static float est_sgn(float x)
     return 0.0f;
 }
 
+/* Beyond this |x|, float tanh(x) is exactly +-1: 1 - tanh(9.1) =
+ * 2 / (e^18.2 + 1) = 2.5e-8, below half the float spacing under 1
+ * (2^-25 = 2.98e-8), so tanhf rounds to 1 there; from 9.0109 on this holds
+ * for the exact value. */
+#define EST_TANH_ONE_X 9.1f
+
+/* tanhf(x), the same value, without the library call where it is +-1
+ * (any wheel faster than 9.1 w_s, i.e. nearly every moving wheel). */
+static float est_smooth_sign(float x)
+{
+    if (fabsf(x) >= EST_TANH_ONE_X) {
+        return x > 0.0f ? 1.0f : -1.0f;
+    }
+    return tanhf(x);
+}
+
 void agv_estimate_torques(const agv_estimator_config_t *c,
                           const float wheel_rad_s[AGV_WHEEL_COUNT],
                           const float current_a[AGV_WHEEL_COUNT],
@@ -107,7 +123,7 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
             f_n = f_s_n * est_sgn(w);          /* Eq 8 */
         } else {
             tau_c = c->torque_const_nm_a * current_a[i] - c->viscous_nm_s_rad * w;
-            f_n = f_s_n * tanhf(w / c->sign_speed_rad_s); /* no chatter at W = 0 */
+            f_n = f_s_n * est_smooth_sign(w / c->sign_speed_rad_s); /* no chatter at W = 0 */
         }
         const float tau_f = f_n * r;           /* Eq 6 */
         out->tau_c_nm[i] = tau_c;

@@ -9,6 +9,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "agv/inline_util.h"
+
 #define KIN_PI_F     3.14159265358979f
 #define KIN_TWO_PI_F 6.28318530717959f
 
@@ -272,7 +274,7 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
     bool w_finite = true; /* a finite twist can still overflow a wheel speed */
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         w_finite = w_finite && isfinite(w[i]);
-        w_max = fmaxf(w_max, fabsf(w[i]));
+        w_max = agv_fmaxf(w_max, fabsf(w[i]));
     }
 
     float factor;
@@ -305,7 +307,7 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
                 wi = 0.0f; /* the limit may be invalid here: no clamp */
             } else if (factor < 1.0f) {
                 /* Rounding of limit / w_max can leave one ulp above the limit. */
-                wi = fminf(fmaxf(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+                wi = agv_fminf(agv_fmaxf(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
             }
             wheel_rad_s[i] = wi;
         }
@@ -341,10 +343,10 @@ bool agv_twist_ramp(agv_twist_t *current, agv_twist_t target,
         if (limit[j] > 0.0f && isfinite(limit[j]) && mag > 0.0f) {
             const float allowed = limit[j] * dt_s;
             if (allowed < mag) {
-                k = fminf(k, allowed / mag);
-                const float noise = fmaxf(RAMP_SNAP_REL * allowed,
+                k = agv_fminf(k, allowed / mag);
+                const float noise = agv_fmaxf(RAMP_SNAP_REL * allowed,
                                           RAMP_SNAP_ULPS * FLT_EPSILON *
-                                              fmaxf(fabsf(now[j]), fabsf(goal[j])));
+                                              agv_fmaxf(fabsf(now[j]), fabsf(goal[j])));
                 snap = snap && (mag - allowed <= noise);
             }
         }

@@ -8,6 +8,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "agv/inline_util.h"
+
 void agv_motor_params_paper(agv_motor_params_t *p)
 {
     if (p == NULL) {
@@ -131,7 +133,7 @@ int agv_motor_zoh_init(agv_motor_zoh_t *zoh, const agv_motor_params_t *p, float 
         for (int c = 0; c < ZOH_N; ++c) {
             row += fabsf(x.m[r][c]);
         }
-        norm = fmaxf(norm, row);
+        norm = agv_fmaxf(norm, row);
     }
     norm *= dt_s;
     if (!isfinite(norm)) {

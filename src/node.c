@@ -6,6 +6,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "agv/inline_util.h"
+
 #define BUS_OFF_RETRY_US 100000u      /* like SocketCAN restart-ms 100 */
 #define REJECT_WARN_US 1000000u       /* CMD_REJECTED stays up this long */
 #define OVERCURRENT_DEBOUNCE_TICKS 2u /* one noisy sample never trips */
@@ -216,7 +218,7 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
         float largest = 0.0f;
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             n->cmd_wheels[i] = m.w_rad_s[i];
-            largest = fmaxf(largest, fabsf(m.w_rad_s[i]));
+            largest = agv_fmaxf(largest, fabsf(m.w_rad_s[i]));
         }
         if (largest > n->control_cfg.wheel_limit_rad_s) {
             n->rejects.clamped = saturating_inc(n->rejects.clamped);
@@ -396,7 +398,7 @@ static uint16_t fault_conditions(agv_node_t *n, const agv_node_input_t *in)
         const agv_control_config_t *c = &n->control_cfg;
         float window_v = c->max_duty * in->supply_v;
         if (c->current_limit_a > 0.0f) {
-            window_v = fminf(window_v, c->motor.resistance_ohm * c->current_limit_a);
+            window_v = agv_fminf(window_v, c->motor.resistance_ohm * c->current_limit_a);
         }
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             stalled = stalled || (fabsf(n->last.voltage_v[i]) > STALL_DUTY * window_v &&

@@ -302,11 +302,11 @@ def claims(D):
         pos_min = min((w[w > 0].min() for w in W if (w > 0).any()), default=0.0)
         mu_hi = m.m_w * (pos_max + neg_min) / (2.0 * m.M * m.g)
         mu_lo = m.m_w * (neg_max + pos_min) / (2.0 * m.M * m.g)
-        cond_tp = ("mu = %.3f vs mu* = m_w (W+max + |W-|min) / (2 (m_b + 4 m_w) g) = %.5f: %s"
-                   % (m.mu, mu_hi, "friction dominates, the highest torque is f_s r - m_w r |W| "
+        cond_tp = ("mu = %.3f vs mu* = m_w (max W+ + min abs W-) / (2 (m_b + 4 m_w) g) = %.5f: %s"
+                   % (m.mu, mu_hi, "friction dominates, the highest torque is f_s r - m_w r abs(W) "
                       "at the wheel spinning backward slowest" if m.mu > mu_hi else
                       "Eq 5 dominates, the highest torque is at the fastest forward wheel"))
-        cond_tn = ("mu = %.3f vs mu* = m_w (|W-|max + W+min) / (2 (m_b + 4 m_w) g) = %.5f: %s"
+        cond_tn = ("mu = %.3f vs mu* = m_w (max abs W- + min W+) / (2 (m_b + 4 m_w) g) = %.5f: %s"
                    % (m.mu, mu_lo, "friction dominates, the most reversed torque is at the wheel "
                       "spinning forward slowest" if m.mu > mu_lo else
                       "Eq 5 dominates, the most reversed torque is at the fastest backward wheel"))
@@ -342,9 +342,10 @@ def claims(D):
                    "samples, RMS of c m_w sum W = %.2f N m"
                    % (zero, rms(m.c * m.m_w * np.sum(np.array(W), axis=0))))
     else:
-        mx, my, mt = (D.ma[k][D.win] for k in ("fx", "fy", "mz"))
-        cond_fx = ("estimator = M a + (J/r) R^T A^T dW/dt (about %.2f M a); plant M a: RMS X %.2f N,"
-                   " Y %.2f N" % (1.0 + 4.0 * m.J / (m.M * m.r ** 2), rms(mx), rms(my)))
+        mx, my = (D.ma[k][D.win] for k in ("fx", "fy"))
+        px, py = (D.pred[k][D.win] for k in ("fx", "fy"))
+        cond_fx = ("estimator = M a + (J/r) R^T A^T dW/dt; plant: RMS X %.2f N, Y %.2f N "
+                   "(M a alone: X %.2f N, Y %.2f N)" % (rms(px), rms(py), rms(mx), rms(my)))
         pt = D.pred["mz"][D.win]
         cond_ft = ("plant: I_z dwz/dt + (J c/r) sum dW/dt, RMS %.3f N m (I_z = %.2f kg m^2)"
                    % (rms(pt), m.I_z))
@@ -440,10 +441,11 @@ def figures(data, figdir):
                                        smoothed=sm, smooth_s=SMOOTH_S))
         extra = None
         if D.ground:
-            extra = [({k: D.ma[k][D.win] for k in D.ma}, "plant: M a (true net force)",
+            extra = [({k: D.ma[k][D.win] for k in D.ma},
+                      "plant: M a, I_z dwz/dt (true net force, 0.2 s)",
                       {"color": "k", "lw": 1.2, "ls": "--"}),
                      ({k: D.pred[k][D.win] for k in D.pred},
-                      "plant: M a + wheel inertia (J/r) J^T dW/dt",
+                      "plant: that + wheel inertia (J/r) J^T dW/dt",
                       {"color": "tab:red", "lw": 1.2, "ls": ":"})]
         written.append(pr.plot_forces(w, figdir, pre, title, truth=D.ground,
                                       t_offset=SCENARIO_START_S, smoothed=sm, smooth_s=SMOOTH_S,
@@ -482,7 +484,7 @@ def figures(data, figdir):
             a_.set_xlabel("scenario time [s]")
         fig.suptitle("%s preset: every case, turning window %g-%g s" % (preset, *WINDOW_S),
                      fontsize=11)
-        written.append(pr.save(fig, figdir, pre + "cases.png"))
+        written.append(pr.save(fig, figdir, pre + "cases.png", rect=(0, 0, 1, 0.975)))
     for p in written:
         print(p)
 

@@ -61,9 +61,12 @@ def smooth_samples(smooth_s):
     return n + 1 if n % 2 == 0 else n
 
 
-def save(fig, outdir, name):
+def save(fig, outdir, name, rect=None):
     path = os.path.join(outdir, name)
-    fig.tight_layout()
+    if rect is None:
+        fig.tight_layout()
+    else:
+        fig.tight_layout(rect=rect)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -335,13 +335,17 @@ static double lin_full_crossing(const lin_motor_t *m, const double x0[2], double
                                 double level, double t_max)
 {
     double x[2] = {x0[0], x0[1]};
-    if (x[0] >= level) {
-        return 0.0;
-    }
+    /* Starting at or above the level (a load step at W): the crossing after
+     * the dip counts. */
+    bool below = x[0] < level;
     const long n = (long)ceil(t_max / m->h);
     for (long k = 0; k < n; k++) {
         const double prev = x[0];
         lin_step(m, x, m->vmax, t_load);
+        if (!below) {
+            below = x[0] < level;
+            continue;
+        }
         if (x[0] >= level) {
             return ((double)k + (level - prev) / (x[0] - prev)) * m->h;
         }
@@ -375,19 +379,14 @@ static family_eval_t lin_family(const lin_motor_t *m, const double x0[2], double
     const long n1 = (long)floor(t1 / m->h + 0.5);
     const long n2 = n1 + (long)floor(d2 / m->h + 0.5);
     bool inside = fabs(x[0] - w_target) <= band;
-    bool entered = inside;
-    if (entered) {
-        r.entry_s = 0.0;
-        r.max_after = r.min_after = x[0];
-    }
+    bool entered = false; /* entry: crossing the lower edge upwards */
     for (long k = 0; k < n; k++) {
         const double v = k < n1 ? m->vmax : (k < n2 ? -m->vmax : v_hold);
         const double prev = x[0];
         lin_step(m, x, v, t_load);
         const bool now_inside = fabs(x[0] - w_target) <= band;
-        if (!entered && now_inside) {
-            const double edge = prev < w_target ? w_target - band : w_target + band;
-            r.entry_s = ((double)k + (edge - prev) / (x[0] - prev)) * m->h;
+        if (!entered && prev < w_target - band && x[0] >= w_target - band) {
+            r.entry_s = ((double)k + (w_target - band - prev) / (x[0] - prev)) * m->h;
             entered = true;
         }
         if (inside && !now_inside) {
@@ -469,6 +468,24 @@ static double lin_band_bound(const lin_motor_t *m, const double x0[2], double t_
         }
     }
     return entry_ok;
+}
+
+static double lin_equilibrium_bound(const lin_motor_t *m, const double x0[2], double t_load,
+                                    double w_target, double t1_max, double *t1_out);
+
+/* The band bound from x0 (below the band, or about to fall below it under a
+ * load): t1 between the equilibrium switch and the full-voltage crossing of
+ * W. */
+static double lin_band_bound_from(const lin_motor_t *m, const double x0[2], double t_load,
+                                  double w_target, double band, double horizon)
+{
+    const double t_cross = lin_full_crossing(m, x0, t_load, w_target, horizon);
+    if (isnan(t_cross)) {
+        return NAN;
+    }
+    double t1_eq = 0.0;
+    (void)lin_equilibrium_bound(m, x0, t_load, w_target, t_cross, &t1_eq);
+    return lin_band_bound(m, x0, t_load, w_target, band, t1_eq, t_cross, horizon);
 }
 
 /* Time-optimal transfer to the equilibrium (W, T): +Vmax for t1, then
@@ -601,7 +618,7 @@ static bounds_t compute_bounds(const lin_motor_t *m_in, double w_target, double 
     const double horizon = bd.t_full_s + 60.0 * t_scale;
     double t1_eq = 0.0;
     bd.t_eq_s = lin_equilibrium_bound(&m, x0, 0.0, w_target, bd.t_full_s, &t1_eq);
-    bd.t_band_s = lin_band_bound(&m, x0, 0.0, w_target, band, t1_eq, bd.t_full_s, horizon);
+    bd.t_band_s = lin_band_bound_from(&m, x0, 0.0, w_target, band, horizon);
 
     /* Load step T at the equilibrium of W. */
     if (load_nm > 0.0) {
@@ -612,10 +629,7 @@ static bounds_t compute_bounds(const lin_motor_t *m_in, double w_target, double 
         if (bd.load_dip_min <= band) {
             bd.load_recovery_s = 0.0;
         } else {
-            double t1 = 0.0;
-            (void)lin_equilibrium_bound(&m, xe, load_nm, w_target, 4.0 * horizon, &t1);
-            bd.load_recovery_s =
-                lin_band_bound(&m, xe, load_nm, w_target, band, t1, 4.0 * horizon, 4.0 * horizon);
+            bd.load_recovery_s = lin_band_bound_from(&m, xe, load_nm, w_target, band, horizon);
         }
         if (bd.load_dip_delayed <= band) {
             bd.load_recovery_delayed_s = 0.0;
@@ -626,11 +640,8 @@ static bounds_t compute_bounds(const lin_motor_t *m_in, double w_target, double 
             for (long k = 0; k < nd; k++) {
                 lin_step(&m, xd, bd.v_hold, load_nm);
             }
-            double t1 = 0.0;
-            (void)lin_equilibrium_bound(&m, xd, load_nm, w_target, 4.0 * horizon, &t1);
             bd.load_recovery_delayed_s =
-                control_dt + lin_band_bound(&m, xd, load_nm, w_target, band, t1, 4.0 * horizon,
-                                            4.0 * horizon);
+                control_dt + lin_band_bound_from(&m, xd, load_nm, w_target, band, horizon);
         }
     }
     return bd;

@@ -55,9 +55,12 @@ class Host:
         self.bus = can.Bus(interface="socketcan", channel=channel)
         # ~900 telemetry frames/s: a large buffer so that a descheduled test
         # (one CPU in User-Mode Linux) loses none.
+        # SO_RCVBUFFORCE (33 on Linux; Python has no name for it) passes
+        # rmem_max as root.
         try:
-            self.bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUFFORCE, 4 << 20)
-        except (AttributeError, OSError):
+            self.bus.socket.setsockopt(socket.SOL_SOCKET, getattr(socket, "SO_RCVBUFFORCE", 33),
+                                       4 << 20)
+        except OSError:
             self.bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.counters = {}
         self.latest = {}
@@ -176,11 +179,12 @@ class Firmware:
         # The firmware runs at a higher priority than this test: inside
         # User-Mode Linux both share one CPU, and a real controller is never
         # starved by its host either.
+        self.nv_path = nv_path
         self.cmd = ["nice", "-n", "-10", binary, "--can", channel, "--nv", nv_path]
         self.proc = None
 
-    def start(self):
-        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    def start(self, *extra):
+        self.proc = subprocess.Popen(self.cmd + list(extra), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                      text=True)
 
     def stop(self):
@@ -326,6 +330,34 @@ def parameter_write_save_restart_read_back(h, fw):
     assert status == 0
     status, value = h.param(0, 0x0705)
     assert value == 100.0, value
+
+
+@check
+def power_loss_during_save_loses_nothing(h, fw):
+    """--fault nv-tear:N cuts the power half way through the N-th flash write
+    of a save (each save writes the older copy first, then the newer)."""
+    def restart(*args):
+        fw.stop()
+        with h.lock:
+            h.latest.clear()
+        fw.start(*args)
+        h.wait_for(lambda: h.state() == STATE_IDLE, 3.0, "IDLE after a restart")
+
+    for tear, expect in ((1, 100.0), (2, 250.0)):
+        fw.stop()
+        if os.path.exists(fw.nv_path):
+            os.remove(fw.nv_path)
+        restart("--fault", "nv-tear:%d" % tear)
+        status, _ = h.param(1, 0x0705, 250.0)
+        assert status == 0, status
+        status, _ = h.param(2, 0)
+        assert status == 5, ("a torn write must be reported", tear, status)
+        restart()
+        status, value = h.param(0, 0x0705)
+        # tear 1: the old copy survives; tear 2: the new copy was complete
+        assert status == 0 and value == expect, (tear, status, value)
+        hb = h.get("HEARTBEAT")
+        assert not int(hb["warnings"]) & (1 << 5), "fell back to defaults (NV_DEFAULTS)"
 
 
 @check

@@ -1,0 +1,95 @@
+/*
+ * Two-degree-of-freedom speed feed-forward (AGV_FF_MODEL_DYNAMIC): a
+ * reference model of the wheel drive that turns any wheel-speed target
+ * (a step included) into a trajectory the actuator can follow, its input
+ * voltage as the feed-forward, and the reference the feedback compares
+ * with the measured speed.
+ *
+ * Per wheel, per tick:
+ *   1. The reference model is the controller's motor model (R, L, Kt, Ke,
+ *      b, and J = motor + wheel inertia) discretised exactly (ZOH). Every
+ *      model step T_m (= n control periods, n = round(horizon / (2 dt)),
+ *      at least 1) its input V_m is the two-step deadbeat voltage that
+ *      would bring the model to the equilibrium of the target,
+ *      (w*, b w* / Kt), in two model steps, clamped to the fraction
+ *      v_margin of the supply clamp (and of the current-limit window
+ *      |V - Ke w_m| <= R I_max, when one is set). Clamped deadbeat on the
+ *      exact model is the discrete counterpart of the time-optimal
+ *      bang-bang transfer: full voltage, then the braking voltage, then the
+ *      holding voltage. The model never leaves the actuator's limits, so the
+ *      real drive can follow it: V_ff = V_m, held over the tick.
+ *   2. The feedback reference is the model's speed passed through a copy of
+ *      the encoder's speed observer (the same alpha-beta loop on the model's
+ *      exact angle), so the PID compares like with like: the observer's lag
+ *      during a fast transient appears in both and cancels, and only a real
+ *      tracking error (load, model error) reaches the feedback.
+ *
+ * Timing: at t_k the returned reference is the filtered model speed at
+ * t_k (to compare with the observer's estimate at t_k), and ff_v is the
+ * model's input over [t_k, t_k + dt); the model then advances to t_k+1.
+ */
+#ifndef AGV_SPEED_FF_H
+#define AGV_SPEED_FF_H
+
+#include <stdint.h>
+
+#include "agv/motor_model.h"
+
+typedef struct {
+    /* Model over one control period: x = [w, i], x+ = ad x + bd V; the
+     * wheel angle advances by th_w w + th_i i + th_v V (exact integral). */
+    float ad[2][2];
+    float bd[2];
+    float th_w_s, th_i_s, th_v_s;
+    /* Two-step deadbeat over the model step: V_m = g_t w* - g_w w - g_i i. */
+    float g_target, g_w, g_i;
+    uint16_t model_ticks;      /* n: control periods per model step */
+    float hold_i_per_w;        /* b / Kt: equilibrium current per rad/s */
+    float back_emf_v_s_rad;    /* Ke */
+    float resistance_ohm;      /* R */
+    float v_margin;            /* fraction of the clamp the model may use */
+    /* Copy of the encoder observer (see wheel_encoder.h). */
+    float obs_alpha;
+    float obs_beta_per_s;
+    uint8_t obs_plain;         /* 1: plain difference (bandwidth 0 or deadbeat) */
+    float dt_s;
+} agv_speed_ff_config_t;
+
+typedef struct {
+    float w_rad_s;             /* model speed at this tick */
+    float i_a;                 /* model current at this tick */
+    float v_m;                 /* model input, held over a model step */
+    uint16_t tick;             /* control period within the model step */
+    float obs_err_rad;         /* observer copy: model angle minus its estimate */
+    float obs_speed_rad_s;     /* observer copy: filtered model speed */
+} agv_speed_ff_state_t;
+
+typedef struct {
+    float ff_v;                /* feed-forward voltage over [t_k, t_k + dt) */
+    float ref_rad_s;           /* feedback reference at t_k */
+} agv_speed_ff_out_t;
+
+/*
+ * Config-time precomputation. motor: the controller's model (its inertia is
+ * the motor's); extra_inertia_kg_m2 is added to it (the wheel). observer_bw:
+ * the encoder observer's bandwidth (0 = plain difference). v_margin in
+ * (0, 1]; horizon_s > 0 (two model steps); dt_s > 0. Returns 0, or -EINVAL
+ * (c untouched) for invalid arguments or a singular or non-finite result.
+ */
+int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,
+                             float extra_inertia_kg_m2, float observer_bw_rad_s,
+                             float v_margin, float horizon_s, float dt_s);
+
+/* Puts the model at speed w and current i (bumpless start from the
+ * measured state); non-finite values count as 0. */
+void agv_speed_ff_reset(agv_speed_ff_state_t *s, float w_rad_s, float i_a);
+
+/*
+ * One tick towards target_rad_s. v_max_v: the supply clamp (max duty x
+ * supply); i_limit_a: the current limit (0 = off). A non-finite target or
+ * clamp gives {0, current model reference} and resets the model to rest.
+ */
+agv_speed_ff_out_t agv_speed_ff_step(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
+                                     float target_rad_s, float v_max_v, float i_limit_a);
+
+#endif /* AGV_SPEED_FF_H */
