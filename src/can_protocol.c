@@ -493,9 +493,11 @@ static int signal_to_raw(const agv_can_signal_t *s, const unsigned char *msg, bo
 /* The CRC byte of an E2E message (the CRC signal is byte-aligned, 8 bits). */
 static uint8_t crc_byte_of(const agv_can_msg_desc_t *d)
 {
-    for (uint8_t i = 0; i < d->n_signals; i++) {
-        if (d->signals[i].role == AGV_SIG_CRC) {
-            return (uint8_t)(d->signals[i].start_bit / 8u);
+    const agv_can_signal_t *const sig = d->signals;
+    const unsigned n = d->n_signals;
+    for (unsigned i = 0; i < n; i++) {
+        if (sig[i].role == AGV_SIG_CRC) {
+            return (uint8_t)(sig[i].start_bit / 8u);
         }
     }
     return 0u; /* not reached for E2E messages (checked by the unit tests) */
@@ -515,8 +517,11 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
     agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
     frame_word_t w = { 0u, 0u };
     int saturated = 0;
-    for (uint8_t i = 0; i < d->n_signals; i++) {
-        const agv_can_signal_t *s = &d->signals[i];
+    /* n and the table in locals: the stores below may alias *d */
+    const agv_can_signal_t *const sig = d->signals;
+    const unsigned n = d->n_signals;
+    for (unsigned i = 0; i < n; i++) {
+        const agv_can_signal_t *s = &sig[i];
         uint32_t raw;
         const int r = signal_to_raw(s, msg, command, &raw);
         if (r < 0) {
@@ -582,8 +587,11 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
     const frame_word_t w = load_word(in->data); /* once per frame */
     /* The tables keep every signal bits_valid (checked by the unit tests). */
     frame_word_t used = { 0u, 0u };
-    for (uint8_t i = 0; i < d->n_signals; i++) {
-        const agv_can_signal_t *s = &d->signals[i];
+    /* n and the table in locals: the stores below may alias *d */
+    const agv_can_signal_t *const sig = d->signals;
+    const unsigned n = d->n_signals;
+    for (unsigned i = 0; i < n; i++) {
+        const agv_can_signal_t *s = &sig[i];
         const uint32_t u = word_get(w.lo, w.hi, s->start_bit, s->length_bit);
         word_set(&used, s->start_bit, s->length_bit, 0xFFFFFFFFu);
         if (s->n_values != 0u && u >= s->n_values) {
@@ -697,13 +705,16 @@ uint8_t agv_crc8_j1850(const uint8_t *data, size_t len)
 
 uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t crc_byte_index)
 {
-    const uint8_t n = dlc > 8u ? 8u : dlc;
-    uint8_t crc = crc8_update(CRC8_INIT, (uint8_t)(id & 0xFFu));
-    crc = crc8_update(crc, (uint8_t)(id >> 8));
-    for (uint8_t i = 0; i < n; i++) {
-        if (i != crc_byte_index) {
-            crc = crc8_update(crc, payload[i]);
-        }
+    const unsigned n = dlc > 8u ? 8u : dlc;
+    const unsigned skip = crc_byte_index < n ? crc_byte_index : n;
+    unsigned crc = k_crc8[CRC8_INIT ^ (id & 0xFFu)];
+    crc = k_crc8[crc ^ ((unsigned)id >> 8)];
+    /* the bytes before and after the CRC byte */
+    for (unsigned i = 0; i < skip; i++) {
+        crc = k_crc8[crc ^ payload[i]];
+    }
+    for (unsigned i = skip + 1u; i < n; i++) {
+        crc = k_crc8[crc ^ payload[i]];
     }
     return (uint8_t)(crc ^ CRC8_XOROUT);
 }
@@ -721,8 +732,11 @@ int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
     const frame_word_t w = load_word(in->data);
     uint8_t crc_index = 0u;
     bool crc_found = false;
-    for (uint8_t i = 0; i < d->n_signals; i++) {
-        const agv_can_signal_t *s = &d->signals[i];
+    /* n and the table in locals: the stores below may alias *d */
+    const agv_can_signal_t *const sig = d->signals;
+    const unsigned n = d->n_signals;
+    for (unsigned i = 0; i < n; i++) {
+        const agv_can_signal_t *s = &sig[i];
         if (s->role == AGV_SIG_COUNTER) {
             if (counter != NULL) {
                 *counter = (uint8_t)word_get(w.lo, w.hi, s->start_bit, s->length_bit);

@@ -88,6 +88,14 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     c.current_limit_a = p->current_limit_a;
     c.max_duty = p->max_duty;
     c.dt_s = dt_s;
+    /* The wheel is on the shaft: the reference model's inertia is the
+     * motor's plus I_w = m_w r^2 / 2 (model-facts). */
+    if (agv_speed_ff_config_init(&c.speed_ff, &c.motor,
+                                 0.5f * p->wheel_mass_kg * p->wheel_radius_m * p->wheel_radius_m,
+                                 p->enc_observer_bw_rad_s, p->ff_v_margin, p->ff_horizon_s,
+                                 dt_s) != 0) {
+        return -EINVAL;
+    }
 
     *cfg = c;
     return 0;
@@ -100,6 +108,7 @@ void agv_control_config_set_dt(agv_control_config_t *cfg, float dt_s)
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         (void)agv_encoder_config_prepare(&cfg->encoder[i], dt_s); /* checked when built */
     }
+    (void)agv_speed_ff_config_set_dt(&cfg->speed_ff, &cfg->motor, dt_s);
 }
 
 void agv_control_reset(agv_control_state_t *s)
@@ -204,6 +213,7 @@ static float feedforward_v(const agv_control_config_t *cfg, float w_ref)
     case AGV_FF_EQ22:
         return w_ref / cfg->motor.no_load_speed_rad_s * cfg->motor.supply_v;
     case AGV_FF_MODEL_STATIC:
+    case AGV_FF_MODEL_DYNAMIC: /* static part: used for the bumpless start */
         return agv_motor_steady_voltage(&cfg->motor, w_ref, 0.0f);
     case AGV_FF_NONE:
     default:
@@ -255,7 +265,9 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     const float v_max = supply_ok ? cfg->max_duty * in->supply_v : 0.0f;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         out->wheel_ref_rad_s[i] = w_ref[i];
-        const float ff_v = in->outputs_enabled ? feedforward_v(cfg, w_ref[i]) : 0.0f;
+        float ff_v = in->outputs_enabled ? feedforward_v(cfg, w_ref[i]) : 0.0f;
+        float pid_ref = w_ref[i];
+        const bool dynamic = cfg->feedforward == AGV_FF_MODEL_DYNAMIC;
         /* Activation is bumpless: for a reference equal to the measured
          * speed W the first output is the back-emf Ke W, what a coasting
          * motor's terminals show (zero current), whatever the feed-forward
@@ -266,6 +278,7 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
             agv_pid_activate(&s->pid[i], out->wheel_rad_s[i],
                              cfg->motor.back_emf_v_s_rad * out->wheel_rad_s[i] -
                                  feedforward_v(cfg, out->wheel_rad_s[i]));
+            agv_speed_ff_reset(&s->speed_ff[i], out->wheel_rad_s[i], current_a[i]);
         } else if (!in->outputs_enabled && s->enabled) {
             agv_pid_reset(&s->pid[i]);
         }
@@ -275,17 +288,27 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
         if (cfg->current_limit_a > 0.0f) {
             const float emf = cfg->motor.back_emf_v_s_rad * out->wheel_rad_s[i];
             const float headroom = cfg->motor.resistance_ohm * cfg->current_limit_a;
+            /* A comparison that holds rules out NaN, and lo, hi are never
+             * NaN: min/max need no NaN handling here. */
             if (emf - headroom > lo) {
-                lo = agv_fminf(emf - headroom, hi);
+                lo = agv_min_nn(emf - headroom, hi);
                 current_clamp = true;
             }
             if (emf + headroom < hi) {
-                hi = agv_fmaxf(emf + headroom, lo);
+                hi = agv_max_nn(emf + headroom, lo);
                 current_clamp = true;
             }
         }
+        if (dynamic && in->outputs_enabled && s->pid[i].active) {
+            /* 2-DOF: the reference model's voltage, and its speed as seen
+             * through the observer for the feedback (agv/speed_ff.h). */
+            const agv_speed_ff_out_t f = agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff,
+                                                           w_ref[i], v_max, cfg->current_limit_a);
+            ff_v = f.ff_v;
+            pid_ref = f.ref_rad_s;
+        }
         const agv_pid_result_t r =
-            agv_pid_step(&s->pid[i], &cfg->pid, w_ref[i], out->wheel_rad_s[i], ff_v, lo, hi, dt);
+            agv_pid_step(&s->pid[i], &cfg->pid, pid_ref, out->wheel_rad_s[i], ff_v, lo, hi, dt);
         const float v = in->outputs_enabled && supply_ok ? r.output_v : 0.0f;
         if (in->outputs_enabled && r.saturated) {
             const bool at_supply = fabsf(v) >= v_max * 0.999f;

@@ -274,7 +274,10 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
     bool w_finite = true; /* a finite twist can still overflow a wheel speed */
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         w_finite = w_finite && isfinite(w[i]);
-        w_max = agv_fmaxf(w_max, fabsf(w[i]));
+        /* w_max is never NaN; a NaN |w| (then w_finite is false and w_max
+         * unused) leaves it, as fmaxf would. */
+        const float a = fabsf(w[i]);
+        w_max = a > w_max ? a : w_max;
     }
 
     float factor;
@@ -307,7 +310,8 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
                 wi = 0.0f; /* the limit may be invalid here: no clamp */
             } else if (factor < 1.0f) {
                 /* Rounding of limit / w_max can leave one ulp above the limit. */
-                wi = agv_fminf(agv_fmaxf(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+                /* all finite here (factor in (0, 1) needs finite inputs) */
+                wi = agv_min_nn(agv_max_nn(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
             }
             wheel_rad_s[i] = wi;
         }
@@ -343,10 +347,12 @@ bool agv_twist_ramp(agv_twist_t *current, agv_twist_t target,
         if (limit[j] > 0.0f && isfinite(limit[j]) && mag > 0.0f) {
             const float allowed = limit[j] * dt_s;
             if (allowed < mag) {
-                k = agv_fminf(k, allowed / mag);
-                const float noise = agv_fmaxf(RAMP_SNAP_REL * allowed,
-                                          RAMP_SNAP_ULPS * FLT_EPSILON *
-                                              agv_fmaxf(fabsf(now[j]), fabsf(goal[j])));
+                /* No NaN here: the finite delta needs finite now and goal,
+                 * and 0 < allowed < mag, so every operand is finite. */
+                k = agv_min_nn(k, allowed / mag);
+                const float noise = agv_max_nn(RAMP_SNAP_REL * allowed,
+                                               RAMP_SNAP_ULPS * FLT_EPSILON *
+                                                   agv_max_nn(fabsf(now[j]), fabsf(goal[j])));
                 snap = snap && (mag - allowed <= noise);
             }
         }

@@ -8,6 +8,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "agv/inline_util.h"
+
 void agv_pid_reset(agv_pid_state_t *s)
 {
     if (s == NULL) {
@@ -79,9 +81,11 @@ agv_pid_result_t agv_pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
     if (s == NULL) {
         return res;
     }
-    if (c == NULL || !isfinite(ref_rad_s) || !isfinite(meas_rad_s) || !isfinite(ff_v) ||
-        !isfinite(out_min_v) || !isfinite(out_max_v) || !(out_min_v <= out_max_v) ||
-        !isfinite(dt_s) || !(dt_s > 0.0f)) {
+    const bool inputs_finite = agv_finite_probe(ref_rad_s) + agv_finite_probe(meas_rad_s) +
+                                   agv_finite_probe(ff_v) + agv_finite_probe(out_min_v) +
+                                   agv_finite_probe(out_max_v) + agv_finite_probe(dt_s) ==
+                               0.0f;
+    if (c == NULL || !inputs_finite || !(out_min_v <= out_max_v) || !(dt_s > 0.0f)) {
         agv_pid_reset(s); /* fault: 0 V and inactive until re-activated */
         return res;
     }
@@ -140,7 +144,8 @@ agv_pid_result_t agv_pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
         integral += (u - u_unsat) * k_bc;
     }
 
-    if (!isfinite(u_unsat) || !isfinite(integral) || !isfinite(d)) {
+    if (!(agv_finite_probe(u_unsat) + agv_finite_probe(integral) + agv_finite_probe(d) ==
+          0.0f)) {
         agv_pid_reset(s); /* overflow or corrupt state/config: fail safe */
         return res;
     }

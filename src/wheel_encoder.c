@@ -202,9 +202,25 @@ static float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc)
 }
 
 /* Moves whole counts of *frac into *pos so that *frac stays in [0, 1). */
-static void enc_normalize(int32_t *pos, float *frac)
+AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac)
 {
-    float whole = agv_floorf(*frac);
+    const float x = *frac;
+    if (fabsf(x) < 8388608.0f) {
+        /* The usual case, |x| < 2^23: floorf(x) through one truncation,
+         * already an int32 for *pos. x itself stands for an integral x, so
+         * that a -0 gives x - whole = +0 exactly as with floorf. */
+        int32_t k = (int32_t)x;
+        const float t = (float)k;
+        float whole = t == x ? x : t;
+        if (t > x) {
+            k--;
+            whole = t - 1.0f;
+        }
+        *pos = enc_add_i32(*pos, k);
+        *frac = x - whole;
+        return;
+    }
+    float whole = agv_floorf(x);
     if (!(whole >= -ENC_MAX_STEP_COUNTS)) {
         whole = -ENC_MAX_STEP_COUNTS; /* also NaN: the caller's finiteness check resets */
     } else if (whole > ENC_MAX_STEP_COUNTS) {

@@ -23,6 +23,7 @@
 #include "agv/motor_model.h"
 #include "agv/odometry.h"
 #include "agv/params.h"
+#include "agv/speed_ff.h"
 #include "agv/speed_pid.h"
 #include "agv/wheel_encoder.h"
 
@@ -46,6 +47,7 @@ typedef struct {
     agv_motor_params_t motor;         /* the controller's own motor model */
     agv_pid_config_t pid;
     agv_feedforward_t feedforward;
+    agv_speed_ff_config_t speed_ff;   /* for AGV_FF_MODEL_DYNAMIC */
     agv_encoder_config_t encoder[AGV_WHEEL_COUNT];
     float motor_polarity[AGV_WHEEL_COUNT]; /* +1 or -1 (wiring) */
     agv_estimator_config_t estimator;
@@ -60,6 +62,7 @@ typedef struct {
 typedef struct {
     agv_encoder_state_t encoder[AGV_WHEEL_COUNT];
     agv_pid_state_t pid[AGV_WHEEL_COUNT];
+    agv_speed_ff_state_t speed_ff[AGV_WHEEL_COUNT]; /* reference models */
     agv_twist_t twist_ref;                /* ramped body twist reference */
     float wheel_cmd_ref[AGV_WHEEL_COUNT]; /* ramped direct wheel reference */
     agv_odometry_t odom;

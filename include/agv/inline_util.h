@@ -50,6 +50,18 @@ AGV_ALWAYS_INLINE float agv_fminf(float x, float y)
     return x < y ? x : y;
 }
 
+/* max and min for operands that cannot be NaN at the call site (each use
+ * says why): a single comparison, the same value as fmaxf/fminf there. */
+AGV_ALWAYS_INLINE float agv_max_nn(float x, float y)
+{
+    return x > y ? x : y;
+}
+
+AGV_ALWAYS_INLINE float agv_min_nn(float x, float y)
+{
+    return x < y ? x : y;
+}
+
 /* floorf, exactly (-0 stays -0, NaN and infinities pass through): below
  * 2^23 the truncation through int32_t is exact, and from 2^23 on every
  * float is an integer already. */
@@ -63,6 +75,15 @@ AGV_ALWAYS_INLINE float agv_floorf(float x)
         return t - 1.0f; /* negative, not an integer */
     }
     return t == x ? x : t; /* x itself keeps the sign of a zero */
+}
+
+/* Finiteness of several values with one comparison: x - x is +0 for a
+ * finite x and NaN for an infinity or a NaN, and a NaN survives a sum, so
+ *   agv_finite_probe(a) + agv_finite_probe(b) + ... == 0.0f
+ * is isfinite(a) && isfinite(b) && ... (no overflow: the terms are 0). */
+AGV_ALWAYS_INLINE float agv_finite_probe(float x)
+{
+    return x - x;
 }
 
 #endif /* AGV_INLINE_UTIL_H */

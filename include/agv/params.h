@@ -56,8 +56,10 @@
     X(0x0405, pid_d_on_error,      BOOL, "bool",   0.0f,  1.0f,    0.0f,    1.0f,    AGV_PF_NONE, "derivative on error (1) or on measurement (0)") \
     X(0x0406, pid_antiwindup,      ENUM, "enum",   0.0f,  2.0f,    1.0f,    1.0f,    AGV_PF_NONE, "0 none, 1 clamp, 2 back-calculation") \
     X(0x0407, pid_backcalc_tt_s,   F32, "s",       1e-4f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "back-calculation tracking time") \
-    X(0x0408, pid_feedforward,     ENUM, "enum",   0.0f,  2.0f,    2.0f,    0.0f,    AGV_PF_NONE, "0 none, 1 Eq 22, 2 motor-model static inverse") \
+    X(0x0408, pid_feedforward,     ENUM, "enum",   0.0f,  3.0f,    2.0f,    0.0f,    AGV_PF_NONE, "0 none, 1 Eq 22, 2 motor-model static inverse, 3 dynamic (reference model)") \
     X(0x0409, control_period_us,   U32, "us",      250.0f, 10000.0f, 1000.0f, 1000.0f, AGV_PF_NONE, "control tick period") \
+    X(0x040A, ff_v_margin,         F32, "1",       0.5f,  1.0f,    0.9f,    0.9f,    AGV_PF_NONE, "dynamic feed-forward: share of the voltage clamp its reference model uses") \
+    X(0x040B, ff_horizon_s,        F32, "s",       1e-4f, 0.1f,    0.002f,  0.002f,  AGV_PF_NONE, "dynamic feed-forward: deadbeat horizon (two model steps)") \
     /* limits */                                                                             \
     X(0x0501, wheel_limit_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 12.5f,   2.3f,    AGV_PF_LIVE, "wheel speed limit for kinematic saturation") \
     X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "ramp limit on vx (0 = none)") \

@@ -12,8 +12,11 @@
  *      at least 1) its input V_m is the two-step deadbeat voltage that
  *      would bring the model to the equilibrium of the target,
  *      (w*, b w* / Kt), in two model steps, clamped to the fraction
- *      v_margin of the supply clamp (and of the current-limit window
- *      |V - Ke w_m| <= R I_max, when one is set). Clamped deadbeat on the
+ *      v_margin of the supply clamp (but at least the target's holding
+ *      voltage, so any target the supply can hold is reached) and of the
+ *      current-limit window |V - Ke W| <= R I_max when one is set, centred
+ *      on the observer's view of the model speed (where the output clamp
+ *      will see it). Clamped deadbeat on the
  *      exact model is the discrete counterpart of the time-optimal
  *      bang-bang transfer: full voltage, then the braking voltage, then the
  *      holding voltage. The model never leaves the actuator's limits, so the
@@ -45,6 +48,7 @@ typedef struct {
     float g_target, g_w, g_i;
     uint16_t model_ticks;      /* n: control periods per model step */
     float hold_i_per_w;        /* b / Kt: equilibrium current per rad/s */
+    float hold_v_per_w;        /* Ke + R b / Kt: equilibrium voltage per rad/s */
     float back_emf_v_s_rad;    /* Ke */
     float resistance_ohm;      /* R */
     float v_margin;            /* fraction of the clamp the model may use */
@@ -53,6 +57,10 @@ typedef struct {
     float obs_beta_per_s;
     uint8_t obs_plain;         /* 1: plain difference (bandwidth 0 or deadbeat) */
     float dt_s;
+    /* Construction inputs, kept for agv_speed_ff_config_set_dt. */
+    float extra_inertia_kg_m2;
+    float observer_bw_rad_s;
+    float horizon_s;
 } agv_speed_ff_config_t;
 
 typedef struct {
@@ -79,6 +87,11 @@ typedef struct {
 int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,
                              float extra_inertia_kg_m2, float observer_bw_rad_s,
                              float v_margin, float horizon_s, float dt_s);
+
+/* Re-derives c for another control period with the same inputs (motor as
+ * given to init). Returns 0 or -EINVAL (c untouched). */
+int agv_speed_ff_config_set_dt(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,
+                               float dt_s);
 
 /* Puts the model at speed w and current i (bumpless start from the
  * measured state); non-finite values count as 0. */

@@ -37,7 +37,8 @@ typedef enum {
 typedef enum {
     AGV_FF_NONE = 0,
     AGV_FF_EQ22 = 1,        /* D = W / Wmax * Vs (paper Eq 22) */
-    AGV_FF_MODEL_STATIC = 2 /* motor model static inverse incl. viscous loss */
+    AGV_FF_MODEL_STATIC = 2, /* motor model static inverse incl. viscous loss */
+    AGV_FF_MODEL_DYNAMIC = 3 /* reference model + dynamic inverse (agv/speed_ff.h) */
 } agv_feedforward_t;
 
 typedef struct {

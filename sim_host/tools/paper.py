@@ -511,11 +511,11 @@ PARAM_ROWS = [
     ("pid_kp", "Kp", "textbook PID (model-facts)", "project speed controller"),
     ("pid_ki", "Ki", "textbook PID (model-facts)", "project speed controller"),
     ("pid_kd", "Kd", "textbook PID (model-facts)", "project speed controller"),
-    ("pid_feedforward", "feed-forward", "none (textbook loop)", "motor-model static inverse"),
+    ("pid_feedforward", "feed-forward", "textbook loop", "project speed controller"),
     ("wheel_limit_rad_s", "wheel limit", "below the Table 1 motor's 2.3976 rad/s at 24 V",
      "below W_max = 13.09 rad/s"),
     ("accel_x_m_s2", "ramp vx", "none", "project limit"),
-    ("est_variant", "estimator", "0 = Eq 4-8 as printed", "1 = physical"),
+    ("est_variant", "estimator", "the paper's Eq 4-8", "physical variant"),
     ("est_sign_speed_rad_s", "w_s", "(unused by Eq 8's sgn)", "smooth-sign scale"),
 ]
 PLANT_ROWS = [
@@ -532,13 +532,25 @@ def g4(x):
     return "%.6g" % x
 
 
+def enum_text(p, col):
+    """The value; for an enum also its meaning from the description
+    ("0 none, 1 Eq 22, ...")."""
+    v = p[col]
+    if p["unit"] == "enum":
+        for part in p["desc"].split(", "):
+            code, _, text = part.partition(" ")
+            if code.isdigit() and int(code) == int(v):
+                return "%d (%s)" % (v, text)
+    return g4(v)
+
+
 def section_params(params, plant, M):
     out = ["| parameter | symbol | unit | `paper` preset | source | `default` preset | source |",
            "|---|---|---|---|---|---|---|"]
     for name, sym, src_p, src_d in PARAM_ROWS:
         p = params[name]
         out.append("| `%s` | %s | %s | %s | %s | %s | %s |" % (
-            name, sym, p["unit"], g4(p["paper"]), src_p, g4(p["default"]),
+            name, sym, p["unit"], enum_text(p, "paper"), src_p, enum_text(p, "default"),
             src_d if src_d is not None else src_p))
     out.append("")
     out.append("Plant-only values (`sim_host/plant.c`, both presets):")
@@ -555,7 +567,7 @@ def section_derived(M):
     rows = [
         ("total mass M = m_b + 4 m_w", "kg", p.M, d.M),
         ("yaw inertia I_z = I_b + 4 m_w (a^2 + b^2)", "kg m^2", p.I_z, d.I_z),
-        ("lever arm |c| = a + b", "m", -p.c, -d.c),
+        ("lever arm abs(c) = a + b", "m", -p.c, -d.c),
         ("motor stall torque Kt Vs / R (at the wheel)", "N m", p.stall_nm, d.stall_nm),
         ("rolling-resistance torque per wheel mu (M g / 4) r", "N m", p.roll_nm, d.roll_nm),
         ("estimator friction torque f_s r (Eq 7: paper whole weight, physical M g / 4)", "N m",

@@ -133,14 +133,6 @@ static int make_params(const opts_t *o, agv_params_t *p)
     return 0;
 }
 
-/* Control period outside the parameter range (study only): the period is
- * the only rate-dependent part of the configuration. */
-static int config_set_period(agv_control_config_t *cfg, float dt_s)
-{
-    cfg->dt_s = dt_s;
-    return 0;
-}
-
 static int make_controller(const opts_t *o, agv_control_config_t *cfg)
 {
     agv_params_t p;
@@ -151,10 +143,7 @@ static int make_controller(const opts_t *o, agv_control_config_t *cfg)
     if (fabs((double)cfg->dt_s - dt) > 1e-9) {
         /* Faster than the parameter range allows (study only): rebuild the
          * rate-dependent parts of the configuration for this period. */
-        if (config_set_period(cfg, (float)dt) != 0) {
-            fprintf(stderr, "speedloop: cannot run the controller at %g Hz\n", o->rate_hz);
-            return -EINVAL;
-        }
+        agv_control_config_set_dt(cfg, (float)dt);
     }
     return 0;
 }

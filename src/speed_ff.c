@@ -1,0 +1,289 @@
+/* Two-degree-of-freedom speed feed-forward (see agv/speed_ff.h). */
+#include "agv/speed_ff.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stddef.h>
+
+/* Augmented system z = [theta, w, i, V] with V held: z' = M z. */
+#define FF_N 4
+/* After scaling to ||X||_inf < 0.5 the Taylor remainder is below
+ * 0.5^11 / 11! ~ 1e-11, far under float epsilon. */
+#define FF_TAYLOR_TERMS 10
+#define FF_MAX_SQUARINGS 40
+/* Observer: beyond this bandwidth * dt it is the plain difference
+ * (as wheel_encoder.c). */
+#define FF_DEADBEAT_U 20.0f
+/* Longest model step in control periods. */
+#define FF_MAX_MODEL_TICKS 1000u
+
+typedef struct {
+    float m[FF_N][FF_N];
+} ff_mat_t;
+
+static ff_mat_t ff_mul(const ff_mat_t *a, const ff_mat_t *b)
+{
+    ff_mat_t out;
+    for (int r = 0; r < FF_N; ++r) {
+        for (int c = 0; c < FF_N; ++c) {
+            float acc = 0.0f;
+            for (int k = 0; k < FF_N; ++k) {
+                acc += a->m[r][k] * b->m[k][c];
+            }
+            out.m[r][c] = acc;
+        }
+    }
+    return out;
+}
+
+/*
+ * exp(M h) for the augmented wheel model, M = [[0, 1, 0, 0],
+ * [0, -b/J, Kt/J, 0], [0, -Ke/L, -R/L, 1/L], [0, 0, 0, 0]], by scaling and
+ * squaring of F = exp(X) - I (keeps the identity out of the sums, as
+ * motor_model.c). Returns 0 or -EINVAL (non-finite).
+ */
+static int ff_expm(ff_mat_t *e, const agv_motor_params_t *p, float j_kg_m2, float h_s)
+{
+    const float inv_j = 1.0f / j_kg_m2;
+    const float inv_l = 1.0f / p->inductance_h;
+    ff_mat_t x = {{
+        {0.0f, 1.0f, 0.0f, 0.0f},
+        {0.0f, -p->viscous_nm_s_rad * inv_j, p->torque_const_nm_a * inv_j, 0.0f},
+        {0.0f, -p->back_emf_v_s_rad * inv_l, -p->resistance_ohm * inv_l, inv_l},
+        {0.0f, 0.0f, 0.0f, 0.0f},
+    }};
+    float norm = 0.0f;
+    for (int r = 0; r < FF_N; ++r) {
+        float row = 0.0f;
+        for (int c = 0; c < FF_N; ++c) {
+            row += fabsf(x.m[r][c]);
+        }
+        norm = row > norm ? row : norm;
+    }
+    norm *= h_s;
+    if (!isfinite(norm)) {
+        return -EINVAL;
+    }
+    int squarings = 0;
+    float scale = h_s;
+    while (norm >= 0.5f) {
+        if (squarings >= FF_MAX_SQUARINGS) {
+            return -EINVAL;
+        }
+        norm *= 0.5f;
+        scale *= 0.5f;
+        ++squarings;
+    }
+    for (int r = 0; r < FF_N; ++r) {
+        for (int c = 0; c < FF_N; ++c) {
+            x.m[r][c] *= scale;
+        }
+    }
+    /* Horner: F = X (I + X/2 (I + X/3 (... (I + X/N)))). */
+    ff_mat_t f;
+    for (int r = 0; r < FF_N; ++r) {
+        for (int c = 0; c < FF_N; ++c) {
+            f.m[r][c] = (r == c) ? 1.0f : 0.0f;
+        }
+    }
+    for (int k = FF_TAYLOR_TERMS; k >= 2; --k) {
+        const ff_mat_t xf = ff_mul(&x, &f);
+        const float inv_k = 1.0f / (float)k;
+        for (int r = 0; r < FF_N; ++r) {
+            for (int c = 0; c < FF_N; ++c) {
+                f.m[r][c] = ((r == c) ? 1.0f : 0.0f) + xf.m[r][c] * inv_k;
+            }
+        }
+    }
+    f = ff_mul(&x, &f);
+    /* (I + F)^2 = I + (2 F + F^2). */
+    for (int k = 0; k < squarings; ++k) {
+        const ff_mat_t ff = ff_mul(&f, &f);
+        for (int r = 0; r < FF_N; ++r) {
+            for (int c = 0; c < FF_N; ++c) {
+                f.m[r][c] = 2.0f * f.m[r][c] + ff.m[r][c];
+            }
+        }
+    }
+    for (int r = 0; r < FF_N; ++r) {
+        for (int c = 0; c < FF_N; ++c) {
+            const float v = f.m[r][c] + ((r == c) ? 1.0f : 0.0f);
+            if (!isfinite(v)) {
+                return -EINVAL;
+            }
+            e->m[r][c] = v;
+        }
+    }
+    return 0;
+}
+
+int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,
+                             float extra_inertia_kg_m2, float observer_bw_rad_s,
+                             float v_margin, float horizon_s, float dt_s)
+{
+    if (c == NULL || agv_motor_params_validate(motor) != 0 ||
+        !isfinite(extra_inertia_kg_m2) || !(extra_inertia_kg_m2 >= 0.0f) ||
+        !isfinite(observer_bw_rad_s) || !(observer_bw_rad_s >= 0.0f) ||
+        !(v_margin > 0.0f && v_margin <= 1.0f) || !isfinite(horizon_s) ||
+        !(horizon_s > 0.0f) || !isfinite(dt_s) || !(dt_s > 0.0f)) {
+        return -EINVAL;
+    }
+    agv_speed_ff_config_t k;
+    const float j_kg_m2 = motor->inertia_kg_m2 + extra_inertia_kg_m2;
+
+    /* One control period: model step and exact angle increment. */
+    ff_mat_t e;
+    if (ff_expm(&e, motor, j_kg_m2, dt_s) != 0) {
+        return -EINVAL;
+    }
+    k.ad[0][0] = e.m[1][1];
+    k.ad[0][1] = e.m[1][2];
+    k.ad[1][0] = e.m[2][1];
+    k.ad[1][1] = e.m[2][2];
+    k.bd[0] = e.m[1][3];
+    k.bd[1] = e.m[2][3];
+    k.th_w_s = e.m[0][1];
+    k.th_i_s = e.m[0][2];
+    k.th_v_s = e.m[0][3];
+
+    /* Model step: n whole control periods spanning half the horizon. */
+    const float n_f = floorf(horizon_s / (2.0f * dt_s) + 0.5f);
+    const uint16_t n = n_f < 1.0f ? 1u
+                                  : (n_f > (float)FF_MAX_MODEL_TICKS ? (uint16_t)FF_MAX_MODEL_TICKS
+                                                                    : (uint16_t)n_f);
+    ff_mat_t em;
+    if (ff_expm(&em, motor, j_kg_m2, (float)n * dt_s) != 0) {
+        return -EINVAL;
+    }
+    const float a11 = em.m[1][1], a12 = em.m[1][2], a21 = em.m[2][1], a22 = em.m[2][2];
+    const float b1 = em.m[1][3], b2 = em.m[2][3];
+    /* Two steps: x2 = A^2 x + A B V0 + B V1. Only V0 is applied: the first
+     * row of [A B, B]^-1 (Cramer). */
+    const float ab1 = a11 * b1 + a12 * b2;
+    const float ab2 = a21 * b1 + a22 * b2;
+    const float det = ab1 * b2 - b1 * ab2;
+    if (!isfinite(det) || fabsf(det) < 1e-30f) {
+        return -EINVAL;
+    }
+    const float r0 = b2 / det;  /* V0 = r0 d_w + r1 d_i, d = x* - A^2 x */
+    const float r1 = -b1 / det;
+    const float aa11 = a11 * a11 + a12 * a21, aa12 = a11 * a12 + a12 * a22;
+    const float aa21 = a21 * a11 + a22 * a21, aa22 = a21 * a12 + a22 * a22;
+    k.hold_i_per_w = motor->viscous_nm_s_rad / motor->torque_const_nm_a;
+    k.hold_v_per_w = motor->back_emf_v_s_rad + motor->resistance_ohm * k.hold_i_per_w;
+    k.g_target = r0 + r1 * k.hold_i_per_w;
+    k.g_w = r0 * aa11 + r1 * aa21;
+    k.g_i = r0 * aa12 + r1 * aa22;
+    k.model_ticks = n;
+    k.back_emf_v_s_rad = motor->back_emf_v_s_rad;
+    k.resistance_ohm = motor->resistance_ohm;
+    k.v_margin = v_margin;
+
+    /* Observer copy: the alpha-beta gains of wheel_encoder.c. */
+    const float u = observer_bw_rad_s * dt_s;
+    k.obs_plain = (observer_bw_rad_s > 0.0f && u < FF_DEADBEAT_U) ? 0u : 1u;
+    const float one_minus_p = -expm1f(-u);
+    k.obs_alpha = -expm1f(-2.0f * u);
+    k.obs_beta_per_s = one_minus_p * one_minus_p / dt_s;
+    k.dt_s = dt_s;
+    k.extra_inertia_kg_m2 = extra_inertia_kg_m2;
+    k.observer_bw_rad_s = observer_bw_rad_s;
+    k.horizon_s = horizon_s;
+
+    if (!isfinite(k.g_target) || !isfinite(k.g_w) || !isfinite(k.g_i) ||
+        !isfinite(k.th_v_s) || !isfinite(k.obs_beta_per_s)) {
+        return -EINVAL;
+    }
+    *c = k;
+    return 0;
+}
+
+int agv_speed_ff_config_set_dt(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,
+                               float dt_s)
+{
+    if (c == NULL) {
+        return -EINVAL;
+    }
+    return agv_speed_ff_config_init(c, motor, c->extra_inertia_kg_m2, c->observer_bw_rad_s,
+                                    c->v_margin, c->horizon_s, dt_s);
+}
+
+void agv_speed_ff_reset(agv_speed_ff_state_t *s, float w_rad_s, float i_a)
+{
+    if (s == NULL) {
+        return;
+    }
+    s->w_rad_s = isfinite(w_rad_s) ? w_rad_s : 0.0f;
+    s->i_a = isfinite(i_a) ? i_a : 0.0f;
+    s->v_m = 0.0f;
+    s->tick = 0u;
+    s->obs_err_rad = 0.0f;
+    s->obs_speed_rad_s = s->w_rad_s;
+}
+
+agv_speed_ff_out_t agv_speed_ff_step(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
+                                     float target_rad_s, float v_max_v, float i_limit_a)
+{
+    agv_speed_ff_out_t out = {0.0f, 0.0f};
+    if (s == NULL || c == NULL) {
+        return out;
+    }
+    if (!isfinite(target_rad_s) || !isfinite(v_max_v) || !isfinite(i_limit_a)) {
+        agv_speed_ff_reset(s, 0.0f, 0.0f);
+        return out;
+    }
+    /* The filtered model speed at t_k, like the observer's estimate. */
+    out.ref_rad_s = s->obs_speed_rad_s;
+
+    if (s->tick == 0u) {
+        float v = c->g_target * target_rad_s - c->g_w * s->w_rad_s - c->g_i * s->i_a;
+        /* The margin leaves the feedback headroom during transients, but
+         * never keeps the model from holding a target the supply can hold. */
+        const float v_hold = c->hold_v_per_w * target_rad_s;
+        float room = c->v_margin * v_max_v;
+        room = fabsf(v_hold) > room ? fabsf(v_hold) : room;
+        room = room > v_max_v ? v_max_v : room;
+        float hi = room;
+        float lo = -room;
+        if (i_limit_a > 0.0f) {
+            /* The current window of the output clamp, |V - Ke W| <= R I_max,
+             * centred where the clamp will see the speed: on the observer's
+             * view of the model (it lags the model in a fast transient). */
+            const float emf = c->back_emf_v_s_rad * s->obs_speed_rad_s;
+            const float head = c->v_margin * c->resistance_ohm * i_limit_a;
+            lo = emf - head > lo ? emf - head : lo;
+            hi = emf + head < hi ? emf + head : hi;
+            if (lo > hi) {
+                lo = hi;
+            }
+        }
+        v = v > hi ? hi : (v < lo ? lo : v);
+        s->v_m = v;
+    }
+    s->tick = (uint16_t)(s->tick + 1u >= c->model_ticks ? 0u : s->tick + 1u);
+    const float v = s->v_m;
+    out.ff_v = v;
+
+    /* Advance the model over [t_k, t_k+1) and its exact angle increment. */
+    const float dtheta = c->th_w_s * s->w_rad_s + c->th_i_s * s->i_a + c->th_v_s * v;
+    const float w = c->ad[0][0] * s->w_rad_s + c->ad[0][1] * s->i_a + c->bd[0] * v;
+    const float i = c->ad[1][0] * s->w_rad_s + c->ad[1][1] * s->i_a + c->bd[1] * v;
+    s->w_rad_s = w;
+    s->i_a = i;
+
+    /* Observer copy on the model angle, in error form (predict with the
+     * estimate, correct by alpha and beta), as wheel_encoder.c. */
+    if (c->obs_plain != 0u) {
+        s->obs_speed_rad_s = dtheta / c->dt_s;
+        s->obs_err_rad = 0.0f;
+    } else {
+        const float err = s->obs_err_rad + dtheta - s->obs_speed_rad_s * c->dt_s;
+        s->obs_speed_rad_s += c->obs_beta_per_s * err;
+        s->obs_err_rad = (1.0f - c->obs_alpha) * err;
+    }
+    if (!isfinite(s->w_rad_s) || !isfinite(s->i_a) || !isfinite(s->obs_speed_rad_s)) {
+        agv_speed_ff_reset(s, 0.0f, 0.0f);
+        out.ff_v = 0.0f;
+    }
+    return out;
+}
