@@ -575,13 +575,15 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
         return -EBADMSG;
     }
     const size_t size = d->struct_size;
-    const size_t n_words = (size + 3u) / 4u;
     if (size > 4u * STAGING_WORDS) {
         return -EINVAL; /* not reached: every table's struct fits (asserted above) */
     }
+    /* Zeroed word by word (an initializer would be a memset call): fields
+     * without a signal read as 0. */
     uint32_t staging[STAGING_WORDS];
+    const size_t n_words = (size + 3u) / 4u;
     for (size_t k = 0; k < n_words; k++) {
-        staging[k] = 0u; /* fields without a signal read as 0 */
+        staging[k] = 0u;
     }
     unsigned char *base = (unsigned char *)staging;
     const frame_word_t w = load_word(in->data); /* once per frame */
@@ -619,11 +621,11 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
         return -EINVAL;
     }
     unsigned char *out = msg;
-    size_t k = 0;
-    for (; k + 4u <= size; k += 4u) {
-        memcpy(out + k, base + k, 4u); /* one word store each */
+    const size_t whole_words = size / 4u;
+    for (size_t k = 0; k < whole_words; k++) {
+        memcpy(out + 4u * k, &staging[k], 4u); /* one word store each */
     }
-    for (; k < size; k++) {
+    for (size_t k = 4u * whole_words; k < size; k++) {
         out[k] = base[k];
     }
     return 0;

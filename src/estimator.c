@@ -8,6 +8,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "agv/inline_util.h"
+
 /* The paper's friction coefficients are well below 1; 2 is a generous cap
  * that still rejects unit mistakes (e.g. a percentage). */
 #define EST_MU_MAX 2.0f
@@ -101,11 +103,13 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
     /* Largest torque the contact can pass before the wheel spins. */
     const float grip_nm = c->traction_mu * normal_n * r;
 
-    out->overdrive_mask = 0u;
+    unsigned overdrive = 0u;
     for (unsigned i = 0u; i < AGV_WHEEL_COUNT; ++i) {
         const float w = wheel_rad_s[i];
         const bool valid =
-            isfinite(w) && (paper || (current_a != NULL && isfinite(current_a[i])));
+            paper ? isfinite(w)
+                  : (current_a != NULL &&
+                     agv_finite_probe(w) + agv_finite_probe(current_a[i]) == 0.0f);
         if (!valid) {
             /* A faulted sensor must not spread NaN into the body wrench:
              * this wheel contributes nothing and is not flagged (fault
@@ -132,9 +136,10 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
         const float margin = 1.0f - fabsf(tau_c) / grip_nm;
         out->traction_margin[i] = margin;
         if (margin < 0.0f) {
-            out->overdrive_mask = (uint8_t)(out->overdrive_mask | (1u << i));
+            overdrive |= 1u << i;
         }
     }
+    out->overdrive_mask = (uint8_t)overdrive;
 }
 
 agv_body_force_t agv_body_force(const agv_kinematics_t *kin, float theta_rad,

@@ -271,19 +271,21 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
     float w[AGV_WHEEL_COUNT];
     agv_kin_inverse(kin, *body, w);
     float w_max = 0.0f;
-    bool w_finite = true; /* a finite twist can still overflow a wheel speed */
+    float w_probe = 0.0f; /* a finite twist can still overflow a wheel speed */
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        w_finite = w_finite && isfinite(w[i]);
-        /* w_max is never NaN; a NaN |w| (then w_finite is false and w_max
+        w_probe += agv_finite_probe(w[i]);
+        /* w_max is never NaN; a NaN |w| (then the probe is NaN and w_max
          * unused) leaves it, as fmaxf would. */
         const float a = fabsf(w[i]);
         w_max = a > w_max ? a : w_max;
     }
 
     float factor;
-    if (!isfinite(wheel_limit_rad_s) || !(wheel_limit_rad_s > 0.0f) ||
-        !isfinite(body->vx_m_s) || !isfinite(body->vy_m_s) || !isfinite(body->wz_rad_s) ||
-        !w_finite) {
+    const bool all_finite = w_probe + agv_finite_probe(wheel_limit_rad_s) +
+                                agv_finite_probe(body->vx_m_s) + agv_finite_probe(body->vy_m_s) +
+                                agv_finite_probe(body->wz_rad_s) ==
+                            0.0f;
+    if (!all_finite || !(wheel_limit_rad_s > 0.0f)) {
         /* Fail safe: a bad limit or a bad command stops the base. */
         factor = 0.0f;
     } else if (w_max <= wheel_limit_rad_s) {

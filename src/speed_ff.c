@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 /* Augmented system z = [theta, w, i, V] with V held: z' = M z. */
 #define FF_N 4
@@ -129,6 +130,7 @@ int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t 
         return -EINVAL;
     }
     agv_speed_ff_config_t k;
+    memset(&k, 0, sizeof k);
     const float j_kg_m2 = motor->inertia_kg_m2 + extra_inertia_kg_m2;
 
     /* One control period: model step and exact angle increment. */

@@ -293,7 +293,7 @@ float agv_encoder_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
     const float speed = s->speed_est_counts_s + beta_per_s * err;
     enc_normalize(&pos, &frac);
 
-    if (!isfinite(speed) || !isfinite(frac)) {
+    if (!(agv_finite_probe(speed) + agv_finite_probe(frac) == 0.0f)) {
         /* Only reachable with absurd inputs; restart on the counter. */
         enc_observer_set(s, (float)d / dt_s);
         return s->speed_est_counts_s * rpc;

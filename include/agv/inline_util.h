@@ -6,9 +6,9 @@
  * Cortex-M4 for what is one compare; the control tick calls them a few
  * dozen times. These have exactly the C99 semantics of fmaxf/fminf for
  * NaN (a NaN operand is ignored: the other one is returned; NaN only when
- * both are NaN), so they are drop-in replacements. For two zeros of
- * opposite sign they return the first operand when the comparison is
- * false (C99 leaves that choice open; newlib does the same).
+ * both are NaN), so they are drop-in replacements. For equal operands
+ * (two zeros of opposite sign) they return the second one, as newlib does
+ * (C99 leaves that choice open).
  *
  * Internal to the core (src/); not part of any module's API.
  */

@@ -13,6 +13,8 @@
  *   step      jack stand, WHEELS command 0 -> W at t = 0, then a load-torque
  *             step; rise, overshoot, settling, steady-state error, dip,
  *             recovery
+ *   ideal     the preset's PID on the exact linear motor model with a perfect
+ *             speed measurement (the convention of the model-facts figures)
  *   turning   on the ground, the turning scenario (TWIST_WORLD), RMS of
  *             W_true - W_ref over all wheels and ticks
  *   check     the asserted suite (make test-speedloop)
@@ -415,7 +417,7 @@ static family_eval_t lin_family(const lin_motor_t *m, const double x0[2], double
  */
 static double lin_band_bound(const lin_motor_t *m, const double x0[2], double t_load,
                              double w_target, double band, double t1_lo, double t1_hi,
-                             double horizon)
+                             double horizon, double *t1_out, double *d2_out)
 {
     const double up = w_target + band;
     const double lo = w_target - band;
@@ -441,17 +443,18 @@ static double lin_band_bound(const lin_motor_t *m, const double x0[2], double t_
             e = lin_family(m, x0, t_load, w_target, band, t1, db, horizon);
             ok = !isnan(e.entry_s) && e.max_after <= up && e.min_after >= lo;
         }
-        if (getenv("SL_DEBUG")) {
-            fprintf(stderr, "t1=%g db=%g entry=%g max=%g min=%g ok=%d\n", t1, db, e.entry_s, e.max_after, e.min_after, ok);
-        }
         if (it == 0) {
             if (!ok) {
                 return NAN; /* the lower end must be viable (the equilibrium switch) */
             }
             entry_ok = e.entry_s;
+            *t1_out = t1;
+            *d2_out = db;
         } else if (ok) {
             a = t1;
             entry_ok = e.entry_s;
+            *t1_out = t1;
+            *d2_out = db;
         } else {
             b = t1;
         }
@@ -466,7 +469,8 @@ static double lin_equilibrium_bound(const lin_motor_t *m, const double x0[2], do
  * load): t1 between the equilibrium switch and the full-voltage crossing of
  * W. */
 static double lin_band_bound_from(const lin_motor_t *m, const double x0[2], double t_load,
-                                  double w_target, double band, double horizon)
+                                  double w_target, double band, double horizon,
+                                  double *t1_out, double *d2_out)
 {
     const double t_cross = lin_full_crossing(m, x0, t_load, w_target, horizon);
     if (isnan(t_cross)) {
@@ -474,7 +478,8 @@ static double lin_band_bound_from(const lin_motor_t *m, const double x0[2], doub
     }
     double t1_eq = 0.0;
     (void)lin_equilibrium_bound(m, x0, t_load, w_target, t_cross, &t1_eq);
-    return lin_band_bound(m, x0, t_load, w_target, band, t1_eq, t_cross, horizon);
+    return lin_band_bound(m, x0, t_load, w_target, band, t1_eq, t_cross, horizon, t1_out,
+                          d2_out);
 }
 
 /* Time-optimal transfer to the equilibrium (W, T): +Vmax for t1, then
@@ -542,6 +547,8 @@ typedef struct {
     double v_hold;
     double i_peak_full;    /* current when w reaches W under full voltage */
     double tau_e_s, wn_rad_s, zeta;
+    double band_t1_s, band_d2_s; /* the band-bound trajectory: +Vmax, -Vmax, hold */
+    double eq_t1_s;              /* the equilibrium trajectory's switch */
 } bounds_t;
 
 static double lin_min_under_full(const lin_motor_t *m, const double x0[2], double t_load,
@@ -607,7 +614,9 @@ static bounds_t compute_bounds(const lin_motor_t *m_in, double w_target, double 
     const double horizon = bd.t_full_s + 60.0 * t_scale;
     double t1_eq = 0.0;
     bd.t_eq_s = lin_equilibrium_bound(&m, x0, 0.0, w_target, bd.t_full_s, &t1_eq);
-    bd.t_band_s = lin_band_bound_from(&m, x0, 0.0, w_target, band, horizon);
+    bd.eq_t1_s = t1_eq;
+    bd.t_band_s =
+        lin_band_bound_from(&m, x0, 0.0, w_target, band, horizon, &bd.band_t1_s, &bd.band_d2_s);
 
     /* Load step T at the equilibrium of W. */
     if (load_nm > 0.0) {
@@ -618,7 +627,9 @@ static bounds_t compute_bounds(const lin_motor_t *m_in, double w_target, double 
         if (bd.load_dip_min <= band) {
             bd.load_recovery_s = 0.0;
         } else {
-            bd.load_recovery_s = lin_band_bound_from(&m, xe, load_nm, w_target, band, horizon);
+            double t1, d2;
+            bd.load_recovery_s =
+                lin_band_bound_from(&m, xe, load_nm, w_target, band, horizon, &t1, &d2);
         }
         if (bd.load_dip_delayed <= band) {
             bd.load_recovery_delayed_s = 0.0;
@@ -629,8 +640,10 @@ static bounds_t compute_bounds(const lin_motor_t *m_in, double w_target, double 
             for (long k = 0; k < nd; k++) {
                 lin_step(&m, xd, bd.v_hold, load_nm);
             }
+            double t1, d2;
             bd.load_recovery_delayed_s =
-                control_dt + lin_band_bound_from(&m, xd, load_nm, w_target, band, horizon);
+                control_dt +
+                lin_band_bound_from(&m, xd, load_nm, w_target, band, horizon, &t1, &d2);
         }
     }
     return bd;
@@ -696,9 +709,51 @@ static int run_bound(const opts_t *o, summary_t *s)
     lin_motor_t m;
     lin_motor_from_plant(&m, &plant, 1e-6);
     const bounds_t b = compute_bounds(&m, o->step_rad_s, o->load_nm, 1.0 / o->rate_hz);
+    if (o->trace != NULL) {
+        /* The two time-optimal trajectories (band and exact equilibrium),
+         * sampled at 1/400 of the bound. */
+        FILE *tr = fopen(o->trace, "w");
+        if (tr == NULL) {
+            perror(o->trace);
+            return -EIO;
+        }
+        fprintf(tr, "t_s,w_band,v_band,w_eq,v_eq\n");
+        lin_motor_t mt = m;
+        const double h = b.t_band_s / 400.0;
+        lin_motor_set_h(&mt, h);
+        const double v_hold = lin_hold_voltage(&mt, o->step_rad_s, 0.0);
+        const double i_hold = lin_hold_current(&mt, o->step_rad_s, 0.0);
+        double xb[2] = {0.0, 0.0}, xq[2] = {0.0, 0.0};
+        bool eq_braking_done = false;
+        for (int k = 0; k <= 4000; k++) {
+            const double t = (double)k * h;
+            const double vb = t < b.band_t1_s ? m.vmax
+                                              : (t < b.band_t1_s + b.band_d2_s ? -m.vmax : v_hold);
+            double vq;
+            if (t < b.eq_t1_s) {
+                vq = m.vmax;
+            } else if (!eq_braking_done && xq[1] > i_hold) {
+                vq = -m.vmax;
+            } else {
+                eq_braking_done = true;
+                vq = v_hold;
+            }
+            fprintf(tr, "%.9g,%.9g,%.9g,%.9g,%.9g\n", t, xb[0], vb, xq[0], vq);
+            lin_step(&mt, xb, vb, 0.0);
+            lin_step(&mt, xq, vq, 0.0);
+        }
+        fclose(tr);
+    }
     sum_add(s, "w_target", o->step_rad_s);
     sum_add(s, "load_nm", o->load_nm);
     sum_add(s, "plant_j", m.j);
+    sum_add(s, "plant_wheel_j", plant.p.wheel_inertia_kg_m2);
+    sum_add(s, "plant_r", m.r);
+    sum_add(s, "plant_l", m.l);
+    sum_add(s, "plant_kt", m.kt);
+    sum_add(s, "plant_ke", m.ke);
+    sum_add(s, "plant_b", m.b);
+    sum_add(s, "vmax", m.vmax);
     sum_add(s, "tau_e_s", b.tau_e_s);
     sum_add(s, "wn_rad_s", b.wn_rad_s);
     sum_add(s, "zeta", b.zeta);
@@ -710,6 +765,9 @@ static int run_bound(const opts_t *o, summary_t *s)
     sum_add(s, "simple_overshoot_pct", b.simple_overshoot_pct);
     sum_add(s, "t_band_s", b.t_band_s);
     sum_add(s, "t_eq_s", b.t_eq_s);
+    sum_add(s, "band_t1_s", b.band_t1_s);
+    sum_add(s, "band_d2_s", b.band_d2_s);
+    sum_add(s, "eq_t1_s", b.eq_t1_s);
     sum_add(s, "rise_full_s", b.rise_full_s);
     sum_add(s, "load_dip_min", b.load_dip_min);
     sum_add(s, "load_dip_delayed", b.load_dip_delayed);
@@ -747,7 +805,7 @@ static int run_step(const opts_t *o, summary_t *s)
             free(y);
             return -EIO;
         }
-        fprintf(tr, "t_s,w_true,w_ref,w_meas,voltage_v,current_a,load_nm\n");
+        fprintf(tr, "t_s,w_true,w_ref,w_meas,w_model,voltage_v,current_a,load_nm\n");
     }
 
     agv_control_state_t st;
@@ -774,6 +832,8 @@ static int run_step(const opts_t *o, summary_t *s)
             }
         }
         read_inputs(&plant, &in);
+        /* The reference model's speed at t_k (dynamic mode), for the trace. */
+        const double w_model = (double)st.speed_ff[0].w_rad_s;
         agv_control_step(&st, &cfg, &in, &out);
         drive(&plant, &out, true);
         if (k >= 0) {
@@ -791,9 +851,9 @@ static int run_step(const opts_t *o, summary_t *s)
                 const size_t idx = (size_t)(k * fine + j);
                 y[idx] = t.wheel_rad_s[0];
                 if (tr != NULL) {
-                    fprintf(tr, "%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", (double)idx * h,
+                    fprintf(tr, "%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,%.9g\n", (double)idx * h,
                             t.wheel_rad_s[0], (double)out.wheel_ref_rad_s[0],
-                            (double)out.wheel_rad_s[0], (double)out.voltage_v[0],
+                            (double)out.wheel_rad_s[0], w_model, (double)out.voltage_v[0],
                             t.current_a[0], plant.load_torque_nm[0]);
                 }
             }
@@ -828,6 +888,15 @@ static int run_step(const opts_t *o, summary_t *s)
     const double ss_mean = acc / (double)cnt;
     const double ss_rms = sqrt(acc2 / (double)cnt);
     sum_add(s, "rate_hz", 1.0 / dt);
+    sum_add(s, "noise_a", o->noise_a);
+    sum_add(s, "t_load_s", o->t_load_s);
+    sum_add(s, "obs_bw", (double)cfg.encoder[0].observer_bandwidth_rad_s);
+    sum_add(s, "kp", (double)cfg.pid.kp_v_s_rad);
+    sum_add(s, "ki", (double)cfg.pid.ki_v_rad);
+    sum_add(s, "ff_mode", (double)cfg.feedforward);
+    sum_add(s, "ff_v_margin", (double)cfg.speed_ff.v_margin);
+    sum_add(s, "ff_model_step_s", (double)cfg.speed_ff.model_ticks * dt);
+    sum_add(s, "rad_per_count", (double)agv_encoder_rad_per_count(&cfg.encoder[0]));
     sum_add(s, "w_target", w_target);
     sum_add(s, "rise_s", sm.rise_s);
     sum_add(s, "overshoot_pct", sm.overshoot_pct);
@@ -866,6 +935,90 @@ static int run_step(const opts_t *o, summary_t *s)
     return 0;
 }
 
+/* ---- the ideal loop (the reference figures' convention) ------------------------------------- */
+
+/*
+ * The preset's PID (agv_pid_step, the firmware's own code) on the exact ZOH
+ * of the plant's linear motor model, with a perfect speed measurement at
+ * t_k and the output applied over [t_k, t_k + dt): the convention of the
+ * model-facts reference figures (no encoder, no observer). Static or Eq 22
+ * feed-forward as configured (the dynamic mode needs the observer: not
+ * here). Times at the control-rate samples.
+ */
+static int run_ideal(const opts_t *o, summary_t *s)
+{
+    agv_control_config_t cfg;
+    sim_plant_t plant;
+    if (make_controller(o, &cfg) != 0 || make_plant(o, &plant, SIM_JACK_STAND) != 0) {
+        return -EINVAL;
+    }
+    const double dt = (double)cfg.dt_s;
+    lin_motor_t m;
+    lin_motor_from_plant(&m, &plant, dt);
+    const double w_target = o->step_rad_s;
+    const long n = (long)ceil(o->t_end_s / dt - 1e-9);
+    const long k_load = (long)floor(o->t_load_s / dt + 0.5);
+    double *y = calloc((size_t)n + 1, sizeof *y);
+    if (y == NULL) {
+        return -ENOMEM;
+    }
+    agv_pid_state_t pid;
+    agv_pid_activate(&pid, 0.0f, 0.0f);
+    double x[2] = {0.0, 0.0};
+    for (long k = 0; k <= n; k++) {
+        y[k] = x[0];
+        if (k == n) {
+            break;
+        }
+        float ff = 0.0f;
+        if (cfg.feedforward == AGV_FF_EQ22) {
+            ff = (float)w_target / cfg.motor.no_load_speed_rad_s * cfg.motor.supply_v;
+        } else if (cfg.feedforward == AGV_FF_MODEL_STATIC) {
+            ff = agv_motor_steady_voltage(&cfg.motor, (float)w_target, 0.0f);
+        }
+        const float vmax = cfg.max_duty * (float)m.vmax;
+        const agv_pid_result_t r =
+            agv_pid_step(&pid, &cfg.pid, (float)w_target, (float)x[0], ff, -vmax, vmax, cfg.dt_s);
+        lin_step(&m, x, (double)r.output_v, k >= k_load ? o->load_nm : 0.0);
+    }
+    if (o->trace != NULL) {
+        FILE *tr = fopen(o->trace, "w");
+        if (tr == NULL) {
+            perror(o->trace);
+            free(y);
+            return -EIO;
+        }
+        fprintf(tr, "t_s,w_true\n");
+        for (long k = 0; k <= n; k++) {
+            fprintf(tr, "%.9g,%.9g\n", (double)k * dt, y[k]);
+        }
+        fclose(tr);
+    }
+    const size_t n_pre = (size_t)k_load;
+    const step_metrics_t sm = step_metrics(y, n_pre, dt, 0.0, w_target, BAND_FRAC);
+    sum_add(s, "rate_hz", 1.0 / dt);
+    sum_add(s, "t_load_s", o->t_load_s);
+    sum_add(s, "w_target", w_target);
+    sum_add(s, "rise_s", sm.rise_s);
+    sum_add(s, "overshoot_pct", sm.overshoot_pct);
+    sum_add(s, "settle_s", sm.settling_s);
+    sum_add(s, "settle_sample_s", sm.settling_sample_s);
+    double lowest = y[n_pre];
+    for (long k = k_load; k <= n; k++) {
+        lowest = fmin(lowest, y[k]);
+    }
+    sum_add(s, "load_nm", o->load_nm);
+    sum_add(s, "load_dip", w_target - lowest);
+    sum_add(s, "load_recovery_s",
+            step_settling_time(y + n_pre, (size_t)(n + 1) - n_pre, dt, w_target,
+                               BAND_FRAC * w_target));
+    sum_add(s, "load_recovery_sample_s",
+            step_settling_sample_time(y + n_pre, (size_t)(n + 1) - n_pre, dt, w_target,
+                                      BAND_FRAC * w_target));
+    free(y);
+    return 0;
+}
+
 /* ---- the turning scenario on the vehicle ---------------------------------------------------- */
 
 static int run_turning(const opts_t *o, summary_t *s, const char *spec)
@@ -900,7 +1053,7 @@ static int run_turning(const opts_t *o, summary_t *s, const char *spec)
     double err2 = 0.0, err_max = 0.0, peak_ref = 0.0;
     double err2_wheel[SIM_WHEELS] = {0};
     long cnt = 0;
-    const int decim = (int)fmax(1.0, floor(0.01 / dt + 0.5)); /* trace every 10 ms */
+    const int decim = (int)fmax(1.0, floor(0.001 / dt + 0.5)); /* trace every 1 ms */
     for (long k = 0; k < n_ticks; k++) {
         const double t = (double)k * dt;
         if (k % cmd_every == 0) {
@@ -942,12 +1095,15 @@ static int run_turning(const opts_t *o, summary_t *s, const char *spec)
     }
     const double rms = sqrt(err2 / (double)(cnt * SIM_WHEELS));
     sum_add(s, "rate_hz", 1.0 / dt);
+    sum_add(s, "noise_a", o->noise_a);
+    sum_add(s, "cmd_period_s", o->cmd_period_s);
+    sum_add(s, "vehicle_mass_kg", sim_plant_mass_kg(&plant));
     sum_add(s, "peak_ref", peak_ref);
     sum_add(s, "rms_err", rms);
     sum_add(s, "rms_err_pct", rms / peak_ref * 100.0);
     sum_add(s, "max_err", err_max);
     for (int i = 0; i < SIM_WHEELS; i++) {
-        char key[16];
+        char key[24];
         snprintf(key, sizeof key, "rms_w%d", i + 1);
         sum_add(s, key, sqrt(err2_wheel[i] / (double)cnt));
     }
@@ -960,7 +1116,7 @@ static void usage(void)
 {
     fprintf(stderr,
             "usage: speedloop RUN [options]\n"
-            "  RUN: bound | step | turning | check\n"
+            "  RUN: bound | step | ideal | turning | check\n"
             "  --preset default|paper   parameter preset and plant (default: default)\n"
             "  --rate HZ                control rate (default 1000)\n"
             "  --set NAME=VALUE         parameter override (repeatable)\n"
@@ -1082,6 +1238,8 @@ int main(int argc, char **argv)
         rc = run_bound(&o, &s);
     } else if (strcmp(run, "step") == 0) {
         rc = run_step(&o, &s);
+    } else if (strcmp(run, "ideal") == 0) {
+        rc = run_ideal(&o, &s);
     } else if (strcmp(run, "turning") == 0) {
         rc = run_turning(&o, &s, spec);
     } else {
@@ -1098,9 +1256,124 @@ int main(int argc, char **argv)
 
 /* ---- the asserted suite --------------------------------------------------------------------- */
 
+/* The project's speed loop on the default preset: the dynamic feed-forward
+ * (reference model) with its PI gains and observer bandwidth. */
+static void ours(opts_t *o)
+{
+    (void)add_override(o, "pid_feedforward", 3.0f);
+    (void)add_override(o, "pid_ki", 200.0f);
+    (void)add_override(o, "enc_observer_bw_rad_s", 1000.0f);
+}
+
+/* The jack-stand step "under the 24 V limit": no ramp (a true step), no
+ * current limit (the default 60 A limit is for normal operation). */
+static void jack_step(opts_t *o)
+{
+    (void)add_override(o, "accel_x_m_s2", 0.0f);
+    (void)add_override(o, "accel_y_m_s2", 0.0f);
+    (void)add_override(o, "current_limit_a", 0.0f);
+}
+
+static int g_fail;
+
+static void expect(bool ok, const char *what, double value, const char *rel, double limit)
+{
+    printf("  %s %-52s %12.6g %s %-12.6g\n", ok ? "PASS" : "FAIL", what, value, rel, limit);
+    if (!ok) {
+        g_fail++;
+    }
+}
+
 static int check_suite(void)
 {
-    printf("speedloop check: not yet written\n");
-    (void)sum_get;
-    return 1;
+    g_fail = 0;
+    opts_t o;
+    summary_t bp, bd;
+
+    /* 1. The bound solver against model-facts: the Table 1 motor cannot
+     *    reach and hold 1 rad/s sooner than 0.394 s (printed to 1 ms). */
+    printf("speedloop check: minimum-time bounds\n");
+    opts_default(&o, AGV_PRESET_PAPER);
+    memset(&bp, 0, sizeof bp);
+    if (run_bound(&o, &bp) != 0) {
+        return 1;
+    }
+    expect(fabs(sum_get(&bp, "t_eq_s") - 0.394) <= 0.5e-3 + 1e-9,
+           "paper 0->1 rad/s reach-and-hold bound [s] ~ 0.394", sum_get(&bp, "t_eq_s"), "~",
+           0.394);
+    /* The firmware's PID with the paper preset in the ideal loop reproduces
+     * the model-facts reference figures (printed to 1 ms / 0.01 %): rise
+     * (interpolated) 0.330 s, 2.63 %, settling (first sample in the band for
+     * good) 1.034 s, 0.1 N m load: back in 2 % after 0.962 s. */
+    printf("speedloop check: the paper's PID, ideal loop, against model-facts\n");
+    summary_t si;
+    memset(&si, 0, sizeof si);
+    opts_default(&o, AGV_PRESET_PAPER);
+    if (run_ideal(&o, &si) != 0) {
+        return 1;
+    }
+    expect(fabs(sum_get(&si, "rise_s") - 0.330) <= 0.5e-3 + 1e-9, "rise [s] ~ 0.330",
+           sum_get(&si, "rise_s"), "~", 0.330);
+    expect(fabs(sum_get(&si, "overshoot_pct") - 2.63) <= 0.05, "overshoot [%] ~ 2.63",
+           sum_get(&si, "overshoot_pct"), "~", 2.63);
+    expect(fabs(sum_get(&si, "settle_sample_s") - 1.034) <= 0.5e-3 + 1e-9,
+           "2 % settling [s] ~ 1.034", sum_get(&si, "settle_sample_s"), "~", 1.034);
+    expect(fabs(sum_get(&si, "load_recovery_sample_s") - 0.962) <= 0.5e-3 + 1e-9,
+           "load recovery [s] ~ 0.962", sum_get(&si, "load_recovery_sample_s"), "~", 0.962);
+
+    opts_default(&o, AGV_PRESET_DEFAULT);
+    memset(&bd, 0, sizeof bd);
+    if (run_bound(&o, &bd) != 0) {
+        return 1;
+    }
+    const double t_band = sum_get(&bd, "t_band_s");
+    /* Ordering: no control enters the band before full voltage does, and
+     * holding the band is easier than landing exactly. */
+    expect(sum_get(&bd, "t_full_band_s") <= t_band && t_band <= sum_get(&bd, "t_eq_s"),
+           "default: full-V entry <= band bound <= equilibrium", t_band, "in",
+           sum_get(&bd, "t_eq_s"));
+
+    /* 2. Jack stand, 0 -> 6 rad/s at 1 kHz (and faster loops). */
+    const double rates[] = {1000.0, 2000.0, 5000.0, 10000.0};
+    for (size_t k = 0; k < sizeof rates / sizeof rates[0]; k++) {
+        printf("speedloop check: jack stand 0 -> 6 rad/s, 10 N m load step, %.0f Hz\n",
+               rates[k]);
+        opts_default(&o, AGV_PRESET_DEFAULT);
+        o.rate_hz = rates[k];
+        o.fine = (int)fmax(1.0, floor(10000.0 / rates[k] + 0.5));
+        ours(&o);
+        jack_step(&o);
+        summary_t s;
+        memset(&s, 0, sizeof s);
+        if (run_step(&o, &s) != 0) {
+            return 1;
+        }
+        expect(sum_get(&s, "settle_s") <= 2.0 * t_band, "2 % settling [s] <= 2 x bound",
+               sum_get(&s, "settle_s"), "<=", 2.0 * t_band);
+        expect(sum_get(&s, "overshoot_pct") <= 2.0, "overshoot [%] <= 2",
+               sum_get(&s, "overshoot_pct"), "<=", 2.0);
+        expect(fabs(sum_get(&s, "ss_err_pct")) < 0.5, "|steady-state error| [%] < 0.5",
+               fabs(sum_get(&s, "ss_err_pct")), "<", 0.5);
+        expect(isfinite(sum_get(&s, "load_recovery_s")),
+               "load step recovered (back in 2 % band) [s]", sum_get(&s, "load_recovery_s"),
+               "<", o.t_end_s - o.t_load_s);
+        expect(fabs(sum_get(&s, "load_ss_err_pct")) < 0.5,
+               "|steady-state error under load| [%] < 0.5", fabs(sum_get(&s, "load_ss_err_pct")),
+               "<", 0.5);
+    }
+
+    /* 3. On the vehicle: the turning scenario. */
+    printf("speedloop check: turning scenario on the ground, 1 kHz\n");
+    opts_default(&o, AGV_PRESET_DEFAULT);
+    ours(&o);
+    summary_t st;
+    memset(&st, 0, sizeof st);
+    if (run_turning(&o, &st, "turning") != 0) {
+        return 1;
+    }
+    expect(sum_get(&st, "rms_err_pct") < 1.0, "RMS wheel-speed error [% of peak] < 1",
+           sum_get(&st, "rms_err_pct"), "<", 1.0);
+
+    printf("speedloop check: %s (%d failed)\n", g_fail == 0 ? "all passed" : "FAILED", g_fail);
+    return g_fail == 0 ? 0 : 1;
 }

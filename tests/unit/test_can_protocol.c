@@ -323,6 +323,52 @@ static void test_bit_packer(void **state)
     assert_int_equal(agv_can_get_bits_signed(d, 0, 0), 0);
 }
 
+/* Every (start, length) the packer accepts, on random frames, against a
+ * reference that treats the frame as one 64-bit little-endian integer
+ * assembled here byte by byte (the codec works on two 32-bit halves).
+ * Exact integer results: no tolerance. */
+static uint64_t ref_word(const uint8_t d[8])
+{
+    uint64_t w = 0u;
+    for (unsigned i = 0; i < 8u; i++) {
+        w |= (uint64_t)d[i] << (8u * i);
+    }
+    return w;
+}
+
+static void test_bit_packer_exhaustive(void **state)
+{
+    (void)state;
+    uint32_t seed = 4242u;
+    for (int trial = 0; trial < 6; trial++) {
+        uint8_t d[8];
+        for (unsigned i = 0; i < 8u; i++) {
+            d[i] = (uint8_t)lcg(&seed);
+        }
+        if (trial == 0) {
+            memset(d, 0xFF, sizeof d); /* all ones: sign bits everywhere */
+        }
+        const uint64_t w = ref_word(d);
+        for (unsigned len = 1u; len <= 32u; len++) {
+            const uint64_t m = ((uint64_t)1u << len) - 1u;
+            for (unsigned start = 0u; start + len <= 64u; start++) {
+                const uint64_t u = (w >> start) & m;
+                assert_int_equal(agv_can_get_bits(d, (uint8_t)start, (uint8_t)len), (uint32_t)u);
+                const int64_t sv = (u >> (len - 1u)) != 0u ? (int64_t)u - ((int64_t)1 << len)
+                                                           : (int64_t)u;
+                assert_int_equal(agv_can_get_bits_signed(d, (uint8_t)start, (uint8_t)len),
+                                 (int32_t)sv);
+                const uint32_t raw = lcg(&seed) ^ (lcg(&seed) << 16);
+                uint8_t e[8];
+                memcpy(e, d, sizeof e);
+                agv_can_set_bits(e, (uint8_t)start, (uint8_t)len, raw);
+                const uint64_t want = (w & ~(m << start)) | (((uint64_t)raw & m) << start);
+                assert_true(ref_word(e) == want);
+            }
+        }
+    }
+}
+
 /* ---- hand-built frames --------------------------------------------------- */
 
 typedef union {
@@ -839,6 +885,21 @@ static void test_crc_known_values(void **state)
     assert_int_equal(agv_crc8_j1850(NULL, 0), 0x00); /* init 0xFF xor 0xFF */
 }
 
+/* The CRC is table-driven: every table entry (all 256 one-byte messages)
+ * and every pair of bytes against the bitwise division above. */
+static void test_crc_table_every_byte(void **state)
+{
+    (void)state;
+    for (unsigned a = 0; a < 256u; a++) {
+        uint8_t buf[2] = { (uint8_t)a, 0u };
+        assert_int_equal(agv_crc8_j1850(buf, 1), crc8_by_division(buf, 1));
+        for (unsigned b = 0; b < 256u; b++) {
+            buf[1] = (uint8_t)b;
+            assert_int_equal(agv_crc8_j1850(buf, 2), crc8_by_division(buf, 2));
+        }
+    }
+}
+
 static void test_crc_against_division(void **state)
 {
     (void)state;
@@ -875,6 +936,24 @@ static void test_e2e_crc_definition(void **state)
             }
         }
         assert_int_equal(agv_e2e_crc(id, payload, dlc, k), crc8_by_division(buf, n));
+    }
+    /* Edges of the contract: a crc index outside the payload skips no
+     * byte, a dlc above 8 counts as 8, dlc 0 covers the id only, and both
+     * id bytes count (also a 16-bit id). */
+    for (int trial = 0; trial < 100; trial++) {
+        const uint16_t id = (uint16_t)lcg(&seed);
+        uint8_t payload[8], buf[10];
+        buf[0] = (uint8_t)(id & 0xFFu);
+        buf[1] = (uint8_t)(id >> 8);
+        for (unsigned i = 0; i < 8u; i++) {
+            payload[i] = (uint8_t)lcg(&seed);
+            buf[2u + i] = payload[i];
+        }
+        const uint8_t dlc = (uint8_t)(lcg(&seed) % 9u);
+        assert_int_equal(agv_e2e_crc(id, payload, dlc, dlc), crc8_by_division(buf, 2u + dlc));
+        assert_int_equal(agv_e2e_crc(id, payload, dlc, 200), crc8_by_division(buf, 2u + dlc));
+        assert_int_equal(agv_e2e_crc(id, payload, 15, 8), crc8_by_division(buf, 10));
+        assert_int_equal(agv_e2e_crc(id, payload, 0, 0), crc8_by_division(buf, 2));
     }
     const uint8_t *p = k_vectors[3].bytes;
     assert_int_equal(agv_e2e_crc(0x0F1, p, 8, 7), 0x28);
@@ -1052,6 +1131,8 @@ int main(void)
         cmocka_unit_test(test_decode_rejects),
         cmocka_unit_test(test_crc_known_values),
         cmocka_unit_test(test_crc_against_division),
+        cmocka_unit_test(test_crc_table_every_byte),
+        cmocka_unit_test(test_bit_packer_exhaustive),
         cmocka_unit_test(test_e2e_crc_definition),
         cmocka_unit_test(test_e2e_good_sequence_and_wrap),
         cmocka_unit_test(test_e2e_rejects_keep_state),

@@ -1041,6 +1041,115 @@ static void test_nan_current_no_nan_output(void **state)
     assert_output_finite(&r->out);
 }
 
+/* ---- tick-path shortcuts must not change results ------------------------------------ */
+
+/* Every field of agv_control_output_t, compared bit for bit (no padding). */
+static void assert_same_output(const agv_control_output_t *a, const agv_control_output_t *b)
+{
+    assert_memory_equal(a->voltage_v, b->voltage_v, sizeof a->voltage_v);
+    assert_memory_equal(a->duty, b->duty, sizeof a->duty);
+    assert_memory_equal(a->wheel_ref_rad_s, b->wheel_ref_rad_s, sizeof a->wheel_ref_rad_s);
+    assert_memory_equal(a->wheel_rad_s, b->wheel_rad_s, sizeof a->wheel_rad_s);
+    assert_memory_equal(&a->twist_ref, &b->twist_ref, sizeof a->twist_ref);
+    assert_memory_equal(&a->twist_meas, &b->twist_meas, sizeof a->twist_meas);
+    assert_memory_equal(&a->pose, &b->pose, sizeof a->pose);
+    assert_memory_equal(a->torques.tau_c_nm, b->torques.tau_c_nm, sizeof a->torques.tau_c_nm);
+    assert_memory_equal(a->torques.tau_f_nm, b->torques.tau_f_nm, sizeof a->torques.tau_f_nm);
+    assert_memory_equal(a->torques.tau_d_nm, b->torques.tau_d_nm, sizeof a->torques.tau_d_nm);
+    assert_memory_equal(a->torques.traction_margin, b->torques.traction_margin,
+                        sizeof a->torques.traction_margin);
+    assert_int_equal(a->torques.overdrive_mask, b->torques.overdrive_mask);
+    assert_memory_equal(&a->force, &b->force, sizeof a->force);
+    assert_memory_equal(&a->slip_residual_rad_s, &b->slip_residual_rad_s, sizeof(float));
+    assert_int_equal(a->limited_by, b->limited_by);
+}
+
+/* Synthetic sensors for tick k: counts of a wheel turning at a speed that
+ * changes every 100 ticks, a current, a supply. */
+static void synthetic_input(agv_control_input_t *in, uint32_t k)
+{
+    static const agv_cmd_kind_t kinds[] = {AGV_CMD_TWIST_BODY, AGV_CMD_TWIST_WORLD,
+                                           AGV_CMD_WHEELS, AGV_CMD_STOP};
+    in->kind = kinds[(k / 150u) % 4u];
+    in->twist = (agv_twist_t){(k / 50u) % 2u ? 0.4f : -0.3f, 0.2f, (k / 70u) % 2u ? 0.3f : -1.0f};
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        in->wheel_rad_s[i] = (float)(i + 1) * ((k / 90u) % 2u ? 2.0f : -3.0f);
+        in->encoder_counts[i] = (uint32_t)(k * (uint32_t)(37 + 11 * i) + (k / 100u) * k) & 0xFFFFu;
+        in->current_a[i] = 0.5f * (float)(i - 1) + 0.001f * (float)(k % 100u);
+    }
+    in->outputs_enabled = (k % 600u) > 40u;
+    in->stopping = (k % 500u) > 450u;
+    in->supply_v = 24.0f;
+}
+
+/* agv_control_step writes every output field (it no longer clears the
+ * struct first): an output struct full of NaN bits before each tick must
+ * come out identical to a zeroed one, for every command kind, enabled,
+ * disabled and stopping. */
+static void test_output_fully_written(void **state)
+{
+    (void)state;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    agv_control_config_t cfg;
+    assert_int_equal(agv_control_config_from_params(&cfg, &p), 0);
+    agv_control_state_t s0;
+    agv_control_state_t s1;
+    agv_control_reset(&s0);
+    agv_control_reset(&s1);
+    agv_control_input_t in;
+    memset(&in, 0, sizeof in);
+    for (uint32_t k = 0; k < 1500u; k++) {
+        synthetic_input(&in, k);
+        agv_control_output_t zeroed;
+        agv_control_output_t poisoned;
+        memset(&zeroed, 0, sizeof zeroed);
+        memset(&poisoned, 0xFF, sizeof poisoned);
+        agv_control_step(&s0, &cfg, &in, &zeroed);
+        agv_control_step(&s1, &cfg, &in, &poisoned);
+        assert_same_output(&zeroed, &poisoned);
+    }
+}
+
+/* The gains derived for the nominal tick are a cache. A configuration
+ * built for a 2 ms period, one built for 1 ms and moved to 2 ms with
+ * agv_control_config_set_dt, and one whose dt_s was overwritten by hand
+ * (derived gains stale, so the tick computes them) run bit-identically. */
+static void test_set_dt_matches_params(void **state)
+{
+    (void)state;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    p.pid_kd = 0.01f; /* exercise the derivative filter too */
+    agv_control_config_t by_hand;
+    assert_int_equal(agv_control_config_from_params(&by_hand, &p), 0);
+    agv_control_config_t moved = by_hand;
+    agv_control_config_set_dt(&moved, 0.002f);
+    by_hand.dt_s = 0.002f;
+    p.control_period_us = 2000.0f;
+    agv_control_config_t built;
+    assert_int_equal(agv_control_config_from_params(&built, &p), 0);
+    assert_true(built.dt_s == 0.002f && moved.dt_s == 0.002f);
+    assert_true(moved.encoder[0].obs_alpha == built.encoder[0].obs_alpha);
+    assert_true(moved.pid.d_alpha == built.pid.d_alpha);
+
+    agv_control_state_t sa, sb, sc;
+    agv_control_reset(&sa);
+    agv_control_reset(&sb);
+    agv_control_reset(&sc);
+    agv_control_input_t in;
+    memset(&in, 0, sizeof in);
+    for (uint32_t k = 0; k < 1200u; k++) {
+        synthetic_input(&in, k);
+        agv_control_output_t oa, ob, oc;
+        agv_control_step(&sa, &built, &in, &oa);
+        agv_control_step(&sb, &moved, &in, &ob);
+        agv_control_step(&sc, &by_hand, &in, &oc);
+        assert_same_output(&oa, &ob);
+        assert_same_output(&oa, &oc);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1066,6 +1175,8 @@ int main(void)
         cmocka_unit_test(test_non_finite_twist_is_stop),
         cmocka_unit_test(test_non_finite_wheels_is_stop),
         cmocka_unit_test(test_nan_current_no_nan_output),
+        cmocka_unit_test(test_output_fully_written),
+        cmocka_unit_test(test_set_dt_matches_params),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -425,6 +425,40 @@ static void test_paper_friction_opposes_motion(void **st)
     assert_near(f.mz_nm, 0.0, 1e-5);
 }
 
+/* The smooth sign near and beyond the speed where float tanh is exactly 1.
+ * The estimator skips tanhf for |W / w_s| >= 9.1, where 1 - tanh < 2.5e-8
+ * is below half the float spacing under 1 (2.98e-8): the friction must
+ * equal tanh(x) times the fully saturated friction (that of W = 20 w_s,
+ * checked against f_s r in test_physical_variant), with tanh from double,
+ * to 2e-7 relative (tanhf within an ulp, two float roundings of the
+ * products), be odd, and not decrease in x across the switch. */
+static void test_smooth_sign_saturation(void **st)
+{
+    (void)st;
+    agv_estimator_config_t c = physical_cfg();
+    c.viscous_nm_s_rad = 0.0f;
+    const float i_a[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float last = 0.0f;
+    for (int k = 0; k <= 400; k++) {
+        const float x = 8.0f + 0.01f * (float)k; /* 8 .. 12 */
+        const float w_pos = x * c.sign_speed_rad_s;
+        const float w[AGV_WHEEL_COUNT] = {w_pos, -w_pos, 20.0f * c.sign_speed_rad_s, 1e30f};
+        agv_wheel_torques_t t;
+        agv_estimate_torques(&c, w, i_a, &t);
+        const double xd = (double)w_pos / (double)c.sign_speed_rad_s;
+        const double fsr = t.tau_f_nm[2];
+        assert_near(t.tau_f_nm[0], fsr * tanh(xd), 2e-7 * fsr);
+        assert_true(t.tau_f_nm[1] == -t.tau_f_nm[0]);
+        assert_true(t.tau_f_nm[0] >= last);
+        last = t.tau_f_nm[0];
+        if (xd >= 9.1) {
+            /* exactly the fully saturated value (that of W = 20 w_s) */
+            assert_true(t.tau_f_nm[0] == t.tau_f_nm[2]);
+        }
+        assert_true(t.tau_f_nm[3] == t.tau_f_nm[2]); /* huge W: the same */
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -438,6 +472,7 @@ int main(void)
         cmocka_unit_test(test_body_force_hand_kin),
         cmocka_unit_test(test_body_force_kin_init),
         cmocka_unit_test(test_paper_friction_opposes_motion),
+        cmocka_unit_test(test_smooth_sign_saturation),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

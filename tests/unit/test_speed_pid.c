@@ -557,6 +557,116 @@ static void test_reset_clears_everything(void **state)
     assert_near(s.output_v, 0.0, 0.0);
 }
 
+/* agv_pid_config_prepare: the filter coefficient of the nominal tick from
+ * its definition alpha = 1 - exp(-dt / tau) in double; tolerance 1e-6
+ * relative (expf within an ulp, one subtraction from 1 that is exact here
+ * plus the rounding of dt / tau). Unfiltered (tau <= 0 or not finite) is 1. */
+static void test_prepare_derivative_alpha(void **state)
+{
+    (void)state;
+    agv_pid_config_t c = textbook_config();
+    c.derivative_tau_s = 0.002f;
+    agv_pid_config_prepare(&c, DT_S);
+    assert_true(c.prepared_dt_s == DT_S);
+    assert_true(c.prepared_tau_s == 0.002f);
+    const double alpha = 1.0 - exp(-(double)DT_S / (double)0.002f);
+    assert_near(c.d_alpha, alpha, 1e-6 * alpha);
+    c.derivative_tau_s = 0.0f;
+    agv_pid_config_prepare(&c, DT_S);
+    assert_true(c.d_alpha == 1.0f);
+    c.derivative_tau_s = NAN;
+    agv_pid_config_prepare(&c, DT_S);
+    assert_true(c.d_alpha == 1.0f);
+    c.derivative_tau_s = 0.002f;
+    agv_pid_config_prepare(&c, -1.0f); /* no usable tick: nothing prepared */
+    assert_true(c.prepared_dt_s == 0.0f && c.d_alpha == 1.0f);
+    agv_pid_config_prepare(NULL, DT_S); /* no crash */
+}
+
+/* The precomputed coefficient is a cache: a prepared configuration and one
+ * filled by hand (derived fields 0) give bit-identical outputs and states,
+ * at the nominal tick, at other ticks, and after tau was changed by hand
+ * without a new prepare (the stale coefficient must not be used). Both
+ * derivative forms, filtered. */
+static void test_prepared_equals_computed(void **state)
+{
+    (void)state;
+    for (int form = 0; form < 2; form++) {
+        agv_pid_config_t by_hand = textbook_config();
+        by_hand.kd_v_s2_rad = 0.5f;
+        by_hand.derivative_tau_s = 0.003f;
+        by_hand.derivative_on_error = form == 1;
+        agv_pid_config_t prepared = by_hand;
+        agv_pid_config_prepare(&prepared, DT_S);
+        agv_pid_state_t a;
+        agv_pid_state_t b;
+        agv_pid_activate(&a, 0.0f, 0.0f);
+        agv_pid_activate(&b, 0.0f, 0.0f);
+        float meas = 0.0f;
+        for (int k = 0; k < 2000; k++) {
+            if (k == 1500) {
+                prepared.derivative_tau_s = 0.01f;
+                by_hand.derivative_tau_s = 0.01f;
+            }
+            const float dt = (k % 5 == 2) ? 0.0017f : DT_S;
+            const float ref = (k / 300) % 2 ? 1.5f : -0.7f;
+            const agv_pid_result_t ra =
+                agv_pid_step(&a, &prepared, ref, meas, 0.1f, -V_MAX, V_MAX, dt);
+            const agv_pid_result_t rb =
+                agv_pid_step(&b, &by_hand, ref, meas, 0.1f, -V_MAX, V_MAX, dt);
+            assert_true(ra.output_v == rb.output_v);
+            assert_int_equal(ra.saturated, rb.saturated);
+            assert_true(a.integral_v == b.integral_v && a.derivative_v == b.derivative_v);
+            meas += (0.05f * ra.output_v - 0.02f * meas); /* a crude first-order plant */
+        }
+    }
+}
+
+/* Kd = 0: D is exactly 0 (the fast path skips the derivative), so the
+ * output is the PI law ff + Kp e + I with I += Ki e dt, computed here in
+ * double. Tolerance 1e-4 V: |I| stays below 2 V, so each of the 500 float
+ * additions to I rounds by at most 1.2e-7 (6e-5 in the worst case), plus
+ * the rounding of outputs below 16 V (1e-6). And Kd set to 0 live while a filtered D is non-zero: D must decay
+ * through the filter, D[k+1] = D[k] (1 - alpha), not vanish at once
+ * (tolerance 1e-6 relative: two float roundings per step). */
+static void test_kd_zero(void **state)
+{
+    (void)state;
+    agv_pid_config_t c = textbook_config();
+    c.kd_v_s2_rad = 0.0f;
+    c.antiwindup = AGV_AW_NONE;
+    agv_pid_config_prepare(&c, DT_S);
+    agv_pid_state_t s;
+    agv_pid_activate(&s, 0.0f, 0.0f);
+    double integral = 0.0;
+    float meas = 0.0f;
+    for (int k = 0; k < 500; k++) {
+        const float ref = 0.1f;
+        const agv_pid_result_t r = agv_pid_step(&s, &c, ref, meas, 0.25f, -1e4f, 1e4f, DT_S);
+        const double e = (double)ref - (double)meas;
+        integral += 200.0 * e * (double)DT_S;
+        assert_near(r.output_v, 0.25 + 100.0 * e + integral, 1e-4);
+        assert_true(s.derivative_v == 0.0f);
+        meas += 1e-4f * r.output_v;
+    }
+
+    c = textbook_config();
+    c.derivative_on_error = false;
+    c.derivative_tau_s = 0.004f;
+    agv_pid_config_prepare(&c, DT_S);
+    agv_pid_activate(&s, 0.0f, 0.0f);
+    (void)agv_pid_step(&s, &c, 0.0f, -0.01f, 0.0f, -V_MAX, V_MAX, DT_S); /* meas moves: D != 0 */
+    float d = s.derivative_v;
+    assert_true(d != 0.0f);
+    c.kd_v_s2_rad = 0.0f; /* live change */
+    const double keep = exp(-(double)DT_S / 0.004);
+    for (int k = 0; k < 20; k++) {
+        (void)agv_pid_step(&s, &c, 0.0f, -0.01f, 0.0f, -V_MAX, V_MAX, DT_S);
+        assert_near(s.derivative_v, (double)d * keep, 1e-6 * fabs((double)d));
+        d = s.derivative_v;
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -574,6 +684,9 @@ int main(void)
         cmocka_unit_test(test_toggle_inactive_active_no_jump),
         cmocka_unit_test(test_non_finite_inputs_give_finite_output),
         cmocka_unit_test(test_reset_clears_everything),
+        cmocka_unit_test(test_prepare_derivative_alpha),
+        cmocka_unit_test(test_prepared_equals_computed),
+        cmocka_unit_test(test_kd_zero),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -475,6 +475,80 @@ static void test_dt_jitter_and_late_tick(void **st)
     assert_int_equal(s.pos_est_count, s.count_acc);
 }
 
+/* agv_encoder_config_prepare: the observer gains of the nominal tick, from
+ * their definition alpha = 1 - p^2, beta = (1 - p)^2 / dt, p = e^{-bw dt},
+ * evaluated in double. Tolerance 1e-6 relative: expm1f is within an ulp or
+ * two, the square and the quotient add a few float roundings (6e-8 each). */
+static void test_prepare_gains(void **st)
+{
+    (void)st;
+    agv_encoder_config_t c = cfg(16, 1, 50.0f);
+    assert_int_equal(agv_encoder_config_prepare(&c, DT_S), 0);
+    assert_true(c.prepared_dt_s == DT_S);
+    assert_true(c.prepared_bw_rad_s == 50.0f);
+    const double u = 50.0 * (double)DT_S;
+    const double one_minus_p = 1.0 - exp(-u);
+    assert_near(c.obs_alpha, 1.0 - exp(-2.0 * u), 1e-6 * (1.0 - exp(-2.0 * u)));
+    const double beta = one_minus_p * one_minus_p / (double)DT_S;
+    assert_near(c.obs_beta_per_s, beta, 1e-6 * beta);
+
+    /* No observer, a deadbeat one (bw dt >= 20) or no usable tick: nothing
+     * to precompute, still a valid configuration. */
+    c = cfg(16, 1, 0.0f);
+    assert_int_equal(agv_encoder_config_prepare(&c, DT_S), 0);
+    assert_true(c.prepared_dt_s == 0.0f);
+    c = cfg(16, 1, 25000.0f);
+    assert_int_equal(agv_encoder_config_prepare(&c, DT_S), 0);
+    assert_true(c.prepared_dt_s == 0.0f);
+    c = cfg(16, 1, 50.0f);
+    assert_int_equal(agv_encoder_config_prepare(&c, 0.0f), 0);
+    assert_true(c.prepared_dt_s == 0.0f);
+    assert_int_equal(agv_encoder_config_prepare(&c, NAN), 0);
+    assert_true(c.prepared_dt_s == 0.0f);
+
+    /* an invalid configuration is refused and its derived fields kept */
+    c = cfg(12, 1, 50.0f);
+    c.prepared_dt_s = 0.5f;
+    assert_int_equal(agv_encoder_config_prepare(&c, DT_S), -EINVAL);
+    assert_true(c.prepared_dt_s == 0.5f);
+    assert_int_equal(agv_encoder_config_prepare(NULL, DT_S), -EINVAL);
+}
+
+/* The precomputed gains are a cache: a prepared configuration and one
+ * filled by hand (derived fields 0, gains computed on every update) give
+ * bit-identical speeds and states, at the nominal tick, at other ticks
+ * (late, early), and after the bandwidth was changed by hand without a new
+ * prepare (the stale gains must not be used). */
+static void test_prepared_equals_computed(void **st)
+{
+    (void)st;
+    agv_encoder_config_t prepared = cfg(16, -1, 50.0f);
+    assert_int_equal(agv_encoder_config_prepare(&prepared, DT_S), 0);
+    agv_encoder_config_t by_hand = cfg(16, -1, 50.0f);
+    agv_encoder_state_t a;
+    agv_encoder_state_t b;
+    agv_encoder_reset(&a);
+    agv_encoder_reset(&b);
+    double pos = 1000.0;
+    for (int k = 0; k < 3000; k++) {
+        if (k == 2000) {
+            prepared.observer_bandwidth_rad_s = 80.0f;
+            by_hand.observer_bandwidth_rad_s = 80.0f;
+        }
+        const float dt = (k % 7 == 3) ? 0.0013f : ((k % 11 == 5) ? 0.0005f : DT_S);
+        const double w = (k / 400) % 2 ? 3.0 : -7.5; /* rad/s, steps every 0.4 s */
+        pos += w * (double)dt / RPC_D;
+        const uint32_t raw = (uint32_t)(int64_t)floor(pos);
+        const float wa = agv_encoder_update(&a, &prepared, raw, dt);
+        const float wb = agv_encoder_update(&b, &by_hand, raw, dt);
+        assert_true(wa == wb);
+        assert_true(a.pos_est_count == b.pos_est_count);
+        assert_true(a.pos_est_frac == b.pos_est_frac);
+        assert_true(a.speed_est_counts_s == b.speed_est_counts_s);
+        assert_true(a.angle_rad == b.angle_rad);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -492,6 +566,8 @@ int main(void)
         cmocka_unit_test(test_angle_non_integer_ratio),
         cmocka_unit_test(test_long_run_wraps),
         cmocka_unit_test(test_dt_jitter_and_late_tick),
+        cmocka_unit_test(test_prepare_gains),
+        cmocka_unit_test(test_prepared_equals_computed),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

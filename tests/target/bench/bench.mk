@@ -12,9 +12,11 @@ TARGET_BENCH_MK_INCLUDED := 1
 include tests/target/unit/unit.mk
 
 # Budget for the -Os full-tick median (decode TWIST_CMD + agv_control_step +
-# encode WHEEL_SPEED): measured median 9118 instructions, +25 % headroom.
+# encode WHEEL_SPEED): measured median 4106 instructions (was 9110 before
+# the hot-path work: precomputed observer and filter gains, table CRC,
+# word-wise codec, inline min/max/floor), +25 % headroom.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 11400
+BENCH_TICK_BUDGET ?= 5135
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
