@@ -28,6 +28,9 @@ OURS = ["--set", "pid_feedforward=3", "--set", "pid_ki=200",
         "--set", "enc_observer_bw_rad_s=1000"]
 # The jack-stand step "under the 24 V limit": a true step (no ramp) and no
 # current limit (the default 60 A limit is for normal operation).
+# The default preset's loop, pinned so the comparison stays valid if the preset changes.
+STATIC = ["--set", "pid_feedforward=2", "--set", "pid_ki=40",
+          "--set", "enc_observer_bw_rad_s=150"]
 JACK = ["--set", "accel_x_m_s2=0", "--set", "accel_y_m_s2=0",
         "--set", "current_limit_a=0"]
 
@@ -175,7 +178,7 @@ def fig_steps(H, figdir):
     tb = bd["t_band_s"]
     b = load_csv(H.results["bound_default"]["_trace"])
     ax.plot(b["t_s"] / tb, b["w_band"] / 6.0, "k:", lw=1.2, label="time-optimal (2 % band)")
-    for label, color, name in (("old_default", "tab:gray", "default preset as shipped (static ff, PI)"),
+    for label, color, name in (("old_default", "tab:gray", "static feed-forward PI (default preset)"),
                                ("ours", "tab:blue", "ours (reference model + PI), 1 kHz")):
         d = load_csv(H.results[label]["_trace"])
         ax.plot(d["t_s"] / tb, d["w_true"] / 6.0, color=color, label=name)
@@ -216,7 +219,7 @@ def fig_load(H, figdir):
     ax.legend(fontsize=8)
     ax = axes[1]
     t0 = H.results["ours"]["t_load_s"]
-    for label, color, name in (("old_default", "tab:gray", "default preset as shipped"),
+    for label, color, name in (("old_default", "tab:gray", "static feed-forward PI (default preset)"),
                                ("ours", "tab:blue", "ours, 1 kHz")):
         d = load_csv(H.results[label]["_trace"])
         sel = (d["t_s"] >= t0) & (d["t_s"] < t0 + 0.12)
@@ -247,7 +250,7 @@ def fig_turning(H, figdir):
     ax.grid(alpha=0.3)
     ax = axes[1]
     ax.plot(o["t_s"], o["w1_true"] - o["w1_ref"], color="tab:gray", lw=0.8,
-            label="W1 error, default preset as shipped")
+            label="W1 error, static feed-forward PI (default preset)")
     ax.plot(d["t_s"], d["w1_true"] - d["w1_ref"], color="tab:blue", lw=0.8,
             label="W1 error, ours")
     ax.set_xlabel("t [s]")
@@ -345,7 +348,7 @@ def write_doc(H, doc, figs, lp):
       "/ bound.")
     w("")
     w("| | paper: bound | paper PID, ideal loop | ratio | paper PID, firmware + plant | ratio | "
-      "ours: bound | default preset as shipped | ratio | **ours, 1 kHz** | ratio |")
+      "ours: bound | static feed-forward PI (default preset) | ratio | **ours, 1 kHz** | ratio |")
     w("|---|---|---|---|---|---|---|---|---|---|---|")
     w(f"| 10-90 % rise | {sec(bp['rise_full_s'])} | {sec(ideal['rise_s'])} | "
       f"{ratio(ideal['rise_s'], bp['rise_full_s'])} | {sec(pp['rise_s'])} | "
@@ -415,11 +418,16 @@ def write_doc(H, doc, figs, lp):
       "operation (with it the same step settles in "
       f"{ms(R['ours_cl60']['settle_s'])}, {pct(R['ours_cl60']['overshoot_pct'])} overshoot).")
     w("")
-    w("Mode 3 is opt-in: the default preset keeps the static feed-forward (mode "
-      f"{old['ff_mode']:.0f}, Ki = {old['ki']:g}, observer {old['obs_bw']:.0f} rad/s), whose "
-      "behaviour its hand-computed unit tests pin down (first output "
-      "from rest, clamp flags on the first tick, the observer's lag); set the three parameters "
-      "above to use this loop. The paper preset is unchanged.")
+    w("This loop is selected by the three parameters above. The default preset keeps the static "
+      f"feed-forward PI (mode {old['ff_mode']:.0f}, Ki = {old['ki']:g}, observer "
+      f"{old['obs_bw']:.0f} rad/s, the comparison column above), for two reasons. On the vehicle "
+      "the body acceleration ramp means the wheels never see a step, and there the static loop "
+      "already tracks the turning scenario well within the 1 % criterion (table below). And with "
+      "the dynamic loop as the default, the paper reproduction's force checks (`make "
+      "test-paper`) fail: the estimator's forces, sampled every 10 ms, no longer agree with the "
+      "logged torques and with M a within their stated tolerances (13 of 83 checks; the cause is "
+      "not analysed yet). It also depends on an accurate motor model (sensitivity below). The "
+      "paper preset is unchanged.")
     w("")
     w("Two degrees of freedom (`include/agv/speed_ff.h`, `src/speed_ff.c`, feed-forward mode 3):")
     w("")
@@ -524,9 +532,9 @@ def write_doc(H, doc, figs, lp):
       "as above) needs longer than the bound to remove it. In practice: identify J and R on the "
       "jack stand (the step itself measures them) or track R with temperature; or add the inner "
       "current loop. "
-      + (f"Settling stays below the shipped loop's ({ms(old['settle_s'])}) in every case here "
+      + (f"Settling stays below the static loop's ({ms(old['settle_s'])}) in every case here "
          f"(worst {ms(worst)})." if worst < old["settle_s"] else
-         f"The worst case here ({ms(worst)}) is slower than the shipped loop."))
+         f"The worst case here ({ms(worst)}) is slower than the static loop."))
     w("")
     w("## On the vehicle: the turning scenario")
     w("")
@@ -537,7 +545,7 @@ def write_doc(H, doc, figs, lp):
     w("")
     w("| | peak \\|W_ref\\| | RMS error | RMS / peak | largest error |")
     w("|---|---|---|---|---|")
-    w(f"| default preset as shipped | {tp['peak_ref']:.3f} rad/s | {tp['rms_err']:.4f} rad/s | "
+    w(f"| static feed-forward PI (default preset) | {tp['peak_ref']:.3f} rad/s | {tp['rms_err']:.4f} rad/s | "
       f"{tp['rms_err_pct']:.3f} % | {tp['max_err']:.3f} rad/s |")
     w(f"| ours | {to['peak_ref']:.3f} rad/s | {to['rms_err']:.4f} rad/s | "
       f"**{to['rms_err_pct']:.3f} %** | {to['max_err']:.3f} rad/s |")
@@ -577,7 +585,7 @@ def main():
     H.run("bound_paper", "bound", ["--preset", "paper"], trace=True)
     H.run("paper_ideal", "ideal", ["--preset", "paper"], trace=True)
     H.run("paper_plant", "step", ["--preset", "paper", "--fine", "1"], trace=True)
-    H.run("old_default", "step", JACK, trace=True)
+    H.run("old_default", "step", STATIC + JACK, trace=True)
     H.run("ours", "step", OURS + JACK, trace=True)
     H.run("ours_cl60", "step", OURS + JACK + ["--set", "current_limit_a=60"])
     H.run("ours_ffonly", "step", OURS + JACK + ["--set", "pid_kp=0", "--set", "pid_ki=0",
@@ -623,7 +631,7 @@ def main():
                         best = ((bw, kp, ki), r)
         grid[rate] = best
     H.grid = grid
-    H.run("turn_old", "turning", [], trace=True)
+    H.run("turn_old", "turning", STATIC, trace=True)
     H.run("turn_ours", "turning", OURS, trace=True)
 
     lp = {}

@@ -113,6 +113,17 @@ typedef struct {
 
 static rig_t g_rig;
 
+/* The static feed-forward PI (mode 2, Ki 40, observer 150 rad/s), the
+ * configuration whose first-tick and clamp arithmetic several tests below
+ * work out by hand. The default preset uses the dynamic feed-forward
+ * (mode 3), whose own equations are tested in test_speed_ff.c. */
+static void pin_static_feedforward(agv_params_t *p)
+{
+    p->pid_feedforward = (float)AGV_FF_MODEL_STATIC;
+    p->pid_ki = 40.0f;
+    p->enc_observer_bw_rad_s = 150.0f;
+}
+
 static void rig_load(rig_t *r, agv_preset_t preset)
 {
     memset(r, 0, sizeof *r);
@@ -360,6 +371,7 @@ static void run_bumpless(float feedforward)
 {
     rig_t *r = &g_rig;
     rig_load(r, AGV_PRESET_DEFAULT);
+    pin_static_feedforward(&r->p);
     r->p.pid_feedforward = feedforward;
     rig_start(r);
     const double w0[AGV_WHEEL_COUNT] = {5.0, 5.0, -5.0, -5.0};
@@ -829,6 +841,7 @@ static void test_current_limit_window(void **state)
     (void)state;
     rig_t *r = &g_rig;
     rig_load(r, AGV_PRESET_DEFAULT);
+    pin_static_feedforward(&r->p);
     r->p.accel_x_m_s2 = 0.0f;
     r->p.accel_y_m_s2 = 0.0f;
     r->p.accel_wz_rad_s2 = 0.0f;
@@ -869,6 +882,7 @@ static void test_current_limit_window(void **state)
 
     /* The same step without the current limit hits the supply clamp. */
     rig_load(r, AGV_PRESET_DEFAULT);
+    pin_static_feedforward(&r->p);
     r->p.accel_x_m_s2 = 0.0f;
     r->p.accel_y_m_s2 = 0.0f;
     r->p.accel_wz_rad_s2 = 0.0f;
@@ -897,6 +911,7 @@ static void test_first_output_from_rest(void **state)
     (void)state;
     rig_t *r = &g_rig;
     rig_load(r, AGV_PRESET_DEFAULT);
+    pin_static_feedforward(&r->p);
     r->p.accel_x_m_s2 = 0.0f;
     r->p.current_limit_a = 0.0f;
     rig_start(r);
@@ -931,6 +946,7 @@ static void test_max_duty(void **state)
     (void)state;
     rig_t *r = &g_rig;
     rig_load(r, AGV_PRESET_DEFAULT);
+    pin_static_feedforward(&r->p);
     r->p.accel_x_m_s2 = 0.0f;
     r->p.current_limit_a = 0.0f;
     r->p.max_duty = 0.5f;
@@ -1120,6 +1136,9 @@ static void test_set_dt_matches_params(void **state)
     (void)state;
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    /* "by hand" only changes dt_s: the dynamic feed-forward's reference
+     * model is discretised for one dt and is moved by set_dt alone. */
+    pin_static_feedforward(&p);
     p.pid_kd = 0.01f; /* exercise the derivative filter too */
     agv_control_config_t by_hand;
     assert_int_equal(agv_control_config_from_params(&by_hand, &p), 0);
