@@ -9,6 +9,7 @@
 #include <stddef.h>
 
 #include "agv/inline_util.h"
+#include "agv/matrix_exp.h"
 
 void agv_motor_params_paper(agv_motor_params_t *p)
 {
@@ -81,34 +82,6 @@ int agv_motor_params_validate(const agv_motor_params_t *p)
     return 0;
 }
 
-/* Augmented system [[A, B], [0, 0]]: 2 states (w, i) + 2 held inputs (V, T). */
-#define ZOH_N 4
-/* Taylor terms after scaling to ||X||_inf < 0.5: the remainder is below
- * 0.5^11 / 11! ~ 1e-11, far under float epsilon (1.2e-7). */
-#define ZOH_TAYLOR_TERMS 10
-/* 2^40 * 0.5 covers any ||M dt|| a float configuration can reasonably give;
- * more squarings would only amplify rounding. */
-#define ZOH_MAX_SQUARINGS 40
-
-typedef struct {
-    float m[ZOH_N][ZOH_N];
-} mat4_t;
-
-static mat4_t mat4_mul(const mat4_t *a, const mat4_t *b)
-{
-    mat4_t out;
-    for (int r = 0; r < ZOH_N; ++r) {
-        for (int c = 0; c < ZOH_N; ++c) {
-            float acc = 0.0f;
-            for (int k = 0; k < ZOH_N; ++k) {
-                acc += a->m[r][k] * b->m[k][c];
-            }
-            out.m[r][c] = acc;
-        }
-    }
-    return out;
-}
-
 int agv_motor_zoh_init(agv_motor_zoh_t *zoh, const agv_motor_params_t *p, float dt_s)
 {
     if (zoh == NULL || agv_motor_params_validate(p) != 0 || !isfinite(dt_s) ||
@@ -118,87 +91,17 @@ int agv_motor_zoh_init(agv_motor_zoh_t *zoh, const agv_motor_params_t *p, float 
 
     const float inv_j = 1.0f / p->inertia_kg_m2;
     const float inv_l = 1.0f / p->inductance_h;
-    /* M = [[A, B], [0, 0]]; scaled in place to X below. */
-    mat4_t x = {{
+    /* Augmented system M = [[A, B], [0, 0]]: states (w, i), held inputs
+     * (V, T_load); exp(M dt) = [[Ad, Bd], [0, I]]. */
+    const agv_mat4_t m = {{
         {-p->viscous_nm_s_rad * inv_j, p->torque_const_nm_a * inv_j, 0.0f, -inv_j},
         {-p->back_emf_v_s_rad * inv_l, -p->resistance_ohm * inv_l, inv_l, 0.0f},
         {0.0f, 0.0f, 0.0f, 0.0f},
         {0.0f, 0.0f, 0.0f, 0.0f},
     }};
-
-    /* Scaling: X = M dt / 2^s with ||X||_inf < 0.5. */
-    float norm = 0.0f;
-    for (int r = 0; r < ZOH_N; ++r) {
-        float row = 0.0f;
-        for (int c = 0; c < ZOH_N; ++c) {
-            row += fabsf(x.m[r][c]);
-        }
-        norm = agv_fmaxf(norm, row);
-    }
-    norm *= dt_s;
-    if (!isfinite(norm)) {
+    agv_mat4_t e;
+    if (agv_mat4_exp(&m, dt_s, &e) != 0) {
         return -EINVAL;
-    }
-    int squarings = 0;
-    float scale = dt_s;
-    while (norm >= 0.5f) {
-        if (squarings >= ZOH_MAX_SQUARINGS) {
-            return -EINVAL;
-        }
-        norm *= 0.5f;
-        scale *= 0.5f;
-        ++squarings;
-    }
-    for (int r = 0; r < ZOH_N; ++r) {
-        for (int c = 0; c < ZOH_N; ++c) {
-            x.m[r][c] *= scale;
-        }
-    }
-
-    /* Work with F = exp(X) - I rather than exp(X): the entries of exp(M dt)
-     * that matter are small corrections to I, and keeping I out of the sums
-     * avoids rounding them against 1 at every stage.
-     * Horner form of the truncated Taylor series:
-     * F = X (I + X/2 (I + X/3 (... (I + X/N)))). */
-    mat4_t f;
-    for (int r = 0; r < ZOH_N; ++r) {
-        for (int c = 0; c < ZOH_N; ++c) {
-            f.m[r][c] = (r == c) ? 1.0f : 0.0f;
-        }
-    }
-    for (int k = ZOH_TAYLOR_TERMS; k >= 2; --k) {
-        const mat4_t xf = mat4_mul(&x, &f);
-        const float inv_k = 1.0f / (float)k;
-        for (int r = 0; r < ZOH_N; ++r) {
-            for (int c = 0; c < ZOH_N; ++c) {
-                f.m[r][c] = ((r == c) ? 1.0f : 0.0f) + xf.m[r][c] * inv_k;
-            }
-        }
-    }
-    f = mat4_mul(&x, &f);
-
-    /* Squaring: (I + F)^2 = I + (2 F + F^2), so exp(M dt) = I + F after s
-     * doublings. */
-    for (int k = 0; k < squarings; ++k) {
-        const mat4_t ff = mat4_mul(&f, &f);
-        for (int r = 0; r < ZOH_N; ++r) {
-            for (int c = 0; c < ZOH_N; ++c) {
-                f.m[r][c] = 2.0f * f.m[r][c] + ff.m[r][c];
-            }
-        }
-    }
-
-    mat4_t e = f;
-    for (int r = 0; r < ZOH_N; ++r) {
-        e.m[r][r] += 1.0f;
-    }
-
-    for (int r = 0; r < 2; ++r) {
-        for (int c = 0; c < ZOH_N; ++c) {
-            if (!isfinite(e.m[r][c])) {
-                return -EINVAL;
-            }
-        }
     }
 
     /* Top row block of exp: [Ad, Bd]; Bd columns are voltage and load. */

@@ -6,116 +6,32 @@
 #include <stddef.h>
 #include <string.h>
 
-/* Augmented system z = [theta, w, i, V] with V held: z' = M z. */
-#define FF_N 4
-/* After scaling to ||X||_inf < 0.5 the Taylor remainder is below
- * 0.5^11 / 11! ~ 1e-11, far under float epsilon. */
-#define FF_TAYLOR_TERMS 10
-#define FF_MAX_SQUARINGS 40
+#include "agv/matrix_exp.h"
+
 /* Observer: beyond this bandwidth * dt it is the plain difference
  * (as wheel_encoder.c). */
 #define FF_DEADBEAT_U 20.0f
 /* Longest model step in control periods. */
 #define FF_MAX_MODEL_TICKS 1000u
 
-typedef struct {
-    float m[FF_N][FF_N];
-} ff_mat_t;
-
-static ff_mat_t ff_mul(const ff_mat_t *a, const ff_mat_t *b)
-{
-    ff_mat_t out;
-    for (int r = 0; r < FF_N; ++r) {
-        for (int c = 0; c < FF_N; ++c) {
-            float acc = 0.0f;
-            for (int k = 0; k < FF_N; ++k) {
-                acc += a->m[r][k] * b->m[k][c];
-            }
-            out.m[r][c] = acc;
-        }
-    }
-    return out;
-}
+typedef agv_mat4_t ff_mat_t;
 
 /*
- * exp(M h) for the augmented wheel model, M = [[0, 1, 0, 0],
- * [0, -b/J, Kt/J, 0], [0, -Ke/L, -R/L, 1/L], [0, 0, 0, 0]], by scaling and
- * squaring of F = exp(X) - I (keeps the identity out of the sums, as
- * motor_model.c). Returns 0 or -EINVAL (non-finite).
+ * exp(M h) for the augmented wheel model z = [theta, w, i, V] with V held:
+ * M = [[0, 1, 0, 0], [0, -b/J, Kt/J, 0], [0, -Ke/L, -R/L, 1/L], [0, 0, 0, 0]].
+ * Returns 0 or -EINVAL (non-finite).
  */
 static int ff_expm(ff_mat_t *e, const agv_motor_params_t *p, float j_kg_m2, float h_s)
 {
     const float inv_j = 1.0f / j_kg_m2;
     const float inv_l = 1.0f / p->inductance_h;
-    ff_mat_t x = {{
+    const ff_mat_t m = {{
         {0.0f, 1.0f, 0.0f, 0.0f},
         {0.0f, -p->viscous_nm_s_rad * inv_j, p->torque_const_nm_a * inv_j, 0.0f},
         {0.0f, -p->back_emf_v_s_rad * inv_l, -p->resistance_ohm * inv_l, inv_l},
         {0.0f, 0.0f, 0.0f, 0.0f},
     }};
-    float norm = 0.0f;
-    for (int r = 0; r < FF_N; ++r) {
-        float row = 0.0f;
-        for (int c = 0; c < FF_N; ++c) {
-            row += fabsf(x.m[r][c]);
-        }
-        norm = row > norm ? row : norm;
-    }
-    norm *= h_s;
-    if (!isfinite(norm)) {
-        return -EINVAL;
-    }
-    int squarings = 0;
-    float scale = h_s;
-    while (norm >= 0.5f) {
-        if (squarings >= FF_MAX_SQUARINGS) {
-            return -EINVAL;
-        }
-        norm *= 0.5f;
-        scale *= 0.5f;
-        ++squarings;
-    }
-    for (int r = 0; r < FF_N; ++r) {
-        for (int c = 0; c < FF_N; ++c) {
-            x.m[r][c] *= scale;
-        }
-    }
-    /* Horner: F = X (I + X/2 (I + X/3 (... (I + X/N)))). */
-    ff_mat_t f;
-    for (int r = 0; r < FF_N; ++r) {
-        for (int c = 0; c < FF_N; ++c) {
-            f.m[r][c] = (r == c) ? 1.0f : 0.0f;
-        }
-    }
-    for (int k = FF_TAYLOR_TERMS; k >= 2; --k) {
-        const ff_mat_t xf = ff_mul(&x, &f);
-        const float inv_k = 1.0f / (float)k;
-        for (int r = 0; r < FF_N; ++r) {
-            for (int c = 0; c < FF_N; ++c) {
-                f.m[r][c] = ((r == c) ? 1.0f : 0.0f) + xf.m[r][c] * inv_k;
-            }
-        }
-    }
-    f = ff_mul(&x, &f);
-    /* (I + F)^2 = I + (2 F + F^2). */
-    for (int k = 0; k < squarings; ++k) {
-        const ff_mat_t ff = ff_mul(&f, &f);
-        for (int r = 0; r < FF_N; ++r) {
-            for (int c = 0; c < FF_N; ++c) {
-                f.m[r][c] = 2.0f * f.m[r][c] + ff.m[r][c];
-            }
-        }
-    }
-    for (int r = 0; r < FF_N; ++r) {
-        for (int c = 0; c < FF_N; ++c) {
-            const float v = f.m[r][c] + ((r == c) ? 1.0f : 0.0f);
-            if (!isfinite(v)) {
-                return -EINVAL;
-            }
-            e->m[r][c] = v;
-        }
-    }
-    return 0;
+    return agv_mat4_exp(&m, h_s, e);
 }
 
 int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,

@@ -17,7 +17,7 @@ FW_BIN     := $(FW)/agv_fw.bin
 FW_HEX     := $(FW)/agv_fw.hex
 FW_MAP     := $(FW)/agv_fw.map
 FW_HAL_DIR := hal/stm32f405
-FW_STACK   := 4096
+FW_STACK   := 5120  # worst case ~3.9 KiB (make firmware prints it): 1.2 KiB margin
 FW_VERSION  = $(shell git describe --always --dirty 2>/dev/null || echo dev)
 
 FW_APP_SRC := $(wildcard src/app/*.c)
