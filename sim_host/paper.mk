@@ -2,7 +2,8 @@
 # (docs/paper-reproduction.md). Included by the top Makefile.
 #
 #   make paper       runs agv_sim for every case into out/paper/, draws
-#                    docs/figures/*.png, rewrites the doc's generated tables
+#                    docs/figures/*.png, rewrites the doc's generated tables,
+#                    and regenerates the speed-loop report (docs/speed-loop.md)
 #   make test-paper  checks the logs against physics and the doc against the
 #                    logs (tests/paper/test_paper.py)
 
@@ -19,9 +20,12 @@ $(PAPER_STAMP): $(HOST)/agv_sim $(PAPER_TOOL)
 	@$(PY) $(PAPER_TOOL) runs --sim $(HOST)/agv_sim --out $(PAPER_OUT)
 	@touch $@
 
+# The speed-loop study is part of the reproduction: its report also writes
+# the comparison table into the reproduction page.
 paper: $(PAPER_STAMP)
 	@$(PY) $(PAPER_TOOL) figures --data $(PAPER_OUT) --figdir docs/figures
 	@$(PY) $(PAPER_TOOL) doc --data $(PAPER_OUT) --doc $(PAPER_DOC)
+	@$(MAKE) --no-print-directory speedloop-report
 
 test-paper: $(PAPER_STAMP)
 	@$(PY) tests/paper/test_paper.py --data $(PAPER_OUT) --doc $(PAPER_DOC)

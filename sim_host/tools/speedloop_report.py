@@ -13,6 +13,7 @@ independent linear-programme check of the minimum-time bound.
 import argparse
 import csv
 import os
+import re
 import subprocess
 import sys
 
@@ -567,6 +568,25 @@ def write_doc(H, doc, figs, lp):
     w("")
     with open(doc, "w") as f:
         f.write("\n".join(L))
+    embed_comparison("\n".join(L), os.path.join(ddir, "paper-reproduction.md"))
+
+
+def embed_comparison(text, paper_doc):
+    """The comparison table and plots also stand in the paper reproduction,
+    between its speedloop_comparison markers (the rest of that page is
+    paper.py's)."""
+    if not os.path.exists(paper_doc):
+        return
+    part = text.split("## The comparison\n", 1)[1].split("\n## Criteria", 1)[0].strip("\n")
+    with open(paper_doc) as f:
+        page = f.read()
+    pat = re.compile(r"(<!-- BEGIN speedloop_comparison -->\n).*?(<!-- END speedloop_comparison -->)",
+                     re.S)
+    if not pat.search(page):
+        return
+    page = pat.sub(lambda m: m.group(1) + part + "\n" + m.group(2), page)
+    with open(paper_doc, "w") as f:
+        f.write(page)
 
 
 def main():
