@@ -48,20 +48,7 @@ cleanup() {
 trap cleanup EXIT
 cd "$tmp" || exit 1
 
-passed=0
-failed=0
-ok() { passed=$((passed + 1)); echo "ok   - $1"; }
-bad() {
-    failed=$((failed + 1))
-    echo "FAIL - $1"
-    shift
-    local f
-    for f in "$@"; do
-        [ -e "$f" ] || continue
-        echo "  --- $(basename "$f"):"
-        sed 's/^/  | /' "$f" | head -n 30
-    done
-}
+. "$root/tests/vcan/report.sh"
 
 # run NAME CMD...: stdout/stderr into NAME.out/NAME.err, status into $rc
 run() {

@@ -14,21 +14,7 @@ tmp=$(mktemp -d "${TMPDIR:-/tmp}/test_with_vcan.XXXXXX")
 trap 'rm -rf -- "$tmp"' EXIT
 cd "$tmp"
 
-passed=0
-failed=0
-ok() { passed=$((passed + 1)); echo "ok   - $1"; }
-bad() {
-    failed=$((failed + 1))
-    echo "FAIL - $1"
-    shift
-    # Show what we got, indented, to make failures debuggable from CI logs.
-    local f
-    for f in "$@"; do
-        [ -e "$f" ] || continue
-        echo "  --- $(basename "$f"):"
-        sed 's/^/  | /' "$f" | head -n 30
-    done
-}
+. "$root/tests/vcan/report.sh"
 
 # run NAME CMD...: with-vcan CMD, stdout/stderr into NAME.out/NAME.err,
 # exit status into $rc.

@@ -8,3 +8,9 @@ test-agvctl-loopback: $(HOST)/agvctl
 	@AGVCTL=$(HOST)/agvctl PY=$(PY) bash tests/vcan/test_agvctl_loopback.sh
 
 TEST_SUITES += test-agvctl-loopback
+
+# sim_host/with-vcan itself: vcan up, exit status and output passed back.
+.PHONY: test-with-vcan
+test-with-vcan:
+	@bash tests/vcan/test_with_vcan.sh
+TEST_SUITES += test-with-vcan
