@@ -188,6 +188,11 @@ static int parse_fault(const char *spec, sim_board_faults_t *bf)
     } else if (sscanf(spec, "can-drop:%lf", &d) == 1 && d >= 0.0 && d <= 1.0) {
         bf->rx_drop_probability = d;
         return 0;
+    } else if (sscanf(spec, "can-corrupt:%lf@%lf", &d, &a) == 2 && d >= 0.0 && d <= 1.0 &&
+               a >= 0.0) {
+        bf->rx_corrupt_probability = d;
+        bf->rx_corrupt_from_s = a;
+        return 0;
     } else if (sscanf(spec, "can-corrupt:%lf", &d) == 1 && d >= 0.0 && d <= 1.0) {
         bf->rx_corrupt_probability = d;
         return 0;
@@ -230,7 +235,7 @@ static void usage(FILE *out)
           "  --mismatch K=F      scale a plant parameter: R, L, Kt, Ke, J, b, mass, mu\n"
           "  --seed N            noise seed\n"
           "  --fault SPEC        encoder-dead:W@T  stall:W@T  current-spike:W:A@T+D\n"
-          "                      load:W:NM@T  supply-sag:V@T+D  can-drop:P  can-corrupt:P\n"
+          "                      load:W:NM@T  supply-sag:V@T+D  can-drop:P  can-corrupt:P[@T]\n"
           "                      bus-off@T+D  estop@T+D  nv-tear:N   (repeatable)\n",
           out);
 }

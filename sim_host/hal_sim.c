@@ -166,7 +166,8 @@ int sim_board_inject_rx(const agv_can_frame_t *frame)
         return 0;
     }
     agv_can_frame_t f = *frame;
-    if (f.dlc > 0 && uniform01() < board.cfg.faults.rx_corrupt_probability) {
+    if (f.dlc > 0 && now_s() >= board.cfg.faults.rx_corrupt_from_s &&
+        uniform01() < board.cfg.faults.rx_corrupt_probability) {
         const unsigned bit = (unsigned)(uniform01() * 8.0 * f.dlc);
         f.data[bit / 8u] ^= (uint8_t)(1u << (bit % 8u));
         board.stats.rx_corrupted_fault++;

@@ -26,7 +26,8 @@
 /* Fault injection on the board's CAN controller and storage. */
 typedef struct {
     double rx_drop_probability;     /* received frames silently lost */
-    double rx_corrupt_probability;  /* one payload bit flipped */
+    double rx_corrupt_probability;  /* one payload bit flipped ... */
+    double rx_corrupt_from_s;       /* ... from this time on */
     double bus_off_at_s;            /* < 0: never */
     double bus_off_for_s;           /* how long the bus stays unusable */
     int nv_tear_write;              /* the N-th storage write (1-based) is torn; 0: never */

@@ -786,6 +786,14 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
             return AGV_E2E_REPEATED;
         }
         if (delta > w) {
+            /* A forward jump (up to half the counter range) means frames
+             * were lost; the CRC is good, so this one is genuine: reject it
+             * but follow its counter, so that a burst of losses costs one
+             * more frame instead of a whole counter cycle. A larger delta is
+             * a frame from the past and leaves the state alone. */
+            if (delta <= 8u) {
+                s->last_counter = c;
+            }
             return AGV_E2E_JUMP;
         }
     }

@@ -73,7 +73,7 @@ void agv_node_init(agv_node_t *node, const agv_params_t *params, bool from_stora
         agv_e2e_reset(&node->e2e[i]);
     }
     for (unsigned k = 0; k < 16u; k++) {
-        node->next_due_ms[k] = k; /* staggered: one message per millisecond */
+        node->next_due_us[k] = k * 1000u; /* staggered: one message per millisecond */
     }
 }
 
@@ -130,7 +130,9 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
         note_reject(n, &n->rejects.range);
         return;
     }
-    feed_watchdog(n);
+    /* MODE_CMD does not feed the watchdog: it guards the motion command
+     * stream, and a host that only repeats "enable" is not commanding
+     * motion. Entering ENABLED starts the timer. */
 }
 
 /* Counts a command whose wheel speeds exceed the limit (it is saturated by
@@ -158,13 +160,24 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
         return;
     }
     /* A sender silent for longer than the command timeout may have
-     * restarted with any counter: re-synchronise on its next good frame. A
-     * stuck sender repeating one frame never gets that gap. */
-    if (n->now_us - n->e2e_last_us[slot] > (uint32_t)n->params.cmd_timeout_ms * 1000u) {
+     * restarted with any counter: re-synchronise on its next good frame,
+     * except that the very frame accepted last is still a repeat (a stuck
+     * sender replaying one frame slower than the timeout stays rejected). */
+    const agv_e2e_rx_state_t before = n->e2e[slot];
+    const bool resync =
+        n->now_us - n->e2e_last_us[slot] > (uint32_t)n->params.cmd_timeout_ms * 1000u;
+    if (resync) {
         agv_e2e_reset(&n->e2e[slot]);
     }
-    switch (agv_e2e_check(&n->e2e[slot], f, crc_index, counter,
-                          (uint8_t)n->params.e2e_counter_window, n->params.e2e_enable != 0.0f)) {
+    const bool e2e_on = n->params.e2e_enable != 0.0f;
+    agv_e2e_result_t e2e = agv_e2e_check(&n->e2e[slot], f, crc_index, counter,
+                                         (uint8_t)n->params.e2e_counter_window, e2e_on);
+    if (e2e == AGV_E2E_OK && e2e_on && resync && before.synced &&
+        (counter & 0x0Fu) == before.last_counter) {
+        n->e2e[slot] = before;
+        e2e = AGV_E2E_REPEATED;
+    }
+    switch (e2e) {
     case AGV_E2E_OK:
         n->e2e_last_us[slot] = n->now_us;
         break;
@@ -440,6 +453,11 @@ static void supervise_watchdog(agv_node_t *n)
     if (!n->timed_out && n->now_us - n->last_cmd_us >= timeout_us) {
         n->timed_out = true;
         n->cmd_timeouts = saturating_inc(n->cmd_timeouts);
+        /* The stale command is forgotten, not paused: only a fresh motion
+         * command may move the base again. */
+        n->cmd_kind = AGV_CMD_STOP;
+        n->cmd_twist = (agv_twist_t){0.0f, 0.0f, 0.0f};
+        memset(n->cmd_wheels, 0, sizeof n->cmd_wheels);
         if (n->params.timeout_latches != 0.0f) {
             n->faults |= AGV_FAULT_CMD_TIMEOUT;
         }
@@ -564,18 +582,19 @@ static const telemetry_entry_t telemetry_table[] = {
 
 static void telemetry(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out)
 {
-    const uint32_t now_ms = n->now_us / 1000u;
+    /* Scheduled in microseconds with wrap-safe differences: now_us wraps
+     * after 71.6 minutes, and so may every due time. */
     for (unsigned k = 0; k < sizeof telemetry_table / sizeof telemetry_table[0]; k++) {
         float period_f;
         memcpy(&period_f, (const unsigned char *)&n->params + telemetry_table[k].period_offset,
                sizeof period_f);
-        const uint32_t period_ms = (uint32_t)period_f;
-        if (period_ms == 0u || (int32_t)(now_ms - n->next_due_ms[k]) < 0) {
+        const uint32_t period_us = (uint32_t)period_f * 1000u;
+        if (period_us == 0u || (int32_t)(n->now_us - n->next_due_us[k]) < 0) {
             continue;
         }
-        n->next_due_ms[k] += period_ms;
-        if ((int32_t)(now_ms - n->next_due_ms[k]) >= 0) {
-            n->next_due_ms[k] = now_ms + period_ms; /* fell behind: no burst */
+        n->next_due_us[k] += period_us;
+        if ((int32_t)(n->now_us - n->next_due_us[k]) >= 0) {
+            n->next_due_us[k] = n->now_us + period_us; /* fell behind: no burst */
         }
         telemetry_message(n, in, telemetry_table[k].code, out);
     }
@@ -593,6 +612,9 @@ void agv_node_step(agv_node_t *node, const agv_node_input_t *in, agv_node_output
     n->supply_v = in->supply_v;
     memcpy(n->current_a, in->current_a, sizeof n->current_a);
     n->clear_requested = false;
+    if (n->any_reject && n->now_us - n->last_reject_us >= REJECT_WARN_US) {
+        n->any_reject = false; /* so the warning does not come back after a clock wrap */
+    }
 
     if (n->rsp_pending) {
         n->rsp_pending = false;

@@ -341,7 +341,12 @@ void agv_e2e_reset(agv_e2e_rx_state_t *s);
 /* Accepts the frame when its CRC matches and delta = (counter - last) mod 16
  * is in 1..window (window clamped to 1..14); the first good frame after
  * agv_e2e_reset is accepted with any counter (re-sync). The state advances
- * only on AGV_E2E_OK. With enabled == false crc and counter are ignored: the
+ * on AGV_E2E_OK, and on a forward AGV_E2E_JUMP (delta up to 8: frames were
+ * lost) to the received counter: that frame is rejected, the next one in
+ * sequence is accepted, so lost frames cost one more frame rather than a
+ * counter cycle. A bad CRC, a repeat or a frame from the past (delta 9..15
+ * beyond the window) leaves it unchanged.
+ * With enabled == false crc and counter are ignored: the
  * result is OK and the state is left unsynced, so re-enabling re-syncs.
  * Call agv_e2e_reset when the controller enables. */
 agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *frame,

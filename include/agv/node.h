@@ -101,7 +101,7 @@ typedef struct {
 
     /* telemetry */
     uint32_t tick;
-    uint32_t next_due_ms[16];         /* telemetry schedule, by table index */
+    uint32_t next_due_us[16];         /* telemetry schedule, by table index */
     uint8_t heartbeat_counter;
     agv_node_rejects_t rejects;
     uint32_t cmd_timeouts;

@@ -106,17 +106,27 @@ def test_dropped_frames_are_tolerated():
 
 
 def test_corrupted_frames_are_rejected_not_applied():
-    # 30 % of the frames get one bit flipped. The CRC catches every single-bit
-    # error, so nothing corrupt is applied: the base still follows the turn.
-    clean = run(scenario="turning:left")
-    d = run("can-corrupt:0.3", scenario="turning:left")
-    if d["state"].max() < ENABLED:
-        # the single MODE enable was among the corrupted frames: never enabled
-        assert np.all(np.abs(d["v1"]) < 1e-6)
-        return
+    # From 1 s on (after the enable), 30 % of the frames get one bit flipped.
+    # The CRC catches every single-bit error, so nothing corrupt is applied.
+    # The command is constant, so losing frames can only hold it or, after
+    # 100 ms without a valid one, ramp the base down (watchdog), which lowers
+    # every wheel's speed. A corrupted twist (another vx, vy or wz) would
+    # raise some wheel above the clean run.
+    spec = "step:vx=0.3,vy=0.1,wz=0.2,t0=0.5,duration=8"
+    clean = run(scenario=spec)
+    d = run("can-corrupt:0.3@1", scenario=spec)
     moving = d["state"] == ENABLED
-    dev = np.abs(d["w_ref1"][moving] - clean["w_ref1"][:len(d)][moving]).max()
-    assert dev < 1.5, "a corrupted command was applied (reference deviates %.2f rad/s)" % dev
+    assert moving.sum() > 700, "not enabled for the run (%d rows)" % moving.sum()
+    assert int(np.bitwise_or.reduce(d["faults"].astype(int))) == 0
+    n = min(len(d), len(clean))
+    m = moving[:n]
+    for i in range(1, 5):
+        excess = (np.abs(d["w_ref%d" % i][:n]) - np.abs(clean["w_ref%d" % i][:n]))[m].max()
+        # 0.005 rad/s: telemetry resolution (0.001) plus the observer's noise
+        assert excess < 0.005, "W%d above the clean run by %.3f rad/s: a corrupted command " \
+            "was applied" % (i, excess)
+    stops = int(np.sum(np.diff((d["warnings"][m].astype(int) & W_CMD_TIMEOUT) != 0) > 0))
+    print("     30 %% corrupted frames: %d watchdog stops, no corrupted command applied" % stops)
 
 
 TESTS = [v for k, v in sorted(globals().items()) if k.startswith("test_")]

@@ -1015,13 +1015,23 @@ static void test_e2e_rejects_keep_state(void **state)
     /* repeated counter */
     assert_int_equal(check_twist(&s, &f, 3, true), AGV_E2E_REPEATED);
     assert_memory_equal(&s, &synced, sizeof s);
-    /* jump: 2 -> 6 is delta 4 > 3 */
+    /* jump: 2 -> 6 is delta 4 > 3: rejected, and the receiver follows the
+     * sender's counter, so 7 is accepted next */
     f = twist_frame(6);
     assert_int_equal(check_twist(&s, &f, 3, true), AGV_E2E_JUMP);
-    assert_memory_equal(&s, &synced, sizeof s);
-    /* 2 -> 1 is delta 15 (a frame from the past) */
+    assert_true(s.synced);
+    assert_int_equal(s.last_counter, 6);
+    f = twist_frame(7);
+    assert_int_equal(check_twist(&s, &f, 3, true), AGV_E2E_OK);
+    s = synced;
+    /* 2 -> 1 is delta 15 (a frame from the past): rejected, state kept */
     f = twist_frame(1);
     assert_int_equal(check_twist(&s, &f, 14, true), AGV_E2E_JUMP);
+    assert_memory_equal(&s, &synced, sizeof s);
+    /* 2 -> 11 is delta 9: also from the past for window 3 */
+    f = twist_frame(11);
+    assert_int_equal(check_twist(&s, &f, 3, true), AGV_E2E_JUMP);
+    assert_memory_equal(&s, &synced, sizeof s);
     /* bad crc: one payload bit flipped, or the crc byte itself */
     f = twist_frame(3);
     f.data[0] ^= 0x01;
@@ -1054,7 +1064,7 @@ static void test_e2e_window_bounds(void **state)
     assert_int_equal(check_twist(&s, &f, 0, true), AGV_E2E_OK);
     f = twist_frame(2);
     assert_int_equal(check_twist(&s, &f, 0, true), AGV_E2E_JUMP);
-    f = twist_frame(1);
+    f = twist_frame(3);
     assert_int_equal(check_twist(&s, &f, 0, true), AGV_E2E_OK);
     /* window 14 accepts delta 14; 200 behaves as 14, so delta 15 is a jump */
     f = twist_frame(15);

@@ -405,7 +405,9 @@ static void test_e2e_bad_crc(void **state)
             sent++;
         }
         step();
-        assert_near(g.node.cmd_twist.vx_m_s, 0.3, 1e-7);
+        /* Never the corrupted 0.9: the valid 0.3 until the timeout, then
+         * nothing (a timed-out command is forgotten). */
+        assert_near(g.node.cmd_twist.vx_m_s, g.node.timed_out ? 0.0 : 0.3, 1e-7);
         if (k < 100) {
             assert_false(g.node.timed_out);
         }
@@ -453,14 +455,15 @@ static void test_e2e_counter(void **state)
     step();
     assert_int_equal(g.node.rejects.counter, 1);
     assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
-    queue(twist_frame_c(0.009f, 0, 0, false, 9)); /* delta 4 > window 3 */
+    queue(twist_frame_c(0.009f, 0, 0, false, 9)); /* delta 4 > window 3: lost frames */
     step();
     assert_int_equal(g.node.rejects.counter, 2);
     assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
-    queue(twist_frame_c(0.008f, 0, 0, false, 8)); /* delta 3: accepted */
+    queue(twist_frame_c(0.008f, 0, 0, false, 8)); /* from the past now */
     step();
-    assert_near(g.node.cmd_twist.vx_m_s, 0.008, 1e-7);
-    for (uint8_t c = 9; c <= 15; c++) {
+    assert_int_equal(g.node.rejects.counter, 3);
+    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    for (uint8_t c = 10; c <= 15; c++) { /* the sender's next frames after the loss */
         queue(twist_frame_c(0.001f * c, 0, 0, false, c));
         step();
         assert_near(g.node.cmd_twist.vx_m_s, 0.001 * c, 1e-7); /* decode: raw / 1000 */
@@ -473,16 +476,19 @@ static void test_e2e_counter(void **state)
     assert_near(g.node.cmd_twist.vx_m_s, 0.017, 1e-7);
     queue(twist_frame_c(0.099f, 0, 0, false, 15)); /* going back: delta 14 */
     step();
-    assert_int_equal(g.node.rejects.counter, 3);
+    assert_int_equal(g.node.rejects.counter, 4);
     assert_int_equal(g.node.rejects.crc, 0);
     /* Window 1: only the very next counter. */
     assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_E2E_WINDOW, 1.0f).status, AGV_CAN_PST_OK);
-    queue(twist_frame_c(0.099f, 0, 0, false, 3)); /* delta 2 */
-    step();
-    assert_int_equal(g.node.rejects.counter, 4);
     queue(twist_frame_c(0.002f, 0, 0, false, 2));
     step();
     assert_near(g.node.cmd_twist.vx_m_s, 0.002, 1e-7);
+    queue(twist_frame_c(0.099f, 0, 0, false, 4)); /* delta 2 */
+    step();
+    assert_int_equal(g.node.rejects.counter, 5);
+    queue(twist_frame_c(0.005f, 0, 0, false, 5)); /* followed the jump */
+    step();
+    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
     /* The three message types keep separate counters: a WHEEL_CMD and a
      * MODE_CMD with counter 2 are not "repeated". */
     const float w[AGV_WHEEL_COUNT] = {0.5f, 0.5f, -0.5f, -0.5f};
@@ -493,7 +499,7 @@ static void test_e2e_counter(void **state)
     queue(f);
     step();
     assert_int_equal(g.node.cmd_kind, AGV_CMD_WHEELS);
-    assert_int_equal(g.node.rejects.counter, 4);
+    assert_int_equal(g.node.rejects.counter, 5);
 }
 
 /* After more than cmd_timeout_ms without an accepted frame of a type, the
@@ -509,14 +515,20 @@ static void test_e2e_resync_after_silence(void **state)
     queue(twist_frame_c(0.01f, 0, 0, false, 3));
     step();
     steps(50);
-    queue(twist_frame_c(0.02f, 0, 0, false, 10)); /* jump within the timeout */
+    queue(twist_frame_c(0.02f, 0, 0, false, 12)); /* from the past within the timeout */
     step();
     assert_int_equal(g.node.rejects.counter, 1);
     steps(60); /* 111 ms since the accepted frame */
-    queue(twist_frame_c(0.03f, 0, 0, false, 10));
+    queue(twist_frame_c(0.03f, 0, 0, false, 12));
     step();
     assert_int_equal(g.node.rejects.counter, 1);
     assert_near(g.node.cmd_twist.vx_m_s, 0.03, 1e-7);
+    /* ...but after the silence the frame accepted last is still a repeat. */
+    steps(120);
+    queue(twist_frame_c(0.04f, 0, 0, false, 12));
+    step();
+    assert_int_equal(g.node.rejects.counter, 2);
+    assert_near(g.node.cmd_twist.vx_m_s, 0.0, 1e-7); /* timed out meanwhile */
 }
 
 static void test_e2e_disabled_by_parameter(void **state)
@@ -779,7 +791,7 @@ static void test_twist_in_idle_not_applied(void **state)
     enable();
     for (unsigned k = 0; k < 300; k++) {
         if (k % 50 == 0) {
-            queue(mode_frame(AGV_CAN_MODE_ENABLE)); /* keeps the watchdog fed */
+            queue(mode_frame(AGV_CAN_MODE_ENABLE)); /* repeated enables: no motion */
         }
         step();
         assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
@@ -793,6 +805,109 @@ static void test_twist_in_idle_not_applied(void **state)
     step();
     assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
     assert_true(g.node.last.twist_ref.vx_m_s > 0.0f);
+}
+
+/* The watchdog guards the motion stream: MODE frames neither feed it nor
+ * bring back a command that timed out. */
+static void test_mode_frames_do_not_revive_a_stale_twist(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    queue(twist_frame(0.5f, 0.0f, 0.0f));
+    step();
+    /* Only enables (every 50 ms) from now on: the twist stream is dead. */
+    for (unsigned k = 1; k <= 1000; k++) {
+        if (k % 50 == 0) {
+            queue(mode_frame(k % 100 == 0 ? AGV_CAN_MODE_ENABLE : AGV_CAN_MODE_CLEAR_FAULTS));
+        }
+        step();
+    }
+    assert_true(g.node.timed_out);
+    assert_int_equal(g.node.cmd_timeouts, 1);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
+    assert_true(twist_ref_is_zero());
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        assert_true(g.node.last.wheel_ref_rad_s[i] == 0.0f);
+    }
+    /* A fresh twist moves it again. */
+    queue(twist_frame(0.2f, 0.0f, 0.0f));
+    step();
+    assert_false(g.node.timed_out);
+    assert_true(g.node.last.twist_ref.vx_m_s > 0.0f);
+}
+
+/* 71.6 minutes of uptime: the microsecond clock wraps. Telemetry keeps
+ * its rate and the watchdog its timeout across the wrap. The node is
+ * fast-forwarded by shifting every time stamp it holds by the same amount,
+ * as if it had run that long (running 4.3e9 us of ticks would take minutes
+ * under the sanitizers and QEMU). */
+static void test_clock_wrap(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    const uint32_t shift = UINT32_MAX - 500000u - g.node.now_us;
+    g.node.now_us += shift;
+    g.node.last_cmd_us += shift;
+    for (unsigned k = 0; k < 16u; k++) {
+        g.node.next_due_us[k] += shift;
+    }
+    for (unsigned k = 0; k < 3u; k++) {
+        g.node.e2e_last_us[k] += shift;
+    }
+    const unsigned hb0 = g.hb_count;
+    for (unsigned k = 0; k < 2000u; k++) {
+        if (k % 20u == 0u) {
+            queue(twist_frame(0.2f, 0.0f, 0.0f));
+        }
+        step();
+        assert_false(g.node.timed_out);
+    }
+    assert_true(g.node.now_us < 2000000u); /* it did wrap */
+    const unsigned heartbeats = g.hb_count - hb0;
+    print_message("heartbeats over the 2 s across the wrap: %u\n", heartbeats);
+    assert_true(heartbeats >= 19u && heartbeats <= 21u);
+    assert_true(g.node.last.twist_ref.vx_m_s > 0.19f);
+    /* Silence after the wrap still times out after 100 ms (the last twist
+     * went in 19 ticks before the loop ended). */
+    steps(80);
+    assert_false(g.node.timed_out);
+    steps(2);
+    assert_true(g.node.timed_out);
+}
+
+/* A stuck sender replaying one frame slower than the command timeout: the
+ * re-synchronisation after silence must not take the same frame again. */
+static void test_slow_replay_is_rejected(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    const agv_can_frame_t f = twist_frame_c(0.5f, 0.0f, 0.0f, false, 7u);
+    queue(f);
+    step();
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+    for (unsigned n = 0; n < 20u; n++) {
+        steps(149);
+        queue(f);
+        step();
+    }
+    assert_int_equal(g.node.rejects.counter, 20u);
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
+    assert_true(twist_ref_is_zero());
+    /* A restarted sender with another counter is taken after the silence. */
+    steps(150);
+    queue(twist_frame_c(0.2f, 0.0f, 0.0f, false, 3u));
+    step();
+    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
 }
 
 static void test_wheel_cmd_and_clamp(void **state)
@@ -1361,6 +1476,9 @@ int main(void)
         cmocka_unit_test(test_watchdog_timeout_and_resume),
         cmocka_unit_test(test_watchdog_timeout_parameter_and_latch),
         cmocka_unit_test(test_twist_in_idle_not_applied),
+        cmocka_unit_test(test_mode_frames_do_not_revive_a_stale_twist),
+        cmocka_unit_test(test_clock_wrap),
+        cmocka_unit_test(test_slow_replay_is_rejected),
         cmocka_unit_test(test_wheel_cmd_and_clamp),
         cmocka_unit_test(test_param_read_every_entry),
         cmocka_unit_test(test_param_write_statuses),
