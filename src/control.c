@@ -197,7 +197,10 @@ static uint8_t wheel_reference(agv_control_state_t *s, const agv_control_config_
     }
     /* The wheel ramp uses the tighter linear limit, expressed at the rim. */
     const agv_accel_limits_t *ramp = in->stopping ? &cfg->stop_decel : &cfg->accel;
-    const float rim_accel = agv_fminf(ramp->ax_m_s2, ramp->ay_m_s2);
+    /* The tighter of the linear limits that are set (0 means "none"). */
+    const float ax = ramp->ax_m_s2;
+    const float ay = ramp->ay_m_s2;
+    const float rim_accel = ax > 0.0f && ay > 0.0f ? agv_fminf(ax, ay) : (ax > 0.0f ? ax : ay);
     const float step = rim_accel > 0.0f ? rim_accel / cfg->kin.wheel_radius_m * cfg->dt_s : 0.0f;
     if (wheel_ramp(s->wheel_cmd_ref, target, step)) {
         limited |= AGV_LIMIT_ACCEL;

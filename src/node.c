@@ -12,6 +12,7 @@
 #define REJECT_WARN_US 1000000u       /* CMD_REJECTED stays up this long */
 #define OVERCURRENT_DEBOUNCE_TICKS 2u /* one noisy sample never trips */
 #define STALL_TIME_US 500000u
+#define TRACKING_TIME_US 500000u
 #define STALL_DUTY 0.5f               /* share of the drive window at standstill */
 #define STALL_SPEED_RAD_S 0.2f
 
@@ -422,6 +423,22 @@ static uint16_t fault_conditions(agv_node_t *n, const agv_node_input_t *in)
     if ((uint32_t)n->stall_ticks * n->period_us >= STALL_TIME_US) {
         f |= AGV_FAULT_STALL;
         n->stall_ticks = (uint16_t)(STALL_TIME_US / n->period_us);
+    }
+    /* A wheel that keeps running away from its reference: a reversed
+     * encoder or motor, a broken coupling. The references are ramped, so a
+     * healthy loop stays far inside the threshold. */
+    bool off_track = false;
+    const float tracking_limit = n->params.tracking_fault_rad_s;
+    if (n->state == AGV_CAN_STATE_ENABLED && tracking_limit > 0.0f) {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            off_track = off_track ||
+                        fabsf(n->last.wheel_ref_rad_s[i] - n->last.wheel_rad_s[i]) > tracking_limit;
+        }
+    }
+    n->tracking_ticks = off_track ? (uint16_t)(n->tracking_ticks + 1u) : 0u;
+    if ((uint32_t)n->tracking_ticks * n->period_us >= TRACKING_TIME_US) {
+        f |= AGV_FAULT_TRACKING;
+        n->tracking_ticks = (uint16_t)(TRACKING_TIME_US / n->period_us);
     }
     return f;
 }

@@ -74,10 +74,26 @@ void led_tick(uint32_t period_us)
 
 /* ---- e-stop, watchdog --------------------------------------------------------- */
 
+/* Clears a timer's break flag; true if it was set. The flag is rc_w0:
+ * writing 1 to the other bits leaves them alone. */
+static bool take_break_flag(uint32_t tim)
+{
+    if ((TIM_SR(tim) & TIM_SR_BIF) == 0u) {
+        return false;
+    }
+    TIM_SR(tim) = ~TIM_SR_BIF;
+    return true;
+}
+
 bool hal_estop_active(void)
 {
-    /* The chain feeds both break inputs; either one open means stop. */
-    return gpio_read(PIN_ESTOP_BK1) || gpio_read(PIN_ESTOP_BK8);
+    /* The chain feeds both break inputs; either one open means stop. The
+     * break flags also catch an opening shorter than a tick, which the
+     * hardware has already acted on (bridges coasted): it is reported once,
+     * so that the node latches ESTOP_INPUT instead of driving on. */
+    const bool pulse1 = take_break_flag(TIM1_BASE);
+    const bool pulse8 = take_break_flag(TIM8_BASE);
+    return pulse1 || pulse8 || gpio_read(PIN_ESTOP_BK1) || gpio_read(PIN_ESTOP_BK8);
 }
 
 void hal_watchdog_kick(void)

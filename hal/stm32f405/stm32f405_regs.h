@@ -270,6 +270,7 @@
 #define TIM_SMCR_TS_ITR0     (0u << 4) /* trigger input ITR0 (TIM8: TIM1 TRGO) */
 #define TIM_DIER_UIE     (1u << 0) /* update interrupt */
 #define TIM_SR_UIF       (1u << 0) /* update flag */
+#define TIM_SR_BIF       (1u << 7) /* break flag: the break input was active (rc_w0) */
 #define TIM_EGR_UG       (1u << 0) /* generate update: reload PSC/ARR/RCR, reset CNT */
 
 #define TIM_CCMR_CC1S_TI1  (1u << 0)   /* channel 1 is input, mapped on TI1 */

@@ -36,6 +36,7 @@
 #define AGV_FAULT_TICK         (1u << 8)  /* control tick missing */
 #define AGV_FAULT_CAN_INIT     (1u << 9)  /* CAN controller did not start */
 #define AGV_FAULT_CONFIG       (1u << 10) /* parameters do not form a valid configuration */
+#define AGV_FAULT_TRACKING     (1u << 11) /* a wheel does not follow its reference (wiring, encoder) */
 
 /* Warnings: live conditions, not latched (HEARTBEAT warnings). */
 #define AGV_WARN_CMD_TIMEOUT   (1u << 0)  /* no fresh command: ramping to / holding standstill */
@@ -89,6 +90,7 @@ typedef struct {
     /* fault debouncing */
     uint16_t overcurrent_ticks;
     uint16_t stall_ticks;
+    uint16_t tracking_ticks;
 
     /* parameter service */
     bool save_pending;                /* waiting for the application to store */

@@ -46,7 +46,7 @@
     /* encoders */                                                                           \
     X(0x0301, enc_counts_per_rev,  U32, "counts",  4.0f,  1048576.0f, 4096.0f, 4096.0f, AGV_PF_NONE, "counts per motor revolution after x4 decoding") \
     X(0x0302, gear_ratio,          F32, "1",       1.0f,  1000.0f, 24.0f,   24.0f,   AGV_PF_NONE, "motor revolutions per wheel revolution") \
-    X(0x0303, enc_counter_bits,    ENUM, "bits",   16.0f, 32.0f,   16.0f,   16.0f,   AGV_PF_NONE, "hardware counter width (16 or 32)") \
+    X(0x0303, enc_counter_bits,    ENUM, "bits",   16.0f, 32.0f,   16.0f,   16.0f,   AGV_PF_NONE, "hardware counter width (16 or 32; 16 on the wheel-controller board: TIM3/TIM4 are 16-bit)") \
     X(0x0304, enc_observer_bw_rad_s, F32, "rad/s", 0.0f,  5000.0f, 150.0f,  150.0f,  AGV_PF_NONE, "speed observer bandwidth; 0 = count difference") \
     /* speed controller */                                                                   \
     X(0x0401, pid_kp,              F32, "V s/rad", 0.0f,  1000.0f, 1.0f,    100.0f,  AGV_PF_LIVE, "proportional gain Kp") \
@@ -73,6 +73,7 @@
     X(0x0601, est_variant,         ENUM, "enum",   0.0f,  1.0f,    1.0f,    0.0f,    AGV_PF_LIVE, "0 paper Eq 4-8 as printed, 1 physical") \
     X(0x0602, est_sign_speed_rad_s, F32, "rad/s",  1e-4f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "smooth-sign speed scale (physical)") \
     X(0x0603, slip_warn_rad_s,     F32, "rad/s",   0.0f,  100.0f,  0.5f,    0.5f,    AGV_PF_LIVE, "FK residual above which SLIP is warned") \
+    X(0x0604, tracking_fault_rad_s, F32, "rad/s",  0.0f,  100.0f,  2.0f,    0.0f,    AGV_PF_LIVE, "wheel off its reference by more than this for 0.5 s: FAULT (0 = off)") \
     /* command interface and watchdog */                                                     \
     X(0x0701, node_id,             U32, "1",       0.0f,  7.0f,    1.0f,    1.0f,    AGV_PF_NONE, "CAN node id") \
     X(0x0702, can_bitrate_kbps,    ENUM, "kbit/s", 125.0f, 1000.0f, 500.0f, 500.0f,  AGV_PF_NONE, "125, 250, 500 or 1000 (applies after save and reboot)") \

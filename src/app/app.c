@@ -11,6 +11,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "agv/control.h"
 #include "agv/node.h"
 #include "agv/param_store.h"
 #include "agv_hal.h"
@@ -92,14 +93,26 @@ static int save_params(const agv_params_t *params)
     }
     const unsigned first = nv_newest_slot ^ 1u;
     int rc = hal_nv_write(first, nv_image, (size_t)len);
-    if (rc == 0) {
-        rc = hal_nv_write(first ^ 1u, nv_image, (size_t)len);
+    if (rc != 0) {
+        return rc; /* the other slot still holds the previous image */
     }
+    /* The new image is complete in `first`: it is the newest from now on, so
+     * even if the second write fails, the next save erases the broken slot
+     * first and never the only good one. */
+    nv_sequence++;
+    nv_newest_slot = first;
+    rc = hal_nv_write(first ^ 1u, nv_image, (size_t)len);
     if (rc == 0) {
-        nv_sequence++;
         nv_newest_slot = first ^ 1u;
     }
     return rc;
+}
+
+/* Kept out of agv_app_main so its large temporary leaves the loop's frame. */
+__attribute__((noinline)) static bool params_form_a_configuration(const agv_params_t *p)
+{
+    agv_control_config_t check;
+    return agv_control_config_from_params(&check, p) == 0;
 }
 
 static uint16_t boot_warnings(uint32_t boot)
@@ -145,13 +158,21 @@ int agv_app_main(void)
         hal_log("agv: no valid stored parameters, using defaults");
     }
 
-    int can_rc = hal_tick_configure((uint32_t)params.control_period_us);
+    /* The board runs with what the node will run: stored values that do not
+     * form a valid configuration are replaced by the factory preset there
+     * (FAULT CONFIG), and the tick, bit rate and node id must follow, or the
+     * node could not be reached to repair them. */
+    agv_params_t board = params;
+    if (!params_form_a_configuration(&board)) {
+        agv_params_load_preset(&board, AGV_PRESET_DEFAULT);
+    }
+    int can_rc = hal_tick_configure((uint32_t)board.control_period_us);
     if (can_rc == 0) {
-        can_rc = hal_can_start(bitrate_bps(params.can_bitrate_kbps));
+        can_rc = hal_can_start(bitrate_bps(board.can_bitrate_kbps));
     }
     if (can_rc == 0) {
         agv_can_filter_t filter;
-        agv_node_can_filter((uint8_t)params.node_id, &filter.match, &filter.mask);
+        agv_node_can_filter((uint8_t)board.node_id, &filter.match, &filter.mask);
         can_rc = hal_can_set_filters(&filter, 1);
     }
     if (can_rc != 0) {

@@ -14,6 +14,7 @@ SIM = sys.argv[1] if len(sys.argv) > 1 else "build/host/agv_sim"
 STEP = "step:vx=0.3,t0=0.5,duration=6"
 ENABLED, FAULT = 2, 3
 F_ESTOP_INPUT, F_UNDERVOLTAGE, F_OVERCURRENT, F_STALL = 1 << 1, 1 << 3, 1 << 5, 1 << 6
+F_TRACKING = 1 << 11
 W_CMD_TIMEOUT, W_BUS_OFF_SEEN = 1 << 0, 1 << 4
 
 
@@ -51,16 +52,18 @@ def faulted_with(d, bit, after, within):
     return t_off
 
 
+# A wheel that does not turn while driven trips STALL (no motion under high
+# voltage) or TRACKING (far off its reference), whichever sees it first.
 def test_locked_rotor_trips_stall():
     d = run("stall:1@3")
-    t = faulted_with(d, F_STALL, 3.0, 0.7)
-    print("     locked rotor: STALL after %.3f s" % (t - 3.0))
+    t = faulted_with(d, F_STALL | F_TRACKING, 3.0, 0.7)
+    print("     locked rotor: FAULT 0x%x after %.3f s" % (int(d["faults"][-1]), t - 3.0))
 
 
 def test_dead_encoder_trips_stall():
     d = run("encoder-dead:2@3")
-    t = faulted_with(d, F_STALL, 3.0, 0.7)
-    print("     dead encoder: STALL after %.3f s" % (t - 3.0))
+    t = faulted_with(d, F_STALL | F_TRACKING, 3.0, 0.7)
+    print("     dead encoder: FAULT 0x%x after %.3f s" % (int(d["faults"][-1]), t - 3.0))
 
 
 def test_current_spike_trips_overcurrent():

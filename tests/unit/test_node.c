@@ -1365,7 +1365,10 @@ static void test_overcurrent_debounce(void **state)
 static void test_stall(void **state)
 {
     (void)state;
-    fx_init();
+    agv_params_t p0;
+    agv_params_load_preset(&p0, AGV_PRESET_DEFAULT);
+    p0.tracking_fault_rad_s = 0.0f; /* STALL alone (TRACKING would see it too) */
+    fx_init_with(&p0, true, 0u, 0);
     step();
     enable();
     unsigned k = 0;
@@ -1383,6 +1386,7 @@ static void test_stall(void **state)
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
     p.current_limit_a = 0.0f;
+    p.tracking_fault_rad_s = 0.0f;
     fx_init_with(&p, true, 0u, 0);
     step();
     enable();
@@ -1395,6 +1399,38 @@ static void test_stall(void **state)
     print_message("stall without current limit: FAULT after %u ms\n", k);
     assert_true((g.node.faults & AGV_FAULT_STALL) != 0u);
     assert_in_range(k, 500, 700);
+}
+
+/* A wheel whose encoder runs backwards (wiring): the speed loop drives it
+ * away from its reference; TRACKING stops the base. With tracking off, the
+ * same wheel would run away (nothing else notices: it is turning). */
+static void test_tracking_fault(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    enable();
+    double pos[AGV_WHEEL_COUNT] = {0};
+    double w_true[AGV_WHEEL_COUNT] = {0};
+    unsigned k = 0;
+    for (; k < 3000 && g.node.state == AGV_CAN_STATE_ENABLED; k++) {
+        if (k % 20 == 0) {
+            queue(twist_frame(0.3f, 0.0f, 0.0f));
+        }
+        /* crude wheel: speed follows the applied voltage's static speed;
+         * wheel 1's encoder is wired reversed */
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            const double w_static = (double)g.node.last.voltage_v[i] * 0.545417;
+            w_true[i] += (w_static - w_true[i]) * 0.02;
+            pos[i] += (i == 0 ? -1.0 : 1.0) * w_true[i] * TICK_S / g.rad_per_count;
+            g.in.encoder_counts[i] = (uint32_t)((uint64_t)(int64_t)floor(pos[i]) & 0xFFFFu);
+        }
+        step();
+    }
+    print_message("reversed encoder: FAULT after %u ms, wheel 1 at %.2f rad/s\n", k, w_true[0]);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_TRACKING) != 0u);
+    assert_in_range(k, 500, 1200);
 }
 
 /* A moving base at the same command never trips STALL. */
@@ -1491,6 +1527,7 @@ int main(void)
         cmocka_unit_test(test_supply_and_sensor_faults),
         cmocka_unit_test(test_overcurrent_debounce),
         cmocka_unit_test(test_stall),
+        cmocka_unit_test(test_tracking_fault),
         cmocka_unit_test(test_no_stall_when_moving),
         cmocka_unit_test(test_bus_off_recovery),
     };
