@@ -348,7 +348,7 @@ void agv_node_storage_done(agv_node_t *node, int result)
     node->rsp_pending = true;
 }
 
-static void handle_frame(agv_node_t *n, const agv_can_frame_t *f, agv_node_output_t *out)
+static void handle_frame(agv_node_t *n, const agv_can_frame_t *f)
 {
     uint8_t node_id = 0;
     agv_msg_code_t code = AGV_MSG_MODE_CMD;
@@ -362,7 +362,14 @@ static void handle_frame(agv_node_t *n, const agv_can_frame_t *f, agv_node_outpu
         handle_command(n, f, code);
         break;
     case AGV_MSG_PARAM_REQ:
-        handle_param(n, f, out);
+        /* Served one per tick: a write rebuilds the configuration (about
+         * 31 000 instructions on the M4), and 16 of them in one tick would
+         * make it late. */
+        if (n->param_queue_len < AGV_NODE_PARAM_QUEUE) {
+            n->param_queue[n->param_queue_len++] = *f;
+        } else {
+            note_reject(n, &n->rejects.state);
+        }
         break;
     default:
         note_reject(n, &n->rejects.unknown); /* our id, but nothing we accept */
@@ -640,7 +647,14 @@ void agv_node_step(agv_node_t *node, const agv_node_input_t *in, agv_node_output
     supervise_bus(n, in, out);
     const uint8_t rx_count = in->rx_count < AGV_NODE_RX_MAX ? in->rx_count : AGV_NODE_RX_MAX;
     for (uint8_t k = 0; k < rx_count; k++) {
-        handle_frame(n, &in->rx[k], out);
+        handle_frame(n, &in->rx[k]);
+    }
+    if (n->param_queue_len > 0u) {
+        const agv_can_frame_t req = n->param_queue[0];
+        n->param_queue_len--;
+        memmove(&n->param_queue[0], &n->param_queue[1],
+                n->param_queue_len * sizeof n->param_queue[0]);
+        handle_param(n, &req, out);
     }
     supervise_watchdog(n);
 

@@ -51,6 +51,7 @@
 
 #define AGV_NODE_RX_MAX 16 /* frames handled per tick; the rest wait */
 #define AGV_NODE_TX_MAX 8  /* frames the node may emit per tick */
+#define AGV_NODE_PARAM_QUEUE 8 /* PARAM_REQ waiting to be served, one per tick */
 
 typedef struct {
     uint32_t crc;
@@ -93,6 +94,8 @@ typedef struct {
     uint16_t tracking_ticks;
 
     /* parameter service */
+    agv_can_frame_t param_queue[AGV_NODE_PARAM_QUEUE];
+    uint8_t param_queue_len;
     bool save_pending;                /* waiting for the application to store */
     agv_msg_param_t pending_rsp;      /* PARAM_RSP of a save, sent when done */
     bool rsp_pending;

@@ -61,8 +61,12 @@ static void log_state(const agv_node_t *n)
 static bool load_params(agv_params_t *params)
 {
     bool found = false;
-    const size_t size = agv_param_store_size();
-    if (size > NV_IMAGE_CAPACITY || size > hal_nv_slot_size()) {
+    /* Read the whole image buffer, not this firmware's image size: an image
+     * written by a firmware with more (or fewer) parameters carries its own
+     * count, and the decoder takes what it knows by id. */
+    const size_t size = hal_nv_slot_size() < NV_IMAGE_CAPACITY ? hal_nv_slot_size()
+                                                                : NV_IMAGE_CAPACITY;
+    if (agv_param_store_size() > size) {
         return false;
     }
     for (unsigned slot = 0; slot < AGV_HAL_NV_SLOTS; slot++) {

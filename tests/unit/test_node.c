@@ -1162,15 +1162,22 @@ static void test_telemetry_schedule(void **state)
     assert_true(t.max_per_tick <= AGV_NODE_TX_MAX);
     print_message("telemetry: at most %u frames per tick\n", t.max_per_tick);
     assert_int_equal(g.node.tx_dropped, 0);
-    /* A burst of 16 requests in one tick: at most AGV_NODE_TX_MAX frames
-     * leave, the rest are counted as dropped. */
-    const uint32_t dropped0 = g.node.tx_dropped;
+    /* A burst of 16 requests in one tick: they are served one per tick
+     * (a write rebuilds the configuration); the queue holds 8, the rest are
+     * refused and counted. */
+    const uint32_t refused0 = g.node.rejects.state;
     for (int k = 0; k < AGV_NODE_RX_MAX; k++) {
         queue(param_frame(AGV_CAN_OP_READ, P_KP, 0.0f));
     }
-    step();
-    assert_int_equal(g.out.tx_count, AGV_NODE_TX_MAX);
-    assert_true(g.node.tx_dropped >= dropped0 + (uint32_t)(AGV_NODE_RX_MAX - AGV_NODE_TX_MAX));
+    unsigned answered = 0;
+    for (int k = 0; k < 20; k++) {
+        step();
+        assert_true(g.rsp_in_step <= 1u);
+        answered += g.rsp_in_step;
+    }
+    assert_int_equal(answered, AGV_NODE_PARAM_QUEUE);
+    assert_int_equal(g.node.rejects.state - refused0, AGV_NODE_RX_MAX - AGV_NODE_PARAM_QUEUE);
+    assert_int_equal(g.node.tx_dropped, 0);
     /* The same in ENABLED and in FAULT. */
     enable();
     t = run_tally(1000);

@@ -492,6 +492,18 @@ static void run_node_bench(void)
            (unsigned long)quiet_max);
 }
 
+/* What a parameter write costs the tick: the node rebuilds the whole
+ * configuration (kinematics, observers, filters, reference-model ZOH). */
+static __attribute__((noinline)) void report_config_rebuild(void)
+{
+    static agv_control_config_t cfg;
+    const uint32_t t0 = count_now();
+    const int rc = agv_control_config_from_params(&cfg, &g_b.params);
+    const uint32_t t1 = count_now();
+    printf("bench-target [%s]: configuration rebuild (one parameter write): %lu instructions"
+           " (rc %d)\n", BENCH_OPT, (unsigned long)(t1 - t0 - g_overhead), rc);
+}
+
 int main(void)
 {
     counter_start();
@@ -499,6 +511,7 @@ int main(void)
     if (bench_setup(&g_b) != 0) {
         return 1;
     }
+    report_config_rebuild();
     run_core_bench();
     run_node_bench();
     if (g_errors != 0u) {
