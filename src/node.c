@@ -626,9 +626,8 @@ static void telemetry(agv_node_t *n, const agv_node_input_t *in, agv_node_output
 
 /* ---- the step -------------------------------------------------------------- */
 
-void agv_node_step(agv_node_t *node, const agv_node_input_t *in, agv_node_output_t *out)
+void agv_node_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out)
 {
-    agv_node_t *n = node;
     memset(out, 0, sizeof *out);
     const agv_can_ctrl_state_t before = n->state;
     n->tick++;
@@ -677,14 +676,13 @@ void agv_node_step(agv_node_t *node, const agv_node_input_t *in, agv_node_output
         n->timed_out = false;
     }
 
-    const agv_control_input_t ci = {
+    agv_control_input_t cin = {
         .kind = n->cmd_kind,
         .twist = n->cmd_twist,
         .outputs_enabled = n->state == AGV_CAN_STATE_ENABLED,
         .stopping = n->timed_out,
         .supply_v = in->supply_v,
     };
-    agv_control_input_t cin = ci;
     memcpy(cin.wheel_rad_s, n->cmd_wheels, sizeof cin.wheel_rad_s);
     memcpy(cin.encoder_counts, in->encoder_counts, sizeof cin.encoder_counts);
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
