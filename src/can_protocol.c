@@ -173,6 +173,7 @@ static const agv_can_signal_t k_diag[] = {
     SIG_UINT("rej_state", 24u, 8u, 0u, agv_msg_diag_t, rej_state),
     SIG_UINT("cmd_timeouts", 32u, 8u, 0u, agv_msg_diag_t, cmd_timeouts),
     SIG_UINT("tx_dropped", 40u, 8u, 0u, agv_msg_diag_t, tx_dropped),
+    SIG_UINT("rx_overflow", 48u, 8u, 0u, agv_msg_diag_t, rx_overflow),
 };
 
 #define N_OF(a) ((uint8_t)(sizeof(a) / sizeof((a)[0])))

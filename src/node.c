@@ -577,7 +577,8 @@ static void telemetry_message(agv_node_t *n, const agv_node_input_t *in, agv_msg
         m.dg = (agv_msg_diag_t){.supply_v = n->supply_v, .rej_unknown = n->rejects.unknown,
                                 .rej_state = n->rejects.state,
                                 .cmd_timeouts = n->cmd_timeouts,
-                                .tx_dropped = sat_u8(n->tx_dropped + in->tx_dropped)};
+                                .tx_dropped = sat_u8(n->tx_dropped + in->tx_dropped),
+                                .rx_overflow = sat_u8(in->rx_overflow)};
         break;
     default:
         return;

@@ -197,6 +197,7 @@ typedef struct {
     uint32_t rej_state;
     uint32_t cmd_timeouts;
     uint32_t tx_dropped;
+    uint32_t rx_overflow; /* frames the receive queue lost */
 } agv_msg_diag_t;
 
 /* ---- message descriptors ------------------------------------------------ */

@@ -499,10 +499,10 @@ static const vector_t k_vectors[] = {
       { 0x60, 0x05, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06 } },
     /* supply 2400 = 0x0960 (24.00 V) */
     { AGV_MSG_DIAG,
-      { .diag = { 24.0f, 1, 2, 3, 4 } },
+      { .diag = { 24.0f, 1, 2, 3, 4, 5 } },
       0x079,
       8,
-      { 0x60, 0x09, 0x01, 0x02, 0x03, 0x04, 0x00, 0x00 } },
+      { 0x60, 0x09, 0x01, 0x02, 0x03, 0x04, 0x05, 0x00 } },
 };
 
 #define N_VECTORS (sizeof k_vectors / sizeof k_vectors[0])
@@ -688,12 +688,12 @@ static void test_telemetry_saturation(void **state)
     assert_memory_equal(f.data, want_p, 8);
 
     /* unsigned scaled: negative supply -> 0, 700 V -> 65535 */
-    agv_msg_diag_t dg = { -5.0f, 300, 255, 1000000, 0 };
-    assert_int_equal(agv_encode_diag(&dg, 1, &f), 0x01 | 0x02 | 0x08);
-    const uint8_t want_dg[8] = { 0x00, 0x00, 0xFF, 0xFF, 0xFF, 0x00, 0x00, 0x00 };
+    agv_msg_diag_t dg = { -5.0f, 300, 255, 1000000, 0, 70000 };
+    assert_int_equal(agv_encode_diag(&dg, 1, &f), 0x01 | 0x02 | 0x08 | 0x20);
+    const uint8_t want_dg[8] = { 0x00, 0x00, 0xFF, 0xFF, 0xFF, 0x00, 0xFF, 0x00 };
     assert_memory_equal(f.data, want_dg, 8);
     dg.supply_v = 700.0f;
-    assert_int_equal(agv_encode_diag(&dg, 1, &f), 0x01 | 0x02 | 0x08);
+    assert_int_equal(agv_encode_diag(&dg, 1, &f), 0x01 | 0x02 | 0x08 | 0x20);
     assert_int_equal(f.data[0], 0xFF);
     assert_int_equal(f.data[1], 0xFF);
 
@@ -822,7 +822,7 @@ static void test_decode_rejects(void **state)
         { AGV_MSG_BODY_FORCE, 0x671, 8, 6, 4 }, /* bits 52..63 */
         { AGV_MSG_BODY_FORCE, 0x671, 8, 7, 7 },
         { AGV_MSG_BUS_STATUS, 0x771, 8, 2, 2 }, /* bits 18..23 */
-        { AGV_MSG_DIAG, 0x079, 8, 6, 0 },       /* bits 48..63 */
+        { AGV_MSG_DIAG, 0x079, 8, 7, 0 },       /* bits 56..63 */
         { AGV_MSG_DIAG, 0x079, 8, 7, 7 },
     };
     for (size_t i = 0; i < sizeof reserved / sizeof reserved[0]; i++) {
