@@ -205,8 +205,13 @@ static int parse_fault(const char *spec, sim_board_faults_t *bf)
         bf->estop_for_s = c;
         return 0;
     } else if (sscanf(spec, "nv-tear:%d", &w) == 1 && w > 0) {
-        bf->nv_tear_write = w;
-        return 0;
+        for (size_t k = 0; k < sizeof bf->nv_tear_writes / sizeof bf->nv_tear_writes[0]; k++) {
+            if (bf->nv_tear_writes[k] == 0) {
+                bf->nv_tear_writes[k] = w;
+                return 0;
+            }
+        }
+        return -EINVAL;
     } else {
         return -EINVAL;
     }

@@ -473,7 +473,11 @@ int hal_nv_write(unsigned slot, const void *buf, size_t len)
     }
     board.nv_writes++;
     memset(board.nv[slot], 0xFF, NV_SLOT_BYTES);
-    if (board.nv_writes == board.cfg.faults.nv_tear_write) {
+    bool tear = false;
+    for (size_t k = 0; k < sizeof board.cfg.faults.nv_tear_writes / sizeof(int); k++) {
+        tear = tear || board.nv_writes == board.cfg.faults.nv_tear_writes[k];
+    }
+    if (tear) {
         /* Power lost half way through programming. */
         memcpy(board.nv[slot], buf, len / 2u);
         nv_flush();

@@ -30,7 +30,7 @@ typedef struct {
     double rx_corrupt_from_s;       /* ... from this time on */
     double bus_off_at_s;            /* < 0: never */
     double bus_off_for_s;           /* how long the bus stays unusable */
-    int nv_tear_write;              /* the N-th storage write (1-based) is torn; 0: never */
+    int nv_tear_writes[4];          /* these storage writes (1-based) are torn; 0: unused */
     double estop_at_s;              /* e-stop input asserted from here ... */
     double estop_for_s;             /* ... for this long */
 } sim_board_faults_t;

@@ -160,15 +160,18 @@ class Host:
             self.send("TWIST_CMD", vx=vx, vy=vy, wz=wz)
             time.sleep(period)
 
-    def param(self, op, param, value=0.0, timeout=3.0):
-        t0 = time.monotonic()
-        self.send("PARAM_REQ", op=op, param=param, value=value)
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for _, r in self.history_of("PARAM_RSP", t0):
-                if int(r["param"]) == param and int(r["op"]) == op:
-                    return int(r["status"]), r["value"]
-            time.sleep(0.01)
+    def param(self, op, param, value=0.0, timeout=2.0, attempts=2):
+        """One PARAM_REQ and its PARAM_RSP. Sent again once if no answer came
+        (the requests are idempotent), as a host would on a loaded bus."""
+        for _ in range(attempts):
+            t0 = time.monotonic()
+            self.send("PARAM_REQ", op=op, param=param, value=value)
+            end = time.monotonic() + timeout
+            while time.monotonic() < end:
+                for _, r in self.history_of("PARAM_RSP", t0):
+                    if int(r["param"]) == param and int(r["op"]) == op:
+                        return int(r["status"]), r["value"]
+                time.sleep(0.01)
         raise AssertionError("no PARAM_RSP for op %d param 0x%04X" % (op, param))
 
 
@@ -197,6 +200,18 @@ class Firmware:
         out = self.proc.stderr.read() if self.proc else ""
         self.proc = None
         return out
+
+
+def restart_firmware(h, fw, *args):
+    """Restarts agv_sim and waits for a HEARTBEAT of the new process (a
+    frame of the old one may still sit in this host's receive backlog)."""
+    fw.stop()
+    time.sleep(0.2)
+    t0 = time.monotonic()
+    fw.start(*args)
+    h.wait_for(lambda: any(int(v["state"]) == STATE_IDLE
+                           for _, v in h.history_of("HEARTBEAT", t0 + 0.1)),
+               5.0, "IDLE after a restart")
 
 
 CHECKS = []
@@ -319,11 +334,7 @@ def parameter_write_save_restart_read_back(h, fw):
     h.wait_for(lambda: h.state() == STATE_IDLE, 3.0, "IDLE")
     status, _ = h.param(2, 0)
     assert status == 0, status
-    fw.stop()
-    with h.lock:
-        h.latest.clear()
-    fw.start()
-    h.wait_for(lambda: h.state() == STATE_IDLE, 3.0, "IDLE after restart")
+    restart_firmware(h, fw)
     status, value = h.param(0, 0x0705)
     assert status == 0 and value == 250.0, ("after restart", status, value)
     status, _ = h.param(3, 0)                  # restore defaults (RAM)
@@ -336,28 +347,40 @@ def parameter_write_save_restart_read_back(h, fw):
 def power_loss_during_save_loses_nothing(h, fw):
     """--fault nv-tear:N cuts the power half way through the N-th flash write
     of a save (each save writes the older copy first, then the newer)."""
-    def restart(*args):
-        fw.stop()
-        with h.lock:
-            h.latest.clear()
-        fw.start(*args)
-        h.wait_for(lambda: h.state() == STATE_IDLE, 3.0, "IDLE after a restart")
-
     for tear, expect in ((1, 100.0), (2, 250.0)):
         fw.stop()
         if os.path.exists(fw.nv_path):
             os.remove(fw.nv_path)
-        restart("--fault", "nv-tear:%d" % tear)
+        restart_firmware(h, fw, "--fault", "nv-tear:%d" % tear)
         status, _ = h.param(1, 0x0705, 250.0)
         assert status == 0, status
         status, _ = h.param(2, 0)
         assert status == 5, ("a torn write must be reported", tear, status)
-        restart()
+        restart_firmware(h, fw)
         status, value = h.param(0, 0x0705)
         # tear 1: the old copy survives; tear 2: the new copy was complete
         assert status == 0 and value == expect, (tear, status, value)
         hb = h.get("HEARTBEAT")
         assert not int(hb["warnings"]) & (1 << 5), "fell back to defaults (NV_DEFAULTS)"
+
+
+@check
+def a_half_failed_save_never_risks_the_only_good_copy(h, fw):
+    """Save 1 completes its first copy and loses the second (write 2 torn);
+    save 2 then loses its first write (write 3 torn). The complete copy of
+    save 1 must not be the one save 2 erased first."""
+    fw.stop()
+    if os.path.exists(fw.nv_path):
+        os.remove(fw.nv_path)
+    restart_firmware(h, fw, "--fault", "nv-tear:2", "--fault", "nv-tear:3")
+    assert h.param(1, 0x0705, 250.0)[0] == 0
+    assert h.param(2, 0)[0] == 5, "second copy torn: reported"
+    assert h.param(1, 0x0705, 300.0)[0] == 0
+    assert h.param(2, 0)[0] == 5, "first write of the second save torn: reported"
+    restart_firmware(h, fw)
+    status, value = h.param(0, 0x0705)
+    assert status == 0 and value == 250.0, ("the complete copy of the first save", status, value)
+    assert not int(h.get("HEARTBEAT")["warnings"]) & (1 << 5), "fell back to defaults"
 
 
 @check
