@@ -44,6 +44,32 @@ static int apply_params(agv_node_t *n)
     return rc;
 }
 
+/* Cyclic telemetry. Each message has its own millisecond phase within its
+ * period, so that the controller queues at most a frame or two per tick;
+ * WHEEL_TORQUE and BODY_FORCE share one, so that their period means cover
+ * the same ticks (F = (1/r) J^T tau holds frame for frame). */
+typedef struct {
+    agv_msg_code_t code;
+    uint16_t period_offset; /* offsetof the period parameter in agv_params_t */
+    uint16_t phase_ms;
+} telemetry_entry_t;
+
+static const telemetry_entry_t telemetry_table[] = {
+    {AGV_MSG_HEARTBEAT, offsetof(agv_params_t, period_heartbeat_ms), 0},
+    {AGV_MSG_WHEEL_REF, offsetof(agv_params_t, period_wheel_ref_ms), 1},
+    {AGV_MSG_WHEEL_SPEED, offsetof(agv_params_t, period_wheel_speed_ms), 2},
+    {AGV_MSG_WHEEL_TORQUE, offsetof(agv_params_t, period_wheel_torque_ms), 3},
+    {AGV_MSG_BODY_FORCE, offsetof(agv_params_t, period_body_force_ms), 3},
+    {AGV_MSG_MOTOR_VOLTAGE, offsetof(agv_params_t, period_motor_voltage_ms), 4},
+    {AGV_MSG_MOTOR_CURRENT, offsetof(agv_params_t, period_motor_current_ms), 5},
+    {AGV_MSG_BODY_TWIST, offsetof(agv_params_t, period_body_twist_ms), 6},
+    {AGV_MSG_ODOM_POSE, offsetof(agv_params_t, period_odom_ms), 8},
+    {AGV_MSG_BUS_STATUS, offsetof(agv_params_t, period_bus_status_ms), 9},
+    {AGV_MSG_DIAG, offsetof(agv_params_t, period_diag_ms), 7},
+};
+
+#define TELEMETRY_COUNT (sizeof telemetry_table / sizeof telemetry_table[0])
+
 void agv_node_init(agv_node_t *node, const agv_params_t *params, bool from_storage,
                    agv_preset_t factory, uint16_t boot_warnings, int can_start_result)
 {
@@ -73,8 +99,8 @@ void agv_node_init(agv_node_t *node, const agv_params_t *params, bool from_stora
     for (int i = 0; i < 3; i++) {
         agv_e2e_reset(&node->e2e[i]);
     }
-    for (unsigned k = 0; k < 16u; k++) {
-        node->next_due_us[k] = k * 1000u; /* staggered: one message per millisecond */
+    for (unsigned k = 0; k < TELEMETRY_COUNT; k++) {
+        node->next_due_us[k] = telemetry_table[k].phase_ms * 1000u;
     }
 }
 
@@ -545,7 +571,13 @@ static void telemetry_message(agv_node_t *n, const agv_node_input_t *in, agv_msg
         memcpy(m.ws.w_rad_s, c->wheel_rad_s, sizeof m.ws.w_rad_s);
         break;
     case AGV_MSG_WHEEL_TORQUE:
-        memcpy(m.wt.tau_nm, c->torques.tau_d_nm, sizeof m.wt.tau_nm);
+        /* The mean since the last WHEEL_TORQUE: a single tick's value would
+         * alias the current pulses of each new command step. */
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            m.wt.tau_nm[i] = n->tau_sum_nm[i] / (float)n->tau_ticks;
+            n->tau_sum_nm[i] = 0.0f;
+        }
+        n->tau_ticks = 0;
         break;
     case AGV_MSG_MOTOR_VOLTAGE:
         memcpy(m.mv.v_v, c->voltage_v, sizeof m.mv.v_v);
@@ -558,8 +590,14 @@ static void telemetry_message(agv_node_t *n, const agv_node_input_t *in, agv_msg
                                       c->twist_meas.wz_rad_s, c->slip_residual_rad_s};
         break;
     case AGV_MSG_BODY_FORCE:
-        m.bf = (agv_msg_body_force_t){c->force.fx_n, c->force.fy_n, c->force.mz_nm,
-                                      c->torques.overdrive_mask};
+        /* Mean wrench since the last BODY_FORCE; over-drive if any tick was. */
+        m.bf = (agv_msg_body_force_t){n->force_sum[0] / (float)n->force_ticks,
+                                      n->force_sum[1] / (float)n->force_ticks,
+                                      n->force_sum[2] / (float)n->force_ticks,
+                                      n->overdrive_seen};
+        memset(n->force_sum, 0, sizeof n->force_sum);
+        n->force_ticks = 0;
+        n->overdrive_seen = 0;
         break;
     case AGV_MSG_ODOM_POSE:
         m.op = (agv_msg_odom_pose_t){c->pose.x_m, c->pose.y_m, c->pose.theta_rad};
@@ -586,30 +624,11 @@ static void telemetry_message(agv_node_t *n, const agv_node_input_t *in, agv_msg
     emit(n, out, agv_can_msg_find(code), &m);
 }
 
-typedef struct {
-    agv_msg_code_t code;
-    uint16_t period_offset; /* offsetof the period parameter in agv_params_t */
-} telemetry_entry_t;
-
-static const telemetry_entry_t telemetry_table[] = {
-    {AGV_MSG_HEARTBEAT, offsetof(agv_params_t, period_heartbeat_ms)},
-    {AGV_MSG_WHEEL_REF, offsetof(agv_params_t, period_wheel_ref_ms)},
-    {AGV_MSG_WHEEL_SPEED, offsetof(agv_params_t, period_wheel_speed_ms)},
-    {AGV_MSG_WHEEL_TORQUE, offsetof(agv_params_t, period_wheel_torque_ms)},
-    {AGV_MSG_MOTOR_VOLTAGE, offsetof(agv_params_t, period_motor_voltage_ms)},
-    {AGV_MSG_MOTOR_CURRENT, offsetof(agv_params_t, period_motor_current_ms)},
-    {AGV_MSG_BODY_TWIST, offsetof(agv_params_t, period_body_twist_ms)},
-    {AGV_MSG_BODY_FORCE, offsetof(agv_params_t, period_body_force_ms)},
-    {AGV_MSG_ODOM_POSE, offsetof(agv_params_t, period_odom_ms)},
-    {AGV_MSG_BUS_STATUS, offsetof(agv_params_t, period_bus_status_ms)},
-    {AGV_MSG_DIAG, offsetof(agv_params_t, period_diag_ms)},
-};
-
 static void telemetry(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out)
 {
     /* Scheduled in microseconds with wrap-safe differences: now_us wraps
      * after 71.6 minutes, and so may every due time. */
-    for (unsigned k = 0; k < sizeof telemetry_table / sizeof telemetry_table[0]; k++) {
+    for (unsigned k = 0; k < TELEMETRY_COUNT; k++) {
         float period_f;
         memcpy(&period_f, (const unsigned char *)&n->params + telemetry_table[k].period_offset,
                sizeof period_f);
@@ -693,9 +712,23 @@ void agv_node_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t 
     agv_control_step(&n->control, &n->control_cfg, &cin, &n->last);
 
     out->drive = n->state == AGV_CAN_STATE_ENABLED;
+    if (n->tau_ticks == UINT16_MAX || n->force_ticks == UINT16_MAX) {
+        /* A message switched off for a minute: restart its window. */
+        memset(n->tau_sum_nm, 0, sizeof n->tau_sum_nm);
+        memset(n->force_sum, 0, sizeof n->force_sum);
+        n->tau_ticks = 0;
+        n->force_ticks = 0;
+    }
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         out->duty[i] = out->drive ? n->last.duty[i] : 0.0f;
+        n->tau_sum_nm[i] += n->last.torques.tau_d_nm[i];
     }
+    n->tau_ticks++;
+    n->force_sum[0] += n->last.force.fx_n;
+    n->force_sum[1] += n->last.force.fy_n;
+    n->force_sum[2] += n->last.force.mz_nm;
+    n->force_ticks++;
+    n->overdrive_seen |= n->last.torques.overdrive_mask;
     telemetry(n, in, out);
     out->state_changed = n->state != before;
 }

@@ -112,6 +112,12 @@ typedef struct {
     uint32_t cmd_timeouts;
     uint32_t tx_dropped;
     agv_control_output_t last;        /* last control output (telemetry source) */
+    /* WHEEL_TORQUE and BODY_FORCE report means over their period */
+    float tau_sum_nm[AGV_WHEEL_COUNT];
+    float force_sum[3];
+    uint16_t tau_ticks;
+    uint16_t force_ticks;
+    uint8_t overdrive_seen;
     float supply_v;
     float current_a[AGV_WHEEL_COUNT];
 } agv_node_t;

@@ -423,12 +423,15 @@ def write_doc(H, doc, figs, lp):
       f"feed-forward PI (mode {old['ff_mode']:.0f}, Ki = {old['ki']:g}, observer "
       f"{old['obs_bw']:.0f} rad/s, the comparison column above), for two reasons. On the vehicle "
       "the body acceleration ramp means the wheels never see a step, and there the static loop "
-      "already tracks the turning scenario well within the 1 % criterion (table below). And with "
-      "the dynamic loop as the default, the paper reproduction's force checks (`make "
-      "test-paper`) fail: the estimator's forces, sampled every 10 ms, no longer agree with the "
-      "logged torques and with M a within their stated tolerances (13 of 83 checks; the cause is "
-      "not analysed yet). It also depends on an accurate motor model (sensitivity below). The "
-      "paper preset is unchanged.")
+      "already tracks the turning scenario well within the 1 % criterion (table below). And the "
+      "dynamic loop answers each 1 mm/s step of a 50 Hz TWIST_CMD with a one-tick voltage pulse "
+      "(1 ms resolution logging of the plant: about 22 % of each 20 ms cycle's impulse in the "
+      "tick after the command). Telemetry of one tick every 10 ms aliased it, and the paper "
+      "reproduction's force checks failed (13 of 83). WHEEL_TORQUE and BODY_FORCE are now "
+      "period means sent in the same tick; with them 2 checks still fail with this loop as the "
+      "default (too few steady rows for the frame-by-frame comparison), so the default stays "
+      "static until a command interpolator smooths the steps. It also depends on an accurate "
+      "motor model (sensitivity below). The paper preset is unchanged.")
     w("")
     w("Two degrees of freedom (`include/agv/speed_ff.h`, `src/speed_ff.c`, feed-forward mode 3):")
     w("")
