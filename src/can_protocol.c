@@ -760,6 +760,15 @@ void agv_e2e_reset(agv_e2e_rx_state_t *s)
     if (s != NULL) {
         s->last_counter = 0u;
         s->synced = false;
+        s->guard_last = false;
+    }
+}
+
+void agv_e2e_resync(agv_e2e_rx_state_t *s)
+{
+    if (s != NULL && s->synced) {
+        s->synced = false;
+        s->guard_last = true;
     }
 }
 
@@ -772,6 +781,7 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
     }
     if (!enabled) {
         s->synced = false;
+        s->guard_last = false;
         return AGV_E2E_OK;
     }
     if (frame->dlc > 8u || crc_byte_index >= frame->dlc ||
@@ -797,8 +807,11 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
             }
             return AGV_E2E_JUMP;
         }
+    } else if (s->guard_last && c == s->last_counter) {
+        return AGV_E2E_REPEATED;
     }
     s->last_counter = c;
     s->synced = true;
+    s->guard_last = false;
     return AGV_E2E_OK;
 }

@@ -187,23 +187,13 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
         return;
     }
     /* A sender silent for longer than the command timeout may have
-     * restarted with any counter: re-synchronise on its next good frame,
-     * except that the very frame accepted last is still a repeat (a stuck
-     * sender replaying one frame slower than the timeout stays rejected). */
-    const agv_e2e_rx_state_t before = n->e2e[slot];
-    const bool resync =
-        n->now_us - n->e2e_last_us[slot] > (uint32_t)n->params.cmd_timeout_ms * 1000u;
-    if (resync) {
-        agv_e2e_reset(&n->e2e[slot]);
+     * restarted with any counter. */
+    if (n->now_us - n->e2e_last_us[slot] > (uint32_t)n->params.cmd_timeout_ms * 1000u) {
+        agv_e2e_resync(&n->e2e[slot]);
     }
-    const bool e2e_on = n->params.e2e_enable != 0.0f;
-    agv_e2e_result_t e2e = agv_e2e_check(&n->e2e[slot], f, crc_index, counter,
-                                         (uint8_t)n->params.e2e_counter_window, e2e_on);
-    if (e2e == AGV_E2E_OK && e2e_on && resync && before.synced &&
-        (counter & 0x0Fu) == before.last_counter) {
-        n->e2e[slot] = before;
-        e2e = AGV_E2E_REPEATED;
-    }
+    const agv_e2e_result_t e2e =
+        agv_e2e_check(&n->e2e[slot], f, crc_index, counter,
+                      (uint8_t)n->params.e2e_counter_window, n->params.e2e_enable != 0.0f);
     switch (e2e) {
     case AGV_E2E_OK:
         n->e2e_last_us[slot] = n->now_us;

@@ -327,7 +327,8 @@ int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
 /* Receiver state for one command message type. */
 typedef struct {
     uint8_t last_counter;
-    bool synced; /* false after reset: the next good frame is accepted with any counter */
+    bool synced;     /* false after reset: the next good frame is accepted with any counter */
+    bool guard_last; /* unsynced by agv_e2e_resync: ... except last_counter */
 } agv_e2e_rx_state_t;
 
 typedef enum {
@@ -339,9 +340,15 @@ typedef enum {
 
 void agv_e2e_reset(agv_e2e_rx_state_t *s);
 
+/* For a sender that was silent long enough to have restarted: its next good
+ * frame is accepted with any counter except the one accepted last, so that a
+ * stuck sender replaying one frame slowly stays "repeated". */
+void agv_e2e_resync(agv_e2e_rx_state_t *s);
+
 /* Accepts the frame when its CRC matches and delta = (counter - last) mod 16
  * is in 1..window (window clamped to 1..14); the first good frame after
- * agv_e2e_reset is accepted with any counter (re-sync). The state advances
+ * agv_e2e_reset is accepted with any counter (re-sync), and after
+ * agv_e2e_resync any counter but the last one accepted. The state advances
  * on AGV_E2E_OK, and on a forward AGV_E2E_JUMP (delta up to 8: frames were
  * lost) to the received counter: that frame is rejected, the next one in
  * sequence is accepted, so lost frames cost one more frame rather than a

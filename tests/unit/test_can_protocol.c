@@ -1053,6 +1053,25 @@ static void test_e2e_rejects_keep_state(void **state)
     assert_int_equal(s.last_counter, 3);
 }
 
+/* After a sender's silence: any counter but the one accepted last. */
+static void test_e2e_resync_guards_the_last_frame(void **state)
+{
+    (void)state;
+    agv_e2e_rx_state_t s;
+    agv_e2e_reset(&s);
+    agv_e2e_resync(&s); /* never synced: stays plain unsynced */
+    agv_can_frame_t f = twist_frame(9);
+    assert_int_equal(check_twist(&s, &f, 3, true), AGV_E2E_OK);
+    agv_e2e_resync(&s);
+    assert_int_equal(check_twist(&s, &f, 3, true), AGV_E2E_REPEATED);
+    agv_e2e_resync(&s); /* again: still guarded */
+    assert_int_equal(check_twist(&s, &f, 3, true), AGV_E2E_REPEATED);
+    f = twist_frame(2); /* delta 9: would be "from the past" if synced */
+    assert_int_equal(check_twist(&s, &f, 3, true), AGV_E2E_OK);
+    assert_true(s.synced);
+    assert_int_equal(s.last_counter, 2);
+}
+
 static void test_e2e_window_bounds(void **state)
 {
     (void)state;
@@ -1146,6 +1165,7 @@ int main(void)
         cmocka_unit_test(test_e2e_crc_definition),
         cmocka_unit_test(test_e2e_good_sequence_and_wrap),
         cmocka_unit_test(test_e2e_rejects_keep_state),
+        cmocka_unit_test(test_e2e_resync_guards_the_last_frame),
         cmocka_unit_test(test_e2e_window_bounds),
         cmocka_unit_test(test_e2e_disabled_and_reset),
         cmocka_unit_test(test_e2e_fields),
