@@ -21,6 +21,7 @@ import argparse
 import decimal
 import logging
 import math
+import os
 import random
 import re
 import struct
@@ -30,6 +31,8 @@ import traceback
 
 logging.getLogger("canmatrix").setLevel(logging.ERROR)  # silence "ldf is not supported"
 import canmatrix.formats  # noqa: E402
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from crc8_j1850 import crc8_j1850  # noqa: E402  (independent of the C codec)
 
 D = decimal.Decimal
 
@@ -44,16 +47,6 @@ SPEC_PERIOD_MS = {
 SPEC_ENUMS = {("MODE_CMD", "mode"), ("TWIST_CMD", "frame"), ("HEARTBEAT", "state"),
               ("PARAM_REQ", "op"), ("PARAM_RSP", "op"), ("PARAM_RSP", "status"),
               ("BUS_STATUS", "bus_state")}
-
-
-def crc8_j1850(data):
-    """CRC-8/SAE-J1850: poly 0x1D, init 0xFF, MSB first, final xor 0xFF."""
-    crc = 0xFF
-    for b in data:
-        crc ^= b
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
 
 
 def f32(x):

@@ -58,18 +58,11 @@ run() {
     "$@" >"$name.out" 2>"$name.err" || rc=$?
 }
 
-# Independent CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout 0xFF) and frame
-# check: e2e_check FRAME (candump -L "ID#HEX") prints "ok" or the reason.
-cat >e2e.py <<'EOF'
-import sys
-
-def crc8(data):
-    crc = 0xFF
-    for b in data:
-        crc ^= b
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
+# Frame check with the tests' own CRC-8/SAE-J1850 (tests/support, independent
+# of the C codec): e2e_check FRAME (candump -L "ID#HEX") prints "ok" or the reason.
+printf 'import sys\nsys.path.insert(0, "%s/tests/support")\n' "$root" >e2e.py
+cat >>e2e.py <<'EOF'
+from crc8_j1850 import crc8_j1850 as crc8
 
 if sys.argv[1] == "selftest":
     print("ok" if crc8(b"123456789") == 0x4B else "crc8 check value wrong")

@@ -21,6 +21,8 @@ import time
 
 import can
 import canmatrix.formats
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from crc8_j1850 import crc8_j1850  # noqa: E402  (independent of the C codec)
 
 NODE = 1
 R, A_HALF, B_HALF = 0.0762, 0.30, 0.25
@@ -30,16 +32,6 @@ A_ROWS = [(1, 1, C), (1, -1, C), (-1, -1, C), (-1, 1, C)]  # paper Eq 1
 WARN_CMD_TIMEOUT = 1 << 0
 FAULT_ESTOP_CMD = 1 << 0
 STATE_IDLE, STATE_ENABLED, STATE_FAULT = 1, 2, 3
-
-
-def crc8_j1850(data):
-    """CRC-8/SAE-J1850: poly 0x1D, init 0xFF, final xor 0xFF."""
-    crc = 0xFF
-    for b in data:
-        crc ^= b
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
 
 
 def inverse_kinematics(vx, vy, wz):
