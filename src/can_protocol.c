@@ -5,6 +5,7 @@
 #include "agv/can_protocol.h"
 
 #include <errno.h>
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -233,6 +234,19 @@ const agv_can_msg_desc_t *agv_can_msg_find(agv_msg_code_t code)
     return NULL;
 }
 
+const agv_can_signal_t *agv_can_signal_find(const agv_can_msg_desc_t *d, const char *name)
+{
+    if (d == NULL || name == NULL) {
+        return NULL;
+    }
+    for (uint8_t k = 0; k < d->n_signals; k++) {
+        if (strcmp(d->signals[k].name, name) == 0) {
+            return &d->signals[k];
+        }
+    }
+    return NULL;
+}
+
 /* ---- bit packer -----------------------------------------------------------
  * The frame as one 64-bit little-endian word (Intel bit n is word bit n),
  * kept as two 32-bit halves: lo = bytes 0..3, hi = bytes 4..7. The
@@ -406,6 +420,22 @@ static uint32_t raw_max(const agv_can_signal_t *s)
 {
     return s->encoding == AGV_SIG_SIGNED ? ((uint32_t)1u << (s->length_bit - 1u)) - 1u
                                          : low_mask(s->length_bit);
+}
+
+int agv_can_signal_range(const agv_can_signal_t *s, float *min, float *max)
+{
+    if (s == NULL || min == NULL || max == NULL || s->role != AGV_SIG_VALUE) {
+        return -EINVAL;
+    }
+    if (s->encoding == AGV_SIG_FLOAT32) {
+        *min = -FLT_MAX;
+        *max = FLT_MAX;
+        return 0;
+    }
+    const float per_unit = (float)s->raw_per_unit;
+    *max = (float)raw_max(s) / per_unit;
+    *min = s->encoding == AGV_SIG_SIGNED ? -(float)raw_max(s) / per_unit - 1.0f / per_unit : 0.0f;
+    return 0;
 }
 
 /* roundf(x) (nearest, ties away from zero) for |x| <= 2^24, as an integer:

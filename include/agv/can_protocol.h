@@ -253,6 +253,16 @@ const agv_can_msg_desc_t *agv_can_msg_find(agv_msg_code_t code);
 size_t agv_can_msg_count(void);
 const agv_can_msg_desc_t *agv_can_msg_at(size_t index);
 
+/* The signal of message `d` named `name` (its DBC name), or NULL. */
+const agv_can_signal_t *agv_can_signal_find(const agv_can_msg_desc_t *d, const char *name);
+
+/* The physical range a value signal carries: raw range times the factor
+ * (a 16-bit signed signal at 1000 raw per unit: -32.768 .. 32.767). Host
+ * tools take their argument limits from here rather than typing them.
+ * float32 signals give -FLT_MAX .. FLT_MAX. Returns 0, or -EINVAL for a
+ * NULL argument or a counter/CRC signal. */
+int agv_can_signal_range(const agv_can_signal_t *s, float *min, float *max);
+
 /* ---- generic bit packer (Intel) ---------------------------------------------
  * length 1..32 and start_bit + length <= 64, else get returns 0 and set does
  * nothing. set writes the low `length` bits of raw and keeps the others. */

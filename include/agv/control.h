@@ -25,6 +25,7 @@
 #include "agv/params.h"
 #include "agv/speed_ff.h"
 #include "agv/speed_pid.h"
+#include "agv/status_bits.h"
 #include "agv/wheel_encoder.h"
 
 /* What the command asks for. */
@@ -35,12 +36,7 @@ typedef enum {
     AGV_CMD_WHEELS = 3       /* direct per-wheel speeds */
 } agv_cmd_kind_t;
 
-/* limited_by bits: why the output is not what was asked (cf. moteus). */
-#define AGV_LIMIT_WHEEL_SPEED (1u << 0) /* twist scaled to respect the wheel limit */
-#define AGV_LIMIT_ACCEL       (1u << 1) /* acceleration ramp active */
-#define AGV_LIMIT_VOLTAGE     (1u << 2) /* some PID output at the supply clamp */
-#define AGV_LIMIT_CURRENT     (1u << 3) /* some PID output at the current-limit clamp */
-#define AGV_LIMIT_STOPPING    (1u << 4) /* ramping to standstill (command timeout) */
+/* limited_by bits (AGV_LIMIT_*, cf. moteus): agv/status_bits.h. */
 
 typedef struct {
     agv_kinematics_t kin;

@@ -23,31 +23,9 @@
 #include "agv/can_protocol.h"
 #include "agv/control.h"
 #include "agv/params.h"
+#include "agv/status_bits.h"
 
-/* Faults: latched, outputs off until clear_faults (HEARTBEAT faults). */
-#define AGV_FAULT_ESTOP_CMD    (1u << 0)  /* MODE_CMD estop */
-#define AGV_FAULT_ESTOP_INPUT  (1u << 1)  /* e-stop input asserted */
-#define AGV_FAULT_CMD_TIMEOUT  (1u << 2)  /* watchdog expired with timeout_latches */
-#define AGV_FAULT_UNDERVOLTAGE (1u << 3)
-#define AGV_FAULT_OVERVOLTAGE  (1u << 4)
-#define AGV_FAULT_OVERCURRENT  (1u << 5)
-#define AGV_FAULT_STALL        (1u << 6)  /* high duty, no wheel motion: locked rotor or dead encoder */
-#define AGV_FAULT_SENSOR       (1u << 7)  /* current/supply conversion failed */
-#define AGV_FAULT_TICK         (1u << 8)  /* control tick missing */
-#define AGV_FAULT_CAN_INIT     (1u << 9)  /* CAN controller did not start */
-#define AGV_FAULT_CONFIG       (1u << 10) /* parameters do not form a valid configuration */
-#define AGV_FAULT_TRACKING     (1u << 11) /* a wheel does not follow its reference (wiring, encoder) */
-
-/* Warnings: live conditions, not latched (HEARTBEAT warnings). */
-#define AGV_WARN_CMD_TIMEOUT   (1u << 0)  /* no fresh command: ramping to / holding standstill */
-#define AGV_WARN_SLIP          (1u << 1)  /* |FK residual| above slip_warn_rad_s */
-#define AGV_WARN_OVERDRIVE     (1u << 2)  /* a wheel demands more torque than traction allows */
-#define AGV_WARN_CAN_PASSIVE   (1u << 3)  /* bus error-passive or worse */
-#define AGV_WARN_BUS_OFF_SEEN  (1u << 4)  /* a bus-off happened since boot (recovered) */
-#define AGV_WARN_NV_DEFAULTS   (1u << 5)  /* stored parameters missing or invalid: defaults in use */
-#define AGV_WARN_CLOCK_FALLBACK (1u << 6) /* running on the internal oscillator */
-#define AGV_WARN_RESET_CAUSE   (1u << 7)  /* last reset by watchdog or after a hard fault */
-#define AGV_WARN_CMD_REJECTED  (1u << 8)  /* a command frame was rejected in the last second */
+/* AGV_FAULT_* and AGV_WARN_* come from the tables in agv/status_bits.h. */
 
 #define AGV_NODE_RX_MAX 16 /* frames handled per tick; the rest wait */
 #define AGV_NODE_TX_MAX 8  /* frames the node may emit per tick */
