@@ -2,7 +2,7 @@
 # firmware in real time on it, drives the turning scenario over CAN, plots.
 .PHONY: demo
 demo: setup $(HOST)/agv_sim $(HOST)/agvctl
-	@sim_host/with-vcan sim_host/tools/demo.sh
+	@sim_host/vcan/with-vcan sim_host/tools/demo.sh
 	@$(PY) sim_host/tools/plot_run.py out/demo/sim.csv out/demo --title "demo over vcan0" >/dev/null
 	@$(PY) sim_host/tools/summary.py out/demo/sim.csv
 	@$(PY) sim_host/tools/busload.py out/demo/candump.log

@@ -1,9 +1,9 @@
-# Simulated plant (sim_host/plant.c): host library libagvsim.a and its tests.
+# Simulated plant (sim_host/plant/plant.c): host library libagvsim.a and its tests.
 # Included by the top Makefile; tests/plant/ is outside the generic
 # tests/unit/test_*.c wildcard, so test_plant is built only by these rules.
 
-SIM_PLANT_SRC  := sim_host/plant.c
-SIM_PLANT_HDR  := sim_host/plant.h
+SIM_PLANT_SRC  := sim_host/plant/plant.c
+SIM_PLANT_HDR  := sim_host/plant/plant.h
 SIM_PLANT_TEST := tests/plant/test_plant.c
 SIM_CFLAGS     := -Isim_host
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The main job (make demo), run inside sim_host/with-vcan: the firmware in host
+# The main job (make demo), run inside sim_host/vcan/with-vcan: the firmware in host
 # simulation on vcan0, in real time, driven over CAN through the paper's
 # turning scenario by agvctl. Records the bus (candump -L), the decoded
 # telemetry, the simulator's log with the plant's truth, and draws plots.

@@ -9,7 +9,7 @@ docs/paper-reproduction.md.
   paper.py all     --sim ... --out ... --figdir ... --doc ...
 
 Every number the doc shows in a table comes from here, computed from the
-CSV logs (agv_sim --log), include/agv/params.h and sim_host/plant.c; the doc
+CSV logs (agv_sim --log), include/agv/params.h and sim_host/plant/plant.c; the doc
 keeps its prose outside the <!-- BEGIN name --> ... <!-- END name -->
 markers this script rewrites. tests/paper/test_paper.py recomputes the
 tables independently and checks the data against physics.
@@ -31,7 +31,7 @@ sys.path.insert(0, HERE)
 # ---- the runs ---------------------------------------------------------------------
 
 # agv_sim's in-process host sends ENABLE at t = 0.05 s and starts the
-# scenario one command period (20 ms) later (sim_host/agv_sim.c); the
+# scenario one command period (20 ms) later (sim_host/agv_sim/main.c); the
 # analysis uses scenario time t - 0.07 s. tests/paper checks it against the
 # logged commands.
 SCENARIO_START_S = 0.07
@@ -553,7 +553,7 @@ def section_params(params, plant, M):
             name, sym, p["unit"], enum_text(p, "paper"), src_p, enum_text(p, "default"),
             src_d if src_d is not None else src_p))
     out.append("")
-    out.append("Plant-only values (`sim_host/plant.c`, both presets):")
+    out.append("Plant-only values (`sim_host/plant/plant.c`, both presets):")
     out.append("")
     out.append("| value | symbol | unit | | source |")
     out.append("|---|---|---|---|---|")

@@ -283,7 +283,7 @@ def write_doc(H, doc, figs, lp):
     w("")
     w("Every figure here is measured by `build/host/speedloop`, which runs the firmware's own "
       "`agv_control_step()` (configuration from the parameter table) against the simulated plant "
-      "(`sim_host/plant.c`, double precision) at the control rate: each tick the controller reads "
+      "(`sim_host/plant/plant.c`, double precision) at the control rate: each tick the controller reads "
       "the plant's latched sensors at t_k (16-bit encoder counter, 4096 counts per motor rev x 24, "
       f"current samples with {R['ours']['noise_a']:g} A rms noise, "
       "supply) and its duty drives the H-bridges over [t_k, t_k + dt). Responses are judged on the "

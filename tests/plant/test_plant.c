@@ -1,5 +1,5 @@
 /*
- * Tests of the simulated plant (sim_host/plant.c) against independent truth:
+ * Tests of the simulated plant (sim_host/plant/plant.c) against independent truth:
  * closed-form solutions of the linear motor model (2x2 matrix exponential
  * from its eigenvalues), hand-solved steady states, conservation laws,
  * Newton's second law, and hand-computed encoder vectors.
@@ -11,7 +11,7 @@
 #include <string.h>
 #include <time.h>
 
-#include "plant.h"
+#include "plant/plant.h"
 
 static const double PI = 3.14159265358979323846;
 

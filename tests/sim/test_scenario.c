@@ -1,5 +1,5 @@
 /*
- * Tests of sim_host/scenario.c against the closed forms of model-facts.md
+ * Tests of sim_host/scenario/scenario.c against the closed forms of model-facts.md
  * ("Turning scenario") and independent integrations done here.
  */
 #include "support/test_support.h"
@@ -7,7 +7,7 @@
 #include <errno.h>
 #include <string.h>
 
-#include "scenario.h"
+#include "scenario/scenario.h"
 
 #define PI     3.14159265358979323846
 #define PSI_45 (PI / 4.0)

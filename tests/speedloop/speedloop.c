@@ -2,7 +2,7 @@
  * speedloop: the firmware's speed loop, closed around the simulated plant.
  *
  * Runs the real agv_control_step() (configuration from a parameter preset
- * plus overrides) against sim_host/plant.c at a chosen control rate. Each
+ * plus overrides) against sim_host/plant/plant.c at a chosen control rate. Each
  * tick: read the plant's latched sensors (encoder counts, noisy currents,
  * supply) at t_k, compute, drive the bridges with the duty over
  * [t_k, t_k + dt) while the plant integrates. Everything is judged on the
@@ -34,8 +34,8 @@
 
 #include "agv/control.h"
 #include "agv/params.h"
-#include "plant.h"
-#include "scenario.h"
+#include "plant/plant.h"
+#include "scenario/scenario.h"
 #include "support/step_metrics.h"
 
 #define MAX_OVERRIDES 32

@@ -4,8 +4,8 @@
 #   make test-speedloop     runs the asserted suite (speedloop check)
 #   make speedloop-report   regenerates docs/speed-loop.md and its figures
 
-SPEEDLOOP_SRC := tests/speedloop/speedloop.c sim_host/scenario.c tests/unit/support/step_metrics.c
-SPEEDLOOP_HDR := sim_host/plant.h sim_host/scenario.h tests/unit/support/step_metrics.h
+SPEEDLOOP_SRC := tests/speedloop/speedloop.c sim_host/scenario/scenario.c tests/unit/support/step_metrics.c
+SPEEDLOOP_HDR := sim_host/plant/plant.h sim_host/scenario/scenario.h tests/unit/support/step_metrics.h
 
 $(HOST)/speedloop: $(SPEEDLOOP_SRC) $(SPEEDLOOP_HDR) $(HOST)/libagvsim.a $(HOST)/libagvcore.a $(CORE_HDR)
 	$(CC) $(CFLAGS_HOST) -Isim_host -Itests/unit $(SPEEDLOOP_SRC) \

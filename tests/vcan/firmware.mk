@@ -2,5 +2,5 @@
 # has no CAN): one guest boot runs every firmware bus test.
 .PHONY: test-vcan-firmware
 test-vcan-firmware: $(HOST)/agv_sim $(HOST)/agvctl
-	@sim_host/with-vcan tests/vcan/run_firmware_suite.sh
+	@sim_host/vcan/with-vcan tests/vcan/run_firmware_suite.sh
 TEST_SUITES += test-vcan-firmware

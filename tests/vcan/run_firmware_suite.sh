@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Runs inside sim_host/with-vcan: the firmware (agv_sim) on vcan0, driven by
+# Runs inside sim_host/vcan/with-vcan: the firmware (agv_sim) on vcan0, driven by
 # the Python/DBC host and by agvctl. The last line sums both.
 set -uo pipefail
 cd "$(dirname "$0")/../.."

@@ -3,7 +3,7 @@
 # peer: the exact bytes of its frames (CRC checked by an independent Python
 # implementation of CRC-8/SAE-J1850), node ids, timeouts and error messages.
 #
-# Run it directly: it re-invokes itself once inside sim_host/with-vcan (one
+# Run it directly: it re-invokes itself once inside sim_host/vcan/with-vcan (one
 # UML boot, ~4 s, when the host kernel has no vcan). Environment: AGVCTL
 # (default build/host/agvctl), PY (default /usr/bin/python3),
 # WITH_VCAN_IFACE (default vcan0). The last line is "N passed, M failed";
@@ -27,7 +27,7 @@ if [ "${AGVCTL_LOOPBACK_INNER:-0}" != 1 ]; then
     log=$(mktemp "${TMPDIR:-/tmp}/agvctl_loopback.XXXXXX")
     rc=0
     AGVCTL_LOOPBACK_INNER=1 AGVCTL=$agvctl PY=$py \
-        "$root/sim_host/with-vcan" bash "$root/tests/vcan/test_agvctl_loopback.sh" | tee "$log" || rc=$?
+        "$root/sim_host/vcan/with-vcan" bash "$root/tests/vcan/test_agvctl_loopback.sh" | tee "$log" || rc=$?
     last=$(tail -n 1 "$log")
     rm -f -- "$log"
     if ! [[ $last =~ ^[0-9]+\ passed,\ [0-9]+\ failed$ ]]; then

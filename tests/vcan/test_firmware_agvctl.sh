@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The firmware (agv_sim on vcan0) driven by agvctl, as an integrator would.
-# Runs inside sim_host/with-vcan (tests/vcan/run_firmware_suite.sh). The last
+# Runs inside sim_host/vcan/with-vcan (tests/vcan/run_firmware_suite.sh). The last
 # line is 'N passed, M failed'.
 set -uo pipefail
 cd "$(dirname "$0")/../.."

@@ -6,7 +6,7 @@ real time on vcan0. This test is an independent host: it builds every frame
 from docs/agv_can.dbc with canmatrix, computes CRCs and inverse kinematics
 itself, talks through python-can, and checks what the firmware does.
 
-Run inside sim_host/with-vcan with Debian's /usr/bin/python3. The last line
+Run inside sim_host/vcan/with-vcan with Debian's /usr/bin/python3. The last line
 is 'N passed, M failed'.
 """
 import argparse

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# Self-test for sim_host/with-vcan.  Each case is one with-vcan run (under
+# Self-test for sim_host/vcan/with-vcan.  Each case is one with-vcan run (under
 # UML each costs a ~3-4 s boot).  Exit status non-zero if any case failed;
 # the last line is "N passed, M failed".
 # shellcheck disable=SC2016  # the $vars in sh -c strings expand in the guest
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd -P)
-wv=$root/sim_host/with-vcan
+wv=$root/sim_host/vcan/with-vcan
 iface=${WITH_VCAN_IFACE:-vcan0}
 iface=${iface%% *}
 

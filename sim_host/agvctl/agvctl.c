@@ -12,7 +12,7 @@
  * message type less than the command timeout apart may be rejected as
  * "repeated" or "counter jump" - use --rate/--duration or drive instead.
  *
- * Only sim_host/socketcan.c talks to the kernel; this file sees frames.
+ * Only sim_host/board/socketcan.c talks to the kernel; this file sees frames.
  */
 #include <errno.h>
 #include <math.h>
@@ -29,8 +29,8 @@
 #include "agv/can_protocol.h"
 #include "agv/node.h"
 #include "agv/params.h"
-#include "scenario.h"
-#include "socketcan.h"
+#include "scenario/scenario.h"
+#include "board/socketcan.h"
 
 /* ---- exit codes (also in usage()) ----------------------------------------- */
 enum {
@@ -445,14 +445,14 @@ static int bus_open(bus_t *b, const opts_t *o)
     b->ctr_mode = c0;
     b->ctr_twist = c0;
     b->ctr_wheel = c0;
-    const int r = agv_sc_open(o->iface, &b->fd);
+    const int r = socketcan_open(o->iface, &b->fd);
     if (r == 0) {
         return EX_OK;
     }
     switch (r) {
     case -ENODEV:
         errmsg("no such network interface '%s' (real CAN: check the adapter and 'ip link'; "
-               "virtual: sim_host/with-vcan, or 'ip link add dev %s type vcan')",
+               "virtual: sim_host/vcan/with-vcan, or 'ip link add dev %s type vcan')",
                o->iface, o->iface);
         break;
     case -EMEDIUMTYPE:
@@ -463,7 +463,7 @@ static int bus_open(bus_t *b, const opts_t *o)
                "'type can bitrate 500000')", o->iface, o->iface);
         break;
     case -EAFNOSUPPORT:
-        errmsg("this kernel has no SocketCAN (CAN_RAW) support; run under sim_host/with-vcan "
+        errmsg("this kernel has no SocketCAN (CAN_RAW) support; run under sim_host/vcan/with-vcan "
                "or load the can and can_raw modules");
         break;
     case -EACCES:
@@ -480,15 +480,15 @@ static int bus_open(bus_t *b, const opts_t *o)
     return EX_IFACE;
 }
 
-static void bus_event(bus_t *b, const agv_sc_event_t *ev)
+static void bus_event(bus_t *b, const socketcan_event_t *ev)
 {
     b->n_events++;
-    if ((ev->flags & AGV_SC_EV_BUS_OFF) != 0u) {
+    if ((ev->flags & SOCKETCAN_EV_BUS_OFF) != 0u) {
         b->bus_off = true;
     }
     if (ev->flags != b->last_ev_flags) { /* report changes, not floods */
         char buf[160];
-        errmsg("CAN controller of %s reports: %s", b->iface, agv_sc_event_str(ev, buf, sizeof buf));
+        errmsg("CAN controller of %s reports: %s", b->iface, socketcan_event_str(ev, buf, sizeof buf));
         b->last_ev_flags = ev->flags;
     }
 }
@@ -505,7 +505,7 @@ static void bus_off_message(const bus_t *b)
  * or the first non-zero value of the callback. */
 static int bus_pump(bus_t *b, int timeout_ms, rx_fn cb, void *ctx)
 {
-    const int w = agv_sc_wait(b->fd, timeout_ms);
+    const int w = socketcan_wait(b->fd, timeout_ms);
     if (w == -EINTR || w == 0) {
         return EX_OK;
     }
@@ -515,9 +515,9 @@ static int bus_pump(bus_t *b, int timeout_ms, rx_fn cb, void *ctx)
     }
     for (int n = 0; n < 4096; n++) {
         agv_can_frame_t f;
-        agv_sc_event_t ev;
+        socketcan_event_t ev;
         uint64_t ts = 0u;
-        const int r = agv_sc_recv(b->fd, &f, &ev, &ts);
+        const int r = socketcan_recv(b->fd, &f, &ev, &ts);
         if (r == -EAGAIN) {
             break;
         }
@@ -529,9 +529,9 @@ static int bus_pump(bus_t *b, int timeout_ms, rx_fn cb, void *ctx)
             errmsg("receiving on %s: %s", b->iface, strerror(-r));
             return EX_BUS;
         }
-        if (r == AGV_SC_RX_EVENT) {
+        if (r == SOCKETCAN_RX_EVENT) {
             bus_event(b, &ev);
-        } else if (r == AGV_SC_RX_DATA && cb != NULL) {
+        } else if (r == SOCKETCAN_RX_DATA && cb != NULL) {
             const int c = cb(ctx, &f, ts);
             if (c != 0) {
                 return c;
@@ -550,7 +550,7 @@ static int bus_send(bus_t *b, const agv_can_frame_t *f, const char *what)
 {
     const uint64_t give_up = mono_ns() + SEND_RETRY_MS * 1000000ull;
     for (;;) {
-        const int r = agv_sc_send(b->fd, f);
+        const int r = socketcan_send(b->fd, f);
         if (r == 0) {
             return EX_OK;
         }
@@ -580,8 +580,8 @@ static int bus_send(bus_t *b, const agv_can_frame_t *f, const char *what)
  * error event it held. */
 static int bus_drain(bus_t *b)
 {
-    agv_sc_event_t ev = { 0u, 0u, 0u };
-    const int r = agv_sc_drain(b->fd, &ev);
+    socketcan_event_t ev = { 0u, 0u, 0u };
+    const int r = socketcan_drain(b->fd, &ev);
     if (r < 0) {
         errmsg("reading %s: %s", b->iface, r == -ENETDOWN ? "interface went down" : strerror(-r));
         return EX_BUS;
@@ -599,7 +599,7 @@ static int bus_drain(bus_t *b)
 /* No data frames: only error events reach the socket. */
 static void bus_filter_none(bus_t *b)
 {
-    (void)agv_sc_set_filters(b->fd, NULL, NULL, 0u);
+    (void)socketcan_set_filters(b->fd, NULL, NULL, 0u);
     (void)bus_drain(b);
 }
 
@@ -608,7 +608,7 @@ static int bus_filter_node(bus_t *b, bool all_nodes)
 {
     const uint16_t match = (uint16_t)(all_nodes ? 0x070u : (0x070u | b->node));
     const uint16_t mask = (uint16_t)(all_nodes ? 0x070u : 0x077u);
-    const int r = agv_sc_set_filters(b->fd, &match, &mask, 1u);
+    const int r = socketcan_set_filters(b->fd, &match, &mask, 1u);
     if (r < 0) {
         errmsg("setting receive filters on %s: %s", b->iface, strerror(-r));
         return EX_BUS;
@@ -679,7 +679,7 @@ static int cmd_mode(const opts_t *o, agv_can_mode_t mode)
         printf("node %u: MODE_CMD %s sent (id 0x%03X)\n", b.node, NAME_OF(k_mode_names, mode),
                f.id);
     }
-    agv_sc_close(b.fd);
+    socketcan_close(b.fd);
     return e;
 }
 
@@ -841,7 +841,7 @@ static int cmd_constant(const opts_t *o, bool wheels)
         printf("node %u: %u %s frames at %g Hz over %.2f s (zero command last)%s\n", b.node,
                st.frames, what, rate, st.elapsed_s, e == EX_INTR ? ", interrupted" : "");
     }
-    agv_sc_close(b.fd);
+    socketcan_close(b.fd);
     return e;
 }
 
@@ -935,7 +935,7 @@ static int param_transaction(bus_t *b, agv_can_param_op_t op, uint16_t param, fl
     const uint16_t mask = 0x7FFu;
     /* filter before sending: the answer cannot be missed; anything queued
      * before is older than the request and dropped */
-    int e = agv_sc_set_filters(b->fd, &rsp_id, &mask, 1u);
+    int e = socketcan_set_filters(b->fd, &rsp_id, &mask, 1u);
     if (e < 0) {
         errmsg("setting receive filters on %s: %s", b->iface, strerror(-e));
         return EX_BUS;
@@ -1041,7 +1041,7 @@ static int cmd_get_set(const opts_t *o, bool set)
     if (e == EX_OK) {
         print_param(d, id, rsp.value);
     }
-    agv_sc_close(b.fd);
+    socketcan_close(b.fd);
     return e;
 }
 
@@ -1064,7 +1064,7 @@ static int cmd_store(const opts_t *o, agv_can_param_op_t op)
     if (e == EX_OK) {
         printf("node %u: %s ok\n", b.node, o->cmd);
     }
-    agv_sc_close(b.fd);
+    socketcan_close(b.fd);
     return e;
 }
 
@@ -1336,7 +1336,7 @@ static int cmd_monitor(const opts_t *o)
         return e;
     }
     if ((e = bus_filter_node(&b, (o->given & O_ALL_NODES) != 0u)) != EX_OK) {
-        agv_sc_close(b.fd);
+        socketcan_close(b.fd);
         return e;
     }
     if (o->csv != NULL) {
@@ -1344,7 +1344,7 @@ static int cmd_monitor(const opts_t *o)
         m.csv = fopen(o->csv, "w");
         if (m.csv == NULL) {
             errmsg("monitor: cannot write '%s': %s", o->csv, strerror(errno));
-            agv_sc_close(b.fd);
+            socketcan_close(b.fd);
             return EX_FILE;
         }
         csv_header(&m);
@@ -1389,7 +1389,7 @@ static int cmd_monitor(const opts_t *o)
         }
     }
     fprintf(stderr, "%s\n", b.n_events != 0u ? ", bus error events seen" : "");
-    agv_sc_close(b.fd);
+    socketcan_close(b.fd);
     return e;
 }
 
@@ -1502,7 +1502,7 @@ static int cmd_drive(const opts_t *o)
         return e;
     }
     if ((e = bus_filter_node(&b, false)) != EX_OK) {
-        agv_sc_close(b.fd);
+        socketcan_close(b.fd);
         return e;
     }
     install_signals();
@@ -1561,7 +1561,7 @@ static int cmd_drive(const opts_t *o)
     } else if (e == EX_INTR) {
         errmsg("drive interrupted; zero twist and MODE disable sent");
     }
-    agv_sc_close(b.fd);
+    socketcan_close(b.fd);
     return e;
 }
 
@@ -1644,7 +1644,7 @@ static int cmd_send_raw(const opts_t *o)
         }
         putchar('\n');
     }
-    agv_sc_close(b.fd);
+    socketcan_close(b.fd);
     return e;
 }
 

@@ -1,7 +1,7 @@
 /*
- * Motion scenarios as pure functions of time. See sim_host/scenario.h.
+ * Motion scenarios as pure functions of time. See sim_host/scenario/scenario.h.
  */
-#include "scenario.h"
+#include "scenario/scenario.h"
 
 #include <errno.h>
 #include <math.h>

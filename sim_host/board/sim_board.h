@@ -1,6 +1,6 @@
 /*
  * The simulated wheel-controller board: the host implementation of
- * hal/agv_hal.h (sim_host/hal_sim.c) plus the controls a simulator needs
+ * hal/agv_hal.h (sim_host/board/sim_board.c) plus the controls a simulator needs
  * around it. The firmware application links against the HAL functions and
  * cannot tell it is not on the board; agv_sim configures the board, then
  * calls agv_app_main().
@@ -11,7 +11,7 @@
  * the loop runs as fast as the host allows and is deterministic; in real
  * time each tick is additionally paced to an absolute wall-clock deadline.
  *
- * CAN: either a SocketCAN interface (sim_host/socketcan.c) or an in-process
+ * CAN: either a SocketCAN interface (sim_host/board/socketcan.c) or an in-process
  * bus where the simulator injects frames and observes what the node sends.
  */
 #ifndef SIM_BOARD_H
@@ -21,7 +21,7 @@
 #include <stdint.h>
 
 #include "agv/can_frame.h"
-#include "plant.h"
+#include "plant/plant.h"
 
 /* Fault injection on the board's CAN controller and storage. */
 typedef struct {

@@ -10,8 +10,8 @@
 #include <time.h>
 
 #include "agv_hal.h"
-#include "sim_board.h"
-#include "socketcan.h"
+#include "board/sim_board.h"
+#include "board/socketcan.h"
 
 #define RX_QUEUE_LEN 256u            /* power of two */
 #define NV_SLOT_BYTES 16384u         /* like one 16 KiB flash sector */
@@ -134,7 +134,7 @@ int sim_board_configure(const sim_board_config_t *cfg)
         memcpy(board.nv[0], cfg->nv_initial, cfg->nv_initial_len);
     }
     if (cfg->can_iface != NULL) {
-        const int rc = agv_sc_open(cfg->can_iface, &board.fd);
+        const int rc = socketcan_open(cfg->can_iface, &board.fd);
         if (rc != 0) {
             fprintf(stderr, "agv_sim: cannot open CAN interface %s: %s\n", cfg->can_iface,
                     strerror(-rc));
@@ -183,7 +183,7 @@ int sim_board_inject_rx(const agv_can_frame_t *frame)
 int sim_board_host_send(const agv_can_frame_t *frame)
 {
     if (board.fd >= 0) {
-        (void)agv_sc_send(board.fd, frame); /* let other bus users see it */
+        (void)socketcan_send(board.fd, frame); /* let other bus users see it */
     }
     return sim_board_inject_rx(frame);
 }
@@ -205,7 +205,7 @@ void sim_board_stats(sim_board_stats_t *stats)
 void sim_board_shutdown(void)
 {
     if (board.fd >= 0) {
-        agv_sc_close(board.fd);
+        socketcan_close(board.fd);
         board.fd = -1;
     }
 }
@@ -262,21 +262,21 @@ static void pace_real_time(void)
 }
 
 /* A real CAN interface reports its controller state in error frames. */
-static void apply_bus_event(const agv_sc_event_t *ev)
+static void apply_bus_event(const socketcan_event_t *ev)
 {
     agv_can_status_t *st = &board.can_status;
-    if (ev->flags & AGV_SC_EV_COUNTERS) {
+    if (ev->flags & SOCKETCAN_EV_COUNTERS) {
         st->tec = ev->tx_errors;
         st->rec = ev->rx_errors;
     }
-    if (ev->flags & AGV_SC_EV_BUS_OFF) {
+    if (ev->flags & SOCKETCAN_EV_BUS_OFF) {
         st->state = AGV_CAN_BUS_OFF;
         st->bus_off_count++;
-    } else if (ev->flags & AGV_SC_EV_ERROR_PASSIVE) {
+    } else if (ev->flags & SOCKETCAN_EV_ERROR_PASSIVE) {
         st->state = AGV_CAN_ERROR_PASSIVE;
-    } else if (ev->flags & AGV_SC_EV_ERROR_WARNING) {
+    } else if (ev->flags & SOCKETCAN_EV_ERROR_WARNING) {
         st->state = AGV_CAN_ERROR_WARNING;
-    } else if (ev->flags & (AGV_SC_EV_ERROR_ACTIVE | AGV_SC_EV_RESTARTED)) {
+    } else if (ev->flags & (SOCKETCAN_EV_ERROR_ACTIVE | SOCKETCAN_EV_RESTARTED)) {
         st->state = AGV_CAN_ERROR_ACTIVE;
     }
 }
@@ -288,14 +288,14 @@ static void poll_socket(void)
     }
     for (unsigned k = 0; k < SOCKET_RX_PER_TICK; k++) {
         agv_can_frame_t f;
-        agv_sc_event_t ev;
-        const int rc = agv_sc_recv(board.fd, &f, &ev, NULL);
+        socketcan_event_t ev;
+        const int rc = socketcan_recv(board.fd, &f, &ev, NULL);
         if (rc == 1) {
             if (filters_pass(f.id) && board.observer != NULL) {
                 board.observer(board.observer_ctx, now_s(), &f, true);
             }
             (void)sim_board_inject_rx(&f);
-        } else if (rc == AGV_SC_RX_EVENT) {
+        } else if (rc == SOCKETCAN_RX_EVENT) {
             apply_bus_event(&ev);
         } else if (rc < 0) {
             return; /* -EAGAIN: drained; other errors: try again next tick */
@@ -396,7 +396,7 @@ int hal_can_set_filters(const agv_can_filter_t *filters, size_t count)
             match[k] = filters[k].match;
             mask[k] = filters[k].mask;
         }
-        (void)agv_sc_set_filters(board.fd, match, mask, count);
+        (void)socketcan_set_filters(board.fd, match, mask, count);
     }
     return 0;
 }
@@ -410,7 +410,7 @@ int hal_can_send(const agv_can_frame_t *frame)
         return -ENETDOWN;
     }
     if (board.fd >= 0) {
-        const int rc = agv_sc_send(board.fd, frame);
+        const int rc = socketcan_send(board.fd, frame);
         if (rc == -EAGAIN) {
             board.can_status.tx_dropped++;
             return rc;

@@ -13,7 +13,7 @@
 #include <stdio.h>
 
 #include "agv/can_frame.h"
-#include "plant.h"
+#include "plant/plant.h"
 
 typedef struct {
     FILE *file;

@@ -1,7 +1,7 @@
 /*
  * Simulated plant: see plant.h for the model. Host-only, double precision.
  */
-#include "plant.h"
+#include "plant/plant.h"
 
 #include <errno.h>
 #include <math.h>

@@ -20,10 +20,10 @@
 #include "agv/can_protocol.h"
 #include "agv/param_store.h"
 #include "agv/params.h"
-#include "plant.h"
-#include "scenario.h"
-#include "sim_board.h"
-#include "sim_log.h"
+#include "plant/plant.h"
+#include "scenario/scenario.h"
+#include "board/sim_board.h"
+#include "agv_sim/sim_log.h"
 
 #define COMMAND_PERIOD_S 0.02 /* a typical host sends twists at 50 Hz */
 #define MAX_PLANT_FAULTS 16

@@ -1,8 +1,8 @@
 /*
  * Linux SocketCAN adapter: the one file that includes the Linux CAN and
- * socket headers. See sim_host/socketcan.h for the contract.
+ * socket headers. See sim_host/board/socketcan.h for the contract.
  */
-#include "socketcan.h"
+#include "board/socketcan.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -26,7 +26,7 @@
 #define ARPHRD_CAN 280 /* linux/if_arp.h; glibc's net/if_arp.h may lack it */
 #endif
 
-/* Skipped frames read per agv_sc_recv call before it returns (bounds the
+/* Skipped frames read per socketcan_recv call before it returns (bounds the
  * work of one call when someone floods the bus with extended frames). */
 #define SKIP_LIMIT 32
 #define FILTER_MAX 512 /* CAN_RAW_FILTER_MAX */
@@ -43,7 +43,7 @@ static int neg_errno(void)
     return errno != 0 ? -errno : -EIO;
 }
 
-int agv_sc_open(const char *iface, int *fd)
+int socketcan_open(const char *iface, int *fd)
 {
     if (iface == NULL || fd == NULL || iface[0] == '\0' || strlen(iface) >= IFNAMSIZ) {
         return -EINVAL;
@@ -114,7 +114,7 @@ fail:
     return rc;
 }
 
-int agv_sc_set_filters(int fd, const uint16_t *match, const uint16_t *mask, size_t n)
+int socketcan_set_filters(int fd, const uint16_t *match, const uint16_t *mask, size_t n)
 {
     if (fd < 0 || n > FILTER_MAX || (n > 0u && (match == NULL || mask == NULL))) {
         return -EINVAL;
@@ -136,7 +136,7 @@ int agv_sc_set_filters(int fd, const uint16_t *match, const uint16_t *mask, size
     return 0;
 }
 
-int agv_sc_send(int fd, const agv_can_frame_t *f)
+int socketcan_send(int fd, const agv_can_frame_t *f)
 {
     if (fd < 0 || f == NULL || f->id > CAN_SFF_MASK || f->dlc > CAN_MAX_DLEN) {
         return -EINVAL;
@@ -168,60 +168,60 @@ int agv_sc_send(int fd, const agv_can_frame_t *f)
     }
 }
 
-static void decode_error_frame(const struct can_frame *cf, agv_sc_event_t *ev)
+static void decode_error_frame(const struct can_frame *cf, socketcan_event_t *ev)
 {
     const canid_t cls = cf->can_id & CAN_ERR_MASK;
     uint32_t fl = 0u;
     if ((cls & CAN_ERR_BUSOFF) != 0u) {
-        fl |= AGV_SC_EV_BUS_OFF;
+        fl |= SOCKETCAN_EV_BUS_OFF;
     }
     if ((cls & CAN_ERR_RESTARTED) != 0u) {
-        fl |= AGV_SC_EV_RESTARTED;
+        fl |= SOCKETCAN_EV_RESTARTED;
     }
     if ((cls & CAN_ERR_TX_TIMEOUT) != 0u) {
-        fl |= AGV_SC_EV_TX_TIMEOUT;
+        fl |= SOCKETCAN_EV_TX_TIMEOUT;
     }
     if ((cls & CAN_ERR_ACK) != 0u) {
-        fl |= AGV_SC_EV_NO_ACK;
+        fl |= SOCKETCAN_EV_NO_ACK;
     }
     if ((cls & CAN_ERR_CRTL) != 0u && cf->can_dlc >= 2u) {
         const uint8_t c = cf->data[1];
         if ((c & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)) != 0u) {
-            fl |= AGV_SC_EV_ERROR_PASSIVE;
+            fl |= SOCKETCAN_EV_ERROR_PASSIVE;
         }
         if ((c & (CAN_ERR_CRTL_RX_WARNING | CAN_ERR_CRTL_TX_WARNING)) != 0u) {
-            fl |= AGV_SC_EV_ERROR_WARNING;
+            fl |= SOCKETCAN_EV_ERROR_WARNING;
         }
         if ((c & CAN_ERR_CRTL_ACTIVE) != 0u) {
-            fl |= AGV_SC_EV_ERROR_ACTIVE;
+            fl |= SOCKETCAN_EV_ERROR_ACTIVE;
         }
         if ((c & CAN_ERR_CRTL_RX_OVERFLOW) != 0u) {
-            fl |= AGV_SC_EV_RX_OVERFLOW;
+            fl |= SOCKETCAN_EV_RX_OVERFLOW;
         }
         if ((c & CAN_ERR_CRTL_TX_OVERFLOW) != 0u) {
-            fl |= AGV_SC_EV_TX_OVERFLOW;
+            fl |= SOCKETCAN_EV_TX_OVERFLOW;
         }
     }
     if ((cls & ~(canid_t)(CAN_ERR_BUSOFF | CAN_ERR_RESTARTED | CAN_ERR_TX_TIMEOUT | CAN_ERR_ACK |
                           CAN_ERR_CRTL | CAN_ERR_CNT)) != 0u) {
-        fl |= AGV_SC_EV_OTHER;
+        fl |= SOCKETCAN_EV_OTHER;
     }
     ev->tx_errors = 0u;
     ev->rx_errors = 0u;
     /* Drivers fill data[6]/data[7] with TEC/REC; CAN_ERR_CNT says so
      * explicitly on newer kernels. */
     if (((cls & CAN_ERR_CNT) != 0u || (cls & CAN_ERR_CRTL) != 0u) && cf->can_dlc == 8u) {
-        fl |= AGV_SC_EV_COUNTERS;
+        fl |= SOCKETCAN_EV_COUNTERS;
         ev->tx_errors = cf->data[6];
         ev->rx_errors = cf->data[7];
     }
     if (fl == 0u) {
-        fl = AGV_SC_EV_OTHER; /* e.g. CRTL with an unspecified status */
+        fl = SOCKETCAN_EV_OTHER; /* e.g. CRTL with an unspecified status */
     }
     ev->flags = fl;
 }
 
-int agv_sc_recv(int fd, agv_can_frame_t *f, agv_sc_event_t *ev, uint64_t *timestamp_ns)
+int socketcan_recv(int fd, agv_can_frame_t *f, socketcan_event_t *ev, uint64_t *timestamp_ns)
 {
     if (fd < 0) {
         return -EINVAL;
@@ -270,12 +270,12 @@ int agv_sc_recv(int fd, agv_can_frame_t *f, agv_sc_event_t *ev, uint64_t *timest
         }
 
         if (is_err) {
-            agv_sc_event_t e;
+            socketcan_event_t e;
             decode_error_frame(&c, &e);
             if (ev != NULL) {
                 *ev = e;
             }
-            return AGV_SC_RX_EVENT;
+            return SOCKETCAN_RX_EVENT;
         }
         if (f != NULL) {
             f->id = (uint16_t)(c.can_id & CAN_SFF_MASK);
@@ -283,27 +283,27 @@ int agv_sc_recv(int fd, agv_can_frame_t *f, agv_sc_event_t *ev, uint64_t *timest
             memset(f->data, 0, sizeof f->data);
             memcpy(f->data, c.data, c.can_dlc);
         }
-        return AGV_SC_RX_DATA;
+        return SOCKETCAN_RX_DATA;
     }
-    return AGV_SC_RX_SKIPPED;
+    return SOCKETCAN_RX_SKIPPED;
 }
 
-int agv_sc_drain(int fd, agv_sc_event_t *ev)
+int socketcan_drain(int fd, socketcan_event_t *ev)
 {
     if (fd < 0) {
         return -EINVAL;
     }
     int n = 0;
     while (n < 65536) {
-        agv_sc_event_t e;
-        const int r = agv_sc_recv(fd, NULL, &e, NULL);
+        socketcan_event_t e;
+        const int r = socketcan_recv(fd, NULL, &e, NULL);
         if (r == -EAGAIN) {
             break;
         }
         if (r < 0) {
             return r;
         }
-        if (r == AGV_SC_RX_EVENT && ev != NULL) {
+        if (r == SOCKETCAN_RX_EVENT && ev != NULL) {
             ev->flags |= e.flags;
             ev->tx_errors = e.tx_errors;
             ev->rx_errors = e.rx_errors;
@@ -313,7 +313,7 @@ int agv_sc_drain(int fd, agv_sc_event_t *ev)
     return n;
 }
 
-int agv_sc_wait(int fd, int timeout_ms)
+int socketcan_wait(int fd, int timeout_ms)
 {
     if (fd < 0) {
         return -EINVAL;
@@ -330,22 +330,22 @@ int agv_sc_wait(int fd, int timeout_ms)
     return r > 0 ? 1 : 0;
 }
 
-char *agv_sc_event_str(const agv_sc_event_t *ev, char *buf, size_t n)
+char *socketcan_event_str(const socketcan_event_t *ev, char *buf, size_t n)
 {
     static const struct {
         uint32_t bit;
         const char *name;
     } k_names[] = {
-        { AGV_SC_EV_BUS_OFF, "bus-off" },
-        { AGV_SC_EV_ERROR_PASSIVE, "error-passive" },
-        { AGV_SC_EV_ERROR_WARNING, "error-warning" },
-        { AGV_SC_EV_ERROR_ACTIVE, "back to error-active" },
-        { AGV_SC_EV_RESTARTED, "controller restarted" },
-        { AGV_SC_EV_RX_OVERFLOW, "controller rx overflow" },
-        { AGV_SC_EV_TX_OVERFLOW, "controller tx overflow" },
-        { AGV_SC_EV_TX_TIMEOUT, "tx timeout" },
-        { AGV_SC_EV_NO_ACK, "no ACK" },
-        { AGV_SC_EV_OTHER, "other bus error" },
+        { SOCKETCAN_EV_BUS_OFF, "bus-off" },
+        { SOCKETCAN_EV_ERROR_PASSIVE, "error-passive" },
+        { SOCKETCAN_EV_ERROR_WARNING, "error-warning" },
+        { SOCKETCAN_EV_ERROR_ACTIVE, "back to error-active" },
+        { SOCKETCAN_EV_RESTARTED, "controller restarted" },
+        { SOCKETCAN_EV_RX_OVERFLOW, "controller rx overflow" },
+        { SOCKETCAN_EV_TX_OVERFLOW, "controller tx overflow" },
+        { SOCKETCAN_EV_TX_TIMEOUT, "tx timeout" },
+        { SOCKETCAN_EV_NO_ACK, "no ACK" },
+        { SOCKETCAN_EV_OTHER, "other bus error" },
     };
     if (buf == NULL || n == 0u) {
         return buf;
@@ -362,14 +362,14 @@ char *agv_sc_event_str(const agv_sc_event_t *ev, char *buf, size_t n)
             len = w > 0 ? len + (size_t)w : len;
         }
     }
-    if ((ev->flags & AGV_SC_EV_COUNTERS) != 0u && len < n) {
+    if ((ev->flags & SOCKETCAN_EV_COUNTERS) != 0u && len < n) {
         (void)snprintf(buf + len, n - len, "%sTEC=%u REC=%u", len > 0u ? ", " : "",
                        (unsigned)ev->tx_errors, (unsigned)ev->rx_errors);
     }
     return buf;
 }
 
-void agv_sc_close(int fd)
+void socketcan_close(int fd)
 {
     if (fd >= 0) {
         close(fd);

@@ -1,5 +1,5 @@
 /* CSV log of a simulation run (see sim_log.h). */
-#include "sim_log.h"
+#include "agv_sim/sim_log.h"
 
 #include <errno.h>
 #include <string.h>

@@ -1,6 +1,6 @@
 #!/bin/bash
 # uml-init.sh - PID 1 inside the User-Mode Linux guest started by
-# sim_host/with-vcan.  Not meant to be run by hand.
+# sim_host/vcan/with-vcan.  Not meant to be run by hand.
 #
 # The guest's root is the host filesystem (hostfs on /), so the job
 # directory written by with-vcan is visible here at the same path.  It holds:
