@@ -1,10 +1,22 @@
-# MHeLFAGV wheel-controller firmware: host build, tests, target build.
-# `make` builds the host library, tools and tests; `make test` runs every test.
+# MHeLFAGV wheel-controller firmware: host build, tests, board image.
+#
+#   make            the host libraries, agv_sim, agvctl and every host test program
+#   make test       every test suite (TEST_SUITES, collected by tests/tests.mk)
+#   make demo       the main job: the firmware on vcan0, driven over CAN (README)
+#   make help       every target with one line on what it does
+#
+# The build has one fragment per room, included explicitly in dependency order:
+#   src/core.mk                 the pure core: libagvcore.a, the Cortex-M4F check
+#   sim_host/sim_host.mk        the simulated plant and board, agv_sim, agvctl, make demo
+#   sim_host/tools/docs.mk      generated docs and figures (make paper, make docs)
+#   hal/stm32f405/firmware.mk   the board image (make firmware, make flash)
+#   tests/tests.mk              the test suites (each in its own tests/<suite>/ fragment)
+# Every host C file is compiled by one object rule per flavour (host, asan) with
+# -MMD dependencies; every host program and library is made by one macro below.
 
 BUILD      := build
 HOST       := $(BUILD)/host
 ASAN       := $(BUILD)/asan
-ARMCHK     := $(BUILD)/arm-check
 
 CC         ?= cc
 ARM_CC     := arm-none-eabi-gcc
@@ -14,73 +26,84 @@ WARN       := -Wall -Wextra -Wpedantic -Wshadow -Wdouble-promotion -Wfloat-conve
               -Wstrict-prototypes -Wmissing-prototypes -Wundef -Wcast-align -Werror
 STD        := -std=c11 -D_DEFAULT_SOURCE
 FP         := -fno-math-errno
-CFLAGS_HOST:= $(STD) $(WARN) $(FP) -O2 -g -Iinclude -Ihal
-CFLAGS_ASAN:= $(STD) $(WARN) $(FP) -O1 -g -fno-omit-frame-pointer \
-              -fsanitize=address,undefined -fno-sanitize-recover=all -Iinclude -Ihal
+DEPFLAGS   := -MMD -MP
+CFLAGS_host:= $(STD) $(WARN) $(FP) -O2 -g
+CFLAGS_asan:= $(STD) $(WARN) $(FP) -O1 -g -fno-omit-frame-pointer \
+              -fsanitize=address,undefined -fno-sanitize-recover=all
 ARM_FLAGS  := -mthumb -mcpu=cortex-m4 -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 CFLAGS_ARM := $(STD) $(WARN) $(FP) $(ARM_FLAGS) -Os -ffunction-sections -fdata-sections \
               -fno-tree-loop-distribute-patterns -Iinclude -Ihal
 
-# The pure control core: every .c in src/ (no HAL, no OS).
-CORE_SRC   := $(wildcard src/*.c)
-CORE_HDR   := $(wildcard include/agv/*.h) $(wildcard hal/*.h)
-UNIT_SRC   := $(wildcard tests/unit/test_*.c)
-SUPPORT_SRC:= $(wildcard tests/unit/support/*.c)
+# Include folders by room: the core sees only its own headers and the HAL's;
+# host code also sees sim_host/ (its includes are relative to it); tests
+# also see their support code.
+INC_core   := -Iinclude -Ihal
+INC_sim    := $(INC_core) -Isim_host
+INC_tests  := $(INC_sim) -Itests/unit
 
-HOST_OBJ   := $(CORE_SRC:src/%.c=$(HOST)/core/%.o)
-ASAN_OBJ   := $(CORE_SRC:src/%.c=$(ASAN)/core/%.o)
-ARM_OBJ    := $(CORE_SRC:src/%.c=$(ARMCHK)/%.o)
-UNIT_BIN   := $(UNIT_SRC:tests/unit/%.c=$(HOST)/tests/%)
-UNIT_ASAN  := $(UNIT_SRC:tests/unit/%.c=$(ASAN)/tests/%)
-
-.PHONY: all test test-unit test-asan arm-check bench setup clean demo
+.PHONY: all test help setup clean
 .DELETE_ON_ERROR:
 
-all: $(HOST)/libagvcore.a $(UNIT_BIN)
+all:
 
-# ---- host core library ---------------------------------------------------
-$(HOST)/core/%.o: src/%.c $(CORE_HDR) | $(HOST)/core
-	$(CC) $(CFLAGS_HOST) -c $< -o $@
-$(HOST)/libagvcore.a: $(HOST_OBJ)
-	$(AR) rcs $@ $^
+# ---- one way to build host code ------------------------------------------------
+# Object of source S in flavour F (host or asan): build/F/obj/S.o (+ .d).
+obj = $(patsubst %.c,$(BUILD)/$(1)/obj/%.o,$(2))
 
-$(ASAN)/core/%.o: src/%.c $(CORE_HDR) | $(ASAN)/core
-	$(CC) $(CFLAGS_ASAN) -c $< -o $@
-$(ASAN)/libagvcore.a: $(ASAN_OBJ)
-	$(AR) rcs $@ $^
+$(BUILD)/host/obj/%.o: %.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_host) $(INC) $(DEPFLAGS) -c $< -o $@
+$(BUILD)/asan/obj/%.o: %.c
+	@mkdir -p $(@D)
+	$(CC) $(CFLAGS_asan) $(INC) $(DEPFLAGS) -c $< -o $@
 
-# ---- unit tests (cmocka), plain and sanitized -----------------------------
-$(HOST)/tests/%: tests/unit/%.c $(SUPPORT_SRC) $(HOST)/libagvcore.a | $(HOST)/tests
-	$(CC) $(CFLAGS_HOST) -Itests/unit $< $(SUPPORT_SRC) $(HOST)/libagvcore.a -lcmocka -lm -o $@
-$(ASAN)/tests/%: tests/unit/%.c $(SUPPORT_SRC) $(ASAN)/libagvcore.a | $(ASAN)/tests
-	$(CC) $(CFLAGS_ASAN) -Itests/unit $< $(SUPPORT_SRC) $(ASAN)/libagvcore.a -lcmocka -lm -o $@
+# The include folders follow the source's room (pattern-specific).
+$(BUILD)/host/obj/src/%.o $(BUILD)/asan/obj/src/%.o: INC := $(INC_core)
+$(BUILD)/host/obj/sim_host/%.o $(BUILD)/asan/obj/sim_host/%.o: INC := $(INC_sim)
+$(BUILD)/host/obj/tests/%.o $(BUILD)/asan/obj/tests/%.o: INC := $(INC_tests)
 
-test-unit: $(UNIT_BIN)
-	@$(PY) tests/run_unit.py $(UNIT_BIN)
-test-asan: $(UNIT_ASAN)
-	@ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
-	  $(PY) tests/run_unit.py $(UNIT_ASAN)
+# $(call host_library,F,NAME,SOURCES): build/F/NAME (an archive).
+define host_library
+$(BUILD)/$(1)/$(2): $(call obj,$(1),$(3))
+	$$(AR) rcs $$@ $$^
+DEPFILES += $(patsubst %.o,%.d,$(call obj,$(1),$(3)))
+endef
 
-# ---- the core compiles warning-free for Cortex-M4F ------------------------
-$(ARMCHK)/%.o: src/%.c $(CORE_HDR) | $(ARMCHK)
-	$(ARM_CC) $(CFLAGS_ARM) -c $< -o $@
-arm-check: $(ARM_OBJ)
-	@echo "arm-check: $(words $(ARM_OBJ)) core objects built for Cortex-M4F without warnings"
+# $(call host_program,F,NAME,SOURCES,ARCHIVES,LDLIBS): build/F/NAME from the
+# sources' objects and the archives (archives after the objects that use them).
+define host_program
+$(BUILD)/$(1)/$(2): $(call obj,$(1),$(3)) $(4)
+	@mkdir -p $$(@D)
+	$$(CC) $$(CFLAGS_$(1)) $(call obj,$(1),$(3)) $(4) $(5) -o $$@
+DEPFILES += $(patsubst %.o,%.d,$(call obj,$(1),$(3)))
+endef
 
-# ---- set-up: installs the Debian packages the build and tests need ---------
+# ---- the rooms ---------------------------------------------------------------------
+TEST_SUITES :=
+include src/core.mk
+include sim_host/sim_host.mk
+include sim_host/tools/docs.mk
+include hal/stm32f405/firmware.mk
+include tests/tests.mk
+
+# ---- top-level targets ----------------------------------------------------------------
+## setup: install the Debian packages the build and the tests need (as root)
 setup:
 	@sim_host/tools/setup-deps
 
-# Component fragments (each owns its rules and appends its suites to TEST_SUITES).
-TEST_SUITES := test-unit test-asan arm-check
--include $(sort $(wildcard tests/*/*.mk sim_host/*.mk hal/*/*.mk))
-
+## test: run every test suite (after setup)
 test: setup
 	$(MAKE) --no-print-directory $(TEST_SUITES)
 	@echo "make test: all suites passed"
 
-$(HOST)/core $(ASAN)/core $(HOST)/tests $(ASAN)/tests $(ARMCHK):
-	@mkdir -p $@
+## help: this list
+help:
+	@sed -n 's/^## \([^:]*\): */  \1\t/p' $(MAKEFILE_LIST) | expand -t 26
+	@echo "  test suites (make test runs them all):"
+	@echo "$(TEST_SUITES)" | tr ' ' '\n' | sed 's/^/    /'
 
+## clean: remove build/ and out/
 clean:
 	rm -rf $(BUILD) out
+
+-include $(DEPFILES)

@@ -254,7 +254,7 @@ static int apply_mismatch(sim_plant_params_t *p, const char *spec)
     if (sscanf(spec, "%15[^=]=%lf", key, &f) != 2 || !(f > 0.0) || !isfinite(f)) {
         return -EINVAL;
     }
-    for (int i = 0; i < SIM_WHEELS; i++) {
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         sim_motor_params_t *m = &p->motor[i];
         if (strcmp(key, "R") == 0) m->resistance_ohm *= f;
         else if (strcmp(key, "L") == 0) m->inductance_h *= f;

@@ -342,8 +342,8 @@ int hal_wait_tick(void)
 
 void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS])
 {
-    double d[SIM_WHEELS];
-    for (int i = 0; i < SIM_WHEELS; i++) {
+    double d[AGV_WHEEL_COUNT];
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         d[i] = (double)duty[i];
     }
     sim_plant_set_bridges(&board.plant, mode, d);
@@ -356,9 +356,9 @@ void hal_encoder_read(uint32_t counts[AGV_HAL_WHEELS])
 
 int hal_analog_read(float current_a[AGV_HAL_WHEELS], float *supply_v)
 {
-    double i[SIM_WHEELS];
+    double i[AGV_WHEEL_COUNT];
     sim_plant_read_currents(&board.plant, i);
-    for (int k = 0; k < SIM_WHEELS; k++) {
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         current_a[k] = (float)i[k];
     }
     *supply_v = (float)sim_plant_read_supply(&board.plant);

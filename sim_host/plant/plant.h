@@ -18,17 +18,26 @@
  *  - Row i of the (forward-positive) inverse kinematics is
  *    k_i = [1, h_i, h_i x_i - y_i]; no-slip rolling means r w_fwd_i = k_i . nu.
  *
- * Model (per wheel, referred to the wheel shaft):
+ * Model (per wheel, referred to the wheel shaft; the paper's equations as
+ * corrected in docs/model.md):
  *    J W' = Kt i - b W - spin r g - tau_roll - T_ext       (J = J_m + I_w)
  *    L i' = V_term - R i - Ke W
- *  slip s_i = r w_fwd_i - k_i . nu (m/s; sqrt(2) times the slip along the
- *  roller axis), contact force g_i = g_max tanh(s_i / s0) with
+ *  are Eq 15 and Eq 16 with Kt and Ke kept apart, plus the wheel's contact
+ *  and rolling torques (Eq 17-21 are their Laplace forms). Slip
+ *  s_i = r w_fwd_i - k_i . nu (m/s; sqrt(2) times the slip along the roller
+ *  axis), contact force g_i = g_max tanh(s_i / s0) with
  *  g_max = traction_mu N_i / sqrt(2) (force along the roller axis limited by
  *  mu N; g is its forward component), acting on the body as the generalised
  *  force g_i k_i (body frame) and on the wheel as the torque r g_i.
- *  Rolling resistance tau_roll = rolling_mu N_i r tanh(W / w_s).
+ *  Rolling resistance tau_roll = rolling_mu N_i r tanh(W / w_s) (the
+ *  friction of Eq 6-8, with the per-wheel normal load and a smooth sign).
  *  Body: M = m_b + 4 m_w, I_z = I_b + 4 m_w (a^2 + b^2), Newton-Euler in
- *  the world frame.
+ *  the world frame: M Xddot = sum g_i m_i,x, M Yddot = sum g_i m_i,y,
+ *  I_z thetaddot = sum g_i m_i,theta with m_i = k_i R(theta) the no-slip row
+ *  of Eq 1/3. That is the corrected Euler-Lagrange form of Eq 9-12 (flat
+ *  floor, P = 0, the kinetic energy of Eq 12 with the wheels' spin split off
+ *  into the motor equations and the contact forces as the generalised
+ *  forces of Eq 13/14).
  *  Bridge: DRIVE V_term = duty V_bus (duty clamped to [-1, 1], NaN -> 0);
  *  BRAKE V_term = 0; COAST: open bridge, current through the freewheel
  *  diodes V_term = -sign(i) (V_bus + 2 V_diode) until it reaches zero (it
@@ -37,6 +46,12 @@
  *  Supply: V_bus = V_source - R_internal I_supply, I_supply = sum of the
  *  averaged bridge input currents (duty i in DRIVE, -|i| for diode
  *  conduction into the supply).
+ *
+ * Files: params.c (presets, checks, derived constants), dynamics.c (the
+ * right-hand side plant_rhs(), its Jacobian and the ROS2 step
+ * plant_substep()), sensors.c (encoders, ADC noise and quantisation),
+ * faults.c (fault state and windows), plant.c (life cycle, inputs, state
+ * set-up, truth).
  *
  * Integration: each call of sim_plant_step() advances by a control period in
  * equal sub-steps of at most max_substep_s, each one step of the
@@ -47,9 +62,9 @@
  * mode, diode conduction ending, faults) take effect at sub-step boundaries.
  *
  * Sensors are latched at the end of every step (and at init/reset); reading
- * them does not change the plant. Noise comes from a seeded splitmix64
- * generator owned by the plant (Box-Muller for Gaussian values): the same
- * seed and the same calls give bit-identical results.
+ * them does not change the plant. Noise comes from a seeded generator owned
+ * by the plant (sim_host/common/rng.h): the same seed and the same calls
+ * give bit-identical results.
  */
 #ifndef SIM_PLANT_H
 #define SIM_PLANT_H
@@ -59,12 +74,11 @@
 
 #include "agv/kinematics.h"
 #include "agv_hal.h"
-
-#define SIM_WHEELS 4
+#include "common/rng.h"
 
 typedef enum {
-    SIM_PRESET_DEFAULT = 0, /* datasheet-consistent motor (agv_motor_params_default) */
-    SIM_PRESET_PAPER = 1    /* Table 1 textbook motor (agv_motor_params_paper) */
+    SIM_PRESET_DEFAULT = 0, /* the `default` parameter preset: datasheet-consistent motor */
+    SIM_PRESET_PAPER = 1    /* the `paper` parameter preset: Table 1 textbook motor */
 } sim_plant_preset_t;
 
 typedef enum {
@@ -84,7 +98,7 @@ typedef struct {
 
 typedef struct {
     /* drive train */
-    sim_motor_params_t motor[SIM_WHEELS];
+    sim_motor_params_t motor[AGV_WHEEL_COUNT];
     double wheel_inertia_kg_m2;     /* I_w, added to J_m (0 = controller's exact J) */
     double supply_v;                /* ideal source voltage */
     double supply_resistance_ohm;   /* internal resistance (0 = ideal) */
@@ -97,7 +111,7 @@ typedef struct {
     double wheel_mass_kg;           /* m_w */
     double body_yaw_inertia_kg_m2;  /* I_b */
     double gravity_m_s2;
-    double normal_load_n[SIM_WHEELS]; /* per-wheel N_i; <= 0: M g / 4 (centred) */
+    double normal_load_n[AGV_WHEEL_COUNT]; /* per-wheel N_i; <= 0: M g / 4 (centred) */
     double rolling_mu;              /* rolling-resistance coefficient */
     double rolling_sign_speed_rad_s;/* w_s of tanh(W / w_s) */
     double traction_mu;             /* grip along the roller axis */
@@ -107,8 +121,8 @@ typedef struct {
     uint32_t counts_per_motor_rev;  /* after x4 quadrature decoding */
     double gear_ratio;              /* motor revs per wheel rev */
     uint8_t counter_bits;           /* 16 or 32 */
-    int8_t encoder_polarity[SIM_WHEELS];  /* +1: counts up for positive W_i */
-    uint32_t encoder_offset[SIM_WHEELS];  /* counter value at angle 0 */
+    int8_t encoder_polarity[AGV_WHEEL_COUNT];  /* +1: counts up for positive W_i */
+    uint32_t encoder_offset[AGV_WHEEL_COUNT];  /* counter value at angle 0 */
     double current_noise_sigma_a;   /* Gaussian noise on each current sample */
     double current_lsb_a;           /* ADC quantisation step (0 = none) */
     double current_full_scale_a;    /* ADC clips at +-this (0 = none) */
@@ -124,13 +138,13 @@ typedef struct {
 
 /* Faults; set through the sim_plant_fault_* functions at any time. */
 typedef struct {
-    bool encoder_dead[SIM_WHEELS];      /* counter frozen at its last value */
-    bool motor_stalled[SIM_WHEELS];     /* rotor locked: W = 0 */
-    uint32_t encoder_jitter_counts[SIM_WHEELS]; /* uniform +-n counts per sample */
-    int64_t encoder_glitch_counts[SIM_WHEELS];  /* accumulated counter jumps */
-    double current_spike_a[SIM_WHEELS];
-    int64_t current_spike_start_ns[SIM_WHEELS];
-    int64_t current_spike_end_ns[SIM_WHEELS];
+    bool encoder_dead[AGV_WHEEL_COUNT];      /* counter frozen at its last value */
+    bool motor_stalled[AGV_WHEEL_COUNT];     /* rotor locked: W = 0 */
+    uint32_t encoder_jitter_counts[AGV_WHEEL_COUNT]; /* uniform +-n counts per sample */
+    int64_t encoder_glitch_counts[AGV_WHEEL_COUNT];  /* accumulated counter jumps */
+    double current_spike_a[AGV_WHEEL_COUNT];
+    int64_t current_spike_start_ns[AGV_WHEEL_COUNT];
+    int64_t current_spike_end_ns[AGV_WHEEL_COUNT];
     double sag_supply_v;
     int64_t sag_start_ns;
     int64_t sag_end_ns;                 /* INT64_MAX: until cleared */
@@ -138,8 +152,8 @@ typedef struct {
 
 /* Latched sensor values (what the HAL would read). */
 typedef struct {
-    uint32_t encoder_counts[SIM_WHEELS];/* zero-extended raw counter */
-    double current_a[SIM_WHEELS];       /* W_i sign */
+    uint32_t encoder_counts[AGV_WHEEL_COUNT];/* zero-extended raw counter */
+    double current_a[AGV_WHEEL_COUNT];       /* W_i sign */
     double supply_v;
 } sim_plant_sensors_t;
 
@@ -150,16 +164,16 @@ typedef struct {
     double theta_unwrapped_rad;
     double xdot_m_s, ydot_m_s, thetadot_rad_s;   /* world frame */
     double vx_m_s, vy_m_s, wz_rad_s;             /* body frame */
-    double wheel_rad_s[SIM_WHEELS];     /* W_i (paper sign) */
-    double wheel_angle_rad[SIM_WHEELS]; /* integral of W_i */
-    double current_a[SIM_WHEELS];
-    double terminal_v[SIM_WHEELS];      /* V_term (open bridge: the back-EMF Ke W) */
+    double wheel_rad_s[AGV_WHEEL_COUNT];     /* W_i (paper sign) */
+    double wheel_angle_rad[AGV_WHEEL_COUNT]; /* integral of W_i */
+    double current_a[AGV_WHEEL_COUNT];
+    double terminal_v[AGV_WHEEL_COUNT];      /* V_term (open bridge: the back-EMF Ke W) */
     double bus_v;                       /* V_bus after the internal resistance */
     double supply_current_a;            /* I_supply */
-    double contact_force_n[SIM_WHEELS]; /* g_i */
-    double slip_m_s[SIM_WHEELS];        /* s_i */
-    double rolling_torque_nm[SIM_WHEELS];/* tau_roll (or bearing torque on the stand) */
-    double motor_torque_nm[SIM_WHEELS]; /* Kt i */
+    double contact_force_n[AGV_WHEEL_COUNT]; /* g_i */
+    double slip_m_s[AGV_WHEEL_COUNT];        /* s_i */
+    double rolling_torque_nm[AGV_WHEEL_COUNT];/* tau_roll (or bearing torque on the stand) */
+    double motor_torque_nm[AGV_WHEEL_COUNT]; /* Kt i */
     double force_world_n[2];            /* net force on the body, world frame */
     double moment_nm;                   /* net yaw moment */
     double force_body_n[2];             /* the same force in the body frame */
@@ -171,39 +185,40 @@ typedef struct {
 
     /* derived at init */
     double mass_kg, yaw_inertia_kg_m2;
-    double wheel_j_kg_m2[SIM_WHEELS];
-    double k_row[SIM_WHEELS][3];
-    double spin[SIM_WHEELS];
-    double normal_n[SIM_WHEELS];
-    double g_max_n[SIM_WHEELS];
+    double wheel_j_kg_m2[AGV_WHEEL_COUNT];
+    double k_row[AGV_WHEEL_COUNT][3];
+    double spin[AGV_WHEEL_COUNT];
+    double normal_n[AGV_WHEEL_COUNT];
+    double g_max_n[AGV_WHEEL_COUNT];
     double rad_per_count;
 
     /* state */
-    double w_rad_s[SIM_WHEELS];
-    double i_a[SIM_WHEELS];
-    double phi_rad[SIM_WHEELS];
+    double w_rad_s[AGV_WHEEL_COUNT];
+    double i_a[AGV_WHEEL_COUNT];
+    double phi_rad[AGV_WHEEL_COUNT];
     double pose[3];     /* X, Y, theta (unwrapped) */
     double qdot[3];     /* Xdot, Ydot, thetadot */
     int64_t time_ns;
 
     /* inputs */
-    agv_bridge_mode_t mode[SIM_WHEELS];
-    double duty[SIM_WHEELS];
-    double load_torque_nm[SIM_WHEELS];
+    agv_bridge_mode_t mode[AGV_WHEEL_COUNT];
+    double duty[AGV_WHEEL_COUNT];
+    double load_torque_nm[AGV_WHEEL_COUNT];
     sim_support_t support;
 
     sim_plant_faults_t faults;
     sim_plant_sensors_t sensors;
-    uint64_t rng;
-    double gauss_spare;
-    bool gauss_has_spare;
+    sim_rng_t rng;                      /* sensor noise and encoder jitter */
 } sim_plant_t;
 
-/* Fills p for a preset (vehicle of model-facts: r = 0.0762, a = 0.30,
- * b = 0.25, m_b = 100, m_w = 2, I_w = 0.5 m_w r^2, I_b = 9.417,
- * rolling mu 0.05 (w_s = 0.05 rad/s), traction mu 0.5 (s0 = 5 mm/s),
- * g = 9.81, 4096 counts/motor rev after x4, 24:1, 16-bit counters, no
- * noise, ideal 24 V supply, 0.7 V diodes, sub-step 50 us, seed 1).
+/* Fills p for a preset. The values the controller also has (geometry r, a,
+ * b; masses m_b, m_w; the motor R, L, Kt, Ke, J, b; supply; rolling and
+ * traction mu; encoder counts, gear ratio and counter width) come from the
+ * controller's parameter table preset of the same name (include/agv/params.h,
+ * sources in docs/model.md, "Parameters"), so that the nominal plant and the
+ * controller agree and a mismatch is always deliberate. Plant-only values:
+ * I_w = 0.5 m_w r^2, I_b = 9.417 kg m^2, g = 9.81, w_s = 0.05 rad/s,
+ * s0 = 5 mm/s, no noise, ideal source, 0.7 V diodes, sub-step 50 us, seed 1.
  * Note: the paper preset's Table 1 motor stalls at 0.24 N m, below the
  * 1.01 N m rolling resistance of each wheel: on the ground it barely creeps
  * (use the jack stand to reproduce its step responses).
@@ -224,7 +239,7 @@ void sim_plant_set_bridge(sim_plant_t *plant, unsigned wheel, agv_bridge_mode_t 
                           double duty);
 /* All four at once, as hal_motor_output(). */
 void sim_plant_set_bridges(sim_plant_t *plant, agv_bridge_mode_t mode,
-                           const double duty[SIM_WHEELS]);
+                           const double duty[AGV_WHEEL_COUNT]);
 /* External load torque on the wheel [N m], opposing positive W_i like the
  * controller model's T_load. */
 void sim_plant_set_load_torque(sim_plant_t *plant, unsigned wheel, double torque_nm);
@@ -238,11 +253,10 @@ void sim_plant_set_pose(sim_plant_t *plant, double x_m, double y_m, double theta
 void sim_plant_set_world_velocity(sim_plant_t *plant, double xdot_m_s, double ydot_m_s,
                                   double thetadot_rad_s);
 /* A stalled wheel keeps W = 0. */
-void sim_plant_set_wheel_speeds(sim_plant_t *plant, const double w_rad_s[SIM_WHEELS]);
+void sim_plant_set_wheel_speeds(sim_plant_t *plant, const double w_rad_s[AGV_WHEEL_COUNT]);
 /* Sets every W_i to the no-slip speed of the current body twist. */
 void sim_plant_match_wheels_to_body(sim_plant_t *plant);
 void sim_plant_set_wheel_angle(sim_plant_t *plant, unsigned wheel, double angle_rad);
-void sim_plant_set_currents(sim_plant_t *plant, const double i_a[SIM_WHEELS]);
 /* Re-latches the sensors from the present state (draws noise). */
 void sim_plant_sample_sensors(sim_plant_t *plant);
 
@@ -256,8 +270,8 @@ unsigned sim_plant_substeps(const sim_plant_t *plant, double dt_s);
 
 /* ---- sensors (latched) -------------------------------------------------------- */
 const sim_plant_sensors_t *sim_plant_sensors(const sim_plant_t *plant);
-void sim_plant_read_encoders(const sim_plant_t *plant, uint32_t counts[SIM_WHEELS]);
-void sim_plant_read_currents(const sim_plant_t *plant, double current_a[SIM_WHEELS]);
+void sim_plant_read_encoders(const sim_plant_t *plant, uint32_t counts[AGV_WHEEL_COUNT]);
+void sim_plant_read_currents(const sim_plant_t *plant, double current_a[AGV_WHEEL_COUNT]);
 double sim_plant_read_supply(const sim_plant_t *plant);
 /* Wheel angle per encoder count [rad]. */
 double sim_plant_rad_per_count(const sim_plant_t *plant);

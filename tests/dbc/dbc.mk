@@ -1,13 +1,12 @@
-# DBC agreement: docs/agv_can.dbc (the source of truth) against the C codec.
-# Included by the top Makefile.
+# docs/agv_can.dbc (the protocol's single source of truth) against the C
+# codec, through codec_cli (encode/decode/list from the command line).
+
+$(eval $(call host_program,host,codec_cli,tests/dbc/codec_cli.c,$(CORE_LIB),-lm))
+CODEC_CLI := $(HOST)/codec_cli
+all: $(CODEC_CLI)
 
 .PHONY: test-dbc
-
-$(HOST)/codec_cli: tests/dbc/codec_cli.c $(HOST)/libagvcore.a $(CORE_HDR) | $(HOST)/tests
-	$(CC) $(CFLAGS_HOST) $< $(HOST)/libagvcore.a -lm -o $@
-
-test-dbc: $(HOST)/codec_cli
-	@$(PY) tests/dbc/test_dbc_agree.py --cli $(HOST)/codec_cli --dbc docs/agv_can.dbc
-
-all: $(HOST)/codec_cli
+## test-dbc: the DBC against the C codec, both directions
+test-dbc: $(CODEC_CLI)
+	@$(PY) tests/dbc/test_dbc_agree.py --cli $(CODEC_CLI) --dbc docs/agv_can.dbc
 TEST_SUITES += test-dbc

@@ -163,7 +163,7 @@ static int make_plant(const opts_t *o, sim_plant_t *plant, sim_support_t support
          * reference figures (model-facts) are for exactly that plant. */
         pp.wheel_inertia_kg_m2 = 0.0;
     }
-    for (int k = 0; k < SIM_WHEELS; k++) {
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         pp.motor[k].inertia_kg_m2 *= o->plant_j_scale;
         pp.motor[k].resistance_ohm *= o->plant_r_scale;
     }
@@ -178,7 +178,7 @@ static int make_plant(const opts_t *o, sim_plant_t *plant, sim_support_t support
 static void read_inputs(const sim_plant_t *plant, agv_control_input_t *in)
 {
     const sim_plant_sensors_t *s = sim_plant_sensors(plant);
-    for (int k = 0; k < SIM_WHEELS; k++) {
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         in->encoder_counts[k] = s->encoder_counts[k];
         in->current_a[k] = (float)s->current_a[k];
     }
@@ -187,8 +187,8 @@ static void read_inputs(const sim_plant_t *plant, agv_control_input_t *in)
 
 static void drive(sim_plant_t *plant, const agv_control_output_t *out, bool enabled)
 {
-    double duty[SIM_WHEELS];
-    for (int k = 0; k < SIM_WHEELS; k++) {
+    double duty[AGV_WHEEL_COUNT];
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         duty[k] = (double)out->duty[k];
     }
     sim_plant_set_bridges(plant, enabled ? AGV_BRIDGE_DRIVE : AGV_BRIDGE_COAST, duty);
@@ -820,12 +820,12 @@ static int run_step(const opts_t *o, summary_t *s)
     const double h = dt / (double)fine;
 
     for (long k = -PREROLL_TICKS; k < n_ticks; k++) {
-        for (int i = 0; i < SIM_WHEELS; i++) {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             const bool stepped = o->wheels == 4 || i == 0;
             in.wheel_rad_s[i] = (k >= 0 && stepped) ? (float)w_target : 0.0f;
         }
         if (k == k_load && o->load_nm != 0.0) {
-            for (unsigned i = 0; i < SIM_WHEELS; i++) {
+            for (unsigned i = 0; i < AGV_WHEEL_COUNT; i++) {
                 if (o->wheels == 4 || i == 0) {
                     sim_plant_set_load_torque(&plant, i, o->load_nm);
                 }
@@ -1051,7 +1051,7 @@ static int run_turning(const opts_t *o, summary_t *s, const char *spec)
     in.outputs_enabled = true;
     agv_control_output_t out;
     double err2 = 0.0, err_max = 0.0, peak_ref = 0.0;
-    double err2_wheel[SIM_WHEELS] = {0};
+    double err2_wheel[AGV_WHEEL_COUNT] = {0};
     long cnt = 0;
     const int decim = (int)fmax(1.0, floor(0.001 / dt + 0.5)); /* trace every 1 ms */
     for (long k = 0; k < n_ticks; k++) {
@@ -1068,7 +1068,7 @@ static int run_turning(const opts_t *o, summary_t *s, const char *spec)
         drive(&plant, &out, true);
         sim_plant_truth_t tt;
         sim_plant_truth(&plant, &tt);
-        for (int i = 0; i < SIM_WHEELS; i++) {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             const double e = tt.wheel_rad_s[i] - (double)out.wheel_ref_rad_s[i];
             err2 += e * e;
             err2_wheel[i] += e * e;
@@ -1078,7 +1078,7 @@ static int run_turning(const opts_t *o, summary_t *s, const char *spec)
         cnt++;
         if (tr != NULL && k % decim == 0) {
             fprintf(tr, "%.6f", t);
-            for (int i = 0; i < SIM_WHEELS; i++) {
+            for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
                 fprintf(tr, ",%.6g,%.6g", (double)out.wheel_ref_rad_s[i], tt.wheel_rad_s[i]);
             }
             fprintf(tr, "\n");
@@ -1093,7 +1093,7 @@ static int run_turning(const opts_t *o, summary_t *s, const char *spec)
     if (tr != NULL) {
         fclose(tr);
     }
-    const double rms = sqrt(err2 / (double)(cnt * SIM_WHEELS));
+    const double rms = sqrt(err2 / (double)(cnt * AGV_WHEEL_COUNT));
     sum_add(s, "rate_hz", 1.0 / dt);
     sum_add(s, "noise_a", o->noise_a);
     sum_add(s, "cmd_period_s", o->cmd_period_s);
@@ -1102,7 +1102,7 @@ static int run_turning(const opts_t *o, summary_t *s, const char *spec)
     sum_add(s, "rms_err", rms);
     sum_add(s, "rms_err_pct", rms / peak_ref * 100.0);
     sum_add(s, "max_err", err_max);
-    for (int i = 0; i < SIM_WHEELS; i++) {
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         char key[24];
         snprintf(key, sizeof key, "rms_w%d", i + 1);
         sum_add(s, key, sqrt(err2_wheel[i] / (double)cnt));

@@ -6,10 +6,8 @@
 #                           plus a per-function profile of one tick (-Os)
 #   make test-bench-target  fails when the -Os full-tick median exceeds
 #                           BENCH_TICK_BUDGET or the calibration is off
-ifndef TARGET_BENCH_MK_INCLUDED
-TARGET_BENCH_MK_INCLUDED := 1
-
-include tests/target/unit/unit.mk
+# Uses the target unit tests' objects and flags (tests/target/unit/unit.mk,
+# included before this file).
 
 # Budget for the -Os full-tick median (decode TWIST_CMD + agv_control_step +
 # encode WHEEL_SPEED): measured median 4106 instructions (was 9110 before
@@ -27,20 +25,22 @@ BENCH_QEMU   := timeout 120 $(TGT_QEMU) -M netduinoplus2 -icount shift=0 \
 BENCH_LDFLAGS:= $(TGT_LDFLAGS)
 BENCH_O2_CORE:= $(CORE_SRC:src/%.c=$(BENCH_OUT)/o2/core/%.o)
 
-.PHONY: bench-target test-bench-target bench-target-images
+.PHONY: bench-target test-bench-target
+DEPFILES     += $(patsubst %.o,%.d,$(BENCH_O2_CORE) $(foreach o,os o2,$(BENCH_OUT)/$(o)/bench.o \
+                  $(BENCH_OUT)/$(o)/bench_prof.o))
 
 # -Os: the firmware's flags exactly (core objects shared with test-target-unit).
-$(BENCH_OUT)/os/bench.o: $(BENCH_DIR)/bench.c $(TGT_HDR) | $(BENCH_OUT)/os
-	$(ARM_CC) $(CFLAGS_ARM) -DBENCH_OPT='"-Os"' -c $< -o $@
-$(BENCH_OUT)/os/bench_prof.o: $(BENCH_DIR)/bench.c $(TGT_HDR) | $(BENCH_OUT)/os
-	$(ARM_CC) $(CFLAGS_ARM) -DBENCH_OPT='"-Os"' -DBENCH_PROFILE -c $< -o $@
+$(BENCH_OUT)/os/bench.o: $(BENCH_DIR)/bench.c | $(BENCH_OUT)/os
+	$(ARM_CC) $(CFLAGS_ARM) -DBENCH_OPT='"-Os"' $(DEPFLAGS) -c $< -o $@
+$(BENCH_OUT)/os/bench_prof.o: $(BENCH_DIR)/bench.c | $(BENCH_OUT)/os
+	$(ARM_CC) $(CFLAGS_ARM) -DBENCH_OPT='"-Os"' -DBENCH_PROFILE $(DEPFLAGS) -c $< -o $@
 # -O2: the same flags with -O2 last (it overrides -Os), core rebuilt too.
-$(BENCH_OUT)/o2/core/%.o: src/%.c $(TGT_HDR) | $(BENCH_OUT)/o2/core
-	$(ARM_CC) $(CFLAGS_ARM) -O2 -c $< -o $@
-$(BENCH_OUT)/o2/bench.o: $(BENCH_DIR)/bench.c $(TGT_HDR) | $(BENCH_OUT)/o2
-	$(ARM_CC) $(CFLAGS_ARM) -O2 -DBENCH_OPT='"-O2"' -c $< -o $@
-$(BENCH_OUT)/o2/bench_prof.o: $(BENCH_DIR)/bench.c $(TGT_HDR) | $(BENCH_OUT)/o2
-	$(ARM_CC) $(CFLAGS_ARM) -O2 -DBENCH_OPT='"-O2"' -DBENCH_PROFILE -c $< -o $@
+$(BENCH_OUT)/o2/core/%.o: src/%.c | $(BENCH_OUT)/o2/core
+	$(ARM_CC) $(CFLAGS_ARM) -O2 $(DEPFLAGS) -c $< -o $@
+$(BENCH_OUT)/o2/bench.o: $(BENCH_DIR)/bench.c | $(BENCH_OUT)/o2
+	$(ARM_CC) $(CFLAGS_ARM) -O2 -DBENCH_OPT='"-O2"' $(DEPFLAGS) -c $< -o $@
+$(BENCH_OUT)/o2/bench_prof.o: $(BENCH_DIR)/bench.c | $(BENCH_OUT)/o2
+	$(ARM_CC) $(CFLAGS_ARM) -O2 -DBENCH_OPT='"-O2"' -DBENCH_PROFILE $(DEPFLAGS) -c $< -o $@
 
 $(BENCH_OUT)/bench-os.elf: $(BENCH_OUT)/os/bench.o $(TGT)/rt/startup.o $(TGT_CORE_OBJ) \
                            $(TGT_DIR)/target_image.ld
@@ -59,14 +59,14 @@ $(BENCH_OUT)/bench-prof-o2.elf: $(BENCH_OUT)/o2/bench_prof.o $(TGT)/rt/startup.o
 
 BENCH_ELF := $(BENCH_OUT)/bench-os.elf $(BENCH_OUT)/bench-o2.elf \
              $(BENCH_OUT)/bench-prof-os.elf $(BENCH_OUT)/bench-prof-o2.elf
-bench-target-images: $(BENCH_ELF)
-
+## bench-target: instructions per control tick on the Cortex-M4F (QEMU), with a profile
 bench-target: $(BENCH_ELF)
 	@$(BENCH_QEMU) -kernel $(BENCH_OUT)/bench-os.elf 2>&1
 	@$(BENCH_QEMU) -kernel $(BENCH_OUT)/bench-o2.elf 2>&1
 	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-Os $(BENCH_OUT)/bench-prof-os.elf
 	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-O2 $(BENCH_OUT)/bench-prof-o2.elf
 
+## test-bench-target: fails when the -Os tick median exceeds BENCH_TICK_BUDGET
 test-bench-target: $(BENCH_OUT)/bench-os.elf
 	@$(BENCH_QEMU) -kernel $< > $(BENCH_OUT)/bench-os.txt 2>&1; rc=$$?; \
 	  cat $(BENCH_OUT)/bench-os.txt; \
@@ -83,5 +83,3 @@ $(BENCH_OUT)/os $(BENCH_OUT)/o2 $(BENCH_OUT)/o2/core:
 	@mkdir -p $@
 
 TEST_SUITES += test-bench-target
-
-endif

@@ -6,9 +6,6 @@
 #
 #   make test-target-unit         build and run every image, aggregate result
 #   make target-float-crosscheck  host vs target bit comparison (report only)
-ifndef TARGET_UNIT_MK_INCLUDED
-TARGET_UNIT_MK_INCLUDED := 1
-
 TGT          := $(BUILD)/target
 TGT_DIR      := tests/target/unit
 TGT_QEMU     := qemu-system-arm
@@ -28,8 +25,6 @@ TGT_LDFLAGS  := $(ARM_FLAGS) --specs=rdimon.specs -nostartfiles \
 TGT_UNIT_RAM := 192K
 TGT_LDLIBS   := -lm
 
-TGT_HDR      := $(wildcard include/agv/*.h hal/*.h tests/unit/support/*.h) \
-                $(TGT_DIR)/cmocka/cmocka.h
 TGT_CORE_OBJ := $(CORE_SRC:src/%.c=$(TGT)/core/%.o)
 TGT_RT_OBJ   := $(TGT)/rt/startup.o $(TGT)/rt/cmocka.o
 TGT_SUP_OBJ  := $(patsubst tests/unit/support/%.c,$(TGT)/support/%.o,\
@@ -38,18 +33,21 @@ TGT_UNIT_SRC := $(filter-out $(TARGET_UNIT_EXCLUDE:%=tests/unit/%.c),\
                   $(wildcard tests/unit/test_*.c))
 TGT_UNIT_ELF := $(TGT_UNIT_SRC:tests/unit/%.c=$(TGT)/unit/%.elf)
 
-.PHONY: test-target-unit target-unit-images
+DEPFILES     += $(patsubst %.o,%.d,$(TGT_CORE_OBJ) $(TGT_RT_OBJ) $(TGT_SUP_OBJ) \
+                  $(TGT_UNIT_SRC:tests/unit/%.c=$(TGT)/unit/%.o) $(TGT)/unit/crosscheck.o)
 
-$(TGT)/core/%.o: src/%.c $(TGT_HDR) | $(TGT)/core
-	$(ARM_CC) $(TGT_CFLAGS) -c $< -o $@
-$(TGT)/rt/%.o: $(TGT_DIR)/%.c $(TGT_HDR) | $(TGT)/rt
-	$(ARM_CC) $(TGT_CFLAGS) -c $< -o $@
-$(TGT)/rt/%.o: $(TGT_DIR)/cmocka/%.c $(TGT_HDR) | $(TGT)/rt
-	$(ARM_CC) $(TGT_CFLAGS) -c $< -o $@
-$(TGT)/support/%.o: tests/unit/support/%.c $(TGT_HDR) | $(TGT)/support
-	$(ARM_CC) $(TGT_CFLAGS) -Itests/unit -c $< -o $@
-$(TGT)/unit/%.o: tests/unit/%.c $(TGT_HDR) | $(TGT)/unit
-	$(ARM_CC) $(TGT_CFLAGS) -Itests/unit -c $< -o $@
+.PHONY: test-target-unit
+
+$(TGT)/core/%.o: src/%.c | $(TGT)/core
+	$(ARM_CC) $(TGT_CFLAGS) $(DEPFLAGS) -c $< -o $@
+$(TGT)/rt/%.o: $(TGT_DIR)/%.c | $(TGT)/rt
+	$(ARM_CC) $(TGT_CFLAGS) $(DEPFLAGS) -c $< -o $@
+$(TGT)/rt/%.o: $(TGT_DIR)/cmocka/%.c | $(TGT)/rt
+	$(ARM_CC) $(TGT_CFLAGS) $(DEPFLAGS) -c $< -o $@
+$(TGT)/support/%.o: tests/unit/support/%.c | $(TGT)/support
+	$(ARM_CC) $(TGT_CFLAGS) -Itests/unit $(DEPFLAGS) -c $< -o $@
+$(TGT)/unit/%.o: tests/unit/%.c | $(TGT)/unit
+	$(ARM_CC) $(TGT_CFLAGS) -Itests/unit $(DEPFLAGS) -c $< -o $@
 $(TGT)/unit/%.elf: $(TGT)/unit/%.o $(TGT_SUP_OBJ) $(TGT_RT_OBJ) $(TGT_CORE_OBJ) \
                    $(TGT_DIR)/target_image.ld
 	$(ARM_CC) $(TGT_LDFLAGS) -Wl,--defsym=RAM_SIZE=$(TGT_UNIT_RAM) $(filter %.o,$^) \
@@ -59,28 +57,25 @@ $(TGT)/unit/%.elf: $(TGT)/unit/%.o $(TGT_SUP_OBJ) $(TGT_RT_OBJ) $(TGT_CORE_OBJ) 
 .SECONDARY: $(TGT_CORE_OBJ) $(TGT_RT_OBJ) $(TGT_SUP_OBJ) \
             $(TGT_UNIT_SRC:tests/unit/%.c=$(TGT)/unit/%.o)
 
-target-unit-images: $(TGT_UNIT_ELF)
-
+## test-target-unit: the core's unit tests on the Cortex-M4F under QEMU
 test-target-unit: $(TGT_UNIT_ELF)
 	@$(PY) $(TGT_DIR)/run_target.py --timeout $(TGT_TIMEOUT) --qemu $(TGT_QEMU) $^
 
 # Host-versus-target float comparison (informational: prints differences,
 # fails only if a run fails). Same source, host libm versus newlib.
-$(TGT)/crosscheck-host: $(TGT_DIR)/crosscheck.c $(HOST)/libagvcore.a $(TGT_HDR) | $(TGT)/unit
-	$(CC) $(CFLAGS_HOST) $< $(HOST)/libagvcore.a -lm -o $@
-$(TGT)/unit/crosscheck.o: $(TGT_DIR)/crosscheck.c $(TGT_HDR) | $(TGT)/unit
-	$(ARM_CC) $(TGT_CFLAGS) -c $< -o $@
+$(eval $(call host_program,host,target/crosscheck-host,$(TGT_DIR)/crosscheck.c,$(CORE_LIB),-lm))
+$(TGT)/unit/crosscheck.o: $(TGT_DIR)/crosscheck.c | $(TGT)/unit
+	$(ARM_CC) $(TGT_CFLAGS) $(DEPFLAGS) -c $< -o $@
 $(TGT)/unit/crosscheck.elf: $(TGT)/unit/crosscheck.o $(TGT)/rt/startup.o $(TGT_CORE_OBJ) \
                             $(TGT_DIR)/target_image.ld
 	$(ARM_CC) $(TGT_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
 
 .PHONY: target-float-crosscheck
-target-float-crosscheck: $(TGT)/crosscheck-host $(TGT)/unit/crosscheck.elf
+## target-float-crosscheck: the same float code on host and M4F, bit for bit (report only)
+target-float-crosscheck: $(HOST)/target/crosscheck-host $(TGT)/unit/crosscheck.elf
 	@$(PY) $(TGT_DIR)/crosscheck.py --qemu $(TGT_QEMU) $^
 
 $(TGT)/core $(TGT)/rt $(TGT)/support $(TGT)/unit:
 	@mkdir -p $@
 
 TEST_SUITES += test-target-unit
-
-endif

@@ -1,7 +1,7 @@
 # STM32F405 wheel-controller image (included by the top Makefile).
 #   make firmware          build/stm32f405/agv_fw.{elf,bin,hex,map} + checks
 #   make flash             program the board with openocd + ST-Link
-#   make test-target-boot  boot the same image under qemu-system-arm
+# Its boot test under qemu-system-arm is tests/target/boot/boot.mk.
 #
 # The image links the control core (src/*.c), the application (src/app/*.c)
 # and this HAL, all with CFLAGS_ARM (warnings are errors), newlib's libm and
@@ -20,10 +20,9 @@ FW_HAL_DIR := hal/stm32f405
 FW_STACK   := 5120  # worst case ~3.9 KiB (make firmware prints it): 1.2 KiB margin
 FW_VERSION  = $(shell git describe --always --dirty 2>/dev/null || echo dev)
 
-FW_APP_SRC := $(wildcard src/app/*.c)
-FW_SRC     := $(CORE_SRC) $(FW_APP_SRC) $(wildcard $(FW_HAL_DIR)/*.c)
+FW_SRC     := $(CORE_SRC) $(APP_SRC) $(wildcard $(FW_HAL_DIR)/*.c)
 FW_OBJ     := $(FW_SRC:%.c=$(FW)/obj/%.o)
-FW_HDR     := $(CORE_HDR) $(wildcard $(FW_HAL_DIR)/*.h)
+DEPFILES   += $(FW_OBJ:.o=.d)
 
 FW_CFLAGS  := $(CFLAGS_ARM) -g -I$(FW_HAL_DIR) -fstack-usage -fcallgraph-info=su \
               -DAGV_FW_VERSION='"$(FW_VERSION)"'
@@ -34,17 +33,10 @@ FW_LDFLAGS := $(ARM_FLAGS) -nostdlib -T $(FW_HAL_DIR)/stm32f405.ld \
 FW_LIBS    := -Wl,--start-group -lm -lc_nano -lgcc -Wl,--end-group
 ARM_PREFIX := $(ARM_CC:%gcc=%)
 
-.PHONY: firmware flash test-target-boot
+.PHONY: firmware flash
 
+## firmware: the board image build/stm32f405/agv_fw.{elf,bin,hex} with its size, RAM and stack checks
 firmware: $(FW)/check.ok $(FW_BIN) $(FW_HEX)
-
-ifeq ($(FW_APP_SRC),)
-$(FW_ELF): fw-no-app
-.PHONY: fw-no-app
-fw-no-app:
-	@echo "firmware: src/app/*.c is empty; the image needs the application (agv_app_main)" >&2
-	@false
-endif
 
 # The banner carries the version: rebuild hal_init.o when it changes.
 $(FW)/version.stamp: fw-version-check
@@ -55,9 +47,9 @@ $(FW)/ldflags.stamp: fw-version-check
 	@mkdir -p $(@D); v='$(FW_LDFLAGS)'; [ "$$(cat $@ 2>/dev/null)" = "$$v" ] || echo "$$v" > $@
 .PHONY: fw-version-check
 
-$(FW)/obj/%.o: %.c $(FW_HDR)
+$(FW)/obj/%.o: %.c
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(FW_CFLAGS) -c $< -o $@
+	$(ARM_CC) $(FW_CFLAGS) $(DEPFLAGS) -c $< -o $@
 
 $(FW_ELF): $(FW_OBJ) $(FW_HAL_DIR)/stm32f405.ld $(FW)/ldflags.stamp
 	$(ARM_CC) $(FW_LDFLAGS) $(FW_OBJ) $(FW_LIBS) -o $@
@@ -76,18 +68,7 @@ $(FW)/check.ok: $(FW_ELF) $(FW_HAL_DIR)/fw_check.py $(FW_HAL_DIR)/stack_check.py
 	  --flash-budget 65536 --ram-budget 16384 --report $(FW)/report.txt
 	@touch $@
 
+## flash: program the board with openocd and an ST-Link (writes the .elf: stored parameters survive)
 flash: firmware
 	openocd -f interface/stlink.cfg -f target/stm32f4x.cfg \
 	  -c "program $(FW_ELF) verify reset exit"
-
-# The bit-timing search, built for the host and compared with the table.
-$(FW)/can_timing_table: tests/target/boot/can_timing_table.c $(FW_HAL_DIR)/can_timing.c \
-                        $(FW_HAL_DIR)/can_timing.h
-	@mkdir -p $(@D)
-	$(CC) $(CFLAGS_HOST) -I$(FW_HAL_DIR) $(filter %.c,$^) -o $@
-
-test-target-boot: firmware $(FW)/can_timing_table
-	$(PY) tests/target/boot/test_boot.py --elf $(FW_ELF) --seconds 20 \
-	  --timing-table $(FW)/can_timing_table
-
-TEST_SUITES += test-target-boot

@@ -1,0 +1,31 @@
+# Generated docs and figures. The runs behind them are deterministic
+# (lock-step), so regenerating without a code change changes nothing.
+#   make paper              the paper reproduction: runs agv_sim for every case into
+#                           out/paper/, draws docs/figures/*.png, writes
+#                           docs/paper-reproduction.md, then the speed-loop report
+#   make speedloop-report   docs/speed-loop.md and its figures (tests/speedloop harness)
+# Their checks are test suites: tests/paper/, tests/speedloop/.
+
+PAPER_OUT   := out/paper
+PAPER_STAMP := $(PAPER_OUT)/runs.stamp
+PAPER_TOOL  := sim_host/tools/paper.py
+PAPER_DOC   := docs/paper-reproduction.md
+
+# Redone when agv_sim or the run list changes.
+$(PAPER_STAMP): $(AGV_SIM) $(PAPER_TOOL)
+	@$(PY) $(PAPER_TOOL) runs --sim $(AGV_SIM) --out $(PAPER_OUT)
+	@touch $@
+
+.PHONY: paper speedloop-report
+## paper: regenerate the paper reproduction and the speed-loop report (docs/, docs/figures/)
+paper: $(PAPER_STAMP)
+	@$(PY) $(PAPER_TOOL) figures --data $(PAPER_OUT) --figdir docs/figures
+	@$(PY) $(PAPER_TOOL) doc --data $(PAPER_OUT) --doc $(PAPER_DOC)
+	@$(MAKE) --no-print-directory speedloop-report
+
+SPEEDLOOP_OUT := $(BUILD)/speedloop
+## speedloop-report: regenerate docs/speed-loop.md and its figures
+speedloop-report: $(HOST)/speedloop
+	@mkdir -p $(SPEEDLOOP_OUT) docs/figures
+	$(PY) sim_host/tools/speedloop_report.py --harness $(HOST)/speedloop \
+	  --work $(SPEEDLOOP_OUT) --doc docs/speed-loop.md --figures docs/figures

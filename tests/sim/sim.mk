@@ -1,0 +1,17 @@
+# The host simulation's own pieces:
+#   make test-scenario   the motion scenarios (cmocka) against their closed forms
+#   make test-faults     fault injection: lock-step runs of agv_sim, each fault's
+#                        reaction checked against the plant's truth
+
+$(eval $(call host_program,host,scenario/test_scenario,\
+    tests/sim/test_scenario.c $(SCENARIO_SRC) $(SUPPORT_SRC),,-lcmocka -lm))
+all: $(HOST)/scenario/test_scenario
+
+.PHONY: test-scenario test-faults
+## test-scenario: the motion scenarios against their closed forms
+test-scenario: $(HOST)/scenario/test_scenario
+	@$(PY) tests/run_unit.py $<
+## test-faults: injected faults on agv_sim and the firmware's reactions
+test-faults: $(AGV_SIM)
+	@$(PY) tests/sim/test_faults.py $(AGV_SIM)
+TEST_SUITES += test-scenario test-faults

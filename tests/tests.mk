@@ -1,0 +1,25 @@
+# The test suites, one fragment per folder of tests/. Each fragment builds
+# its programs with host_program (top Makefile) and appends its suites to
+# TEST_SUITES, which `make test` runs in this order.
+#
+#   unit/        cmocka unit tests of the core, plain and under ASan+UBSan
+#   plant/       the simulated plant against analytic solutions and invariants
+#   sim/         scenarios (cmocka) and fault injection on agv_sim (lock-step)
+#   dbc/         docs/agv_can.dbc, the protocol's source of truth, against the codec
+#   vcan/        the firmware and agvctl on a real SocketCAN bus (vcan, UML)
+#   paper/       the paper reproduction against physics, the doc against the runs
+#   speedloop/   the speed loop against its minimum-time bound
+#   target/      the Cortex-M4F: unit tests and boot under QEMU, instruction budget
+#   bench/       host micro-benchmark (make bench; not a test)
+
+include tests/unit/unit.mk
+include tests/plant/plant.mk
+include tests/sim/sim.mk
+include tests/dbc/dbc.mk
+include tests/vcan/vcan.mk
+include tests/paper/paper.mk
+include tests/speedloop/speedloop.mk
+include tests/target/unit/unit.mk
+include tests/target/boot/boot.mk
+include tests/target/bench/bench.mk
+include tests/bench/bench.mk
