@@ -34,7 +34,6 @@ typedef struct {
     uint32_t rx_head, rx_tail;
     agv_can_status_t can_status;
     bool bus_off_fault_active;
-    uint64_t rng;
 
     /* storage */
     uint8_t nv[AGV_HAL_NV_SLOTS][NV_SLOT_BYTES];
@@ -58,17 +57,6 @@ static sim_board_t board = {.fd = -1};
 
 static double now_s(void) { return sim_plant_time_s(&board.plant); }
 
-/* splitmix64: the board's own generator for CAN fault injection, so the
- * plant's noise sequence does not depend on bus traffic. */
-static double uniform01(void)
-{
-    uint64_t z = (board.rng += 0x9E3779B97F4A7C15ull);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-    z ^= z >> 31;
-    return (double)(z >> 11) * 0x1.0p-53;
-}
-
 static double timespec_s(const struct timespec *t) { return (double)t->tv_sec + (double)t->tv_nsec * 1e-9; }
 
 static void timespec_add_ns(struct timespec *t, long ns)
@@ -88,11 +76,6 @@ static bool filters_pass(uint16_t id)
         }
     }
     return false;
-}
-
-static bool in_window(double t, double start, double length)
-{
-    return start >= 0.0 && t >= start && t < start + length;
 }
 
 static void nv_flush(void)
@@ -115,7 +98,6 @@ int sim_board_configure(const sim_board_config_t *cfg)
 {
     board.cfg = *cfg;
     board.fd = -1;
-    board.rng = cfg->plant.seed ^ 0xC0FFEEull;
     if (sim_plant_init(&board.plant, &cfg->plant) != 0) {
         fprintf(stderr, "agv_sim: invalid plant parameters\n");
         return -EINVAL;
@@ -161,16 +143,9 @@ int sim_board_inject_rx(const agv_can_frame_t *frame)
     if (!board.can_started || board.bus_off_fault_active || !filters_pass(frame->id)) {
         return 0; /* the controller would not have seen it */
     }
-    if (uniform01() < board.cfg.faults.rx_drop_probability) {
-        board.stats.rx_dropped_fault++;
-        return 0;
-    }
     agv_can_frame_t f = *frame;
-    if (f.dlc > 0 && now_s() >= board.cfg.faults.rx_corrupt_from_s &&
-        uniform01() < board.cfg.faults.rx_corrupt_probability) {
-        const unsigned bit = (unsigned)(uniform01() * 8.0 * f.dlc);
-        f.data[bit / 8u] ^= (uint8_t)(1u << (bit % 8u));
-        board.stats.rx_corrupted_fault++;
+    if (board.cfg.faults != NULL && !sim_faults_can_rx(board.cfg.faults, now_s(), &f)) {
+        return 0; /* lost on the way */
     }
     if (board.rx_head - board.rx_tail >= RX_QUEUE_LEN) {
         board.can_status.rx_overflow++;
@@ -197,6 +172,10 @@ double sim_board_time_s(void) { return now_s(); }
 void sim_board_stats(sim_board_stats_t *stats)
 {
     *stats = board.stats;
+    if (board.cfg.faults != NULL) {
+        stats->rx_dropped_fault = board.cfg.faults->rx_dropped;
+        stats->rx_corrupted_fault = board.cfg.faults->rx_corrupted;
+    }
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     stats->wall_s = timespec_s(&t) - timespec_s(&board.wall_start);
@@ -305,8 +284,7 @@ static void poll_socket(void)
 
 static void update_bus_fault(void)
 {
-    const sim_board_faults_t *fl = &board.cfg.faults;
-    const bool off = in_window(now_s(), fl->bus_off_at_s, fl->bus_off_for_s);
+    const bool off = board.cfg.faults != NULL && sim_faults_bus_off(board.cfg.faults, now_s());
     if (off && !board.bus_off_fault_active) {
         board.can_status.state = AGV_CAN_BUS_OFF;
         board.can_status.tec = 255;
@@ -332,6 +310,9 @@ int hal_wait_tick(void)
     board.stats.ticks++;
     update_bus_fault();
     poll_socket();
+    if (board.cfg.faults != NULL) {
+        sim_faults_tick(board.cfg.faults, &board.plant, now_s());
+    }
     if (board.hook != NULL) {
         board.hook(board.hook_ctx, now_s());
     }
@@ -367,7 +348,7 @@ int hal_analog_read(float current_a[AGV_HAL_WHEELS], float *supply_v)
 
 bool hal_estop_active(void)
 {
-    return in_window(now_s(), board.cfg.faults.estop_at_s, board.cfg.faults.estop_for_s);
+    return board.cfg.faults != NULL && sim_faults_estop(board.cfg.faults, now_s());
 }
 
 /* ---- HAL: CAN -------------------------------------------------------------------- */
@@ -473,11 +454,7 @@ int hal_nv_write(unsigned slot, const void *buf, size_t len)
     }
     board.nv_writes++;
     memset(board.nv[slot], 0xFF, NV_SLOT_BYTES);
-    bool tear = false;
-    for (size_t k = 0; k < sizeof board.cfg.faults.nv_tear_writes / sizeof(int); k++) {
-        tear = tear || board.nv_writes == board.cfg.faults.nv_tear_writes[k];
-    }
-    if (tear) {
+    if (board.cfg.faults != NULL && sim_faults_nv_tear(board.cfg.faults, board.nv_writes)) {
         /* Power lost half way through programming. */
         memcpy(board.nv[slot], buf, len / 2u);
         nv_flush();

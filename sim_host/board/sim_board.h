@@ -6,8 +6,9 @@
  * calls agv_app_main().
  *
  * Time is virtual and owned by the board: every hal_wait_tick() advances the
- * plant by one control period (plant step -> sensors latched -> hooks ->
- * application step -> actuators latched for the next period). In lock-step
+ * plant by one control period (plant step -> sensors latched -> injected
+ * faults -> hooks -> application step -> actuators latched for the next
+ * period). In lock-step
  * the loop runs as fast as the host allows and is deterministic; in real
  * time each tick is additionally paced to an absolute wall-clock deadline.
  *
@@ -21,19 +22,8 @@
 #include <stdint.h>
 
 #include "agv/can_frame.h"
+#include "faults/faults.h"
 #include "plant/plant.h"
-
-/* Fault injection on the board's CAN controller and storage. */
-typedef struct {
-    double rx_drop_probability;     /* received frames silently lost */
-    double rx_corrupt_probability;  /* one payload bit flipped ... */
-    double rx_corrupt_from_s;       /* ... from this time on */
-    double bus_off_at_s;            /* < 0: never */
-    double bus_off_for_s;           /* how long the bus stays unusable */
-    int nv_tear_writes[4];          /* these storage writes (1-based) are torn; 0: unused */
-    double estop_at_s;              /* e-stop input asserted from here ... */
-    double estop_for_s;             /* ... for this long */
-} sim_board_faults_t;
 
 typedef struct {
     sim_plant_params_t plant;
@@ -44,7 +34,8 @@ typedef struct {
     const char *nv_path;            /* NULL: storage lives in memory only */
     const uint8_t *nv_initial;      /* image placed in slot 0 when storage is empty */
     uint32_t nv_initial_len;
-    sim_board_faults_t faults;
+    sim_fault_schedule_t *faults;   /* injected faults (NULL: none); the board applies
+                                       the plant's each tick and asks about its own */
 } sim_board_config_t;
 
 typedef struct {

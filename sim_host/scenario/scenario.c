@@ -3,6 +3,8 @@
  */
 #include "scenario/scenario.h"
 
+#include "agv/can_protocol.h"
+
 #include <errno.h>
 #include <math.h>
 #include <stdarg.h>
@@ -297,6 +299,112 @@ int sim_scenario_parse(const char *spec, sim_scenario_t *s)
     return sim_scenario_parse_ex(spec, s, NULL, 0u);
 }
 
+/* What the options said, beyond the scenario itself. */
+typedef struct {
+    int seen;
+    bool right;
+    double angle_deg;
+} parse_state_t;
+
+static const opt_def_t *find_option(const char *key, sim_scenario_kind_t kind)
+{
+    for (size_t i = 0; i < sizeof k_opts / sizeof k_opts[0]; i++) {
+        if (strcmp(key, k_opts[i].key) == 0 && (k_opts[i].kind < 0 || k_opts[i].kind == (int)kind)) {
+            return &k_opts[i];
+        }
+    }
+    return NULL;
+}
+
+/* Range-checks and stores one option's value. */
+static int set_option(sim_scenario_t *r, parse_state_t *ps, const char *key, double num, char *err,
+                      size_t err_len)
+{
+    const double v_max = sim_scenario_speed_limit();
+    if (strcmp(key, "right") == 0) {
+        ps->right = true;
+    } else if (strcmp(key, "follow") == 0) {
+        r->follow_heading = true;
+    } else if (strcmp(key, "v0") == 0) {
+        if (!(num > 0.0 && num <= v_max)) {
+            return fail(err, err_len, "v0=%g out of range (0, %g] m/s", num, v_max);
+        }
+        r->v0_m_s = num;
+    } else if (strcmp(key, "angle") == 0) {
+        if (!(num >= 0.0 && num <= 180.0)) {
+            return fail(err, err_len, "angle=%g out of range 0..180 deg", num);
+        }
+        ps->angle_deg = num;
+    } else if (strcmp(key, "duration") == 0) {
+        if (!(num > 0.0 && num <= SIM_SCENARIO_T_MAX)) {
+            return fail(err, err_len, "duration=%g out of range (0, %g] s", num,
+                        SIM_SCENARIO_T_MAX);
+        }
+        r->duration_s = num;
+    } else if (strcmp(key, "vx") == 0 || strcmp(key, "vy") == 0 || strcmp(key, "wz") == 0) {
+        if (!(fabs(num) <= v_max)) {
+            return fail(err, err_len, "%s=%g out of range +-%g", key, num, v_max);
+        }
+        *(key[1] == 'x' ? &r->vx_m_s : key[1] == 'y' ? &r->vy_m_s : &r->wz_rad_s) = num;
+    } else if (strcmp(key, "t0") == 0) {
+        if (!(num >= 0.0 && num < SIM_SCENARIO_T_MAX)) {
+            return fail(err, err_len, "t0=%g out of range [0, %g) s", num, SIM_SCENARIO_T_MAX);
+        }
+        r->t0_s = num;
+    } else if (strcmp(key, "world") == 0) {
+        r->step_world = true;
+    }
+    /* left, fixed and body are the defaults */
+    return 0;
+}
+
+/* One "key[=value]" option (NUL-terminated, modified in place). */
+static int parse_option(sim_scenario_t *r, parse_state_t *ps, char *p, const char *spec,
+                        const char *name, char *err, size_t err_len)
+{
+    if (*p == '\0') {
+        return fail(err, err_len, "empty option in '%s'", spec);
+    }
+    char *val = strchr(p, '=');
+    if (val != NULL) {
+        *val++ = '\0';
+    }
+    const opt_def_t *o = find_option(p, r->kind);
+    if (o == NULL) {
+        return fail(err, err_len, "unknown option '%s' for scenario %s", p, name);
+    }
+    if ((ps->seen & o->seen_bit) != 0) {
+        return fail(err, err_len, "option '%s' conflicts with or repeats an earlier one", p);
+    }
+    ps->seen |= o->seen_bit;
+    double num = 0.0;
+    if (o->has_value) {
+        if (val == NULL || parse_number(val, &num) != 0) {
+            return fail(err, err_len, "option '%s' needs a finite number (%s=VALUE)", p, p);
+        }
+    } else if (val != NULL) {
+        return fail(err, err_len, "option '%s' takes no value", p);
+    }
+    return set_option(r, ps, p, num, err, err_len);
+}
+
+/* Derived values once every option is in. */
+static int finish(sim_scenario_t *r, const parse_state_t *ps, char *err, size_t err_len)
+{
+    if (r->kind == SIM_SCENARIO_TURNING) {
+        r->psi_f_rad = (ps->right ? -ps->angle_deg : ps->angle_deg) * DEG2RAD;
+    } else if ((ps->seen & SEEN_DURATION) == 0) {
+        r->duration_s = r->t0_s + SIM_STEP_TAIL_S;
+        if (r->duration_s > SIM_SCENARIO_T_MAX) {
+            return fail(err, err_len, "t0 + %g s exceeds %g s", SIM_STEP_TAIL_S,
+                        SIM_SCENARIO_T_MAX);
+        }
+    } else if (!(r->duration_s > r->t0_s)) {
+        return fail(err, err_len, "duration=%g must be after t0=%g", r->duration_s, r->t0_s);
+    }
+    return 0;
+}
+
 int sim_scenario_parse_ex(const char *spec, sim_scenario_t *s, char *err, size_t err_len)
 {
     if (err != NULL && err_len > 0u) {
@@ -327,106 +435,40 @@ int sim_scenario_parse_ex(const char *spec, sim_scenario_t *s, char *err, size_t
         return fail(err, err_len, "unknown scenario '%s' (known: turning, step)", buf);
     }
 
-    int seen = 0;
-    bool right = false;
-    double angle_deg = SIM_TURN_ANGLE_DEG;
-    if (opts != NULL) {
-        char *p = opts;
-        for (;;) {
-            char *comma = strchr(p, ',');
-            if (comma != NULL) {
-                *comma = '\0';
-            }
-            if (*p == '\0') {
-                return fail(err, err_len, "empty option in '%s'", spec);
-            }
-            char *val = strchr(p, '=');
-            if (val != NULL) {
-                *val++ = '\0';
-            }
-            const opt_def_t *o = NULL;
-            for (size_t i = 0; i < sizeof k_opts / sizeof k_opts[0]; i++) {
-                if (strcmp(p, k_opts[i].key) == 0 &&
-                    (k_opts[i].kind < 0 || k_opts[i].kind == (int)r.kind)) {
-                    o = &k_opts[i];
-                }
-            }
-            if (o == NULL) {
-                return fail(err, err_len, "unknown option '%s' for scenario %s", p, buf);
-            }
-            if ((seen & o->seen_bit) != 0) {
-                return fail(err, err_len, "option '%s' conflicts with or repeats an earlier one",
-                            p);
-            }
-            seen |= o->seen_bit;
-            double num = 0.0;
-            if (o->has_value) {
-                if (val == NULL || parse_number(val, &num) != 0) {
-                    return fail(err, err_len, "option '%s' needs a finite number (%s=VALUE)", p,
-                                p);
-                }
-            } else if (val != NULL) {
-                return fail(err, err_len, "option '%s' takes no value", p);
-            }
+    parse_state_t ps = {0, false, SIM_TURN_ANGLE_DEG};
+    for (char *p = opts; p != NULL;) {
+        char *comma = strchr(p, ',');
+        if (comma != NULL) {
+            *comma = '\0';
+        }
+        const int rc = parse_option(&r, &ps, p, spec, buf, err, err_len);
+        if (rc != 0) {
+            return rc;
+        }
+        p = comma != NULL ? comma + 1 : NULL;
+    }
+    const int rc = finish(&r, &ps, err, err_len);
+    if (rc == 0) {
+        *s = r;
+    }
+    return rc;
+}
 
-            if (strcmp(p, "right") == 0) {
-                right = true;
-            } else if (strcmp(p, "follow") == 0) {
-                r.follow_heading = true;
-            } else if (strcmp(p, "v0") == 0) {
-                if (!(num > 0.0 && num <= SIM_SCENARIO_V_MAX)) {
-                    return fail(err, err_len, "v0=%g out of range (0, %g] m/s", num,
-                                SIM_SCENARIO_V_MAX);
-                }
-                r.v0_m_s = num;
-            } else if (strcmp(p, "angle") == 0) {
-                if (!(num >= 0.0 && num <= 180.0)) {
-                    return fail(err, err_len, "angle=%g out of range 0..180 deg", num);
-                }
-                angle_deg = num;
-            } else if (strcmp(p, "duration") == 0) {
-                if (!(num > 0.0 && num <= SIM_SCENARIO_T_MAX)) {
-                    return fail(err, err_len, "duration=%g out of range (0, %g] s", num,
-                                SIM_SCENARIO_T_MAX);
-                }
-                r.duration_s = num;
-            } else if (strcmp(p, "vx") == 0 || strcmp(p, "vy") == 0 || strcmp(p, "wz") == 0) {
-                if (!(fabs(num) <= SIM_SCENARIO_V_MAX)) {
-                    return fail(err, err_len, "%s=%g out of range +-%g", p, num,
-                                SIM_SCENARIO_V_MAX);
-                }
-                *(p[1] == 'x' ? &r.vx_m_s : p[1] == 'y' ? &r.vy_m_s : &r.wz_rad_s) = num;
-            } else if (strcmp(p, "t0") == 0) {
-                if (!(num >= 0.0 && num < SIM_SCENARIO_T_MAX)) {
-                    return fail(err, err_len, "t0=%g out of range [0, %g) s", num,
-                                SIM_SCENARIO_T_MAX);
-                }
-                r.t0_s = num;
-            } else if (strcmp(p, "world") == 0) {
-                r.step_world = true;
-            }
-            /* left, fixed and body are the defaults */
-
-            if (comma == NULL) {
-                break;
-            }
-            p = comma + 1;
+double sim_scenario_speed_limit(void)
+{
+    /* The narrower of the TWIST_CMD speed signals (the codec's tables). */
+    const agv_can_msg_desc_t *d = agv_can_msg_find(AGV_MSG_TWIST_CMD);
+    double limit = 0.0;
+    for (uint8_t k = 0; d != NULL && k < d->n_signals; k++) {
+        float lo = 0.0f;
+        float hi = 0.0f;
+        const agv_can_signal_t *sig = &d->signals[k];
+        if (sig->field_kind == AGV_FIELD_FLOAT && agv_can_signal_range(sig, &lo, &hi) == 0) {
+            const double m = fmin(-(double)lo, (double)hi);
+            limit = limit == 0.0 ? m : fmin(limit, m);
         }
     }
-
-    if (r.kind == SIM_SCENARIO_TURNING) {
-        r.psi_f_rad = (right ? -angle_deg : angle_deg) * DEG2RAD;
-    } else if ((seen & SEEN_DURATION) == 0) {
-        r.duration_s = r.t0_s + SIM_STEP_TAIL_S;
-        if (r.duration_s > SIM_SCENARIO_T_MAX) {
-            return fail(err, err_len, "t0 + %g s exceeds %g s", SIM_STEP_TAIL_S,
-                        SIM_SCENARIO_T_MAX);
-        }
-    } else if (!(r.duration_s > r.t0_s)) {
-        return fail(err, err_len, "duration=%g must be after t0=%g", r.duration_s, r.t0_s);
-    }
-    *s = r;
-    return 0;
+    return limit;
 }
 
 char *sim_scenario_describe(const sim_scenario_t *s, char *buf, size_t n)

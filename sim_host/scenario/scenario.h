@@ -41,7 +41,6 @@
 #define SIM_TURN_V0_DEFAULT    0.5  /* m/s: within the wheel limit at 45 deg */
 #define SIM_TURN_ANGLE_DEG     45.0
 #define SIM_STEP_TAIL_S        5.0  /* step default duration after t0 */
-#define SIM_SCENARIO_V_MAX     32.767 /* largest |speed| TWIST_CMD can carry [m/s, rad/s] */
 #define SIM_SCENARIO_T_MAX     3600.0 /* longest accepted duration [s] */
 
 typedef enum {
@@ -77,13 +76,17 @@ typedef struct {
 } sim_scenario_sample_t;
 
 /* Parses `spec` into *s. Returns 0, or -EINVAL (unknown scenario or option,
- * malformed or non-finite number, value out of range: |v| > 32.767,
+ * malformed or non-finite number, value out of range: |v| > sim_scenario_speed_limit(),
  * v0 <= 0, angle outside 0..180, t0 < 0, duration <= 0, > 3600 s or for step
  * not after t0, left and right both given, an option given twice).
  * sim_scenario_parse_ex also writes a one-line reason into err (if err
  * != NULL and err_len > 0). *s is untouched on error. */
 int sim_scenario_parse(const char *spec, sim_scenario_t *s);
 int sim_scenario_parse_ex(const char *spec, sim_scenario_t *s, char *err, size_t err_len);
+
+/* The largest |speed| a scenario may command [m/s, rad/s]: what TWIST_CMD
+ * can carry (from the codec's message tables, 32.767). */
+double sim_scenario_speed_limit(void);
 
 /* Last time of the scenario [s]. */
 double sim_scenario_duration(const sim_scenario_t *s);

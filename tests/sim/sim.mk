@@ -4,7 +4,7 @@
 #                        reaction checked against the plant's truth
 
 $(eval $(call host_program,host,scenario/test_scenario,\
-    tests/sim/test_scenario.c $(SCENARIO_SRC) $(SUPPORT_SRC),,-lcmocka -lm))
+    tests/sim/test_scenario.c $(SCENARIO_SRC) $(SUPPORT_SRC),$(CORE_LIB),-lcmocka -lm))
 all: $(HOST)/scenario/test_scenario
 
 .PHONY: test-scenario test-faults

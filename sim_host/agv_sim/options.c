@@ -1,0 +1,208 @@
+/* agv_sim's command line (options.h). */
+#include "agv_sim/options.h"
+
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "agv/can_protocol.h"
+
+void sim_options_usage(FILE *out)
+{
+    char faults[2048];
+    sim_faults_usage(faults, sizeof faults);
+    fputs("usage: agv_sim [options]\n"
+          "  --can IFACE         drive the firmware over SocketCAN (e.g. vcan0)\n"
+          "  --scenario SPEC     in-process host: turning[:left|right][,follow][,v0=V] or\n"
+          "                      step:vx=V,vy=V,wz=W,t0=S (see docs/simulation.md)\n"
+          "  --lockstep          virtual time as fast as possible (deterministic)\n"
+          "  --duration S        stop after S simulated seconds (default: scenario end + 1 s,\n"
+          "                      or until SIGINT/SIGTERM)\n"
+          "  --preset NAME       default | paper (controller parameters and plant)\n"
+          "  --node-id N         CAN node id 0..7 (default 1)\n"
+          "  --log FILE.csv      decoded telemetry and plant truth every 10 ms\n"
+          "  --nv FILE           persistent parameter storage (two slots)\n"
+          "  --jack-stand        wheels off the ground\n"
+          "  --current-noise A   sigma of the current measurement noise\n"
+          "  --mismatch K=F      scale a plant parameter: R, L, Kt, Ke, J, b, mass, mu\n"
+          "  --seed N            noise seed\n"
+          "  --dump-params --json  print the parameter table and the plant constants of\n"
+          "                      the preset as JSON, then exit\n"
+          "  --fault SPEC        inject a fault (repeatable); SPEC is\n"
+          "                      KIND[:WHEEL][:VALUE][@START[+DURATION]], one of\n",
+          out);
+    fputs(faults, out);
+}
+
+/* Prints "agv_sim: " and the message (fmt has one %s for arg); returns 2. */
+static int usage_error(const char *fmt, const char *arg)
+{
+    fputs("agv_sim: ", stderr);
+    fprintf(stderr, fmt, arg);
+    fputc('\n', stderr);
+    return 2;
+}
+
+static int usage_message(const char *msg) { return usage_error("%s", msg); }
+
+/* A whole, finite number (strtod without trailing junk). */
+static bool parse_number(const char *s, double lo, double hi, double *out)
+{
+    char *end = NULL;
+    const double v = strtod(s, &end);
+    if (end == s || *end != '\0' || !isfinite(v) || v < lo || v > hi) {
+        return false;
+    }
+    *out = v;
+    return true;
+}
+
+static bool parse_seed(const char *s, uint64_t *out)
+{
+    char *end = NULL;
+    errno = 0;
+    const unsigned long long v = strtoull(s, &end, 0);
+    if (end == s || *end != '\0' || errno != 0 || s[0] == '-') {
+        return false;
+    }
+    *out = (uint64_t)v;
+    return true;
+}
+
+/* One option with its argument; returns 0, or 2 on a usage error. */
+static int take_option(int opt, const char *arg, sim_options_t *o, sim_fault_schedule_t *faults)
+{
+    double v = 0.0;
+    char why[160];
+    switch (opt) {
+    case 'c': o->can_iface = arg; return 0;
+    case 's': o->scenario_spec = arg; return 0;
+    case 'l': o->lockstep = true; return 0;
+    case 'o': o->log_path = arg; return 0;
+    case 'v': o->nv_path = arg; return 0;
+    case 'j': o->support = SIM_JACK_STAND; return 0;
+    case 'D': o->dump_params = true; return 0;
+    case 'd':
+        if (!parse_number(arg, 1e-3, 1e7, &o->duration_s)) {
+            return usage_error("--duration: '%s' is not a time in s (0.001 .. 1e7)", arg);
+        }
+        return 0;
+    case 'p':
+        if (strcmp(arg, "paper") == 0 || strcmp(arg, "default") == 0) {
+            o->preset = strcmp(arg, "paper") == 0 ? SIM_PRESET_PAPER : SIM_PRESET_DEFAULT;
+            return 0;
+        }
+        return usage_error("unknown preset '%s' (default | paper)", arg);
+    case 'n':
+        if (!parse_number(arg, 0.0, (double)AGV_CAN_NODE_MAX, &v) || v != floor(v)) {
+            return usage_error("--node-id must be 0..7, not '%s'", arg);
+        }
+        o->node_id = (uint8_t)v;
+        return 0;
+    case 'i':
+        if (!parse_number(arg, 0.0, 1e3, &o->current_noise_a)) {
+            return usage_error("--current-noise: '%s' is not a current in A (0 .. 1000)", arg);
+        }
+        return 0;
+    case 'm':
+        if (o->mismatch_count >= SIM_OPTIONS_MISMATCH_MAX) {
+            return usage_error("at most 8 --mismatch options (%s)", arg);
+        }
+        o->mismatch[o->mismatch_count++] = arg;
+        return 0;
+    case 'S':
+        return parse_seed(arg, &o->seed) ? 0 : usage_error("--seed: '%s' is not a number", arg);
+    case 'f':
+        if (sim_faults_add(faults, arg, why, sizeof why) != 0) {
+            fprintf(stderr, "agv_sim: bad --fault '%s': %s\n", arg, why);
+            return 2;
+        }
+        return 0;
+    default:
+        sim_options_usage(stderr);
+        return 2;
+    }
+}
+
+int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedule_t *faults)
+{
+    static const struct option options[] = {
+        {"can", required_argument, NULL, 'c'},      {"scenario", required_argument, NULL, 's'},
+        {"lockstep", no_argument, NULL, 'l'},       {"duration", required_argument, NULL, 'd'},
+        {"preset", required_argument, NULL, 'p'},   {"node-id", required_argument, NULL, 'n'},
+        {"log", required_argument, NULL, 'o'},      {"nv", required_argument, NULL, 'v'},
+        {"jack-stand", no_argument, NULL, 'j'},     {"current-noise", required_argument, NULL, 'i'},
+        {"mismatch", required_argument, NULL, 'm'}, {"seed", required_argument, NULL, 'S'},
+        {"fault", required_argument, NULL, 'f'},    {"help", no_argument, NULL, 'h'},
+        {"dump-params", no_argument, NULL, 'D'},    {"json", no_argument, NULL, 'J'},
+        {NULL, 0, NULL, 0}};
+    memset(o, 0, sizeof *o);
+    o->duration_s = -1.0;
+    o->node_id = AGV_CAN_NODE_DEFAULT;
+    o->seed = 1;
+    sim_faults_init(faults, 0);
+    bool json = false;
+    int opt;
+    while ((opt = getopt_long(argc, argv, "h", options, NULL)) != -1) {
+        if (opt == 'h') {
+            sim_options_usage(stdout);
+            return 1;
+        }
+        if (opt == 'J') {
+            json = true;
+            continue;
+        }
+        const int rc = take_option(opt, optarg, o, faults);
+        if (rc != 0) {
+            return rc;
+        }
+    }
+    if (optind < argc) {
+        return usage_error("unexpected argument '%s'", argv[optind]);
+    }
+    if (o->dump_params && !json) {
+        return usage_message("--dump-params needs --json (the only format)");
+    }
+    if (!o->dump_params && o->can_iface == NULL && o->scenario_spec == NULL) {
+        sim_options_usage(stderr);
+        return usage_message("give --can IFACE, --scenario SPEC, or both");
+    }
+    /* The CAN fault draws have their own sequence, independent of the
+     * plant's noise but given by the same seed. */
+    sim_rng_seed(&faults->rng, o->seed ^ 0xC0FFEEull);
+    return 0;
+}
+
+int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec)
+{
+    char key[16];
+    double f = 0.0;
+    if (sscanf(spec, "%15[^=]=%lf", key, &f) != 2 || !(f > 0.0) || !isfinite(f)) {
+        return -EINVAL;
+    }
+    if (strcmp(key, "mass") == 0) {
+        p->body_mass_kg *= f;
+        return 0;
+    }
+    if (strcmp(key, "mu") == 0) {
+        p->rolling_mu *= f;
+        return 0;
+    }
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        sim_motor_params_t *m = &p->motor[i];
+        double *field = strcmp(key, "R") == 0    ? &m->resistance_ohm
+                        : strcmp(key, "L") == 0  ? &m->inductance_h
+                        : strcmp(key, "Kt") == 0 ? &m->torque_const_nm_a
+                        : strcmp(key, "Ke") == 0 ? &m->back_emf_v_s_rad
+                        : strcmp(key, "J") == 0  ? &m->inertia_kg_m2
+                        : strcmp(key, "b") == 0  ? &m->viscous_nm_s_rad
+                                                 : NULL;
+        if (field == NULL) {
+            return -EINVAL;
+        }
+        *field *= f;
+    }
+    return 0;
+}

@@ -1,0 +1,44 @@
+/*
+ * agv_sim's command line: what to simulate and how (see sim_options_usage).
+ */
+#ifndef SIM_AGV_SIM_OPTIONS_H
+#define SIM_AGV_SIM_OPTIONS_H
+
+#include <stdbool.h>
+#include <stdint.h>
+#include <stdio.h>
+
+#include "faults/faults.h"
+#include "plant/plant.h"
+
+#define SIM_OPTIONS_MISMATCH_MAX 8
+
+typedef struct {
+    sim_plant_preset_t preset;   /* controller parameters and plant */
+    const char *can_iface;       /* NULL: no SocketCAN */
+    const char *scenario_spec;   /* NULL: no in-process host */
+    bool lockstep;
+    double duration_s;           /* < 0: not given */
+    uint8_t node_id;
+    const char *log_path;
+    const char *nv_path;
+    sim_support_t support;
+    double current_noise_a;
+    uint64_t seed;
+    const char *mismatch[SIM_OPTIONS_MISMATCH_MAX];
+    int mismatch_count;
+    bool dump_params;            /* --dump-params --json */
+} sim_options_t;
+
+/* Parses argv into *o and the --fault specs into *faults (initialised
+ * here, seeded from --seed). Returns 0 to run, 1 when the program should
+ * exit 0 (--help printed), 2 on a usage error (message printed). */
+int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedule_t *faults);
+
+void sim_options_usage(FILE *out);
+
+/* --mismatch K=F: scales plant parameter K (R, L, Kt, Ke, J, b of every
+ * motor; mass; mu) by F > 0. Returns 0 or -EINVAL. */
+int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec);
+
+#endif /* SIM_AGV_SIM_OPTIONS_H */
