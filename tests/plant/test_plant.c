@@ -16,7 +16,7 @@
 static const double PI = 3.14159265358979323846;
 
 /* W-sign voltage patterns of the paper layout, from the rows of the paper's
- * A (model-facts): pure +X is W ~ [1, 1, -1, -1], pure yaw W ~ [1, 1, 1, 1]. */
+ * A (docs/model.md, Eq 1): pure +X is W ~ [1, 1, -1, -1], pure yaw W ~ [1, 1, 1, 1]. */
 static const double FORWARD[4] = {1.0, 1.0, -1.0, -1.0};
 static const double ROTATE[4] = {1.0, 1.0, 1.0, 1.0};
 
@@ -168,11 +168,12 @@ static void test_presets_and_derived(void **state)
     /* J = 0.0576 (float preset) + 0.5*2*0.0762^2; the float field carries ~1e-9. */
     assert_near(sim_plant_wheel_inertia_kg_m2(&pl, 2), 0.0576 + 0.5 * 2.0 * 0.0762 * 0.0762,
                 1e-8);
-    /* g_max = 0.5 * 108 * 9.81 / 4 / sqrt(2) = 93.6514 N. */
+    /* g_max = 0.5 * 108 * 9.81 / 4 / sqrt(2) = 93.6457 N. */
     assert_near(sim_plant_traction_limit_n(&pl, 1), 0.5 * 108.0 * 9.81 / 4.0 / sqrt(2.0), 1e-9);
     /* 4096 counts x 24 per wheel revolution. */
     assert_near(sim_plant_rad_per_count(&pl), 2.0 * PI / 98304.0, 1e-18);
-    /* Motor constants from model-facts (float presets: 1e-6 relative). */
+    /* Motor constants derived from Table 1's datasheet rows (docs/model.md,
+     * Table 1; float presets: 1e-6 relative). */
     assert_near(p.motor[3].resistance_ohm, 0.175695, 1e-6);
     assert_near(p.motor[3].torque_const_nm_a, 1.27599, 1e-5);
     assert_near(p.motor[3].back_emf_v_s_rad, 1.81091, 1e-5);
@@ -273,12 +274,13 @@ static void test_jack_dc_gain(void **state)
         sim_plant_truth_t t = truth(&pl);
         /* After > 20 slowest time constants the transient is < 1e-9. */
         assert_near(t.wheel_rad_s[1], gain * 24.0, 1e-6);
-        /* model-facts: 13.09 rad/s, 1.68 A (default); 2.3976 rad/s, 23.98 A (paper). */
+        /* docs/model.md, Reference figures: 13.09 rad/s, 1.68 A (default);
+         * 2.3976 rad/s, 23.98 A (paper). */
         assert_near(t.wheel_rad_s[1], which == 0 ? 13.09 : 2.3976, which == 0 ? 2e-4 : 1e-4);
         assert_near(t.current_a[1], which == 0 ? 1.68 : 23.976, which == 0 ? 1e-4 : 1e-3);
     }
 
-    /* model-facts: the Table 1 motor's 1 V step settles (2 %) in 2.065 s and
+    /* docs/model.md, The Table 1 motor: its 1 V step settles (2 %) in 2.065 s and
      * rises 10-90 % in 1.135 s. Sampled at 1 ms: +-2 ms. */
     sim_plant_params_t p = preset(SIM_PRESET_PAPER);
     p.wheel_inertia_kg_m2 = 0.0;

@@ -1,5 +1,5 @@
 /*
- * Tests of sim_host/scenario/scenario.c against the closed forms of model-facts.md
+ * Tests of sim_host/scenario/scenario.c against the closed forms of docs/model.md
  * ("Turning scenario") and independent integrations done here.
  */
 #include "support/test_support.h"
@@ -99,7 +99,7 @@ static void test_path_rate(void **state)
     const sim_scenario_t s = parse_ok("turning:left,follow");
     sim_scenario_sample_t o;
     assert_int_equal(sim_scenario_sample(&s, 15.0, &o), 0);
-    /* peak 2 psi_f / 10 s = pi/20 = 0.15708 rad/s (model-facts: 0.157) */
+    /* peak 2 psi_f / 10 s = pi/20 = 0.15708 rad/s (docs/model.md, Turning scenario: 0.157) */
     assert_near(o.psi_dot_rad_s, PI / 20.0, 1e-15);
     assert_near(o.psi_dot_rad_s, 0.1571, 1e-4);
     assert_near(o.theta_dot_rad_s, PI / 20.0, 1e-15);

@@ -14,7 +14,8 @@
  *             step; rise, overshoot, settling, steady-state error, dip,
  *             recovery
  *   ideal     the preset's PID on the exact linear motor model with a perfect
- *             speed measurement (the convention of the model-facts figures)
+ *             speed measurement (the convention of the reference figures in
+ *             docs/model.md, PID on the Table 1 plant)
  *   turning   on the ground, the turning scenario (TWIST_WORLD), RMS of
  *             W_true - W_ref over all wheels and ticks
  *   check     the asserted suite (make test-speedloop)
@@ -160,7 +161,8 @@ static int make_plant(const opts_t *o, sim_plant_t *plant, sim_support_t support
     }
     if (o->preset == AGV_PRESET_PAPER && !o->paper_wheel_j) {
         /* Table 1's J is the whole drive train of the paper's model: the
-         * reference figures (model-facts) are for exactly that plant. */
+         * reference figures (docs/model.md, PID on the Table 1 plant) are for
+         * exactly that plant. */
         pp.wheel_inertia_kg_m2 = 0.0;
     }
     for (int k = 0; k < SIM_WHEELS; k++) {
@@ -941,7 +943,7 @@ static int run_step(const opts_t *o, summary_t *s)
  * The preset's PID (agv_pid_step, the firmware's own code) on the exact ZOH
  * of the plant's linear motor model, with a perfect speed measurement at
  * t_k and the output applied over [t_k, t_k + dt): the convention of the
- * model-facts reference figures (no encoder, no observer). Static or Eq 22
+ * reference figures of docs/model.md (no encoder, no observer). Static or Eq 22
  * feed-forward as configured (the dynamic mode needs the observer: not
  * here). Times at the control-rate samples.
  */
@@ -1290,8 +1292,9 @@ static int check_suite(void)
     opts_t o;
     summary_t bp, bd;
 
-    /* 1. The bound solver against model-facts: the Table 1 motor cannot
-     *    reach and hold 1 rad/s sooner than 0.394 s (printed to 1 ms). */
+    /* 1. The bound solver against docs/model.md, Minimum-time bounds: the
+     *    Table 1 motor cannot reach and hold 1 rad/s sooner than 0.394 s
+     *    (printed to 1 ms). */
     printf("speedloop check: minimum-time bounds\n");
     opts_default(&o, AGV_PRESET_PAPER);
     memset(&bp, 0, sizeof bp);
@@ -1302,10 +1305,10 @@ static int check_suite(void)
            "paper 0->1 rad/s reach-and-hold bound [s] ~ 0.394", sum_get(&bp, "t_eq_s"), "~",
            0.394);
     /* The firmware's PID with the paper preset in the ideal loop reproduces
-     * the model-facts reference figures (printed to 1 ms / 0.01 %): rise
+     * the reference figures of docs/model.md (printed to 1 ms / 0.01 %): rise
      * (interpolated) 0.330 s, 2.63 %, settling (first sample in the band for
      * good) 1.034 s, 0.1 N m load: back in 2 % after 0.962 s. */
-    printf("speedloop check: the paper's PID, ideal loop, against model-facts\n");
+    printf("speedloop check: the paper's PID, ideal loop, against the reference figures\n");
     summary_t si;
     memset(&si, 0, sizeof si);
     opts_default(&o, AGV_PRESET_PAPER);

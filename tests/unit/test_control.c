@@ -307,7 +307,8 @@ static void test_twist_tracking_default(void **state)
  * Paper preset: the Table 1 motor (2.4 rad/s at most) with the textbook
  * PID (100/200/10, derivative on error, no feed-forward) and no ramp.
  * vx = 0.1 m/s gives W = 1.3123 rad/s, inside the 2.3 rad/s limit. The
- * reference step settles in about 1 s (model-facts: 1.03 s for 1 rad/s);
+ * reference step settles in about 1 s (docs/model.md, PID on the Table 1
+ * plant: 1.034 s for 1 rad/s);
  * after 3 s the mean plant speed is within 1 % and the twist within 1 %.
  */
 static void test_twist_tracking_paper(void **state)

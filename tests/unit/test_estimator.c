@@ -35,7 +35,7 @@ static agv_estimator_config_t paper_cfg(void)
     return c;
 }
 
-/* Datasheet-consistent motor at the wheel shaft (model-facts.md). */
+/* Datasheet-consistent motor at the wheel shaft (docs/model.md, Table 1). */
 static agv_estimator_config_t physical_cfg(void)
 {
     agv_estimator_config_t c = paper_cfg();

@@ -6,7 +6,7 @@
  * the default motor's complex pole pair is covered too), trace/determinant
  * of A written out from the parameters, Liouville's formula
  * det(exp(A dt)) = exp(tr(A) dt), an RK4 integration in double, the
- * datasheet figures and the model-facts reference numbers.
+ * datasheet figures and the reference figures of docs/model.md.
  */
 #include "support/test_support.h"
 #include "support/step_metrics.h"
@@ -208,7 +208,7 @@ static void test_paper_dc_gain_and_poles(void **state)
     (void)state;
     agv_motor_params_t p;
     agv_motor_params_paper(&p);
-    /* model-facts: 0.0999 rad/s/V (4 digits: +-1e-4); the exact value
+    /* docs/model.md, The Table 1 motor: 0.0999 rad/s/V (4 digits: +-1e-4); the exact value
      * K/(bR + K^2) = 0.01/0.1001 to float precision (1e-7). */
     assert_near(agv_motor_dc_gain(&p), 0.0999, 1e-4);
     assert_near(agv_motor_dc_gain(&p), 0.01 / 0.1001, 1e-7);
@@ -272,7 +272,7 @@ static void test_paper_24v_steady_state(void **state)
     agv_motor_params_t p;
     agv_motor_params_paper(&p);
     const agv_motor_state_t ss = agv_motor_steady_state(&p, 24.0f, 0.0f);
-    /* model-facts: 2.3976 rad/s (+-5e-5 rounding), 23.98 A (+-5e-3). */
+    /* docs/model.md, The Table 1 motor: 2.3976 rad/s (+-5e-5 rounding), 23.98 A (+-5e-3). */
     assert_near(ss.speed_rad_s, 2.3976, 5e-5);
     assert_near(ss.current_a, 23.98, 5e-3);
 
@@ -296,7 +296,7 @@ static void test_default_preset_derivation(void **state)
     agv_motor_params_t p;
     agv_motor_params_default(&p);
     assert_int_equal(agv_motor_params_validate(&p), 0);
-    /* model-facts values (6 significant digits: relative 5e-6 + float). */
+    /* docs/model.md, Table 1 values (6 significant digits: relative 5e-6 + float). */
     assert_rel(p.resistance_ohm, 0.175695, 1e-5);
     assert_rel(p.torque_const_nm_a, 1.27599, 1e-5);
     assert_rel(p.back_emf_v_s_rad, 1.81091, 1e-5);

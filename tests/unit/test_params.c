@@ -3,7 +3,7 @@
  * parameter image (src/param_store.c).
  *
  * Truth used: the table's own declared ranges (every preset value must pass
- * them), the model-facts formulas for the datasheet-consistent motor,
+ * them), the formulas of docs/model.md (Table 1) for the datasheet-consistent motor,
  * recomputed here in double, the paper's Table 1 values and textbook gains,
  * the published CRC-32 check value (0xCBF43926 for "123456789"), an
  * independent table-driven CRC-32 written in this file, and a hand-written
@@ -242,7 +242,7 @@ static void test_paper_preset_is_table1(void **state)
     assert_true(p.pid_antiwindup == 1.0f);
     assert_true(p.control_period_us == 1000.0f);
     assert_true(p.est_variant == 0.0f); /* paper Eq 4-8 as printed */
-    /* Model-facts: the Table 1 motor's DC gain is 0.0999 rad/s per volt and
+    /* docs/model.md: the Table 1 motor's DC gain is 0.0999 rad/s per volt and
      * it reaches only 2.3976 rad/s at 24 V. Computed in double from the
      * stored floats; 1e-6 relative covers the float inputs. */
     const double kt = (double)p.motor_kt_nm_a;
@@ -254,7 +254,7 @@ static void test_paper_preset_is_table1(void **state)
     assert_true((double)p.wheel_limit_rad_s < 24.0 * gain);
 }
 
-static void test_default_motor_matches_model_facts(void **state)
+static void test_default_motor_matches_datasheet_model(void **state)
 {
     (void)state;
     agv_params_t p;
@@ -276,18 +276,18 @@ static void test_default_motor_matches_model_facts(void **state)
     assert_near(p.motor_kt_nm_a, kt, 5e-7 * kt);
     assert_near(p.motor_ke_v_s_rad, ke, 5e-7 * ke);
     assert_near(p.motor_b_nm_s_rad, b, 5e-7 * b);
-    /* Model-facts printed values, to their printed digits. */
+    /* The values docs/model.md prints (Table 1), to their printed digits. */
     assert_near(r, 0.175695, 1e-6);
     assert_near(kt, 1.27599, 1e-5);
     assert_near(ke, 1.81091, 1e-5);
     assert_near(b, 0.163763, 1e-6);
     assert_near(kt / ke, 0.7046, 1e-4);
-    /* Assumed values (model-facts). */
+    /* Assumed values (docs/model.md, Parameters). */
     assert_true(p.motor_l_h == 0.5e-3f);
     assert_true(p.motor_j_kg_m2 == 0.0576f);
     assert_true(p.supply_nominal_v == 24.0f);
     assert_true(p.wheel_no_load_rad_s == 13.09f);
-    /* Vehicle of model-facts. */
+    /* Assumed vehicle (docs/model.md, Parameters). */
     assert_true(p.wheel_radius_m == 0.0762f);
     assert_true(p.half_wheelbase_m == 0.30f);
     assert_true(p.half_track_m == 0.25f);
@@ -694,7 +694,7 @@ int main(void)
         cmocka_unit_test(test_find_and_find_name),
         cmocka_unit_test(test_presets_load_table_values_and_validate),
         cmocka_unit_test(test_paper_preset_is_table1),
-        cmocka_unit_test(test_default_motor_matches_model_facts),
+        cmocka_unit_test(test_default_motor_matches_datasheet_model),
         cmocka_unit_test(test_set_range_edges_every_param),
         cmocka_unit_test(test_set_non_contiguous_enums),
         cmocka_unit_test(test_set_live_flag_and_unknown),

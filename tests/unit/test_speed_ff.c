@@ -32,7 +32,7 @@
 
 #define DT 1e-3
 #define DT_F 1e-3f
-#define WHEEL_J 0.0058064f /* 0.5 m_w r^2 = 0.5 * 2 * 0.0762^2 (model-facts) */
+#define WHEEL_J 0.0058064f /* 0.5 m_w r^2 = 0.5 * 2 * 0.0762^2 (docs/model.md, Parameters) */
 
 typedef struct {
     double r, l, kt, ke, j, b;
@@ -288,7 +288,7 @@ static void test_large_step_respects_limits(void **state)
  * (21.6 V) is still reached: the margin never keeps the model from holding
  * what the supply can hold. Beyond the supply (20 rad/s needs 36.7 V) the
  * model settles at the 24 V no-load speed, DC gain x 24 V = 13.09 rad/s
- * (model-facts), with 24 V applied. Tolerances: 1e-3 V, 2e-3 rad/s.
+ * (docs/model.md, The datasheet motor), with 24 V applied. Tolerances: 1e-3 V, 2e-3 rad/s.
  */
 static void test_margin_never_blocks_holding(void **state)
 {

@@ -1,8 +1,9 @@
 /*
  * Speed PID: hand-computed control laws, and closed-loop step responses on
  * the paper's Table 1 motor against the independently computed reference
- * figures (model-facts: Kp = 100, Ki = 200, Kd = 10, 1 kHz, +-24 V, clamping
- * anti-windup, backward-Euler integral, derivative on error with e_prev = 0).
+ * figures (docs/model.md, PID on the Table 1 plant: Kp = 100, Ki = 200,
+ * Kd = 10, 1 kHz, +-24 V, clamping anti-windup, backward-Euler integral,
+ * derivative on error with e_prev = 0).
  *
  * Loop convention (see speed_pid.h): at t_k = k dt measure w[k], compute
  * u[k], apply u[k] to the plant's exact ZOH over [t_k, t_k + dt). The step in
