@@ -1,7 +1,7 @@
 /*
  * Host-side motion scenarios: commanded twists as pure functions of time.
  *
- * "turning" is the stand-in for the paper's Figure 7 input (model-facts.md,
+ * "turning" is the stand-in for the paper's Figure 7 input (docs/model.md,
  * "Turning scenario"): X forward, Y left, start at rest at the origin,
  *   v(t)   = v0 (1 - cos(pi t / 2)) / 2 for 0 <= t < 2 s, then v0;
  *   psi(t) = 0 for t < 10 s; psi_f (u - sin(2 pi u) / (2 pi)), u = (t - 10)/10,

@@ -4,7 +4,7 @@
 # docs/speed-loop.md from the same harness.
 
 $(eval $(call host_program,host,speedloop,\
-    tests/speedloop/speedloop.c $(SCENARIO_SRC) tests/unit/support/step_metrics.c,\
+    $(wildcard tests/speedloop/*.c) $(SCENARIO_SRC) tests/unit/support/step_metrics.c,\
     $(PLANT_LIB) $(CORE_LIB),-lm))
 all: $(HOST)/speedloop
 
