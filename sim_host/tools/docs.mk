@@ -29,3 +29,17 @@ speedloop-report: $(HOST)/speedloop
 	@mkdir -p $(SPEEDLOOP_OUT) docs/figures
 	$(PY) sim_host/tools/speedloop_report.py --harness $(HOST)/speedloop \
 	  --work $(SPEEDLOOP_OUT) --doc docs/speed-loop.md --figures docs/figures
+
+# The architecture pictures (docs/architecture.md) from their Graphviz
+# sources in docs/figures/src/.
+ARCH_FIGURES := $(foreach f,layers tick,docs/figures/$(f).svg docs/figures/$(f).png)
+docs/figures/%.svg: docs/figures/src/%.dot
+	@command -v dot >/dev/null || { echo "docs: needs Graphviz: apt-get install graphviz" >&2; exit 1; }
+	dot -Tsvg $< -o $@
+docs/figures/%.png: docs/figures/src/%.dot
+	@command -v dot >/dev/null || { echo "docs: needs Graphviz: apt-get install graphviz" >&2; exit 1; }
+	dot -Tpng -Gdpi=100 $< -o $@
+
+.PHONY: docs
+## docs: regenerate the generated docs and pictures that need no simulation run
+docs: $(ARCH_FIGURES)
