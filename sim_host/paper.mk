@@ -2,8 +2,9 @@
 # (docs/paper-reproduction.md). Included by the top Makefile.
 #
 #   make paper       runs agv_sim for every case into out/paper/, draws
-#                    docs/figures/*.png, rewrites the doc's generated tables,
-#                    and regenerates the speed-loop report (docs/speed-loop.md)
+#                    docs/figures/*.png, regenerates the speed-loop report
+#                    (docs/speed-loop.md) and renders the doc from
+#                    docs/templates/paper-reproduction.md
 #   make test-paper  checks the logs against physics and the doc against the
 #                    logs (tests/paper/test_paper.py)
 
@@ -20,12 +21,15 @@ $(PAPER_STAMP): $(HOST)/agv_sim $(PAPER_TOOL)
 	@$(PY) $(PAPER_TOOL) runs --sim $(HOST)/agv_sim --out $(PAPER_OUT)
 	@touch $@
 
-# The speed-loop study is part of the reproduction: its report also writes
-# the comparison table into the reproduction page.
+# The speed-loop study is part of the reproduction: its report (make
+# speedloop-report, docs/speed-loop.md) also writes the values of its
+# comparison section to $(BUILD)/speedloop/values.json, and the reproduction
+# page renders the same section from them (docs/templates/, docgen.py).
 paper: $(PAPER_STAMP)
-	@$(PY) $(PAPER_TOOL) figures --data $(PAPER_OUT) --figdir docs/figures
-	@$(PY) $(PAPER_TOOL) doc --data $(PAPER_OUT) --doc $(PAPER_DOC)
+	@$(PY) $(PAPER_TOOL) figures --sim $(HOST)/agv_sim --data $(PAPER_OUT) --figdir docs/figures
 	@$(MAKE) --no-print-directory speedloop-report
+	@$(PY) $(PAPER_TOOL) doc --sim $(HOST)/agv_sim --data $(PAPER_OUT) --doc $(PAPER_DOC) \
+	  --speedloop $(BUILD)/speedloop/values.json
 
 test-paper: $(PAPER_STAMP)
 	@$(PY) tests/paper/test_paper.py --data $(PAPER_OUT) --doc $(PAPER_DOC)

@@ -1,24 +1,27 @@
 #!/usr/bin/python3
 """The paper's turning-motion analysis (its Figures 7-10, Section IV),
-reproduced from the firmware: runs, figures and the generated parts of
-docs/paper-reproduction.md.
+reproduced from the firmware: runs, figures and docs/paper-reproduction.md.
 
   paper.py runs    --sim build/host/agv_sim --out out/paper
   paper.py figures --data out/paper --figdir docs/figures
-  paper.py doc     --data out/paper --doc docs/paper-reproduction.md
-  paper.py all     --sim ... --out ... --figdir ... --doc ...
+  paper.py doc     --data out/paper --doc docs/paper-reproduction.md \
+                   --speedloop build/speedloop/values.json
+  paper.py all     --sim ... --out ... --figdir ... --doc ... --speedloop ...
 
 Every number the doc shows in a table comes from here, computed from the
-CSV logs (agv_sim --log), include/agv/params.h and sim_host/plant/plant.c; the doc
-keeps its prose outside the <!-- BEGIN name --> ... <!-- END name -->
-markers this script rewrites. tests/paper/test_paper.py recomputes the
-tables independently and checks the data against physics.
+CSV logs (agv_sim --log) and the constants the program reports
+(agv_sim --dump-params --json, once per preset). The doc is rendered from
+docs/templates/paper-reproduction.md (sim_host/tools/docgen.py): the
+prose is the template's, the tables fill its placeholders, and the
+speed-loop comparison comes from the values file speedloop_report.py
+writes. tests/paper/test_paper.py recomputes the tables independently and
+checks the data against physics.
 
 Uses Debian's python3-numpy and python3-matplotlib.
 """
 import argparse
+import json
 import os
-import re
 import subprocess
 import sys
 
@@ -97,54 +100,37 @@ def do_runs(sim, out):
     print("paper: %d runs in %s" % (len(RUNS), out))
 
 
-# ---- parameters, read from the sources ---------------------------------------------
+# ---- parameters, from the program ------------------------------------------------
 
-def _num(text):
-    return float(text.strip().rstrip("fF"))
-
-
-def parse_params_h(path=os.path.join(ROOT, "include", "agv", "params.h")):
-    """name -> dict(unit, default, paper, desc) from AGV_PARAM_TABLE."""
-    pat = re.compile(r'X\(\s*(0x[0-9A-Fa-f]+),\s*(\w+),\s*(\w+),\s*"([^"]*)",\s*([^,]+),'
-                     r'\s*([^,]+),\s*([^,]+),\s*([^,]+),\s*(\w+),\s*"([^"]*)"\)')
-    out = {}
-    with open(path) as f:
-        for m in pat.finditer(f.read()):
-            out[m.group(2)] = {"unit": m.group(4), "default": _num(m.group(7)),
-                               "paper": _num(m.group(8)), "desc": m.group(10)}
-    if "wheel_radius_m" not in out:
-        raise SystemExit("paper: cannot parse %s" % path)
-    return out
+def shortest_f32(x):
+    """The shortest decimal that rounds to the same float32 as x: the
+    literal of the C table for a dumped float parameter (0.0762000009 ->
+    0.0762), so that the doc computes with the values as written."""
+    return float(repr(np.float32(x)))
 
 
-def parse_plant_c(path=os.path.join(ROOT, "sim_host", "plant.c")):
-    """The vehicle values sim_plant_params_from_preset() sets."""
-    with open(path) as f:
-        src = f.read()
-    m = re.search(r"int sim_plant_params_from_preset\(.*?\n}\n", src, re.S)
-    if m is None:
-        raise SystemExit("paper: cannot find sim_plant_params_from_preset in %s" % path)
-    body = m.group(0)
-    vals = {k: float(v) for k, v in re.findall(r"p->(\w+) = ([-0-9.eE]+);", body)}
-    r = float(re.search(r"const double r_m = ([0-9.eE+-]+);", body).group(1))
-    g = re.search(r"agv_kin_geometry_paper\(&p->geometry, \(float\)r_m, ([0-9.]+)f, ([0-9.]+)f\)",
-                  body)
-    if g is None or not re.search(r"wheel_inertia_kg_m2 = 0\.5 \* p->wheel_mass_kg \* r_m \* r_m",
-                                  body):
-        raise SystemExit("paper: plant preset changed shape; update parse_plant_c()")
-    vals["wheel_radius_m"] = r
-    vals["half_wheelbase_m"] = float(g.group(1))
-    vals["half_track_m"] = float(g.group(2))
-    vals["wheel_inertia_kg_m2"] = 0.5 * vals["wheel_mass_kg"] * r * r
-    return vals
+def dump_params(sim, preset):
+    """agv_sim --dump-params --json for one preset: (params, plant) with
+    params name -> dict(unit, value, desc) and plant name -> value."""
+    args = [sim, "--dump-params", "--json"] + (["--preset", preset] if preset != "default"
+                                                else [])
+    try:
+        out = subprocess.run(args, stdout=subprocess.PIPE, check=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError) as e:
+        raise SystemExit("paper: %s failed (%s); build it with make" % (" ".join(args), e))
+    d = json.loads(out)
+    if d["preset"] != preset:
+        raise SystemExit("paper: %s dumped preset %s" % (" ".join(args), d["preset"]))
+    params = {p["name"]: {"unit": p["unit"], "value": shortest_f32(p["value"]),
+                          "desc": p["description"]} for p in d["params"]}
+    return params, d["plant"]
 
 
 class Model:
     """The vehicle and controller constants one preset runs with."""
 
     def __init__(self, preset, params, plant):
-        col = "paper" if preset == "paper" else "default"
-        P = lambda k: params[k][col]  # noqa: E731
+        P = lambda k: params[k]["value"]  # noqa: E731
         self.preset = preset
         self.r = P("wheel_radius_m")
         self.a = P("half_wheelbase_m")
@@ -174,14 +160,19 @@ class Model:
         self.stall_nm = self.kt * self.vs / self.res
 
 
-def models():
-    params = parse_params_h()
-    plant = parse_plant_c()
-    return params, plant, {p: Model(p, params, plant) for p in ("paper", "default")}
+PRESETS = ("paper", "default")
+
+
+def models(sim):
+    """(params, plant, Model) per preset, from the program."""
+    dumps = {p: dump_params(sim, p) for p in PRESETS}
+    return ({p: dumps[p][0] for p in PRESETS}, {p: dumps[p][1] for p in PRESETS},
+            {p: Model(p, *dumps[p]) for p in PRESETS})
 
 
 # ---- analysis -----------------------------------------------------------------------
 
+import docgen  # noqa: E402
 from plot_run import load, moving_average, smooth_samples  # noqa: E402
 
 SPEED_TIE_ABS = 0.005   # rad/s: 5 LSB of WHEEL_SPEED
@@ -280,8 +271,16 @@ def fmt(x, d=3):
 
 def claims(D):
     """claim id -> (cell, condition text) for one run."""
-    m, out = D.m, {}
     W = [D.col("w%d" % i) for i in range(1, 5)]
+    out = claims_speed(D, W)
+    out.update(claims_torque(D, W))
+    out.update(claims_force(D, W))
+    return out
+
+
+def claims_speed(D, W):
+    """Fig 8: the fastest forward and backward wheel."""
+    m, out = D.m, {}
     vx, vy = D.col("vx"), D.col("vy")
     cond_v = ("body vx %s..%s, vy %s..%s m/s: W1-W2 = 2vy/r = %s..%s, W1-W4 = 2vx/r = %s..%s rad/s"
               % (fmt(vx.min()), fmt(vx.max()), fmt(vy.min()), fmt(vy.max()),
@@ -291,7 +290,12 @@ def claims(D):
     wn = winners([w.min() for w in W], False, SPEED_TIE_ABS)
     out["speed_pos"] = (verdict_cell(0, wp, WHEELS), cond_v)
     out["speed_neg"] = (verdict_cell(2, wn, WHEELS), cond_v)
+    return out
 
+
+def claims_torque(D, W):
+    """Fig 9: the highest and the most reversed developed torque."""
+    m, out = D.m, {}
     T = [D.s["tau%d" % i][D.win] for i in range(1, 5)]
     tp = winners([t.max() for t in T], True, TORQUE_TIE_ABS)
     tn = winners([t.min() for t in T], False, TORQUE_TIE_ABS)
@@ -324,7 +328,12 @@ def claims(D):
                          ", ".join(fmt(T[i].max(), 2) for i in tp), cond_tp)
     out["torque_neg"] = (verdict_cell(2, tn, WHEELS) + " (%s N m)" %
                          ", ".join(fmt(T[i].min(), 2) for i in tn), cond_tn)
+    return out
 
+
+def claims_force(D, W):
+    """Fig 10: F_X the largest force, F_theta small (estimator; plant truth)."""
+    m, out = D.m, {}
     fx, fy, mz = (D.s[k][D.win] for k in ("fx", "fy", "mz"))
     r_x, r_y, r_t = rms(fx), rms(fy), rms(mz) / (m.a + m.b)
     fw = winners([r_x, r_y], True, 0.0) if abs(r_x - r_y) > FORCE_TIE_REL * max(r_x, r_y) \
@@ -491,14 +500,15 @@ def figures(data, figdir):
 
 # ---- the doc --------------------------------------------------------------------------
 
+MODEL_PARAMS = "[model.md](model.md#parameters)"   # where the assumed values are argued
 PARAM_ROWS = [
     # (params.h name, symbol, source for paper, source for default)
-    ("wheel_radius_m", "r", "model-facts assumption (6-inch wheel)", None),
-    ("half_wheelbase_m", "a", "model-facts assumption", None),
-    ("half_track_m", "b", "model-facts assumption", None),
-    ("body_mass_kg", "m_b", "model-facts assumption (platform + nominal payload)", None),
-    ("wheel_mass_kg", "m_w", "model-facts assumption", None),
-    ("rolling_mu", "mu", "model-facts assumption (rolling-resistance sense)", None),
+    ("wheel_radius_m", "r", "assumption (6-inch wheel; %s)" % MODEL_PARAMS, None),
+    ("half_wheelbase_m", "a", "assumption (%s)" % MODEL_PARAMS, None),
+    ("half_track_m", "b", "assumption (%s)" % MODEL_PARAMS, None),
+    ("body_mass_kg", "m_b", "assumption (platform + nominal payload; %s)" % MODEL_PARAMS, None),
+    ("wheel_mass_kg", "m_w", "assumption (%s)" % MODEL_PARAMS, None),
+    ("rolling_mu", "mu", "assumption (rolling-resistance sense; %s)" % MODEL_PARAMS, None),
     ("motor_r_ohm", "R", "Table 1", "datasheet-derived: Vs / I_stall = 24/136.6"),
     ("motor_l_h", "L", "Table 1", "assumption (not on the datasheet)"),
     ("motor_kt_nm_a", "Kt", "Table 1 (K)", "datasheet-derived: T_stall / I_stall = 174.3/136.6"),
@@ -508,9 +518,9 @@ PARAM_ROWS = [
     ("motor_b_nm_s_rad", "b_m", "Table 1", "datasheet-derived: Kt I_noload / W_max"),
     ("supply_nominal_v", "Vs", "Table 1", "Table 1"),
     ("wheel_no_load_rad_s", "W_max", "Table 1 (datasheet row)", "Table 1 (datasheet row)"),
-    ("pid_kp", "Kp", "textbook PID (model-facts)", "project speed controller"),
-    ("pid_ki", "Ki", "textbook PID (model-facts)", "project speed controller"),
-    ("pid_kd", "Kd", "textbook PID (model-facts)", "project speed controller"),
+    ("pid_kp", "Kp", "textbook PID (%s)" % MODEL_PARAMS, "project speed controller"),
+    ("pid_ki", "Ki", "textbook PID (%s)" % MODEL_PARAMS, "project speed controller"),
+    ("pid_kd", "Kd", "textbook PID (%s)" % MODEL_PARAMS, "project speed controller"),
     ("pid_feedforward", "feed-forward", "textbook loop", "project speed controller"),
     ("wheel_limit_rad_s", "wheel limit", "below the Table 1 motor's 2.3976 rad/s at 24 V",
      "below W_max = 13.09 rad/s"),
@@ -519,9 +529,11 @@ PARAM_ROWS = [
     ("est_sign_speed_rad_s", "w_s", "(unused by Eq 8's sgn)", "smooth-sign scale"),
 ]
 PLANT_ROWS = [
-    ("body_yaw_inertia_kg_m2", "I_b", "kg m^2", "model-facts assumption (0.8 x 0.7 m plate)"),
-    ("wheel_inertia_kg_m2", "I_w", "kg m^2", "model-facts: 0.5 m_w r^2 (added to J_m in the plant)"),
-    ("gravity_m_s2", "g", "m/s^2", "model-facts"),
+    ("body_yaw_inertia_kg_m2", "I_b", "kg m^2",
+     "assumption: a 0.8 x 0.7 m plate, m_b (0.8^2 + 0.7^2) / 12 (%s)" % MODEL_PARAMS),
+    ("wheel_inertia_kg_m2", "I_w", "kg m^2",
+     "0.5 m_w r^2, a uniform disc (added to J_m in the plant)"),
+    ("gravity_m_s2", "g", "m/s^2", "standard gravity"),
     ("traction_mu", "mu_t", "1", "plant assumption: grip along the roller axis"),
     ("slip_speed_m_s", "s0", "m/s", "plant assumption: slip scale of tanh(s/s0)"),
     ("rolling_sign_speed_rad_s", "w_s (plant)", "rad/s", "plant assumption"),
@@ -532,10 +544,10 @@ def g4(x):
     return "%.6g" % x
 
 
-def enum_text(p, col):
+def enum_text(p):
     """The value; for an enum also its meaning from the description
     ("0 none, 1 Eq 22, ...")."""
-    v = p[col]
+    v = p["value"]
     if p["unit"] == "enum":
         for part in p["desc"].split(", "):
             code, _, text = part.partition(" ")
@@ -544,21 +556,25 @@ def enum_text(p, col):
     return g4(v)
 
 
-def section_params(params, plant, M):
+def section_params(params, plant):
+    pp, pd = params["paper"], params["default"]
     out = ["| parameter | symbol | unit | `paper` preset | source | `default` preset | source |",
            "|---|---|---|---|---|---|---|"]
     for name, sym, src_p, src_d in PARAM_ROWS:
-        p = params[name]
         out.append("| `%s` | %s | %s | %s | %s | %s | %s |" % (
-            name, sym, p["unit"], enum_text(p, "paper"), src_p, enum_text(p, "default"),
+            name, sym, pd[name]["unit"], enum_text(pp[name]), src_p, enum_text(pd[name]),
             src_d if src_d is not None else src_p))
     out.append("")
-    out.append("Plant-only values (`sim_host/plant/plant.c`, both presets):")
+    out.append("Plant-only values (`sim_host/plant/params.c`, both presets):")
     out.append("")
     out.append("| value | symbol | unit | | source |")
     out.append("|---|---|---|---|---|")
     for name, sym, unit, src in PLANT_ROWS:
-        out.append("| `%s` | %s | %s | %s | %s |" % (name, sym, unit, g4(plant[name]), src))
+        if plant["paper"][name] != plant["default"][name]:
+            raise SystemExit("paper: plant %s differs between the presets; the table "
+                             "shows one column" % name)
+        out.append("| `%s` | %s | %s | %s | %s |" % (name, sym, unit, g4(plant["default"][name]),
+                                                      src))
     return "\n".join(out)
 
 
@@ -642,31 +658,26 @@ def section_force_balance(data):
     return "\n".join(out[1:])
 
 
-def replace_section(text, name, body):
-    pat = re.compile(r"(<!-- BEGIN %s -->\n).*?(<!-- END %s -->)" % (name, name), re.S)
-    if not pat.search(text):
-        raise SystemExit("paper: the doc has no section '%s'" % name)
-    return pat.sub(lambda m: m.group(1) + body.rstrip("\n") + "\n" + m.group(2), text)
+def doc_values(data, params, plant, M, speedloop_values):
+    """The placeholders of docs/templates/paper-reproduction.md."""
+    values = {"params": section_params(params, plant), "derived": section_derived(M),
+              "runs": section_runs(), "claims": section_claims(data),
+              "force_balance": section_force_balance(data), "stats": section_stats(data)}
+    try:
+        values.update(docgen.load_values(speedloop_values))
+    except OSError as e:
+        raise SystemExit("paper: %s (`make speedloop-report` writes it)" % e)
+    return values
 
 
-def write_doc(data, doc):
-    params, plant, M = models()
-    with open(doc) as f:
-        text = f.read()
-    for name, body in [("params", section_params(params, plant, M)),
-                       ("derived", section_derived(M)),
-                       ("runs", section_runs()),
-                       ("claims", section_claims(data)),
-                       ("force-balance", section_force_balance(data)),
-                       ("stats", section_stats(data))]:
-        text = replace_section(text, name, body)
-    with open(doc, "w") as f:
-        f.write(text)
-    print(doc)
+def write_doc(data, doc, sim, speedloop_values):
+    params, plant, M = models(sim)
+    values = doc_values(data, params, plant, M, speedloop_values)
+    docgen.write(doc, docgen.page("paper-reproduction", values, "make paper"))
 
 
-def load_all(datadir):
-    _, _, M = models()
+def load_all(datadir, sim):
+    _, _, M = models(sim)
     return {r["name"]: Data(r, os.path.join(datadir, r["name"] + ".csv"), M[r["preset"]])
             for r in RUNS}
 
@@ -679,15 +690,17 @@ def main():
     ap.add_argument("--out", "--data", dest="data", default=os.path.join("out", "paper"))
     ap.add_argument("--figdir", default=os.path.join("docs", "figures"))
     ap.add_argument("--doc", default=os.path.join("docs", "paper-reproduction.md"))
+    ap.add_argument("--speedloop", default=os.path.join("build", "speedloop", "values.json"),
+                    help="values file of speedloop_report.py (the comparison section)")
     a = ap.parse_args()
     if a.what in ("runs", "all"):
         do_runs(a.sim, a.data)
     if a.what in ("figures", "doc", "all"):
-        data = load_all(a.data)
+        data = load_all(a.data, a.sim)
         if a.what in ("figures", "all"):
             figures(data, a.figdir)
         if a.what in ("doc", "all"):
-            write_doc(data, a.doc)
+            write_doc(data, a.doc, a.sim, a.speedloop)
 
 
 if __name__ == "__main__":
