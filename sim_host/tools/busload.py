@@ -2,6 +2,8 @@
 """CAN bus load of a candump -L log, counting every bit of every frame.
 
   busload.py LOG [--bitrate 500000] [--per-id]
+  busload.py --frame ID#DATA [--rate HZ] [--bitrate 500000]
+      one frame: its bits, and the load it adds sent at HZ
 
 Each classic 11-bit data frame is laid out bit by bit (SOF, id, RTR, IDE,
 r0, DLC, data, CRC-15), bit stuffing is applied exactly as the controller
@@ -46,15 +48,46 @@ def frame_bits(can_id, data):
     return len(bits) + stuffed + 1 + 2 + 7 + 3       # + CRC delim, ACK, EOF, IFS
 
 
+def frame_bits_bounds(dlc):
+    """(fewest, most) bits of any classic 11-bit data frame with dlc bytes:
+    no stuff bit at all, or one after every four bits after the first of
+    SOF..CRC (the worst case: alternating runs of five)."""
+    stuffable = 1 + 11 + 3 + 4 + 8 * dlc + 15
+    fixed = 1 + 2 + 7 + 3
+    return stuffable + fixed, stuffable + fixed + (stuffable - 1) // 4
+
+
+def parse_frame(text):
+    """'0F1#F401...' -> (id, data)."""
+    ident, _, data = text.partition("#")
+    return int(ident, 16), bytes.fromhex(data)
+
+
+def one_frame(text, rate_hz, bitrate):
+    can_id, data = parse_frame(text)
+    n = frame_bits(can_id, data)
+    lo, hi = frame_bits_bounds(len(data))
+    print("busload: %s is %d bits (any %d-byte frame: %d..%d); at %g Hz %.2f kbit/s = %.2f %% "
+          "of %d kbit/s" % (text, n, len(data), lo, hi, rate_hz, n * rate_hz / 1e3,
+                            100.0 * n * rate_hz / bitrate, bitrate // 1000))
+
+
 LINE = re.compile(r"\((\d+\.\d+)\)\s+\S+\s+([0-9A-Fa-f]{3})#([0-9A-Fa-f]*)")
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("log")
+    ap.add_argument("log", nargs="?")
     ap.add_argument("--bitrate", type=int, default=500000)
     ap.add_argument("--per-id", action="store_true")
+    ap.add_argument("--frame", help="ID#DATA: one frame instead of a log")
+    ap.add_argument("--rate", type=float, default=50.0, help="Hz, with --frame")
     a = ap.parse_args()
+    if a.frame:
+        one_frame(a.frame, a.rate, a.bitrate)
+        return
+    if not a.log:
+        ap.error("give a candump -L log or --frame ID#DATA")
     first = last = None
     total = 0
     per_id = collections.Counter()

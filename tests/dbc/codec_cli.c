@@ -4,6 +4,9 @@
  * from the core library's tables and codec (nothing is restated here).
  *
  *   codec_cli list                        every message and signal
+ *   codec_cli facts                       the status tables (agv/status_bits.h) as
+ *                                         JSON: fault, warning and limited_by bits,
+ *                                         controller and bus states
  *   codec_cli encode [node=N] MSG sig=value ...   ->  ID#HEXDATA (cansend form)
  *   codec_cli decode ID#HEXDATA           ->  MSG node=N sig=value ...
  *   codec_cli batch                       one encode/decode command per stdin
@@ -15,12 +18,14 @@
  */
 #include <errno.h>
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "agv/can_protocol.h"
+#include "agv/status_bits.h"
 
 #define MAX_ARGS 24
 #define STRUCT_BUF 64
@@ -270,6 +275,59 @@ static int cmd_decode(const char *text)
     return 0;
 }
 
+/* A JSON string literal (the texts hold backslashes and backticks). */
+static void json_string(const char *s)
+{
+    putchar('"');
+    for (; *s != '\0'; s++) {
+        const unsigned char c = (unsigned char)*s;
+        if (c == '"' || c == '\\') {
+            printf("\\%c", c);
+        } else if (c < 0x20u) {
+            printf("\\u%04x", (unsigned)c);
+        } else {
+            putchar(c);
+        }
+    }
+    putchar('"');
+}
+
+/* One table: "key": {"all": mask or "count": n, "entries": [...]}. Bit
+ * fields are probed over 32 bits, states over the 8-bit HEARTBEAT field. */
+static void facts_table(const char *key, agv_status_field_t field, const char *total_key,
+                        unsigned long total, unsigned probe, bool last)
+{
+    printf("  \"%s\": {\"%s\": %lu, \"entries\": [", key, total_key, total);
+    bool first = true;
+    for (unsigned i = 0; i < probe; i++) {
+        const char *name = agv_status_name(field, i);
+        if (name == NULL) {
+            continue;
+        }
+        printf("%s\n    {\"index\": %u, \"name\": ", first ? "" : ",", i);
+        json_string(name);
+        printf(", \"text\": ");
+        json_string(agv_status_text(field, i));
+        printf("}");
+        first = false;
+    }
+    printf("\n  ]}%s\n", last ? "" : ",");
+}
+
+/* What the program knows about its status bits: the names and texts from
+ * agv_status_name/agv_status_text, the masks and counts from the macros
+ * (the DBC and doc checks compare them with each other and with the DBC). */
+static void cmd_facts(void)
+{
+    printf("{\n");
+    facts_table("faults", AGV_STATUS_FAULT, "all", AGV_FAULT_ALL, 32u, false);
+    facts_table("warnings", AGV_STATUS_WARNING, "all", AGV_WARN_ALL, 32u, false);
+    facts_table("limited_by", AGV_STATUS_LIMIT, "all", AGV_LIMIT_ALL, 32u, false);
+    facts_table("states", AGV_STATUS_STATE, "count", AGV_STATE_COUNT, 256u, false);
+    facts_table("bus_states", AGV_STATUS_BUS_STATE, "count", AGV_BUS_STATE_COUNT, 256u, true);
+    printf("}\n");
+}
+
 static int run(int argc, char **argv);
 
 static int cmd_batch(void)
@@ -283,7 +341,8 @@ static int cmd_batch(void)
              tok = strtok(NULL, " \t\r\n")) {
             args[n++] = tok;
         }
-        if (n == 0 || strcmp(args[0], "batch") == 0 || strcmp(args[0], "list") == 0) {
+        if (n == 0 || strcmp(args[0], "batch") == 0 || strcmp(args[0], "list") == 0 ||
+            strcmp(args[0], "facts") == 0) {
             printf("error usage\n");
             status = 1;
             continue;
@@ -300,6 +359,10 @@ static int run(int argc, char **argv)
         cmd_list();
         return 0;
     }
+    if (argc == 1 && strcmp(argv[0], "facts") == 0) {
+        cmd_facts();
+        return 0;
+    }
     if (argc >= 1 && strcmp(argv[0], "batch") == 0) {
         return cmd_batch();
     }
@@ -309,7 +372,7 @@ static int run(int argc, char **argv)
     if (argc == 2 && strcmp(argv[0], "decode") == 0) {
         return cmd_decode(argv[1]);
     }
-    printf("error usage: codec_cli list | encode [node=N] MSG sig=value ... | "
+    printf("error usage: codec_cli list | facts | encode [node=N] MSG sig=value ... | "
            "decode ID#HEX | batch\n");
     return 1;
 }

@@ -13,12 +13,22 @@ C codec (through tests/dbc/codec_cli, which uses only the core library).
    inputs), canmatrix decodes; values agree within half an LSB after the
    spec's saturation, and the CRC of E2E messages equals the CRC-8/SAE-J1850
    written below (not the C one).
+4. Status facts: `codec_cli facts` (the X-macro tables of
+   include/agv/status_bits.h) is consistent with itself and the codec, and
+   the DBC's comments of HEARTBEAT faults/warnings/limited_by/state and
+   BUS_STATUS bus_state list exactly its bits ("0 ESTOP_CMD, 1 ..."), its
+   value tables name exactly its codes (lower-case NAME), in both directions.
+5. Reserved bits: each message comment's "Bits X..Y reserved" equals the
+   bits no signal of the DBC covers (and a message with such bits says so).
+6. docs/can-protocol.md is what `make docs` (sim_host/tools/protocol_doc.py)
+   writes from its template, the facts and the DBC.
 
 Run with /usr/bin/python3 (Debian's canmatrix). The last line is
 "N passed, M failed"; the exit status is 1 on any failure.
 """
 import argparse
 import decimal
+import json
 import logging
 import math
 import os
@@ -33,6 +43,9 @@ logging.getLogger("canmatrix").setLevel(logging.ERROR)  # silence "ldf is not su
 import canmatrix.formats  # noqa: E402
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
 from crc8_j1850 import crc8_j1850  # noqa: E402  (independent of the C codec)
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..",
+                                "sim_host", "tools"))
+import protocol_doc  # noqa: E402  (the generator of docs/can-protocol.md)
 
 D = decimal.Decimal
 
@@ -43,6 +56,14 @@ SPEC_PERIOD_MS = {
     "MOTOR_VOLTAGE": 10, "MOTOR_CURRENT": 10, "BODY_TWIST": 10, "BODY_FORCE": 10,
     "ODOM_POSE": 10, "BUS_STATUS": 100, "DIAG": 100,
 }
+# Signals whose DBC comment lists the bits or codes of a status table
+# (codec_cli facts key), and those whose value table names them.
+STATUS_SIGNALS = {("HEARTBEAT", "faults"): "faults", ("HEARTBEAT", "warnings"): "warnings",
+                  ("HEARTBEAT", "limited_by"): "limited_by", ("HEARTBEAT", "state"): "states",
+                  ("BUS_STATUS", "bus_state"): "bus_states"}
+STATUS_ENUMS = {("HEARTBEAT", "state"): "states", ("BUS_STATUS", "bus_state"): "bus_states"}
+COMMENT_ENTRY = re.compile(r"\b(\d+) ([A-Z][A-Z0-9_]*)\b")
+RESERVED = re.compile(r"\bBits? (\d+)(?:\.\.(\d+))? reserved")
 # Signals that carry a value table in the DBC (the spec's enumerations).
 SPEC_ENUMS = {("MODE_CMD", "mode"), ("TWIST_CMD", "frame"), ("HEARTBEAT", "state"),
               ("PARAM_REQ", "op"), ("PARAM_RSP", "op"), ("PARAM_RSP", "status"),
@@ -122,10 +143,25 @@ def round_half_away(x):
     return int(D(x).to_integral_value(rounding=decimal.ROUND_HALF_UP))
 
 
+def runs(bits):
+    """{56, 57, ..., 63} -> '56..63' (comma-separated runs)."""
+    out, bits = [], sorted(bits)
+    while bits:
+        lo = hi = bits.pop(0)
+        while bits and bits[0] == hi + 1:
+            hi = bits.pop(0)
+        out.append("%d..%d" % (lo, hi) if hi > lo else "%d" % lo)
+    return ", ".join(out)
+
+
 class Suite:
-    def __init__(self, db, cli, seed, vectors):
+    def __init__(self, db, cli, seed, vectors, dbc_path, doc):
         self.db, self.cli, self.rng, self.vectors = db, cli, random.Random(seed), vectors
+        self.dbc_path, self.doc = dbc_path, doc
         self.c = cli.list()
+        rc, out, err = cli.run("facts")
+        assert rc == 0, err
+        self.facts = json.loads(out)
         self.passed = self.failed = 0
 
     def check(self, name, fn):
@@ -220,6 +256,74 @@ class Suite:
         rc, out, _ = self.cli.run("encode", "TWIST_CMD", "vx=nan")
         assert rc == 1 and out == "error ERANGE", out
         assert crc8_j1850(b"123456789") == 0x4B
+
+    # ---- status facts (agv/status_bits.h) ------------------------------------
+    def entries(self, key):
+        return {e["index"]: e["name"] for e in self.facts[key]["entries"]}
+
+    def test_facts_consistent(self):
+        """The dump agrees with itself (names vs masks and counts) and fits
+        the signals that carry it."""
+        for (msg, sig), key in STATUS_SIGNALS.items():
+            ent = self.entries(key)
+            assert ent, key
+            total = self.facts[key]
+            if "all" in total:
+                mask = 0
+                for bit in ent:
+                    mask |= 1 << bit
+                assert mask == total["all"], (key, hex(mask), hex(total["all"]))
+                assert max(ent) < self.c[msg]["signals"][sig]["len"], (key, max(ent))
+            else:  # an enumeration: codes 0..count-1, as the codec accepts
+                assert sorted(ent) == list(range(total["count"])), (key, sorted(ent))
+                assert self.c[msg]["signals"][sig]["values"] == total["count"], (msg, sig)
+
+    def test_status_comments(self):
+        bad = []
+        for (msg, sig), key in STATUS_SIGNALS.items():
+            s = self.db.frame_by_name(msg).signal_by_name(sig)
+            got = [(int(b), n) for b, n in COMMENT_ENTRY.findall(s.comment or "")]
+            want = sorted(self.entries(key).items())
+            if sorted(got) != want or len(set(got)) != len(got):
+                bad.append("%s.%s: the comment lists %s; status_bits.h has: %s" % (
+                    msg, sig, got, ", ".join("%d %s" % e for e in want)))
+        assert not bad, "\n".join(bad)
+
+    def test_status_value_tables(self):
+        bad = []
+        for (msg, sig), key in STATUS_ENUMS.items():
+            s = self.db.frame_by_name(msg).signal_by_name(sig)
+            got = {int(k): v for k, v in s.values.items()}
+            want = {i: n.lower() for i, n in self.entries(key).items()}
+            if got != want:
+                bad.append("%s.%s: VAL_ %s; status_bits.h: %s" % (msg, sig, got, want))
+        assert not bad, "\n".join(bad)
+
+    # ---- reserved bits --------------------------------------------------------
+    def test_reserved_bits(self):
+        """Each message comment states exactly the bits no signal covers."""
+        bad = []
+        for f in self.db.frames:
+            covered = set()
+            for s in f.signals:
+                bits = set(range(s.start_bit, s.start_bit + s.size))
+                if bits & covered or max(bits) >= 8 * f.size:
+                    bad.append("%s: signal %s overlaps or leaves the frame" % (f.name, s.name))
+                covered |= bits
+            free = set(range(8 * f.size)) - covered
+            stated = set()
+            for lo, hi in RESERVED.findall(f.comment or ""):
+                stated |= set(range(int(lo), int(hi or lo) + 1))
+            if stated != free:
+                bad.append("%s: the comment says bits %s reserved, the signals leave %s free"
+                           % (f.name, runs(stated) or "none", runs(free) or "none"))
+        assert not bad, "\n".join(bad)
+
+    def test_protocol_doc(self):
+        diff = protocol_doc.docgen.differences(self.doc, protocol_doc.render(self.cli.path,
+                                                                             self.dbc_path))
+        assert not diff, "%s\n%s is out of date: run `%s`" % (diff, self.doc,
+                                                              protocol_doc.COMMAND)
 
     # ---- value sets -----------------------------------------------------------
     def edge_and_random_raw(self, sig, cs, k):
@@ -364,6 +468,11 @@ class Suite:
         for name in ("nodes", "messages", "signals", "ranges", "value_tables", "cycle_times",
                      "e2e_layout", "cli_examples"):
             self.check("layout: " + name, getattr(self, "test_" + name))
+        for name in ("facts_consistent", "status_comments", "status_value_tables"):
+            self.check("status bits: " + name, getattr(self, "test_" + name))
+        self.check("layout: reserved bits stated in the message comments", self.test_reserved_bits)
+        self.check("docs: %s is what `%s` writes" % (self.doc, protocol_doc.COMMAND),
+                   self.test_protocol_doc)
         for f in sorted(self.db.frames, key=lambda f: self.c[f.name]["code"]):
             self.check("%s canmatrix -> C (%d vectors)" % (f.name, self.vectors),
                        lambda f=f: self.test_canmatrix_to_c(f))
@@ -377,9 +486,10 @@ def main():
     ap.add_argument("--dbc", default="docs/agv_can.dbc")
     ap.add_argument("--seed", type=int, default=20240601)
     ap.add_argument("--vectors", type=int, default=300)
+    ap.add_argument("--doc", default="docs/can-protocol.md")
     args = ap.parse_args()
     db = canmatrix.formats.loadp_flat(args.dbc)
-    suite = Suite(db, Cli(args.cli), args.seed, args.vectors)
+    suite = Suite(db, Cli(args.cli), args.seed, args.vectors, args.dbc, args.doc)
     suite.run()
     print("dbc: %d passed, %d failed" % (suite.passed, suite.failed))
     return 1 if suite.failed else 0
