@@ -5,7 +5,7 @@
 
 The logs come from `make paper` (sim_host/tools/paper.py runs). This file
 does not import paper.py: it has its own scenario formula, kinematics,
-claim rules and statistics, written from model-facts.md and the rules the
+claim rules and statistics, written from docs/model.md and the rules the
 doc states, and checks
   - the logged data against independent truth (the scenario formula, the
     kinematics from r, a, b, the Jacobian transpose, the plant's momentum),
@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-# ---- the specification (model-facts.md; params.h where said) ---------------------
+# ---- the specification (docs/model.md, Parameters; params.h where said) -----------
 R_W = 0.0762           # wheel radius [m]
 A_HALF = 0.30          # half wheelbase [m]
 B_HALF = 0.25          # half track [m]
@@ -67,7 +67,7 @@ def check(name, ok, detail=""):
 
 
 def a_matrix(r=R_W, c=C_ROT):
-    """(1/r) A, A rows [1 1 c] [1 -1 c] [-1 -1 c] [-1 1 c] (model-facts)."""
+    """(1/r) A, A rows [1 1 c] [1 -1 c] [-1 -1 c] [-1 1 c] (docs/model.md, Eq 1)."""
     return np.array([[1, 1, c], [1, -1, c], [-1, -1, c], [-1, 1, c]], dtype=float) / r
 
 
@@ -80,7 +80,8 @@ def rot(th):
 
 
 def scenario(ts, v0, psi_f, follow):
-    """World command q(ts) of the turning scenario, from model-facts.md."""
+    """World command q(ts) of the turning scenario, as docs/paper-reproduction.md
+    (The runs) states it."""
     ts = np.asarray(ts, dtype=float)
     v = np.where(ts < 2.0, v0 * (1 - np.cos(np.pi * ts / 2.0)) / 2.0, v0)
     v = np.where(ts <= 0.0, 0.0, v)
@@ -481,7 +482,7 @@ def test_claims(runs, doc):
 
 
 def test_conditions(runs, mine):
-    """Each verdict agrees with what decides it (model-facts)."""
+    """Each verdict agrees with what decides it (the rules the doc states)."""
     for run in runs:
         c = mine[run.name]
         vx, vy = run.w("vx"), run.w("vy")
