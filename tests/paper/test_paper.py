@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-# ---- the specification (docs/model.md; params.h where said) ---------------------
+# ---- the specification (docs/model.md, Parameters; params.h where said) -----------
 R_W = 0.0762           # wheel radius [m]
 A_HALF = 0.30          # half wheelbase [m]
 B_HALF = 0.25          # half track [m]
