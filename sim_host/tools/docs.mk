@@ -1,9 +1,12 @@
 # Generated docs and figures. The runs behind them are deterministic
 # (lock-step), so regenerating without a code change changes nothing.
 #   make paper              the paper reproduction: runs agv_sim for every case into
-#                           out/paper/, draws docs/figures/*.png, writes
-#                           docs/paper-reproduction.md, then the speed-loop report
+#                           out/paper/, draws docs/figures/*.png, the speed-loop report,
+#                           then renders docs/paper-reproduction.md
 #   make speedloop-report   docs/speed-loop.md and its figures (tests/speedloop harness)
+#   make docs               docs/can-protocol.md and the architecture pictures
+# Every generated page renders from its Markdown template in docs/templates/
+# (sim_host/tools/docgen.py).
 # Their checks are test suites: tests/paper/, tests/speedloop/.
 
 PAPER_OUT   := out/paper
@@ -17,11 +20,15 @@ $(PAPER_STAMP): $(AGV_SIM) $(PAPER_TOOL)
 	@touch $@
 
 .PHONY: paper speedloop-report
+# The speed-loop study is part of the reproduction: its report writes the
+# values of its comparison section to $(BUILD)/speedloop/values.json, and the
+# reproduction page renders the same section from them (docs/templates/).
 ## paper: regenerate the paper reproduction and the speed-loop report (docs/, docs/figures/)
 paper: $(PAPER_STAMP)
-	@$(PY) $(PAPER_TOOL) figures --data $(PAPER_OUT) --figdir docs/figures
-	@$(PY) $(PAPER_TOOL) doc --data $(PAPER_OUT) --doc $(PAPER_DOC)
+	@$(PY) $(PAPER_TOOL) figures --sim $(AGV_SIM) --data $(PAPER_OUT) --figdir docs/figures
 	@$(MAKE) --no-print-directory speedloop-report
+	@$(PY) $(PAPER_TOOL) doc --sim $(AGV_SIM) --data $(PAPER_OUT) --doc $(PAPER_DOC) \
+	  --speedloop $(BUILD)/speedloop/values.json
 
 SPEEDLOOP_OUT := $(BUILD)/speedloop
 ## speedloop-report: regenerate docs/speed-loop.md and its figures
@@ -41,5 +48,7 @@ docs/figures/%.png: docs/figures/src/%.dot
 	dot -Tpng -Gdpi=100 $< -o $@
 
 .PHONY: docs
-## docs: regenerate the generated docs and pictures that need no simulation run
-docs: $(ARCH_FIGURES)
+## docs: regenerate what needs no simulation run: the protocol page, the architecture pictures
+docs: $(ARCH_FIGURES) $(HOST)/codec_cli
+	@$(PY) sim_host/tools/protocol_doc.py --cli $(HOST)/codec_cli --dbc docs/agv_can.dbc \
+	  --doc docs/can-protocol.md
