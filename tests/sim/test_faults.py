@@ -101,6 +101,39 @@ def test_bus_off_stops_then_recovers():
     assert np.abs(d["vx_true"][after] - 0.3).max() < 0.01, "did not resume after recovery"
 
 
+def no_fault_and_on_track(d, after, vx=0.3, tol=0.02):
+    """No fault ever; once the transient has passed, the base moves at vx."""
+    assert int(np.bitwise_or.reduce(d["faults"].astype(int))) == 0, "a fault was latched"
+    rows = (d["t"] > after) & (d["t"] < 6.0)
+    err = np.abs(d["vx_true"][rows] - vx).max()
+    assert err < tol, "base off its command by %.3f m/s" % err
+    return err
+
+
+def test_load_torque_is_rejected():
+    # 5 N m on wheel 1 (about 40 % of the torque the wheel needs to
+    # accelerate the base): the speed loop holds the twist.
+    d = run("load:1:5@3")
+    err = no_fault_and_on_track(d, 3.5)
+    print("     5 N m load on W1: |vx - 0.3| <= %.2g m/s after 0.5 s, no fault" % err)
+
+
+def test_encoder_jitter_is_filtered():
+    # +-2 counts per sample on every reading of wheel 1: noise the observer
+    # smooths; no false fault.
+    d = run("encoder-jitter:1:2@1")
+    err = no_fault_and_on_track(d, 3.0)
+    print("     +-2 counts jitter on W1: |vx - 0.3| <= %.2g m/s, no fault" % err)
+
+
+def test_encoder_glitch_is_a_transient():
+    # 200 spurious counts at once (0.013 rad of wheel angle): the observer
+    # sees a short speed spike; no fault, back on track within 0.5 s.
+    d = run("encoder-glitch:1:200@3")
+    err = no_fault_and_on_track(d, 3.5)
+    print("     200-count glitch on W1: back within %.2g m/s after 0.5 s, no fault" % err)
+
+
 def test_dropped_frames_are_tolerated():
     d = run("can-drop:0.2", scenario="turning:left")
     assert int(np.bitwise_or.reduce(d["faults"].astype(int))) == 0
