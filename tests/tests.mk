@@ -6,6 +6,7 @@
 #   plant/       the simulated plant against analytic solutions and invariants
 #   sim/         scenarios (cmocka) and fault injection on agv_sim (lock-step)
 #   dbc/         docs/agv_can.dbc, the protocol's source of truth, against the codec
+#   docs/        the docs against the tree: links, paths, function names
 #   vcan/        the firmware and agvctl on a real SocketCAN bus (vcan, UML)
 #   paper/       the paper reproduction against physics, the doc against the runs
 #   speedloop/   the speed loop against its minimum-time bound
@@ -16,6 +17,7 @@ include tests/unit/unit.mk
 include tests/plant/plant.mk
 include tests/sim/sim.mk
 include tests/dbc/dbc.mk
+include tests/docs/docs.mk
 include tests/vcan/vcan.mk
 include tests/paper/paper.mk
 include tests/speedloop/speedloop.mk
