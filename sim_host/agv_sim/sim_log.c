@@ -23,113 +23,24 @@ int sim_log_open(sim_log_t *log, const char *path, uint8_t node_id, double perio
         fprintf(stderr, "agv_sim: cannot write log %s: %s\n", path, strerror(err));
         return -err;
     }
-    log->node_id = node_id;
+    sim_telemetry_init(&log->tlm, node_id);
     log->period_s = period_s;
     log->next_row_s = period_s;
     fputs(header, log->file);
     return 0;
 }
 
-static void copy4(double dst[4], const float src[4])
-{
-    for (int k = 0; k < 4; k++) {
-        dst[k] = (double)src[k];
-    }
-}
-
 void sim_log_frame(sim_log_t *log, const agv_can_frame_t *frame, bool to_node)
 {
-    uint8_t node = 0;
     agv_msg_code_t code;
-    if (log->file == NULL || agv_can_parse_id(frame->id, &node, &code) != 0 ||
-        node != log->node_id) {
+    const agv_can_msg_desc_t *d;
+    if (log->file == NULL || agv_can_parse_id(frame->id, NULL, &code) != 0 ||
+        (d = agv_can_msg_find(code)) == NULL) {
         return;
     }
-    union {
-        agv_msg_twist_cmd_t twist;
-        agv_msg_wheel_speeds_t ws;
-        agv_msg_wheel_torque_t wt;
-        agv_msg_motor_voltage_t mv;
-        agv_msg_motor_current_t mc;
-        agv_msg_body_twist_t bt;
-        agv_msg_body_force_t bf;
-        agv_msg_odom_pose_t op;
-        agv_msg_heartbeat_t hb;
-        agv_msg_diag_t dg;
-    } m;
-    if (to_node) {
-        if (code == AGV_MSG_TWIST_CMD && agv_decode_twist_cmd(frame, &m.twist) == 0) {
-            log->cmd[0] = (double)m.twist.vx_m_s;
-            log->cmd[1] = (double)m.twist.vy_m_s;
-            log->cmd[2] = (double)m.twist.wz_rad_s;
-            log->cmd_world = m.twist.world_frame;
-        }
-        return;
-    }
-    switch (code) {
-    case AGV_MSG_WHEEL_REF:
-        if (agv_decode_wheel_ref(frame, &m.ws) == 0) {
-            copy4(log->w_ref, m.ws.w_rad_s);
-        }
-        break;
-    case AGV_MSG_WHEEL_SPEED:
-        if (agv_decode_wheel_speed(frame, &m.ws) == 0) {
-            copy4(log->w, m.ws.w_rad_s);
-        }
-        break;
-    case AGV_MSG_WHEEL_TORQUE:
-        if (agv_decode_wheel_torque(frame, &m.wt) == 0) {
-            copy4(log->tau, m.wt.tau_nm);
-        }
-        break;
-    case AGV_MSG_MOTOR_VOLTAGE:
-        if (agv_decode_motor_voltage(frame, &m.mv) == 0) {
-            copy4(log->v, m.mv.v_v);
-        }
-        break;
-    case AGV_MSG_MOTOR_CURRENT:
-        if (agv_decode_motor_current(frame, &m.mc) == 0) {
-            copy4(log->i, m.mc.i_a);
-        }
-        break;
-    case AGV_MSG_BODY_TWIST:
-        if (agv_decode_body_twist(frame, &m.bt) == 0) {
-            log->twist[0] = (double)m.bt.vx_m_s;
-            log->twist[1] = (double)m.bt.vy_m_s;
-            log->twist[2] = (double)m.bt.wz_rad_s;
-            log->slip = (double)m.bt.slip_rad_s;
-        }
-        break;
-    case AGV_MSG_BODY_FORCE:
-        if (agv_decode_body_force(frame, &m.bf) == 0) {
-            log->force[0] = (double)m.bf.fx_n;
-            log->force[1] = (double)m.bf.fy_n;
-            log->force[2] = (double)m.bf.mz_nm;
-            log->overdrive = m.bf.overdrive;
-        }
-        break;
-    case AGV_MSG_ODOM_POSE:
-        if (agv_decode_odom_pose(frame, &m.op) == 0) {
-            log->pose[0] = (double)m.op.x_m;
-            log->pose[1] = (double)m.op.y_m;
-            log->pose[2] = (double)m.op.theta_rad;
-        }
-        break;
-    case AGV_MSG_HEARTBEAT:
-        if (agv_decode_heartbeat(frame, &m.hb) == 0) {
-            log->state = (int)m.hb.state;
-            log->faults = m.hb.faults;
-            log->warnings = m.hb.warnings;
-            log->limited_by = m.hb.limited_by;
-        }
-        break;
-    case AGV_MSG_DIAG:
-        if (agv_decode_diag(frame, &m.dg) == 0) {
-            log->supply_v = (double)m.dg.supply_v;
-        }
-        break;
-    default:
-        break;
+    /* commands as the node received them, telemetry as it sent it */
+    if (((d->flags & AGV_CAN_MSG_FROM_HOST) != 0u) == to_node) {
+        (void)sim_telemetry_feed(&log->tlm, frame);
     }
 }
 
@@ -147,25 +58,25 @@ void sim_log_tick(sim_log_t *log, double t_s, const sim_plant_t *plant)
     log->rows++;
     sim_plant_truth_t tr;
     sim_plant_truth(plant, &tr);
+    const sim_telemetry_t *m = &log->tlm;
     FILE *f = log->file;
-    fprintf(f, "%.4f,%.6g,%.6g,%.6g,%d", t_s, log->cmd[0], log->cmd[1], log->cmd[2],
-            log->cmd_world);
-    fprintf(f, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g", log->pose[0], log->pose[1], log->pose[2],
-            tr.x_m, tr.y_m, tr.theta_rad);
-    fprintf(f, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g", log->twist[0], log->twist[1],
-            log->twist[2], tr.vx_m_s, tr.vy_m_s, tr.wz_rad_s, log->slip);
-    put4(f, log->w_ref);
-    put4(f, log->w);
+    fprintf(f, "%.4f,%.6g,%.6g,%.6g,%d", t_s, m->cmd_twist[0], m->cmd_twist[1], m->cmd_twist[2],
+            (int)m->cmd_world);
+    fprintf(f, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g", m->pose[0], m->pose[1], m->pose[2], tr.x_m,
+            tr.y_m, tr.theta_rad);
+    fprintf(f, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%.6g", m->twist[0], m->twist[1], m->twist[2],
+            tr.vx_m_s, tr.vy_m_s, tr.wz_rad_s, m->slip);
+    put4(f, m->w_ref);
+    put4(f, m->w);
     put4(f, tr.wheel_rad_s);
-    put4(f, log->v);
-    put4(f, log->i);
+    put4(f, m->v);
+    put4(f, m->i);
     put4(f, tr.current_a);
-    put4(f, log->tau);
-    fprintf(f, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%d", log->force[0], log->force[1],
-            log->force[2], tr.force_world_n[0], tr.force_world_n[1], tr.moment_nm,
-            log->overdrive);
-    fprintf(f, ",%d,%d,%d,%d,%.4g\n", log->state, log->faults, log->warnings,
-            log->limited_by, log->supply_v);
+    put4(f, m->tau);
+    fprintf(f, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%u", m->force[0], m->force[1], m->force[2],
+            tr.force_world_n[0], tr.force_world_n[1], tr.moment_nm, m->overdrive);
+    fprintf(f, ",%d,%u,%u,%u,%.4g\n", m->state, m->faults, m->warnings, m->limited_by,
+            m->supply_v);
 }
 
 void sim_log_close(sim_log_t *log)

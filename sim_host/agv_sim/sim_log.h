@@ -13,25 +13,15 @@
 #include <stdio.h>
 
 #include "agv/can_frame.h"
+#include "common/telemetry.h"
 #include "plant/plant.h"
 
 typedef struct {
     FILE *file;
-    uint8_t node_id;
     double period_s;
     double next_row_s;
     uint64_t rows;
-    /* latest decoded values */
-    double cmd[3];
-    int cmd_world;
-    double pose[3];
-    double twist[3];
-    double slip;
-    double w_ref[4], w[4], v[4], i[4], tau[4];
-    double force[3];
-    int overdrive;
-    int state, faults, warnings, limited_by;
-    double supply_v;
+    sim_telemetry_t tlm; /* latest decoded values of the node's frames */
 } sim_log_t;
 
 /* Returns 0 or -errno (message on stderr). */
