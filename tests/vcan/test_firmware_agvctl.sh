@@ -39,7 +39,10 @@ start_sim
 out=$("$CTL" get cmd_timeout_ms 2>&1)
 expect "get reads the default command timeout ($out)" grep -q "cmd_timeout_ms = 100" <<<"$out"
 
-"$CTL" enable >/dev/null
+# MODE_CMD frames of separate invocations: fixed, different alive counters (a
+# counter taken from the clock repeats the last one 1 time in 16, and the
+# controller rightly rejects a repeated frame)
+"$CTL" --counter 1 enable >/dev/null
 "$CTL" twist 0.3 0 0 --rate 50 --duration 2 >/dev/null &
 twist_pid=$!
 sleep 1.2
@@ -59,12 +62,12 @@ expect "read back 300 ($out)" grep -q "cmd_timeout_ms = 300" <<<"$out"
 out=$("$CTL" set cmd_timeout_ms 1e9 --force 2>&1); rc=$?
 expect "out-of-range write refused by the controller (rc $rc: $out)" test "$rc" -ne 0
 
-"$CTL" estop >/dev/null
+"$CTL" --counter 2 estop >/dev/null
 "$CTL" monitor --duration 0.4 --csv "$tmp/estop.csv" --quiet >/dev/null
 st=$(last_col "$tmp/estop.csv" HEARTBEAT.state)
 faults=$(last_col "$tmp/estop.csv" HEARTBEAT.faults)
 expect "estop latches FAULT (state $st, faults $faults)" near "$st" 3 0
-"$CTL" clear >/dev/null
+"$CTL" --counter 3 clear >/dev/null
 "$CTL" monitor --duration 0.4 --csv "$tmp/clear.csv" --quiet >/dev/null
 st=$(last_col "$tmp/clear.csv" HEARTBEAT.state)
 expect "clear_faults returns to IDLE (state $st)" near "$st" 1 0
