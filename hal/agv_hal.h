@@ -20,8 +20,7 @@
 #include <stdint.h>
 
 #include "agv/can_frame.h"
-
-#define AGV_HAL_WHEELS 4
+#include "agv/wheels.h"
 
 /* ---- boot ------------------------------------------------------------- */
 
@@ -63,17 +62,17 @@ typedef enum {
 /* Applies all four bridges in the same PWM period. duty in [-1, 1] is the
  * signed fraction of the supply (clamped by the implementation); ignored
  * unless mode is DRIVE. */
-void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS]);
+void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_WHEEL_COUNT]);
 
 /* ---- sensors ------------------------------------------------------------ */
 
 /* Raw free-running counters (16- or 32-bit hardware, zero-extended). */
-void hal_encoder_read(uint32_t counts[AGV_HAL_WHEELS]);
+void hal_encoder_read(uint32_t counts[AGV_WHEEL_COUNT]);
 
 /* Motor currents [A] (signed, positive drives W_i positive) and supply [V],
  * sampled synchronously to the PWM. Returns 0 or -EIO (conversion did not
  * complete: values are NaN). */
-int hal_analog_read(float current_a[AGV_HAL_WHEELS], float *supply_v);
+int hal_analog_read(float current_a[AGV_WHEEL_COUNT], float *supply_v);
 
 /* True while the e-stop input is asserted (or its wiring is broken). */
 bool hal_estop_active(void);

@@ -26,13 +26,13 @@
 #define CAL_TIMEOUT_US 20000u
 #define ACC_LIMIT 65536u /* halve the accumulator beyond this (no overflow) */
 
-static const int8_t k_motor_pol[AGV_HAL_WHEELS] = BOARD_MOTOR_POLARITY;
+static const int8_t k_motor_pol[AGV_WHEEL_COUNT] = BOARD_MOTOR_POLARITY;
 static const float k_amp_per_count =
     BOARD_VDDA_V / BOARD_ADC_FULL_SCALE / (BOARD_SHUNT_OHM * BOARD_ISNS_GAIN);
 static const float k_volt_per_count = BOARD_VDDA_V / BOARD_ADC_FULL_SCALE * BOARD_VSUP_DIVIDER;
 
 typedef struct {
-    uint32_t sum[AGV_HAL_WHEELS];
+    uint32_t sum[AGV_WHEEL_COUNT];
     uint32_t vsum;
     uint32_t n;
 } acc_t;
@@ -40,11 +40,11 @@ typedef struct {
 /* Shared with the ADC interrupt: main context touches it only with
  * interrupts masked (copy and clear), so no further ordering is needed. */
 static acc_t s_acc;
-static uint32_t s_cal_sum[AGV_HAL_WHEELS];
+static uint32_t s_cal_sum[AGV_WHEEL_COUNT];
 static uint32_t s_cal_n;
 static volatile uint32_t s_cal_done;
 static volatile uint32_t s_seq_errors; /* ADC2 had not finished when ADC1 had */
-static float s_offset[AGV_HAL_WHEELS] = {
+static float s_offset[AGV_WHEEL_COUNT] = {
     BOARD_ISNS_OFFSET_RAW, BOARD_ISNS_OFFSET_RAW, BOARD_ISNS_OFFSET_RAW, BOARD_ISNS_OFFSET_RAW,
 };
 
@@ -58,7 +58,7 @@ void ADC_IRQHandler(void)
         ADC_SR(ADC2_BASE) = 0u;
         return;
     }
-    uint32_t raw[AGV_HAL_WHEELS];
+    uint32_t raw[AGV_WHEEL_COUNT];
     raw[0] = ADC_JDR(ADC1_BASE, 1u);
     raw[2] = ADC_JDR(ADC1_BASE, 2u);
     uint32_t rv = ADC_JDR(ADC1_BASE, 3u);
@@ -73,20 +73,20 @@ void ADC_IRQHandler(void)
     }
 
     if (s_acc.n >= ACC_LIMIT) {
-        for (unsigned i = 0u; i < AGV_HAL_WHEELS; i++) {
+        for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {
             s_acc.sum[i] >>= 1;
         }
         s_acc.vsum >>= 1;
         s_acc.n >>= 1;
     }
-    for (unsigned i = 0u; i < AGV_HAL_WHEELS; i++) {
+    for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {
         s_acc.sum[i] += raw[i];
     }
     s_acc.vsum += rv;
     s_acc.n++;
 
     if (s_cal_done == 0u) {
-        for (unsigned i = 0u; i < AGV_HAL_WHEELS; i++) {
+        for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {
             s_cal_sum[i] += raw[i];
         }
         if (++s_cal_n >= CAL_SAMPLES) {
@@ -141,7 +141,7 @@ int analog_calibrate(void)
         return -EIO; /* no conversions: trigger or converter dead */
     }
     int rc = 0;
-    for (unsigned i = 0u; i < AGV_HAL_WHEELS; i++) {
+    for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {
         float off = (float)s_cal_sum[i] / (float)s_cal_n;
         if (fabsf(off - BOARD_ISNS_OFFSET_RAW) <= BOARD_ISNS_OFFSET_TOL) {
             s_offset[i] = off;
@@ -152,7 +152,7 @@ int analog_calibrate(void)
     return rc;
 }
 
-int hal_analog_read(float current_a[AGV_HAL_WHEELS], float *supply_v)
+int hal_analog_read(float current_a[AGV_WHEEL_COUNT], float *supply_v)
 {
     uint32_t pm = irq_save();
     acc_t a = s_acc;
@@ -160,7 +160,7 @@ int hal_analog_read(float current_a[AGV_HAL_WHEELS], float *supply_v)
     irq_restore(pm);
 
     if (a.n == 0u) {
-        for (unsigned i = 0u; current_a != NULL && i < AGV_HAL_WHEELS; i++) {
+        for (unsigned i = 0u; current_a != NULL && i < AGV_WHEEL_COUNT; i++) {
             current_a[i] = NAN;
         }
         if (supply_v != NULL) {
@@ -169,7 +169,7 @@ int hal_analog_read(float current_a[AGV_HAL_WHEELS], float *supply_v)
         return -EIO;
     }
     float n = (float)a.n;
-    for (unsigned i = 0u; current_a != NULL && i < AGV_HAL_WHEELS; i++) {
+    for (unsigned i = 0u; current_a != NULL && i < AGV_WHEEL_COUNT; i++) {
         float mean = (float)a.sum[i] / n;
         current_a[i] = (float)k_motor_pol[i] * (mean - s_offset[i]) * k_amp_per_count;
     }

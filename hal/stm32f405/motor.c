@@ -27,9 +27,9 @@
 #include "hal_internal.h"
 
 static const uint32_t k_pwm_tim[2] = {TIM1_BASE, TIM8_BASE};
-static const uint32_t k_enc_tim[AGV_HAL_WHEELS] = {TIM2_BASE, TIM3_BASE, TIM4_BASE, TIM5_BASE};
-static const int8_t k_motor_pol[AGV_HAL_WHEELS] = BOARD_MOTOR_POLARITY;
-static const int8_t k_enc_pol[AGV_HAL_WHEELS] = BOARD_ENCODER_POLARITY;
+static const uint32_t k_enc_tim[AGV_WHEEL_COUNT] = {TIM2_BASE, TIM3_BASE, TIM4_BASE, TIM5_BASE};
+static const int8_t k_motor_pol[AGV_WHEEL_COUNT] = BOARD_MOTOR_POLARITY;
+static const int8_t k_enc_pol[AGV_WHEEL_COUNT] = BOARD_ENCODER_POLARITY;
 
 static uint32_t s_arr;        /* PWM half period in timer counts */
 static bool s_motor_ready;
@@ -125,7 +125,7 @@ static ccr_pair_t wheel_ccr(agv_bridge_mode_t mode, float duty)
     return c;
 }
 
-void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS])
+void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_WHEEL_COUNT])
 {
     if (!s_motor_ready) {
         return;
@@ -134,8 +134,8 @@ void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS])
         mode = AGV_BRIDGE_COAST;
     }
     s_last_mode = mode;
-    ccr_pair_t c[AGV_HAL_WHEELS];
-    for (unsigned i = 0u; i < AGV_HAL_WHEELS; i++) {
+    ccr_pair_t c[AGV_WHEEL_COUNT];
+    for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {
         float d = (duty != NULL) ? duty[i] * (float)k_motor_pol[i] : 0.0f;
         c[i] = wheel_ccr(mode, d);
     }
@@ -202,7 +202,7 @@ void encoder_init(void)
     gpio_config(PIN_ENC4_A, GPIO_MODE_AF, GPIO_PULL_UP, AF_TIM3_4_5);
     gpio_config(PIN_ENC4_B, GPIO_MODE_AF, GPIO_PULL_UP, AF_TIM3_4_5);
 
-    for (unsigned i = 0u; i < AGV_HAL_WHEELS; i++) {
+    for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {
         uint32_t t = k_enc_tim[i];
         bool wide = (t == TIM2_BASE || t == TIM5_BASE);
         TIM_CR1(t) = 0u;
@@ -218,9 +218,9 @@ void encoder_init(void)
     }
 }
 
-void hal_encoder_read(uint32_t counts[AGV_HAL_WHEELS])
+void hal_encoder_read(uint32_t counts[AGV_WHEEL_COUNT])
 {
-    for (unsigned i = 0u; i < AGV_HAL_WHEELS; i++) {
+    for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {
         uint32_t t = k_enc_tim[i];
         bool wide = (t == TIM2_BASE || t == TIM5_BASE);
         counts[i] = wide ? TIM_CNT(t) : (TIM_CNT(t) & 0xFFFFu);

@@ -21,11 +21,11 @@
 #include <stdint.h>
 
 #include "agv/can_frame.h"
+#include "agv/wheels.h"
 
 #define AGV_CAN_PROTOCOL_VERSION 1u
 #define AGV_CAN_NODE_DEFAULT     1u
 #define AGV_CAN_NODE_MAX         7u
-#define AGV_CAN_WHEELS           4u
 #define AGV_E2E_WINDOW_DEFAULT   3u
 #define AGV_E2E_WINDOW_MAX       14u
 
@@ -120,7 +120,7 @@ typedef struct {
 } agv_msg_twist_cmd_t;
 
 typedef struct {
-    float w_rad_s[AGV_CAN_WHEELS];
+    float w_rad_s[AGV_WHEEL_COUNT];
     uint8_t counter;
 } agv_msg_wheel_cmd_t;
 
@@ -145,19 +145,19 @@ typedef struct {
 
 /* WHEEL_REF and WHEEL_SPEED. */
 typedef struct {
-    float w_rad_s[AGV_CAN_WHEELS];
+    float w_rad_s[AGV_WHEEL_COUNT];
 } agv_msg_wheel_speeds_t;
 
 typedef struct {
-    float tau_nm[AGV_CAN_WHEELS];
+    float tau_nm[AGV_WHEEL_COUNT];
 } agv_msg_wheel_torque_t;
 
 typedef struct {
-    float v_v[AGV_CAN_WHEELS];
+    float v_v[AGV_WHEEL_COUNT];
 } agv_msg_motor_voltage_t;
 
 typedef struct {
-    float i_a[AGV_CAN_WHEELS];
+    float i_a[AGV_WHEEL_COUNT];
 } agv_msg_motor_current_t;
 
 typedef struct {

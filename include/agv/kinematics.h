@@ -21,7 +21,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#define AGV_WHEEL_COUNT 4
+#include "agv/wheels.h"
 
 /* Body twist: vx, vy [m/s], wz [rad/s]. */
 typedef struct {

@@ -340,7 +340,7 @@ int hal_wait_tick(void)
 
 /* ---- HAL: motors and sensors ----------------------------------------------------- */
 
-void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS])
+void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_WHEEL_COUNT])
 {
     double d[SIM_WHEELS];
     for (int i = 0; i < SIM_WHEELS; i++) {
@@ -349,12 +349,12 @@ void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_HAL_WHEELS])
     sim_plant_set_bridges(&board.plant, mode, d);
 }
 
-void hal_encoder_read(uint32_t counts[AGV_HAL_WHEELS])
+void hal_encoder_read(uint32_t counts[AGV_WHEEL_COUNT])
 {
     sim_plant_read_encoders(&board.plant, counts);
 }
 
-int hal_analog_read(float current_a[AGV_HAL_WHEELS], float *supply_v)
+int hal_analog_read(float current_a[AGV_WHEEL_COUNT], float *supply_v)
 {
     double i[SIM_WHEELS];
     sim_plant_read_currents(&board.plant, i);

@@ -150,7 +150,7 @@ static uint32_t bitrate_bps(float kbps) { return (uint32_t)kbps * 1000u; }
 
 int agv_app_main(void)
 {
-    static const float zero_duty[AGV_HAL_WHEELS] = {0.0f, 0.0f, 0.0f, 0.0f};
+    static const float zero_duty[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
     (void)hal_init();
     hal_motor_output(AGV_BRIDGE_COAST, zero_duty);
     hal_log("agv: MHeLFAGV wheel controller, CAN protocol v1");
