@@ -12,6 +12,10 @@
  *
  * Pure code: no HAL, no globals (the tables are const), no allocation.
  * Errors are negative errno values.
+ *
+ * Implemented in src/can_id.c (identifiers), src/can_messages.c (the message
+ * tables and lookups), src/can_codec.c (bit packer, encode/decode) and
+ * src/can_e2e.c (CRC-8 and the E2E receiver).
  */
 #ifndef AGV_CAN_PROTOCOL_H
 #define AGV_CAN_PROTOCOL_H

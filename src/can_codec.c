@@ -1,0 +1,330 @@
+/*
+ * CAN protocol v1 codec: the Intel bit packer, the generic table-driven
+ * encoder and decoder, and the typed wrappers (agv/can_protocol.h).
+ */
+#include "agv/can_protocol.h"
+
+#include <errno.h>
+#include <math.h>
+#include <string.h>
+
+#include "can_internal.h"
+
+/* ---- bit packer -------------------------------------------------------------
+ * On the frame word of can_internal.h. */
+
+static bool bits_valid(uint8_t start_bit, uint8_t length)
+{
+    return length >= 1u && length <= 32u && (unsigned)start_bit + length <= 64u;
+}
+
+uint32_t agv_can_get_bits(const uint8_t data[8], uint8_t start_bit, uint8_t length)
+{
+    if (!bits_valid(start_bit, length)) {
+        return 0u;
+    }
+    const frame_word_t w = load_word(data);
+    return word_get(w.lo, w.hi, start_bit, length);
+}
+
+int32_t agv_can_get_bits_signed(const uint8_t data[8], uint8_t start_bit, uint8_t length)
+{
+    if (!bits_valid(start_bit, length)) {
+        return 0;
+    }
+    const frame_word_t w = load_word(data);
+    return sign_extend(word_get(w.lo, w.hi, start_bit, length), length);
+}
+
+void agv_can_set_bits(uint8_t data[8], uint8_t start_bit, uint8_t length, uint32_t raw)
+{
+    if (!bits_valid(start_bit, length)) {
+        return;
+    }
+    frame_word_t w = load_word(data);
+    word_set(&w, start_bit, length, raw);
+    store_word(data, w);
+}
+
+/* ---- generic codec ---------------------------------------------------------- */
+
+static uint32_t read_uint_field(const unsigned char *base, const agv_can_signal_t *s)
+{
+    const unsigned char *p = base + s->field_offset;
+    switch (s->field_size) {
+    case 1: {
+        uint8_t v;
+        memcpy(&v, p, sizeof v);
+        return v;
+    }
+    case 2: {
+        uint16_t v;
+        memcpy(&v, p, sizeof v);
+        return v;
+    }
+    default: {
+        uint32_t v;
+        memcpy(&v, p, sizeof v);
+        return v;
+    }
+    }
+}
+
+static void write_uint_field(unsigned char *base, const agv_can_signal_t *s, uint32_t value)
+{
+    unsigned char *p = base + s->field_offset;
+    /* the tables guarantee that the field is as wide as the signal */
+    switch (s->field_size) {
+    case 1: {
+        const uint8_t v = (uint8_t)value;
+        memcpy(p, &v, sizeof v);
+        break;
+    }
+    case 2: {
+        const uint16_t v = (uint16_t)value;
+        memcpy(p, &v, sizeof v);
+        break;
+    }
+    default:
+        memcpy(p, &value, sizeof value);
+        break;
+    }
+}
+
+/* roundf(x) (nearest, ties away from zero) for |x| <= 2^24, as an integer:
+ * t = trunc(x) is exact there, and so is x - t (|x - t| < 1, same sign). */
+static int32_t round_to_int(float x)
+{
+    int32_t t = (int32_t)x;
+    const float frac = x - (float)t;
+    if (frac >= 0.5f) {
+        t++;
+    } else if (frac <= -0.5f) {
+        t--;
+    }
+    return t;
+}
+
+/* Physical float -> raw: round to nearest, saturate. Returns 1 when the
+ * value was clamped or NaN-zeroed, else 0; -ERANGE for a non-finite command
+ * value. */
+static int scaled_to_raw(float v, const agv_can_signal_t *s, bool command, uint32_t *raw)
+{
+    if (!isfinite(v)) {
+        if (command) {
+            return -ERANGE;
+        }
+        if (isnan(v)) {
+            *raw = 0u;
+            return 1;
+        }
+    }
+    /* scaled signals are at most 24 bits wide (checked by the unit tests):
+     * the bounds are exact floats */
+    const float hi = (float)raw_max(s);
+    const float lo = s->encoding == AGV_SIG_SIGNED ? -hi - 1.0f : 0.0f;
+    float x = v * (float)s->raw_per_unit;
+    int clamped = 0;
+    if (x < lo) {
+        x = lo;
+        clamped = 1;
+    } else if (x > hi) {
+        x = hi;
+        clamped = 1;
+    }
+    /* two's complement in the low bits; word_set masks to the length */
+    *raw = (uint32_t)round_to_int(x);
+    return clamped;
+}
+
+/* One signal, struct -> raw. Returns 0/1 (saturated) or a negative errno. */
+static int signal_to_raw(const agv_can_signal_t *s, const unsigned char *msg, bool command,
+                         uint32_t *raw)
+{
+    *raw = 0u;
+    if (s->field_kind == AGV_FIELD_NONE) {
+        return 0;
+    }
+    if (s->field_kind == AGV_FIELD_FLOAT) {
+        float v;
+        memcpy(&v, msg + s->field_offset, sizeof v);
+        if (s->encoding == AGV_SIG_FLOAT32) {
+            memcpy(raw, &v, sizeof v);
+            return 0;
+        }
+        return scaled_to_raw(v, s, command, raw);
+    }
+    uint32_t u = read_uint_field(msg, s);
+    const uint32_t max = raw_max(s);
+    if (s->role == AGV_SIG_COUNTER) {
+        *raw = u & max;
+        return 0;
+    }
+    if (s->n_values != 0u && u >= s->n_values) {
+        return -EINVAL;
+    }
+    if (u > max) {
+        if (command) {
+            return -EINVAL;
+        }
+        *raw = max;
+        return 1;
+    }
+    *raw = u;
+    return 0;
+}
+
+/* The CRC byte of an E2E message (the CRC signal is byte-aligned, 8 bits). */
+static uint8_t crc_byte_of(const agv_can_msg_desc_t *d)
+{
+    const agv_can_signal_t *const sig = d->signals;
+    const unsigned n = d->n_signals;
+    for (unsigned i = 0; i < n; i++) {
+        if (sig[i].role == AGV_SIG_CRC) {
+            return (uint8_t)(sig[i].start_bit / 8u);
+        }
+    }
+    return 0u; /* not reached for E2E messages (checked by the unit tests) */
+}
+
+int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
+                   agv_can_frame_t *out)
+{
+    if (d == NULL || msg == NULL || out == NULL) {
+        return -EINVAL;
+    }
+    const uint16_t id = agv_can_id(node, d->code);
+    if (id == 0u) {
+        return -EINVAL;
+    }
+    const bool command = (d->flags & AGV_CAN_MSG_FROM_HOST) != 0u;
+    agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
+    frame_word_t w = { 0u, 0u };
+    int saturated = 0;
+    /* n and the table in locals: the stores below may alias *d */
+    const agv_can_signal_t *const sig = d->signals;
+    const unsigned n = d->n_signals;
+    for (unsigned i = 0; i < n; i++) {
+        const agv_can_signal_t *s = &sig[i];
+        uint32_t raw;
+        const int r = signal_to_raw(s, msg, command, &raw);
+        if (r < 0) {
+            return r;
+        }
+        saturated |= r << i;
+        word_set(&w, s->start_bit, s->length_bit, raw); /* tables: bits_valid */
+    }
+    store_word(f.data, w);
+    if ((d->flags & AGV_CAN_MSG_E2E) != 0u) {
+        const uint8_t k = crc_byte_of(d);
+        f.data[k] = agv_e2e_crc(id, f.data, f.dlc, k);
+    }
+    *out = f;
+    return saturated;
+}
+
+/* The bits of the first dlc bytes (dlc <= 8). */
+static frame_word_t dlc_mask(uint8_t dlc)
+{
+    frame_word_t m = { 0xFFFFFFFFu, 0xFFFFFFFFu };
+    if (dlc < 8u) {
+        m.hi = dlc > 4u ? low_mask(8u * (dlc - 4u)) : 0u;
+        if (dlc < 4u) {
+            m.lo = dlc > 0u ? low_mask(8u * dlc) : 0u;
+        }
+    }
+    return m;
+}
+
+/* Decoding goes through a staging copy of the message struct, so that one
+ * pass over the signals can both validate and convert, and msg is written
+ * only when the whole frame is valid. */
+#define STAGING_WORDS 8u
+#define AGV_CAN_STAGING_CHECK(CODE, name, type)                                   \
+    _Static_assert(sizeof(type) <= 4u * STAGING_WORDS,                           \
+                   #type " does not fit the decode staging buffer");
+AGV_CAN_MESSAGES(AGV_CAN_STAGING_CHECK)
+#undef AGV_CAN_STAGING_CHECK
+
+int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void *msg)
+{
+    if (d == NULL || in == NULL || msg == NULL) {
+        return -EINVAL;
+    }
+    agv_msg_code_t code;
+    if (agv_can_parse_id(in->id, NULL, &code) != 0 || code != d->code) {
+        return -ENOMSG;
+    }
+    if (in->dlc != d->dlc) {
+        return -EBADMSG;
+    }
+    const size_t size = d->struct_size;
+    if (size > 4u * STAGING_WORDS) {
+        return -EINVAL; /* not reached: every table's struct fits (asserted above) */
+    }
+    /* Zeroed word by word (an initializer would be a memset call): fields
+     * without a signal read as 0. */
+    uint32_t staging[STAGING_WORDS];
+    const size_t n_words = (size + 3u) / 4u;
+    for (size_t k = 0; k < n_words; k++) {
+        staging[k] = 0u;
+    }
+    unsigned char *base = (unsigned char *)staging;
+    const frame_word_t w = load_word(in->data); /* once per frame */
+    /* The tables keep every signal bits_valid (checked by the unit tests). */
+    frame_word_t used = { 0u, 0u };
+    /* n and the table in locals: the stores below may alias *d */
+    const agv_can_signal_t *const sig = d->signals;
+    const unsigned n = d->n_signals;
+    for (unsigned i = 0; i < n; i++) {
+        const agv_can_signal_t *s = &sig[i];
+        const uint32_t u = word_get(w.lo, w.hi, s->start_bit, s->length_bit);
+        word_set(&used, s->start_bit, s->length_bit, 0xFFFFFFFFu);
+        if (s->n_values != 0u && u >= s->n_values) {
+            return -EINVAL; /* enumeration out of range */
+        }
+        if (s->field_kind == AGV_FIELD_UINT) {
+            write_uint_field(base, s, u);
+        } else if (s->field_kind == AGV_FIELD_FLOAT) {
+            float v;
+            if (s->encoding == AGV_SIG_FLOAT32) {
+                memcpy(&v, &u, sizeof v);
+            } else {
+                const int32_t r =
+                    s->encoding == AGV_SIG_SIGNED ? sign_extend(u, s->length_bit) : (int32_t)u;
+                /* |raw| < 2^24 and raw_per_unit is exact: the quotient is the
+                 * float nearest to raw * factor */
+                v = (float)r / (float)s->raw_per_unit;
+            }
+            memcpy(base + s->field_offset, &v, sizeof v);
+        }
+    }
+    /* Every bit of the first dlc bytes that no signal covers must be 0. */
+    const frame_word_t in_dlc = dlc_mask(d->dlc);
+    if (((w.lo & in_dlc.lo & ~used.lo) | (w.hi & in_dlc.hi & ~used.hi)) != 0u) {
+        return -EINVAL;
+    }
+    unsigned char *out = msg;
+    const size_t whole_words = size / 4u;
+    for (size_t k = 0; k < whole_words; k++) {
+        memcpy(out + 4u * k, &staging[k], 4u); /* one word store each */
+    }
+    for (size_t k = 4u * whole_words; k < size; k++) {
+        out[k] = base[k];
+    }
+    return 0;
+}
+
+#define AGV_CAN_DEFINE_CODEC(CODE, name, type)                                      \
+    int agv_encode_##name(const type *msg, uint8_t node, agv_can_frame_t *out)      \
+    {                                                                               \
+        return agv_can_encode(&agv_can_message_table[AGV_MSG_INDEX_##CODE], msg, node, out);   \
+    }                                                                               \
+    int agv_decode_##name(const agv_can_frame_t *in, type *msg)                     \
+    {                                                                               \
+        return agv_can_decode(&agv_can_message_table[AGV_MSG_INDEX_##CODE], in, msg);          \
+    }
+
+AGV_CAN_MESSAGES(AGV_CAN_DEFINE_CODEC)
+#undef AGV_CAN_DEFINE_CODEC
+

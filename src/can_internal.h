@@ -1,0 +1,126 @@
+/*
+ * Shared by the CAN protocol files (src/can_id.c, can_messages.c,
+ * can_codec.c, can_e2e.c); not a public header. The frame word helpers are
+ * inlined at every use: the codec and the E2E receiver are on the tick path.
+ */
+#ifndef AGV_CAN_INTERNAL_H
+#define AGV_CAN_INTERNAL_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "agv/can_protocol.h"
+#include "agv/inline_util.h"
+
+/* Positions in agv_can_message_table: the order of AGV_CAN_MESSAGES, which
+ * is code order. */
+enum {
+#define AGV_CAN_INDEX(CODE, name, type) AGV_MSG_INDEX_##CODE,
+    AGV_CAN_MESSAGES(AGV_CAN_INDEX)
+#undef AGV_CAN_INDEX
+    AGV_MSG_INDEX_COUNT
+};
+
+/* The message descriptors (src/can_messages.c), AGV_MSG_INDEX_COUNT of them,
+ * indexed by AGV_MSG_INDEX_*. */
+extern const agv_can_msg_desc_t agv_can_message_table[];
+
+/* ---- bit packer -----------------------------------------------------------
+ * The frame as one 64-bit little-endian word (Intel bit n is word bit n),
+ * kept as two 32-bit halves: lo = bytes 0..3, hi = bytes 4..7. The
+ * Cortex-M4 has no 64-bit shifts, and a signal lies in one half or
+ * straddles the middle once. The codec assembles the word from the bytes
+ * once per frame, not once per signal; the byte-wise form is portable and
+ * compilers turn it into one load or store on little-endian targets. */
+
+typedef struct {
+    uint32_t lo; /* Intel bits 0..31 */
+    uint32_t hi; /* Intel bits 32..63 */
+} frame_word_t;
+
+AGV_ALWAYS_INLINE uint32_t load_le32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+AGV_ALWAYS_INLINE void store_le32(uint8_t *p, uint32_t v)
+{
+    p[0] = (uint8_t)v;
+    p[1] = (uint8_t)(v >> 8);
+    p[2] = (uint8_t)(v >> 16);
+    p[3] = (uint8_t)(v >> 24);
+}
+
+AGV_ALWAYS_INLINE frame_word_t load_word(const uint8_t data[8])
+{
+    const frame_word_t w = { load_le32(data), load_le32(data + 4) };
+    return w;
+}
+
+AGV_ALWAYS_INLINE void store_word(uint8_t data[8], frame_word_t w)
+{
+    store_le32(data, w.lo);
+    store_le32(data + 4, w.hi);
+}
+
+
+/* The low `length` bits set, length 1..32. */
+AGV_ALWAYS_INLINE uint32_t low_mask(unsigned length)
+{
+    return 0xFFFFFFFFu >> (32u - length);
+}
+
+/* Bits start..start+length-1 of the word (lo, hi); (start, length) must be
+ * bits_valid. */
+AGV_ALWAYS_INLINE uint32_t word_get(uint32_t lo, uint32_t hi, unsigned start, unsigned length)
+{
+    uint32_t v;
+    if (start >= 32u) {
+        v = hi >> (start - 32u);
+    } else if (start == 0u) {
+        v = lo; /* a shift by 32 would be undefined */
+    } else {
+        v = (lo >> start) | (hi << (32u - start));
+    }
+    return v & low_mask(length);
+}
+
+/* Replaces bits start..start+length-1 of *w by the low bits of raw;
+ * (start, length) must be bits_valid. */
+AGV_ALWAYS_INLINE void word_set(frame_word_t *w, unsigned start, unsigned length, uint32_t raw)
+{
+    const uint32_t m = low_mask(length);
+    const uint32_t v = raw & m;
+    if (start >= 32u) {
+        const unsigned s = start - 32u;
+        w->hi = (w->hi & ~(m << s)) | (v << s);
+        return;
+    }
+    w->lo = (w->lo & ~(m << start)) | (v << start);
+    if (start + length > 32u) {
+        /* straddles the middle (start >= 1 here): the upper part goes to hi */
+        const unsigned s = 32u - start;
+        w->hi = (w->hi & ~(m >> s)) | (v >> s);
+    }
+}
+
+/* Two's complement of the low `length` bits of u (length 1..32), without
+ * implementation-defined conversions or shifts. */
+AGV_ALWAYS_INLINE int32_t sign_extend(uint32_t u, unsigned length)
+{
+    const uint32_t sign = (uint32_t)1u << (length - 1u);
+    const uint32_t x = (u & low_mask(length)) ^ sign; /* value + sign, in [0, 2 sign) */
+    if (x >= sign) {
+        return (int32_t)(x - sign);
+    }
+    return -(int32_t)(sign - 1u - x) - 1; /* sign - 1 - x in [0, sign - 1] */
+}
+
+/* Largest raw value of a signal (length 1..32). */
+static inline uint32_t raw_max(const agv_can_signal_t *s)
+{
+    return s->encoding == AGV_SIG_SIGNED ? ((uint32_t)1u << (s->length_bit - 1u)) - 1u
+                                         : low_mask(s->length_bit);
+}
+
+#endif /* AGV_CAN_INTERNAL_H */
