@@ -20,6 +20,7 @@
 #include <stdint.h>
 
 #include "agv/can_frame.h"
+#include "agv/status_bits.h"
 #include "agv/wheels.h"
 
 /* ---- boot ------------------------------------------------------------- */
@@ -79,11 +80,13 @@ bool hal_estop_active(void);
 
 /* ---- CAN ---------------------------------------------------------------- */
 
+/* The values of the core's agv_bus_state_t (agv/status_bits.h, where each
+ * state is described): the node reads this state as reported. */
 typedef enum {
-    AGV_CAN_ERROR_ACTIVE = 0,
-    AGV_CAN_ERROR_WARNING = 1,
-    AGV_CAN_ERROR_PASSIVE = 2,
-    AGV_CAN_BUS_OFF = 3
+    AGV_CAN_ERROR_ACTIVE = AGV_BUS_STATE_ERROR_ACTIVE,
+    AGV_CAN_ERROR_WARNING = AGV_BUS_STATE_ERROR_WARNING,
+    AGV_CAN_ERROR_PASSIVE = AGV_BUS_STATE_ERROR_PASSIVE,
+    AGV_CAN_BUS_OFF = AGV_BUS_STATE_BUS_OFF
 } agv_can_bus_state_t;
 
 typedef struct {

@@ -67,7 +67,7 @@ static const agv_can_signal_t k_wheel_cmd[] = {
 };
 
 static const agv_can_signal_t k_heartbeat[] = {
-    SIG_UINT("state", 0u, 8u, 4u, agv_msg_heartbeat_t, state),
+    SIG_UINT("state", 0u, 8u, AGV_STATE_COUNT, agv_msg_heartbeat_t, state),
     SIG_UINT("faults", 8u, 16u, 0u, agv_msg_heartbeat_t, faults),
     SIG_UINT("warnings", 24u, 16u, 0u, agv_msg_heartbeat_t, warnings),
     SIG_UINT("limited_by", 40u, 8u, 0u, agv_msg_heartbeat_t, limited_by),
@@ -128,7 +128,7 @@ static const agv_can_signal_t k_odom_pose[] = {
 static const agv_can_signal_t k_bus_status[] = {
     SIG_UINT("tec", 0u, 8u, 0u, agv_msg_bus_status_t, tec),
     SIG_UINT("rec", 8u, 8u, 0u, agv_msg_bus_status_t, rec),
-    SIG_UINT("bus_state", 16u, 2u, 4u, agv_msg_bus_status_t, bus_state),
+    SIG_UINT("bus_state", 16u, 2u, AGV_BUS_STATE_COUNT, agv_msg_bus_status_t, bus_state),
     SIG_UINT("bus_off_count", 24u, 8u, 0u, agv_msg_bus_status_t, bus_off_count),
     SIG_UINT("rej_crc", 32u, 8u, 0u, agv_msg_bus_status_t, rej_crc),
     SIG_UINT("rej_counter", 40u, 8u, 0u, agv_msg_bus_status_t, rej_counter),

@@ -25,6 +25,7 @@
 #include <stdint.h>
 
 #include "agv/can_frame.h"
+#include "agv/status_bits.h"
 #include "agv/wheels.h"
 
 #define AGV_CAN_PROTOCOL_VERSION 1u
@@ -96,12 +97,11 @@ typedef enum {
     AGV_CAN_PST_NOT_A_NUMBER = 6
 } agv_can_param_status_t;
 
-typedef enum {
-    AGV_CAN_STATE_BOOT = 0,
-    AGV_CAN_STATE_IDLE = 1,
-    AGV_CAN_STATE_ENABLED = 2,
-    AGV_CAN_STATE_FAULT = 3
-} agv_can_ctrl_state_t;
+/* Controller states AGV_CAN_STATE_BOOT .. _FAULT, from AGV_STATE_TABLE
+ * (agv/status_bits.h). */
+#define AGV_CAN_STATE_DEFINE(value, NAME, text) AGV_CAN_STATE_##NAME = (value),
+typedef enum { AGV_STATE_TABLE(AGV_CAN_STATE_DEFINE) } agv_can_ctrl_state_t;
+#undef AGV_CAN_STATE_DEFINE
 
 /* ---- per-message structs (SI units) ----------------------------------------
  * Counters: the encoder sends counter & 0x0F, so a sender may simply
@@ -130,9 +130,9 @@ typedef struct {
 
 typedef struct {
     agv_can_ctrl_state_t state;
-    uint16_t faults;          /* bit field, defined by the application */
-    uint16_t warnings;        /* bit field, defined by the application */
-    uint8_t limited_by;       /* bit field (AGV_LIMIT_* in control.h) */
+    uint16_t faults;          /* AGV_FAULT_* bits (agv/status_bits.h) */
+    uint16_t warnings;        /* AGV_WARN_* bits (agv/status_bits.h) */
+    uint8_t limited_by;       /* AGV_LIMIT_* bits (agv/status_bits.h) */
     uint8_t protocol_version; /* AGV_CAN_PROTOCOL_VERSION */
     uint8_t counter;          /* +1 per heartbeat */
 } agv_msg_heartbeat_t;
@@ -187,7 +187,7 @@ typedef struct {
 typedef struct {
     uint16_t tec;
     uint16_t rec;
-    uint8_t bus_state; /* 0 active, 1 warning, 2 passive, 3 bus-off (as the HAL) */
+    uint8_t bus_state; /* agv_bus_state_t (agv/status_bits.h), as the HAL reports it */
     uint32_t bus_off_count;
     uint32_t rej_crc;
     uint32_t rej_counter;

@@ -12,6 +12,11 @@
  * State machine:  BOOT -> IDLE (outputs off) <-> ENABLED;  any -> FAULT
  * (latched, outputs off) -> IDLE on clear_faults once no fault condition
  * remains. See docs/can-protocol.md for the behaviour on every input.
+ *
+ * Implemented in src/node.c (init, the step, the state machine),
+ * src/node_commands.c (command intake), src/node_params.c (parameter
+ * service), src/node_supervision.c (faults, bus, watchdog, warnings) and
+ * src/node_telemetry.c (schedule and messages).
  */
 #ifndef AGV_NODE_H
 #define AGV_NODE_H
@@ -41,56 +46,58 @@ typedef struct {
     uint32_t clamped;   /* command accepted but limited (wheel-speed saturation) */
 } agv_node_rejects_t;
 
-typedef struct {
-    agv_params_t params;
-    agv_control_config_t control_cfg;
-    agv_control_state_t control;
-    agv_can_ctrl_state_t state;
-    uint16_t faults;
-    uint16_t persistent_faults;       /* conditions clear_faults cannot clear */
-    uint16_t warnings_sticky;         /* boot findings, bus-off seen */
-    agv_preset_t factory;             /* what restore_defaults loads */
-    uint32_t period_us;               /* control tick */
-    uint32_t now_us;                  /* time since init, from the tick count */
-    bool clear_requested;
-    uint8_t node_id;
+/* The E2E-protected commands, one receiver state each. */
+typedef enum {
+    AGV_NODE_E2E_MODE = 0,  /* MODE_CMD */
+    AGV_NODE_E2E_TWIST = 1, /* TWIST_CMD */
+    AGV_NODE_E2E_WHEEL = 2, /* WHEEL_CMD */
+    AGV_NODE_E2E_COUNT
+} agv_node_e2e_slot_t;
 
-    /* command intake */
-    agv_e2e_rx_state_t e2e[3];        /* MODE, TWIST, WHEEL */
-    uint32_t e2e_last_us[3];          /* time of the last accepted frame */
-    agv_cmd_kind_t cmd_kind;
-    agv_twist_t cmd_twist;
-    float cmd_wheels[AGV_WHEEL_COUNT];
+/* Entries of the telemetry schedule (the table in src/node_telemetry.c,
+ * which asserts the count). */
+#define AGV_NODE_TELEMETRY_COUNT 11
+
+/* Command intake (src/node_commands.c): the E2E receivers, the command in
+ * force and its freshness, and the frames refused. */
+typedef struct {
+    agv_e2e_rx_state_t e2e[AGV_NODE_E2E_COUNT];
+    uint32_t e2e_last_us[AGV_NODE_E2E_COUNT]; /* time of the last accepted frame */
+    agv_cmd_kind_t kind;
+    agv_twist_t twist;
+    float wheels[AGV_WHEEL_COUNT];
     uint32_t last_cmd_us;             /* time of the last valid, fresh command */
-    bool timed_out;
+    bool timed_out;                   /* the watchdog expired since then */
+    agv_node_rejects_t rejects;
     uint32_t last_reject_us;
     bool any_reject;
+} agv_node_intake_t;
 
-    /* fault debouncing */
-    uint16_t overcurrent_ticks;
-    uint16_t stall_ticks;
-    uint16_t tracking_ticks;
-
-    /* parameter service */
-    agv_can_frame_t param_queue[AGV_NODE_PARAM_QUEUE];
-    uint8_t param_queue_len;
+/* Parameter service (src/node_params.c). */
+typedef struct {
+    agv_can_frame_t queue[AGV_NODE_PARAM_QUEUE];
+    uint8_t queue_len;
     bool save_pending;                /* waiting for the application to store */
     agv_msg_param_t pending_rsp;      /* PARAM_RSP of a save, sent when done */
     bool rsp_pending;
+} agv_node_param_service_t;
 
-    /* bus */
+/* Supervision (src/node_supervision.c): fault debouncing, bus, watchdog. */
+typedef struct {
+    uint16_t overcurrent_ticks;
+    uint16_t stall_ticks;
+    uint16_t tracking_ticks;
     uint32_t bus_off_since_us;
     bool bus_off;
+    uint32_t cmd_timeouts;            /* watchdog expiries */
+} agv_node_supervision_t;
 
-    /* telemetry */
-    uint32_t tick;
-    uint32_t next_due_us[16];         /* telemetry schedule, by table index */
+/* Telemetry (src/node_telemetry.c): the schedule and what only telemetry
+ * reports. WHEEL_TORQUE and BODY_FORCE report means over their period. */
+typedef struct {
+    uint32_t next_due_us[AGV_NODE_TELEMETRY_COUNT]; /* by schedule index */
     uint8_t heartbeat_counter;
-    agv_node_rejects_t rejects;
-    uint32_t cmd_timeouts;
     uint32_t tx_dropped;
-    agv_control_output_t last;        /* last control output (telemetry source) */
-    /* WHEEL_TORQUE and BODY_FORCE report means over their period */
     float tau_sum_nm[AGV_WHEEL_COUNT];
     float force_sum[3];
     uint16_t tau_ticks;
@@ -98,6 +105,28 @@ typedef struct {
     uint8_t overdrive_seen;
     float supply_v;
     float current_a[AGV_WHEEL_COUNT];
+} agv_node_telemetry_t;
+
+typedef struct {
+    agv_params_t params;
+    agv_control_config_t control_cfg;
+    agv_control_state_t control;
+    agv_control_output_t last;        /* last control output (telemetry source) */
+    agv_can_ctrl_state_t state;
+    uint16_t faults;
+    uint16_t persistent_faults;       /* conditions clear_faults cannot clear */
+    uint16_t warnings_sticky;         /* boot findings, bus-off seen */
+    agv_preset_t factory;             /* what restore_defaults loads */
+    uint32_t period_us;               /* control tick */
+    uint32_t now_us;                  /* time since init, from the tick count */
+    uint32_t tick;
+    bool clear_requested;
+    uint8_t node_id;
+
+    agv_node_intake_t intake;
+    agv_node_param_service_t params_svc;
+    agv_node_supervision_t sup;
+    agv_node_telemetry_t tlm;
 } agv_node_t;
 
 typedef struct {
@@ -109,7 +138,7 @@ typedef struct {
     bool estop_input;
     bool tick_late;                   /* the tick source missed a period */
     /* CAN controller status (as the HAL reports it) */
-    uint8_t bus_state;                /* 0 active, 1 warning, 2 passive, 3 bus-off */
+    uint8_t bus_state;                /* agv_bus_state_t (agv/status_bits.h) */
     uint8_t tec;
     uint8_t rec;
     uint32_t bus_off_count;

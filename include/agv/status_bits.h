@@ -84,6 +84,11 @@ enum { AGV_WARNING_TABLE(AGV_WARN_DEFINE) };
 #define AGV_LIMIT_DEFINE(bit, NAME, text) AGV_LIMIT_##NAME = 1u << (bit),
 enum { AGV_LIMIT_TABLE(AGV_LIMIT_DEFINE) };
 #undef AGV_LIMIT_DEFINE
+/* The CAN controller states as values: AGV_BUS_STATE_ERROR_ACTIVE .. _BUS_OFF
+ * (the HAL's agv_can_bus_state_t takes its values from these). */
+#define AGV_BUS_STATE_DEFINE(value, NAME, text) AGV_BUS_STATE_##NAME = (value),
+typedef enum { AGV_BUS_STATE_TABLE(AGV_BUS_STATE_DEFINE) } agv_bus_state_t;
+#undef AGV_BUS_STATE_DEFINE
 
 /* Every defined bit of each field (anything else is reserved). */
 #define AGV_FAULT_ALL (0u AGV_FAULT_TABLE(AGV_STATUS_MASK))

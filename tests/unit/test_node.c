@@ -269,7 +269,7 @@ static void test_can_init_fault_is_persistent(void **state)
         assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
         assert_true((g.node.faults & AGV_FAULT_CAN_INIT) != 0u);
     }
-    assert_true(g.node.rejects.state >= 30u); /* enable and twist refused */
+    assert_true(g.node.intake.rejects.state >= 30u); /* enable and twist refused */
     const agv_msg_heartbeat_t *hb = next_heartbeat();
     assert_int_equal(hb->state, AGV_CAN_STATE_FAULT);
     assert_true((hb->faults & AGV_FAULT_CAN_INIT) != 0u);
@@ -322,17 +322,17 @@ static void test_mode_transitions(void **state)
     assert_int_equal(hb->state, AGV_CAN_STATE_FAULT);
     assert_true((hb->faults & AGV_FAULT_ESTOP_CMD) != 0u);
     /* motion and enable refused in FAULT */
-    const uint32_t rs = g.node.rejects.state;
+    const uint32_t rs = g.node.intake.rejects.state;
     queue(twist_frame(0.3f, 0.0f, 0.0f));
     step();
-    assert_int_equal(g.node.rejects.state, rs + 1u);
+    assert_int_equal(g.node.intake.rejects.state, rs + 1u);
     const float w[AGV_WHEEL_COUNT] = {1.0f, 1.0f, -1.0f, -1.0f};
     queue(wheel_frame(w));
     step();
-    assert_int_equal(g.node.rejects.state, rs + 2u);
+    assert_int_equal(g.node.intake.rejects.state, rs + 2u);
     queue(mode_frame(AGV_CAN_MODE_ENABLE));
     step();
-    assert_int_equal(g.node.rejects.state, rs + 3u);
+    assert_int_equal(g.node.intake.rejects.state, rs + 3u);
     assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
     /* disable in FAULT changes nothing */
     queue(mode_frame(AGV_CAN_MODE_DISABLE));
@@ -388,7 +388,7 @@ static void test_e2e_bad_crc(void **state)
     enable();
     queue(twist_frame(0.3f, 0.0f, 0.0f));
     step();
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_TWIST_BODY);
     /* Corrupted frames every 10 ms: CRC byte wrong, or a payload bit
      * flipped under the original CRC. Counted, not acted on, and they do not
      * feed the watchdog. */
@@ -407,14 +407,14 @@ static void test_e2e_bad_crc(void **state)
         step();
         /* Never the corrupted 0.9: the valid 0.3 until the timeout, then
          * nothing (a timed-out command is forgotten). */
-        assert_near(g.node.cmd_twist.vx_m_s, g.node.timed_out ? 0.0 : 0.3, 1e-7);
+        assert_near(g.node.intake.twist.vx_m_s, g.node.intake.timed_out ? 0.0 : 0.3, 1e-7);
         if (k < 100) {
-            assert_false(g.node.timed_out);
+            assert_false(g.node.intake.timed_out);
         }
     }
-    assert_int_equal(g.node.rejects.crc, sent);
-    assert_true(g.node.timed_out);
-    assert_int_equal(g.node.cmd_timeouts, 1);
+    assert_int_equal(g.node.intake.rejects.crc, sent);
+    assert_true(g.node.intake.timed_out);
+    assert_int_equal(g.node.sup.cmd_timeouts, 1);
     const agv_msg_heartbeat_t *hb = next_heartbeat();
     assert_true((hb->warnings & AGV_WARN_CMD_TIMEOUT) != 0u);
     assert_true((hb->warnings & AGV_WARN_CMD_REJECTED) != 0u);
@@ -424,7 +424,7 @@ static void test_e2e_bad_crc(void **state)
     queue(f);
     step();
     assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
-    assert_int_equal(g.node.rejects.crc, sent + 1u);
+    assert_int_equal(g.node.intake.rejects.crc, sent + 1u);
     /* The E2E counter also appears in BUS_STATUS (rej_crc). */
     bool seen = false;
     for (unsigned k = 0; k < 200u && !seen; k++) {
@@ -450,45 +450,45 @@ static void test_e2e_counter(void **state)
     /* vx encodes which frame got applied. */
     queue(twist_frame_c(0.005f, 0, 0, false, 5)); /* first after enable: any counter */
     step();
-    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    assert_near(g.node.intake.twist.vx_m_s, 0.005, 1e-7);
     queue(twist_frame_c(0.105f, 0, 0, false, 5)); /* repeated */
     step();
-    assert_int_equal(g.node.rejects.counter, 1);
-    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    assert_int_equal(g.node.intake.rejects.counter, 1);
+    assert_near(g.node.intake.twist.vx_m_s, 0.005, 1e-7);
     queue(twist_frame_c(0.009f, 0, 0, false, 9)); /* delta 4 > window 3: lost frames */
     step();
-    assert_int_equal(g.node.rejects.counter, 2);
-    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    assert_int_equal(g.node.intake.rejects.counter, 2);
+    assert_near(g.node.intake.twist.vx_m_s, 0.005, 1e-7);
     queue(twist_frame_c(0.008f, 0, 0, false, 8)); /* from the past now */
     step();
-    assert_int_equal(g.node.rejects.counter, 3);
-    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    assert_int_equal(g.node.intake.rejects.counter, 3);
+    assert_near(g.node.intake.twist.vx_m_s, 0.005, 1e-7);
     for (uint8_t c = 10; c <= 15; c++) { /* the sender's next frames after the loss */
         queue(twist_frame_c(0.001f * c, 0, 0, false, c));
         step();
-        assert_near(g.node.cmd_twist.vx_m_s, 0.001 * c, 1e-7); /* decode: raw / 1000 */
+        assert_near(g.node.intake.twist.vx_m_s, 0.001 * c, 1e-7); /* decode: raw / 1000 */
     }
     queue(twist_frame_c(0.016f, 0, 0, false, 0)); /* wrap 15 -> 0 */
     step();
-    assert_near(g.node.cmd_twist.vx_m_s, 0.016, 1e-7);
+    assert_near(g.node.intake.twist.vx_m_s, 0.016, 1e-7);
     queue(twist_frame_c(0.017f, 0, 0, false, 1));
     step();
-    assert_near(g.node.cmd_twist.vx_m_s, 0.017, 1e-7);
+    assert_near(g.node.intake.twist.vx_m_s, 0.017, 1e-7);
     queue(twist_frame_c(0.099f, 0, 0, false, 15)); /* going back: delta 14 */
     step();
-    assert_int_equal(g.node.rejects.counter, 4);
-    assert_int_equal(g.node.rejects.crc, 0);
+    assert_int_equal(g.node.intake.rejects.counter, 4);
+    assert_int_equal(g.node.intake.rejects.crc, 0);
     /* Window 1: only the very next counter. */
     assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_E2E_WINDOW, 1.0f).status, AGV_CAN_PST_OK);
     queue(twist_frame_c(0.002f, 0, 0, false, 2));
     step();
-    assert_near(g.node.cmd_twist.vx_m_s, 0.002, 1e-7);
+    assert_near(g.node.intake.twist.vx_m_s, 0.002, 1e-7);
     queue(twist_frame_c(0.099f, 0, 0, false, 4)); /* delta 2 */
     step();
-    assert_int_equal(g.node.rejects.counter, 5);
+    assert_int_equal(g.node.intake.rejects.counter, 5);
     queue(twist_frame_c(0.005f, 0, 0, false, 5)); /* followed the jump */
     step();
-    assert_near(g.node.cmd_twist.vx_m_s, 0.005, 1e-7);
+    assert_near(g.node.intake.twist.vx_m_s, 0.005, 1e-7);
     /* The three message types keep separate counters: a WHEEL_CMD and a
      * MODE_CMD with counter 2 are not "repeated". */
     const float w[AGV_WHEEL_COUNT] = {0.5f, 0.5f, -0.5f, -0.5f};
@@ -498,8 +498,8 @@ static void test_e2e_counter(void **state)
     assert_true(agv_encode_wheel_cmd(&wm, NODE, &f) >= 0);
     queue(f);
     step();
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_WHEELS);
-    assert_int_equal(g.node.rejects.counter, 5);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_WHEELS);
+    assert_int_equal(g.node.intake.rejects.counter, 5);
 }
 
 /* After more than cmd_timeout_ms without an accepted frame of a type, the
@@ -517,18 +517,18 @@ static void test_e2e_resync_after_silence(void **state)
     steps(50);
     queue(twist_frame_c(0.02f, 0, 0, false, 12)); /* from the past within the timeout */
     step();
-    assert_int_equal(g.node.rejects.counter, 1);
+    assert_int_equal(g.node.intake.rejects.counter, 1);
     steps(60); /* 111 ms since the accepted frame */
     queue(twist_frame_c(0.03f, 0, 0, false, 12));
     step();
-    assert_int_equal(g.node.rejects.counter, 1);
-    assert_near(g.node.cmd_twist.vx_m_s, 0.03, 1e-7);
+    assert_int_equal(g.node.intake.rejects.counter, 1);
+    assert_near(g.node.intake.twist.vx_m_s, 0.03, 1e-7);
     /* ...but after the silence the frame accepted last is still a repeat. */
     steps(120);
     queue(twist_frame_c(0.04f, 0, 0, false, 12));
     step();
-    assert_int_equal(g.node.rejects.counter, 2);
-    assert_near(g.node.cmd_twist.vx_m_s, 0.0, 1e-7); /* timed out meanwhile */
+    assert_int_equal(g.node.intake.rejects.counter, 2);
+    assert_near(g.node.intake.twist.vx_m_s, 0.0, 1e-7); /* timed out meanwhile */
 }
 
 static void test_e2e_disabled_by_parameter(void **state)
@@ -556,10 +556,10 @@ static void test_e2e_disabled_by_parameter(void **state)
         t.data[7] = (uint8_t)(0x11u * (unsigned)k); /* arbitrary CRC byte */
         queue(t);
         step();
-        assert_near(g.node.cmd_twist.vx_m_s, 0.01 * (k + 1), 1e-7);
+        assert_near(g.node.intake.twist.vx_m_s, 0.01 * (k + 1), 1e-7);
     }
-    assert_int_equal(g.node.rejects.crc, 0);
-    assert_int_equal(g.node.rejects.counter, 0);
+    assert_int_equal(g.node.intake.rejects.crc, 0);
+    assert_int_equal(g.node.intake.rejects.counter, 0);
     /* Re-enabled: checks apply again. */
     queue(mode_frame_c(AGV_CAN_MODE_DISABLE, 9));
     step();
@@ -569,7 +569,7 @@ static void test_e2e_disabled_by_parameter(void **state)
     queue(f);
     step();
     assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
-    assert_int_equal(g.node.rejects.crc, 1);
+    assert_int_equal(g.node.intake.rejects.crc, 1);
 }
 
 /* ---- frame filtering ----------------------------------------------------------------- */
@@ -591,8 +591,8 @@ static void test_dlc_unknown_and_foreign(void **state)
     f.dlc = 4;
     queue(f);
     step();
-    assert_int_equal(g.node.rejects.dlc, 3);
-    assert_int_equal(g.node.rejects.crc, 0);
+    assert_int_equal(g.node.intake.rejects.dlc, 3);
+    assert_int_equal(g.node.intake.rejects.crc, 0);
     assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
     assert_int_equal(g.rsp_in_step, 0);
 
@@ -605,7 +605,7 @@ static void test_dlc_unknown_and_foreign(void **state)
     assert_true(u.id != 0u);
     queue(u);
     step();
-    assert_int_equal(g.node.rejects.unknown, 3);
+    assert_int_equal(g.node.intake.rejects.unknown, 3);
 
     /* Reserved bits set under a valid CRC: a range reject. */
     f = twist_frame(0.2f, 0.0f, 0.0f);
@@ -613,12 +613,12 @@ static void test_dlc_unknown_and_foreign(void **state)
     f.data[7] = agv_e2e_crc(f.id, f.data, f.dlc, 7);
     queue(f);
     step();
-    assert_int_equal(g.node.rejects.range, 1);
-    assert_true(g.node.cmd_twist.vx_m_s != 0.2f);
+    assert_int_equal(g.node.intake.rejects.range, 1);
+    assert_true(g.node.intake.twist.vx_m_s != 0.2f);
 
     /* Another controller's commands and other devices' traffic: ignored
      * and not counted. */
-    const agv_node_rejects_t before = g.node.rejects;
+    const agv_node_rejects_t before = g.node.intake.rejects;
     const agv_msg_mode_cmd_t m = {.mode = AGV_CAN_MODE_ESTOP, .counter = 1};
     assert_true(agv_encode_mode_cmd(&m, OTHER_NODE, &f) >= 0);
     queue(f);
@@ -634,10 +634,10 @@ static void test_dlc_unknown_and_foreign(void **state)
         queue(x);
     }
     step();
-    assert_memory_equal(&g.node.rejects, &before, sizeof before);
+    assert_memory_equal(&g.node.intake.rejects, &before, sizeof before);
     assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
     /* Every twist of this test was refused: nothing is commanded. */
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_STOP);
     assert_true(twist_ref_is_zero());
 }
 
@@ -652,7 +652,7 @@ static void test_rx_max_per_tick(void **state)
         queue(f);
     }
     step();
-    assert_int_equal(g.node.rejects.crc, AGV_NODE_RX_MAX);
+    assert_int_equal(g.node.intake.rejects.crc, AGV_NODE_RX_MAX);
 }
 
 static void test_can_filter(void **state)
@@ -688,14 +688,14 @@ static void test_watchdog_timeout_and_resume(void **state)
     step(); /* the command arrives at t0 */
     for (unsigned k = 1; k < 100; k++) {
         step();
-        assert_false(g.node.timed_out);
+        assert_false(g.node.intake.timed_out);
         assert_true((g.node.last.limited_by & AGV_LIMIT_STOPPING) == 0u);
     }
     /* Ramping at 1 m/s^2 for 0.1 s: 0.1 m/s (float ramp accumulation). */
     assert_near(g.node.last.twist_ref.vx_m_s, 0.1, 2e-3);
     steps(2); /* > 100 ms without a command */
-    assert_true(g.node.timed_out);
-    assert_int_equal(g.node.cmd_timeouts, 1);
+    assert_true(g.node.intake.timed_out);
+    assert_int_equal(g.node.sup.cmd_timeouts, 1);
     assert_true((g.node.last.limited_by & AGV_LIMIT_STOPPING) != 0u);
     assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED); /* not latched by default */
     /* Down at stop_decel 1.5 m/s^2: 0.1 m/s in about 67 ms. */
@@ -715,11 +715,11 @@ static void test_watchdog_timeout_and_resume(void **state)
     const agv_msg_heartbeat_t *hb = next_heartbeat();
     assert_true((hb->warnings & AGV_WARN_CMD_TIMEOUT) != 0u);
     assert_true((hb->limited_by & AGV_LIMIT_STOPPING) != 0u);
-    assert_int_equal(g.node.cmd_timeouts, 1); /* counted once per timeout */
+    assert_int_equal(g.node.sup.cmd_timeouts, 1); /* counted once per timeout */
     /* A fresh command resumes. */
     queue(twist_frame(0.3f, 0.0f, 0.0f));
     step();
-    assert_false(g.node.timed_out);
+    assert_false(g.node.intake.timed_out);
     steps(50);
     assert_true(g.node.last.twist_ref.vx_m_s > 0.04f);
     hb = next_heartbeat();
@@ -747,9 +747,9 @@ static void test_watchdog_timeout_and_resume(void **state)
             queue(twist_frame(0.3f, 0.0f, 0.0f));
         }
         step();
-        assert_false(g.node.timed_out);
+        assert_false(g.node.intake.timed_out);
     }
-    assert_int_equal(g.node.cmd_timeouts, 1);
+    assert_int_equal(g.node.sup.cmd_timeouts, 1);
 }
 
 static void test_watchdog_timeout_parameter_and_latch(void **state)
@@ -783,18 +783,18 @@ static void test_twist_in_idle_not_applied(void **state)
     step();
     queue(twist_frame(0.3f, 0.0f, 0.0f));
     step();
-    assert_int_equal(g.node.rejects.state, 1);
+    assert_int_equal(g.node.intake.rejects.state, 1);
     const float w[AGV_WHEEL_COUNT] = {1.0f, 1.0f, -1.0f, -1.0f};
     queue(wheel_frame(w));
     step();
-    assert_int_equal(g.node.rejects.state, 2);
+    assert_int_equal(g.node.intake.rejects.state, 2);
     enable();
     for (unsigned k = 0; k < 300; k++) {
         if (k % 50 == 0) {
             queue(mode_frame(AGV_CAN_MODE_ENABLE)); /* repeated enables: no motion */
         }
         step();
-        assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
+        assert_int_equal(g.node.intake.kind, AGV_CMD_STOP);
         assert_true(twist_ref_is_zero());
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             assert_true(g.node.last.wheel_ref_rad_s[i] == 0.0f);
@@ -803,7 +803,7 @@ static void test_twist_in_idle_not_applied(void **state)
     /* A twist while enabled is applied. */
     queue(twist_frame(0.3f, 0.0f, 0.0f));
     step();
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_TWIST_BODY);
     assert_true(g.node.last.twist_ref.vx_m_s > 0.0f);
 }
 
@@ -825,10 +825,10 @@ static void test_mode_frames_do_not_revive_a_stale_twist(void **state)
         }
         step();
     }
-    assert_true(g.node.timed_out);
-    assert_int_equal(g.node.cmd_timeouts, 1);
+    assert_true(g.node.intake.timed_out);
+    assert_int_equal(g.node.sup.cmd_timeouts, 1);
     assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_STOP);
     assert_true(twist_ref_is_zero());
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         assert_true(g.node.last.wheel_ref_rad_s[i] == 0.0f);
@@ -836,7 +836,7 @@ static void test_mode_frames_do_not_revive_a_stale_twist(void **state)
     /* A fresh twist moves it again. */
     queue(twist_frame(0.2f, 0.0f, 0.0f));
     step();
-    assert_false(g.node.timed_out);
+    assert_false(g.node.intake.timed_out);
     assert_true(g.node.last.twist_ref.vx_m_s > 0.0f);
 }
 
@@ -854,12 +854,12 @@ static void test_clock_wrap(void **state)
     enable();
     const uint32_t shift = UINT32_MAX - 500000u - g.node.now_us;
     g.node.now_us += shift;
-    g.node.last_cmd_us += shift;
-    for (unsigned k = 0; k < 16u; k++) {
-        g.node.next_due_us[k] += shift;
+    g.node.intake.last_cmd_us += shift;
+    for (unsigned k = 0; k < AGV_NODE_TELEMETRY_COUNT; k++) {
+        g.node.tlm.next_due_us[k] += shift;
     }
-    for (unsigned k = 0; k < 3u; k++) {
-        g.node.e2e_last_us[k] += shift;
+    for (unsigned k = 0; k < AGV_NODE_E2E_COUNT; k++) {
+        g.node.intake.e2e_last_us[k] += shift;
     }
     const unsigned hb0 = g.hb_count;
     for (unsigned k = 0; k < 2000u; k++) {
@@ -867,7 +867,7 @@ static void test_clock_wrap(void **state)
             queue(twist_frame(0.2f, 0.0f, 0.0f));
         }
         step();
-        assert_false(g.node.timed_out);
+        assert_false(g.node.intake.timed_out);
     }
     assert_true(g.node.now_us < 2000000u); /* it did wrap */
     const unsigned heartbeats = g.hb_count - hb0;
@@ -877,9 +877,9 @@ static void test_clock_wrap(void **state)
     /* Silence after the wrap still times out after 100 ms (the last twist
      * went in 19 ticks before the loop ended). */
     steps(80);
-    assert_false(g.node.timed_out);
+    assert_false(g.node.intake.timed_out);
     steps(2);
-    assert_true(g.node.timed_out);
+    assert_true(g.node.intake.timed_out);
 }
 
 /* A stuck sender replaying one frame slower than the command timeout: the
@@ -894,20 +894,20 @@ static void test_slow_replay_is_rejected(void **state)
     const agv_can_frame_t f = twist_frame_c(0.5f, 0.0f, 0.0f, false, 7u);
     queue(f);
     step();
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_TWIST_BODY);
     for (unsigned n = 0; n < 20u; n++) {
         steps(149);
         queue(f);
         step();
     }
-    assert_int_equal(g.node.rejects.counter, 20u);
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_STOP);
+    assert_int_equal(g.node.intake.rejects.counter, 20u);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_STOP);
     assert_true(twist_ref_is_zero());
     /* A restarted sender with another counter is taken after the silence. */
     steps(150);
     queue(twist_frame_c(0.2f, 0.0f, 0.0f, false, 3u));
     step();
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_TWIST_BODY);
 }
 
 static void test_wheel_cmd_and_clamp(void **state)
@@ -924,22 +924,22 @@ static void test_wheel_cmd_and_clamp(void **state)
         }
         step();
     }
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_WHEELS);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_WHEELS);
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         assert_near(g.node.last.wheel_ref_rad_s[i], w[i], 1e-5);
     }
-    assert_int_equal(g.node.rejects.clamped, 0);
+    assert_int_equal(g.node.intake.rejects.clamped, 0);
     /* Beyond the 12.5 rad/s limit: accepted, counted as clamped, saturated. */
     const float big[AGV_WHEEL_COUNT] = {20.0f, -10.0f, 5.0f, 0.0f};
     queue(wheel_frame(big));
     step();
-    assert_int_equal(g.node.rejects.clamped, 1);
+    assert_int_equal(g.node.intake.rejects.clamped, 1);
     assert_true((g.node.last.limited_by & AGV_LIMIT_WHEEL_SPEED) != 0u);
     /* A twist beyond the limit too: vx = 2 m/s needs 26 rad/s. */
     queue(twist_frame(2.0f, 0.0f, 0.0f));
     step();
-    assert_int_equal(g.node.rejects.clamped, 2);
-    assert_int_equal(g.node.cmd_kind, AGV_CMD_TWIST_BODY);
+    assert_int_equal(g.node.intake.rejects.clamped, 2);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_TWIST_BODY);
 }
 
 /* ---- parameter service ------------------------------------------------------------------- */
@@ -980,10 +980,10 @@ static void test_param_write_statuses(void **state)
     r = param_call(AGV_CAN_OP_WRITE, P_KP, -1.0f);
     assert_int_equal(r.status, AGV_CAN_PST_OUT_OF_RANGE);
 
-    const uint32_t range_before = g.node.rejects.range;
+    const uint32_t range_before = g.node.intake.rejects.range;
     r = param_call(AGV_CAN_OP_WRITE, P_KP, NAN);
     assert_int_equal(r.status, AGV_CAN_PST_NOT_A_NUMBER);
-    assert_int_equal(g.node.rejects.range, range_before + 1u);
+    assert_int_equal(g.node.intake.rejects.range, range_before + 1u);
     assert_true(r.value == 2.5f);
     r = param_call(AGV_CAN_OP_WRITE, P_KP, INFINITY);
     assert_int_equal(r.status, AGV_CAN_PST_NOT_A_NUMBER);
@@ -1161,11 +1161,11 @@ static void test_telemetry_schedule(void **state)
     assert_int_equal(total, 10 + 800 + 10 + 10);
     assert_true(t.max_per_tick <= AGV_NODE_TX_MAX);
     print_message("telemetry: at most %u frames per tick\n", t.max_per_tick);
-    assert_int_equal(g.node.tx_dropped, 0);
+    assert_int_equal(g.node.tlm.tx_dropped, 0);
     /* A burst of 16 requests in one tick: they are served one per tick
      * (a write rebuilds the configuration); the queue holds 8, the rest are
      * refused and counted. */
-    const uint32_t refused0 = g.node.rejects.state;
+    const uint32_t refused0 = g.node.intake.rejects.state;
     for (int k = 0; k < AGV_NODE_RX_MAX; k++) {
         queue(param_frame(AGV_CAN_OP_READ, P_KP, 0.0f));
     }
@@ -1176,8 +1176,8 @@ static void test_telemetry_schedule(void **state)
         answered += g.rsp_in_step;
     }
     assert_int_equal(answered, AGV_NODE_PARAM_QUEUE);
-    assert_int_equal(g.node.rejects.state - refused0, AGV_NODE_RX_MAX - AGV_NODE_PARAM_QUEUE);
-    assert_int_equal(g.node.tx_dropped, 0);
+    assert_int_equal(g.node.intake.rejects.state - refused0, AGV_NODE_RX_MAX - AGV_NODE_PARAM_QUEUE);
+    assert_int_equal(g.node.tlm.tx_dropped, 0);
     /* The same in ENABLED and in FAULT. */
     enable();
     t = run_tally(1000);

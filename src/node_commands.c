@@ -1,0 +1,218 @@
+/* The CAN node's command intake: frame dispatch, E2E, decoding, the
+ * watchdog feed and clamp counting (see agv/node.h). */
+#include <math.h>
+
+#include "agv/inline_util.h"
+#include "node_internal.h"
+
+void agv_node_note_reject(agv_node_t *n, uint32_t *counter)
+{
+    *counter = agv_node_saturating_inc(*counter);
+    n->intake.any_reject = true;
+    n->intake.last_reject_us = n->now_us;
+}
+
+void agv_node_intake_reset(agv_node_t *n)
+{
+    n->intake.kind = AGV_CMD_STOP;
+    for (int i = 0; i < AGV_NODE_E2E_COUNT; i++) {
+        agv_e2e_reset(&n->intake.e2e[i]);
+    }
+}
+
+static void feed_watchdog(agv_node_t *n)
+{
+    n->intake.last_cmd_us = n->now_us;
+    n->intake.timed_out = false;
+}
+
+static void enter_enabled(agv_node_t *n)
+{
+    n->state = AGV_CAN_STATE_ENABLED;
+    agv_node_intake_reset(n);
+    feed_watchdog(n);
+}
+
+static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
+{
+    agv_node_rejects_t *rej = &n->intake.rejects;
+    switch (m->mode) {
+    case AGV_CAN_MODE_DISABLE:
+        if (n->state == AGV_CAN_STATE_ENABLED) {
+            n->state = AGV_CAN_STATE_IDLE;
+        }
+        break;
+    case AGV_CAN_MODE_ENABLE:
+        if (n->state == AGV_CAN_STATE_IDLE) {
+            enter_enabled(n);
+        } else if (n->state != AGV_CAN_STATE_ENABLED) {
+            agv_node_note_reject(n, &rej->state);
+            return;
+        }
+        break;
+    case AGV_CAN_MODE_ESTOP:
+        n->faults |= AGV_FAULT_ESTOP_CMD;
+        break;
+    case AGV_CAN_MODE_CLEAR_FAULTS:
+        n->clear_requested = true;
+        break;
+    default:
+        agv_node_note_reject(n, &rej->range);
+        return;
+    }
+    /* MODE_CMD does not feed the watchdog: it guards the motion command
+     * stream, and a host that only repeats "enable" is not commanding
+     * motion. Entering ENABLED starts the timer. */
+}
+
+/* Counts a command whose wheel speeds exceed the limit (it is saturated by
+ * the control step, keeping its direction). */
+static void note_if_clamped(agv_node_t *n, agv_twist_t body)
+{
+    float w[AGV_WHEEL_COUNT];
+    bool limited = false;
+    (void)agv_kin_saturate(&n->control_cfg.kin, &body, n->control_cfg.wheel_limit_rad_s, w,
+                           &limited);
+    if (limited) {
+        n->intake.rejects.clamped = agv_node_saturating_inc(n->intake.rejects.clamped);
+    }
+}
+
+static agv_node_e2e_slot_t e2e_slot(agv_msg_code_t code)
+{
+    return code == AGV_MSG_MODE_CMD    ? AGV_NODE_E2E_MODE
+           : code == AGV_MSG_TWIST_CMD ? AGV_NODE_E2E_TWIST
+                                       : AGV_NODE_E2E_WHEEL;
+}
+
+/* Length, CRC and alive counter of a command; true when it passes (the
+ * reject is counted otherwise). */
+static bool e2e_accept(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code_t code)
+{
+    agv_node_intake_t *in = &n->intake;
+    const agv_can_msg_desc_t *d = agv_can_msg_find(code);
+    const agv_node_e2e_slot_t slot = e2e_slot(code);
+    uint8_t crc_index = 0;
+    uint8_t counter = 0;
+    if (f->dlc != d->dlc || agv_can_e2e_fields(d, f, &crc_index, &counter) != 0) {
+        agv_node_note_reject(n, &in->rejects.dlc);
+        return false;
+    }
+    /* A sender silent for longer than the command timeout may have
+     * restarted with any counter. */
+    if (n->now_us - in->e2e_last_us[slot] > (uint32_t)n->params.cmd_timeout_ms * 1000u) {
+        agv_e2e_resync(&in->e2e[slot]);
+    }
+    const agv_e2e_result_t e2e =
+        agv_e2e_check(&in->e2e[slot], f, crc_index, counter,
+                      (uint8_t)n->params.e2e_counter_window, n->params.e2e_enable != 0.0f);
+    switch (e2e) {
+    case AGV_E2E_OK:
+        in->e2e_last_us[slot] = n->now_us;
+        return true;
+    case AGV_E2E_BAD_CRC:
+        agv_node_note_reject(n, &in->rejects.crc);
+        return false;
+    case AGV_E2E_REPEATED:
+    case AGV_E2E_JUMP:
+    default:
+        agv_node_note_reject(n, &in->rejects.counter);
+        return false;
+    }
+}
+
+/* Motion commands are only taken while enabled: a stale twist must never
+ * be waiting when the base is enabled. Each returns true when taken. */
+static bool take_twist(agv_node_t *n, const agv_can_frame_t *f)
+{
+    agv_node_intake_t *in = &n->intake;
+    agv_msg_twist_cmd_t m;
+    if (agv_decode_twist_cmd(f, &m) != 0) {
+        agv_node_note_reject(n, &in->rejects.range);
+        return false;
+    }
+    if (n->state != AGV_CAN_STATE_ENABLED) {
+        agv_node_note_reject(n, &in->rejects.state);
+        return false;
+    }
+    in->kind = m.world_frame ? AGV_CMD_TWIST_WORLD : AGV_CMD_TWIST_BODY;
+    in->twist = (agv_twist_t){m.vx_m_s, m.vy_m_s, m.wz_rad_s};
+    note_if_clamped(n, m.world_frame
+                           ? agv_twist_world_to_body(in->twist, n->control.odom.pose.theta_rad)
+                           : in->twist);
+    return true;
+}
+
+static bool take_wheels(agv_node_t *n, const agv_can_frame_t *f)
+{
+    agv_node_intake_t *in = &n->intake;
+    agv_msg_wheel_cmd_t m;
+    if (agv_decode_wheel_cmd(f, &m) != 0) {
+        agv_node_note_reject(n, &in->rejects.range);
+        return false;
+    }
+    if (n->state != AGV_CAN_STATE_ENABLED) {
+        agv_node_note_reject(n, &in->rejects.state);
+        return false;
+    }
+    in->kind = AGV_CMD_WHEELS;
+    float largest = 0.0f;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        in->wheels[i] = m.w_rad_s[i];
+        largest = agv_fmaxf(largest, fabsf(m.w_rad_s[i]));
+    }
+    if (largest > n->control_cfg.wheel_limit_rad_s) {
+        in->rejects.clamped = agv_node_saturating_inc(in->rejects.clamped);
+    }
+    return true;
+}
+
+static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code_t code)
+{
+    if (!e2e_accept(n, f, code)) {
+        return;
+    }
+    if (code == AGV_MSG_MODE_CMD) {
+        agv_msg_mode_cmd_t m;
+        if (agv_decode_mode_cmd(f, &m) != 0) {
+            agv_node_note_reject(n, &n->intake.rejects.range);
+            return;
+        }
+        handle_mode(n, &m);
+        return;
+    }
+    const bool taken = code == AGV_MSG_TWIST_CMD ? take_twist(n, f) : take_wheels(n, f);
+    if (taken) {
+        feed_watchdog(n);
+    }
+}
+
+static void handle_frame(agv_node_t *n, const agv_can_frame_t *f)
+{
+    uint8_t node_id = 0;
+    agv_msg_code_t code = AGV_MSG_MODE_CMD;
+    if (agv_can_parse_id(f->id, &node_id, &code) != 0 || node_id != n->node_id) {
+        return; /* another device's or another controller's traffic */
+    }
+    switch (code) {
+    case AGV_MSG_MODE_CMD:
+    case AGV_MSG_TWIST_CMD:
+    case AGV_MSG_WHEEL_CMD:
+        handle_command(n, f, code);
+        break;
+    case AGV_MSG_PARAM_REQ:
+        agv_node_params_enqueue(n, f);
+        break;
+    default:
+        agv_node_note_reject(n, &n->intake.rejects.unknown); /* our id, but nothing we accept */
+        break;
+    }
+}
+
+void agv_node_take_frames(agv_node_t *n, const agv_node_input_t *in)
+{
+    const uint8_t rx_count = in->rx_count < AGV_NODE_RX_MAX ? in->rx_count : AGV_NODE_RX_MAX;
+    for (uint8_t k = 0; k < rx_count; k++) {
+        handle_frame(n, &in->rx[k]);
+    }
+}

@@ -1,0 +1,69 @@
+/*
+ * What the parts of the CAN node share (src/node.c, node_commands.c,
+ * node_params.c, node_supervision.c, node_telemetry.c); not a public header.
+ * Each function works on the whole agv_node_t but writes only its own part
+ * of it (intake, params_svc, sup, tlm), except where noted.
+ */
+#ifndef AGV_NODE_INTERNAL_H
+#define AGV_NODE_INTERNAL_H
+
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "agv/node.h"
+
+#define AGV_NODE_REJECT_WARN_US 1000000u /* CMD_REJECTED stays up this long */
+
+static inline uint32_t agv_node_saturating_inc(uint32_t v)
+{
+    return v == UINT32_MAX ? v : v + 1u;
+}
+
+/* ---- command intake (node_commands.c) ------------------------------------ */
+
+/* Resets the E2E receivers; no command is in force. */
+void agv_node_intake_reset(agv_node_t *n);
+/* Counts a refused frame in *counter (one of n->intake.rejects) and raises
+ * CMD_REJECTED for AGV_NODE_REJECT_WARN_US. */
+void agv_node_note_reject(agv_node_t *n, uint32_t *counter);
+/* Takes the frames received since the last tick (at most AGV_NODE_RX_MAX):
+ * commands now, parameter requests into the queue. May change n->state
+ * (enable, disable) and n->faults (estop). */
+void agv_node_take_frames(agv_node_t *n, const agv_node_input_t *in);
+
+/* ---- parameter service (node_params.c) ------------------------------------ */
+
+/* Rebuilds n->control_cfg from n->params; keeps the old one on failure.
+ * Returns 0 or -EINVAL. */
+int agv_node_apply_params(agv_node_t *n);
+/* Queues a PARAM_REQ (refused as "state" when the queue is full). */
+void agv_node_params_enqueue(agv_node_t *n, const agv_can_frame_t *f);
+/* Sends the answer of a finished save, then serves one queued request. */
+void agv_node_params_serve(agv_node_t *n, agv_node_output_t *out);
+
+/* ---- supervision (node_supervision.c) ------------------------------------- */
+
+/* The fault conditions present this tick (with debouncing), including the
+ * persistent ones. */
+uint16_t agv_node_fault_conditions(agv_node_t *n, const agv_node_input_t *in);
+/* Bus-off: asks for recovery every BUS_OFF_RETRY_US; notes BUS_OFF_SEEN. */
+void agv_node_supervise_bus(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out);
+/* Watchdog expiry: forgets the command (n->intake), may latch CMD_TIMEOUT. */
+void agv_node_supervise_watchdog(agv_node_t *n);
+/* The HEARTBEAT warnings: sticky ones plus the live conditions. */
+uint16_t agv_node_warnings(const agv_node_t *n, const agv_node_input_t *in);
+
+/* ---- telemetry (node_telemetry.c) ---------------------------------------- */
+
+/* First due time of each scheduled message: its phase. */
+void agv_node_telemetry_init(agv_node_t *n);
+/* Adds the tick's sensor readings and control output to what the messages
+ * report (period means of WHEEL_TORQUE and BODY_FORCE). */
+void agv_node_telemetry_sample(agv_node_t *n, const agv_node_input_t *in);
+/* Sends the messages that are due. */
+void agv_node_telemetry(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out);
+/* Encodes one frame into out (counted as dropped when out is full). */
+void agv_node_emit(agv_node_t *n, agv_node_output_t *out, const agv_can_msg_desc_t *d,
+                   const void *msg);
+
+#endif /* AGV_NODE_INTERNAL_H */
