@@ -1,15 +1,12 @@
 /*
- * Brushed DC motor model (paper Eq 15-21): parameter presets, exact
- * zero-order-hold discretisation, steady state and its static inverse.
+ * Brushed DC motor model (paper Eq 15-21): parameter presets, the
+ * state-space matrices, steady state and its static inverse.
  */
 #include "agv/motor_model.h"
 
 #include <errno.h>
 #include <math.h>
 #include <stddef.h>
-
-#include "agv/inline_util.h"
-#include "agv/matrix_exp.h"
 
 void agv_motor_params_paper(agv_motor_params_t *p)
 {
@@ -82,48 +79,19 @@ int agv_motor_params_validate(const agv_motor_params_t *p)
     return 0;
 }
 
-int agv_motor_zoh_init(agv_motor_zoh_t *zoh, const agv_motor_params_t *p, float dt_s)
+void agv_motor_state_matrix(const agv_motor_params_t *p, float extra_inertia_kg_m2,
+                            agv_motor_state_matrix_t *m)
 {
-    if (zoh == NULL || agv_motor_params_validate(p) != 0 || !isfinite(dt_s) ||
-        !(dt_s > 0.0f)) {
-        return -EINVAL;
-    }
-
-    const float inv_j = 1.0f / p->inertia_kg_m2;
+    const float inv_j = 1.0f / (p->inertia_kg_m2 + extra_inertia_kg_m2);
     const float inv_l = 1.0f / p->inductance_h;
-    /* Augmented system M = [[A, B], [0, 0]]: states (w, i), held inputs
-     * (V, T_load); exp(M dt) = [[Ad, Bd], [0, I]]. */
-    const agv_mat4_t m = {{
-        {-p->viscous_nm_s_rad * inv_j, p->torque_const_nm_a * inv_j, 0.0f, -inv_j},
-        {-p->back_emf_v_s_rad * inv_l, -p->resistance_ohm * inv_l, inv_l, 0.0f},
-        {0.0f, 0.0f, 0.0f, 0.0f},
-        {0.0f, 0.0f, 0.0f, 0.0f},
-    }};
-    agv_mat4_t e;
-    if (agv_mat4_exp(&m, dt_s, &e) != 0) {
-        return -EINVAL;
-    }
-
-    /* Top row block of exp: [Ad, Bd]; Bd columns are voltage and load. */
-    for (int r = 0; r < 2; ++r) {
-        zoh->ad[r][0] = e.m[r][0];
-        zoh->ad[r][1] = e.m[r][1];
-        zoh->b_voltage[r] = e.m[r][2];
-        zoh->b_load[r] = e.m[r][3];
-    }
-    zoh->dt_s = dt_s;
-    return 0;
-}
-
-void agv_motor_zoh_step(const agv_motor_zoh_t *zoh, agv_motor_state_t *x,
-                        float voltage_v, float load_torque_nm)
-{
-    const float w = x->speed_rad_s;
-    const float i = x->current_a;
-    x->speed_rad_s = zoh->ad[0][0] * w + zoh->ad[0][1] * i +
-                     zoh->b_voltage[0] * voltage_v + zoh->b_load[0] * load_torque_nm;
-    x->current_a = zoh->ad[1][0] * w + zoh->ad[1][1] * i +
-                   zoh->b_voltage[1] * voltage_v + zoh->b_load[1] * load_torque_nm;
+    m->a[0][0] = -p->viscous_nm_s_rad * inv_j;
+    m->a[0][1] = p->torque_const_nm_a * inv_j;
+    m->a[1][0] = -p->back_emf_v_s_rad * inv_l;
+    m->a[1][1] = -p->resistance_ohm * inv_l;
+    m->b_voltage[0] = 0.0f;
+    m->b_voltage[1] = inv_l;
+    m->b_load[0] = -inv_j;
+    m->b_load[1] = 0.0f;
 }
 
 agv_motor_state_t agv_motor_derivative(const agv_motor_params_t *p,

@@ -18,17 +18,16 @@ typedef agv_mat4_t ff_mat_t;
 
 /*
  * exp(M h) for the augmented wheel model z = [theta, w, i, V] with V held:
- * M = [[0, 1, 0, 0], [0, -b/J, Kt/J, 0], [0, -Ke/L, -R/L, 1/L], [0, 0, 0, 0]].
+ * M = [[0, 1, 0, 0], [0, A, b_voltage], [0, 0, 0, 0]] with the motor's state
+ * matrices (agv_motor_state_matrix; the load torque is not modelled).
  * Returns 0 or -EINVAL (non-finite).
  */
-static int ff_expm(ff_mat_t *e, const agv_motor_params_t *p, float j_kg_m2, float h_s)
+static int ff_expm(ff_mat_t *e, const agv_motor_state_matrix_t *s, float h_s)
 {
-    const float inv_j = 1.0f / j_kg_m2;
-    const float inv_l = 1.0f / p->inductance_h;
     const ff_mat_t m = {{
         {0.0f, 1.0f, 0.0f, 0.0f},
-        {0.0f, -p->viscous_nm_s_rad * inv_j, p->torque_const_nm_a * inv_j, 0.0f},
-        {0.0f, -p->back_emf_v_s_rad * inv_l, -p->resistance_ohm * inv_l, inv_l},
+        {0.0f, s->a[0][0], s->a[0][1], s->b_voltage[0]},
+        {0.0f, s->a[1][0], s->a[1][1], s->b_voltage[1]},
         {0.0f, 0.0f, 0.0f, 0.0f},
     }};
     return agv_mat4_exp(&m, h_s, e);
@@ -47,11 +46,12 @@ int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t 
     }
     agv_speed_ff_config_t k;
     memset(&k, 0, sizeof k);
-    const float j_kg_m2 = motor->inertia_kg_m2 + extra_inertia_kg_m2;
+    agv_motor_state_matrix_t s;
+    agv_motor_state_matrix(motor, extra_inertia_kg_m2, &s);
 
     /* One control period: model step and exact angle increment. */
     ff_mat_t e;
-    if (ff_expm(&e, motor, j_kg_m2, dt_s) != 0) {
+    if (ff_expm(&e, &s, dt_s) != 0) {
         return -EINVAL;
     }
     k.ad[0][0] = e.m[1][1];
@@ -70,7 +70,7 @@ int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t 
                                   : (n_f > (float)FF_MAX_MODEL_TICKS ? (uint16_t)FF_MAX_MODEL_TICKS
                                                                     : (uint16_t)n_f);
     ff_mat_t em;
-    if (ff_expm(&em, motor, j_kg_m2, (float)n * dt_s) != 0) {
+    if (ff_expm(&em, &s, (float)n * dt_s) != 0) {
         return -EINVAL;
     }
     const float a11 = em.m[1][1], a12 = em.m[1][2], a21 = em.m[2][1], a22 = em.m[2][2];

@@ -6,8 +6,9 @@
  *   L di/dt = V - R i - Ke w
  *
  * Kt and Ke are kept separate: at the wheel shaft they differ by the gear
- * efficiency. The exact zero-order-hold discretisation for a sample time is
- * computed once at configuration time; stepping is then 6 multiply-adds.
+ * efficiency. agv_motor_state_matrix gives the model as state-space matrices;
+ * the speed feed-forward (agv/speed_ff.h) discretises them exactly at
+ * configuration time.
  */
 #ifndef AGV_MOTOR_MODEL_H
 #define AGV_MOTOR_MODEL_H
@@ -46,24 +47,20 @@ typedef struct {
     float current_a;
 } agv_motor_state_t;
 
-/* x[k+1] = Ad x[k] + Bv V + Bl T_load, x = [w, i]. */
+/* The continuous model as state-space matrices, x = [w, i]:
+ *   dx/dt = A x + b_voltage V + b_load T_load
+ * A = [[-b/J, Kt/J], [-Ke/L, -R/L]], b_voltage = [0, 1/L], b_load = [-1/J, 0]. */
 typedef struct {
-    float ad[2][2];
+    float a[2][2];
     float b_voltage[2];
     float b_load[2];
-    float dt_s;
-} agv_motor_zoh_t;
+} agv_motor_state_matrix_t;
 
-/* Exact ZOH of the continuous model for sample time dt_s (V and T_load held
- * over the interval): [Ad, Bd] is the top of exp([[A, B], [0, 0]] dt),
- * computed in float by scaling and squaring (||M dt|| / 2^s < 0.5, at most
- * 40 squarings) with a 10-term Taylor series. Returns 0, or -EINVAL (zoh left
- * untouched) for parameters failing agv_motor_params_validate, dt <= 0 or
- * non-finite, or a non-finite result. */
-int agv_motor_zoh_init(agv_motor_zoh_t *zoh, const agv_motor_params_t *p, float dt_s);
-
-void agv_motor_zoh_step(const agv_motor_zoh_t *zoh, agv_motor_state_t *x,
-                        float voltage_v, float load_torque_nm);
+/* The matrices of motor p with J = inertia_kg_m2 + extra_inertia_kg_m2 (a
+ * load inertia reflected to the shaft; 0 for the bare motor). Assumes p
+ * passes agv_motor_params_validate and extra_inertia_kg_m2 >= 0. */
+void agv_motor_state_matrix(const agv_motor_params_t *p, float extra_inertia_kg_m2,
+                            agv_motor_state_matrix_t *m);
 
 /* Continuous-time derivative (for sub-stepped or test integrators). */
 agv_motor_state_t agv_motor_derivative(const agv_motor_params_t *p,

@@ -9,6 +9,7 @@
  * datasheet figures and the model-facts reference numbers.
  */
 #include "support/test_support.h"
+#include "support/motor_zoh.h"
 #include "support/step_metrics.h"
 
 #include "agv/motor_model.h"

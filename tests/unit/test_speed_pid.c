@@ -19,6 +19,7 @@
  * 0.01 pp for 2.63 %, 0.1 pp for 23.2 %).
  */
 #include "support/test_support.h"
+#include "support/motor_zoh.h"
 #include "support/step_metrics.h"
 
 #include "agv/motor_model.h"
