@@ -9,6 +9,72 @@
 
 #define GRAVITY_M_S2 9.81f
 
+static agv_motor_params_t motor_from_params(const agv_params_t *p)
+{
+    return (agv_motor_params_t){
+        .resistance_ohm = p->motor_r_ohm,
+        .inductance_h = p->motor_l_h,
+        .torque_const_nm_a = p->motor_kt_nm_a,
+        .back_emf_v_s_rad = p->motor_ke_v_s_rad,
+        .inertia_kg_m2 = p->motor_j_kg_m2,
+        .viscous_nm_s_rad = p->motor_b_nm_s_rad,
+        .supply_v = p->supply_nominal_v,
+        .no_load_speed_rad_s = p->wheel_no_load_rad_s,
+    };
+}
+
+static agv_pid_config_t pid_from_params(const agv_params_t *p, float dt_s)
+{
+    agv_pid_config_t pid = {
+        .kp_v_s_rad = p->pid_kp,
+        .ki_v_rad = p->pid_ki,
+        .kd_v_s2_rad = p->pid_kd,
+        .derivative_tau_s = p->pid_d_tau_s,
+        .derivative_on_error = p->pid_d_on_error != 0.0f,
+        .antiwindup = (agv_antiwindup_t)(int)p->pid_antiwindup,
+        .backcalc_tt_s = p->pid_backcalc_tt_s,
+    };
+    agv_pid_config_prepare(&pid, dt_s);
+    return pid;
+}
+
+/* Encoders and motor polarity per wheel (one mask bit reverses both). */
+static int wheels_from_params(agv_control_config_t *c, const agv_params_t *p, float dt_s)
+{
+    const uint32_t polarity_mask = (uint32_t)p->wheel_polarity_mask;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        const bool reversed = (polarity_mask >> i) & 1u;
+        c->motor_polarity[i] = reversed ? -1.0f : 1.0f;
+        c->encoder[i] = (agv_encoder_config_t){
+            .counts_per_motor_rev = (uint32_t)p->enc_counts_per_rev,
+            .gear_ratio = p->gear_ratio,
+            .counter_bits = (uint8_t)p->enc_counter_bits,
+            .direction = reversed ? -1 : 1,
+            .observer_bandwidth_rad_s = p->enc_observer_bw_rad_s,
+        };
+        if (agv_encoder_config_prepare(&c->encoder[i], dt_s) != 0) {
+            return -EINVAL;
+        }
+    }
+    return 0;
+}
+
+static agv_estimator_config_t estimator_from_params(const agv_params_t *p)
+{
+    return (agv_estimator_config_t){
+        .variant = (agv_estimator_variant_t)(int)p->est_variant,
+        .body_mass_kg = p->body_mass_kg,
+        .wheel_mass_kg = p->wheel_mass_kg,
+        .rolling_mu = p->rolling_mu,
+        .traction_mu = p->traction_mu,
+        .gravity_m_s2 = GRAVITY_M_S2,
+        .wheel_radius_m = p->wheel_radius_m,
+        .torque_const_nm_a = p->motor_kt_nm_a,
+        .viscous_nm_s_rad = p->motor_b_nm_s_rad,
+        .sign_speed_rad_s = p->est_sign_speed_rad_s,
+    };
+}
+
 int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t *p)
 {
     agv_control_config_t c;
@@ -25,58 +91,13 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     if (agv_kin_init(&c.kin, &geometry) != 0) {
         return -EINVAL;
     }
-
-    c.motor = (agv_motor_params_t){
-        .resistance_ohm = p->motor_r_ohm,
-        .inductance_h = p->motor_l_h,
-        .torque_const_nm_a = p->motor_kt_nm_a,
-        .back_emf_v_s_rad = p->motor_ke_v_s_rad,
-        .inertia_kg_m2 = p->motor_j_kg_m2,
-        .viscous_nm_s_rad = p->motor_b_nm_s_rad,
-        .supply_v = p->supply_nominal_v,
-        .no_load_speed_rad_s = p->wheel_no_load_rad_s,
-    };
-
-    c.pid = (agv_pid_config_t){
-        .kp_v_s_rad = p->pid_kp,
-        .ki_v_rad = p->pid_ki,
-        .kd_v_s2_rad = p->pid_kd,
-        .derivative_tau_s = p->pid_d_tau_s,
-        .derivative_on_error = p->pid_d_on_error != 0.0f,
-        .antiwindup = (agv_antiwindup_t)(int)p->pid_antiwindup,
-        .backcalc_tt_s = p->pid_backcalc_tt_s,
-    };
-    agv_pid_config_prepare(&c.pid, dt_s);
+    c.motor = motor_from_params(p);
+    c.pid = pid_from_params(p, dt_s);
     c.feedforward = (agv_feedforward_t)(int)p->pid_feedforward;
-
-    const uint32_t polarity_mask = (uint32_t)p->wheel_polarity_mask;
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        const bool reversed = (polarity_mask >> i) & 1u;
-        c.motor_polarity[i] = reversed ? -1.0f : 1.0f;
-        c.encoder[i] = (agv_encoder_config_t){
-            .counts_per_motor_rev = (uint32_t)p->enc_counts_per_rev,
-            .gear_ratio = p->gear_ratio,
-            .counter_bits = (uint8_t)p->enc_counter_bits,
-            .direction = reversed ? -1 : 1,
-            .observer_bandwidth_rad_s = p->enc_observer_bw_rad_s,
-        };
-        if (agv_encoder_config_prepare(&c.encoder[i], dt_s) != 0) {
-            return -EINVAL;
-        }
+    if (wheels_from_params(&c, p, dt_s) != 0) {
+        return -EINVAL;
     }
-
-    c.estimator = (agv_estimator_config_t){
-        .variant = (agv_estimator_variant_t)(int)p->est_variant,
-        .body_mass_kg = p->body_mass_kg,
-        .wheel_mass_kg = p->wheel_mass_kg,
-        .rolling_mu = p->rolling_mu,
-        .traction_mu = p->traction_mu,
-        .gravity_m_s2 = GRAVITY_M_S2,
-        .wheel_radius_m = p->wheel_radius_m,
-        .torque_const_nm_a = p->motor_kt_nm_a,
-        .viscous_nm_s_rad = p->motor_b_nm_s_rad,
-        .sign_speed_rad_s = p->est_sign_speed_rad_s,
-    };
+    c.estimator = estimator_from_params(p);
     if (agv_estimator_config_check(&c.estimator) != 0) {
         return -EINVAL;
     }
@@ -89,7 +110,7 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     c.max_duty = p->max_duty;
     c.dt_s = dt_s;
     /* The wheel is on the shaft: the reference model's inertia is the
-     * motor's plus I_w = m_w r^2 / 2 (model-facts). */
+     * motor's plus I_w = m_w r^2 / 2 (docs/model.md, "Parameters"). */
     if (agv_speed_ff_config_init(&c.speed_ff, &c.motor,
                                  0.5f * p->wheel_mass_kg * p->wheel_radius_m * p->wheel_radius_m,
                                  p->enc_observer_bw_rad_s, p->ff_v_margin, p->ff_horizon_s,
@@ -224,17 +245,13 @@ static float feedforward_v(const agv_control_config_t *cfg, float w_ref)
     }
 }
 
-void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
-                      const agv_control_input_t *in, agv_control_output_t *out)
+/* Measurement: wheel speeds (wiring polarity folded into the encoder
+ * direction), twist, slip, pose; the currents in wheel polarity. */
+static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
+                    const agv_control_input_t *in, agv_control_output_t *out,
+                    float current_a[AGV_WHEEL_COUNT])
 {
-    /* Every field of *out is written below (no memset of the whole struct
-     * on the tick path); limited_by collects bits. */
-    out->limited_by = 0u;
     const float dt = cfg->dt_s;
-
-    /* Measurement: wheel speeds (wiring polarity folded into the encoder
-     * direction), twist, slip, pose. */
-    float current_a[AGV_WHEEL_COUNT];
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         out->wheel_rad_s[i] = agv_encoder_update(&s->encoder[i], &cfg->encoder[i],
                                                  in->encoder_counts[i], dt);
@@ -244,14 +261,18 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     out->slip_residual_rad_s = agv_kin_slip_residual(&cfg->kin, out->wheel_rad_s);
     agv_odom_update(&s->odom, out->twist_meas, dt);
     out->pose = s->odom.pose;
+}
 
-    /* Reference. While disabled the references follow the measurement, so
-     * enabling a coasting base continues from where it is (bumpless). */
-    float w_ref[AGV_WHEEL_COUNT];
+/* Reference. While disabled the references follow the measurement, so
+ * enabling a coasting base continues from where it is (bumpless). */
+static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
+                      const agv_control_input_t *in, agv_control_output_t *out,
+                      float w_ref[AGV_WHEEL_COUNT])
+{
     if (!in->outputs_enabled) {
         s->twist_ref = out->twist_meas;
         memcpy(s->wheel_cmd_ref, out->wheel_rad_s, sizeof s->wheel_cmd_ref);
-        memcpy(w_ref, out->wheel_rad_s, sizeof w_ref);
+        memcpy(w_ref, out->wheel_rad_s, AGV_WHEEL_COUNT * sizeof w_ref[0]);
     } else if (in->kind == AGV_CMD_WHEELS) {
         out->limited_by |= wheel_reference(s, cfg, in, w_ref);
     } else {
@@ -261,9 +282,43 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
         out->limited_by |= AGV_LIMIT_STOPPING;
     }
     out->twist_ref = s->twist_ref;
+}
 
-    /* Speed loops. The clamp is the supply (times max duty), narrowed by the
-     * current limit through the back-emf: |V - Ke W| <= R I_max. */
+/* The output window of wheel speed w: [-v_max, v_max], narrowed by the
+ * current limit through the back-emf, |V - Ke W| <= R I_max. Returns true
+ * when the current limit narrows it. */
+static bool output_window(const agv_control_config_t *cfg, float w, float v_max, float *lo_out,
+                          float *hi_out)
+{
+    float lo = -v_max;
+    float hi = v_max;
+    bool current_clamp = false;
+    if (cfg->current_limit_a > 0.0f) {
+        const float emf = cfg->motor.back_emf_v_s_rad * w;
+        const float headroom = cfg->motor.resistance_ohm * cfg->current_limit_a;
+        /* A comparison that holds rules out NaN, and lo, hi are never
+         * NaN: min/max need no NaN handling here. */
+        if (emf - headroom > lo) {
+            lo = agv_min_nn(emf - headroom, hi);
+            current_clamp = true;
+        }
+        if (emf + headroom < hi) {
+            hi = agv_max_nn(emf + headroom, lo);
+            current_clamp = true;
+        }
+    }
+    *lo_out = lo;
+    *hi_out = hi;
+    return current_clamp;
+}
+
+/* Speed loops. The clamp is the supply (times max duty), narrowed by the
+ * current limit (output_window). */
+static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
+                        const agv_control_input_t *in, agv_control_output_t *out,
+                        const float w_ref[AGV_WHEEL_COUNT],
+                        const float current_a[AGV_WHEEL_COUNT])
+{
     const bool supply_ok = isfinite(in->supply_v) && in->supply_v > 1.0f;
     const float v_max = supply_ok ? cfg->max_duty * in->supply_v : 0.0f;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -285,23 +340,9 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
         } else if (!in->outputs_enabled && s->enabled) {
             agv_pid_reset(&s->pid[i]);
         }
-        float lo = -v_max;
-        float hi = v_max;
-        bool current_clamp = false;
-        if (cfg->current_limit_a > 0.0f) {
-            const float emf = cfg->motor.back_emf_v_s_rad * out->wheel_rad_s[i];
-            const float headroom = cfg->motor.resistance_ohm * cfg->current_limit_a;
-            /* A comparison that holds rules out NaN, and lo, hi are never
-             * NaN: min/max need no NaN handling here. */
-            if (emf - headroom > lo) {
-                lo = agv_min_nn(emf - headroom, hi);
-                current_clamp = true;
-            }
-            if (emf + headroom < hi) {
-                hi = agv_max_nn(emf + headroom, lo);
-                current_clamp = true;
-            }
-        }
+        float lo;
+        float hi;
+        const bool current_clamp = output_window(cfg, out->wheel_rad_s[i], v_max, &lo, &hi);
         if (dynamic && in->outputs_enabled && s->pid[i].active) {
             /* 2-DOF: the reference model's voltage, and its speed as seen
              * through the observer for the feedback (agv/speed_ff.h). */
@@ -310,8 +351,8 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
             ff_v = f.ff_v;
             pid_ref = f.ref_rad_s;
         }
-        const agv_pid_result_t r =
-            agv_pid_step(&s->pid[i], &cfg->pid, pid_ref, out->wheel_rad_s[i], ff_v, lo, hi, dt);
+        const agv_pid_result_t r = agv_pid_step(&s->pid[i], &cfg->pid, pid_ref,
+                                                out->wheel_rad_s[i], ff_v, lo, hi, cfg->dt_s);
         const float v = in->outputs_enabled && supply_ok ? r.output_v : 0.0f;
         if (in->outputs_enabled && r.saturated) {
             const bool at_supply = fabsf(v) >= v_max * 0.999f;
@@ -322,6 +363,19 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
         out->duty[i] = supply_ok ? cfg->motor_polarity[i] * v / in->supply_v : 0.0f;
     }
     s->enabled = in->outputs_enabled;
+}
+
+void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
+                      const agv_control_input_t *in, agv_control_output_t *out)
+{
+    /* Every field of *out is written below (no memset of the whole struct
+     * on the tick path); limited_by collects bits. */
+    out->limited_by = 0u;
+    float current_a[AGV_WHEEL_COUNT];
+    measure(s, cfg, in, out, current_a);
+    float w_ref[AGV_WHEEL_COUNT];
+    reference(s, cfg, in, out, w_ref);
+    speed_loops(s, cfg, in, out, w_ref, current_a);
 
     /* Estimator and body wrench. */
     agv_estimate_torques(&cfg->estimator, out->wheel_rad_s, current_a, &out->torques);

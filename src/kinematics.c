@@ -75,19 +75,10 @@ static float minor_without_row(const agv_kinematics_t *kin, int skip)
            r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
 }
 
-int agv_kin_init(agv_kinematics_t *kin, const agv_kin_geometry_t *geometry)
+/* Row i of A for each wheel: spin_i * [1, h_i, h_i x_i - y_i]. Each corner
+ * once, every lever long enough; 0 or -EINVAL. */
+static int build_rows(agv_kinematics_t *k, const agv_kin_geometry_t *geometry, float a, float b)
 {
-    if (kin == NULL || geometry == NULL) {
-        return -EINVAL;
-    }
-    const float r = geometry->wheel_radius_m;
-    const float a = geometry->half_wheelbase_m;
-    const float b = geometry->half_track_m;
-    if (!positive_finite(r) || !positive_finite(a) || !positive_finite(b)) {
-        return -EINVAL;
-    }
-
-    agv_kinematics_t k;
     unsigned corners_seen = 0u;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         const agv_wheel_geometry_t *w = &geometry->wheel[i];
@@ -110,18 +101,23 @@ int agv_kin_init(agv_kinematics_t *kin, const agv_kin_geometry_t *geometry)
         if (!(fabsf(lever) >= KIN_MIN_LEVER_REL * (a + b))) {
             return -EINVAL;
         }
-        k.a_rows[i][0] = spin;
-        k.a_rows[i][1] = spin * h;
-        k.a_rows[i][2] = spin * lever;
+        k->a_rows[i][0] = spin;
+        k->a_rows[i][1] = spin * h;
+        k->a_rows[i][2] = spin * lever;
     }
+    return 0;
+}
 
-    /* M = A^T A; the closed-form FK needs it diagonal. */
+/* fk_rows = r (A^T A)^-1 A^T; A^T A must be diagonal (the closed-form FK
+ * needs it) and A of full rank. 0 or -EINVAL. */
+static int build_forward(agv_kinematics_t *k, float r)
+{
     float m[3][3];
     for (int p = 0; p < 3; p++) {
         for (int q = 0; q < 3; q++) {
             float s = 0.0f;
             for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-                s += k.a_rows[i][p] * k.a_rows[i][q];
+                s += k->a_rows[i][p] * k->a_rows[i][q];
             }
             m[p][q] = s;
         }
@@ -153,17 +149,22 @@ int agv_kin_init(agv_kinematics_t *kin, const agv_kin_geometry_t *geometry)
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             float s = 0.0f;
             for (int q = 0; q < 3; q++) {
-                s += adj[p][q] * k.a_rows[i][q];
+                s += adj[p][q] * k->a_rows[i][q];
             }
-            k.fk_rows[p][i] = r * s / det;
+            k->fk_rows[p][i] = r * s / det;
         }
     }
+    return 0;
+}
 
-    /* Null vector of A^T: generalised cross product of A's three columns. */
+/* The slip direction: the null vector of A^T (generalised cross product of
+ * A's three columns), scaled to +-1 with slip_dir[0] > 0. 0 or -EINVAL. */
+static int build_slip_direction(agv_kinematics_t *k)
+{
     float n[AGV_WHEEL_COUNT];
     float n_max = 0.0f;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        n[i] = ((i % 2) == 0 ? 1.0f : -1.0f) * minor_without_row(&k, i);
+        n[i] = ((i % 2) == 0 ? 1.0f : -1.0f) * minor_without_row(k, i);
         if (fabsf(n[i]) > n_max) {
             n_max = fabsf(n[i]);
         }
@@ -175,11 +176,29 @@ int agv_kin_init(agv_kinematics_t *kin, const agv_kin_geometry_t *geometry)
     const float n_scale = (n[0] > 0.0f ? 1.0f : -1.0f) / n_max;
     float nn = 0.0f;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        k.slip_dir[i] = n[i] * n_scale;
-        nn += k.slip_dir[i] * k.slip_dir[i];
+        k->slip_dir[i] = n[i] * n_scale;
+        nn += k->slip_dir[i] * k->slip_dir[i];
     }
-    k.slip_norm = 1.0f / nn;
+    k->slip_norm = 1.0f / nn;
+    return 0;
+}
 
+int agv_kin_init(agv_kinematics_t *kin, const agv_kin_geometry_t *geometry)
+{
+    if (kin == NULL || geometry == NULL) {
+        return -EINVAL;
+    }
+    const float r = geometry->wheel_radius_m;
+    const float a = geometry->half_wheelbase_m;
+    const float b = geometry->half_track_m;
+    if (!positive_finite(r) || !positive_finite(a) || !positive_finite(b)) {
+        return -EINVAL;
+    }
+    agv_kinematics_t k;
+    if (build_rows(&k, geometry, a, b) != 0 || build_forward(&k, r) != 0 ||
+        build_slip_direction(&k) != 0) {
+        return -EINVAL;
+    }
     k.wheel_radius_m = r;
     k.rotation_coeff_m = k.a_rows[0][2];
     *kin = k;

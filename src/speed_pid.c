@@ -73,6 +73,30 @@ static float clampf(float x, float lo, float hi)
     return (x > hi) ? hi : ((x < lo) ? lo : x);
 }
 
+/* The filtered derivative term for error e (or the measurement). */
+static float derivative_term(const agv_pid_state_t *s, const agv_pid_config_t *c, float e,
+                             float meas_rad_s, float dt_s)
+{
+    /* Raw derivative by backward difference. */
+    const float diff = c->derivative_on_error ? e - s->prev_error_rad_s
+                                              : meas_rad_s - s->prev_meas_rad_s;
+    if (c->kd_v_s2_rad == 0.0f && s->derivative_v == 0.0f && isfinite(diff)) {
+        /* No derivative action and no filtered D left to decay (Kd may be
+         * set to 0 live): D is exactly +0, what the general path gives
+         * here, without its division and filter. */
+        return 0.0f;
+    }
+    const float d_raw = c->derivative_on_error ? c->kd_v_s2_rad * diff / dt_s
+                                               : -c->kd_v_s2_rad * diff / dt_s;
+    /* First-order lag tau dD/dt + D = d_raw, discretised exactly for
+     * d_raw held over the step: alpha = 1 - exp(-dt / tau), from the
+     * configuration for the nominal tick. */
+    const float alpha = (dt_s == c->prepared_dt_s && c->derivative_tau_s == c->prepared_tau_s)
+                            ? c->d_alpha
+                            : pid_d_alpha(c->derivative_tau_s, dt_s);
+    return s->derivative_v + alpha * (d_raw - s->derivative_v);
+}
+
 agv_pid_result_t agv_pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
                               float ref_rad_s, float meas_rad_s, float ff_v,
                               float out_min_v, float out_max_v, float dt_s)
@@ -97,27 +121,7 @@ agv_pid_result_t agv_pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
     }
 
     const float e = ref_rad_s - meas_rad_s;
-
-    /* Raw derivative by backward difference. */
-    const float diff = c->derivative_on_error ? e - s->prev_error_rad_s
-                                              : meas_rad_s - s->prev_meas_rad_s;
-    float d;
-    if (c->kd_v_s2_rad == 0.0f && s->derivative_v == 0.0f && isfinite(diff)) {
-        /* No derivative action and no filtered D left to decay (Kd may be
-         * set to 0 live): D is exactly +0, what the general path gives
-         * here, without its division and filter. */
-        d = 0.0f;
-    } else {
-        const float d_raw = c->derivative_on_error ? c->kd_v_s2_rad * diff / dt_s
-                                                   : -c->kd_v_s2_rad * diff / dt_s;
-        /* First-order lag tau dD/dt + D = d_raw, discretised exactly for
-         * d_raw held over the step: alpha = 1 - exp(-dt / tau), from the
-         * configuration for the nominal tick. */
-        const float alpha = (dt_s == c->prepared_dt_s && c->derivative_tau_s == c->prepared_tau_s)
-                                ? c->d_alpha
-                                : pid_d_alpha(c->derivative_tau_s, dt_s);
-        d = s->derivative_v + alpha * (d_raw - s->derivative_v);
-    }
+    const float d = derivative_term(s, c, e, meas_rad_s, dt_s);
 
     const float p = c->kp_v_s_rad * e;
     const float di = c->ki_v_rad * e * dt_s;

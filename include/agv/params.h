@@ -4,9 +4,9 @@
  * AGV_PARAM_TABLE(X) is the single list. It generates the agv_params_t
  * struct, the descriptor table the CAN parameter service walks (id, name,
  * unit, type, range, both presets, flags), and the storage image. The
- * `default` preset is the datasheet-consistent motor on the vehicle of
- * model-facts; `paper` is the paper's Table 1 motor with the textbook PID
- * and the paper's estimator, for reproducing its analysis.
+ * `default` preset is the datasheet-consistent motor on the assumed vehicle
+ * (docs/model.md, "Parameters"); `paper` is the paper's Table 1 motor with
+ * the textbook PID and the paper's estimator, for reproducing its analysis.
  *
  * X(id, field, type, unit, min, max, default, paper, flags, description)
  *   type:  F32 (float), U32 (unsigned integer), BOOL (0/1), ENUM (integer
@@ -23,9 +23,10 @@
 #define AGV_PF_NONE 0u
 #define AGV_PF_LIVE 1u /* writable while the motors are enabled */
 
-/* Values from model-facts.md; derived motor constants as computed there. */
+/* Where each value comes from, and how the derived motor constants are
+ * computed: docs/model.md, "Parameters". */
 #define AGV_PARAM_TABLE(X)                                                                   \
-    /* vehicle geometry and mass (paper layout; model-facts assumed values) */               \
+    /* vehicle geometry and mass (paper layout; assumed values, docs/model.md) */            \
     X(0x0101, wheel_radius_m,      F32, "m",       0.01f, 1.0f,    0.0762f, 0.0762f, AGV_PF_NONE, "wheel radius r") \
     X(0x0102, half_wheelbase_m,    F32, "m",       0.01f, 5.0f,    0.30f,   0.30f,   AGV_PF_NONE, "half wheelbase a (centre to axle)") \
     X(0x0103, half_track_m,        F32, "m",       0.01f, 5.0f,    0.25f,   0.25f,   AGV_PF_NONE, "half track b (centre to wheel)") \
