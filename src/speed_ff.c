@@ -33,44 +33,36 @@ static int ff_expm(ff_mat_t *e, const agv_motor_state_matrix_t *s, float h_s)
     return agv_mat4_exp(&m, h_s, e);
 }
 
-int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,
-                             float extra_inertia_kg_m2, float observer_bw_rad_s,
-                             float v_margin, float horizon_s, float dt_s)
+/* The model's step over one control period and its exact angle increment. */
+static int period_step(agv_speed_ff_config_t *k, const agv_motor_state_matrix_t *s, float dt_s)
 {
-    if (c == NULL || agv_motor_params_validate(motor) != 0 ||
-        !isfinite(extra_inertia_kg_m2) || !(extra_inertia_kg_m2 >= 0.0f) ||
-        !isfinite(observer_bw_rad_s) || !(observer_bw_rad_s >= 0.0f) ||
-        !(v_margin > 0.0f && v_margin <= 1.0f) || !isfinite(horizon_s) ||
-        !(horizon_s > 0.0f) || !isfinite(dt_s) || !(dt_s > 0.0f)) {
-        return -EINVAL;
-    }
-    agv_speed_ff_config_t k;
-    memset(&k, 0, sizeof k);
-    agv_motor_state_matrix_t s;
-    agv_motor_state_matrix(motor, extra_inertia_kg_m2, &s);
-
-    /* One control period: model step and exact angle increment. */
     ff_mat_t e;
-    if (ff_expm(&e, &s, dt_s) != 0) {
+    if (ff_expm(&e, s, dt_s) != 0) {
         return -EINVAL;
     }
-    k.ad[0][0] = e.m[1][1];
-    k.ad[0][1] = e.m[1][2];
-    k.ad[1][0] = e.m[2][1];
-    k.ad[1][1] = e.m[2][2];
-    k.bd[0] = e.m[1][3];
-    k.bd[1] = e.m[2][3];
-    k.th_w_s = e.m[0][1];
-    k.th_i_s = e.m[0][2];
-    k.th_v_s = e.m[0][3];
+    k->ad[0][0] = e.m[1][1];
+    k->ad[0][1] = e.m[1][2];
+    k->ad[1][0] = e.m[2][1];
+    k->ad[1][1] = e.m[2][2];
+    k->bd[0] = e.m[1][3];
+    k->bd[1] = e.m[2][3];
+    k->th_w_s = e.m[0][1];
+    k->th_i_s = e.m[0][2];
+    k->th_v_s = e.m[0][3];
+    return 0;
+}
 
-    /* Model step: n whole control periods spanning half the horizon. */
+/* The model voltage law: n whole control periods spanning half the
+ * horizon per model step, and the gains that reach the target in two. */
+static int model_gains(agv_speed_ff_config_t *k, const agv_motor_params_t *motor,
+                       const agv_motor_state_matrix_t *s, float horizon_s, float dt_s)
+{
     const float n_f = floorf(horizon_s / (2.0f * dt_s) + 0.5f);
     const uint16_t n = n_f < 1.0f ? 1u
                                   : (n_f > (float)FF_MAX_MODEL_TICKS ? (uint16_t)FF_MAX_MODEL_TICKS
                                                                     : (uint16_t)n_f);
     ff_mat_t em;
-    if (ff_expm(&em, &s, (float)n * dt_s) != 0) {
+    if (ff_expm(&em, s, (float)n * dt_s) != 0) {
         return -EINVAL;
     }
     const float a11 = em.m[1][1], a12 = em.m[1][2], a21 = em.m[2][1], a22 = em.m[2][2];
@@ -87,12 +79,33 @@ int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t 
     const float r1 = -b1 / det;
     const float aa11 = a11 * a11 + a12 * a21, aa12 = a11 * a12 + a12 * a22;
     const float aa21 = a21 * a11 + a22 * a21, aa22 = a21 * a12 + a22 * a22;
-    k.hold_i_per_w = motor->viscous_nm_s_rad / motor->torque_const_nm_a;
-    k.hold_v_per_w = motor->back_emf_v_s_rad + motor->resistance_ohm * k.hold_i_per_w;
-    k.g_target = r0 + r1 * k.hold_i_per_w;
-    k.g_w = r0 * aa11 + r1 * aa21;
-    k.g_i = r0 * aa12 + r1 * aa22;
-    k.model_ticks = n;
+    k->hold_i_per_w = motor->viscous_nm_s_rad / motor->torque_const_nm_a;
+    k->hold_v_per_w = motor->back_emf_v_s_rad + motor->resistance_ohm * k->hold_i_per_w;
+    k->g_target = r0 + r1 * k->hold_i_per_w;
+    k->g_w = r0 * aa11 + r1 * aa21;
+    k->g_i = r0 * aa12 + r1 * aa22;
+    k->model_ticks = n;
+    return 0;
+}
+
+int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,
+                             float extra_inertia_kg_m2, float observer_bw_rad_s,
+                             float v_margin, float horizon_s, float dt_s)
+{
+    if (c == NULL || agv_motor_params_validate(motor) != 0 ||
+        !isfinite(extra_inertia_kg_m2) || !(extra_inertia_kg_m2 >= 0.0f) ||
+        !isfinite(observer_bw_rad_s) || !(observer_bw_rad_s >= 0.0f) ||
+        !(v_margin > 0.0f && v_margin <= 1.0f) || !isfinite(horizon_s) ||
+        !(horizon_s > 0.0f) || !isfinite(dt_s) || !(dt_s > 0.0f)) {
+        return -EINVAL;
+    }
+    agv_speed_ff_config_t k;
+    memset(&k, 0, sizeof k);
+    agv_motor_state_matrix_t s;
+    agv_motor_state_matrix(motor, extra_inertia_kg_m2, &s);
+    if (period_step(&k, &s, dt_s) != 0 || model_gains(&k, motor, &s, horizon_s, dt_s) != 0) {
+        return -EINVAL;
+    }
     k.back_emf_v_s_rad = motor->back_emf_v_s_rad;
     k.resistance_ohm = motor->resistance_ohm;
     k.v_margin = v_margin;

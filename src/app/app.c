@@ -47,10 +47,12 @@ static char *put_str(char *p, const char *s)
 
 static void log_state(const agv_node_t *n)
 {
-    static const char *const names[] = {"BOOT", "IDLE", "ENABLED", "FAULT"};
+#define STATE_NAME(value, NAME, text) [value] = #NAME,
+    static const char *const names[AGV_STATE_COUNT] = {AGV_STATE_TABLE(STATE_NAME)};
+#undef STATE_NAME
     char line[64];
     char *p = put_str(line, "agv: state ");
-    p = put_str(p, names[n->state & 3u]);
+    p = put_str(p, (unsigned)n->state < AGV_STATE_COUNT ? names[n->state] : "?");
     p = put_str(p, " faults=");
     p = put_hex16(p, n->faults);
     *p = '\0';
@@ -148,9 +150,13 @@ static agv_led_pattern_t led_for(agv_can_ctrl_state_t state)
 
 static uint32_t bitrate_bps(float kbps) { return (uint32_t)kbps * 1000u; }
 
-int agv_app_main(void)
+static const float zero_duty[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+
+/* Boot: outputs off, the parameters from storage (or the defaults), CAN
+ * started with the settings the node will run, the node initialised. Not
+ * inlined, so that the parameter copies leave the loop's frame. */
+__attribute__((noinline)) static void app_boot(void)
 {
-    static const float zero_duty[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
     (void)hal_init();
     hal_motor_output(AGV_BRIDGE_COAST, zero_duty);
     hal_log("agv: MHeLFAGV wheel controller, CAN protocol v1");
@@ -184,53 +190,67 @@ int agv_app_main(void)
     }
     agv_node_init(&app_node, &params, from_storage, AGV_PRESET_DEFAULT,
                   boot_warnings(hal_boot_status()), can_rc);
+}
 
+/* The node's input for this tick: received frames (bounded), sensors and
+ * the CAN controller's status. */
+static void read_inputs(agv_node_input_t *in, agv_can_frame_t rx[AGV_NODE_RX_MAX], int tick_rc)
+{
+    memset(in, 0, sizeof *in);
+    while (in->rx_count < AGV_NODE_RX_MAX && hal_can_receive(&rx[in->rx_count]) == 0) {
+        in->rx_count++;
+    }
+    in->rx = rx;
+    in->tick_late = tick_rc == -ETIMEDOUT;
+    hal_encoder_read(in->encoder_counts);
+    if (hal_analog_read(in->current_a, &in->supply_v) != 0) {
+        in->supply_v = NAN; /* SENSOR fault; never drive blind */
+    }
+    in->estop_input = hal_estop_active();
+    agv_can_status_t bus;
+    hal_can_status(&bus);
+    in->bus_state = (uint8_t)bus.state;
+    in->tec = bus.tec;
+    in->rec = bus.rec;
+    in->bus_off_count = bus.bus_off_count;
+    in->tx_dropped = bus.tx_dropped;
+    in->rx_overflow = bus.rx_overflow;
+}
+
+/* Motor outputs, frames, bus recovery, storage, log and LED. */
+static void apply_outputs(const agv_node_output_t *out)
+{
+    hal_motor_output(out->drive ? AGV_BRIDGE_DRIVE : AGV_BRIDGE_COAST, out->duty);
+    for (uint8_t k = 0; k < out->tx_count; k++) {
+        (void)hal_can_send(&out->tx[k]); /* a full queue is counted by the HAL */
+    }
+    if (out->can_recover) {
+        (void)hal_can_recover();
+    }
+    if (out->save_params) {
+        agv_node_storage_done(&app_node, save_params(agv_node_params(&app_node)));
+    }
+    if (out->state_changed) {
+        log_state(&app_node);
+    }
+    hal_led_set(led_for(app_node.state));
+}
+
+int agv_app_main(void)
+{
+    app_boot();
     for (;;) {
         const int tick_rc = hal_wait_tick();
         if (tick_rc == -ECANCELED) {
             hal_motor_output(AGV_BRIDGE_COAST, zero_duty);
             return 0;
         }
-
         agv_can_frame_t rx[AGV_NODE_RX_MAX];
         agv_node_input_t in;
-        memset(&in, 0, sizeof in);
-        while (in.rx_count < AGV_NODE_RX_MAX && hal_can_receive(&rx[in.rx_count]) == 0) {
-            in.rx_count++;
-        }
-        in.rx = rx;
-        in.tick_late = tick_rc == -ETIMEDOUT;
-        hal_encoder_read(in.encoder_counts);
-        if (hal_analog_read(in.current_a, &in.supply_v) != 0) {
-            in.supply_v = NAN; /* SENSOR fault; never drive blind */
-        }
-        in.estop_input = hal_estop_active();
-        agv_can_status_t bus;
-        hal_can_status(&bus);
-        in.bus_state = (uint8_t)bus.state;
-        in.tec = bus.tec;
-        in.rec = bus.rec;
-        in.bus_off_count = bus.bus_off_count;
-        in.tx_dropped = bus.tx_dropped;
-        in.rx_overflow = bus.rx_overflow;
-
+        read_inputs(&in, rx, tick_rc);
         agv_node_output_t out;
         agv_node_step(&app_node, &in, &out);
-
-        hal_motor_output(out.drive ? AGV_BRIDGE_DRIVE : AGV_BRIDGE_COAST, out.duty);
-        for (uint8_t k = 0; k < out.tx_count; k++) {
-            (void)hal_can_send(&out.tx[k]); /* a full queue is counted by the HAL */
-        }
-        if (out.can_recover) {
-            (void)hal_can_recover();
-        }
-        if (out.save_params) {
-            agv_node_storage_done(&app_node, save_params(agv_node_params(&app_node)));
-        }
-        if (out.state_changed) {
-            log_state(&app_node);
-        }
-        hal_led_set(led_for(app_node.state));
+        apply_outputs(&out);
         hal_watchdog_kick();
     }
 }
