@@ -100,7 +100,7 @@ static bool e2e_accept(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code_t c
     }
     /* A sender silent for longer than the command timeout may have
      * restarted with any counter. */
-    if (n->now_us - in->e2e_last_us[slot] > (uint32_t)n->params.cmd_timeout_ms * 1000u) {
+    if (n->now_us - in->e2e_last_us[slot] > agv_node_cmd_timeout_us(n)) {
         agv_e2e_resync(&in->e2e[slot]);
     }
     const agv_e2e_result_t e2e =

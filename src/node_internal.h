@@ -13,10 +13,18 @@
 #include "agv/node.h"
 
 #define AGV_NODE_REJECT_WARN_US 1000000u /* CMD_REJECTED stays up this long */
+#define AGV_NODE_US_PER_MS 1000u
 
 static inline uint32_t agv_node_saturating_inc(uint32_t v)
 {
     return v == UINT32_MAX ? v : v + 1u;
+}
+
+/* The command timeout (parameter cmd_timeout_ms) [us]: the watchdog's, and
+ * the silence after which a sender may have restarted its counters. */
+static inline uint32_t agv_node_cmd_timeout_us(const agv_node_t *n)
+{
+    return (uint32_t)n->params.cmd_timeout_ms * AGV_NODE_US_PER_MS;
 }
 
 /* ---- command intake (node_commands.c) ------------------------------------ */

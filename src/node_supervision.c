@@ -134,7 +134,7 @@ void agv_node_supervise_watchdog(agv_node_t *n)
         return;
     }
     agv_node_intake_t *cmd = &n->intake;
-    const uint32_t timeout_us = (uint32_t)n->params.cmd_timeout_ms * 1000u;
+    const uint32_t timeout_us = agv_node_cmd_timeout_us(n);
     if (!cmd->timed_out && n->now_us - cmd->last_cmd_us >= timeout_us) {
         cmd->timed_out = true;
         n->sup.cmd_timeouts = agv_node_saturating_inc(n->sup.cmd_timeouts);

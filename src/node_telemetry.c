@@ -36,7 +36,7 @@ _Static_assert(TELEMETRY_COUNT == AGV_NODE_TELEMETRY_COUNT,
 void agv_node_telemetry_init(agv_node_t *n)
 {
     for (unsigned k = 0; k < TELEMETRY_COUNT; k++) {
-        n->tlm.next_due_us[k] = telemetry_table[k].phase_ms * 1000u;
+        n->tlm.next_due_us[k] = telemetry_table[k].phase_ms * AGV_NODE_US_PER_MS;
     }
 }
 
@@ -75,7 +75,7 @@ void agv_node_emit(agv_node_t *n, agv_node_output_t *out, const agv_can_msg_desc
     }
 }
 
-static uint8_t sat_u8(uint32_t v) { return v > 255u ? 255u : (uint8_t)v; }
+static uint8_t sat_u8(uint32_t v) { return v > UINT8_MAX ? UINT8_MAX : (uint8_t)v; }
 
 /* The mean since the last WHEEL_TORQUE: a single tick's value would alias
  * the current pulses of each new command step. */
@@ -194,7 +194,7 @@ void agv_node_telemetry(agv_node_t *n, const agv_node_input_t *in, agv_node_outp
         float period_f;
         memcpy(&period_f, (const unsigned char *)&n->params + telemetry_table[k].period_offset,
                sizeof period_f);
-        const uint32_t period_us = (uint32_t)period_f * 1000u;
+        const uint32_t period_us = (uint32_t)period_f * AGV_NODE_US_PER_MS;
         if (period_us == 0u || (int32_t)(n->now_us - next_due_us[k]) < 0) {
             continue;
         }

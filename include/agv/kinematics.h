@@ -90,11 +90,6 @@ void agv_kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
 agv_twist_t agv_kin_forward(const agv_kinematics_t *kin,
                             const float wheel_rad_s[AGV_WHEEL_COUNT]);
 
-/* Forward kinematics in the paper's closed form (valid because A^T A is
- * diagonal for every rectangular layout agv_kin_init accepts). */
-agv_twist_t agv_kin_forward_closed_form(const agv_kinematics_t *kin,
-                                        const float wheel_rad_s[AGV_WHEEL_COUNT]);
-
 /* Least-squares residual of FK along the null vector of A^T, in rad/s:
  * s = (n . W) / (n . n); for the paper's layout s = (W1 - W2 + W3 - W4)/4.
  * Zero for every rigid (non-slipping) set of wheel speeds. */

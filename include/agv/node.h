@@ -113,7 +113,7 @@ typedef struct {
     agv_control_state_t control;
     agv_control_output_t last;        /* last control output (telemetry source) */
     agv_can_ctrl_state_t state;
-    uint16_t faults;
+    uint16_t faults;                  /* AGV_FAULT_* (agv/status_bits.h) */
     uint16_t persistent_faults;       /* conditions clear_faults cannot clear */
     uint16_t warnings_sticky;         /* boot findings, bus-off seen */
     agv_preset_t factory;             /* what restore_defaults loads */

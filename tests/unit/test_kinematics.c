@@ -8,6 +8,7 @@
  * slip residual, FK(IK(nu)) = nu, saturation keeps the direction).
  */
 #include "support/test_support.h"
+#include "support/kin_closed_form.h"
 
 #include <errno.h>
 #include <float.h>
