@@ -29,7 +29,8 @@ int agv_can_parse_id(uint16_t id, uint8_t *node, agv_msg_code_t *code)
     if (id > ID_MAX || (id & ID_LOW_BITS) != ID_LOW_BITS) {
         return -EINVAL;
     }
-    const unsigned c = (((unsigned)id >> ID_PAGE_SHIFT) & 1u) << 4 | ((unsigned)id >> ID_CODE_SHIFT);
+    const unsigned page = ((unsigned)id >> ID_PAGE_SHIFT) & 1u;
+    const unsigned c = page << 4 | ((unsigned)id >> ID_CODE_SHIFT);
     if ((c & CODE_NIBBLE) == CODE_RESERVED) {
         return -EINVAL;
     }

@@ -57,7 +57,8 @@ static agv_can_param_status_t write_param(agv_node_t *n, const agv_msg_param_t *
 {
     const agv_param_desc_t *d = agv_param_find(req->param);
     const float old = d != NULL ? agv_param_get(&n->params, d) : 0.0f;
-    agv_can_param_status_t st = status_of(agv_param_set(&n->params, req->param, req->value, enabled));
+    agv_can_param_status_t st =
+        status_of(agv_param_set(&n->params, req->param, req->value, enabled));
     if (st == AGV_CAN_PST_NOT_A_NUMBER) {
         agv_node_note_reject(n, &n->intake.rejects.range);
     }

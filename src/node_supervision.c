@@ -91,7 +91,8 @@ static bool off_track(const agv_node_t *n)
     const float tracking_limit = n->params.tracking_fault_rad_s;
     if (n->state == AGV_CAN_STATE_ENABLED && tracking_limit > 0.0f) {
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            off = off || fabsf(n->last.wheel_ref_rad_s[i] - n->last.wheel_rad_s[i]) > tracking_limit;
+            const float error = n->last.wheel_ref_rad_s[i] - n->last.wheel_rad_s[i];
+            off = off || fabsf(error) > tracking_limit;
         }
     }
     return off;

@@ -99,7 +99,7 @@ typedef struct {
     uint8_t heartbeat_counter;
     uint32_t tx_dropped;
     float tau_sum_nm[AGV_WHEEL_COUNT];
-    float force_sum[3];
+    float force_sum[3];               /* fx, fy, mz */
     uint16_t tau_ticks;
     uint16_t force_ticks;
     uint8_t overdrive_seen;
@@ -107,6 +107,8 @@ typedef struct {
     float current_a[AGV_WHEEL_COUNT];
 } agv_node_telemetry_t;
 
+/* The node: what every part reads (parameters, control, state, faults,
+ * time), then one sub-struct per part. */
 typedef struct {
     agv_params_t params;
     agv_control_config_t control_cfg;
