@@ -9,6 +9,7 @@
  * datasheet figures and the reference figures of docs/model.md.
  */
 #include "support/test_support.h"
+#include "support/motor_zoh.h"
 #include "support/step_metrics.h"
 
 #include "agv/motor_model.h"
