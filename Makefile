@@ -65,6 +65,7 @@ $(BUILD)/host/obj/tests/%.o $(BUILD)/asan/obj/tests/%.o: INC := $(INC_tests)
 # $(call host_library,F,NAME,SOURCES): build/F/NAME (an archive).
 define host_library
 $(BUILD)/$(1)/$(2): $(call obj,$(1),$(3))
+	@rm -f $$@
 	$$(AR) rcs $$@ $$^
 DEPFILES += $(patsubst %.o,%.d,$(call obj,$(1),$(3)))
 endef
