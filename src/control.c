@@ -9,20 +9,6 @@
 
 #define GRAVITY_M_S2 9.81f
 
-static agv_motor_params_t motor_from_params(const agv_params_t *p)
-{
-    return (agv_motor_params_t){
-        .resistance_ohm = p->motor_r_ohm,
-        .inductance_h = p->motor_l_h,
-        .torque_const_nm_a = p->motor_kt_nm_a,
-        .back_emf_v_s_rad = p->motor_ke_v_s_rad,
-        .inertia_kg_m2 = p->motor_j_kg_m2,
-        .viscous_nm_s_rad = p->motor_b_nm_s_rad,
-        .supply_v = p->supply_nominal_v,
-        .no_load_speed_rad_s = p->wheel_no_load_rad_s,
-    };
-}
-
 static agv_pid_config_t pid_from_params(const agv_params_t *p, float dt_s)
 {
     agv_pid_config_t pid = {
@@ -91,7 +77,7 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     if (agv_kin_init(&c.kin, &geometry) != 0) {
         return -EINVAL;
     }
-    c.motor = motor_from_params(p);
+    agv_motor_params_from(p, &c.motor);
     c.pid = pid_from_params(p, dt_s);
     c.feedforward = (agv_feedforward_t)(int)p->pid_feedforward;
     if (wheels_from_params(&c, p, dt_s) != 0) {

@@ -8,55 +8,34 @@
 #include <math.h>
 #include <stddef.h>
 
-void agv_motor_params_paper(agv_motor_params_t *p)
+void agv_motor_params_from(const agv_params_t *params, agv_motor_params_t *p)
+{
+    *p = (agv_motor_params_t){
+        .resistance_ohm = params->motor_r_ohm,
+        .inductance_h = params->motor_l_h,
+        .torque_const_nm_a = params->motor_kt_nm_a,
+        .back_emf_v_s_rad = params->motor_ke_v_s_rad,
+        .inertia_kg_m2 = params->motor_j_kg_m2,
+        .viscous_nm_s_rad = params->motor_b_nm_s_rad,
+        .supply_v = params->supply_nominal_v,
+        .no_load_speed_rad_s = params->wheel_no_load_rad_s,
+    };
+}
+
+/* The presets' motors are the parameter table's: one source for both. */
+static void motor_of_preset(agv_motor_params_t *p, agv_preset_t preset)
 {
     if (p == NULL) {
         return;
     }
-    /* Table 1 electrical/mechanical rows (K = Kt = Ke). This is the textbook
-     * DC-motor-speed example, not the datasheet motor of the same table:
-     * its DC gain is K / (b R + K^2) = 0.0999 rad/s/V, so 24 V gives only
-     * 2.3976 rad/s (23.98 A), far from the 13.09 rad/s no-load speed of the
-     * datasheet rows kept below for Eq 22. */
-    p->resistance_ohm = 1.0f;
-    p->inductance_h = 0.5f;
-    p->torque_const_nm_a = 0.01f;
-    p->back_emf_v_s_rad = 0.01f;
-    p->inertia_kg_m2 = 0.01f;
-    p->viscous_nm_s_rad = 0.1f;
-    p->supply_v = 24.0f;
-    p->no_load_speed_rad_s = 13.09f; /* datasheet row, 125 rpm at the wheel */
+    agv_params_t params;
+    agv_params_load_preset(&params, preset);
+    agv_motor_params_from(&params, p);
 }
 
-void agv_motor_params_default(agv_motor_params_t *p)
-{
-    if (p == NULL) {
-        return;
-    }
-    /* Datasheet rows of Table 1 (24 V, 24:1), referred to the output shaft. */
-    const float vs_v = 24.0f;
-    const float stall_current_a = 136.6f;
-    const float stall_torque_nm = 174.3f;
-    const float no_load_current_a = 1.68f;
-    const float no_load_speed_rad_s = 13.09f;
+void agv_motor_params_paper(agv_motor_params_t *p) { motor_of_preset(p, AGV_PRESET_PAPER); }
 
-    /* Stall (w = 0): all of Vs drops across R and Kt converts the current. */
-    const float r_ohm = vs_v / stall_current_a;
-    const float kt_nm_a = stall_torque_nm / stall_current_a;
-    /* No load: the back-EMF takes what R leaves, and the no-load current
-     * only covers viscous loss. Kt / Ke = 0.70 is the gear efficiency. */
-    const float ke_v_s_rad = (vs_v - r_ohm * no_load_current_a) / no_load_speed_rad_s;
-    const float b_nm_s_rad = kt_nm_a * no_load_current_a / no_load_speed_rad_s;
-
-    p->resistance_ohm = r_ohm;
-    p->inductance_h = 0.5e-3f;    /* not on the datasheet: assumed */
-    p->torque_const_nm_a = kt_nm_a;
-    p->back_emf_v_s_rad = ke_v_s_rad;
-    p->inertia_kg_m2 = 0.0576f;   /* reflected rotor, assumed */
-    p->viscous_nm_s_rad = b_nm_s_rad;
-    p->supply_v = vs_v;
-    p->no_load_speed_rad_s = no_load_speed_rad_s;
-}
+void agv_motor_params_default(agv_motor_params_t *p) { motor_of_preset(p, AGV_PRESET_DEFAULT); }
 
 int agv_motor_params_validate(const agv_motor_params_t *p)
 {

@@ -13,6 +13,8 @@
 #ifndef AGV_MOTOR_MODEL_H
 #define AGV_MOTOR_MODEL_H
 
+#include "agv/params.h"
+
 typedef struct {
     float resistance_ohm;        /* R */
     float inductance_h;          /* L (> 0) */
@@ -37,6 +39,11 @@ void agv_motor_params_paper(agv_motor_params_t *p);
  * load, 136.6 A and 174.3 N m at stall; DC gain = Wmax / Vs, so Eq 22 is its
  * exact static inverse. */
 void agv_motor_params_default(agv_motor_params_t *p);
+/* Both are the motor of the parameter table's preset (include/agv/params.h,
+ * whose `default` column derives R, Kt, Ke, b from the datasheet rows). */
+
+/* The controller's motor model from a parameter set. */
+void agv_motor_params_from(const agv_params_t *params, agv_motor_params_t *p);
 
 /* 0 if all fields are finite, R, L, J, Kt, Ke > 0 and b >= 0; else -EINVAL.
  * The steady-state helpers below assume parameters that pass this check. */

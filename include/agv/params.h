@@ -23,6 +23,24 @@
 #define AGV_PF_NONE 0u
 #define AGV_PF_LIVE 1u /* writable while the motors are enabled */
 
+/* The datasheet rows of the paper's Table 1 (24 V, 3000 rpm, 24:1 gearbox),
+ * referred to the wheel shaft, and the motor constants they imply for the
+ * `default` preset (docs/model.md, Table 1): at stall (W = 0) all of Vs
+ * drops across R and Kt converts the current; at no load the back-EMF takes
+ * what R leaves and the no-load current covers only the viscous loss
+ * (Kt / Ke = 0.70 is the gear efficiency). Float constant expressions: the
+ * table holds exactly what the same float arithmetic gives at run time. */
+#define AGV_DS_SUPPLY_V            24.0f
+#define AGV_DS_STALL_CURRENT_A     136.6f
+#define AGV_DS_STALL_TORQUE_NM     174.3f
+#define AGV_DS_NO_LOAD_CURRENT_A   1.68f
+#define AGV_DS_NO_LOAD_SPEED_RAD_S 13.09f
+#define AGV_DS_R_OHM      (AGV_DS_SUPPLY_V / AGV_DS_STALL_CURRENT_A)
+#define AGV_DS_KT_NM_A    (AGV_DS_STALL_TORQUE_NM / AGV_DS_STALL_CURRENT_A)
+#define AGV_DS_KE_V_S_RAD \
+    ((AGV_DS_SUPPLY_V - AGV_DS_R_OHM * AGV_DS_NO_LOAD_CURRENT_A) / AGV_DS_NO_LOAD_SPEED_RAD_S)
+#define AGV_DS_B_NM_S_RAD (AGV_DS_KT_NM_A * AGV_DS_NO_LOAD_CURRENT_A / AGV_DS_NO_LOAD_SPEED_RAD_S)
+
 /* Where each value comes from, and how the derived motor constants are
  * computed: docs/model.md, "Parameters". */
 #define AGV_PARAM_TABLE(X)                                                                   \
@@ -36,14 +54,14 @@
     X(0x0107, traction_mu,         F32, "1",       0.01f, 2.0f,    0.5f,    0.5f,    AGV_PF_LIVE, "grip coefficient for the traction margin") \
     X(0x0108, wheel_polarity_mask, U32, "bits",    0.0f,  15.0f,   0.0f,    0.0f,    AGV_PF_NONE, "bit i: wheel i+1 motor and encoder wired reversed") \
     /* controller's motor model, at the wheel shaft (gearbox included) */                    \
-    X(0x0201, motor_r_ohm,         F32, "ohm",     1e-3f, 100.0f,  0.1756955f, 1.0f, AGV_PF_NONE, "armature resistance R") \
+    X(0x0201, motor_r_ohm,         F32, "ohm",     1e-3f, 100.0f,  AGV_DS_R_OHM, 1.0f, AGV_PF_NONE, "armature resistance R") \
     X(0x0202, motor_l_h,           F32, "H",       1e-6f, 10.0f,   0.5e-3f, 0.5f,    AGV_PF_NONE, "armature inductance L") \
-    X(0x0203, motor_kt_nm_a,       F32, "N m/A",   1e-4f, 100.0f,  1.2759883f, 0.01f, AGV_PF_NONE, "torque constant Kt") \
-    X(0x0204, motor_ke_v_s_rad,    F32, "V s/rad", 1e-4f, 100.0f,  1.8109115f, 0.01f, AGV_PF_NONE, "back-emf constant Ke") \
+    X(0x0203, motor_kt_nm_a,       F32, "N m/A",   1e-4f, 100.0f,  AGV_DS_KT_NM_A, 0.01f, AGV_PF_NONE, "torque constant Kt") \
+    X(0x0204, motor_ke_v_s_rad,    F32, "V s/rad", 1e-4f, 100.0f,  AGV_DS_KE_V_S_RAD, 0.01f, AGV_PF_NONE, "back-emf constant Ke") \
     X(0x0205, motor_j_kg_m2,       F32, "kg m^2",  1e-6f, 100.0f,  0.0576f, 0.01f,   AGV_PF_NONE, "inertia J") \
-    X(0x0206, motor_b_nm_s_rad,    F32, "N m s/rad", 0.0f, 100.0f, 0.1637632f, 0.1f, AGV_PF_NONE, "viscous friction b") \
-    X(0x0207, supply_nominal_v,    F32, "V",       1.0f,  100.0f,  24.0f,   24.0f,   AGV_PF_NONE, "nominal supply Vs") \
-    X(0x0208, wheel_no_load_rad_s, F32, "rad/s",   0.1f,  1000.0f, 13.09f,  13.09f,  AGV_PF_NONE, "datasheet no-load speed Wmax (Eq 22)") \
+    X(0x0206, motor_b_nm_s_rad,    F32, "N m s/rad", 0.0f, 100.0f, AGV_DS_B_NM_S_RAD, 0.1f, AGV_PF_NONE, "viscous friction b") \
+    X(0x0207, supply_nominal_v,    F32, "V",       1.0f,  100.0f,  AGV_DS_SUPPLY_V, 24.0f, AGV_PF_NONE, "nominal supply Vs") \
+    X(0x0208, wheel_no_load_rad_s, F32, "rad/s",   0.1f,  1000.0f, AGV_DS_NO_LOAD_SPEED_RAD_S, 13.09f, AGV_PF_NONE, "datasheet no-load speed Wmax (Eq 22)") \
     /* encoders */                                                                           \
     X(0x0301, enc_counts_per_rev,  U32, "counts",  4.0f,  1048576.0f, 4096.0f, 4096.0f, AGV_PF_NONE, "counts per motor revolution after x4 decoding") \
     X(0x0302, gear_ratio,          F32, "1",       1.0f,  1000.0f, 24.0f,   24.0f,   AGV_PF_NONE, "motor revolutions per wheel revolution") \
