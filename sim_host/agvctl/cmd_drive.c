@@ -137,10 +137,8 @@ static int drive_run(bus_t *b, drive_t *dr, double rate)
 
 int cmd_drive(const opts_t *o, const agvctl_cmd_t *c)
 {
-    int e = check_cmd_entry(o, c);
-    if (e != EX_OK) {
-        return e;
-    }
+    (void)c; /* its arguments are checked by the dispatcher */
+    int e = EX_OK;
     sim_scenario_t scn;
     char why[160];
     if (sim_scenario_parse_ex(o->pos[0], &scn, why, sizeof why) != 0) {

@@ -18,10 +18,7 @@ int send_mode(bus_t *b, agv_can_mode_t mode, const char *what)
 int cmd_mode(const opts_t *o, const agvctl_cmd_t *c)
 {
     const agv_can_mode_t mode = (agv_can_mode_t)c->arg;
-    int e = check_cmd_entry(o, c);
-    if (e != EX_OK) {
-        return e;
-    }
+    int e = EX_OK;
     bus_t b;
     if ((e = bus_open(&b, o)) != EX_OK) {
         return e;

@@ -329,10 +329,8 @@ static void print_counts(const monitor_t *m, const bus_t *b, uint64_t start)
 
 int cmd_monitor(const opts_t *o, const agvctl_cmd_t *c)
 {
-    int e = check_cmd_entry(o, c);
-    if (e != EX_OK) {
-        return e;
-    }
+    (void)c; /* its arguments are checked by the dispatcher */
+    int e = EX_OK;
     const bool all_nodes = (o->given & O_ALL_NODES) != 0u;
     if ((o->given & O_CSV) != 0u && all_nodes) {
         errmsg("monitor: --csv records one node; drop --all-nodes or pick --node");

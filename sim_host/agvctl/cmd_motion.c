@@ -209,12 +209,9 @@ static int send_constant(const opts_t *o, bus_t *b, const_cmd_t *c, bool wheels)
     return e;
 }
 
-static int cmd_constant(const opts_t *o, const agvctl_cmd_t *cmd, bool wheels)
+static int cmd_constant(const opts_t *o, bool wheels)
 {
-    int e = check_cmd_entry(o, cmd);
-    if (e != EX_OK) {
-        return e;
-    }
+    int e = EX_OK;
     const_cmd_t c = { .world = (o->given & O_WORLD) != 0u };
     if ((e = parse_values(o, wheels, &c)) != EX_OK) {
         return e;
@@ -231,10 +228,12 @@ static int cmd_constant(const opts_t *o, const agvctl_cmd_t *cmd, bool wheels)
 
 int cmd_twist(const opts_t *o, const agvctl_cmd_t *c)
 {
-    return cmd_constant(o, c, false);
+    (void)c;
+    return cmd_constant(o, false);
 }
 
 int cmd_wheels(const opts_t *o, const agvctl_cmd_t *c)
 {
-    return cmd_constant(o, c, true);
+    (void)c;
+    return cmd_constant(o, true);
 }

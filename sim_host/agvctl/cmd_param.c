@@ -174,12 +174,9 @@ static int parse_set_value(const opts_t *o, const agv_param_desc_t *d, float *va
     return EX_OK;
 }
 
-static int cmd_get_set(const opts_t *o, const agvctl_cmd_t *c, bool set)
+static int cmd_get_set(const opts_t *o, bool set)
 {
-    int e = check_cmd_entry(o, c);
-    if (e != EX_OK) {
-        return e;
-    }
+    int e = EX_OK;
     uint16_t id;
     const agv_param_desc_t *d;
     if ((e = resolve_param(o->pos[0], &id, &d)) != EX_OK) {
@@ -209,22 +206,21 @@ static int cmd_get_set(const opts_t *o, const agvctl_cmd_t *c, bool set)
 
 int cmd_get(const opts_t *o, const agvctl_cmd_t *c)
 {
-    return cmd_get_set(o, c, false);
+    (void)c;
+    return cmd_get_set(o, false);
 }
 
 int cmd_set(const opts_t *o, const agvctl_cmd_t *c)
 {
-    return cmd_get_set(o, c, true);
+    (void)c;
+    return cmd_get_set(o, true);
 }
 
 /* ---- save, restore-defaults (c->arg: the agv_can_param_op_t) ------------------------- */
 
 int cmd_store(const opts_t *o, const agvctl_cmd_t *c)
 {
-    int e = check_cmd_entry(o, c);
-    if (e != EX_OK) {
-        return e;
-    }
+    int e = EX_OK;
     bus_t b;
     if ((e = bus_open(&b, o)) != EX_OK) {
         return e;
@@ -245,10 +241,8 @@ int cmd_store(const opts_t *o, const agvctl_cmd_t *c)
 
 int cmd_params(const opts_t *o, const agvctl_cmd_t *c)
 {
-    const int e = check_cmd_entry(o, c);
-    if (e != EX_OK) {
-        return e;
-    }
+    (void)o;
+    (void)c;
     printf("%-6s  %-24s %-10s %-22s %-10s %-4s %s\n", "id", "name", "unit", "range", "default",
            "live", "description");
     for (size_t i = 0; i < agv_param_count(); i++) {

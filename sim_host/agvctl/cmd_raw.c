@@ -56,10 +56,8 @@ static bool parse_raw_frame(const char *s, agv_can_frame_t *f)
 
 int cmd_send_raw(const opts_t *o, const agvctl_cmd_t *c)
 {
-    int e = check_cmd_entry(o, c);
-    if (e != EX_OK) {
-        return e;
-    }
+    (void)c;
+    int e = EX_OK;
     agv_can_frame_t f;
     if (!parse_raw_frame(o->pos[0], &f)) {
         errmsg("send-raw: '%s' is not ID#HEX (3 hex digits <= 7FF, '#', 0..8 bytes as hex "

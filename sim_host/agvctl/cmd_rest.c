@@ -76,10 +76,8 @@ double rest_w_limit(void)
 
 int cmd_wait_rest(const opts_t *o, const agvctl_cmd_t *c)
 {
-    int e = check_cmd_entry(o, c);
-    if (e != EX_OK) {
-        return e;
-    }
+    (void)c;
+    int e = EX_OK;
     bus_t b;
     if ((e = bus_open(&b, o)) != EX_OK) {
         return e;

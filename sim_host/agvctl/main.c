@@ -186,8 +186,8 @@ int main(int argc, char **argv)
     if (c == NULL) {
         errmsg("unknown command '%s' (see agvctl --help)", o.cmd);
         e = EX_USAGE;
-    } else {
-        e = c->run(&o, c);
+    } else if ((e = check_cmd_entry(&o, c)) == EX_OK) {
+        e = c->run(&o, c); /* arguments and options already checked against c */
     }
     fflush(stdout);
     return e;
