@@ -73,40 +73,6 @@ void agv_motor_state_matrix(const agv_motor_params_t *p, float extra_inertia_kg_
     m->b_load[1] = 0.0f;
 }
 
-agv_motor_state_t agv_motor_derivative(const agv_motor_params_t *p,
-                                       agv_motor_state_t x, float voltage_v,
-                                       float load_torque_nm)
-{
-    agv_motor_state_t d;
-    d.speed_rad_s = (p->torque_const_nm_a * x.current_a -
-                     p->viscous_nm_s_rad * x.speed_rad_s - load_torque_nm) /
-                    p->inertia_kg_m2;
-    d.current_a = (voltage_v - p->resistance_ohm * x.current_a -
-                   p->back_emf_v_s_rad * x.speed_rad_s) /
-                  p->inductance_h;
-    return d;
-}
-
-float agv_motor_dc_gain(const agv_motor_params_t *p)
-{
-    return p->torque_const_nm_a /
-           (p->viscous_nm_s_rad * p->resistance_ohm +
-            p->torque_const_nm_a * p->back_emf_v_s_rad);
-}
-
-agv_motor_state_t agv_motor_steady_state(const agv_motor_params_t *p,
-                                         float voltage_v, float load_torque_nm)
-{
-    /* From 0 = Kt i - b w - T and 0 = V - R i - Ke w. */
-    agv_motor_state_t x;
-    x.speed_rad_s = (p->torque_const_nm_a * voltage_v - p->resistance_ohm * load_torque_nm) /
-                    (p->viscous_nm_s_rad * p->resistance_ohm +
-                     p->torque_const_nm_a * p->back_emf_v_s_rad);
-    x.current_a = (p->viscous_nm_s_rad * x.speed_rad_s + load_torque_nm) /
-                  p->torque_const_nm_a;
-    return x;
-}
-
 float agv_motor_steady_voltage(const agv_motor_params_t *p, float speed_rad_s,
                                float load_torque_nm)
 {
@@ -116,7 +82,3 @@ float agv_motor_steady_voltage(const agv_motor_params_t *p, float speed_rad_s,
     return p->resistance_ohm * i_a + p->back_emf_v_s_rad * speed_rad_s;
 }
 
-float agv_motor_torque(const agv_motor_params_t *p, float current_a)
-{
-    return p->torque_const_nm_a * current_a;
-}

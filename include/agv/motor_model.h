@@ -49,11 +49,6 @@ void agv_motor_params_from(const agv_params_t *params, agv_motor_params_t *p);
  * The steady-state helpers below assume parameters that pass this check. */
 int agv_motor_params_validate(const agv_motor_params_t *p);
 
-typedef struct {
-    float speed_rad_s;
-    float current_a;
-} agv_motor_state_t;
-
 /* The continuous model as state-space matrices, x = [w, i]:
  *   dx/dt = A x + b_voltage V + b_load T_load
  * A = [[-b/J, Kt/J], [-Ke/L, -R/L]], b_voltage = [0, 1/L], b_load = [-1/J, 0]. */
@@ -69,20 +64,11 @@ typedef struct {
 void agv_motor_state_matrix(const agv_motor_params_t *p, float extra_inertia_kg_m2,
                             agv_motor_state_matrix_t *m);
 
-/* Continuous-time derivative (for sub-stepped or test integrators). */
-agv_motor_state_t agv_motor_derivative(const agv_motor_params_t *p,
-                                       agv_motor_state_t x, float voltage_v,
-                                       float load_torque_nm);
-
-/* Steady-state speed per volt at no load: Kt / (b R + Kt Ke) [rad/s/V]. */
-float agv_motor_dc_gain(const agv_motor_params_t *p);
-/* Steady state at voltage V and load T. */
-agv_motor_state_t agv_motor_steady_state(const agv_motor_params_t *p,
-                                         float voltage_v, float load_torque_nm);
 /* Static inverse: voltage that holds speed w against load T. */
 float agv_motor_steady_voltage(const agv_motor_params_t *p, float speed_rad_s,
                                float load_torque_nm);
-/* Shaft torque Kt i [N m]. */
-float agv_motor_torque(const agv_motor_params_t *p, float current_a);
+/* The model's analysis (derivative, DC gain, steady state, torque) is the
+ * tests' reference, in tests/unit/support/motor_ref.h: the firmware needs
+ * only the matrices above and the static inverse. */
 
 #endif /* AGV_MOTOR_MODEL_H */

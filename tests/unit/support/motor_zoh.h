@@ -17,6 +17,7 @@
 
 #include "agv/matrix_exp.h"
 #include "agv/motor_model.h"
+#include "support/motor_ref.h"
 
 #define AGV_TEST_OUT_OF_LINE static __attribute__((noinline, unused))
 
