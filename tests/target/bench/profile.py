@@ -38,19 +38,13 @@ def symbols(elf):
     return addrs, names
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--qemu", default="qemu-system-arm")
-    ap.add_argument("--label", default="")
-    ap.add_argument("--top", type=int, default=40)
-    ap.add_argument("elf")
-    args = ap.parse_args()
-
-    addrs, names = symbols(args.elf)
+def trace(qemu, elf, addrs, names):
+    """Runs the image instruction by instruction and attributes each executed
+    instruction between the two markers to its function and call stack."""
     entry = {n: a for a, n in zip(addrs, names)}
     for marker in ("bench_profile_begin", "bench_profile_end"):
         if marker not in entry:
-            sys.exit(f"profile: {marker} not in {args.elf}")
+            sys.exit(f"profile: {marker} not in {elf}")
     begin, end = entry["bench_profile_begin"], entry["bench_profile_end"]
     starts = set(addrs)
 
@@ -58,16 +52,15 @@ def main():
         i = bisect.bisect_right(addrs, pc) - 1
         return names[i] if i >= 0 else "?"
 
-    cmd = ["timeout", "300", args.qemu, "-M", "netduinoplus2",
+    cmd = ["timeout", "300", qemu, "-M", "netduinoplus2",
            "-semihosting-config", "enable=on,target=native",
            "-nographic", "-monitor", "none", "-serial", "null",
-           "-singlestep", "-d", "exec,nochain", "-kernel", args.elf]
+           "-singlestep", "-d", "exec,nochain", "-kernel", elf]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, errors="replace")
     state = "before"  # -> "in_begin" -> "inside" -> "done"
-    self_n, incl_n, calls, edge = {}, {}, {}, {}
+    prof = {"self": {}, "incl": {}, "calls": {}, "edge": {}, "total": 0}
     stack = []
-    total = 0
     for line in proc.stderr:
         m = TRACE.match(line)
         if not m:
@@ -89,27 +82,34 @@ def main():
         if f != stack[-1]:
             if pc in starts:
                 stack.append(f)                    # call or tail call
-                calls[f] = calls.get(f, 0) + 1
+                prof["calls"][f] = prof["calls"].get(f, 0) + 1
             elif f in stack:
                 while stack[-1] != f:              # return
                     stack.pop()
             else:
                 stack.append(f)                    # entered mid-function
-        total += 1
-        self_n[f] = self_n.get(f, 0) + 1
+        prof["total"] += 1
+        prof["self"][f] = prof["self"].get(f, 0) + 1
         for g in set(stack):
-            incl_n[g] = incl_n.get(g, 0) + 1
+            prof["incl"][g] = prof["incl"].get(g, 0) + 1
         for pair in set(zip(stack, stack[1:])):
-            edge[pair] = edge.get(pair, 0) + 1
+            prof["edge"][pair] = prof["edge"].get(pair, 0) + 1
     for _ in proc.stderr:
         pass
     proc.wait()
     if state != "done":
-        sys.exit(f"profile: markers not found in the trace of {args.elf} (state {state})")
+        sys.exit(f"profile: markers not found in the trace of {elf} (state {state})")
+    return prof
 
-    label = f" [{args.label}]" if args.label else ""
+
+def report(prof, label, top):
+    """The call tree down to the core API calls (inclusive counts), then the
+    flat profile."""
+    self_n, incl_n, calls, edge, total = (prof["self"], prof["incl"], prof["calls"],
+                                          prof["edge"], prof["total"])
     print(f"bench-profile{label}: one full tick = {total} instructions "
           "(decode + control + encode, incl. call glue)")
+
     def children(parent, indent):
         kids = sorted(((c, n) for (p, c), n in edge.items() if p == parent),
                       key=lambda kv: -kv[1])
@@ -118,7 +118,6 @@ def main():
               f"  (self {own})")
         return kids
 
-    # Call tree of the tick down to the core API calls (inclusive counts).
     for part in sorted((f for f in incl_n if f.startswith("part_")),
                        key=lambda f: -incl_n[f]):
         for child, _ in children(part, "  "):
@@ -129,12 +128,24 @@ def main():
     print(f"bench-profile{label}: flat profile")
     print(f"bench-profile{label}: {'function':<34} {'self':>6} {'incl':>6} {'calls':>5}  self%")
     rows = sorted(self_n.items(), key=lambda kv: -kv[1])
-    for f, n in rows[:args.top]:
+    for f, n in rows[:top]:
         print(f"bench-profile{label}: {f:<34} {n:6d} {incl_n.get(f, 0):6d} "
               f"{calls.get(f, 0):5d}  {100.0 * n / total:5.1f}")
-    if len(rows) > args.top:
-        rest = sum(n for _, n in rows[args.top:])
-        print(f"bench-profile{label}: ({len(rows) - args.top} more functions: {rest})")
+    if len(rows) > top:
+        rest = sum(n for _, n in rows[top:])
+        print(f"bench-profile{label}: ({len(rows) - top} more functions: {rest})")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--qemu", default="qemu-system-arm")
+    ap.add_argument("--label", default="")
+    ap.add_argument("--top", type=int, default=40)
+    ap.add_argument("elf")
+    args = ap.parse_args()
+    addrs, names = symbols(args.elf)
+    prof = trace(args.qemu, args.elf, addrs, names)
+    report(prof, f" [{args.label}]" if args.label else "", args.top)
     return 0
 
 
