@@ -3,10 +3,8 @@
  * (agv/motor_model.h) for the tests: a reference plant stepped at the
  * control period. Not part of the firmware.
  *
- * Header-only: some programs link every .c of tests/unit/support without
- * the core library (tests/sim/scenario.mk), and this needs agv_mat4_exp.
- * Not inlined, so that callers see the state written through a pointer
- * (as with a function of another file).
+ * Header-only, functions not inlined, so that callers see the state written
+ * through a pointer (as with a function of another file).
  */
 #ifndef AGV_TEST_MOTOR_ZOH_H
 #define AGV_TEST_MOTOR_ZOH_H
