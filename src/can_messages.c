@@ -48,9 +48,12 @@ static const agv_can_signal_t k_mode_cmd[] = {
 };
 
 static const agv_can_signal_t k_twist_cmd[] = {
-    SIG_I16("vx", "m/s", 0u, 1000u, agv_msg_twist_cmd_t, vx_m_s),
-    SIG_I16("vy", "m/s", 16u, 1000u, agv_msg_twist_cmd_t, vy_m_s),
-    SIG_I16("wz", "rad/s", 32u, 1000u, agv_msg_twist_cmd_t, wz_rad_s),
+    /* 0.1 mm/s: the 1 mm/s of protocol 1 showed as acceleration noise in the
+     * interpolated reference (+-3.27 m/s still covers any wheel limit of
+     * this base: 12.5 rad/s x 0.0762 m = 0.95 m/s). */
+    SIG_I16("vx", "m/s", 0u, 10000u, agv_msg_twist_cmd_t, vx_m_s),
+    SIG_I16("vy", "m/s", 16u, 10000u, agv_msg_twist_cmd_t, vy_m_s),
+    SIG_I16("wz", "rad/s", 32u, 10000u, agv_msg_twist_cmd_t, wz_rad_s),
     SIG_COUNTER(48u, agv_msg_twist_cmd_t),
     SIG_UINT("frame", 52u, 1u, 2u, agv_msg_twist_cmd_t, world_frame),
     SIG_CRC(56u),

@@ -61,6 +61,34 @@ static agv_estimator_config_t estimator_from_params(const agv_params_t *p)
     };
 }
 
+/* The reference generator's limits. The twist path works in (vx, vy, wz,
+ * slip): the slip coordinate (a wheel set no rigid motion explains, left
+ * over from a wheel command) takes the per-wheel limits. The stop on a
+ * command timeout brakes at the stop deceleration (for the slip: the linear
+ * one at the rim) with the normal jerk limits. */
+static void reference_limits_from_params(agv_control_config_t *c, const agv_params_t *p)
+{
+    const float r = p->wheel_radius_m;
+    c->twist_limits = (agv_ref_limits_t){
+        .accel = {p->accel_x_m_s2, p->accel_y_m_s2, p->accel_wz_rad_s2, p->wheel_accel_rad_s2},
+        .decel = {p->decel_x_m_s2, p->decel_y_m_s2, p->decel_wz_rad_s2, p->wheel_decel_rad_s2},
+        .jerk = {p->jerk_x_m_s3, p->jerk_y_m_s3, p->jerk_wz_rad_s3, p->wheel_jerk_rad_s3},
+    };
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        c->wheel_limits.accel[i] = p->wheel_accel_rad_s2;
+        c->wheel_limits.decel[i] = p->wheel_decel_rad_s2;
+        c->wheel_limits.jerk[i] = p->wheel_jerk_rad_s3;
+    }
+    const float stop[AGV_REF_DIM] = {p->stop_decel_m_s2, p->stop_decel_m_s2,
+                                     p->stop_decel_rad_s2, p->stop_decel_m_s2 / r};
+    for (int k = 0; k < AGV_REF_DIM; k++) {
+        c->stop_limits.accel[k] = stop[k];
+        c->stop_limits.decel[k] = stop[k];
+        c->stop_limits.jerk[k] = c->twist_limits.jerk[k];
+    }
+    c->cmd_smoothing = p->cmd_smoothing != 0.0f;
+}
+
 int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t *p)
 {
     agv_control_config_t c;
@@ -88,9 +116,7 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
         return -EINVAL;
     }
 
-    c.accel = (agv_accel_limits_t){p->accel_x_m_s2, p->accel_y_m_s2, p->accel_wz_rad_s2};
-    c.stop_decel = (agv_accel_limits_t){p->stop_decel_m_s2, p->stop_decel_m_s2,
-                                        p->stop_decel_rad_s2};
+    reference_limits_from_params(&c, p);
     c.wheel_limit_rad_s = p->wheel_limit_rad_s;
     c.current_limit_a = p->current_limit_a;
     c.max_duty = p->max_duty;
@@ -128,95 +154,6 @@ void agv_control_reset(agv_control_state_t *s)
     agv_odom_reset(&s->odom);
 }
 
-static bool twist_is_finite(agv_twist_t t)
-{
-    return isfinite(t.vx_m_s) && isfinite(t.vy_m_s) && isfinite(t.wz_rad_s);
-}
-
-/* Ramps a wheel-speed vector towards target keeping the ratios of the
- * change (same idea as agv_twist_ramp). Returns true while limiting. */
-static bool wheel_ramp(float current[AGV_WHEEL_COUNT], const float target[AGV_WHEEL_COUNT],
-                       float max_step_rad_s)
-{
-    float delta[AGV_WHEEL_COUNT];
-    float largest = 0.0f;
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        delta[i] = target[i] - current[i];
-        largest = agv_fmaxf(largest, fabsf(delta[i]));
-    }
-    const bool limit = max_step_rad_s > 0.0f && largest > max_step_rad_s;
-    const float scale = limit ? max_step_rad_s / largest : 1.0f;
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        current[i] = limit ? current[i] + delta[i] * scale : target[i];
-    }
-    return limit;
-}
-
-/* Body-twist command path: target twist -> saturation -> ramp -> IK. */
-static uint8_t twist_reference(agv_control_state_t *s, const agv_control_config_t *cfg,
-                               const agv_control_input_t *in, float w_ref[AGV_WHEEL_COUNT])
-{
-    uint8_t limited = 0;
-    agv_twist_t target = {0.0f, 0.0f, 0.0f};
-    if (!in->stopping && twist_is_finite(in->twist)) {
-        if (in->kind == AGV_CMD_TWIST_BODY) {
-            target = in->twist;
-        } else if (in->kind == AGV_CMD_TWIST_WORLD) {
-            target = agv_twist_world_to_body(in->twist, s->odom.pose.theta_rad);
-        }
-    }
-    float w_target[AGV_WHEEL_COUNT];
-    bool saturated = false;
-    (void)agv_kin_saturate(&cfg->kin, &target, cfg->wheel_limit_rad_s, w_target, &saturated);
-    if (saturated) {
-        limited |= AGV_LIMIT_WHEEL_SPEED;
-    }
-    const agv_accel_limits_t *ramp = in->stopping ? &cfg->stop_decel : &cfg->accel;
-    if (agv_twist_ramp(&s->twist_ref, target, ramp, cfg->dt_s)) {
-        limited |= AGV_LIMIT_ACCEL;
-    }
-    agv_kin_inverse(&cfg->kin, s->twist_ref, w_ref);
-    memcpy(s->wheel_cmd_ref, w_ref, sizeof s->wheel_cmd_ref);
-    return limited;
-}
-
-/* Direct wheel path: ratio-keeping saturation and ramp per wheel vector. */
-static uint8_t wheel_reference(agv_control_state_t *s, const agv_control_config_t *cfg,
-                               const agv_control_input_t *in, float w_ref[AGV_WHEEL_COUNT])
-{
-    uint8_t limited = 0;
-    float target[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
-    float largest = 0.0f;
-    bool finite = true;
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        finite = finite && isfinite(in->wheel_rad_s[i]);
-        largest = agv_fmaxf(largest, fabsf(in->wheel_rad_s[i]));
-    }
-    if (!in->stopping && finite) {
-        const float scale = largest > cfg->wheel_limit_rad_s ? cfg->wheel_limit_rad_s / largest
-                                                             : 1.0f;
-        if (scale < 1.0f) {
-            limited |= AGV_LIMIT_WHEEL_SPEED;
-        }
-        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            target[i] = in->wheel_rad_s[i] * scale;
-        }
-    }
-    /* The wheel ramp uses the tighter linear limit, expressed at the rim. */
-    const agv_accel_limits_t *ramp = in->stopping ? &cfg->stop_decel : &cfg->accel;
-    /* The tighter of the linear limits that are set (0 means "none"). */
-    const float ax = ramp->ax_m_s2;
-    const float ay = ramp->ay_m_s2;
-    const float rim_accel = ax > 0.0f && ay > 0.0f ? agv_fminf(ax, ay) : (ax > 0.0f ? ax : ay);
-    const float step = rim_accel > 0.0f ? rim_accel / cfg->kin.wheel_radius_m * cfg->dt_s : 0.0f;
-    if (wheel_ramp(s->wheel_cmd_ref, target, step)) {
-        limited |= AGV_LIMIT_ACCEL;
-    }
-    memcpy(w_ref, s->wheel_cmd_ref, sizeof s->wheel_cmd_ref);
-    s->twist_ref = agv_kin_forward(&cfg->kin, w_ref);
-    return limited;
-}
-
 static float feedforward_v(const agv_control_config_t *cfg, float w_ref)
 {
     switch (cfg->feedforward) {
@@ -249,6 +186,181 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
     out->pose = s->odom.pose;
 }
 
+/* ---- reference -------------------------------------------------------------- */
+
+#define CMD_PERIOD_HINT_S 0.02f /* assumed until two samples have come (50 Hz) */
+
+static bool twist_is_finite(agv_twist_t t)
+{
+    return isfinite(t.vx_m_s) && isfinite(t.vy_m_s) && isfinite(t.wz_rad_s);
+}
+
+/* The command kind's space: 3 twist coordinates, or 4 wheel speeds. */
+static uint8_t kind_dim(agv_cmd_kind_t kind) { return kind == AGV_CMD_WHEELS ? 4u : 3u; }
+
+/* Wheel space <-> the twist path's coordinates (vx, vy, wz, slip):
+ * W = (1/r) A nu + n s, exactly invertible (n is orthogonal to A's range). */
+static void wheels_to_twist_coords(const agv_kinematics_t *kin, const float w[AGV_WHEEL_COUNT],
+                                   float y[AGV_REF_DIM])
+{
+    const agv_twist_t t = agv_kin_forward(kin, w);
+    y[0] = t.vx_m_s;
+    y[1] = t.vy_m_s;
+    y[2] = t.wz_rad_s;
+    y[3] = agv_kin_slip_residual(kin, w);
+}
+
+static void twist_coords_to_wheels(const agv_kinematics_t *kin, const float y[AGV_REF_DIM],
+                                   float w[AGV_WHEEL_COUNT])
+{
+    agv_kin_inverse(kin, (agv_twist_t){y[0], y[1], y[2]}, w);
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        w[i] += kin->slip_dir[i] * y[3];
+    }
+}
+
+/* The body twist of the limited reference. */
+static agv_twist_t ref_twist(const agv_control_state_t *s, const agv_control_config_t *cfg)
+{
+    if (s->ref_space == AGV_REF_SPACE_TWIST) {
+        return (agv_twist_t){s->ref_y[0], s->ref_y[1], s->ref_y[2]};
+    }
+    return agv_kin_forward(&cfg->kin, s->ref_w);
+}
+
+/* The reference, expressed in the space of command kind `kind`: the
+ * interpolator restarts from there when the kind changes. */
+static void ref_in_kind(const agv_control_state_t *s, const agv_control_config_t *cfg,
+                        agv_cmd_kind_t kind, float v[AGV_REF_DIM])
+{
+    if (kind == AGV_CMD_WHEELS) {
+        memcpy(v, s->ref_w, AGV_WHEEL_COUNT * sizeof v[0]);
+        return;
+    }
+    agv_twist_t t = ref_twist(s, cfg);
+    if (kind == AGV_CMD_TWIST_WORLD) {
+        t = agv_twist_body_to_world(t, s->odom.pose.theta_rad);
+    }
+    v[0] = t.vx_m_s;
+    v[1] = t.vy_m_s;
+    v[2] = t.wz_rad_s;
+    v[3] = 0.0f;
+}
+
+/* Feeds this tick's command (a new sample or none) to the interpolator. */
+static void interpolate(agv_control_state_t *s, const agv_control_config_t *cfg,
+                        const agv_control_input_t *in)
+{
+    if (!s->interp_valid || s->interp_kind != in->kind) {
+        float start[AGV_REF_DIM];
+        ref_in_kind(s, cfg, in->kind, start);
+        const float hint = s->interp_valid ? s->interp.period_ticks
+                                           : CMD_PERIOD_HINT_S / cfg->dt_s;
+        agv_cmd_interp_reset(&s->interp, start, kind_dim(in->kind), hint);
+        s->interp_kind = in->kind;
+        s->interp_valid = true;
+    }
+    if (in->cmd_new && in->kind != AGV_CMD_STOP) {
+        const float sample[AGV_REF_DIM] = {
+            in->kind == AGV_CMD_WHEELS ? in->wheel_rad_s[0] : in->twist.vx_m_s,
+            in->kind == AGV_CMD_WHEELS ? in->wheel_rad_s[1] : in->twist.vy_m_s,
+            in->kind == AGV_CMD_WHEELS ? in->wheel_rad_s[2] : in->twist.wz_rad_s,
+            in->kind == AGV_CMD_WHEELS ? in->wheel_rad_s[3] : 0.0f,
+        };
+        if (cfg->cmd_smoothing) {
+            agv_cmd_interp_sample(&s->interp, sample);
+        } else {
+            agv_cmd_interp_hold(&s->interp, sample);
+        }
+    }
+    agv_cmd_interp_tick(&s->interp);
+}
+
+/* The target of the interpolated command in the limiter's coordinates:
+ * field-oriented commands rotated by the odometry heading, then saturated
+ * as a whole (direction kept). A non-finite command or STOP targets
+ * standstill. */
+static uint8_t limiter_target(const agv_control_state_t *s, const agv_control_config_t *cfg,
+                              agv_cmd_kind_t kind, float y[AGV_REF_DIM])
+{
+    const float *v = s->interp.value;
+    bool limited = false;
+    if (kind == AGV_CMD_WHEELS) {
+        float largest = 0.0f;
+        bool finite = true;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            finite = finite && isfinite(v[i]);
+            largest = agv_fmaxf(largest, fabsf(v[i]));
+        }
+        limited = largest > cfg->wheel_limit_rad_s;
+        const float scale = !finite ? 0.0f : limited ? cfg->wheel_limit_rad_s / largest : 1.0f;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            y[i] = finite ? v[i] * scale : 0.0f;
+        }
+        return limited ? AGV_LIMIT_WHEEL_SPEED : 0u;
+    }
+    agv_twist_t t = {0.0f, 0.0f, 0.0f};
+    if (kind != AGV_CMD_STOP) {
+        t = (agv_twist_t){v[0], v[1], v[2]};
+    }
+    if (kind == AGV_CMD_TWIST_WORLD) {
+        t = agv_twist_world_to_body(t, s->odom.pose.theta_rad);
+    }
+    if (!twist_is_finite(t)) {
+        t = (agv_twist_t){0.0f, 0.0f, 0.0f};
+    }
+    float w[AGV_WHEEL_COUNT];
+    (void)agv_kin_saturate(&cfg->kin, &t, cfg->wheel_limit_rad_s, w, &limited);
+    y[0] = t.vx_m_s;
+    y[1] = t.vy_m_s;
+    y[2] = t.wz_rad_s;
+    y[3] = 0.0f; /* a rigid motion: no slip */
+    return limited ? AGV_LIMIT_WHEEL_SPEED : 0u;
+}
+
+/* Moves the limiter's state into `space` (the reference and its rate are
+ * converted: a change of command kind never makes the reference jump). */
+static void enter_ref_space(agv_control_state_t *s, const agv_control_config_t *cfg,
+                            agv_ref_space_t space)
+{
+    if (s->ref_space == space) {
+        return;
+    }
+    float y[AGV_REF_DIM];
+    float a[AGV_REF_DIM];
+    if (space == AGV_REF_SPACE_TWIST) {
+        wheels_to_twist_coords(&cfg->kin, s->ref_y, y);
+        wheels_to_twist_coords(&cfg->kin, s->ref_rate_y, a);
+    } else {
+        twist_coords_to_wheels(&cfg->kin, s->ref_y, y);
+        twist_coords_to_wheels(&cfg->kin, s->ref_rate_y, a);
+    }
+    memcpy(s->ref_y, y, sizeof y);
+    memcpy(s->ref_rate_y, a, sizeof a);
+    s->ref_space = space;
+    s->target_valid = false;
+}
+
+/* The last guard of the wheel limit: a reference beyond it is scaled back
+ * as a whole (direction kept; both spaces are linear in W); the limiter's
+ * targets are within it, so this acts only on rounding. */
+static void guard_wheel_limit(agv_control_state_t *s, const agv_control_config_t *cfg)
+{
+    float largest = 0.0f;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        largest = agv_fmaxf(largest, fabsf(s->ref_w[i]));
+    }
+    if (largest > cfg->wheel_limit_rad_s) {
+        const float scale = cfg->wheel_limit_rad_s / largest;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->ref_w[i] *= scale;
+        }
+        for (int k = 0; k < AGV_REF_DIM; k++) {
+            s->ref_y[k] *= scale;
+        }
+    }
+}
+
 /* Reference. While disabled the references follow the measurement, so
  * enabling a coasting base continues from where it is (bumpless). */
 static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
@@ -256,18 +368,48 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
                       float w_ref[AGV_WHEEL_COUNT])
 {
     if (!in->outputs_enabled) {
-        s->twist_ref = out->twist_meas;
-        memcpy(s->wheel_cmd_ref, out->wheel_rad_s, sizeof s->wheel_cmd_ref);
-        memcpy(w_ref, out->wheel_rad_s, AGV_WHEEL_COUNT * sizeof w_ref[0]);
-    } else if (in->kind == AGV_CMD_WHEELS) {
-        out->limited_by |= wheel_reference(s, cfg, in, w_ref);
-    } else {
-        out->limited_by |= twist_reference(s, cfg, in, w_ref);
+        s->ref_space = AGV_REF_SPACE_WHEELS;
+        memcpy(s->ref_y, out->wheel_rad_s, sizeof s->ref_y);
+        memset(s->ref_rate_y, 0, sizeof s->ref_rate_y);
+        memcpy(s->ref_w, out->wheel_rad_s, sizeof s->ref_w);
+        s->interp_valid = false;
+        s->target_valid = false;
+        memcpy(w_ref, s->ref_w, sizeof s->ref_w);
+        out->twist_ref = out->twist_meas;
+        return;
     }
-    if (in->outputs_enabled && in->stopping) {
+    const agv_cmd_kind_t kind = in->stopping ? AGV_CMD_STOP : in->kind;
+    agv_control_input_t cmd = *in;
+    cmd.kind = kind;
+    interpolate(s, cfg, &cmd);
+    enter_ref_space(s, cfg, kind == AGV_CMD_WHEELS ? AGV_REF_SPACE_WHEELS : AGV_REF_SPACE_TWIST);
+
+    float target[AGV_REF_DIM];
+    float rate[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
+    out->limited_by |= limiter_target(s, cfg, kind, target);
+    for (int k = 0; k < AGV_REF_DIM && s->target_valid; k++) {
+        rate[k] = (target[k] - s->target_y[k]) / cfg->dt_s;
+    }
+    memcpy(s->target_y, target, sizeof s->target_y);
+    s->target_valid = true;
+
+    const agv_ref_limits_t *lim = in->stopping            ? &cfg->stop_limits
+                                  : kind == AGV_CMD_WHEELS ? &cfg->wheel_limits
+                                                           : &cfg->twist_limits;
+    if (agv_ref_limit_step(s->ref_y, s->ref_rate_y, target, rate, AGV_REF_DIM, lim, cfg->dt_s)) {
+        out->limited_by |= AGV_LIMIT_ACCEL;
+    }
+    if (s->ref_space == AGV_REF_SPACE_TWIST) {
+        twist_coords_to_wheels(&cfg->kin, s->ref_y, s->ref_w);
+    } else {
+        memcpy(s->ref_w, s->ref_y, sizeof s->ref_w);
+    }
+    guard_wheel_limit(s, cfg);
+    if (in->stopping) {
         out->limited_by |= AGV_LIMIT_STOPPING;
     }
-    out->twist_ref = s->twist_ref;
+    memcpy(w_ref, s->ref_w, sizeof s->ref_w);
+    out->twist_ref = ref_twist(s, cfg);
 }
 
 /* The output window of wheel speed w: [-v_max, v_max], narrowed by the

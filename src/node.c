@@ -73,6 +73,7 @@ static void run_control(agv_node_t *n, const agv_node_input_t *in)
     agv_control_input_t cin = {
         .kind = n->intake.kind,
         .twist = n->intake.twist,
+        .cmd_new = n->intake.fresh,
         .outputs_enabled = n->state == AGV_CAN_STATE_ENABLED,
         .stopping = n->intake.timed_out,
         .supply_v = in->supply_v,

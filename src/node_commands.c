@@ -184,6 +184,7 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
     const bool taken = code == AGV_MSG_TWIST_CMD ? take_twist(n, f) : take_wheels(n, f);
     if (taken) {
         feed_watchdog(n);
+        n->intake.fresh = true; /* a sample for the reference generator */
     }
 }
 
@@ -211,6 +212,7 @@ static void handle_frame(agv_node_t *n, const agv_can_frame_t *f)
 
 void agv_node_take_frames(agv_node_t *n, const agv_node_input_t *in)
 {
+    n->intake.fresh = false;
     const uint8_t rx_count = in->rx_count < AGV_NODE_RX_MAX ? in->rx_count : AGV_NODE_RX_MAX;
     for (uint8_t k = 0; k < rx_count; k++) {
         handle_frame(n, &in->rx[k]);

@@ -28,7 +28,7 @@
 #include "agv/status_bits.h"
 #include "agv/wheels.h"
 
-#define AGV_CAN_PROTOCOL_VERSION 1u
+#define AGV_CAN_PROTOCOL_VERSION 2u /* 2: TWIST_CMD at 0.1 mm/s, 0.1 mrad/s */
 #define AGV_CAN_NODE_DEFAULT     1u
 #define AGV_CAN_NODE_MAX         7u
 #define AGV_E2E_WINDOW_DEFAULT   3u

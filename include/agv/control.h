@@ -7,8 +7,10 @@
  * Pipeline per tick:
  *   encoders -> wheel speeds W (observer)            [wheel_encoder]
  *   W -> measured twist (FK), slip residual, pose    [kinematics, odometry]
- *   command -> body twist (field-oriented if asked) -> saturation -> ramp
- *          -> wheel references (IK)                  [kinematics]
+ *   command samples -> interpolation over the command period
+ *          -> body twist (field-oriented if asked) -> saturation -> IK
+ *          -> acceleration, deceleration and jerk limits -> wheel references
+ *                                                    [reference, kinematics]
  *   references -> PID + feed-forward -> voltages     [speed_pid, motor_model]
  *   W, currents -> torques, body forces, margins     [estimator]
  */
@@ -23,6 +25,7 @@
 #include "agv/motor_model.h"
 #include "agv/odometry.h"
 #include "agv/params.h"
+#include "agv/reference.h"
 #include "agv/speed_ff.h"
 #include "agv/speed_pid.h"
 #include "agv/status_bits.h"
@@ -36,6 +39,14 @@ typedef enum {
     AGV_CMD_WHEELS = 3       /* direct per-wheel speeds */
 } agv_cmd_kind_t;
 
+/* The limiter's coordinates: four wheel speeds (a wheel command), or the
+ * twist path's (vx, vy, wz, slip), W = (1/r) A nu + n slip (every other
+ * kind, the stop included). */
+typedef enum {
+    AGV_REF_SPACE_WHEELS = 0,
+    AGV_REF_SPACE_TWIST = 1
+} agv_ref_space_t;
+
 /* limited_by bits (AGV_LIMIT_*, cf. moteus): agv/status_bits.h. */
 
 typedef struct {
@@ -47,8 +58,13 @@ typedef struct {
     agv_encoder_config_t encoder[AGV_WHEEL_COUNT];
     float motor_polarity[AGV_WHEEL_COUNT]; /* +1 or -1 (wiring) */
     agv_estimator_config_t estimator;
-    agv_accel_limits_t accel;         /* normal ramp */
-    agv_accel_limits_t stop_decel;    /* ramp used when stopping on timeout */
+    /* Reference generator limits (agv/reference.h): twists in the
+     * coordinates (vx, vy, wz, slip), wheel commands per wheel; the stop on
+     * a command timeout in the twist coordinates. */
+    agv_ref_limits_t twist_limits;
+    agv_ref_limits_t wheel_limits;
+    agv_ref_limits_t stop_limits;
+    bool cmd_smoothing;               /* interpolate samples (else take them at once) */
     float wheel_limit_rad_s;
     float current_limit_a;            /* 0: off */
     float max_duty;
@@ -59,8 +75,18 @@ typedef struct {
     agv_encoder_state_t encoder[AGV_WHEEL_COUNT];
     agv_pid_state_t pid[AGV_WHEEL_COUNT];
     agv_speed_ff_state_t speed_ff[AGV_WHEEL_COUNT]; /* reference models */
-    agv_twist_t twist_ref;                /* ramped body twist reference */
-    float wheel_cmd_ref[AGV_WHEEL_COUNT]; /* ramped direct wheel reference */
+    /* Reference generator: the interpolator in the command's space, and
+     * the limiter's state in its coordinates (ref_space): converted, never
+     * restarted, when the command kind changes. */
+    agv_cmd_interp_t interp;
+    agv_cmd_kind_t interp_kind;            /* the space interp works in */
+    bool interp_valid;                     /* false: restart it from ref_w */
+    agv_ref_space_t ref_space;
+    float ref_y[AGV_REF_DIM];              /* limited reference [rad/s | m/s, rad/s] */
+    float ref_rate_y[AGV_REF_DIM];         /* its rate [per s] */
+    float target_y[AGV_REF_DIM];           /* last tick's target */
+    bool target_valid;
+    float ref_w[AGV_WHEEL_COUNT];          /* wheel reference of ref_y [rad/s] */
     agv_odometry_t odom;
     bool enabled;                          /* outputs were enabled last tick */
 } agv_control_state_t;
@@ -69,8 +95,9 @@ typedef struct {
     agv_cmd_kind_t kind;
     agv_twist_t twist;                     /* for TWIST_BODY / TWIST_WORLD */
     float wheel_rad_s[AGV_WHEEL_COUNT];    /* for WHEELS */
+    bool cmd_new;                          /* a command sample arrived this tick */
     bool outputs_enabled;                  /* false: voltages 0, PIDs track */
-    bool stopping;                         /* ramp to zero at stop_decel */
+    bool stopping;                         /* ramp to zero at the stop limits */
     uint32_t encoder_counts[AGV_WHEEL_COUNT];
     float current_a[AGV_WHEEL_COUNT];
     float supply_v;
@@ -81,7 +108,7 @@ typedef struct {
     float duty[AGV_WHEEL_COUNT];           /* voltage / supply, in [-max_duty, max_duty] */
     float wheel_ref_rad_s[AGV_WHEEL_COUNT];
     float wheel_rad_s[AGV_WHEEL_COUNT];    /* measured */
-    agv_twist_t twist_ref;                 /* body frame, after saturation and ramp */
+    agv_twist_t twist_ref;                 /* body frame: FK of the wheel reference */
     agv_twist_t twist_meas;                /* body frame, FK of measured wheels */
     agv_pose_t pose;
     agv_wheel_torques_t torques;

@@ -67,6 +67,7 @@ typedef struct {
     agv_twist_t twist;
     float wheels[AGV_WHEEL_COUNT];
     uint32_t last_cmd_us;             /* time of the last valid, fresh command */
+    bool fresh;                       /* a motion command was taken this tick */
     bool timed_out;                   /* the watchdog expired since then */
     agv_node_rejects_t rejects;
     uint32_t last_reject_us;

@@ -81,13 +81,23 @@
     X(0x040B, ff_horizon_s,        F32, "s",       1e-4f, 0.1f,    0.002f,  0.002f,  AGV_PF_NONE, "dynamic feed-forward: deadbeat horizon (two model steps)") \
     /* limits */                                                                             \
     X(0x0501, wheel_limit_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 12.5f,   2.3f,    AGV_PF_LIVE, "wheel speed limit for kinematic saturation") \
-    X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "ramp limit on vx (0 = none)") \
-    X(0x0503, accel_y_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "ramp limit on vy (0 = none)") \
-    X(0x0504, accel_wz_rad_s2,     F32, "rad/s^2", 0.0f,  100.0f,  2.0f,    0.0f,    AGV_PF_LIVE, "ramp limit on wz (0 = none)") \
-    X(0x0505, stop_decel_m_s2,     F32, "m/s^2",   0.01f, 50.0f,   1.5f,    1.5f,    AGV_PF_LIVE, "deceleration to standstill on command timeout") \
+    X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "acceleration limit on vx while |vx| grows (0 = none)") \
+    X(0x0503, accel_y_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "acceleration limit on vy while |vy| grows (0 = none)") \
+    X(0x0504, accel_wz_rad_s2,     F32, "rad/s^2", 0.0f,  100.0f,  2.0f,    0.0f,    AGV_PF_LIVE, "acceleration limit on wz while |wz| grows (0 = none)") \
+    X(0x0505, stop_decel_m_s2,     F32, "m/s^2",   0.01f, 50.0f,   1.5f,    1.5f,    AGV_PF_LIVE, "deceleration to standstill on command timeout (vx, vy; per wheel / r)") \
     X(0x0506, stop_decel_rad_s2,   F32, "rad/s^2", 0.01f, 100.0f,  3.0f,    3.0f,    AGV_PF_LIVE, "yaw deceleration on command timeout") \
     X(0x0507, current_limit_a,     F32, "A",       0.0f,  500.0f,  60.0f,   0.0f,    AGV_PF_LIVE, "model-based current limit per motor (0 = off)") \
     X(0x0508, max_duty,            F32, "1",       0.1f,  1.0f,    1.0f,    1.0f,    AGV_PF_LIVE, "largest PWM duty magnitude") \
+    X(0x0509, decel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.5f,    0.0f,    AGV_PF_LIVE, "deceleration limit on vx while |vx| falls (0 = none)") \
+    X(0x050A, decel_y_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.5f,    0.0f,    AGV_PF_LIVE, "deceleration limit on vy while |vy| falls (0 = none)") \
+    X(0x050B, decel_wz_rad_s2,     F32, "rad/s^2", 0.0f,  100.0f,  3.0f,    0.0f,    AGV_PF_LIVE, "deceleration limit on wz while |wz| falls (0 = none)") \
+    X(0x050C, jerk_x_m_s3,         F32, "m/s^3",   0.0f,  1000.0f, 5.0f,    0.0f,    AGV_PF_LIVE, "jerk limit on vx (0 = none)") \
+    X(0x050D, jerk_y_m_s3,         F32, "m/s^3",   0.0f,  1000.0f, 5.0f,    0.0f,    AGV_PF_LIVE, "jerk limit on vy (0 = none)") \
+    X(0x050E, jerk_wz_rad_s3,      F32, "rad/s^3", 0.0f,  2000.0f, 10.0f,   0.0f,    AGV_PF_LIVE, "jerk limit on wz (0 = none)") \
+    X(0x050F, wheel_accel_rad_s2,  F32, "rad/s^2", 0.0f,  1000.0f, 13.0f,   0.0f,    AGV_PF_LIVE, "WHEEL_CMD: acceleration limit per wheel while |W| grows (0 = none)") \
+    X(0x0510, wheel_decel_rad_s2,  F32, "rad/s^2", 0.0f,  1000.0f, 20.0f,   0.0f,    AGV_PF_LIVE, "WHEEL_CMD: deceleration limit per wheel while |W| falls (0 = none)") \
+    X(0x0511, wheel_jerk_rad_s3,   F32, "rad/s^3", 0.0f,  20000.0f, 65.0f,  0.0f,    AGV_PF_LIVE, "WHEEL_CMD: jerk limit per wheel (0 = none)") \
+    X(0x0512, cmd_smoothing,       BOOL, "bool",   0.0f,  1.0f,    1.0f,    0.0f,    AGV_PF_LIVE, "interpolate command samples over the measured command period") \
     /* estimator */                                                                          \
     X(0x0601, est_variant,         ENUM, "enum",   0.0f,  1.0f,    1.0f,    0.0f,    AGV_PF_LIVE, "0 paper Eq 4-8 as printed, 1 physical") \
     X(0x0602, est_sign_speed_rad_s, F32, "rad/s",  1e-4f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "smooth-sign speed scale (physical)") \

@@ -7,12 +7,24 @@
 #include "board/sim_board.h"
 
 void sim_commander_init(sim_commander_t *c, uint8_t node_id, const sim_scenario_t *scenario,
-                        double first_s)
+                        double first_s, double rate_hz, double jitter, uint64_t seed)
 {
     memset(c, 0, sizeof *c);
     c->node_id = node_id;
     c->scenario = *scenario;
     c->next_cmd_s = first_s;
+    c->period_s = 1.0 / rate_hz;
+    c->jitter = jitter;
+    sim_rng_seed(&c->rng, seed);
+}
+
+/* The next period: nominal, or jittered uniformly by +-jitter. */
+static double next_period(sim_commander_t *c)
+{
+    if (c->jitter <= 0.0) {
+        return c->period_s;
+    }
+    return c->period_s * (1.0 + c->jitter * (2.0 * sim_rng_uniform(&c->rng) - 1.0));
 }
 
 static void send_mode(sim_commander_t *c, agv_can_mode_t mode)
@@ -40,13 +52,14 @@ void sim_commander_tick(sim_commander_t *c, double t_s)
     if (c->finished || t_s < c->next_cmd_s - 1e-9) {
         return;
     }
-    c->next_cmd_s += SIM_COMMAND_PERIOD_S;
     if (!c->enabled_sent) {
         send_mode(c, AGV_CAN_MODE_ENABLE);
         c->enabled_sent = true;
-        c->scenario_start_s = t_s + SIM_COMMAND_PERIOD_S;
+        c->scenario_start_s = t_s + c->period_s;
+        c->next_cmd_s += c->period_s;
         return;
     }
+    c->next_cmd_s += next_period(c);
     const double ts = t_s - c->scenario_start_s;
     if (ts > sim_scenario_duration(&c->scenario)) {
         send_twist(c, 0.0, 0.0, 0.0, false);

@@ -92,6 +92,11 @@ static int board_config(const sim_options_t *o, sim_fault_schedule_t *faults,
     agv_params_load_preset(&params, o->preset == SIM_PRESET_PAPER ? AGV_PRESET_PAPER
                                                                     : AGV_PRESET_DEFAULT);
     params.node_id = (float)o->node_id;
+    for (int k = 0; k < o->set_count; k++) {
+        if (sim_options_apply_set(&params, o->set[k]) != 0) {
+            return 2;
+        }
+    }
     const int len = agv_param_store_encode(&params, 1u, image, sizeof image);
     if (len > 0) {
         cfg->nv_initial = image;
@@ -133,7 +138,8 @@ int main(int argc, char **argv)
             fprintf(stderr, "agv_sim: bad --scenario '%s': %s\n", opt.scenario_spec, why);
             return 2;
         }
-        sim_commander_init(&run.commander, opt.node_id, &scenario, FIRST_COMMAND_S);
+        sim_commander_init(&run.commander, opt.node_id, &scenario, FIRST_COMMAND_S,
+                           opt.cmd_rate_hz, opt.cmd_jitter, opt.seed ^ 0xC0DEull);
         run.commanding = true;
         if (opt.duration_s < 0.0) {
             opt.duration_s = sim_scenario_duration(&scenario) + 1.0;

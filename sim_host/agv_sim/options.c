@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "agv/can_protocol.h"
+#include "agv_sim/commander.h"
 
 void sim_options_usage(FILE *out)
 {
@@ -27,7 +28,10 @@ void sim_options_usage(FILE *out)
           "  --jack-stand        wheels off the ground\n"
           "  --current-noise A   sigma of the current measurement noise\n"
           "  --mismatch K=F      scale a plant parameter: R, L, Kt, Ke, J, b, mass, mu\n"
+          "  --set NAME=VALUE    a controller parameter in the stored image (repeatable)\n"
           "  --seed N            noise seed\n"
+          "  --cmd-rate HZ       the in-process commander's TWIST_CMD rate (1..1000, default 50)\n"
+          "  --cmd-jitter F      each command period scaled by 1 +- F, uniform (0..0.9)\n"
           "  --dump-params --json  print the parameter table and the plant constants of\n"
           "                      the preset as JSON, then exit\n"
           "  --fault SPEC        inject a fault (repeatable); SPEC is\n"
@@ -112,8 +116,24 @@ static int take_option(int opt, const char *arg, sim_options_t *o, sim_fault_sch
         }
         o->mismatch[o->mismatch_count++] = arg;
         return 0;
+    case 'P':
+        if (o->set_count >= SIM_OPTIONS_SET_MAX) {
+            return usage_error("at most 32 --set options (%s)", arg);
+        }
+        o->set[o->set_count++] = arg;
+        return 0;
     case 'S':
         return parse_seed(arg, &o->seed) ? 0 : usage_error("--seed: '%s' is not a number", arg);
+    case 'R':
+        if (!parse_number(arg, 1.0, 1000.0, &o->cmd_rate_hz)) {
+            return usage_error("--cmd-rate: '%s' is not a rate in Hz (1 .. 1000)", arg);
+        }
+        return 0;
+    case 'T':
+        if (!parse_number(arg, 0.0, 0.9, &o->cmd_jitter)) {
+            return usage_error("--cmd-jitter: '%s' is not a fraction (0 .. 0.9)", arg);
+        }
+        return 0;
     case 'f':
         if (sim_faults_add(faults, arg, why, sizeof why) != 0) {
             fprintf(stderr, "agv_sim: bad --fault '%s': %s\n", arg, why);
@@ -137,11 +157,14 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
         {"mismatch", required_argument, NULL, 'm'}, {"seed", required_argument, NULL, 'S'},
         {"fault", required_argument, NULL, 'f'},    {"help", no_argument, NULL, 'h'},
         {"dump-params", no_argument, NULL, 'D'},    {"json", no_argument, NULL, 'J'},
+        {"cmd-rate", required_argument, NULL, 'R'}, {"cmd-jitter", required_argument, NULL, 'T'},
+        {"set", required_argument, NULL, 'P'},
         {NULL, 0, NULL, 0}};
     memset(o, 0, sizeof *o);
     o->duration_s = -1.0;
     o->node_id = AGV_CAN_NODE_DEFAULT;
     o->seed = 1;
+    o->cmd_rate_hz = SIM_COMMAND_RATE_HZ;
     sim_faults_init(faults, 0);
     bool json = false;
     int opt;
@@ -203,6 +226,31 @@ int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec)
             return -EINVAL;
         }
         *field *= f;
+    }
+    return 0;
+}
+
+int sim_options_apply_set(agv_params_t *p, const char *spec)
+{
+    char name[48];
+    const char *eq = strchr(spec, '=');
+    char *end = NULL;
+    const double v = eq != NULL ? strtod(eq + 1, &end) : 0.0;
+    if (eq == NULL || (size_t)(eq - spec) >= sizeof name || end == eq + 1 || *end != '\0') {
+        fprintf(stderr, "agv_sim: --set '%s' is not NAME=VALUE\n", spec);
+        return -EINVAL;
+    }
+    memcpy(name, spec, (size_t)(eq - spec));
+    name[eq - spec] = '\0';
+    const agv_param_desc_t *d = agv_param_find_name(name);
+    if (d == NULL) {
+        fprintf(stderr, "agv_sim: --set: no parameter '%s' (agvctl params lists them)\n", name);
+        return -EINVAL;
+    }
+    if (agv_param_set(p, d->id, (float)v, false) != AGV_PARAM_OK) {
+        fprintf(stderr, "agv_sim: --set %s=%g: refused (range %g .. %g)\n", name, v,
+                (double)d->min, (double)d->max);
+        return -EINVAL;
     }
     return 0;
 }

@@ -8,10 +8,12 @@
 #include <stdint.h>
 #include <stdio.h>
 
+#include "agv/params.h"
 #include "faults/faults.h"
 #include "plant/plant.h"
 
 #define SIM_OPTIONS_MISMATCH_MAX 8
+#define SIM_OPTIONS_SET_MAX 32
 
 typedef struct {
     sim_plant_preset_t preset;   /* controller parameters and plant */
@@ -27,7 +29,11 @@ typedef struct {
     uint64_t seed;
     const char *mismatch[SIM_OPTIONS_MISMATCH_MAX];
     int mismatch_count;
+    const char *set[SIM_OPTIONS_SET_MAX];  /* --set NAME=VALUE: stored parameters */
+    int set_count;
     bool dump_params;            /* --dump-params --json */
+    double cmd_rate_hz;          /* the commander's rate */
+    double cmd_jitter;           /* its period jitter, fraction */
 } sim_options_t;
 
 /* Parses argv into *o and the --fault specs into *faults (initialised
@@ -36,6 +42,10 @@ typedef struct {
 int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedule_t *faults);
 
 void sim_options_usage(FILE *out);
+
+/* --set NAME=VALUE: writes parameter NAME of the stored image with the
+ * firmware's own checks. Returns 0 or -EINVAL (message printed). */
+int sim_options_apply_set(agv_params_t *p, const char *spec);
 
 /* --mismatch K=F: scales plant parameter K (R, L, Kt, Ke, J, b of every
  * motor; mass; mu) by F > 0. Returns 0 or -EINVAL. */

@@ -39,8 +39,8 @@ OURS = ["--set", "pid_feedforward=3", "--set", "pid_ki=200",
 # The default preset's loop, pinned so the comparison stays valid if the preset changes.
 STATIC = ["--set", "pid_feedforward=2", "--set", "pid_ki=40",
           "--set", "enc_observer_bw_rad_s=150"]
-JACK = ["--set", "accel_x_m_s2=0", "--set", "accel_y_m_s2=0",
-        "--set", "current_limit_a=0"]
+JACK = ["--set", "wheel_accel_rad_s2=0", "--set", "wheel_decel_rad_s2=0",
+        "--set", "wheel_jerk_rad_s3=0", "--set", "current_limit_a=0"]
 
 
 class Harness:

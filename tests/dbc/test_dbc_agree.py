@@ -245,11 +245,11 @@ class Suite:
     def test_cli_examples(self):
         """The worked example of docs/can-protocol.md, through argv."""
         rc, out, _ = self.cli.run("encode", "TWIST_CMD", "vx=0.5", "counter=1")
-        assert rc == 0 and out == "0F1#F401000000000128", out
-        assert crc8_j1850([0xF1, 0x00, 0xF4, 0x01, 0, 0, 0, 0, 0x01]) == 0x28
-        rc, out, _ = self.cli.run("decode", "0F1#F401000000000128")
-        assert out == "TWIST_CMD node=1 vx=0.5 vy=0 wz=0 counter=1 frame=0 crc=40", out
-        rc, out, _ = self.cli.run("decode", "0F1#F4010000000001")  # dlc 7
+        assert rc == 0 and out == "0F1#8813000000000103", out
+        assert crc8_j1850([0xF1, 0x00, 0x88, 0x13, 0, 0, 0, 0, 0x01]) == 0x03
+        rc, out, _ = self.cli.run("decode", "0F1#8813000000000103")
+        assert out == "TWIST_CMD node=1 vx=0.5 vy=0 wz=0 counter=1 frame=0 crc=3", out
+        rc, out, _ = self.cli.run("decode", "0F1#88130000000001")  # dlc 7
         assert rc == 1 and out == "error EBADMSG", out
         rc, out, err = self.cli.run("encode", "node=2", "BODY_TWIST", "vx=99")
         assert out == "5F2#FF7F000000000000" and "BODY_TWIST.vx saturated" in err, (out, err)

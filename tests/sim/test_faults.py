@@ -88,14 +88,18 @@ def test_estop_input_latches():
 
 
 def test_bus_off_stops_then_recovers():
-    d = run("bus-off@3+0.5")
+    d = run("bus-off@3+0.8")
     assert int(np.bitwise_or.reduce(d["faults"].astype(int))) == 0, "bus-off must not latch a fault"
-    # Deaf while bus-off: the watchdog (100 ms) ramps the base to standstill
-    # (1.5 m/s^2). Telemetry cannot leave either, so judge by the plant.
-    stopped = (d["t"] > 3.4) & (d["t"] < 3.5)
+    # Deaf while bus-off: the watchdog (100 ms) brakes the base to standstill
+    # at the stop deceleration (1.5 m/s^2) under the jerk limit (5 m/s^3).
+    # From 0.3 m/s the peak deceleration sqrt(0.3 * 5) = 1.22 m/s^2 stays
+    # below 1.5, so the stop is a jerk triangle of 2 sqrt(0.3 / 5) = 0.49 s.
+    # Telemetry cannot leave either, so judge by the plant.
+    t_stop = 3.0 + 0.1 + 2.0 * np.sqrt(0.3 / 5.0)
+    stopped = (d["t"] > t_stop + 0.05) & (d["t"] < 3.8)
     assert np.abs(d["vx_true"][stopped]).max() < 0.02, "base still moving during bus-off"
     # Recovery after 100 ms retries; the next TWIST_CMD resumes the motion.
-    after = (d["t"] > 4.5) & (d["t"] < 6.0)
+    after = (d["t"] > 5.0) & (d["t"] < 6.0)
     assert np.all(d["state"][after] == ENABLED)
     assert np.all((d["warnings"][after].astype(int) & W_BUS_OFF_SEEN) != 0), "BUS_OFF_SEEN missing"
     assert np.abs(d["vx_true"][after] - 0.3).max() < 0.01, "did not resume after recovery"
@@ -147,17 +151,18 @@ def test_corrupted_frames_are_rejected_not_applied():
     # The command is constant, so losing frames can only hold it or, after
     # 100 ms without a valid one, ramp the base down (watchdog), which lowers
     # every wheel's speed. A corrupted twist (another vx, vy or wz) would
-    # raise some wheel above the clean run.
+    # raise some wheel above the clean run's largest speed. (Compared with
+    # the largest, not sample by sample: a lost last frame shifts the final
+    # stop in time, which is not a corrupted command.)
     spec = "step:vx=0.3,vy=0.1,wz=0.2,t0=0.5,duration=8"
     clean = run(scenario=spec)
     d = run("can-corrupt:0.3@1", scenario=spec)
     moving = d["state"] == ENABLED
     assert moving.sum() > 700, "not enabled for the run (%d rows)" % moving.sum()
     assert int(np.bitwise_or.reduce(d["faults"].astype(int))) == 0
-    n = min(len(d), len(clean))
-    m = moving[:n]
+    m = moving
     for i in range(1, 5):
-        excess = (np.abs(d["w_ref%d" % i][:n]) - np.abs(clean["w_ref%d" % i][:n]))[m].max()
+        excess = np.abs(d["w_ref%d" % i])[m].max() - np.abs(clean["w_ref%d" % i]).max()
         # 0.005 rad/s: telemetry resolution (0.001) plus the observer's noise
         assert excess < 0.005, "W%d above the clean run by %.3f rad/s: a corrupted command " \
             "was applied" % (i, excess)

@@ -23,8 +23,9 @@ static void ours(opts_t *o)
  * current limit (the default 60 A limit is for normal operation). */
 static void jack_step(opts_t *o)
 {
-    (void)add_override(o, "accel_x_m_s2", 0.0f);
-    (void)add_override(o, "accel_y_m_s2", 0.0f);
+    (void)add_override(o, "wheel_accel_rad_s2", 0.0f);
+    (void)add_override(o, "wheel_decel_rad_s2", 0.0f);
+    (void)add_override(o, "wheel_jerk_rad_s3", 0.0f);
     (void)add_override(o, "current_limit_a", 0.0f);
 }
 

@@ -59,6 +59,7 @@ static int simulate_step(const opts_t *o, const agv_control_config_t *cfg, sim_p
     agv_control_input_t in;
     memset(&in, 0, sizeof in);
     in.kind = AGV_CMD_WHEELS;
+    in.cmd_new = true; /* a fresh command every tick: the loop's own step response */
     in.outputs_enabled = true;
     agv_control_output_t out;
     double v_sum_sq = 0.0;
@@ -320,7 +321,8 @@ int run_turning(const opts_t *o, summary_t *s, const char *spec)
     const int decim = (int)fmax(1.0, floor(0.001 / dt + 0.5)); /* trace every 1 ms */
     for (long k = 0; k < n_ticks; k++) {
         const double t = (double)k * dt;
-        if (k % cmd_every == 0) {
+        in.cmd_new = k % cmd_every == 0;
+        if (in.cmd_new) {
             double vx, vy, wz;
             bool world;
             sim_scenario_twist(&sc, t, &vx, &vy, &wz, &world);

@@ -406,18 +406,19 @@ static const vector_t k_vectors[] = {
     { AGV_MSG_MODE_CMD, { .mode = { AGV_CAN_MODE_ENABLE, 5 } }, 0x071, 3, { 0x01, 0x05, 0x1A } },
     /* mode 2, counter 15 */
     { AGV_MSG_MODE_CMD, { .mode = { AGV_CAN_MODE_ESTOP, 15 } }, 0x071, 3, { 0x02, 0x0F, 0x1C } },
-    /* vx 500 = 0x01F4, vy -250 = 0xFF06, wz 1000 = 0x03E8, byte 6 = counter 7 | frame 1 << 4 */
+    /* 0.1 mm/s, 0.1 mrad/s (protocol 2): vx 5000 = 0x1388, vy -2500 = 0xF63C,
+     * wz 10000 = 0x2710, byte 6 = counter 7 | frame 1 << 4 */
     { AGV_MSG_TWIST_CMD,
       { .twist = { 0.5f, -0.25f, 1.0f, 7, true } },
       0x0F1,
       8,
-      { 0xF4, 0x01, 0x06, 0xFF, 0xE8, 0x03, 0x17, 0x24 } },
+      { 0x88, 0x13, 0x3C, 0xF6, 0x10, 0x27, 0x17, 0x5E } },
     /* the worked example of docs/can-protocol.md */
     { AGV_MSG_TWIST_CMD,
       { .twist = { 0.5f, 0.0f, 0.0f, 1, false } },
       0x0F1,
       8,
-      { 0xF4, 0x01, 0x00, 0x00, 0x00, 0x00, 0x01, 0x28 } },
+      { 0x88, 0x13, 0x00, 0x00, 0x00, 0x00, 0x01, 0x03 } },
     /* 13-bit raw 200, -200 = 0x1F38, 4095, -4096 = 0x1000, counter 3 at bit 52:
      * word = 0xC8 | 0x1F38 << 13 | 0xFFF << 26 | 0x1000 << 39 | 3 << 52
      *      = 0x0038'003F'FFE7'00C8 */
@@ -956,8 +957,8 @@ static void test_e2e_crc_definition(void **state)
         assert_int_equal(agv_e2e_crc(id, payload, 0, 0), crc8_by_division(buf, 2));
     }
     const uint8_t *p = k_vectors[3].bytes;
-    assert_int_equal(agv_e2e_crc(0x0F1, p, 8, 7), 0x28);
-    assert_int_not_equal(agv_e2e_crc(0x0F2, p, 8, 7), 0x28);
+    assert_int_equal(agv_e2e_crc(0x0F1, p, 8, 7), 0x03);
+    assert_int_not_equal(agv_e2e_crc(0x0F2, p, 8, 7), 0x03);
 }
 
 /* ---- E2E receiver -------------------------------------------------------------- */

@@ -128,6 +128,7 @@ static void rig_load(rig_t *r, agv_preset_t preset)
 {
     memset(r, 0, sizeof *r);
     agv_params_load_preset(&r->p, preset);
+    test_pin_plain_ramp(&r->p); /* the generator's own rules: below */
 }
 
 /* Applies r->p: config, reset, plant with the same motor numbers. */
@@ -171,6 +172,7 @@ static void rig_tick(rig_t *r)
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         r->in.current_a[k] = (float)r->plant.i[k];
     }
+    r->in.cmd_new = true; /* the command is a fresh sample every tick */
     agv_control_step(&r->s, &r->cfg, &r->in, &r->out);
     double v_term[AGV_WHEEL_COUNT];
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {

@@ -61,13 +61,24 @@ typedef struct {
 
 static fx_t g;
 
-static void fx_init_with(const agv_params_t *p, bool from_storage, uint16_t boot_warnings,
-                         int can_rc)
+static void fx_start(const agv_params_t *p, bool from_storage, uint16_t boot_warnings,
+                     int can_rc)
 {
     memset(&g, 0, sizeof g);
     agv_node_init(&g.node, p, from_storage, AGV_PRESET_DEFAULT, boot_warnings, can_rc);
     g.in.supply_v = 24.0f;
     g.rad_per_count = 2.0 * M_PI / ((double)p->enc_counts_per_rev * (double)p->gear_ratio);
+}
+
+/* The node's rules on a plain vector ramp (test_support.h); the reference
+ * generator between command and speed loops is tested in test_reference.c
+ * and test_control.c. */
+static void fx_init_with(const agv_params_t *p, bool from_storage, uint16_t boot_warnings,
+                         int can_rc)
+{
+    agv_params_t pinned = *p;
+    test_pin_plain_ramp(&pinned);
+    fx_start(&pinned, from_storage, boot_warnings, can_rc);
 }
 
 static void fx_init(void)
@@ -947,7 +958,9 @@ static void test_wheel_cmd_and_clamp(void **state)
 static void test_param_read_every_entry(void **state)
 {
     (void)state;
-    fx_init();
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    fx_start(&p, true, 0u, 0); /* the defaults as they are */
     step();
     for (size_t i = 0; i < agv_param_count(); i++) {
         const agv_param_desc_t *d = agv_param_desc_at(i);
@@ -1231,7 +1244,7 @@ static void test_heartbeat_counter_and_content(void **state)
         hb = next_heartbeat();
         assert_int_equal(hb->counter, (uint8_t)((prev + 1u) & 0x0Fu));
         assert_int_equal(hb->state, g.node.state);
-        assert_int_equal(hb->protocol_version, 1);
+        assert_int_equal(hb->protocol_version, 2); /* TWIST_CMD at 0.1 mm/s */
         prev = hb->counter;
     }
 }

@@ -429,7 +429,8 @@ static void test_control_first_output(void **state)
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
     p.pid_feedforward = (float)AGV_FF_MODEL_DYNAMIC;
-    p.accel_x_m_s2 = 0.0f;
+    test_pin_plain_ramp(&p); /* a true step: taken at once, */
+    p.accel_x_m_s2 = 0.0f;   /* no ramp on vx */
     p.current_limit_a = 0.0f;
     agv_control_config_t cfg;
     assert_int_equal(agv_control_config_from_params(&cfg, &p), 0);
@@ -438,6 +439,7 @@ static void test_control_first_output(void **state)
     agv_control_input_t in;
     memset(&in, 0, sizeof in);
     in.kind = AGV_CMD_TWIST_BODY;
+    in.cmd_new = true;
     in.twist.vx_m_s = 0.3f;
     in.outputs_enabled = true;
     in.supply_v = 24.0f;

@@ -114,13 +114,13 @@ now_ms() { date +%s%3N; }
 # 0. the independent CRC reproduces the CRC-8/SAE-J1850 check value
 if [ "$(e2e_check selftest)" = ok ]; then ok "python CRC-8/SAE-J1850 check value 0x4B"; else bad "python CRC self-test"; fi
 
-# 1. twist 0.5 0 0: one TWIST_CMD for node 1, id 0x0F1, vx = 500 (0x01F4)
+# 1. twist 0.5 0 0: one TWIST_CMD for node 1, id 0x0F1, vx = 5000 (0x1388)
 dump_start t1 || exit 1
 t_before=$(now_ms)
 run t1 "$agvctl" --iface "$iface" twist 0.5 0 0
 t_after=$(now_ms)
 dump_stop >t1.frames
-if [ $rc = 0 ] && [ "$(wc -l <t1.frames)" = 1 ] && grep -Eq '^0F1#F401000000000[0-9A-F][0-9A-F]{2}$' t1.frames &&
+if [ $rc = 0 ] && [ "$(wc -l <t1.frames)" = 1 ] && grep -Eq '^0F1#8813000000000[0-9A-F][0-9A-F]{2}$' t1.frames &&
     [ "$(e2e_check "$(cat t1.frames)")" = ok ]; then
     ok "twist 0.5 0 0 -> exactly one frame $(cat t1.frames) (counter nibble, CRC verified)"
 else
@@ -148,9 +148,9 @@ rc_b=$rc
 dump_stop >t2.frames
 f1=$(sed -n 1p t2.frames)
 f2=$(sed -n 2p t2.frames)
-# vx -500 = 0xFE0C, vy 250 = 0x00FA, wz -1000 = 0xFC18; byte 6: counter | frame << 4
+# vx -5000 = 0xEC78, vy 2500 = 0x09C4, wz -10000 = 0xD8F0; byte 6: counter | frame << 4
 if [ $rc_a = 0 ] && [ $rc_b = 0 ] && [ "$(wc -l <t2.frames)" = 2 ] &&
-    [[ $f1 =~ ^0F1#0CFEFA0018FC03[0-9A-F]{2}$ ]] && [[ $f2 =~ ^0F1#F401000000001F[0-9A-F]{2}$ ]] &&
+    [[ $f1 =~ ^0F1#78ECC409F0D803[0-9A-F]{2}$ ]] && [[ $f2 =~ ^0F1#8813000000001F[0-9A-F]{2}$ ]] &&
     [ "$(e2e_check "$f1")" = ok ] && [ "$(e2e_check "$f2")" = ok ]; then
     ok "--counter 3 twist -0.5 0.25 -1 -> $f1; --world --counter 15 -> $f2"
 else
@@ -212,7 +212,7 @@ while read -r fr; do
     c=$((16#${fr:17:1}))
     if [ -n "$prev" ] && [ $(((c - prev + 16) % 16)) != 1 ]; then good=0; fi
     prev=$c
-    if [ $i -lt 11 ]; then [[ $fr =~ ^0F1#C800000000000 ]] || good=0; else [[ $fr =~ ^0F1#000000000000 ]] || good=0; fi
+    if [ $i -lt 11 ]; then [[ $fr =~ ^0F1#D007000000000 ]] || good=0; else [[ $fr =~ ^0F1#000000000000 ]] || good=0; fi
 done <t6.frames
 if [ $rc = 0 ] && [ $good = 1 ]; then
     ok "twist --rate 50 --duration 0.2: 10 x vx=0.2 then zero twist, counters +1, CRCs ok"
@@ -229,7 +229,7 @@ last=$(tail -n 1 t7.frames)
 ntw=$(grep -c '^0F1#' t7.frames)
 if [ $rc = 0 ] && [[ $first =~ ^071#01 ]] && [[ $last =~ ^071#00 ]] && [ "$ntw" = 11 ] &&
     [ "$(e2e_check "$first")" = ok ] && [ "$(e2e_check "$last")" = ok ] &&
-    [[ $(sed -n 2p t7.frames) =~ ^0F1#640000000000 ]] && [[ $(sed -n 12p t7.frames) =~ ^0F1#000000000000 ]] &&
+    [[ $(sed -n 2p t7.frames) =~ ^0F1#E80300000000 ]] && [[ $(sed -n 12p t7.frames) =~ ^0F1#000000000000 ]] &&
     grep -q 'no HEARTBEAT' t7.out; then
     ok "drive step:vx=0.1,duration=0.2: enable, 10 twists + zero, disable; summary notes no heartbeat"
 else

@@ -218,7 +218,7 @@ def check(fn):
 def heartbeat_and_idle(h, fw):
     h.wait_for(lambda: h.state() == STATE_IDLE, 3.0, "HEARTBEAT state IDLE")
     hb = h.get("HEARTBEAT")
-    assert int(hb["protocol_version"]) == 1, hb
+    assert int(hb["protocol_version"]) == 2, hb
     t0 = time.monotonic()
     time.sleep(1.0)
     n = len(h.history_of("HEARTBEAT", t0))

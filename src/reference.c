@@ -1,0 +1,290 @@
+/* The reference generator: command interpolation and limits (agv/reference.h). */
+#include "agv/reference.h"
+
+#include <float.h>
+#include <math.h>
+#include <string.h>
+
+#include "agv/inline_util.h"
+
+#define PERIOD_EMA_WEIGHT 0.125f  /* the mean of about the last 8 intervals */
+#define LOST_FRAME_RATIO 1.6f     /* an interval this much longer: lost frames */
+#define PERIOD_MAX_TICKS 60000.0f /* longer silences are the watchdog's business */
+#define NO_LIMIT FLT_MAX
+/* "On the target" to rounding: an absolute floor plus 10 ppm of the value. */
+#define TRACK_TOL(v) (1e-6f + 1e-5f * fabsf(v))
+
+/* ---- interpolator ----------------------------------------------------------- */
+
+void agv_cmd_interp_reset(agv_cmd_interp_t *ip, const float *value, uint8_t dim,
+                          float period_hint_ticks)
+{
+    memset(ip, 0, sizeof *ip);
+    ip->dim = dim <= AGV_REF_DIM ? dim : AGV_REF_DIM;
+    for (uint8_t k = 0; k < ip->dim; k++) {
+        ip->value[k] = value[k];
+        ip->target[k] = value[k];
+    }
+    ip->period_ticks = agv_fmaxf(1.0f, period_hint_ticks);
+}
+
+/* The running mean of the arrival interval; a gap of about n periods is n
+ * intervals of which n - 1 frames were lost. */
+static void update_period(agv_cmd_interp_t *ip)
+{
+    float interval = (float)ip->since_sample;
+    if (!ip->has_sample || !(interval >= 1.0f)) {
+        return; /* first sample, or a second one in the same tick */
+    }
+    const float periods = interval / ip->period_ticks;
+    if (ip->period_known && periods > LOST_FRAME_RATIO) {
+        interval /= agv_floorf(periods + 0.5f);
+    }
+    /* The first interval replaces the hint; later ones are averaged. */
+    ip->period_ticks += (ip->period_known ? PERIOD_EMA_WEIGHT : 1.0f) * (interval - ip->period_ticks);
+    ip->period_known = true;
+    ip->period_ticks = agv_fminf(agv_fmaxf(ip->period_ticks, 1.0f), PERIOD_MAX_TICKS);
+}
+
+void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
+{
+    update_period(ip);
+    const float n = agv_floorf(ip->period_ticks + 0.5f);
+    const uint16_t ticks = (uint16_t)agv_fmaxf(1.0f, n);
+    for (uint8_t k = 0; k < ip->dim; k++) {
+        ip->target[k] = sample[k];
+        ip->slope[k] = (sample[k] - ip->value[k]) / (float)ticks;
+    }
+    ip->ticks_left = ticks;
+    ip->extra_left = (uint16_t)(ticks / 2u);
+    ip->since_sample = 0;
+    ip->has_sample = true;
+}
+
+void agv_cmd_interp_hold(agv_cmd_interp_t *ip, const float *sample)
+{
+    update_period(ip);
+    for (uint8_t k = 0; k < ip->dim; k++) {
+        ip->target[k] = sample[k];
+        ip->value[k] = sample[k];
+        ip->slope[k] = 0.0f;
+    }
+    ip->ticks_left = 0;
+    ip->extra_left = 0;
+    ip->since_sample = 0;
+    ip->has_sample = true;
+}
+
+/* Past the end of the segment: the slope goes on for a while (a late or
+ * lost sample), but a coordinate never passes through zero: stopping is
+ * never extrapolated into a reversal. */
+static void extrapolate(agv_cmd_interp_t *ip)
+{
+    for (uint8_t k = 0; k < ip->dim; k++) {
+        const float next = ip->value[k] + ip->slope[k];
+        if (ip->target[k] == 0.0f || next * ip->target[k] < 0.0f) {
+            ip->value[k] = ip->target[k] == 0.0f ? ip->value[k] : 0.0f;
+            ip->slope[k] = 0.0f;
+        } else {
+            ip->value[k] = next;
+        }
+    }
+}
+
+void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
+{
+    if (ip->since_sample < UINT32_MAX) {
+        ip->since_sample++;
+    }
+    if (ip->ticks_left > 0u) {
+        ip->ticks_left--;
+        for (uint8_t k = 0; k < ip->dim; k++) {
+            /* The segment ends exactly on the sample, whatever the rounding. */
+            ip->value[k] = ip->ticks_left == 0u ? ip->target[k] : ip->value[k] + ip->slope[k];
+        }
+    } else if (ip->extra_left > 0u) {
+        ip->extra_left--;
+        extrapolate(ip);
+    } else {
+        memset(ip->slope, 0, sizeof ip->slope);
+    }
+}
+
+/* ---- limiter ------------------------------------------------------------------- */
+
+/* The limit on a rate of the given sign at value v: acceleration while |v|
+ * grows (or from rest), deceleration while it falls. */
+static float rate_limit(const agv_ref_limits_t *lim, uint8_t k, float v, float rate)
+{
+    const bool grows = v == 0.0f || (v > 0.0f) == (rate > 0.0f);
+    const float l = grows ? lim->accel[k] : lim->decel[k];
+    return l > 0.0f ? l : NO_LIMIT;
+}
+
+static bool all_finite(const float *x, uint8_t dim)
+{
+    bool ok = true;
+    for (uint8_t k = 0; k < dim; k++) {
+        ok = ok && isfinite(x[k]);
+    }
+    return ok;
+}
+
+/* Without jerk limits: the change r - y, scaled as a whole. */
+static bool rate_limited_step(float *y, float *a, const float *r, uint8_t dim,
+                              const agv_ref_limits_t *lim, float dt)
+{
+    float scale = 1.0f;
+    for (uint8_t k = 0; k < dim; k++) {
+        const float d = r[k] - y[k];
+        const float step = rate_limit(lim, k, y[k], d) * dt;
+        /* A rest beyond the step by rounding noise only (1e-4 of the step or
+         * 64 ulp of the target) is completed now: a whole number of steps is
+         * not followed by an ulp-sized extra one. */
+        const float noise = agv_fmaxf(1e-4f * step, 64.0f * FLT_EPSILON * fabsf(r[k]));
+        if (fabsf(d) > step + noise) {
+            scale = agv_fminf(scale, step / fabsf(d));
+        }
+    }
+    for (uint8_t k = 0; k < dim; k++) {
+        const float next = scale < 1.0f ? y[k] + (r[k] - y[k]) * scale : r[k];
+        a[k] = (next - y[k]) / dt;
+        y[k] = next;
+    }
+    return scale < 1.0f;
+}
+
+/* The closing gain along the error e = r - y: the rate that the binding
+ * coordinate's acceleration limit allows, and the discrete braking curve
+ * a = sqrt(2 J |e| + (J dt / 2)^2) - J dt / 2 of its jerk limit, both as a
+ * fraction of e per second (unit-free, so the direction of e is kept). */
+static float closing_gain(const float *y, const float *e, uint8_t dim,
+                          const agv_ref_limits_t *lim, float dt)
+{
+    float by_rate = 1.0f / dt; /* at most the whole error in one tick */
+    float mu = NO_LIMIT;
+    for (uint8_t k = 0; k < dim; k++) {
+        if (e[k] != 0.0f) {
+            by_rate = agv_fminf(by_rate, rate_limit(lim, k, y[k], e[k]) / fabsf(e[k]));
+            if (lim->jerk[k] > 0.0f) {
+                mu = agv_fminf(mu, lim->jerk[k] / fabsf(e[k]));
+            }
+        }
+    }
+    if (mu == NO_LIMIT) {
+        return by_rate;
+    }
+    const float half = 0.5f * mu * dt;
+    return agv_fminf(by_rate, sqrtf(half * half + 2.0f * mu) - half);
+}
+
+/* Scales v as a whole so that |v[k]| <= bound(k) for every k. */
+static float fit_factor(const float *v, const float *bound, uint8_t dim)
+{
+    float f = 1.0f;
+    for (uint8_t k = 0; k < dim; k++) {
+        if (fabsf(v[k]) > bound[k]) {
+            f = agv_fminf(f, bound[k] / fabsf(v[k]));
+        }
+    }
+    return f;
+}
+
+/* With jerk limits: the rate is brought towards s + gain e (capped by the
+ * acceleration limits), by at most the jerk limit per tick. */
+static bool jerk_limited_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
+                              const agv_ref_limits_t *lim, float dt)
+{
+    float e[AGV_REF_DIM];
+    float eb[AGV_REF_DIM];
+    float want[AGV_REF_DIM];
+    float bound[AGV_REF_DIM];
+    for (uint8_t k = 0; k < dim; k++) {
+        e[k] = r[k] - y[k];
+        /* The braking curve is for the error before the target's own move
+         * in this tick: the step then closes exactly what it removes. */
+        eb[k] = e[k] - s[k] * dt;
+    }
+    const float gain = closing_gain(y, eb, dim, lim, dt);
+    for (uint8_t k = 0; k < dim; k++) {
+        want[k] = s[k] + eb[k] * gain;
+        bound[k] = rate_limit(lim, k, y[k], want[k]);
+    }
+    const float cap = fit_factor(want, bound, dim);
+    for (uint8_t k = 0; k < dim; k++) {
+        want[k] = (want[k] * cap) - a[k]; /* now the change of the rate */
+        bound[k] = lim->jerk[k] > 0.0f ? lim->jerk[k] * dt : NO_LIMIT;
+    }
+    const float jerk_fit = fit_factor(want, bound, dim);
+    bool met = true;
+    for (uint8_t k = 0; k < dim; k++) {
+        const float a_prev = a[k];
+        a[k] += want[k] * jerk_fit;
+        const float next = y[k] + a[k] * dt;
+        /* Met: the step reaches the target, and the rate can take the
+         * target's from the last one in one jerk step. */
+        met = met && (e[k] * (r[k] - next) <= 0.0f || fabsf(r[k] - next) <= TRACK_TOL(r[k])) &&
+              fabsf(s[k] - a_prev) <= bound[k];
+        y[k] = next;
+    }
+    if (met) {
+        for (uint8_t k = 0; k < dim; k++) {
+            y[k] = r[k];
+            a[k] = s[k];
+        }
+    }
+    return !met;
+}
+
+/* The reference is on the target's track (to rounding) and the target's
+ * own rate is within every limit: the step simply follows the target. The
+ * common case while a command is tracked, so it is tried first; false for
+ * any non-finite input. */
+static bool follows_target(const float *y, const float *a, const float *r, const float *s,
+                           uint8_t dim, const agv_ref_limits_t *lim, float dt)
+{
+    bool ok = true;
+    for (uint8_t k = 0; k < dim; k++) {
+        const float off_track = r[k] - y[k] - s[k] * dt;
+        const float jerk_step = lim->jerk[k] > 0.0f ? lim->jerk[k] * dt : NO_LIMIT;
+        ok = ok && fabsf(off_track) <= TRACK_TOL(r[k]) &&
+             fabsf(s[k]) <= rate_limit(lim, k, y[k], s[k]) && fabsf(s[k] - a[k]) <= jerk_step;
+    }
+    return ok;
+}
+
+bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
+                        const agv_ref_limits_t *lim, float dt_s)
+{
+    if (dim > AGV_REF_DIM || !(dt_s > 0.0f)) {
+        return true;
+    }
+    if (follows_target(y, a, r, s, dim, lim, dt_s)) {
+        for (uint8_t k = 0; k < dim; k++) {
+            y[k] = r[k];
+            a[k] = s[k];
+        }
+        return false;
+    }
+    if (!all_finite(y, dim) || !all_finite(a, dim) || !all_finite(r, dim) ||
+        !all_finite(s, dim)) {
+        return true;
+    }
+    bool rate_limits = false;
+    bool jerk_limits = false;
+    for (uint8_t k = 0; k < dim; k++) {
+        rate_limits = rate_limits || lim->accel[k] > 0.0f || lim->decel[k] > 0.0f;
+        jerk_limits = jerk_limits || lim->jerk[k] > 0.0f;
+    }
+    if (jerk_limits) {
+        return jerk_limited_step(y, a, r, s, dim, lim, dt_s);
+    }
+    if (rate_limits) {
+        return rate_limited_step(y, a, r, dim, lim, dt_s);
+    }
+    for (uint8_t k = 0; k < dim; k++) {
+        y[k] = r[k];
+        a[k] = s[k];
+    }
+    return false;
+}
