@@ -54,9 +54,7 @@ static void update_state(agv_node_t *n, const agv_node_input_t *in)
         n->faults = 0;
     }
     n->faults |= conditions;
-    if (n->state == AGV_CAN_STATE_BOOT) {
-        n->state = n->faults != 0u ? AGV_CAN_STATE_FAULT : AGV_CAN_STATE_IDLE;
-    } else if (n->faults != 0u) {
+    if (n->faults != 0u) {
         n->state = AGV_CAN_STATE_FAULT;
     } else if (n->state == AGV_CAN_STATE_FAULT && n->clear_requested) {
         n->state = AGV_CAN_STATE_IDLE;
@@ -81,8 +79,10 @@ static void run_control(agv_node_t *n, const agv_node_input_t *in)
     memcpy(cin.wheel_rad_s, n->intake.wheels, sizeof cin.wheel_rad_s);
     memcpy(cin.encoder_counts, in->encoder_counts, sizeof cin.encoder_counts);
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        /* The estimator must not see NaN; SENSOR has already stopped us. */
-        cin.current_a[i] = isfinite(in->current_a[i]) ? in->current_a[i] : 0.0f;
+        /* The estimator must not see an implausible reading (NaN, or far
+         * beyond any current); SENSOR has already stopped us. */
+        cin.current_a[i] = agv_node_current_plausible(n, in->current_a[i]) ? in->current_a[i]
+                                                                            : 0.0f;
     }
     agv_control_step(&n->control, &n->control_cfg, &cin, &n->last);
 }
@@ -98,6 +98,11 @@ void agv_node_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t 
         n->intake.any_reject = false; /* so the warning does not come back after a clock wrap */
     }
 
+    if (n->state == AGV_CAN_STATE_BOOT) {
+        /* BOOT lasts until the first step, whose frames are handled as in
+         * IDLE; a fault present at boot moves on to FAULT below. */
+        n->state = AGV_CAN_STATE_IDLE;
+    }
     agv_node_supervise_bus(n, in, out);
     agv_node_take_frames(n, in);
     agv_node_params_serve(n, out);

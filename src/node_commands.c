@@ -26,10 +26,18 @@ static void feed_watchdog(agv_node_t *n)
     n->intake.timed_out = false;
 }
 
+/* Entering ENABLED forgets the command but not the last accepted counters:
+ * the next command may carry any counter except a repeat of the last one
+ * (agv_e2e_resync), so a transmitter stuck on one frame is not obeyed
+ * again after each re-enable; its frames keep failing and the watchdog
+ * stops the base. */
 static void enter_enabled(agv_node_t *n)
 {
     n->state = AGV_CAN_STATE_ENABLED;
-    agv_node_intake_reset(n);
+    n->intake.kind = AGV_CMD_STOP;
+    for (int i = 0; i < AGV_NODE_E2E_COUNT; i++) {
+        agv_e2e_resync(&n->intake.e2e[i]);
+    }
     feed_watchdog(n);
 }
 

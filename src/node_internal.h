@@ -31,6 +31,13 @@ static inline uint32_t agv_node_cmd_timeout_us(const agv_node_t *n)
 
 /* Resets the E2E receivers; no command is in force. */
 void agv_node_intake_reset(agv_node_t *n);
+
+/* A current reading is plausible when finite and within this multiple of
+ * the over-current trip level: far beyond it is no current a board with
+ * that trip level measures (a broken sensor or HAL), so it is a SENSOR
+ * fault at once rather than an over-current after the debounce. */
+#define AGV_NODE_CURRENT_PLAUSIBLE_X 10.0f
+bool agv_node_current_plausible(const agv_node_t *n, float current_a);
 /* Counts a refused frame in *counter (one of n->intake.rejects) and raises
  * CMD_REJECTED for AGV_NODE_REJECT_WARN_US. */
 void agv_node_note_reject(agv_node_t *n, uint32_t *counter);
@@ -65,6 +72,10 @@ uint16_t agv_node_warnings(const agv_node_t *n, const agv_node_input_t *in);
 
 /* First due time of each scheduled message: its phase. */
 void agv_node_telemetry_init(agv_node_t *n);
+
+/* 0 when every enabled telemetry period is at least the tick (a message
+ * goes out at most once per tick), -ERANGE otherwise. */
+int agv_node_telemetry_check(const agv_params_t *p, uint32_t tick_us);
 /* Adds the tick's sensor readings and control output to what the messages
  * report (period means of WHEEL_TORQUE and BODY_FORCE). */
 void agv_node_telemetry_sample(agv_node_t *n, const agv_node_input_t *in);

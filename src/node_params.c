@@ -9,7 +9,13 @@
 int agv_node_apply_params(agv_node_t *n)
 {
     agv_control_config_t cfg;
-    const int rc = agv_control_config_from_params(&cfg, &n->params);
+    /* The tick that runs now and the one the stored value would give. */
+    const uint32_t stored_tick_us = (uint32_t)n->params.control_period_us;
+    const uint32_t tick_us = n->period_us > stored_tick_us ? n->period_us : stored_tick_us;
+    int rc = agv_node_telemetry_check(&n->params, tick_us);
+    if (rc == 0) {
+        rc = agv_control_config_from_params(&cfg, &n->params);
+    }
     if (rc == 0) {
         if (n->period_us != 0u) {
             /* The tick runs at the period the application configured at

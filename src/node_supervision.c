@@ -25,7 +25,13 @@ static bool persisted(uint16_t *ticks, bool condition, uint32_t period_us, uint3
     return false;
 }
 
-/* Supply and e-stop inputs, NaN sensors and over-current (debounced). */
+bool agv_node_current_plausible(const agv_node_t *n, float current_a)
+{
+    return fabsf(current_a) <= AGV_NODE_CURRENT_PLAUSIBLE_X * n->params.overcurrent_a;
+}
+
+/* Supply and e-stop inputs, implausible sensors and over-current
+ * (debounced). */
 static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
 {
     const agv_params_t *p = &n->params;
@@ -45,8 +51,8 @@ static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
     }
     bool over = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        if (!isfinite(in->current_a[i])) {
-            f |= AGV_FAULT_SENSOR;
+        if (!agv_node_current_plausible(n, in->current_a[i])) {
+            f |= AGV_FAULT_SENSOR; /* NaN included: the comparison fails */
         } else if (fabsf(in->current_a[i]) > p->overcurrent_a) {
             over = true;
         }

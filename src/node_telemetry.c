@@ -1,5 +1,6 @@
 /* The CAN node's cyclic telemetry: the schedule table, the message builders
  * and the period means of WHEEL_TORQUE and BODY_FORCE (see agv/node.h). */
+#include <errno.h>
 #include <stddef.h>
 #include <string.h>
 
@@ -32,6 +33,25 @@ static const telemetry_entry_t telemetry_table[] = {
 #define TELEMETRY_COUNT (sizeof telemetry_table / sizeof telemetry_table[0])
 _Static_assert(TELEMETRY_COUNT == AGV_NODE_TELEMETRY_COUNT,
                "AGV_NODE_TELEMETRY_COUNT (agv/node.h) must be the schedule's entry count");
+
+static uint32_t period_ms_of(const agv_params_t *p, unsigned k)
+{
+    float period_f;
+    memcpy(&period_f, (const unsigned char *)p + telemetry_table[k].period_offset,
+           sizeof period_f);
+    return (uint32_t)period_f;
+}
+
+int agv_node_telemetry_check(const agv_params_t *p, uint32_t tick_us)
+{
+    for (unsigned k = 0; k < TELEMETRY_COUNT; k++) {
+        const uint32_t period_ms = period_ms_of(p, k);
+        if (period_ms != 0u && period_ms * AGV_NODE_US_PER_MS < tick_us) {
+            return -ERANGE;
+        }
+    }
+    return 0;
+}
 
 void agv_node_telemetry_init(agv_node_t *n)
 {
@@ -191,11 +211,15 @@ void agv_node_telemetry(agv_node_t *n, const agv_node_input_t *in, agv_node_outp
      * after 71.6 minutes, and so may every due time. */
     uint32_t *next_due_us = n->tlm.next_due_us;
     for (unsigned k = 0; k < TELEMETRY_COUNT; k++) {
-        float period_f;
-        memcpy(&period_f, (const unsigned char *)&n->params + telemetry_table[k].period_offset,
-               sizeof period_f);
-        const uint32_t period_us = (uint32_t)period_f * AGV_NODE_US_PER_MS;
-        if (period_us == 0u || (int32_t)(n->now_us - next_due_us[k]) < 0) {
+        const uint32_t period_us = period_ms_of(&n->params, k) * AGV_NODE_US_PER_MS;
+        if (period_us == 0u) {
+            /* Off: due the moment it is switched on, however long that
+             * takes (a frozen due time would compare wrongly after 35.8
+             * minutes, half the clock's range). */
+            next_due_us[k] = n->now_us;
+            continue;
+        }
+        if ((int32_t)(n->now_us - next_due_us[k]) < 0) {
             continue;
         }
         next_due_us[k] += period_us;

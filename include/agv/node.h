@@ -33,7 +33,6 @@
 /* AGV_FAULT_* and AGV_WARN_* come from the tables in agv/status_bits.h. */
 
 #define AGV_NODE_RX_MAX 16 /* frames handled per tick; the rest wait */
-#define AGV_NODE_TX_MAX 8  /* frames the node may emit per tick */
 #define AGV_NODE_PARAM_QUEUE 8 /* PARAM_REQ waiting to be served, one per tick */
 
 typedef struct {
@@ -57,6 +56,10 @@ typedef enum {
 /* Entries of the telemetry schedule (the table in src/node_telemetry.c,
  * which asserts the count). */
 #define AGV_NODE_TELEMETRY_COUNT 11
+/* Frames the node may emit per tick: every telemetry message (each goes out
+ * at most once per tick: its period may not be shorter than the tick) plus
+ * one PARAM_RSP, so nothing enabled is ever dropped for want of room. */
+#define AGV_NODE_TX_MAX (AGV_NODE_TELEMETRY_COUNT + 1)
 
 /* Command intake (src/node_commands.c): the E2E receivers, the command in
  * force and its freshness, and the frames refused. */

@@ -27,7 +27,8 @@
                       "(each tick's value is the mean of the ADC samples of that period)")   \
     X(6, STALL, "a wheel driven with more than half of its drive window and turning slower " \
                 "than 0.2 rad/s for 0.5 s (locked rotor or dead encoder)")                   \
-    X(7, SENSOR, "current or supply conversion failed (NaN)")                                \
+    X(7, SENSOR, "an implausible current or supply reading: NaN or infinite, or a current " \
+                 "beyond 10 x `overcurrent_a`")                                           \
     X(8, TICK, "the control tick did not come within two periods")                           \
     X(9, CAN_INIT, "the CAN controller did not start (cannot be cleared)")                   \
     X(10, CONFIG, "the stored parameters do not form a valid configuration; factory values " \

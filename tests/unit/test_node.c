@@ -1513,6 +1513,283 @@ static void test_bus_off_recovery(void **state)
     assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
 }
 
+/* ---- findings of an independent fuzz campaign and review (each failed
+ * before its fix) ------------------------------------------------------------ */
+
+/* The limiter's coordinates of a wheel reference: (vx, vy, wz, slip). */
+static void ref_coords(const float w[AGV_WHEEL_COUNT], double y[4])
+{
+    const agv_kinematics_t *kin = &g.node.control_cfg.kin;
+    const agv_twist_t t = agv_kin_forward(kin, w);
+    y[0] = t.vx_m_s;
+    y[1] = t.vy_m_s;
+    y[2] = t.wz_rad_s;
+    y[3] = agv_kin_slip_residual(kin, w);
+}
+
+typedef struct {
+    double worst_ref;       /* largest |W_ref| seen [rad/s] */
+    double worst_rate_ratio; /* largest |rate| / its limit, any coordinate */
+} ref_watch_t;
+
+/* One tick of the invariants: no wheel reference beyond the wheel limit,
+ * and no change faster than the limits of the space the tick ran in: per
+ * wheel for a wheel command, per (vx, vy, wz, slip) coordinate otherwise
+ * (the larger of acceleration and deceleration; the stop's own limits
+ * while stopping). */
+static void watch_ref(ref_watch_t *wt, const float prev[AGV_WHEEL_COUNT])
+{
+    const agv_params_t *p = &g.node.params;
+    const float *w = g.node.last.wheel_ref_rad_s;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        wt->worst_ref = fmax(wt->worst_ref, fabs((double)w[i]));
+    }
+    double lim[4];
+    double d[4];
+    if ((g.node.last.limited_by & AGV_LIMIT_STOPPING) != 0u) {
+        const double stop[4] = {p->stop_decel_m_s2, p->stop_decel_m_s2, p->stop_decel_rad_s2,
+                                p->stop_decel_m_s2 / p->wheel_radius_m};
+        memcpy(lim, stop, sizeof lim);
+    } else if (g.node.intake.kind == AGV_CMD_WHEELS) {
+        for (int i = 0; i < 4; i++) {
+            lim[i] = fmax(p->wheel_accel_rad_s2, p->wheel_decel_rad_s2);
+        }
+    } else {
+        const double tw[4] = {fmax(p->accel_x_m_s2, p->decel_x_m_s2),
+                              fmax(p->accel_y_m_s2, p->decel_y_m_s2),
+                              fmax(p->accel_wz_rad_s2, p->decel_wz_rad_s2),
+                              fmax(p->wheel_accel_rad_s2, p->wheel_decel_rad_s2)};
+        memcpy(lim, tw, sizeof lim);
+    }
+    if (g.node.intake.kind == AGV_CMD_WHEELS && (g.node.last.limited_by & AGV_LIMIT_STOPPING) == 0u) {
+        for (int i = 0; i < 4; i++) {
+            d[i] = (double)w[i] - (double)prev[i];
+        }
+    } else {
+        double y0[4];
+        double y1[4];
+        ref_coords(prev, y0);
+        ref_coords(w, y1);
+        for (int i = 0; i < 4; i++) {
+            d[i] = y1[i] - y0[i];
+        }
+    }
+    for (int i = 0; i < 4; i++) {
+        wt->worst_rate_ratio = fmax(wt->worst_rate_ratio, fabs(d[i]) / TICK_S / lim[i]);
+    }
+}
+
+/* Finding 1: a wheel command that is not a rigid motion, (12, -12, -12,
+ * -12) rad/s, then the watchdog stop, or then a twist: the switch of
+ * paths used to drop the slip component in one tick (W3 -12 -> -17.9). */
+static void test_kind_change_keeps_reference_within_limits(void **state)
+{
+    (void)state;
+    for (int then_twist = 0; then_twist < 2; then_twist++) {
+        agv_params_t p;
+        agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+        fx_start(&p, true, 0u, 0); /* the shipped generator, not a plain ramp */
+        g.ideal_plant = true;
+        step();
+        enable();
+        const float w_cmd[AGV_WHEEL_COUNT] = {12.0f, -12.0f, -12.0f, -12.0f};
+        ref_watch_t wt = {0.0, 0.0};
+        float prev[AGV_WHEEL_COUNT] = {0};
+        for (unsigned k = 0; k < 4000; k++) {
+            if (k < 1500 && k % 20 == 0) {
+                queue(wheel_frame(w_cmd));
+            } else if (then_twist && k >= 1500 && k % 20 == 0) {
+                queue(twist_frame(0.5f, 0.0f, 0.0f));
+            }
+            memcpy(prev, g.node.last.wheel_ref_rad_s, sizeof prev);
+            step();
+            assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+            watch_ref(&wt, prev);
+        }
+        print_message("wheel command (12,-12,-12,-12) then %s: largest |W_ref| %.3f rad/s, "
+                      "largest rate %.3f of its limit\n",
+                      then_twist ? "twist 0.5 m/s" : "watchdog stop", wt.worst_ref,
+                      wt.worst_rate_ratio);
+        assert_true(wt.worst_ref <= (double)p.wheel_limit_rad_s * (1.0 + 1e-6));
+        assert_true(wt.worst_rate_ratio <= 1.02);
+        /* and it got there: the twist's wheels, or standstill */
+        const float *w = g.node.last.wheel_ref_rad_s;
+        float w_twist[AGV_WHEEL_COUNT];
+        agv_kin_inverse(&g.node.control_cfg.kin, (agv_twist_t){0.5f, 0.0f, 0.0f}, w_twist);
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            assert_float_equal(w[i], then_twist ? w_twist[i] : 0.0f, 1e-3);
+            assert_float_equal(fabsf(w_twist[i]), 0.5f / p.wheel_radius_m, 1e-4);
+        }
+    }
+}
+
+/* Finding 2: at the slowest legal tick (10 ms) all eleven messages fall
+ * due in one tick; every one must go out at its period. */
+static void test_telemetry_at_slow_ticks(void **state)
+{
+    (void)state;
+    const uint32_t ticks_us[] = {7000u, 10000u};
+    for (size_t c = 0; c < sizeof ticks_us / sizeof ticks_us[0]; c++) {
+        agv_params_t p;
+        agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+        p.control_period_us = (float)ticks_us[c];
+        fx_init_with(&p, true, 0u, 0);
+        assert_int_equal(g.node.faults, 0);
+        steps(200);
+        const unsigned n = 1000u;
+        const tally_t t = run_tally(n);
+        const double span_ms = n * ticks_us[c] / 1000.0;
+        for (size_t k = 0; k < sizeof ten_ms_codes / sizeof ten_ms_codes[0]; k++) {
+            assert_in_range(t.count[ten_ms_codes[k]], span_ms / 10.0 - 1.0, span_ms / 10.0 + 1.0);
+        }
+        assert_in_range(t.count[AGV_MSG_HEARTBEAT], span_ms / 100.0 - 1.0, span_ms / 100.0 + 1.0);
+        assert_in_range(t.count[AGV_MSG_BUS_STATUS], span_ms / 100.0 - 1.0, span_ms / 100.0 + 1.0);
+        assert_in_range(t.count[AGV_MSG_DIAG], span_ms / 100.0 - 1.0, span_ms / 100.0 + 1.0);
+        assert_int_equal(g.node.tlm.tx_dropped, 0);
+        print_message("tick %u us: at most %u frames per tick, none dropped\n",
+                      (unsigned)ticks_us[c], t.max_per_tick);
+        /* A PARAM_RSP in the fullest tick still fits. */
+        assert_int_equal(param_call(AGV_CAN_OP_READ, P_KP, 0.0f).status, AGV_CAN_PST_OK);
+        steps(50);
+        assert_int_equal(g.node.tlm.tx_dropped, 0);
+        /* A period shorter than the tick is refused, the old one kept. */
+        const agv_msg_param_t r = param_call(AGV_CAN_OP_WRITE, 0x0902u, 5.0f);
+        assert_int_equal(r.status, AGV_CAN_PST_OUT_OF_RANGE);
+        assert_float_equal(r.value, 10.0f, 0.0f);
+    }
+    /* The stored tick counts too: 10 ms stored while 1 ms runs. */
+    fx_init();
+    step();
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0902u, 5.0f).status, AGV_CAN_PST_OK);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_CONTROL_PERIOD, 10000.0f).status,
+                     AGV_CAN_PST_OUT_OF_RANGE);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0902u, 10.0f).status, AGV_CAN_PST_OK);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, P_CONTROL_PERIOD, 10000.0f).status,
+                     AGV_CAN_PST_OK);
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0902u, 5.0f).status,
+                     AGV_CAN_PST_OUT_OF_RANGE);
+    /* Stored values that break the rule: the node boots on factory values,
+     * CONFIG. */
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    p.control_period_us = 10000.0f;
+    p.period_wheel_ref_ms = 5.0f;
+    fx_init_with(&p, true, 0u, 0);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_CONFIG) != 0u);
+}
+
+/* Finding 3: frames of the boot tick are handled as in IDLE. */
+static void test_enable_in_boot_tick(void **state)
+{
+    (void)state;
+    fx_init();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_BOOT);
+    queue(mode_frame(AGV_CAN_MODE_ENABLE));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    assert_int_equal(g.node.intake.rejects.state, 0);
+    /* with a fault present at boot it is FAULT, as from IDLE */
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    fx_init_with(&p, true, 0u, -EIO);
+    queue(mode_frame(AGV_CAN_MODE_ENABLE));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_false(g.out.drive);
+}
+
+/* Finding 4: a message switched off for longer than half the clock's range
+ * (35.8 min) comes back at once when switched on. */
+static void test_telemetry_back_after_long_off(void **state)
+{
+    (void)state;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    p.control_period_us = 10000.0f; /* 36 minutes in 216 000 ticks */
+    p.period_odom_ms = 0.0f;
+    fx_init_with(&p, true, 0u, 0);
+    const unsigned off_ticks = 2160000u / 10u; /* 2160 s > 2^31 us = 2147.5 s */
+    for (unsigned k = 0; k < off_ticks; k++) {
+        agv_node_step(&g.node, &g.in, &g.out);
+    }
+    assert_int_equal(param_call(AGV_CAN_OP_WRITE, 0x0909u, 10.0f).status, AGV_CAN_PST_OK);
+    const tally_t t = run_tally(10);
+    assert_in_range(t.count[AGV_MSG_ODOM_POSE], 9, 10);
+}
+
+/* Finding 5: a finite but absurd current is a sensor fault at once, and no
+ * torque or force turns non-finite. */
+static void test_absurd_current_is_a_sensor_fault(void **state)
+{
+    (void)state;
+    const float readings[] = {5e36f, -5e36f, 3.0e4f};
+    for (size_t c = 0; c < sizeof readings / sizeof readings[0]; c++) {
+        fx_init();
+        g.ideal_plant = true;
+        step();
+        enable();
+        queue(twist_frame(0.3f, 0.0f, 0.0f));
+        steps(100);
+        g.in.current_a[1] = readings[c];
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+        assert_true((g.node.faults & AGV_FAULT_SENSOR) != 0u);
+        assert_false(g.out.drive);
+        for (unsigned k = 0; k < 30; k++) {
+            const agv_control_output_t *o = &g.node.last;
+            for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+                assert_true(isfinite(o->torques.tau_d_nm[i]));
+            }
+            assert_true(isfinite(o->force.fx_n) && isfinite(o->force.fy_n) &&
+                        isfinite(o->force.mz_nm));
+            step();
+        }
+    }
+    /* Beyond the over-current level but plausible: OVERCURRENT (debounced),
+     * not SENSOR. */
+    fx_init();
+    step();
+    g.in.current_a[1] = 9.0f * g.node.params.overcurrent_a;
+    steps(3);
+    assert_true((g.node.faults & AGV_FAULT_OVERCURRENT) != 0u);
+    assert_int_equal(g.node.faults & AGV_FAULT_SENSOR, 0);
+}
+
+/* Finding 6: a transmitter stuck on one frame is not obeyed again after a
+ * re-enable; any other counter is. */
+static void test_no_replay_after_reenable(void **state)
+{
+    (void)state;
+    fx_init();
+    g.ideal_plant = true;
+    step();
+    enable();
+    const agv_can_frame_t stuck = twist_frame_c(0.3f, 0.0f, 0.0f, false, 5u);
+    queue(stuck);
+    steps(50);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_TWIST_BODY);
+    queue(mode_frame(AGV_CAN_MODE_DISABLE));
+    steps(5);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    enable();
+    const uint32_t rej0 = g.node.intake.rejects.counter;
+    for (unsigned k = 0; k < 300; k++) {
+        if (k % 20 == 0) {
+            queue(stuck);
+        }
+        step();
+        assert_int_equal(g.node.intake.kind, AGV_CMD_STOP); /* never taken */
+    }
+    assert_int_equal(g.node.intake.rejects.counter - rej0, 15);
+    assert_true(g.hb_valid && (g.hb.warnings & AGV_WARN_CMD_TIMEOUT) != 0u);
+    /* A live sender (another counter) is obeyed. */
+    queue(twist_frame_c(0.3f, 0.0f, 0.0f, false, 6u));
+    steps(5);
+    assert_int_equal(g.node.intake.kind, AGV_CMD_TWIST_BODY);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1550,6 +1827,12 @@ int main(void)
         cmocka_unit_test(test_tracking_fault),
         cmocka_unit_test(test_no_stall_when_moving),
         cmocka_unit_test(test_bus_off_recovery),
+        cmocka_unit_test(test_kind_change_keeps_reference_within_limits),
+        cmocka_unit_test(test_telemetry_at_slow_ticks),
+        cmocka_unit_test(test_enable_in_boot_tick),
+        cmocka_unit_test(test_telemetry_back_after_long_off),
+        cmocka_unit_test(test_absurd_current_is_a_sensor_fault),
+        cmocka_unit_test(test_no_replay_after_reenable),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
