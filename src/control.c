@@ -126,7 +126,8 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     if (agv_speed_ff_config_init(&c.speed_ff, &c.motor,
                                  0.5f * p->wheel_mass_kg * p->wheel_radius_m * p->wheel_radius_m,
                                  p->enc_observer_bw_rad_s, p->ff_v_margin, p->ff_horizon_s,
-                                 dt_s) != 0) {
+                                 dt_s) != 0 ||
+        agv_speed_ff_set_follow(&c.speed_ff, p->ff_follow_w, p->ff_follow_i) != 0) {
         return -EINVAL;
     }
 
@@ -367,13 +368,18 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
                       const agv_control_input_t *in, agv_control_output_t *out,
                       float w_ref[AGV_WHEEL_COUNT])
 {
-    if (!in->outputs_enabled) {
+    if (!in->outputs_enabled || !s->enabled) {
+        /* Disabled, and in the tick that enables: from this tick's
+         * measurement (last tick's would differ by the observer's ripple,
+         * which a model-based loop answers with a voltage kick). */
         s->ref_space = AGV_REF_SPACE_WHEELS;
         memcpy(s->ref_y, out->wheel_rad_s, sizeof s->ref_y);
         memset(s->ref_rate_y, 0, sizeof s->ref_rate_y);
         memcpy(s->ref_w, out->wheel_rad_s, sizeof s->ref_w);
         s->interp_valid = false;
         s->target_valid = false;
+    }
+    if (!in->outputs_enabled) {
         memcpy(w_ref, s->ref_w, sizeof s->ref_w);
         out->twist_ref = out->twist_meas;
         return;
@@ -474,6 +480,8 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
         if (dynamic && in->outputs_enabled && s->pid[i].active) {
             /* 2-DOF: the reference model's voltage, and its speed as seen
              * through the observer for the feedback (agv/speed_ff.h). */
+            agv_speed_ff_follow(&s->speed_ff[i], &cfg->speed_ff, w_ref[i], out->wheel_rad_s[i],
+                                current_a[i]);
             const agv_speed_ff_out_t f = agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff,
                                                            w_ref[i], v_max, cfg->current_limit_a);
             ff_v = f.ff_v;

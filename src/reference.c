@@ -56,7 +56,7 @@ void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
         ip->slope[k] = (sample[k] - ip->value[k]) / (float)ticks;
     }
     ip->ticks_left = ticks;
-    ip->extra_left = (uint16_t)(ticks / 2u);
+    ip->extra_left = (uint16_t)(ticks);
     ip->since_sample = 0;
     ip->has_sample = true;
 }

@@ -135,8 +135,44 @@ int agv_speed_ff_config_set_dt(agv_speed_ff_config_t *c, const agv_motor_params_
     if (c == NULL) {
         return -EINVAL;
     }
-    return agv_speed_ff_config_init(c, motor, c->extra_inertia_kg_m2, c->observer_bw_rad_s,
-                                    c->v_margin, c->horizon_s, dt_s);
+    const float follow_w = c->follow_w;
+    const float follow_i = c->follow_i;
+    const int rc = agv_speed_ff_config_init(c, motor, c->extra_inertia_kg_m2,
+                                            c->observer_bw_rad_s, c->v_margin, c->horizon_s,
+                                            dt_s);
+    c->follow_w = follow_w; /* per tick, not per second: the same at any rate */
+    c->follow_i = follow_i;
+    return rc;
+}
+
+int agv_speed_ff_set_follow(agv_speed_ff_config_t *c, float follow_w, float follow_i)
+{
+    if (c == NULL || !(follow_w >= 0.0f && follow_w <= 1.0f) ||
+        !(follow_i >= 0.0f && follow_i <= 1.0f)) {
+        return -EINVAL;
+    }
+    c->follow_w = follow_w;
+    c->follow_i = follow_i;
+    return 0;
+}
+
+void agv_speed_ff_follow(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
+                         float target_rad_s, float w_observed_rad_s, float i_a)
+{
+    if (s == NULL || c == NULL || !isfinite(target_rad_s) || !isfinite(w_observed_rad_s) ||
+        !isfinite(i_a)) {
+        return;
+    }
+    const float off_plant = w_observed_rad_s - s->obs_speed_rad_s;
+    if (fabsf(target_rad_s - s->w_rad_s) > AGV_FF_FOLLOW_TRANSIENT_RAD_S) {
+        s->follow_ticks = AGV_FF_FOLLOW_HOLD_TICKS;
+    } else if (s->follow_ticks > 0u && fabsf(off_plant) < AGV_FF_FOLLOW_NEAR_RAD_S) {
+        s->follow_ticks--;
+    }
+    if (s->follow_ticks > 0u) {
+        s->w_rad_s += c->follow_w * off_plant;
+        s->i_a += c->follow_i * (i_a - s->i_a);
+    }
 }
 
 void agv_speed_ff_reset(agv_speed_ff_state_t *s, float w_rad_s, float i_a)
@@ -150,6 +186,7 @@ void agv_speed_ff_reset(agv_speed_ff_state_t *s, float w_rad_s, float i_a)
     s->tick = 0u;
     s->obs_err_rad = 0.0f;
     s->obs_speed_rad_s = s->w_rad_s;
+    s->follow_ticks = 0u;
 }
 
 agv_speed_ff_out_t agv_speed_ff_step(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,

@@ -66,19 +66,21 @@
     X(0x0301, enc_counts_per_rev,  U32, "counts",  4.0f,  1048576.0f, 4096.0f, 4096.0f, AGV_PF_NONE, "counts per motor revolution after x4 decoding") \
     X(0x0302, gear_ratio,          F32, "1",       1.0f,  1000.0f, 24.0f,   24.0f,   AGV_PF_NONE, "motor revolutions per wheel revolution") \
     X(0x0303, enc_counter_bits,    ENUM, "bits",   16.0f, 32.0f,   16.0f,   16.0f,   AGV_PF_NONE, "hardware counter width (16 or 32; 16 on the wheel-controller board: TIM3/TIM4 are 16-bit)") \
-    X(0x0304, enc_observer_bw_rad_s, F32, "rad/s", 0.0f,  5000.0f, 150.0f,  150.0f,  AGV_PF_NONE, "speed observer bandwidth; 0 = count difference") \
+    X(0x0304, enc_observer_bw_rad_s, F32, "rad/s", 0.0f,  5000.0f, 1000.0f, 150.0f,  AGV_PF_NONE, "speed observer bandwidth; 0 = count difference") \
     /* speed controller */                                                                   \
     X(0x0401, pid_kp,              F32, "V s/rad", 0.0f,  1000.0f, 1.0f,    100.0f,  AGV_PF_LIVE, "proportional gain Kp") \
-    X(0x0402, pid_ki,              F32, "V/rad",   0.0f,  10000.0f, 40.0f,  200.0f,  AGV_PF_LIVE, "integral gain Ki") \
+    X(0x0402, pid_ki,              F32, "V/rad",   0.0f,  10000.0f, 200.0f, 200.0f,  AGV_PF_LIVE, "integral gain Ki") \
     X(0x0403, pid_kd,              F32, "V s^2/rad", 0.0f, 100.0f, 0.0f,    10.0f,   AGV_PF_LIVE, "derivative gain Kd") \
     X(0x0404, pid_d_tau_s,         F32, "s",       0.0f,  1.0f,    0.002f,  0.0f,    AGV_PF_LIVE, "derivative filter time constant") \
     X(0x0405, pid_d_on_error,      BOOL, "bool",   0.0f,  1.0f,    0.0f,    1.0f,    AGV_PF_NONE, "derivative on error (1) or on measurement (0)") \
     X(0x0406, pid_antiwindup,      ENUM, "enum",   0.0f,  2.0f,    1.0f,    1.0f,    AGV_PF_NONE, "0 none, 1 clamp, 2 back-calculation") \
     X(0x0407, pid_backcalc_tt_s,   F32, "s",       1e-4f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "back-calculation tracking time") \
-    X(0x0408, pid_feedforward,     ENUM, "enum",   0.0f,  3.0f,    2.0f,    0.0f,    AGV_PF_NONE, "0 none, 1 Eq 22, 2 motor-model static inverse, 3 dynamic (reference model)") \
+    X(0x0408, pid_feedforward,     ENUM, "enum",   0.0f,  3.0f,    3.0f,    0.0f,    AGV_PF_NONE, "0 none, 1 Eq 22, 2 motor-model static inverse, 3 dynamic (reference model)") \
     X(0x0409, control_period_us,   U32, "us",      250.0f, 10000.0f, 1000.0f, 1000.0f, AGV_PF_NONE, "control tick period") \
     X(0x040A, ff_v_margin,         F32, "1",       0.5f,  1.0f,    0.9f,    0.9f,    AGV_PF_NONE, "dynamic feed-forward: share of the voltage clamp its reference model uses") \
     X(0x040B, ff_horizon_s,        F32, "s",       1e-4f, 0.1f,    0.002f,  0.002f,  AGV_PF_NONE, "dynamic feed-forward: deadbeat horizon (two model steps)") \
+    X(0x040C, ff_follow_w,         F32, "1",       0.0f,  1.0f,    0.5f,    0.0f,    AGV_PF_NONE, "dynamic feed-forward: share of the wheel-speed difference the model takes per tick in a large transient (0 = off)") \
+    X(0x040D, ff_follow_i,         F32, "1",       0.0f,  1.0f,    0.3f,    0.0f,    AGV_PF_NONE, "dynamic feed-forward: share of the current difference the model takes per tick in a large transient (0 = off)") \
     /* limits */                                                                             \
     X(0x0501, wheel_limit_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 12.5f,   2.3f,    AGV_PF_LIVE, "wheel speed limit for kinematic saturation") \
     X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "acceleration limit on vx while |vx| grows (0 = none)") \

@@ -56,6 +56,9 @@ typedef struct {
     float obs_alpha;
     float obs_beta_per_s;
     uint8_t obs_plain;         /* 1: plain difference (bandwidth 0 or deadbeat) */
+    /* Plant following in large transients (agv_speed_ff_follow); 0: off. */
+    float follow_w;            /* share of the speed difference taken per tick */
+    float follow_i;            /* share of the current difference taken per tick */
     float dt_s;
     /* Construction inputs, kept for agv_speed_ff_config_set_dt. */
     float extra_inertia_kg_m2;
@@ -70,6 +73,7 @@ typedef struct {
     uint16_t tick;             /* control period within the model step */
     float obs_err_rad;         /* observer copy: model angle minus its estimate */
     float obs_speed_rad_s;     /* observer copy: filtered model speed */
+    uint16_t follow_ticks;     /* following the plant for this many more ticks */
 } agv_speed_ff_state_t;
 
 typedef struct {
@@ -92,6 +96,29 @@ int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t 
  * given to init). Returns 0 or -EINVAL (c untouched). */
 int agv_speed_ff_config_set_dt(agv_speed_ff_config_t *c, const agv_motor_params_t *motor,
                                float dt_s);
+
+/* Sets the plant-following gains (each in [0, 1]; 0 turns it off; init
+ * leaves both 0). Returns 0 or -EINVAL (c untouched). */
+int agv_speed_ff_set_follow(agv_speed_ff_config_t *c, float follow_w, float follow_i);
+
+/*
+ * Plant following, before agv_speed_ff_step: a model that is far from its
+ * target (a step, not a ramp the model keeps up with) is pulled towards the
+ * measured drive each tick, by follow_w of the speed difference (the
+ * encoder observer's estimate against the model's observer copy: like for
+ * like) and follow_i of the current difference. The deadbeat then plans
+ * from where the real wheel is, so a wrong inertia or resistance does not
+ * leave it braking at the wrong time. It goes on until the wheel has stayed
+ * near the model for a few ticks, and never acts while the model tracks
+ * its target: a load step in steady state is the PI's (else the model
+ * would follow the load and the loop give way), and the quantisation noise
+ * of a wheel at constant or slowly changing speed never reaches the model.
+ */
+#define AGV_FF_FOLLOW_TRANSIENT_RAD_S 0.2f /* target this far from the model */
+#define AGV_FF_FOLLOW_NEAR_RAD_S 0.1f      /* the wheel this near the model ... */
+#define AGV_FF_FOLLOW_HOLD_TICKS 5u        /* ... for this many ticks: done */
+void agv_speed_ff_follow(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
+                         float target_rad_s, float w_observed_rad_s, float i_a);
 
 /* Puts the model at speed w and current i (bumpless start from the
  * measured state); non-finite values count as 0. */

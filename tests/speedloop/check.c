@@ -10,17 +10,12 @@
 
 /* ---- the asserted suite --------------------------------------------------------------------- */
 
-/* The project's speed loop on the default preset: the dynamic feed-forward
- * (reference model) with its PI gains and observer bandwidth. */
-static void ours(opts_t *o)
-{
-    (void)add_override(o, "pid_feedforward", 3.0f);
-    (void)add_override(o, "pid_ki", 200.0f);
-    (void)add_override(o, "enc_observer_bw_rad_s", 1000.0f);
-}
+/* The loop under test is the default preset's as shipped: the dynamic
+ * feed-forward (reference model) with its PI and observer. */
 
-/* The jack-stand step "under the 24 V limit": no ramp (a true step), no
- * current limit (the default 60 A limit is for normal operation). */
+/* The jack-stand step "under the 24 V limit" with the limits off: no ramp
+ * (a true step), no current limit (the default 60 A limit is for normal
+ * operation). */
 static void jack_step(opts_t *o)
 {
     (void)add_override(o, "wheel_accel_rad_s2", 0.0f);
@@ -107,19 +102,18 @@ static int check_jack_steps(double t_band)
         opts_default(&o, AGV_PRESET_DEFAULT);
         o.rate_hz = rates[k];
         o.fine = (int)fmax(1.0, floor(10000.0 / rates[k] + 0.5));
-        ours(&o);
         jack_step(&o);
         summary_t s;
         memset(&s, 0, sizeof s);
         if (run_step(&o, &s) != 0) {
             return -1;
         }
-        expect(sum_get(&s, "settle_s") <= 2.0 * t_band, "2 % settling [s] <= 2 x bound",
-               sum_get(&s, "settle_s"), "<=", 2.0 * t_band);
+        expect(sum_get(&s, "settle_s") <= 1.5 * t_band, "2 % settling [s] <= 1.5 x bound",
+               sum_get(&s, "settle_s"), "<=", 1.5 * t_band);
         expect(sum_get(&s, "overshoot_pct") <= 2.0, "overshoot [%] <= 2",
                sum_get(&s, "overshoot_pct"), "<=", 2.0);
-        expect(fabs(sum_get(&s, "ss_err_pct")) < 0.5, "|steady-state error| [%] < 0.5",
-               fabs(sum_get(&s, "ss_err_pct")), "<", 0.5);
+        expect(fabs(sum_get(&s, "ss_err_pct")) < 0.1, "|steady-state error| [%] < 0.1",
+               fabs(sum_get(&s, "ss_err_pct")), "<", 0.1);
         expect(isfinite(sum_get(&s, "load_recovery_s")),
                "load step recovered (back in 2 % band) [s]", sum_get(&s, "load_recovery_s"),
                "<", o.t_end_s - o.t_load_s);
@@ -130,13 +124,69 @@ static int check_jack_steps(double t_band)
     return 0;
 }
 
-/* 3. On the vehicle: the turning scenario. */
+/* 3. A loop that depends on the motor model degrades gracefully: the
+ * plant's inertia +20 % and resistance -10 % against the preset. */
+static int check_mismatch(double t_band)
+{
+    printf("speedloop check: jack stand 0 -> 6 rad/s, plant J +20 %% and R -10 %% "
+           "against the preset\n");
+    opts_t o;
+    opts_default(&o, AGV_PRESET_DEFAULT);
+    jack_step(&o);
+    o.plant_j_scale = 1.2;
+    o.plant_r_scale = 0.9;
+    summary_t s;
+    memset(&s, 0, sizeof s);
+    if (run_step(&o, &s) != 0) {
+        return -1;
+    }
+    expect(sum_get(&s, "overshoot_pct") <= 5.0, "overshoot [%] <= 5",
+           sum_get(&s, "overshoot_pct"), "<=", 5.0);
+    expect(sum_get(&s, "settle_s") <= 3.0 * t_band, "2 % settling [s] <= 3 x bound",
+           sum_get(&s, "settle_s"), "<=", 3.0 * t_band);
+    return 0;
+}
+
+/* 4. The same step with the default limits on (wheel acceleration and
+ * jerk): the reference keeps them, and the wheel's true acceleration (over
+ * 20 ms) too. */
+static int check_limits_on(void)
+{
+    printf("speedloop check: jack stand 0 -> 6 rad/s with the default wheel limits\n");
+    opts_t o;
+    opts_default(&o, AGV_PRESET_DEFAULT);
+    (void)add_override(&o, "current_limit_a", 0.0f);
+    o.load_nm = 0.0;
+    o.t_end_s = 1.0;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    summary_t s;
+    memset(&s, 0, sizeof s);
+    if (run_step(&o, &s) != 0) {
+        return -1;
+    }
+    const double a_lim = 1.02 * (double)p.wheel_accel_rad_s2;
+    const double j_lim = 1.02 * (double)p.wheel_jerk_rad_s3;
+    expect(sum_get(&s, "ref_accel_max") <= a_lim, "reference acceleration [rad/s^2] <= 1.02 x limit",
+           sum_get(&s, "ref_accel_max"), "<=", a_lim);
+    expect(sum_get(&s, "ref_jerk_max") <= j_lim, "reference jerk [rad/s^3] <= 1.02 x limit",
+           sum_get(&s, "ref_jerk_max"), "<=", j_lim);
+    expect(sum_get(&s, "true_accel_max_20ms") <= a_lim,
+           "wheel acceleration, 20 ms [rad/s^2] <= 1.02 x limit",
+           sum_get(&s, "true_accel_max_20ms"), "<=", a_lim);
+    printf("  INFO %-52s %12.6g (limit %g; docs/speed-loop.md)\n", "wheel jerk, 20 ms [rad/s^3]",
+           sum_get(&s, "true_jerk_max_20ms"), j_lim);
+    expect(sum_get(&s, "overshoot_pct") <= 2.0, "overshoot [%] <= 2",
+           sum_get(&s, "overshoot_pct"), "<=", 2.0);
+    return 0;
+}
+
+/* 5. On the vehicle: the turning scenario. */
 static int check_turning(void)
 {
     printf("speedloop check: turning scenario on the ground, 1 kHz\n");
     opts_t o;
     opts_default(&o, AGV_PRESET_DEFAULT);
-    ours(&o);
     summary_t st;
     memset(&st, 0, sizeof st);
     if (run_turning(&o, &st, "turning") != 0) {
@@ -150,8 +200,9 @@ static int check_turning(void)
 int check_suite(void)
 {
     g_fail = 0;
-    if (check_paper_figures() != 0 || check_jack_steps(default_band_bound()) != 0 ||
-        check_turning() != 0) {
+    const double t_band = default_band_bound();
+    if (check_paper_figures() != 0 || check_jack_steps(t_band) != 0 ||
+        check_mismatch(t_band) != 0 || check_limits_on() != 0 || check_turning() != 0) {
         return 1;
     }
     printf("speedloop check: %s (%d failed)\n", g_fail == 0 ? "all passed" : "FAILED", g_fail);

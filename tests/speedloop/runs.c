@@ -19,7 +19,9 @@
  * before the load step. */
 typedef struct {
     double *y;
+    double *ref;         /* W1's reference per tick (n_ticks) */
     size_t n;
+    size_t n_ticks;
     double h;            /* truth sample spacing */
     long k_load;         /* tick of the load step */
     double v_max_abs;    /* largest |voltage| after the step */
@@ -50,8 +52,12 @@ static int simulate_step(const opts_t *o, const agv_control_config_t *cfg, sim_p
     const int fine = o->fine;
     step_trace_t r = {.n = (size_t)(n_ticks * fine) + 1, .h = dt / (double)fine,
                       .k_load = (long)floor(o->t_load_s / dt + 0.5)};
+    r.n_ticks = (size_t)n_ticks;
     r.y = calloc(r.n, sizeof *r.y);
-    if (r.y == NULL) {
+    r.ref = calloc(r.n_ticks, sizeof *r.ref);
+    if (r.y == NULL || r.ref == NULL) {
+        free(r.y);
+        free(r.ref);
         return -ENOMEM;
     }
     agv_control_state_t st;
@@ -72,6 +78,7 @@ static int simulate_step(const opts_t *o, const agv_control_config_t *cfg, sim_p
         agv_control_step(&st, cfg, &in, &out);
         drive(plant, &out, true);
         if (k >= 0) {
+            r.ref[k] = (double)out.wheel_ref_rad_s[0];
             const double v = (double)out.voltage_v[0];
             r.v_max_abs = fmax(r.v_max_abs, fabs(v));
             if (k >= r.k_load / 2 && k < r.k_load) {
@@ -94,6 +101,7 @@ static int simulate_step(const opts_t *o, const agv_control_config_t *cfg, sim_p
             }
             if (sim_plant_step(plant, r.h) != 0) {
                 free(r.y);
+                free(r.ref);
                 return -EINVAL;
             }
         }
@@ -104,6 +112,63 @@ static int simulate_step(const opts_t *o, const agv_control_config_t *cfg, sim_p
     r.v_ss_rms = v_n > 0 ? sqrt(v_sum_sq / (double)v_n) : (double)NAN;
     *st_out = r;
     return 0;
+}
+
+/* Largest |first| and |second| difference quotient of x (spacing h). */
+static void max_rates(const double *x, size_t n, double h, double *d1, double *d2)
+{
+    *d1 = 0.0;
+    *d2 = 0.0;
+    for (size_t k = 1; k < n; k++) {
+        *d1 = fmax(*d1, fabs(x[k] - x[k - 1]) / h);
+        if (k >= 2) {
+            *d2 = fmax(*d2, fabs(x[k] - 2.0 * x[k - 1] + x[k - 2]) / (h * h));
+        }
+    }
+}
+
+/* Centred moving average of width w samples (shorter at the ends). */
+static void box(const double *x, double *out, size_t n, size_t w)
+{
+    for (size_t k = 0; k < n; k++) {
+        const size_t lo = k >= w / 2 ? k - w / 2 : 0;
+        const size_t hi = k + w / 2 < n ? k + w / 2 : n - 1;
+        double acc = 0.0;
+        for (size_t j = lo; j <= hi; j++) {
+            acc += x[j];
+        }
+        out[k] = acc / (double)(hi - lo + 1);
+    }
+}
+
+/* The truth's acceleration and jerk over a window: the speed averaged over
+ * the window, differentiated, averaged again and differentiated; the
+ * largest of each away from the ends. The tick-scale ripple of a digital
+ * loop (voltage held per tick, one encoder count) is not motion a payload
+ * feels; the window says what is meant. */
+static void windowed_rates(const step_trace_t *r, double window_s, double *a_max,
+                           double *j_max)
+{
+    const size_t w = (size_t)fmax(1.0, floor(window_s / r->h + 0.5));
+    double *s = calloc(r->n, sizeof *s);
+    double *a = calloc(r->n, sizeof *a);
+    *a_max = NAN;
+    *j_max = NAN;
+    if (s != NULL && a != NULL && r->n > 4 * w) {
+        box(r->y, s, r->n, w);
+        for (size_t k = 1; k + 1 < r->n; k++) {
+            a[k] = (s[k + 1] - s[k - 1]) / (2.0 * r->h);
+        }
+        box(a, s, r->n, w);
+        *a_max = 0.0;
+        *j_max = 0.0;
+        for (size_t k = 2 * w; k + 2 * w < r->n; k++) {
+            *a_max = fmax(*a_max, fabs(s[k]));
+            *j_max = fmax(*j_max, fabs(s[k + 1] - s[k - 1]) / (2.0 * r->h));
+        }
+    }
+    free(s);
+    free(a);
 }
 
 /* The step's figures: rise, overshoot, settling, steady state. */
@@ -142,6 +207,16 @@ static void report_step(const opts_t *o, const agv_control_config_t *cfg,
     sum_add(s, "peak", sm.peak);
     sum_add(s, "ss_err_pct", ss_mean / w_target * 100.0);
     sum_add(s, "ss_rms_pct", ss_rms / w_target * 100.0);
+    double ref_a = 0.0;
+    double ref_j = 0.0;
+    max_rates(r->ref, r->n_ticks, dt, &ref_a, &ref_j);
+    double true_a = 0.0;
+    double true_j = 0.0;
+    windowed_rates(r, 0.02, &true_a, &true_j);
+    sum_add(s, "ref_accel_max", ref_a);
+    sum_add(s, "ref_jerk_max", ref_j);
+    sum_add(s, "true_accel_max_20ms", true_a);
+    sum_add(s, "true_jerk_max_20ms", true_j);
     sum_add(s, "v_max_abs", r->v_max_abs);
     sum_add(s, "v_ss_rms", r->v_ss_rms);
 }
@@ -201,6 +276,7 @@ int run_step(const opts_t *o, summary_t *s)
         report_load(o, &r, s);
     }
     free(r.y);
+    free(r.ref);
     return 0;
 }
 

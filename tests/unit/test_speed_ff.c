@@ -487,8 +487,14 @@ static void test_control_bumpless_enable(void **state)
         in.outputs_enabled = k >= 300;
         agv_control_step(&s, &cfg, &in, &out);
         if (k == 300) {
+            /* The first driven tick starts from the coasting terminals'
+             * back-emf: never below it (that would brake), and above it
+             * only by the model's deadbeat from zero current towards the
+             * current that balances the viscous loss. */
             for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
                 const double bemf = (double)p.motor_ke_v_s_rad * (double)w[i];
+                print_message("bumpless: W%d %.3f V, back-emf %.3f V\n", i + 1,
+                              (double)out.voltage_v[i], bemf);
                 assert_near(out.voltage_v[i], bemf, 0.6);
                 assert_true(fabs((double)out.voltage_v[i]) >= fabs(bemf) - 0.2);
             }
@@ -497,6 +503,61 @@ static void test_control_bumpless_enable(void **state)
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         assert_true(isfinite(out.voltage_v[i]) && fabsf(out.voltage_v[i]) <= 24.0f);
     }
+}
+
+/* Plant following: hand-computed updates of the rule in agv/speed_ff.h. */
+static void test_follow_only_in_large_transients(void **state)
+{
+    (void)state;
+    agv_speed_ff_config_t c = make_cfg(1000.0f, 0.9f, 0.002f, DT_F);
+    assert_true(c.follow_w == 0.0f && c.follow_i == 0.0f); /* off unless set */
+    assert_int_equal(agv_speed_ff_set_follow(&c, 1.5f, 0.3f), -EINVAL);
+    assert_int_equal(agv_speed_ff_set_follow(&c, 0.5f, -0.1f), -EINVAL);
+    assert_int_equal(agv_speed_ff_set_follow(&c, 0.5f, NAN), -EINVAL);
+    assert_true(c.follow_w == 0.0f);
+    assert_int_equal(agv_speed_ff_set_follow(&c, 0.5f, 0.25f), 0);
+    /* set_dt keeps the gains (they are per tick). */
+    const agv_motor_params_t m = default_motor();
+    assert_int_equal(agv_speed_ff_config_set_dt(&c, &m, 0.5e-3f), 0);
+    assert_true(c.follow_w == 0.5f && c.follow_i == 0.25f);
+    assert_int_equal(agv_speed_ff_config_set_dt(&c, &m, DT_F), 0);
+
+    agv_speed_ff_state_t s;
+    /* 1. A step (target 6, model at 2): the model takes half the speed
+     * difference and a quarter of the current difference. */
+    agv_speed_ff_reset(&s, 2.0f, 1.0f);
+    agv_speed_ff_follow(&s, &c, 6.0f, 1.0f, 3.0f);
+    assert_float_equal(s.w_rad_s, 2.0f + 0.5f * (1.0f - 2.0f), 1e-6f);
+    assert_float_equal(s.i_a, 1.0f + 0.25f * (3.0f - 1.0f), 1e-6f);
+    assert_int_equal(s.follow_ticks, AGV_FF_FOLLOW_HOLD_TICKS);
+    /* 2. The model at its target (within 0.2 rad/s), no transient before:
+     * a wheel 1 rad/s off (a load) leaves the model alone. */
+    agv_speed_ff_reset(&s, 6.0f, 2.0f);
+    agv_speed_ff_follow(&s, &c, 6.1f, 5.0f, 9.0f);
+    assert_true(s.w_rad_s == 6.0f && s.i_a == 2.0f && s.follow_ticks == 0u);
+    /* 3. After a transient: following goes on while the wheel is off the
+     * model, and ends after HOLD ticks with the wheel near it. */
+    agv_speed_ff_reset(&s, 5.5f, 0.0f);
+    agv_speed_ff_follow(&s, &c, 6.0f, 5.5f, 0.0f); /* transient: 0.5 > 0.2 */
+    s.w_rad_s = 6.0f;
+    s.obs_speed_rad_s = 6.0f;
+    for (int k = 0; k < 10; k++) {
+        agv_speed_ff_follow(&s, &c, 6.0f, 6.5f, 0.0f); /* 0.5 off: keeps following */
+        assert_int_equal(s.follow_ticks, AGV_FF_FOLLOW_HOLD_TICKS);
+        s.w_rad_s = 6.0f; /* hold the model for the check */
+    }
+    for (unsigned k = 0; k < AGV_FF_FOLLOW_HOLD_TICKS; k++) {
+        agv_speed_ff_follow(&s, &c, 6.0f, 6.05f, 0.0f); /* near: counts down */
+    }
+    assert_int_equal(s.follow_ticks, 0);
+    const float w_before = s.w_rad_s;
+    agv_speed_ff_follow(&s, &c, 6.0f, 6.5f, 0.0f); /* done: a load now is the PI's */
+    assert_true(s.w_rad_s == w_before);
+    /* 4. Non-finite measurements change nothing. */
+    agv_speed_ff_reset(&s, 0.0f, 0.0f);
+    agv_speed_ff_follow(&s, &c, 6.0f, NAN, 0.0f);
+    agv_speed_ff_follow(&s, &c, 6.0f, 0.0f, INFINITY);
+    assert_true(s.w_rad_s == 0.0f && s.i_a == 0.0f && s.follow_ticks == 0u);
 }
 
 int main(void)
@@ -513,6 +574,7 @@ int main(void)
         cmocka_unit_test(test_non_finite_inputs),
         cmocka_unit_test(test_control_first_output),
         cmocka_unit_test(test_control_bumpless_enable),
+        cmocka_unit_test(test_follow_only_in_large_transients),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
