@@ -59,7 +59,7 @@ static void on_frame(void *ctx, double t, const agv_can_frame_t *frame, bool to_
     (void)ctx;
     (void)t;
     if (run.logging) {
-        sim_log_frame(&run.log, frame, to_node);
+        sim_log_frame(&run.log, frame, to_node, sim_board_plant());
     }
 }
 

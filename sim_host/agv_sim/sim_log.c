@@ -12,7 +12,8 @@ static const char header[] =
     "w_ref1,w_ref2,w_ref3,w_ref4,w1,w2,w3,w4,w_true1,w_true2,w_true3,w_true4,"
     "v1,v2,v3,v4,i1,i2,i3,i4,i_true1,i_true2,i_true3,i_true4,"
     "tau1,tau2,tau3,tau4,fx,fy,mz,fx_true,fy_true,mz_true,overdrive,"
-    "state,faults,warnings,limited_by,supply_v\n";
+    "state,faults,warnings,limited_by,supply_v,"
+    "w_true_at_ref1,w_true_at_ref2,w_true_at_ref3,w_true_at_ref4\n";
 
 int sim_log_open(sim_log_t *log, const char *path, uint8_t node_id, double period_s)
 {
@@ -30,7 +31,8 @@ int sim_log_open(sim_log_t *log, const char *path, uint8_t node_id, double perio
     return 0;
 }
 
-void sim_log_frame(sim_log_t *log, const agv_can_frame_t *frame, bool to_node)
+void sim_log_frame(sim_log_t *log, const agv_can_frame_t *frame, bool to_node,
+                   const sim_plant_t *plant)
 {
     agv_msg_code_t code;
     const agv_can_msg_desc_t *d;
@@ -41,6 +43,11 @@ void sim_log_frame(sim_log_t *log, const agv_can_frame_t *frame, bool to_node)
     /* commands as the node received them, telemetry as it sent it */
     if (((d->flags & AGV_CAN_MSG_FROM_HOST) != 0u) == to_node) {
         (void)sim_telemetry_feed(&log->tlm, frame);
+    }
+    if (code == AGV_MSG_WHEEL_REF && !to_node && plant != NULL) {
+        sim_plant_truth_t tr;
+        sim_plant_truth(plant, &tr);
+        memcpy(log->w_true_at_ref, tr.wheel_rad_s, sizeof log->w_true_at_ref);
     }
 }
 
@@ -75,8 +82,10 @@ void sim_log_tick(sim_log_t *log, double t_s, const sim_plant_t *plant)
     put4(f, m->tau);
     fprintf(f, ",%.6g,%.6g,%.6g,%.6g,%.6g,%.6g,%u", m->force[0], m->force[1], m->force[2],
             tr.force_world_n[0], tr.force_world_n[1], tr.moment_nm, m->overdrive);
-    fprintf(f, ",%d,%u,%u,%u,%.4g\n", m->state, m->faults, m->warnings, m->limited_by,
+    fprintf(f, ",%d,%u,%u,%u,%.4g", m->state, m->faults, m->warnings, m->limited_by,
             m->supply_v);
+    put4(f, log->w_true_at_ref);
+    fputc('\n', f);
 }
 
 void sim_log_close(sim_log_t *log)

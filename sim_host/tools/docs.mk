@@ -32,9 +32,9 @@ paper: $(PAPER_STAMP)
 
 SPEEDLOOP_OUT := $(BUILD)/speedloop
 ## speedloop-report: regenerate docs/speed-loop.md and its figures
-speedloop-report: $(HOST)/speedloop
+speedloop-report: $(HOST)/speedloop $(AGV_SIM)
 	@mkdir -p $(SPEEDLOOP_OUT) docs/figures
-	$(PY) sim_host/tools/speedloop_report.py --harness $(HOST)/speedloop \
+	$(PY) sim_host/tools/speedloop_report.py --harness $(HOST)/speedloop --sim $(AGV_SIM) \
 	  --work $(SPEEDLOOP_OUT) --doc docs/speed-loop.md --figures docs/figures
 
 # The architecture pictures (docs/architecture.md) from their Graphviz

@@ -4,8 +4,9 @@ how closely the wheels follow their references, and how smooth the reported
 wheel torques are.
 
   tracking     RMS over the four wheels and every 10 ms row of the turn (10-20 s)
-               of W_true - W_ref (the plant's true speed against the WHEEL_REF
-               telemetry), as % of the turn's peak |W_ref|
+               of W_true - W_ref: the WHEEL_REF telemetry against the plant's true
+               speed at the instant that frame was sent (w_true_at_ref), as % of the
+               turn's peak |W_ref|
   smoothness   per wheel and phase: RMS of (WHEEL_TORQUE 10 ms sample - its
                0.2 s centred mean), as % of the phase's peak |0.2 s mean|
   stops        watchdog stops (rising edges of the CMD_TIMEOUT warning)
@@ -42,7 +43,8 @@ def centred_mean(x, n):
 
 def tracking_pct(d, t0=10.0, t1=20.0):
     sel = (d["t"] >= t0) & (d["t"] < t1)
-    err = np.concatenate([d["w_true%d" % i][sel] - d["w_ref%d" % i][sel] for i in range(1, 5)])
+    err = np.concatenate([d["w_true_at_ref%d" % i][sel] - d["w_ref%d" % i][sel]
+                          for i in range(1, 5)])
     peak = max(np.abs(d["w_ref%d" % i][sel]).max() for i in range(1, 5))
     return 100.0 * np.sqrt(np.mean(err ** 2)) / peak
 

@@ -17,6 +17,7 @@ independent linear-programme check of the minimum-time bound.
 """
 import argparse
 import csv
+import json
 import os
 import subprocess
 import sys
@@ -31,14 +32,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-# The project's speed loop on the default preset (parameter overrides).
-OURS = ["--set", "pid_feedforward=3", "--set", "pid_ki=200",
-        "--set", "enc_observer_bw_rad_s=1000"]
-# The jack-stand step "under the 24 V limit": a true step (no ramp) and no
-# current limit (the default 60 A limit is for normal operation).
-# The default preset's loop, pinned so the comparison stays valid if the preset changes.
+import motion_metrics  # noqa: E402
+
+# The project's speed loop: the default preset as shipped.
+OURS = []
+# The static feed-forward PI that was the default before, pinned.
 STATIC = ["--set", "pid_feedforward=2", "--set", "pid_ki=40",
           "--set", "enc_observer_bw_rad_s=150"]
+# Without plant following (the mismatch study's "before").
+NO_FOLLOW = ["--set", "ff_follow_w=0", "--set", "ff_follow_i=0"]
+# The jack-stand step "under the 24 V limit": a true step (no ramp) and no
+# current limit (the default 60 A limit is for normal operation).
 JACK = ["--set", "wheel_accel_rad_s2=0", "--set", "wheel_decel_rad_s2=0",
         "--set", "wheel_jerk_rad_s3=0", "--set", "current_limit_a=0"]
 
@@ -93,6 +97,11 @@ def ratio(x, b):
     if b is None or not np.isfinite(b) or b <= 0 or not np.isfinite(x):
         return "-"
     return f"{x / b:.2f}x"
+
+
+def param_value(dump, name):
+    """A parameter's value from agv_sim --dump-params --json."""
+    return next(p["value"] for p in dump["params"] if p["name"] == name)
 
 
 def fmt_or(x, f, none="not back"):
@@ -348,11 +357,26 @@ def values_runs(R, bd, bp):
 
 def values_criteria(R, bd):
     ours, to = R["ours"], R["turn_ours"]
+    mis, lim = R["ours_mismatch"], R["ours_limits"]
     ok = lambda c: "pass" if c else "**FAIL**"  # noqa: E731
-    return {"crit.settle_limit": ms(2 * bd["t_band_s"]),
-            "crit.settle": ok(ours["settle_s"] <= 2 * bd["t_band_s"]),
+    a_lim, j_lim = 1.02 * lim["_wheel_accel"], 1.02 * lim["_wheel_jerk"]
+    return {"crit.settle_limit": ms(1.5 * bd["t_band_s"]),
+            "crit.settle": ok(ours["settle_s"] <= 1.5 * bd["t_band_s"]),
             "crit.overshoot": ok(ours["overshoot_pct"] <= 2),
-            "crit.ss_err": ok(abs(ours["ss_err_pct"]) < 0.5),
+            "crit.ss_err": ok(abs(ours["ss_err_pct"]) < 0.1),
+            "crit.mis_settle_limit": ms(3 * bd["t_band_s"]),
+            "mis.overshoot": pct(mis["overshoot_pct"]), "mis.settle": ms(mis["settle_s"]),
+            "mis.settle_ratio": ratio(mis["settle_s"], bd["t_band_s"]),
+            "crit.mis": ok(mis["overshoot_pct"] <= 5 and mis["settle_s"] <= 3 * bd["t_band_s"]),
+            "nofollow.overshoot": pct(R["ours_mismatch_nofollow"]["overshoot_pct"]),
+            "nofollow.settle": ms(R["ours_mismatch_nofollow"]["settle_s"]),
+            "lim.accel": f"{lim['_wheel_accel']:g}", "lim.jerk": f"{lim['_wheel_jerk']:g}",
+            "lim.ref_a": f"{lim['ref_accel_max']:.3f}", "lim.ref_j": f"{lim['ref_jerk_max']:.2f}",
+            "lim.true_a": f"{lim['true_accel_max_20ms']:.3f}",
+            "lim.true_j": f"{lim['true_jerk_max_20ms']:.1f}",
+            "crit.lim_ref": ok(lim["ref_accel_max"] <= a_lim and lim["ref_jerk_max"] <= j_lim),
+            "crit.lim_true_a": ok(lim["true_accel_max_20ms"] <= a_lim),
+            "crit.lim_true_j": ok(lim["true_jerk_max_20ms"] <= j_lim),
             "crit.load": ok(np.isfinite(ours["load_recovery_s"])
                             and abs(ours["load_ss_err_pct"]) < 0.5),
             "crit.turning": ok(to["rms_err_pct"] < 1)}
@@ -360,10 +384,55 @@ def values_criteria(R, bd):
 
 def values_design(R):
     mg = R["ours"]["ff_v_margin"]
-    return {"design.ours_params": ", ".join(f"`{OURS[k + 1].replace('=', ' = ')}`"
-                                            for k in range(0, len(OURS), 2)),
-            "design.margin_pct": f"{mg * 100:.0f}", "design.feedback_pct": f"{(1 - mg) * 100:.0f}",
+    return {"design.margin_pct": f"{mg * 100:.0f}", "design.feedback_pct": f"{(1 - mg) * 100:.0f}",
             "design.ours_step_args": " ".join(OURS + JACK)}
+
+
+# The motion runs on agv_sim (lock-step, the firmware on its simulated
+# board, telemetry as a host receives it): label, what, agv_sim arguments.
+NOISY = ["--scenario", "turning:left", "--lockstep", "--current-noise", "0.05"]
+HOST_20HZ = ["--cmd-rate", "20", "--cmd-jitter", "0.25", "--fault", "can-drop:0.05",
+             "--set", "cmd_timeout_ms=250"]
+BEFORE = ["--set", "pid_feedforward=2", "--set", "pid_ki=40",
+          "--set", "enc_observer_bw_rad_s=150", "--set", "cmd_smoothing=0",
+          "--set", "decel_x_m_s2=1", "--set", "decel_y_m_s2=1", "--set", "decel_wz_rad_s2=2",
+          "--set", "jerk_x_m_s3=0", "--set", "jerk_y_m_s3=0", "--set", "jerk_wz_rad_s3=0"]
+MOTION_RUNS = (("before", "the loop and command path of the previous default (static PI, "
+                "commands applied as they come, acceleration ramp only), 50 Hz", BEFORE),
+               ("ours50", "default preset, 50 Hz", []),
+               ("ours20", "default preset, 20 Hz +-25 % jitter, 5 % of frames lost "
+                "(`cmd_timeout_ms` 250)", HOST_20HZ))
+
+
+def run_motion(sim, work):
+    out = {}
+    for lab, _, args in MOTION_RUNS:
+        log = os.path.join(work, f"motion_{lab}.csv")
+        cmd = [sim] + NOISY + args + ["--log", log]
+        r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        if r.returncode != 0:
+            sys.exit(f"speedloop_report: {' '.join(cmd)} failed:\n{r.stderr}")
+        out[lab] = motion_metrics.metrics(log)
+    return out
+
+
+def values_motion(M):
+    rows = []
+    ok = lambda c: "pass" if c else "**FAIL**"  # noqa: E731
+    for lab, what, args in MOTION_RUNS:
+        m = M[lab]
+        acc = max(m["smoothness_pct"]["accel"].values())
+        turn = max(m["smoothness_pct"]["turn"].values())
+        judged = lab != "before"
+        verdict = (ok(m["tracking_pct"] <= 0.05 or lab == "ours20") + ", " +
+                   ok(acc <= 5) + ", " + ok(turn <= 5) + ", " + ok(m["watchdog_stops"] == 0)
+                   if judged else "")
+        per_wheel = " / ".join(f"{v:.1f}" for v in m["smoothness_pct"]["turn"].values())
+        rows.append(f"| {what} | {m['tracking_pct']:.4f} % | {acc:.1f} % | {per_wheel} % | "
+                    f"{m['watchdog_stops']} | {verdict} |")
+    cmds = "\n".join("build/host/agv_sim " + " ".join(NOISY + args) + " --log out.csv"
+                      for _, _, args in MOTION_RUNS[1:])
+    return {"motion.rows": "\n".join(rows), "motion.cmds": cmds}
 
 
 def values_rates(H, bd):
@@ -441,7 +510,7 @@ def doc_values(H, doc, figs, lp):
     v.update({"fig." + k: os.path.relpath(path, os.path.dirname(doc)) for k, path in figs.items()})
     for part in (values_bound(bd, bp), values_lp(lp), values_runs(R, bd, bp),
                  values_criteria(R, bd), values_design(R), values_rates(H, bd),
-                 values_sensitivity(R, bd), values_turning(R)):
+                 values_sensitivity(R, bd), values_turning(R), values_motion(H.motion)):
         v.update(part)
     return v
 
@@ -467,6 +536,15 @@ def run_all(H):
     H.run("old_default", "step", STATIC + JACK, trace=True)
     H.run("ours", "step", OURS + JACK, trace=True)
     H.run("ours_cl60", "step", OURS + JACK + ["--set", "current_limit_a=60"])
+    mis = ["--plant-j-scale", "1.2", "--plant-r-scale", "0.9"]
+    H.run("ours_mismatch", "step", OURS + JACK + mis)
+    H.run("ours_mismatch_nofollow", "step", OURS + JACK + NO_FOLLOW + mis)
+    lim = H.run("ours_limits", "step", OURS + ["--set", "current_limit_a=0", "--load", "0",
+                                               "--t-end", "1.0"])
+    pdef = json.loads(subprocess.run([H.sim, "--dump-params", "--json"], check=True,
+                                     stdout=subprocess.PIPE, text=True).stdout)
+    lim["_wheel_accel"] = param_value(pdef, "wheel_accel_rad_s2")
+    lim["_wheel_jerk"] = param_value(pdef, "wheel_jerk_rad_s3")
     H.run("ours_ffonly", "step", OURS + JACK + ["--set", "pid_kp=0", "--set", "pid_ki=0",
                                                 "--load", "0"])
     H.run("ours_margin1", "step", OURS + JACK + ["--set", "ff_v_margin=1"])
@@ -524,13 +602,16 @@ def main():
     ap.add_argument("--work", required=True)
     ap.add_argument("--doc", required=True)
     ap.add_argument("--figures", required=True)
+    ap.add_argument("--sim", required=True, help="build/host/agv_sim (motion runs)")
     ap.add_argument("--no-lp", action="store_true", help="skip the scipy cross-check")
     a = ap.parse_args()
     os.makedirs(a.work, exist_ok=True)
     os.makedirs(a.figures, exist_ok=True)
     H = Harness(a.harness, a.work)
+    H.sim = a.sim
 
     run_all(H)
+    H.motion = run_motion(a.sim, a.work)
     lp = {}
     if not a.no_lp:
         try:

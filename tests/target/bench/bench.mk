@@ -12,9 +12,11 @@
 # Budget for the -Os full-tick median (decode TWIST_CMD + agv_control_step +
 # encode WHEEL_SPEED): measured median 4106 instructions (was 9110 before
 # the hot-path work: precomputed observer and filter gains, table CRC,
-# word-wise codec, inline min/max/floor), +25 % headroom.
+# word-wise codec, inline min/max/floor), +25 % headroom. Then the default
+# became the reference generator (interpolation and limits, +450) and the
+# dynamic feed-forward loop with plant following (+650): 5294, +6 %.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 5135
+BENCH_TICK_BUDGET ?= 5600
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
