@@ -35,6 +35,9 @@
 #define TX_RING 16u
 #define ENTER_INIT_TIMEOUT_US 2000u
 #define LEAVE_INIT_TIMEOUT_US 10000u /* needs 11 recessive bits: 88 us at 125 k */
+/* In the control loop: 11 recessive bits come after the longest frame
+ * (160 bits with stuffing, 1.3 ms at 125 kbit/s). */
+#define RECOVER_LEAVE_TIMEOUT_US 2000u
 #define CAN_FILTERS_MAX (2u * CAN_FILTER_BANKS_CAN1)
 
 _Static_assert((RX_RING & (RX_RING - 1u)) == 0u && (TX_RING & (TX_RING - 1u)) == 0u,
@@ -384,14 +387,29 @@ uint32_t can_last_error_code(void)
 
 int hal_can_recover(void)
 {
-    if (!s_started || (CAN_ESR & CAN_ESR_BOFF) == 0u) {
+    if (!s_started) {
+        return -ENETDOWN;
+    }
+    if ((CAN_ESR & CAN_ESR_BOFF) == 0u) {
         return -EALREADY;
     }
+    /* Enter and leave initialisation mode (RM0090, bus-off recovery with
+     * ABOM = 0). Leaving needs 11 recessive bits, at most one frame on a
+     * busy bus: a bus held dominant keeps INAK set, and the node asks again
+     * later. Both waits are bounded (hal_poll_reg). */
     CAN_MCR = CAN_MCR_DBF | CAN_MCR_TXFP | CAN_MCR_INRQ;
-    (void)hal_poll_reg(&CAN_MSR, CAN_MSR_INAK, CAN_MSR_INAK, ENTER_INIT_TIMEOUT_US);
+    if (!hal_poll_reg(&CAN_MSR, CAN_MSR_INAK, CAN_MSR_INAK, ENTER_INIT_TIMEOUT_US)) {
+        CAN_MCR = CAN_MCR_DBF | CAN_MCR_TXFP; /* withdraw the request */
+        return -ETIMEDOUT;
+    }
     s_was_bus_off = false;
+    CAN_MCR = CAN_MCR_DBF | CAN_MCR_TXFP;
+    if (!hal_poll_reg(&CAN_MSR, CAN_MSR_INAK, 0u, RECOVER_LEAVE_TIMEOUT_US)) {
+        /* INRQ stays clear: the controller leaves by itself once the bus
+         * shows 11 recessive bits. */
+        return -ETIMEDOUT;
+    }
     /* Leaving init starts the 128 x 11 recessive-bit count; not waited for
      * here, hal_can_status() shows when the controller is back. */
-    CAN_MCR = CAN_MCR_DBF | CAN_MCR_TXFP;
     return 0;
 }

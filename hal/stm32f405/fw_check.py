@@ -102,6 +102,29 @@ def main():
     if bad:
         errors.append("forbidden symbols in the image: " + ", ".join(bad))
 
+    # Code in RAM (.ramfunc: the flash busy-waits) runs while the flash
+    # stalls every fetch: it must not branch to anything outside itself.
+    ram_code = []
+    for line in run([p + "readelf", "-sW", a.elf]).splitlines():
+        f = line.split()  # Num: Value Size Type Bind Vis Ndx Name
+        if len(f) == 8 and f[3] == "FUNC" and SRAM[0] <= int(f[1], 16) < SRAM[1]:
+            lo = int(f[1], 16) & ~1  # Thumb bit
+            ram_code.append((lo, lo + int(f[2]), f[7]))
+    escapes = []
+    for lo, hi, name in ram_code:
+        dis = run([p + "objdump", "-d", f"--start-address={lo}", f"--stop-address={hi}",
+                   a.elf])
+        for m in re.finditer(r"\s(bl|blx|b\.w|b|bx)\s+([0-9a-f]+)\s*<", dis):
+            target = int(m.group(2), 16)
+            if not lo <= target < hi:
+                escapes.append(f"{name} -> 0x{target:08x}")
+        if re.search(r"\sblx\s+r\d", dis):
+            escapes.append(f"{name}: indirect call")
+    rep.append("code in RAM: " + (", ".join(n for _, _, n in ram_code) or "none") +
+               ("; calls out: " + ", ".join(escapes) if escapes else ", calls nothing outside"))
+    if escapes:
+        errors.append("RAM code calls out of RAM: " + ", ".join(escapes))
+
     total, reserved, lines, stack_errors = stack_check.analyse(a.elf, a.objdir, a.board, p)
     rep.append("stack (call graph + one frame and the deepest handler per preemption level):")
     rep += ["  " + x for x in lines]

@@ -47,12 +47,17 @@ uint32_t tick_period_us(void);
 uint32_t tick_count(void);
 uint32_t tick_overruns(void);
 void tick_sync(void); /* the next hal_wait_tick() waits for a fresh tick */
-/* Polls (*reg & mask) == want until timeout_us; kicks the watchdog while it
- * waits. Returns true when the condition held. */
+/* Polls (*reg & mask) == want until timeout_us (at most HAL_POLL_MAX_US,
+ * below the watchdog's shortest timeout, 51 ms), bounded by the clock and by
+ * a pass count worth the same time; kicks the watchdog while it waits,
+ * which a wait bounded this way may do. Returns true when the condition
+ * held. */
+#define HAL_POLL_MAX_US 20000u
 bool hal_poll_reg(volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t timeout_us);
 void hal_delay_us(uint32_t us);
 
 /* ---- interrupts ----------------------------------------------------------- */
+#ifndef HAL_HOST_TEST
 static inline uint32_t irq_save(void)
 {
     uint32_t primask;
@@ -63,6 +68,15 @@ static inline void irq_restore(uint32_t primask)
 {
     __asm__ volatile("msr primask, %0" ::"r"(primask) : "memory");
 }
+/* Waits until every memory access before it has completed (a flash
+ * operation's start must reach the controller before its status is read). */
+static inline __attribute__((always_inline)) void data_sync_barrier(void)
+{
+    __asm__ volatile("dsb" ::: "memory");
+}
+/* Code that must run from RAM (the flash busy-waits, nv.c): the linker
+ * script places .ramfunc in SRAM, copied at start-up. */
+#define HAL_RAMFUNC __attribute__((section(".ramfunc"), noinline, long_call))
 /* Orders plain memory accesses around a publish of an ISR-shared index. On
  * this single-core M4 the hardware keeps program order for normal memory, so
  * the compiler barrier is what matters; the DMB documents intent and costs a
@@ -71,6 +85,15 @@ static inline void mem_barrier(void)
 {
     __asm__ volatile("dmb" ::: "memory");
 }
+#else
+/* The host build of tests/target/boot/hal_waits.c (fake registers, no core
+ * to mask): the test defines these. */
+uint32_t irq_save(void);
+void irq_restore(uint32_t primask);
+void data_sync_barrier(void);
+void mem_barrier(void);
+#define HAL_RAMFUNC __attribute__((noinline))
+#endif
 void nvic_enable(uint32_t irq, uint32_t prio);
 void nvic_disable(uint32_t irq);
 

@@ -7,9 +7,15 @@
  * 0.5 s) or a word programmed (up to 0.1 ms) every flash read stalls the
  * bus, including instruction fetches and vector reads. The start of each
  * operation and the busy-wait therefore run from RAM (.ramfunc) with
- * interrupts masked, kicking the watchdog and counting SysTick wraps so the
- * time base can be corrected afterwards. The bridges are set to coast before
- * an erase: the control loop stands still meanwhile.
+ * interrupts masked. The wait is bounded by time twice over: by SysTick
+ * wraps (COUNTFLAG, which counts with interrupts masked) and by an
+ * iteration count worth the same time at one pass per core cycle (each pass
+ * takes several), for a SysTick that does not count. It feeds the watchdog
+ * only when a SysTick wrap shows that time advances within the bound, never
+ * per pass: with a dead time base the IWDG (51..141 ms) ends a wait that
+ * could otherwise spin for seconds. The wraps it saw correct the time base
+ * afterwards. The bridges are set to coast before an erase: the control
+ * loop stands still meanwhile.
  */
 #include <errno.h>
 #include <string.h>
@@ -19,28 +25,34 @@
 #define NV_SLOT_BYTES 16384u
 #define ERASE_TIMEOUT_US 2000000u  /* 16 KiB sector at x32: 500 ms max */
 #define BUSY_TIMEOUT_US 10000u
-#define RAM_LOOP_LIMIT 0x10000000u /* last bound if SysTick is dead too */
 
 static const uint32_t k_slot_addr[AGV_HAL_NV_SLOTS] = {0x08008000u, 0x0800C000u};
 static const uint32_t k_slot_sector[AGV_HAL_NV_SLOTS] = {2u, 3u};
 static bool s_nv_failed;
 
-#define RAMFUNC __attribute__((section(".ramfunc"), noinline, long_call))
-
 /* Starts the operation by storing value at target (FLASH_CR with STRT, or
- * a data word into flash), then waits while BSY. Must not call anything
- * that lives in flash. Returns FLASH_SR; *periods = SysTick wraps seen. */
-RAMFUNC static uint32_t flash_run_ram(volatile uint32_t *target, uint32_t value,
-                                      uint32_t max_periods, uint32_t *periods)
+ * a data word into flash), then waits while BSY, at most max_periods
+ * SysTick wraps and at most max_passes passes. Kicks the watchdog once per
+ * wrap seen, never otherwise. Must not call anything that lives in flash.
+ * Returns FLASH_SR; *periods = SysTick wraps seen. */
+HAL_RAMFUNC static uint32_t flash_run_ram(volatile uint32_t *target, uint32_t value,
+                                          uint32_t max_periods, uint32_t max_passes,
+                                          uint32_t *periods)
 {
     uint32_t n = 0u;
     (void)SYST_CSR; /* clears COUNTFLAG */
     *target = value;
-    __asm__ volatile("dsb" ::: "memory");
-    for (uint32_t i = 0u; i < RAM_LOOP_LIMIT && (FLASH_SR & FLASH_SR_BSY) != 0u; i++) {
-        IWDG_KR = IWDG_KEY_RELOAD;
-        if ((SYST_CSR & SYST_CSR_COUNTFLAG) != 0u && ++n > max_periods) {
+    data_sync_barrier();
+    for (uint32_t i = 0u; i < max_passes; i++) {
+        if ((FLASH_SR & FLASH_SR_BSY) == 0u) {
             break;
+        }
+        if ((SYST_CSR & SYST_CSR_COUNTFLAG) != 0u) {
+            n++;
+            if (n > max_periods) {
+                break;
+            }
+            IWDG_KR = IWDG_KEY_RELOAD; /* one period passed, still within the bound */
         }
     }
     *periods = n;
@@ -49,10 +61,16 @@ RAMFUNC static uint32_t flash_run_ram(volatile uint32_t *target, uint32_t value,
 
 static uint32_t run_masked(volatile uint32_t *target, uint32_t value, uint32_t timeout_us)
 {
-    uint32_t max_periods = timeout_us / tick_period_us() + 1u;
+    const uint32_t max_periods = timeout_us / tick_period_us() + 1u;
+    /* A pass reads two peripheral registers and takes several core cycles:
+     * max_passes passes last at least timeout_us, whatever SysTick does. */
+    const uint32_t cycles_per_us = g_clk.hclk_hz / 1000000u;
+    const uint32_t max_passes = (timeout_us > UINT32_MAX / cycles_per_us)
+                                    ? UINT32_MAX
+                                    : timeout_us * cycles_per_us;
     uint32_t periods = 0u;
     uint32_t pm = irq_save();
-    uint32_t sr = flash_run_ram(target, value, max_periods, &periods);
+    uint32_t sr = flash_run_ram(target, value, max_periods, max_passes, &periods);
     irq_restore(pm);
     /* The pending SysTick accounts for one period; add the others. */
     if (periods > 1u) {
@@ -150,6 +168,9 @@ int hal_nv_write(unsigned slot, const void *buf, size_t len)
         if ((sr & (FLASH_SR_BSY | FLASH_SR_ERRORS)) != 0u) {
             return nv_fail();
         }
+        /* This word is done (the loop ends at the first one that is not):
+         * progress, so the watchdog may be fed. */
+        IWDG_KR = IWDG_KEY_RELOAD;
     }
     FLASH_CR = FLASH_CR_LOCK;
     dcache_reset();

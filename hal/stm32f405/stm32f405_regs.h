@@ -9,8 +9,12 @@
 
 #include <stdint.h>
 
+/* A host test may map the registers onto a model of its own
+ * (tests/target/boot/hal_waits.c). */
+#ifndef REG32
 #define REG32(addr) (*(volatile uint32_t *)(uintptr_t)(addr))
 #define REG8(addr)  (*(volatile uint8_t *)(uintptr_t)(addr))
+#endif
 
 /* ======================= Cortex-M4 system control ======================= */
 

@@ -198,14 +198,16 @@ int hal_wait_tick(void)
 bool hal_poll_reg(volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t timeout_us)
 {
     /* Two bounds: the clock, and an iteration count in case the clock
-     * itself is dead (each pass takes well over one core cycle). */
+     * itself is dead (each pass takes well over one core cycle). Short
+     * enough that kicking the watchdog here never hides a hang. */
+    const uint32_t limit_us = (timeout_us > HAL_POLL_MAX_US) ? HAL_POLL_MAX_US : timeout_us;
     uint32_t t0 = hal_time_us();
-    uint32_t max_iter = timeout_us * s_cycles_per_us;
+    uint32_t max_iter = limit_us * s_cycles_per_us;
     for (uint32_t i = 0u; i < max_iter; i++) {
         if ((*reg & mask) == want) {
             return true;
         }
-        if (hal_time_us() - t0 > timeout_us) {
+        if (hal_time_us() - t0 > limit_us) {
             break;
         }
         IWDG_KR = IWDG_KEY_RELOAD;
