@@ -12,6 +12,7 @@
 #   speedloop/   the speed loop against its minimum-time bound
 #   target/      the Cortex-M4F: unit tests and boot under QEMU, instruction budget
 #   bench/       host micro-benchmark (make bench; not a test)
+#   fuzz/        libFuzzer harnesses with independent oracles, and their regressions
 
 include tests/unit/unit.mk
 include tests/plant/plant.mk
@@ -25,3 +26,4 @@ include tests/target/unit/unit.mk
 include tests/target/boot/boot.mk
 include tests/target/bench/bench.mk
 include tests/bench/bench.mk
+include tests/fuzz/fuzz.mk

@@ -2,11 +2,14 @@
 #include "faults/faults.h"
 
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#define COUNTS_MAX 1e9 /* encoder-glitch and -jitter: |N| */
 
 /* What a kind's spec carries. */
 enum {
@@ -112,8 +115,16 @@ static int parse_fields(const char **p, const kind_desc_t *d, sim_fault_t *f, ch
         if ((d->flags & F_PROB) && (f->value < 0.0 || f->value > 1.0)) {
             return fail(err, n, "%s: probability %g outside 0..1", d->name, f->value);
         }
-        if (f->kind == SIM_FAULT_NV_TEAR && (f->value < 1.0 || f->value != floor(f->value))) {
-            return fail(err, n, "nv-tear: write number %g is not 1, 2, ...", f->value);
+        if (f->kind == SIM_FAULT_NV_TEAR &&
+            (f->value < 1.0 || f->value > (double)INT_MAX || f->value != floor(f->value))) {
+            return fail(err, n, "nv-tear: write number %g is not 1, 2, ... %d", f->value,
+                        INT_MAX);
+        }
+        /* Counts become integers: keep them where the conversion is defined
+         * (and far beyond any counter). */
+        if ((f->kind == SIM_FAULT_ENCODER_GLITCH || f->kind == SIM_FAULT_ENCODER_JITTER) &&
+            !(fabs(f->value) <= COUNTS_MAX)) {
+            return fail(err, n, "%s: %g counts outside +-%g", d->name, f->value, COUNTS_MAX);
         }
     }
     return 0;
@@ -123,7 +134,7 @@ static int parse_fields(const char **p, const kind_desc_t *d, sim_fault_t *f, ch
 static int parse_window(const char **p, const kind_desc_t *d, sim_fault_t *f, char *err, size_t n)
 {
     f->start_s = 0.0;
-    f->duration_s = INFINITY;
+    f->duration_s = HUGE_VAL; /* a double infinity */
     if (**p == '@') {
         if (d->flags & F_NO_TIME) {
             return fail(err, n, "%s takes no time: %s", d->name, d->syntax);

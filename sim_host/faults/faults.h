@@ -16,6 +16,7 @@
  *   bus-off@T+D                  the CAN controller is bus-off
  *   estop@T+D                    the e-stop input is asserted
  *   nv-tear:N                    the N-th storage write is torn half way (power loss)
+ * Counts (N of the encoder faults) are limited to +-1e9, write numbers to INT_MAX.
  *
  * Without @START a fault is active from the start; without +DURATION it
  * stays (a glitch is an event, so it has none). The window is [START,
