@@ -73,7 +73,7 @@ uint8_t agv_crc8_j1850(const uint8_t *data, size_t len)
 
 uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t crc_byte_index)
 {
-    const unsigned n = dlc > 8u ? 8u : dlc;
+    const unsigned n = (dlc < 8u) ? (unsigned)dlc : 8u; /* (this form: cppcheck 2.10 misreads "dlc > 8u ? 8u : dlc") */
     const unsigned skip = crc_byte_index < n ? crc_byte_index : n;
     unsigned crc = k_crc8[CRC8_INIT ^ (id & 0xFFu)];
     crc = k_crc8[crc ^ ((unsigned)id >> 8)];

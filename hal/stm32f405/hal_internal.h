@@ -53,7 +53,7 @@ void tick_sync(void); /* the next hal_wait_tick() waits for a fresh tick */
  * which a wait bounded this way may do. Returns true when the condition
  * held. */
 #define HAL_POLL_MAX_US 20000u
-bool hal_poll_reg(volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t timeout_us);
+bool hal_poll_reg(const volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t timeout_us);
 void hal_delay_us(uint32_t us);
 
 /* ---- interrupts ----------------------------------------------------------- */

@@ -8,9 +8,17 @@
 
 #include "hal_internal.h"
 
-/* Linker-script symbols (stm32f405.ld). */
-extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss;
-extern uint32_t __stack_bottom, __stack_top;
+/* Linker-script symbols (stm32f405.ld): only their addresses mean
+ * something. Arrays, so that a region is walked by indexing one object, its
+ * length the difference of two addresses (no comparison of pointers into
+ * different objects). */
+extern uint32_t _sidata[], _sdata[], _edata[], _sbss[], _ebss[];
+extern uint32_t __stack_bottom[], __stack_top[];
+
+static size_t words_between(const uint32_t *lo, const uint32_t *hi)
+{
+    return (size_t)(((uintptr_t)hi - (uintptr_t)lo) / sizeof(uint32_t));
+}
 
 int main(void);
 void Reset_Handler(void);
@@ -140,7 +148,7 @@ typedef struct {
 
 __attribute__((section(".isr_vector"), used))
 const vector_table_t g_vector_table = {
-    .initial_sp = &__stack_top,
+    .initial_sp = __stack_top,
     .system = {
         Reset_Handler, NMI_Handler, HardFault_Handler, MemManage_Handler,
         BusFault_Handler, UsageFault_Handler, 0, 0, 0, 0,
@@ -190,18 +198,21 @@ static void paint_stack(void)
 {
     uint32_t sp;
     __asm__ volatile("mov %0, sp" : "=r"(sp));
-    for (uint32_t *p = &__stack_bottom; (uintptr_t)p < sp - 64u; p++) {
-        *p = STACK_PAINT;
+    const uint32_t bottom = (uint32_t)(uintptr_t)__stack_bottom;
+    const size_t n = (sp > bottom + 64u) ? (size_t)((sp - 64u - bottom) / 4u) : 0u;
+    for (size_t i = 0u; i < n; i++) {
+        __stack_bottom[i] = STACK_PAINT;
     }
 }
 
 uint32_t stack_free_bytes(void)
 {
-    const uint32_t *p = &__stack_bottom;
-    while (p < &__stack_top && *p == STACK_PAINT) {
-        p++;
+    const size_t n = words_between(__stack_bottom, __stack_top);
+    size_t i = 0u;
+    while (i < n && __stack_bottom[i] == STACK_PAINT) {
+        i++;
     }
-    return (uint32_t)((uintptr_t)p - (uintptr_t)&__stack_bottom);
+    return (uint32_t)(i * sizeof(uint32_t));
 }
 
 void Reset_Handler(void)
@@ -211,12 +222,13 @@ void Reset_Handler(void)
     __asm__ volatile("dsb\n isb" ::: "memory");
 
     /* .data (with the RAM-resident flash routines) from its load image. */
-    const uint32_t *src = &_sidata;
-    for (uint32_t *dst = &_sdata; dst < &_edata;) {
-        *dst++ = *src++;
+    const size_t n_data = words_between(_sdata, _edata);
+    for (size_t i = 0u; i < n_data; i++) {
+        _sdata[i] = _sidata[i];
     }
-    for (uint32_t *dst = &_sbss; dst < &_ebss;) {
-        *dst++ = 0u;
+    const size_t n_bss = words_between(_sbss, _ebss);
+    for (size_t i = 0u; i < n_bss; i++) {
+        _sbss[i] = 0u;
     }
     paint_stack();
 

@@ -195,7 +195,7 @@ int hal_wait_tick(void)
     return rc;
 }
 
-bool hal_poll_reg(volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t timeout_us)
+bool hal_poll_reg(const volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t timeout_us)
 {
     /* Two bounds: the clock, and an iteration count in case the clock
      * itself is dead (each pass takes well over one core cycle). Short

@@ -63,8 +63,8 @@ static int make_drive_twist(void *ctx, bus_t *b, double t_s, bool stop, agv_can_
 static void print_fault_names(unsigned faults)
 {
     for (unsigned bit = 0; bit < 16u; bit++) {
-        char name[32];
         if ((faults & (1u << bit)) != 0u) {
+            char name[32];
             printf(" %s", status_bit_name(AGV_STATUS_FAULT, bit, name, sizeof name));
         }
     }

@@ -106,11 +106,8 @@ static void format_signal(const agv_can_msg_desc_t *d, const agv_can_signal_t *s
 /* The signals of a frame of message d; true when the codec accepted it. */
 static bool print_signals(const agv_can_msg_desc_t *d, const agv_can_frame_t *f)
 {
-    union {
-        max_align_t align;
-        unsigned char bytes[64];
-    } msg; /* any message struct */
-    const int r = d->struct_size <= sizeof msg ? agv_can_decode(d, f, &msg) : -EINVAL;
+    _Alignas(max_align_t) unsigned char msg[64]; /* any message struct */
+    const int r = d->struct_size <= sizeof msg ? agv_can_decode(d, f, msg) : -EINVAL;
     if (r == -EBADMSG) {
         printf(" (bad dlc %u, want %u)", f->dlc, d->dlc);
         return false;

@@ -58,7 +58,7 @@ int socketcan_open(const char *iface, int *fd)
     if (s < 0) {
         return errno == EPROTONOSUPPORT ? -EAFNOSUPPORT : neg_errno();
     }
-    int rc = 0;
+    int rc; /* set on every path to fail */
     struct ifreq ifr;
     memset(&ifr, 0, sizeof ifr);
     memcpy(ifr.ifr_name, iface, strlen(iface) + 1u);

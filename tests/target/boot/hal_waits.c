@@ -172,7 +172,7 @@ void ll_emit(logline_t *l) { (void)l; }
 
 /* The contract of hal_poll_reg (hal_internal.h) on the fake clock: each pass
  * costs 1 us; at most the timeout. */
-bool hal_poll_reg(volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t timeout_us)
+bool hal_poll_reg(const volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t timeout_us)
 {
     /* reg points into the model: re-run the model for each read. */
     uint32_t addr = 0u;
