@@ -101,6 +101,8 @@ static int32_t round_to_int(float x)
         t++;
     } else if (frac <= -0.5f) {
         t--;
+    } else {
+        /* within half a step of t: t */
     }
     return t;
 }
@@ -114,7 +116,7 @@ static int scaled_to_raw(float v, const agv_can_signal_t *s, bool command, uint3
         if (command) {
             return -ERANGE;
         }
-        if (isnan(v)) {
+        if (isnan(v) != 0) {
             *raw = 0u;
             return 1;
         }
@@ -131,6 +133,8 @@ static int scaled_to_raw(float v, const agv_can_signal_t *s, bool command, uint3
     } else if (x > hi) {
         x = hi;
         clamped = 1;
+    } else {
+        /* within the raw range: not clamped */
     }
     /* two's complement in the low bits; word_set masks to the length */
     *raw = (uint32_t)round_to_int(x);
@@ -200,7 +204,7 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
     const bool command = (d->flags & AGV_CAN_MSG_FROM_HOST) != 0u;
     agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
     frame_word_t w = { 0u, 0u };
-    int saturated = 0;
+    unsigned saturated = 0u;
     /* n and the table in locals: the stores below may alias *d */
     const agv_can_signal_t *const sig = d->signals;
     const unsigned n = d->n_signals;
@@ -211,7 +215,9 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
         if (r < 0) {
             return r;
         }
-        saturated |= r << i;
+        if (r != 0) {
+            saturated |= 1u << i;
+        }
         word_set(&w, s->start_bit, s->length_bit, raw); /* tables: bits_valid */
     }
     store_word(f.data, w);
@@ -220,7 +226,7 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
         f.data[k] = agv_e2e_crc(id, f.data, f.dlc, k);
     }
     *out = f;
-    return saturated;
+    return (int)saturated;
 }
 
 /* The bits of the first dlc bytes (dlc <= 8). */
@@ -297,6 +303,8 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
                 v = (float)r / (float)s->raw_per_unit;
             }
             memcpy(base + s->field_offset, &v, sizeof v);
+        } else {
+            /* AGV_FIELD_NONE (the CRC): no field */
         }
     }
     /* Every bit of the first dlc bytes that no signal covers must be 0. */

@@ -112,6 +112,8 @@ int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
         } else if (s->role == AGV_SIG_CRC && !crc_found) {
             crc_index = (uint8_t)(s->start_bit / 8u);
             crc_found = true;
+        } else {
+            /* a value signal: not E2E */
         }
     }
     if (crc_byte_index != NULL) {
@@ -174,6 +176,8 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
         }
     } else if (s->guard_last && c == s->last_counter) {
         return AGV_E2E_REPEATED;
+    } else {
+        /* not synced, no guard: re-sync to any counter */
     }
     s->last_counter = c;
     s->synced = true;

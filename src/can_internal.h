@@ -23,7 +23,7 @@ enum {
 
 /* The message descriptors (src/can_messages.c), AGV_MSG_INDEX_COUNT of them,
  * indexed by AGV_MSG_INDEX_*. */
-extern const agv_can_msg_desc_t agv_can_message_table[];
+extern const agv_can_msg_desc_t agv_can_message_table[AGV_MSG_INDEX_COUNT];
 
 /* ---- bit packer -----------------------------------------------------------
  * The frame as one 64-bit little-endian word (Intel bit n is word bit n),

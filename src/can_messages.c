@@ -152,7 +152,7 @@ static const agv_can_signal_t k_diag[] = {
                                (uint16_t)sizeof(type), sigs }
 #define CMD_E2E (AGV_CAN_MSG_FROM_HOST | AGV_CAN_MSG_E2E)
 
-const agv_can_msg_desc_t agv_can_message_table[] = {
+const agv_can_msg_desc_t agv_can_message_table[AGV_MSG_INDEX_COUNT] = {
     MSG(MODE_CMD, 3u, CMD_E2E, k_mode_cmd, agv_msg_mode_cmd_t),
     MSG(TWIST_CMD, 8u, CMD_E2E, k_twist_cmd, agv_msg_twist_cmd_t),
     MSG(WHEEL_CMD, 8u, CMD_E2E, k_wheel_cmd, agv_msg_wheel_cmd_t),

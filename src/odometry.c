@@ -95,6 +95,8 @@ void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
     } else if (theta <= -ODOM_PI_F) {
         theta += ODOM_TWO_PI_F;
         comp -= ODOM_TWO_PI_LO_F;
+    } else {
+        /* already in (-pi, pi] */
     }
     if (!(theta > -ODOM_PI_F && theta <= ODOM_PI_F)) {
         /* theta0 was written out of range by hand: plain wrap */

@@ -65,8 +65,12 @@ static int model_gains(agv_speed_ff_config_t *k, const agv_motor_params_t *motor
     if (ff_expm(&em, s, (float)n * dt_s) != 0) {
         return -EINVAL;
     }
-    const float a11 = em.m[1][1], a12 = em.m[1][2], a21 = em.m[2][1], a22 = em.m[2][2];
-    const float b1 = em.m[1][3], b2 = em.m[2][3];
+    const float a11 = em.m[1][1];
+    const float a12 = em.m[1][2];
+    const float a21 = em.m[2][1];
+    const float a22 = em.m[2][2];
+    const float b1 = em.m[1][3];
+    const float b2 = em.m[2][3];
     /* Two steps: x2 = A^2 x + A B V0 + B V1. Only V0 is applied: the first
      * row of [A B, B]^-1 (Cramer). */
     const float ab1 = a11 * b1 + a12 * b2;

@@ -185,6 +185,8 @@ static float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc)
             m -= n;
         } else if (2 * m <= -n) {
             m += n;
+        } else {
+            /* already in (-n/2, n/2] */
         }
         return (float)m * rpc;
     }
@@ -197,6 +199,8 @@ static float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc)
         m -= cpr;
     } else if (m <= -0.5f * cpr) {
         m += cpr;
+    } else {
+        /* already in (-cpr/2, cpr/2] */
     }
     return m * rpc;
 }
@@ -225,6 +229,8 @@ AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac)
         whole = -ENC_MAX_STEP_COUNTS; /* also NaN: the caller's finiteness check resets */
     } else if (whole > ENC_MAX_STEP_COUNTS) {
         whole = ENC_MAX_STEP_COUNTS;
+    } else {
+        /* within the step bound */
     }
     *pos = enc_add_i32(*pos, (int32_t)whole);
     *frac -= whole;
@@ -245,12 +251,11 @@ float agv_encoder_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
         return 0.0f;
     }
     const float rpc = enc_rad_per_count(c);
-    if (c->counter_bits == 16u) {
-        raw_count &= 0xFFFFu; /* upper bits of a 16-bit timer register are not counts */
-    }
+    /* the upper bits of a 16-bit timer register are not counts */
+    const uint32_t count = (c->counter_bits == 16u) ? (raw_count & 0xFFFFu) : raw_count;
     if (!s->primed) {
         /* The first sample is only the reference: no time base yet. */
-        s->last_raw = raw_count;
+        s->last_raw = count;
         s->primed = true;
         return 0.0f;
     }
@@ -259,8 +264,8 @@ float agv_encoder_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
         return s->speed_est_counts_s * rpc;
     }
 
-    const int32_t raw_d = enc_raw_delta(raw_count, s->last_raw, c->counter_bits);
-    s->last_raw = raw_count;
+    const int32_t raw_d = enc_raw_delta(count, s->last_raw, c->counter_bits);
+    s->last_raw = count;
     /* Direction applied modulo 2^32 (negating INT32_MIN must not overflow). */
     const int32_t d = (c->direction < 0) ? enc_sub_i32(0, raw_d) : raw_d;
     s->count_acc = enc_add_i32(s->count_acc, d);

@@ -13,6 +13,7 @@
 #   target/      the Cortex-M4F: unit tests and boot under QEMU, instruction budget
 #   bench/       host micro-benchmark (make bench; not a test)
 #   fuzz/        libFuzzer harnesses with independent oracles, and their regressions
+#   static/      cppcheck, gcc -fanalyzer, the MISRA C:2012 baseline
 
 include tests/unit/unit.mk
 include tests/plant/plant.mk
@@ -27,3 +28,4 @@ include tests/target/boot/boot.mk
 include tests/target/bench/bench.mk
 include tests/bench/bench.mk
 include tests/fuzz/fuzz.mk
+include tests/static/static.mk

@@ -26,7 +26,9 @@ typedef struct {
     uint32_t pllcfgr;
     uint32_t latency;   /* flash wait states at 3.3 V */
     uint32_t cfgr_pre;  /* AHB/APB prescalers */
-    uint32_t hclk_hz, pclk1_hz, pclk2_hz;
+    uint32_t hclk_hz;
+    uint32_t pclk1_hz;
+    uint32_t pclk2_hz;
 } pll_plan_t;
 
 #define PLLCFGR(m, n, p_code, q, src) \

@@ -21,8 +21,13 @@
 typedef struct {
     uint32_t magic;
     uint32_t kind;       /* exception number (IPSR) or FAULT_KIND_* */
-    uint32_t cfsr, hfsr, mmfar, bfar;
-    uint32_t pc, lr, psr; /* from the stacked frame (0 if the frame was unusable) */
+    uint32_t cfsr;
+    uint32_t hfsr;
+    uint32_t mmfar;
+    uint32_t bfar;
+    uint32_t pc; /* pc, lr, psr: from the stacked frame (0 if the frame was unusable) */
+    uint32_t lr;
+    uint32_t psr;
     uint32_t sp;          /* where the frame was */
     uint32_t exc_return;
     uint32_t check;

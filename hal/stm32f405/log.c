@@ -138,10 +138,11 @@ void ll_u32(logline_t *l, uint32_t v)
 {
     char tmp[11];
     size_t n = 0u;
+    uint32_t rest = v;
     do {
-        tmp[n++] = (char)('0' + (v % 10u));
-        v /= 10u;
-    } while (v != 0u);
+        tmp[n++] = (char)('0' + (rest % 10u));
+        rest /= 10u;
+    } while (rest != 0u);
     char out[12];
     for (size_t i = 0u; i < n; i++) {
         out[i] = tmp[n - 1u - i];

@@ -37,7 +37,8 @@ static agv_bridge_mode_t s_last_mode = AGV_BRIDGE_COAST;
 
 /* Compare values for one wheel: IN1 on the odd channel, IN2 on the even. */
 typedef struct {
-    uint32_t in1, in2;
+    uint32_t in1;
+    uint32_t in2;
 } ccr_pair_t;
 
 static void pwm_timer_setup(uint32_t t)
@@ -105,7 +106,7 @@ static ccr_pair_t wheel_ccr(agv_bridge_mode_t mode, float duty)
         c.in2 = full;
     } else if (mode == AGV_BRIDGE_DRIVE) {
         float d = duty;
-        if (isnan(d)) {
+        if (isnan(d) != 0) {
             d = 0.0f; /* NaN: zero volts (both low sides on) */
         }
         d = fminf(fmaxf(d, -1.0f), 1.0f);
@@ -121,18 +122,20 @@ static ccr_pair_t wheel_ccr(agv_bridge_mode_t mode, float duty)
             c.in1 = low_side;
             c.in2 = full;
         }
+    } else {
+        /* AGV_BRIDGE_COAST: both inputs low */
     }
     return c;
 }
 
-void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_WHEEL_COUNT])
+void hal_motor_output(agv_bridge_mode_t requested, const float duty[AGV_WHEEL_COUNT])
 {
     if (!s_motor_ready) {
         return;
     }
-    if (mode != AGV_BRIDGE_COAST && mode != AGV_BRIDGE_BRAKE && mode != AGV_BRIDGE_DRIVE) {
-        mode = AGV_BRIDGE_COAST;
-    }
+    const agv_bridge_mode_t mode = (requested == AGV_BRIDGE_BRAKE || requested == AGV_BRIDGE_DRIVE)
+                                       ? requested
+                                       : AGV_BRIDGE_COAST; /* unknown modes coast */
     s_last_mode = mode;
     ccr_pair_t c[AGV_WHEEL_COUNT];
     for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {

@@ -43,16 +43,19 @@ HAL_RAMFUNC static uint32_t flash_run_ram(volatile uint32_t *target, uint32_t va
     (void)SYST_CSR; /* clears COUNTFLAG */
     *target = value;
     data_sync_barrier();
-    for (uint32_t i = 0u; i < max_passes; i++) {
+    bool done = false;
+    for (uint32_t i = 0u; (i < max_passes) && !done; i++) {
         if ((FLASH_SR & FLASH_SR_BSY) == 0u) {
-            break;
-        }
-        if ((SYST_CSR & SYST_CSR_COUNTFLAG) != 0u) {
+            done = true; /* the operation ended */
+        } else if ((SYST_CSR & SYST_CSR_COUNTFLAG) != 0u) {
             n++;
             if (n > max_periods) {
-                break;
+                done = true; /* timeout */
+            } else {
+                IWDG_KR = IWDG_KEY_RELOAD; /* one period passed, still within the bound */
             }
-            IWDG_KR = IWDG_KEY_RELOAD; /* one period passed, still within the bound */
+        } else {
+            /* busy, and no SysTick wrap since the last pass */
         }
     }
     *periods = n;

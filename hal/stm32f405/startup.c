@@ -146,6 +146,7 @@ typedef struct {
     handler_t irq[IRQ_COUNT];
 } vector_table_t;
 
+extern const vector_table_t g_vector_table; /* read by the core at reset, not by code */
 __attribute__((section(".isr_vector"), used))
 const vector_table_t g_vector_table = {
     .initial_sp = __stack_top,

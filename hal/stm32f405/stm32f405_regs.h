@@ -2,7 +2,8 @@
  * STM32F405 and Cortex-M4 register definitions used by this HAL: base
  * addresses, offsets and bit positions as documented in ST RM0090 (STM32F405
  * reference manual) and the ARMv7-M / Cortex-M4 documentation. Only what the
- * HAL touches is defined. No vendor header is used.
+ * HAL touches is defined, with a few neighbouring fields that explain the
+ * used ones (docs/misra.md, rule 2.5). No vendor header is used.
  */
 #ifndef STM32F405_REGS_H
 #define STM32F405_REGS_H

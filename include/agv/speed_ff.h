@@ -43,9 +43,13 @@ typedef struct {
      * wheel angle advances by th_w w + th_i i + th_v V (exact integral). */
     float ad[2][2];
     float bd[2];
-    float th_w_s, th_i_s, th_v_s;
+    float th_w_s;
+    float th_i_s;
+    float th_v_s;
     /* Two-step deadbeat over the model step: V_m = g_t w* - g_w w - g_i i. */
-    float g_target, g_w, g_i;
+    float g_target;
+    float g_w;
+    float g_i;
     uint16_t model_ticks;      /* n: control periods per model step */
     float hold_i_per_w;        /* b / Kt: equilibrium current per rad/s */
     float hold_v_per_w;        /* Ke + R b / Kt: equilibrium voltage per rad/s */

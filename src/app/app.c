@@ -31,8 +31,8 @@ static char *put_hex16(char *p, uint16_t v)
     static const char digits[] = "0123456789abcdef";
     *p++ = '0';
     *p++ = 'x';
-    for (int shift = 12; shift >= 0; shift -= 4) {
-        *p++ = digits[(v >> shift) & 0xFu];
+    for (unsigned k = 0u; k < 4u; k++) {
+        *p++ = digits[(v >> (12u - 4u * k)) & 0xFu];
     }
     return p;
 }
@@ -124,10 +124,10 @@ __attribute__((noinline)) static bool params_form_a_configuration(const agv_para
 static uint16_t boot_warnings(uint32_t boot)
 {
     uint16_t w = 0;
-    if (boot & AGV_HAL_BOOT_CLOCK_FALLBACK) {
+    if ((boot & AGV_HAL_BOOT_CLOCK_FALLBACK) != 0u) {
         w |= AGV_WARN_CLOCK_FALLBACK;
     }
-    if (boot & (AGV_HAL_BOOT_WATCHDOG_RESET | AGV_HAL_BOOT_HARDFAULT_SEEN)) {
+    if ((boot & (AGV_HAL_BOOT_WATCHDOG_RESET | AGV_HAL_BOOT_HARDFAULT_SEEN)) != 0u) {
         w |= AGV_WARN_RESET_CAUSE;
     }
     return w;
