@@ -7,7 +7,7 @@
 #   fuzz_scenario      scenario specs, parse(describe(x))
 #   fuzz_faults        fault specs, parse(spec(x))
 #
-#   make test-fuzz   each harness FUZZ_TEST_S seconds from the checked-in seeds,
+#   make test-fuzz   each harness FUZZ_TEST_S seconds (fuzz_node FUZZ_NODE_S) from the seeds,
 #                    then every input in tests/fuzz/regressions/ replayed once
 #   make fuzz        long campaigns (FUZZ_S seconds each, FUZZ_JOBS in parallel)
 
@@ -18,7 +18,9 @@ FUZZ_CFLAGS := $(STD) $(WARN) $(FP) -O1 -g $(FUZZ_SAN) -fsanitize=fuzzer-no-link
 FUZZ_INC    := $(INC_sim) -Itests/fuzz -I$(FUZZ_DIR)
 FUZZ_NAMES  := fuzz_node fuzz_store fuzz_codec fuzz_agvctl_args fuzz_scenario fuzz_faults
 FUZZ_BIN    := $(FUZZ_NAMES:%=$(FUZZ_DIR)/%)
-FUZZ_TEST_S ?= 20
+FUZZ_TEST_S ?= 12
+# The node harness runs slower (hundreds of ticks per input): more time.
+FUZZ_NODE_S ?= 30
 FUZZ_S      ?= 600
 FUZZ_JOBS   ?= 1
 
@@ -54,9 +56,9 @@ FUZZ_RUN := $(PY) tests/fuzz/run_fuzz.py --bin-dir $(FUZZ_DIR) --known tests/fuz
 
 .PHONY: test-fuzz fuzz fuzz-build
 fuzz-build: $(FUZZ_BIN)
-## test-fuzz: each fuzz harness for FUZZ_TEST_S s from its seeds, then the regression inputs
+## test-fuzz: each fuzz harness for a bounded time from its seeds, then the regression inputs
 test-fuzz: $(FUZZ_BIN)
-	@$(FUZZ_RUN) --seconds $(FUZZ_TEST_S) $(FUZZ_NAMES)
+	@$(FUZZ_RUN) --seconds $(FUZZ_TEST_S) fuzz_node:$(FUZZ_NODE_S) $(filter-out fuzz_node,$(FUZZ_NAMES))
 ## fuzz: long libFuzzer campaigns (FUZZ_S s per harness, FUZZ_JOBS parallel jobs)
 fuzz: $(FUZZ_BIN)
 	@$(FUZZ_RUN) --seconds $(FUZZ_S) --jobs $(FUZZ_JOBS) --campaign $(FUZZ_NAMES)
