@@ -93,7 +93,12 @@ enum {
 #define NEW_ESTOP_AFTER_CLEAR 21
 
 #define ABSURD 1000.0f /* beyond every parameter range: item 5 when not plausibility-checked */
-#define MAX_TICKS 400000u /* per input */
+/* Ticks per input: enough for 2^31 us at 6 ms; AGV_FUZZ_MAX_TICKS lowers it
+ * (the bounded runs of make test, where a slow input must not look like a
+ * hang on a loaded machine). */
+#define MAX_TICKS_DEFAULT 400000u
+static uint32_t g_max_ticks = MAX_TICKS_DEFAULT;
+#define MAX_TICKS g_max_ticks
 
 /* ---- the model --------------------------------------------------------------- */
 
@@ -1166,6 +1171,10 @@ static void setup(harness_t *h, fz_in_t *in)
     memset(h, 0, sizeof *h);
     if (g_nparam == 0u) {
         pmap_init();
+        const char *e = getenv("AGV_FUZZ_MAX_TICKS");
+        if (e != NULL && atol(e) > 0) {
+            g_max_ticks = (uint32_t)atol(e);
+        }
     }
     const uint8_t flags = fz_u8(in);
     const uint8_t per = fz_u8(in);

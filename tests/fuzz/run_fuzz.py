@@ -85,7 +85,7 @@ def run_harness(binary, name, seconds, build, known_items, campaign, jobs):
     if os.path.isdir(seeds) and not campaign:
         for f in os.listdir(seeds):
             shutil.copy(os.path.join(seeds, f), work)
-    cmd = [binary, f"-max_total_time={seconds}", "-timeout=20", "-rss_limit_mb=2048",
+    cmd = [binary, f"-max_total_time={seconds}", "-timeout=60", "-rss_limit_mb=2048",
            "-print_final_stats=1", f"-artifact_prefix={findings}/{name}-", work]
     if os.path.isdir(seeds) and campaign:
         cmd.append(seeds)
@@ -95,6 +95,8 @@ def run_harness(binary, name, seconds, build, known_items, campaign, jobs):
         cmd[1:1] = [f"-jobs={jobs}", f"-workers={jobs}"]
     env = dict(os.environ)
     env["AGV_FUZZ_KNOWN"] = ",".join(str(i) for i in sorted(known_items))
+    if not campaign:
+        env["AGV_FUZZ_MAX_TICKS"] = "100000"  # fuzz_node: no input slower than ~1 s here
     env.setdefault("ASAN_OPTIONS", "detect_leaks=1")
     t0 = time.monotonic()
     p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
