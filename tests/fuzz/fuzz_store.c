@@ -18,7 +18,10 @@
  * the newest image that is still complete in a slot -- with torn writes
  * only, the last save of which at least one copy completed -- or, when no
  * slot holds a complete image, the defaults with from_storage false; never
- * a mix. The model knows each image by the bytes of the write that
+ * a mix. Without bit rot, the newest save with a write that completed
+ * (reported as done, or cut off by the power before the application could
+ * hear of it) must always still be in a slot: the point of writing the
+ * older slot first. The model knows each image by the bytes of the write that
  * completed, not by decoding.
  *
  * app.c is included into this file so that its static functions and state
@@ -53,9 +56,11 @@ static struct {
     size_t len;
     agv_params_t params;
     unsigned order; /* which save */
+    bool promised;  /* the HAL said 0, or the power went before the application heard */
 } g_images[MAX_IMAGES];
 static int g_nimages;
 static unsigned g_save_no;
+static bool g_bit_rot; /* the script damaged a slot itself */
 
 int hal_init(void) { return 0; }
 uint32_t hal_boot_status(void) { return 0u; }
@@ -126,6 +131,7 @@ int hal_nv_write(unsigned slot, const void *buf, size_t len)
         g_images[g_nimages].len = len;
         g_images[g_nimages].params = *g_saving;
         g_images[g_nimages].order = g_save_no;
+        g_images[g_nimages].promised = !torn || g_tear.dead;
         g_nimages++;
     }
     return torn ? -EIO : 0;
@@ -260,6 +266,20 @@ static void reboot_and_check(void)
             }
         }
     }
+    /* The two-slot promise (docs/can-protocol.md, "Storage"): whatever the
+     * moment of the power loss, the newest save of which a write completed
+     * is still in a slot (unless the script rotted the bits itself). */
+    unsigned newest = 0u;
+    for (int k = 0; k < g_nimages; k++) {
+        if (g_images[k].promised && g_images[k].order > newest) {
+            newest = g_images[k].order;
+        }
+    }
+    if (!g_bit_rot && newest > 0u && (best < 0 || g_images[best].order < newest)) {
+        fz_fail(0, "reboot: save %u completed a write, but no slot holds it any more (newest "
+                "complete image in flash: %s %u)", newest, best < 0 ? "none" : "save",
+                best < 0 ? 0u : g_images[best].order);
+    }
     agv_params_t got;
     memset(&got, 0x5A, sizeof got);
     const bool from_storage = load_params(&got);
@@ -293,6 +313,7 @@ static void script_case(const uint8_t *data, size_t size)
     memset(&g_tear, 0, sizeof g_tear);
     g_nimages = 0;
     g_save_no = 0;
+    g_bit_rot = false;
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
     reboot_and_check();
@@ -335,6 +356,7 @@ static void script_case(const uint8_t *data, size_t size)
             const unsigned s = fz_u8(&in) % AGV_HAL_NV_SLOTS;
             const size_t at = fz_u16(&in) % agv_param_store_size();
             g_flash[s][at] ^= (uint8_t)(1u << (op >> 5));
+            g_bit_rot = true;
             break;
         }
         }
