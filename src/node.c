@@ -49,7 +49,12 @@ void agv_node_can_filter(uint8_t node_id, uint16_t *match, uint16_t *mask)
  * leaves FAULT only if no condition is present in the same tick. */
 static void update_state(agv_node_t *n, const agv_node_input_t *in)
 {
-    const uint16_t conditions = agv_node_fault_conditions(n, in);
+    uint16_t conditions = agv_node_fault_conditions(n, in);
+    if (n->estop_requested) {
+        /* An estop and a clear_faults in one tick, in either order: the
+         * estop stands. */
+        conditions |= AGV_FAULT_ESTOP_CMD;
+    }
     if (n->clear_requested && n->state == AGV_CAN_STATE_FAULT) {
         n->faults = 0;
     }
@@ -94,6 +99,7 @@ void agv_node_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t 
     n->tick++;
     n->now_us += n->period_us;
     n->clear_requested = false;
+    n->estop_requested = false;
     if (n->intake.any_reject && n->now_us - n->intake.last_reject_us >= AGV_NODE_REJECT_WARN_US) {
         n->intake.any_reject = false; /* so the warning does not come back after a clock wrap */
     }

@@ -59,7 +59,7 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
         }
         break;
     case AGV_CAN_MODE_ESTOP:
-        n->faults |= AGV_FAULT_ESTOP_CMD;
+        n->estop_requested = true; /* latched in update_state, after any clear */
         break;
     case AGV_CAN_MODE_CLEAR_FAULTS:
         n->clear_requested = true;

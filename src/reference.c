@@ -199,6 +199,16 @@ static bool jerk_limited_step(float *y, float *a, const float *r, const float *s
     float eb[AGV_REF_DIM];
     float want[AGV_REF_DIM];
     float bound[AGV_REF_DIM];
+    /* The rate limits are hard: a rate above them (limits lowered live, or
+     * a rate carried over from another command kind's limits) is scaled
+     * back at once, as a whole. */
+    for (uint8_t k = 0; k < dim; k++) {
+        bound[k] = rate_limit(lim, k, y[k], a[k]);
+    }
+    const float over = fit_factor(a, bound, dim);
+    for (uint8_t k = 0; k < dim; k++) {
+        a[k] *= over;
+    }
     for (uint8_t k = 0; k < dim; k++) {
         e[k] = r[k] - y[k];
         /* The braking curve is for the error before the target's own move

@@ -172,6 +172,8 @@ void agv_speed_ff_follow(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c
         s->follow_ticks = AGV_FF_FOLLOW_HOLD_TICKS;
     } else if (s->follow_ticks > 0u && fabsf(off_plant) < AGV_FF_FOLLOW_NEAR_RAD_S) {
         s->follow_ticks--;
+    } else {
+        /* still off the model, or not following: the count stands */
     }
     if (s->follow_ticks > 0u) {
         s->w_rad_s += c->follow_w * off_plant;

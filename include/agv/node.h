@@ -127,6 +127,7 @@ typedef struct {
     uint32_t now_us;                  /* time since init, from the tick count */
     uint32_t tick;
     bool clear_requested;
+    bool estop_requested;             /* a MODE estop this tick: wins over a clear */
     uint8_t node_id;
 
     agv_node_intake_t intake;

@@ -84,7 +84,9 @@ enum {
     P_WHEEL_RADIUS = 0x0101, P_HALF_WHEELBASE = 0x0102, P_HALF_TRACK = 0x0103,
     P_POLARITY = 0x0108, P_ENC_CPR = 0x0301, P_GEAR = 0x0302, P_ENC_BITS = 0x0303,
     P_WHEEL_LIMIT = 0x0501, P_ACCEL_X = 0x0502, P_ACCEL_Y = 0x0503, P_ACCEL_WZ = 0x0504,
-    P_STOP_M = 0x0505, P_STOP_RAD = 0x0506, P_MAX_DUTY = 0x0508, P_NODE_ID = 0x0701,
+    P_STOP_M = 0x0505, P_STOP_RAD = 0x0506, P_MAX_DUTY = 0x0508, P_DECEL_X = 0x0509,
+    P_DECEL_Y = 0x050A, P_DECEL_WZ = 0x050B, P_WHEEL_ACCEL = 0x050F, P_WHEEL_DECEL = 0x0510,
+    P_NODE_ID = 0x0701,
     P_E2E_ENABLE = 0x0703, P_E2E_WINDOW = 0x0704, P_CMD_TIMEOUT = 0x0705, P_LATCHES = 0x0706,
     P_UNDERVOLTAGE = 0x0801, P_OVERVOLTAGE = 0x0802, P_OVERCURRENT = 0x0803, P_PERIOD_US = 0x0409
 };
@@ -334,7 +336,9 @@ static void take_command(harness_t *h, tick_ctx_t *t, const agv_can_frame_t *f, 
         default:
             if (m->state == ST_FAULT) {
                 t->clear = true;
-                t->events = 0; /* the clear drops what came before it */
+                /* the clear drops what came before it, except an estop:
+                 * docs, an estop in the same tick stands in either order */
+                t->events &= (uint16_t)F_ESTOP_CMD;
             }
             break;
         }
@@ -582,14 +586,28 @@ static void check_references(harness_t *h, bool enabled_now)
         const float r = mp(m, P_WHEEL_RADIUS);
         const float lever = mp(m, P_HALF_WHEELBASE) + mp(m, P_HALF_TRACK);
         const float dt = (float)m->period_us * 1e-6f;
-        const float ax = mp(m, P_ACCEL_X), ay = mp(m, P_ACCEL_Y), aw = mp(m, P_ACCEL_WZ);
+        /* docs/speed-loop.md, "The reference generator": per coordinate the
+         * acceleration limit while |v| grows, the deceleration limit while
+         * it falls (0 = off, so a coordinate with either off is unbounded
+         * here); twists in (vx, vy, wz, slip) with the slip at the wheel
+         * limits, wheel commands per wheel, the timeout stop at the stop
+         * deceleration (slip: stop_decel_m_s2 / r). With W = (1/r) A nu +
+         * n slip, |n_i| <= 1: |dW_i| <= (|dvx| + |dvy| + (a + b)|dwz|) / r +
+         * |dslip| per tick. */
+#define BOTH_ON(a_, d_) ((a_) > 0.0f && (d_) > 0.0f ? fmaxf((a_), (d_)) : INFINITY)
+        const float lx = BOTH_ON(mp(m, P_ACCEL_X), mp(m, P_DECEL_X));
+        const float ly = BOTH_ON(mp(m, P_ACCEL_Y), mp(m, P_DECEL_Y));
+        const float lw = BOTH_ON(mp(m, P_ACCEL_WZ), mp(m, P_DECEL_WZ));
+        const float lwheel = BOTH_ON(mp(m, P_WHEEL_ACCEL), mp(m, P_WHEEL_DECEL));
+#undef BOTH_ON
         const float sm = mp(m, P_STOP_M), sr = mp(m, P_STOP_RAD);
-        /* |dW_i| <= (|dvx| + |dvy| + (a + b)|dwz|) / r per tick (Eq 1) */
         float bound = INFINITY;
         if (m->timed_out) {
-            bound = dt / r * (2.0f * sm + lever * sr);
-        } else if (ax > 0.0f && ay > 0.0f && aw > 0.0f) {
-            bound = dt / r * (fmaxf(ax, sm) + fmaxf(ay, sm) + lever * fmaxf(aw, sr));
+            bound = dt / r * (2.0f * sm + lever * sr) + dt * sm / r;
+        } else if (m->kind == 3) {
+            bound = dt * lwheel;
+        } else {
+            bound = dt / r * (lx + ly + lever * lw) + dt * lwheel;
         }
         const float limit = mp(m, P_WHEEL_LIMIT);
         const bool tolerate = path_changed && fz_known(1);
@@ -730,7 +748,7 @@ static void check_outputs(harness_t *h, const agv_node_output_t *out)
             const unsigned w = (unsigned)fz_get_bits(d, 24, 16);
             const uint64_t since = m->now - m->last_reject_us;
             bool ok = d[0] == m->state && fz_get_bits(d, 8, 16) == m->faults &&
-                      fz_get_bits(d, 48, 4) == 1u && fz_get_bits(d, 52, 4) == (m->hb_counter & 15u) &&
+                      fz_get_bits(d, 48, 4) == 2u && fz_get_bits(d, 52, 4) == (m->hb_counter & 15u) &&
                       d[7] == 0u;
             ok = ok && ((w & W_CMD_TIMEOUT) != 0u) == (enabled && m->timed_out);
             ok = ok && ((w & W_CAN_PASSIVE) != 0u) == (h->in.bus_state >= 2u);
@@ -897,7 +915,7 @@ static void tick(harness_t *h)
         must |= F_TICK;
     }
     bool under_or_over = false;
-    if (isnan(in->supply_v)) {
+    if (!isfinite(in->supply_v)) {
         must |= F_SENSOR;
     } else {
         const bool under = in->supply_v < mp(m, P_UNDERVOLTAGE);
@@ -913,7 +931,8 @@ static void tick(harness_t *h)
     }
     bool over_i = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        if (isnan(in->current_a[i])) {
+        /* docs: NaN, infinite or beyond 10 x overcurrent_a is not a current */
+        if (!(fabsf(in->current_a[i]) <= 10.0f * mp(m, P_OVERCURRENT))) {
             must |= F_SENSOR;
         } else if (fabsf(in->current_a[i]) > mp(m, P_OVERCURRENT)) {
             over_i = true;

@@ -358,9 +358,33 @@ static void test_interp_jitter(void **state)
     assert_true(worst <= 0.6 * (double)slope);
 }
 
+/* A rate above the limits (the limits lowered live, or a rate carried over
+ * from another command kind's coordinates) is scaled back at once, as a
+ * whole: the rate limits are hard, the jerk limit gives way. */
+static void test_rate_above_limits_is_cut_at_once(void **state)
+{
+    (void)state;
+    agv_ref_limits_t lim;
+    memset(&lim, 0, sizeof lim);
+    for (int k = 0; k < 2; k++) {
+        lim.accel[k] = 2.0f;
+        lim.decel[k] = 4.0f;
+        lim.jerk[k] = 10.0f;
+    }
+    float y[2] = {1.0f, 1.0f};
+    float a[2] = {6.0f, 3.0f}; /* growing: the accel limit 2 binds on the first */
+    const float r[2] = {5.0f, 5.0f};
+    const float s[2] = {0.0f, 0.0f};
+    assert_true(agv_ref_limit_step(y, a, r, s, 2, &lim, 1e-3f));
+    /* scaled by 2/6 first (direction kept), then at most one jerk step */
+    assert_true(fabsf(a[0]) <= 2.0f + 1e-6f && fabsf(a[1]) <= 2.0f + 1e-6f);
+    assert_float_equal(a[0] / a[1], 2.0f, 0.05f);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_rate_above_limits_is_cut_at_once),
         cmocka_unit_test(test_accel_step_count),
         cmocka_unit_test(test_decel_step_count),
         cmocka_unit_test(test_reversal_step_count),
