@@ -34,6 +34,7 @@ void agv_node_init(agv_node_t *node, const agv_params_t *params, bool from_stora
     agv_control_reset(&node->control);
     agv_node_intake_reset(node);
     agv_node_telemetry_init(node);
+    agv_node_canopen_init(node);
 }
 
 const agv_params_t *agv_node_params(const agv_node_t *node) { return &node->params; }
@@ -43,6 +44,17 @@ void agv_node_can_filter(uint8_t node_id, uint16_t *match, uint16_t *mask)
     /* Low 7 bits carry 0x70 | page << 3 | node: accept both pages of ours. */
     *match = (uint16_t)(0x70u | (node_id & 0x07u));
     *mask = 0x077u;
+}
+
+size_t agv_node_can_filters(const agv_params_t *p, uint16_t *match, uint16_t *mask,
+                            size_t cap)
+{
+    if (cap < AGV_NODE_FILTERS_MAX) {
+        return 0;
+    }
+    agv_node_can_filter((uint8_t)p->node_id, &match[0], &mask[0]);
+    return 1u + agv_co_filters(p->canopen_enable != 0.0f, (uint8_t)p->canopen_node_id,
+                               match + 1, mask + 1, cap - 1u);
 }
 
 /* Faults: conditions latch; clear_faults drops the latch, and the node
@@ -64,6 +76,8 @@ static void update_state(agv_node_t *n, const agv_node_input_t *in)
     if (n->state != AGV_CAN_STATE_ENABLED) {
         n->intake.kind = AGV_CMD_STOP;
         n->intake.timed_out = false;
+        n->intake.stop_requested = false;
+        n->enabled_by = AGV_CO_OWNER_NONE;
     }
 }
 
@@ -73,8 +87,9 @@ static void run_control(agv_node_t *n, const agv_node_input_t *in)
     agv_control_input_t cin = {
         .kind = n->intake.kind,
         .twist = n->intake.twist,
+        .wheel_limits = n->intake.limits,
         .outputs_enabled = n->state == AGV_CAN_STATE_ENABLED,
-        .stopping = n->intake.timed_out,
+        .stopping = n->intake.timed_out || n->intake.stop_requested,
         .supply_v = in->supply_v,
     };
     memcpy(cin.wheel_rad_s, n->intake.wheels, sizeof cin.wheel_rad_s);
@@ -100,8 +115,10 @@ void agv_node_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t 
     agv_node_supervise_bus(n, in, out);
     agv_node_take_frames(n, in);
     agv_node_params_serve(n, out);
+    agv_node_canopen_step(n, in, out);
     agv_node_supervise_watchdog(n);
     update_state(n, in);
+    agv_node_canopen_follow(n, in);
     run_control(n, in);
 
     out->drive = n->state == AGV_CAN_STATE_ENABLED;
@@ -110,5 +127,6 @@ void agv_node_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t 
     }
     agv_node_telemetry_sample(n, in);
     agv_node_telemetry(n, in, out);
+    agv_node_canopen_emit(n, in, out);
     out->state_changed = n->state != before;
 }

@@ -26,12 +26,15 @@ static void feed_watchdog(agv_node_t *n)
     n->intake.timed_out = false;
 }
 
-static void enter_enabled(agv_node_t *n)
+void agv_node_enter_enabled(agv_node_t *n, uint8_t source)
 {
     n->state = AGV_CAN_STATE_ENABLED;
+    n->enabled_by = source;
     agv_node_intake_reset(n);
     feed_watchdog(n);
 }
+
+void agv_node_feed_watchdog(agv_node_t *n) { feed_watchdog(n); }
 
 static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
 {
@@ -44,7 +47,7 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
         break;
     case AGV_CAN_MODE_ENABLE:
         if (n->state == AGV_CAN_STATE_IDLE) {
-            enter_enabled(n);
+            agv_node_enter_enabled(n, AGV_CO_OWNER_V1);
         } else if (n->state != AGV_CAN_STATE_ENABLED) {
             agv_node_note_reject(n, &rej->state);
             return;
@@ -121,8 +124,15 @@ static bool e2e_accept(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code_t c
     }
 }
 
-/* Motion commands are only taken while enabled: a stale twist must never
- * be waiting when the base is enabled. Each returns true when taken. */
+/* Motion commands are only taken while enabled, and only while protocol
+ * v1 enabled the base (not while CANopen owns it): a stale twist must
+ * never be waiting when the base is enabled. */
+static bool v1_may_command(const agv_node_t *n)
+{
+    return n->state == AGV_CAN_STATE_ENABLED && n->enabled_by == AGV_CO_OWNER_V1;
+}
+
+/* Each returns true when taken. */
 static bool take_twist(agv_node_t *n, const agv_can_frame_t *f)
 {
     agv_node_intake_t *in = &n->intake;
@@ -131,7 +141,7 @@ static bool take_twist(agv_node_t *n, const agv_can_frame_t *f)
         agv_node_note_reject(n, &in->rejects.range);
         return false;
     }
-    if (n->state != AGV_CAN_STATE_ENABLED) {
+    if (!v1_may_command(n)) {
         agv_node_note_reject(n, &in->rejects.state);
         return false;
     }
@@ -151,7 +161,7 @@ static bool take_wheels(agv_node_t *n, const agv_can_frame_t *f)
         agv_node_note_reject(n, &in->rejects.range);
         return false;
     }
-    if (n->state != AGV_CAN_STATE_ENABLED) {
+    if (!v1_may_command(n)) {
         agv_node_note_reject(n, &in->rejects.state);
         return false;
     }
@@ -187,12 +197,16 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
     }
 }
 
-static void handle_frame(agv_node_t *n, const agv_can_frame_t *f)
+static void handle_frame(agv_node_t *n, const agv_node_input_t *in, const agv_can_frame_t *f)
 {
     uint8_t node_id = 0;
     agv_msg_code_t code = AGV_MSG_MODE_CMD;
-    if (agv_can_parse_id(f->id, &node_id, &code) != 0 || node_id != n->node_id) {
-        return; /* another device's or another controller's traffic */
+    if (agv_can_parse_id(f->id, &node_id, &code) != 0) {
+        agv_node_canopen_rx(n, f, in); /* not protocol v1: CANopen's, or nobody's */
+        return;
+    }
+    if (node_id != n->node_id) {
+        return; /* another controller's traffic */
     }
     switch (code) {
     case AGV_MSG_MODE_CMD:
@@ -213,6 +227,6 @@ void agv_node_take_frames(agv_node_t *n, const agv_node_input_t *in)
 {
     const uint8_t rx_count = in->rx_count < AGV_NODE_RX_MAX ? in->rx_count : AGV_NODE_RX_MAX;
     for (uint8_t k = 0; k < rx_count; k++) {
-        handle_frame(n, &in->rx[k]);
+        handle_frame(n, in, &in->rx[k]);
     }
 }

@@ -61,6 +61,26 @@ void agv_node_supervise_watchdog(agv_node_t *n);
 /* The HEARTBEAT warnings: sticky ones plus the live conditions. */
 uint16_t agv_node_warnings(const agv_node_t *n, const agv_node_input_t *in);
 
+/* Enters ENABLED for a command source (AGV_CO_OWNER_V1 or _DRIVES): the
+ * E2E receivers restart, the watchdog starts. */
+void agv_node_enter_enabled(agv_node_t *n, uint8_t source);
+/* A valid, fresh motion command arrived (any source). */
+void agv_node_feed_watchdog(agv_node_t *n);
+
+/* ---- CANopen (node_canopen.c) ----------------------------------------------- */
+
+/* Starts the stack with the parameters (canopen_enable, canopen_node_id). */
+void agv_node_canopen_init(agv_node_t *n);
+/* A frame that is not protocol v1's. */
+void agv_node_canopen_rx(agv_node_t *n, const agv_can_frame_t *f, const agv_node_input_t *in);
+/* After the frames: CANopen's timers and drive states, then what it asks of
+ * the node (enable, disable, command, stop, clear, save, stored image). */
+void agv_node_canopen_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out);
+/* After the state update: the drives follow the node. */
+void agv_node_canopen_follow(agv_node_t *n, const agv_node_input_t *in);
+/* CANopen's frames of this tick, within AGV_NODE_TX_CO_MAX. */
+void agv_node_canopen_emit(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out);
+
 /* ---- telemetry (node_telemetry.c) ---------------------------------------- */
 
 /* First due time of each scheduled message: its phase. */
@@ -70,7 +90,8 @@ void agv_node_telemetry_init(agv_node_t *n);
 void agv_node_telemetry_sample(agv_node_t *n, const agv_node_input_t *in);
 /* Sends the messages that are due. */
 void agv_node_telemetry(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out);
-/* Encodes one frame into out (counted as dropped when out is full). */
+/* Encodes one frame into out (counted as dropped when protocol v1's
+ * budget, AGV_NODE_TX_V1_MAX, is used up). */
 void agv_node_emit(agv_node_t *n, agv_node_output_t *out, const agv_can_msg_desc_t *d,
                    const void *msg);
 

@@ -145,6 +145,9 @@ void agv_node_params_serve(agv_node_t *n, agv_node_output_t *out)
 void agv_node_storage_done(agv_node_t *node, int result)
 {
     agv_node_param_service_t *svc = &node->params_svc;
+    if (node->co.storage_busy) {
+        agv_co_storage_done(&node->co, result); /* answers 0x1010 / 0x1011 */
+    }
     if (!svc->save_pending) {
         return;
     }

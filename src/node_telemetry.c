@@ -66,7 +66,7 @@ void agv_node_telemetry_sample(agv_node_t *n, const agv_node_input_t *in)
 void agv_node_emit(agv_node_t *n, agv_node_output_t *out, const agv_can_msg_desc_t *d,
                    const void *msg)
 {
-    if (out->tx_count >= AGV_NODE_TX_MAX) {
+    if (out->tx_count >= AGV_NODE_TX_V1_MAX) { /* v1 emits first: tx_count is its own */
         n->tlm.tx_dropped = agv_node_saturating_inc(n->tlm.tx_dropped);
         return;
     }

@@ -1,6 +1,6 @@
 /* Stored parameter image (see agv/param_store.h). Layout, little-endian:
  *   u32 magic, u16 version, u16 count, u32 sequence,
- *   count x { u16 id, u16 reserved (0), f32 value },
+ *   count x { u16 id, u16 aux (0 for parameters), f32 value or 32 raw bits },
  *   u32 crc32 of everything before it. */
 #include "agv/param_store.h"
 
@@ -47,34 +47,64 @@ size_t agv_param_store_size(void)
     return HEADER_BYTES + agv_param_count() * ENTRY_BYTES + CRC_BYTES;
 }
 
-int agv_param_store_encode(const agv_params_t *p, uint32_t sequence, uint8_t *buf,
-                           size_t capacity)
+static void put_entry(uint8_t *e, uint16_t id, uint16_t aux, uint32_t bits)
+{
+    put_u16(e, id);
+    put_u16(e + 2, aux);
+    put_u32(e + 4, bits);
+}
+
+int agv_param_store_begin(const agv_params_t *p, uint32_t sequence, uint8_t *buf,
+                          size_t capacity)
 {
     const size_t count = agv_param_count();
-    const size_t size = agv_param_store_size();
-    if (capacity < size) {
+    if (capacity < agv_param_store_size()) {
         return -ENOSPC;
     }
     put_u32(buf, AGV_PARAM_STORE_MAGIC);
     put_u16(buf + 4, AGV_PARAM_STORE_VERSION);
-    put_u16(buf + 6, (uint16_t)count);
     put_u32(buf + 8, sequence);
     for (size_t i = 0; i < count; i++) {
         const agv_param_desc_t *d = agv_param_desc_at(i);
-        uint8_t *e = buf + HEADER_BYTES + i * ENTRY_BYTES;
         const float v = agv_param_get(p, d);
         uint32_t bits;
         memcpy(&bits, &v, sizeof bits);
-        put_u16(e, d->id);
-        put_u16(e + 2, 0);
-        put_u32(e + 4, bits);
+        put_entry(buf + HEADER_BYTES + i * ENTRY_BYTES, d->id, 0, bits);
     }
-    put_u32(buf + size - CRC_BYTES, agv_crc32(buf, size - CRC_BYTES));
-    return (int)size;
+    return (int)(HEADER_BYTES + count * ENTRY_BYTES);
 }
 
-int agv_param_store_decode(const uint8_t *buf, size_t len, agv_params_t *base,
-                           uint32_t *sequence, uint16_t *rejected)
+int agv_param_store_add(uint8_t *buf, int len, size_t capacity, uint16_t id, uint16_t aux,
+                        uint32_t bits)
+{
+    if (len < 0) {
+        return len;
+    }
+    if ((size_t)len + ENTRY_BYTES + CRC_BYTES > capacity ||
+        ((size_t)len - HEADER_BYTES) / ENTRY_BYTES >= UINT16_MAX) {
+        return -ENOSPC;
+    }
+    put_entry(buf + len, id, aux, bits);
+    return len + (int)ENTRY_BYTES;
+}
+
+int agv_param_store_end(uint8_t *buf, int len, size_t capacity)
+{
+    if (len < 0 || (size_t)len + CRC_BYTES > capacity) {
+        return len < 0 ? len : -ENOSPC;
+    }
+    put_u16(buf + 6, (uint16_t)(((size_t)len - HEADER_BYTES) / ENTRY_BYTES));
+    put_u32(buf + len, agv_crc32(buf, (size_t)len));
+    return len + (int)CRC_BYTES;
+}
+
+int agv_param_store_encode(const agv_params_t *p, uint32_t sequence, uint8_t *buf,
+                           size_t capacity)
+{
+    return agv_param_store_end(buf, agv_param_store_begin(p, sequence, buf, capacity), capacity);
+}
+
+int agv_param_store_entries(const uint8_t *buf, size_t len)
 {
     if (buf == NULL || len < HEADER_BYTES + CRC_BYTES ||
         get_u32(buf) != AGV_PARAM_STORE_MAGIC || get_u16(buf + 4) != AGV_PARAM_STORE_VERSION) {
@@ -85,6 +115,26 @@ int agv_param_store_decode(const uint8_t *buf, size_t len, agv_params_t *base,
     if (size > len || get_u32(buf + size - CRC_BYTES) != agv_crc32(buf, size - CRC_BYTES)) {
         return -EBADMSG;
     }
+    return (int)count;
+}
+
+void agv_param_store_entry(const uint8_t *buf, size_t i, uint16_t *id, uint16_t *aux,
+                           uint32_t *bits)
+{
+    const uint8_t *e = buf + HEADER_BYTES + i * ENTRY_BYTES;
+    *id = get_u16(e);
+    *aux = get_u16(e + 2);
+    *bits = get_u32(e + 4);
+}
+
+int agv_param_store_decode(const uint8_t *buf, size_t len, agv_params_t *base,
+                           uint32_t *sequence, uint16_t *rejected)
+{
+    const int n = agv_param_store_entries(buf, len);
+    if (n < 0) {
+        return n;
+    }
+    const size_t count = (size_t)n;
     uint16_t bad = 0;
     for (size_t i = 0; i < count; i++) {
         const uint8_t *e = buf + HEADER_BYTES + i * ENTRY_BYTES;
@@ -93,7 +143,7 @@ int agv_param_store_decode(const uint8_t *buf, size_t len, agv_params_t *base,
         memcpy(&v, &bits, sizeof v);
         const agv_param_desc_t *d = agv_param_find(get_u16(e));
         if (d == NULL) {
-            continue; /* written by a firmware that knew more parameters */
+            continue; /* an extension entry, or a firmware that knew more parameters */
         }
         if (agv_param_set(base, d->id, v, false) != AGV_PARAM_OK) {
             bad++;

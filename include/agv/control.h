@@ -38,6 +38,19 @@ typedef enum {
 
 /* limited_by bits (AGV_LIMIT_*, cf. moteus): agv/status_bits.h. */
 
+/* Per-wheel profile limits a command may carry [rad/s^2] (CANopen drives:
+ * 0x6083 profile acceleration, 0x6084 profile deceleration, 0x6085 quick
+ * stop deceleration); 0 = not set: the parameter table's ramp applies.
+ * accel applies while |W_ref| grows, decel while it falls (the part of a
+ * reversal before zero included), stop_decel while `stopping`. Carried
+ * for the reference generator (issue 9); the ramp of agv_control_step()
+ * does not read them yet. */
+typedef struct {
+    float accel_rad_s2[AGV_WHEEL_COUNT];
+    float decel_rad_s2[AGV_WHEEL_COUNT];
+    float stop_decel_rad_s2[AGV_WHEEL_COUNT];
+} agv_wheel_limits_t;
+
 typedef struct {
     agv_kinematics_t kin;
     agv_motor_params_t motor;         /* the controller's own motor model */
@@ -69,6 +82,7 @@ typedef struct {
     agv_cmd_kind_t kind;
     agv_twist_t twist;                     /* for TWIST_BODY / TWIST_WORLD */
     float wheel_rad_s[AGV_WHEEL_COUNT];    /* for WHEELS */
+    agv_wheel_limits_t wheel_limits;       /* per-wheel profile limits (0 = table's) */
     bool outputs_enabled;                  /* false: voltages 0, PIDs track */
     bool stopping;                         /* ramp to zero at stop_decel */
     uint32_t encoder_counts[AGV_WHEEL_COUNT];

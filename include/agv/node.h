@@ -26,6 +26,7 @@
 
 #include "agv/can_frame.h"
 #include "agv/can_protocol.h"
+#include "agv/canopen.h"
 #include "agv/control.h"
 #include "agv/params.h"
 #include "agv/status_bits.h"
@@ -33,7 +34,13 @@
 /* AGV_FAULT_* and AGV_WARN_* come from the tables in agv/status_bits.h. */
 
 #define AGV_NODE_RX_MAX 16 /* frames handled per tick; the rest wait */
-#define AGV_NODE_TX_MAX 8  /* frames the node may emit per tick */
+/* Frames the node may emit per tick, one budget per protocol so that
+ * neither can starve the other: protocol v1 (telemetry, PARAM_RSP) first,
+ * then CANopen (what does not fit waits for the next tick). Together they
+ * match the board's transmit queue (16 frames, hal/stm32f405/can.c). */
+#define AGV_NODE_TX_V1_MAX 8
+#define AGV_NODE_TX_CO_MAX 8
+#define AGV_NODE_TX_MAX (AGV_NODE_TX_V1_MAX + AGV_NODE_TX_CO_MAX)
 #define AGV_NODE_PARAM_QUEUE 8 /* PARAM_REQ waiting to be served, one per tick */
 
 typedef struct {
@@ -68,6 +75,8 @@ typedef struct {
     float wheels[AGV_WHEEL_COUNT];
     uint32_t last_cmd_us;             /* time of the last valid, fresh command */
     bool timed_out;                   /* the watchdog expired since then */
+    bool stop_requested;              /* CANopen quick stop / fault reaction: stop ramp */
+    agv_wheel_limits_t limits;        /* per-wheel profile limits of the command */
     agv_node_rejects_t rejects;
     uint32_t last_reject_us;
     bool any_reject;
@@ -124,11 +133,13 @@ typedef struct {
     uint32_t tick;
     bool clear_requested;
     uint8_t node_id;
+    uint8_t enabled_by;               /* agv_co_owner_t: V1 or DRIVES (CANopen) while ENABLED */
 
     agv_node_intake_t intake;
     agv_node_param_service_t params_svc;
     agv_node_supervision_t sup;
     agv_node_telemetry_t tlm;
+    agv_co_t co;                      /* CANopen (src/node_canopen.c) */
 } agv_node_t;
 
 typedef struct {
@@ -154,8 +165,10 @@ typedef struct {
     agv_can_frame_t tx[AGV_NODE_TX_MAX];
     uint8_t tx_count;
     bool can_recover;                    /* ask the HAL to leave bus-off */
-    bool save_params;                    /* store agv_node_params() in both slots,
-                                            then call agv_node_storage_done() */
+    bool save_params;                    /* store agv_node_store_encode() in both
+                                            slots, then call agv_node_storage_done() */
+    bool load_stored;                    /* pass the newest stored image to
+                                            agv_node_load_stored() (CANopen reset) */
     bool state_changed;                  /* for a log line */
 } agv_node_output_t;
 
@@ -181,5 +194,21 @@ const agv_params_t *agv_node_params(const agv_node_t *node);
 
 /* Acceptance filters for this node's commands: (id & mask) == match. */
 void agv_node_can_filter(uint8_t node_id, uint16_t *match, uint16_t *mask);
+
+/* Every acceptance filter the node needs with these parameters: protocol
+ * v1's and, with canopen_enable, CANopen's. Returns the count
+ * (<= AGV_NODE_FILTERS_MAX). */
+#define AGV_NODE_FILTERS_MAX (1 + AGV_CO_FILTERS_MAX)
+size_t agv_node_can_filters(const agv_params_t *p, uint16_t *match, uint16_t *mask,
+                            size_t cap);
+
+/* The image to store on save_params: the parameter table and the CANopen
+ * objects that differ from their defaults. Returns the length or -ENOSPC. */
+int agv_node_store_encode(const agv_node_t *node, uint32_t sequence, uint8_t *buf, size_t cap);
+
+/* The newest valid stored image (NULL / 0 when there is none), after
+ * init and when load_stored asks: completes CANopen's power-on and NMT
+ * resets with the stored objects. */
+void agv_node_load_stored(agv_node_t *node, const uint8_t *buf, size_t len);
 
 #endif /* AGV_NODE_H */

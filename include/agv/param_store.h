@@ -34,6 +34,34 @@ int agv_param_store_encode(const agv_params_t *p, uint32_t sequence, uint8_t *bu
 int agv_param_store_decode(const uint8_t *buf, size_t len, agv_params_t *base,
                            uint32_t *sequence, uint16_t *rejected);
 
+/*
+ * Extension entries: ids from AGV_PARAM_STORE_EXT_MIN on are not parameters
+ * of the table but other stored objects (the CANopen objects, agv/canopen.h),
+ * with a 16-bit `aux` in the reserved field and 32 raw bits. A firmware
+ * that does not know them skips them like any unknown id.
+ *
+ * Writing: agv_param_store_begin (the table's entries), agv_param_store_add
+ * per extension entry, agv_param_store_end (count and CRC); each returns
+ * the length so far or -ENOSPC, and takes the previous length (negative
+ * lengths pass through, so the calls chain without checks in between).
+ * Reading: agv_param_store_entries checks the image, agv_param_store_entry
+ * reads entry i.
+ */
+#define AGV_PARAM_STORE_EXT_MIN 0x8000u
+
+int agv_param_store_begin(const agv_params_t *p, uint32_t sequence, uint8_t *buf,
+                          size_t capacity);
+int agv_param_store_add(uint8_t *buf, int len, size_t capacity, uint16_t id, uint16_t aux,
+                        uint32_t bits);
+int agv_param_store_end(uint8_t *buf, int len, size_t capacity);
+
+/* The entry count of a valid image, or -EBADMSG (bad magic, version,
+ * length or CRC). */
+int agv_param_store_entries(const uint8_t *buf, size_t len);
+/* Entry i (< the count) of a checked image. */
+void agv_param_store_entry(const uint8_t *buf, size_t i, uint16_t *id, uint16_t *aux,
+                           uint32_t *bits);
+
 /* CRC-32 (IEEE 802.3, reflected, init and final xor 0xFFFFFFFF). */
 uint32_t agv_crc32(const uint8_t *data, size_t len);
 

@@ -115,7 +115,10 @@
     X(0x0908, period_body_force_ms, U32, "ms",     0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "BODY_FORCE period") \
     X(0x0909, period_odom_ms,      U32, "ms",      0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "ODOM_POSE period") \
     X(0x090A, period_bus_status_ms, U32, "ms",     0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "BUS_STATUS period") \
-    X(0x090B, period_diag_ms,      U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "DIAG period")
+    X(0x090B, period_diag_ms,      U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "DIAG period") \
+    /* CANopen next to protocol v1 (docs/canopen.md) */                                      \
+    X(0x0A01, canopen_enable,      BOOL, "bool",   0.0f,  1.0f,    1.0f,    1.0f,    AGV_PF_NONE, "CANopen interface on (applies after save and reboot)") \
+    X(0x0A02, canopen_node_id,     U32, "1",       1.0f,  107.0f,  32.0f,   32.0f,   AGV_PF_NONE, "CANopen node-id of the vehicle node; the drives of W1..W4 are +1..+4 (applies after save and reboot)")
 
 typedef enum {
     AGV_PT_F32 = 0,

@@ -24,6 +24,7 @@ static agv_node_t app_node;
 static uint8_t nv_image[NV_IMAGE_CAPACITY];
 static uint32_t nv_sequence;
 static unsigned nv_newest_slot;
+static bool nv_valid; /* nv_newest_slot holds a valid image */
 
 /* Appends "0x" and four hex digits. */
 static char *put_hex16(char *p, uint16_t v)
@@ -83,6 +84,7 @@ static bool load_params(agv_params_t *params)
             *params = candidate;
             nv_sequence = sequence;
             nv_newest_slot = slot;
+            nv_valid = true;
             found = true;
         }
     }
@@ -90,10 +92,12 @@ static bool load_params(agv_params_t *params)
 }
 
 /* Writes both copies, the older slot first: a power loss at any moment
- * leaves at least one valid image (the old or the new one). */
-static int save_params(const agv_params_t *params)
+ * leaves at least one valid image (the old or the new one). The image
+ * holds the parameter table and the CANopen objects that differ from
+ * their defaults. */
+static int save_params(const agv_node_t *node)
 {
-    const int len = agv_param_store_encode(params, nv_sequence + 1u, nv_image, sizeof nv_image);
+    const int len = agv_node_store_encode(node, nv_sequence + 1u, nv_image, sizeof nv_image);
     if (len < 0) {
         return len;
     }
@@ -107,6 +111,7 @@ static int save_params(const agv_params_t *params)
      * first and never the only good one. */
     nv_sequence++;
     nv_newest_slot = first;
+    nv_valid = true;
     rc = hal_nv_write(first ^ 1u, nv_image, (size_t)len);
     if (rc == 0) {
         nv_newest_slot = first ^ 1u;
@@ -152,6 +157,28 @@ static uint32_t bitrate_bps(float kbps) { return (uint32_t)kbps * 1000u; }
 
 static const float zero_duty[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
 
+/* Protocol v1's filter and, when on, CANopen's. */
+static int install_filters(const agv_params_t *p)
+{
+    uint16_t match[AGV_NODE_FILTERS_MAX];
+    uint16_t mask[AGV_NODE_FILTERS_MAX];
+    const size_t n = agv_node_can_filters(p, match, mask, AGV_NODE_FILTERS_MAX);
+    agv_can_filter_t filters[AGV_NODE_FILTERS_MAX];
+    for (size_t k = 0; k < n; k++) {
+        filters[k] = (agv_can_filter_t){.match = match[k], .mask = mask[k]};
+    }
+    return hal_can_set_filters(filters, n);
+}
+
+/* The newest valid stored image, for CANopen's power-on and NMT resets. */
+static void load_stored(void)
+{
+    const size_t size = hal_nv_slot_size() < NV_IMAGE_CAPACITY ? hal_nv_slot_size()
+                                                                : NV_IMAGE_CAPACITY;
+    const bool ok = nv_valid && hal_nv_read(nv_newest_slot, nv_image, size) == 0;
+    agv_node_load_stored(&app_node, ok ? nv_image : NULL, ok ? size : 0u);
+}
+
 /* Boot: outputs off, the parameters from storage (or the defaults), CAN
  * started with the settings the node will run, the node initialised. Not
  * inlined, so that the parameter copies leave the loop's frame. */
@@ -181,9 +208,7 @@ __attribute__((noinline)) static void app_boot(void)
         can_rc = hal_can_start(bitrate_bps(board.can_bitrate_kbps));
     }
     if (can_rc == 0) {
-        agv_can_filter_t filter;
-        agv_node_can_filter((uint8_t)board.node_id, &filter.match, &filter.mask);
-        can_rc = hal_can_set_filters(&filter, 1);
+        can_rc = install_filters(&board);
     }
     if (can_rc != 0) {
         hal_log("agv: CAN did not start: outputs stay off (FAULT CAN_INIT)");
@@ -228,7 +253,10 @@ static void apply_outputs(const agv_node_output_t *out)
         (void)hal_can_recover();
     }
     if (out->save_params) {
-        agv_node_storage_done(&app_node, save_params(agv_node_params(&app_node)));
+        agv_node_storage_done(&app_node, save_params(&app_node));
+    }
+    if (out->load_stored) {
+        load_stored();
     }
     if (out->state_changed) {
         log_state(&app_node);

@@ -1,0 +1,360 @@
+/* CANopen object values: reads, checked writes and defaults of the
+ * objects the dictionary rows name (var). Measured values are computed
+ * from the node's view when read; configuration lives in agv_co_t. */
+#include <math.h>
+
+#include "agv/can_protocol.h"
+#include "canopen_internal.h"
+
+uint32_t co_extend(uint8_t type, uint32_t v)
+{
+    switch (type) {
+    case AGV_CO_INTEGER8:
+        return (uint32_t)(int32_t)(int8_t)(uint8_t)v;
+    case AGV_CO_INTEGER16:
+        return (uint32_t)(int32_t)(int16_t)(uint16_t)v;
+    case AGV_CO_BOOLEAN:
+    case AGV_CO_UNSIGNED8:
+        return v & 0xFFu;
+    case AGV_CO_UNSIGNED16:
+        return v & 0xFFFFu;
+    default:
+        return v;
+    }
+}
+
+/* x * scale rounded to the nearest integer, saturated to +-limit; 0 for NaN. */
+static uint32_t scaled(float x, float scale, float limit)
+{
+    float y = x * scale;
+    if (!(y == y)) {
+        return 0u;
+    }
+    y = y > limit ? limit : (y < -limit ? -limit : y);
+    return (uint32_t)(int32_t)lrintf(y);
+}
+
+#define I16_LIMIT 32767.0f
+#define I32_LIMIT 2.0e9f
+
+static uint32_t vehicle_value(uint8_t var, uint8_t sub, const agv_co_t *co,
+                              const agv_co_view_t *v)
+{
+    const agv_control_output_t *c = v->ctl;
+    const uint8_t i = (uint8_t)(sub - 1u);
+    switch (var) {
+    case CO_V_TWIST_CMD:
+        return sub == 1 ? (uint32_t)(int32_t)co->vehicle.vx
+               : sub == 2 ? (uint32_t)(int32_t)co->vehicle.vy
+               : sub == 3 ? (uint32_t)(int32_t)co->vehicle.wz
+                          : co->vehicle.frame;
+    case CO_V_POSE:
+        return sub == 1   ? scaled(c->pose.x_m, 1000.0f, I32_LIMIT)
+               : sub == 2 ? scaled(c->pose.y_m, 1000.0f, I32_LIMIT)
+                          : scaled(c->pose.theta_rad, 10000.0f, I16_LIMIT);
+    case CO_V_TWIST:
+        return sub == 1   ? scaled(c->twist_meas.vx_m_s, 1000.0f, I16_LIMIT)
+               : sub == 2 ? scaled(c->twist_meas.vy_m_s, 1000.0f, I16_LIMIT)
+               : sub == 3 ? scaled(c->twist_meas.wz_rad_s, 1000.0f, I16_LIMIT)
+                          : scaled(c->slip_residual_rad_s, 1000.0f, I16_LIMIT);
+    case CO_V_WRENCH:
+        return sub == 1   ? scaled(c->force.fx_n, 10.0f, I16_LIMIT)
+               : sub == 2 ? scaled(c->force.fy_n, 10.0f, I16_LIMIT)
+                          : scaled(c->force.mz_nm, 10.0f, I16_LIMIT);
+    case CO_V_TAU:
+        return scaled(c->torques.tau_d_nm[i & 3u], 100.0f, I16_LIMIT);
+    case CO_V_STATE:
+    default:
+        return sub == 1   ? v->v1_state
+               : sub == 2 ? v->faults
+               : sub == 3 ? v->warnings
+               : sub == 4 ? c->limited_by
+                          : co->owner;
+    }
+}
+
+static uint32_t drive_value(const agv_co_t *co, uint8_t k, uint8_t var, const agv_co_view_t *v)
+{
+    const agv_co_drive_t *d = &co->drive[k - 1u];
+    const uint8_t w = (uint8_t)(k - 1u);
+    switch (var) {
+    case CO_V_ABORT_OPTION: return (uint32_t)(int32_t)d->abort_option;
+    case CO_V_ERROR_CODE: return d->error_code;
+    case CO_V_CONTROLWORD: return d->controlword;
+    case CO_V_STATUSWORD: return co_402_statusword(co, k, v);
+    case CO_V_QS_OPTION: return (uint32_t)(int32_t)d->qs_option;
+    case CO_V_FAULT_REACTION: return (uint32_t)(int32_t)d->fault_reaction;
+    case CO_V_MODE:
+    case CO_V_MODE_DISPLAY: return (uint32_t)(int32_t)d->mode;
+    case CO_V_VEL_DEMAND: return (uint32_t)co_402_demand(co, k, v);
+    case CO_V_VEL_ACTUAL: return scaled(v->ctl->wheel_rad_s[w], 1000.0f, I32_LIMIT);
+    case CO_V_VEL_WINDOW: return d->vel_window;
+    case CO_V_VEL_THRESHOLD: return d->vel_threshold;
+    case CO_V_TORQUE_ACTUAL: return scaled(v->ctl->torques.tau_d_nm[w], 10.0f, I16_LIMIT);
+    case CO_V_CURRENT_ACTUAL: return scaled(v->current_a[w], 10.0f, I16_LIMIT);
+    case CO_V_MAX_VEL: return d->max_vel;
+    case CO_V_ACCEL: return d->accel;
+    case CO_V_DECEL: return d->decel;
+    case CO_V_QS_DECEL: return d->qs_decel;
+    case CO_V_TARGET: return (uint32_t)d->target;
+    default: return 0u;
+    }
+}
+
+static uint32_t comm_value(const agv_co_t *co, uint8_t k, uint8_t var, uint8_t i_off,
+                           uint8_t s_off)
+{
+    const agv_co_node_t *n = &co->node[k];
+    switch (var) {
+    case CO_V_ERROR_REGISTER: return co_error_register(n);
+    case CO_V_ERR_COUNT: return n->err_n;
+    case CO_V_ERR_FIELD: return s_off < n->err_n ? n->err_field[s_off] : 0u;
+    case CO_V_STORE:
+    case CO_V_RESTORE: return 1u; /* on command */
+    case CO_V_EMCY_INHIBIT: return n->emcy_inhibit;
+    case CO_V_HB_CONSUMER: return n->hb[s_off].entry;
+    case CO_V_HB_PRODUCER: return n->hb_producer_ms;
+    case CO_V_ERROR_BEHAVIOUR: return n->error_behaviour;
+    default: break;
+    }
+    const bool rx = var <= CO_V_RPDO_MAP;
+    const agv_co_pdo_cfg_t *cfg = rx ? &n->rpdo[i_off].cfg : &n->tpdo[i_off].cfg;
+    return co_pdo_cfg_value(k, rx, cfg, var, s_off);
+}
+
+uint32_t co_read(const agv_co_t *co, uint8_t k, size_t row, uint8_t i_off, uint8_t s_off,
+                 const agv_co_view_t *v, uint32_t *value)
+{
+    const agv_co_kind_t kind = co_kind(k);
+    const agv_co_od_row_t *e = agv_co_od_row(kind, row);
+    if ((e->attr & AGV_CO_ACCESS_MASK) == AGV_CO_WO) {
+        return CO_ABORT_WRITE_ONLY;
+    }
+    if (e->var == CO_V_CONST) {
+        *value = agv_co_od_default(kind, row, i_off, s_off) +
+                 ((e->attr & AGV_CO_NODEID) != 0u ? co_node_id(co, k) : 0u);
+    } else if (e->var == CO_V_STRING) {
+        return CO_ABORT_UNSUPPORTED; /* strings go through the SDO server */
+    } else if (e->var >= CO_V_TWIST_CMD) {
+        *value = vehicle_value(e->var, (uint8_t)(e->sub + s_off), co, v);
+    } else if (e->var >= CO_V_ABORT_OPTION) {
+        *value = drive_value(co, k, e->var, v);
+    } else {
+        *value = comm_value(co, k, e->var, i_off, s_off);
+    }
+    *value = co_extend(e->type, *value);
+    return 0u;
+}
+
+/* ---- writes ------------------------------------------------------------------- */
+
+static uint32_t check_limits(const agv_co_od_row_t *e, uint32_t value)
+{
+    if ((e->attr & AGV_CO_LIMITS) == 0u) {
+        return 0u;
+    }
+    const bool is_signed = e->type == AGV_CO_INTEGER8 || e->type == AGV_CO_INTEGER16 ||
+                           e->type == AGV_CO_INTEGER32;
+    if (is_signed ? (int32_t)value < (int32_t)e->low : value < e->low) {
+        return CO_ABORT_TOO_LOW;
+    }
+    if (is_signed ? (int32_t)value > (int32_t)e->high : value > e->high) {
+        return CO_ABORT_TOO_HIGH;
+    }
+    return 0u;
+}
+
+static uint32_t write_comm(agv_co_t *co, uint8_t k, uint8_t var, uint8_t i_off, uint8_t s_off,
+                           uint32_t value, const agv_co_view_t *v, uint8_t how)
+{
+    agv_co_node_t *n = &co->node[k];
+    const bool apply = (how & CO_SET_CHECK) == 0u;
+    switch (var) {
+    case CO_V_ERR_COUNT:
+        if (value != 0u) {
+            return CO_ABORT_INVALID;
+        }
+        n->err_n = apply ? 0u : n->err_n;
+        return 0u;
+    case CO_V_STORE:
+    case CO_V_RESTORE:
+        if (value != (var == CO_V_STORE ? CO_SAVE_SIGNATURE : CO_LOAD_SIGNATURE)) {
+            return CO_ABORT_STORE;
+        }
+        /* A flash erase stalls the CPU: not while the motors run. */
+        if (v->v1_state == AGV_CAN_STATE_ENABLED || co->storage_busy) {
+            return CO_ABORT_STATE;
+        }
+        if (apply) {
+            co->save_request = true;
+            co->restore_defaults = var == CO_V_RESTORE;
+        }
+        return 0u;
+    case CO_V_EMCY_INHIBIT:
+        n->emcy_inhibit = apply ? (uint16_t)value : n->emcy_inhibit;
+        return 0u;
+    case CO_V_HB_CONSUMER:
+        return co_hb_consumer_write(co, k, s_off, value, how);
+    case CO_V_HB_PRODUCER:
+        if (apply) {
+            n->hb_producer_ms = (uint16_t)value;
+            n->hb_next_us = co->now_us + value * 1000u;
+        }
+        return 0u;
+    case CO_V_ERROR_BEHAVIOUR:
+        n->error_behaviour = apply ? (uint8_t)value : n->error_behaviour;
+        return 0u;
+    case CO_V_RPDO_MAP_N:
+    case CO_V_RPDO_MAP:
+    case CO_V_TPDO_MAP_N:
+    case CO_V_TPDO_MAP:
+        return co_pdo_write_map(co, k, var <= CO_V_RPDO_MAP, i_off,
+                                (uint8_t)(var == CO_V_RPDO_MAP_N || var == CO_V_TPDO_MAP_N
+                                              ? 0u
+                                              : s_off + 1u),
+                                value, how);
+    default: {
+        const uint8_t sub = var == CO_V_RPDO_COBID || var == CO_V_TPDO_COBID     ? 1u
+                            : var == CO_V_RPDO_TYPE || var == CO_V_TPDO_TYPE     ? 2u
+                            : var == CO_V_TPDO_INHIBIT                           ? 3u
+                                                                                 : 5u;
+        return co_pdo_write_comm(co, k, var <= CO_V_RPDO_MAP, i_off, sub, value, how);
+    }
+    }
+}
+
+static uint32_t write_drive(agv_co_t *co, uint8_t k, uint8_t var, uint32_t value,
+                            const agv_co_view_t *v, uint8_t how)
+{
+    agv_co_drive_t *d = &co->drive[k - 1u];
+    if (var == CO_V_MODE && (int32_t)value != 3) {
+        return CO_ABORT_INVALID; /* profile velocity is the only mode */
+    }
+    if (var == CO_V_QS_OPTION && (value == 3u || value == 4u)) {
+        return CO_ABORT_INVALID; /* current / voltage limit stops: not supported */
+    }
+    if ((how & CO_SET_CHECK) != 0u) {
+        return 0u;
+    }
+    switch (var) {
+    case CO_V_ABORT_OPTION: d->abort_option = (int16_t)value; break;
+    case CO_V_CONTROLWORD: co_402_controlword(co, k, (uint16_t)value, v); break;
+    case CO_V_QS_OPTION: d->qs_option = (int16_t)value; break;
+    case CO_V_FAULT_REACTION: d->fault_reaction = (int16_t)value; break;
+    case CO_V_MODE: d->mode = (int8_t)value; break;
+    case CO_V_VEL_WINDOW: d->vel_window = (uint16_t)value; break;
+    case CO_V_VEL_THRESHOLD: d->vel_threshold = (uint16_t)value; break;
+    case CO_V_MAX_VEL: d->max_vel = value; break;
+    case CO_V_ACCEL: d->accel = value; break;
+    case CO_V_DECEL: d->decel = value; break;
+    case CO_V_QS_DECEL: d->qs_decel = value; break;
+    case CO_V_TARGET:
+    default:
+        d->target = (int32_t)value;
+        d->target_us = co->now_us;
+        d->flags |= AGV_CO_DRV_FRESH;
+        break;
+    }
+    return 0u;
+}
+
+static void write_twist(agv_co_t *co, uint8_t sub, uint32_t value)
+{
+    agv_co_vehicle_t *t = &co->vehicle;
+    switch (sub) {
+    case 1: t->vx = (int16_t)value; break;
+    case 2: t->vy = (int16_t)value; break;
+    case 3: t->wz = (int16_t)value; break;
+    default: t->frame = (uint8_t)value; break;
+    }
+    t->written = true;
+    t->written_us = co->now_us;
+}
+
+uint32_t co_write(agv_co_t *co, uint8_t k, size_t row, uint8_t i_off, uint8_t s_off,
+                  uint32_t value, const agv_co_view_t *v, uint8_t how)
+{
+    const agv_co_od_row_t *e = agv_co_od_row(co_kind(k), row);
+    const uint8_t access = e->attr & AGV_CO_ACCESS_MASK;
+    if (access == AGV_CO_RO || access == AGV_CO_CONST) {
+        return CO_ABORT_READ_ONLY;
+    }
+    value = co_extend(e->type, value);
+    const uint32_t abort = check_limits(e, value);
+    if (abort != 0u) {
+        return abort;
+    }
+    if (e->var == CO_V_TWIST_CMD) {
+        if ((how & CO_SET_CHECK) == 0u) {
+            write_twist(co, (uint8_t)(e->sub + s_off), value);
+        }
+        return 0u;
+    }
+    if (e->var >= CO_V_ABORT_OPTION) {
+        return write_drive(co, k, e->var, value, v, how);
+    }
+    return write_comm(co, k, e->var, i_off, s_off, value, v, how);
+}
+
+/* ---- defaults -------------------------------------------------------------------- */
+
+/* The default of a single-row object of node k's kind. */
+static uint32_t def_of(uint8_t k, uint16_t index, uint8_t sub)
+{
+    const agv_co_kind_t kind = co_kind(k);
+    uint8_t i_off = 0;
+    uint8_t s_off = 0;
+    const int row = agv_co_od_find(kind, index, sub, &i_off, &s_off, NULL);
+    return row < 0 ? 0u : agv_co_od_default(kind, (size_t)row, i_off, s_off);
+}
+
+static void comm_defaults(agv_co_t *co, uint8_t k)
+{
+    agv_co_node_t *n = &co->node[k];
+    n->emcy_inhibit = (uint16_t)def_of(k, 0x1015, 0);
+    n->hb_producer_ms = (uint16_t)def_of(k, 0x1017, 0);
+    n->error_behaviour = (uint8_t)def_of(k, 0x1029, 1);
+    for (int c = 0; c < AGV_CO_HB_CONSUMERS; c++) {
+        n->hb[c] = (agv_co_hb_consumer_t){0};
+    }
+    for (uint8_t p = 0; p < AGV_CO_RPDOS; p++) {
+        n->rpdo[p] = (agv_co_rpdo_t){0};
+        co_pdo_default_cfg(k, true, p, &n->rpdo[p].cfg);
+        n->rpdo[p].cfg.cob_id += co_node_id(co, k);
+    }
+    for (uint8_t p = 0; p < AGV_CO_TPDOS; p++) {
+        n->tpdo[p] = (agv_co_tpdo_t){0};
+        co_pdo_default_cfg(k, false, p, &n->tpdo[p].cfg);
+        n->tpdo[p].cfg.cob_id += co_node_id(co, k);
+    }
+}
+
+static void drive_defaults(agv_co_t *co, uint8_t k)
+{
+    agv_co_drive_t *d = &co->drive[k - 1u];
+    co_402_init(d);
+    d->abort_option = (int16_t)def_of(k, 0x6007, 0);
+    d->qs_option = (int16_t)def_of(k, 0x605A, 0);
+    d->fault_reaction = (int16_t)def_of(k, 0x605E, 0);
+    d->mode = (int8_t)def_of(k, 0x6060, 0);
+    d->vel_window = (uint16_t)def_of(k, 0x606D, 0);
+    d->vel_threshold = (uint16_t)def_of(k, 0x606F, 0);
+    d->max_vel = def_of(k, 0x607F, 0);
+    d->accel = def_of(k, 0x6083, 0);
+    d->decel = def_of(k, 0x6084, 0);
+    d->qs_decel = def_of(k, 0x6085, 0);
+}
+
+void co_defaults(agv_co_t *co, uint8_t k, uint8_t scope)
+{
+    if ((scope & AGV_CO_RESET_COMM) != 0u) {
+        comm_defaults(co, k);
+    }
+    if ((scope & AGV_CO_RESET_APP) != 0u) {
+        if (co_is_drive(k)) {
+            drive_defaults(co, k);
+        } else {
+            co->vehicle = (agv_co_vehicle_t){0};
+        }
+    }
+}
