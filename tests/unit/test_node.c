@@ -111,7 +111,9 @@ static void step(void)
         const agv_can_frame_t *f = &g.out.tx[k];
         uint8_t node = 0xFF;
         agv_msg_code_t code;
-        assert_int_equal(agv_can_parse_id(f->id, &node, &code), 0);
+        if (agv_can_parse_id(f->id, &node, &code) != 0) {
+            continue; /* CANopen's frames: tests/unit/test_canopen_node.c */
+        }
         assert_int_equal(node, NODE);
         if (code == AGV_MSG_HEARTBEAT) {
             assert_int_equal(agv_decode_heartbeat(f, &g.hb), 0);
@@ -1117,7 +1119,9 @@ static tally_t run_tally(unsigned n)
         for (uint8_t j = 0; j < g.out.tx_count; j++) {
             const agv_can_frame_t *f = &g.out.tx[j];
             agv_msg_code_t code;
-            assert_int_equal(agv_can_parse_id(f->id, NULL, &code), 0);
+            if (agv_can_parse_id(f->id, NULL, &code) != 0) {
+                continue; /* CANopen's, within its own budget */
+            }
             assert_true((unsigned)code < 0x20u);
             const agv_can_msg_desc_t *d = agv_can_msg_find(code);
             assert_non_null(d);
