@@ -82,6 +82,7 @@ void agv_co_step(agv_co_t *co, const agv_co_view_t *v, agv_co_motion_t *m)
     const bool bus_off = v->bus_state == AGV_BUS_STATE_BUS_OFF;
     const bool bus_off_edge = bus_off && co->bus_state != AGV_BUS_STATE_BUS_OFF;
     co->bus_state = v->bus_state;
+    co_402_follow_base(co, v); /* before anything may ask to enable again */
     const bool at_rest = co_at_rest(v);
     for (uint8_t k = 0; k < AGV_CO_NODES; k++) {
         if (bus_off_edge) {

@@ -188,14 +188,32 @@ void co_402_step(agv_co_t *co, uint8_t k, const agv_co_view_t *v, bool at_rest)
     }
 }
 
+void co_402_follow_base(agv_co_t *co, const agv_co_view_t *v)
+{
+    const bool lost_base = (co->owner == AGV_CO_OWNER_DRIVES || co->owner == AGV_CO_OWNER_VEHICLE) &&
+                           v->owner != AGV_CO_OWNER_DRIVES;
+    for (uint8_t k = 1; k <= AGV_CO_DRIVES; k++) {
+        agv_co_drive_t *d = &co->drive[k - 1u];
+        const bool moving = d->state == AGV_CO_402_OPERATION_ENABLED ||
+                            d->state == AGV_CO_402_QUICK_STOP_ACTIVE;
+        if (moving && (v->owner == AGV_CO_OWNER_V1 || lost_base)) {
+            /* Protocol v1 took or disabled the base: local control. */
+            d->state = AGV_CO_402_SWITCH_ON_DISABLED;
+        } else if (d->state == AGV_CO_402_FAULT_REACTION_ACTIVE && lost_base) {
+            d->state = AGV_CO_402_FAULT;
+        }
+    }
+    if (lost_base) {
+        co->owner = v->owner;
+    }
+}
+
 void agv_co_follow_node(agv_co_t *co, const agv_co_view_t *v)
 {
     if (!co->enabled) {
         return;
     }
     co_emcy_device(co, v->faults, v->bus_state);
-    const bool lost_base = (co->owner == AGV_CO_OWNER_DRIVES || co->owner == AGV_CO_OWNER_VEHICLE) &&
-                           v->owner != AGV_CO_OWNER_DRIVES;
     for (uint8_t k = 1; k <= AGV_CO_DRIVES; k++) {
         agv_co_drive_t *d = &co->drive[k - 1u];
         if (v->faults != 0u) {
@@ -209,18 +227,8 @@ void agv_co_follow_node(agv_co_t *co, const agv_co_view_t *v)
             d->flags = 0;
         }
         d->flags &= (uint8_t)~AGV_CO_DRV_RESET_REQ;
-        const bool moving = d->state == AGV_CO_402_OPERATION_ENABLED ||
-                            d->state == AGV_CO_402_QUICK_STOP_ACTIVE;
-        if (moving && (v->owner == AGV_CO_OWNER_V1 || lost_base)) {
-            /* Protocol v1 took or disabled the base: local control. */
-            d->state = AGV_CO_402_SWITCH_ON_DISABLED;
-        } else if (d->state == AGV_CO_402_FAULT_REACTION_ACTIVE && lost_base) {
-            d->state = AGV_CO_402_FAULT;
-        }
     }
-    if (lost_base) {
-        co->owner = v->owner;
-    }
+    co_402_follow_base(co, v);
 }
 
 /* The velocity the drive asks for [mrad/s], after the halt bit and the

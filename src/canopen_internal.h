@@ -217,6 +217,9 @@ uint16_t co_402_statusword(const agv_co_t *co, uint8_t k, const agv_co_view_t *v
 void co_402_connection_lost(agv_co_t *co, uint8_t k, uint16_t code);
 void co_402_fault(agv_co_drive_t *d, uint16_t code);
 void co_402_step(agv_co_t *co, uint8_t k, const agv_co_view_t *v, bool at_rest);
+/* Protocol v1 took the base, or disabled it while CANopen had it: drives
+ * that were moving it leave operation enabled. */
+void co_402_follow_base(agv_co_t *co, const agv_co_view_t *v);
 int32_t co_402_demand(const agv_co_t *co, uint8_t k, const agv_co_view_t *v);
 /* The target the drive asks for [mrad/s]: 0x60FF within 0x607F, 0 when
  * halted or not in operation enabled. */

@@ -14,14 +14,16 @@
 
 #include "canopen_internal.h"
 
-#define REST_RAD_S 1e-3f
+#define REST_REF_RAD_S 1e-3f  /* the ramp has reached zero */
+#define REST_MEAS_RAD_S 0.05f /* and the wheels have (the loop holds them) */
 #define MILLI 1e-3f
 
 bool co_at_rest(const agv_co_view_t *v)
 {
     bool rest = true;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        rest = rest && fabsf(v->ctl->wheel_ref_rad_s[i]) < REST_RAD_S;
+        rest = rest && fabsf(v->ctl->wheel_ref_rad_s[i]) < REST_REF_RAD_S &&
+               fabsf(v->ctl->wheel_rad_s[i]) < REST_MEAS_RAD_S;
     }
     return rest;
 }
