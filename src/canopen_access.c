@@ -2,6 +2,7 @@
  * objects the dictionary rows name (var). Measured values are computed
  * from the node's view when read; configuration lives in agv_co_t. */
 #include <math.h>
+#include <string.h>
 
 #include "agv/can_protocol.h"
 #include "canopen_internal.h"
@@ -78,26 +79,44 @@ static uint32_t drive_value(const agv_co_t *co, uint8_t k, uint8_t var, const ag
     const agv_co_drive_t *d = &co->drive[k - 1u];
     const uint8_t w = (uint8_t)(k - 1u);
     switch (var) {
-    case CO_V_ABORT_OPTION: return (uint32_t)(int32_t)d->abort_option;
-    case CO_V_ERROR_CODE: return d->error_code;
     case CO_V_CONTROLWORD: return d->controlword;
     case CO_V_STATUSWORD: return co_402_statusword(co, k, v);
-    case CO_V_QS_OPTION: return (uint32_t)(int32_t)d->qs_option;
-    case CO_V_FAULT_REACTION: return (uint32_t)(int32_t)d->fault_reaction;
-    case CO_V_MODE:
-    case CO_V_MODE_DISPLAY: return (uint32_t)(int32_t)d->mode;
     case CO_V_VEL_DEMAND: return (uint32_t)co_402_demand(co, k, v);
     case CO_V_VEL_ACTUAL: return scaled(v->ctl->wheel_rad_s[w], 1000.0f, I32_LIMIT);
-    case CO_V_VEL_WINDOW: return d->vel_window;
-    case CO_V_VEL_THRESHOLD: return d->vel_threshold;
     case CO_V_TORQUE_ACTUAL: return scaled(v->ctl->torques.tau_d_nm[w], 10.0f, I16_LIMIT);
     case CO_V_CURRENT_ACTUAL: return scaled(v->current_a[w], 10.0f, I16_LIMIT);
-    case CO_V_MAX_VEL: return d->max_vel;
-    case CO_V_ACCEL: return d->accel;
-    case CO_V_DECEL: return d->decel;
-    case CO_V_QS_DECEL: return d->qs_decel;
-    case CO_V_TARGET: return (uint32_t)d->target;
-    default: return 0u;
+    case CO_V_TARGET:
+    default: return (uint32_t)d->target;
+    }
+}
+
+/* The struct a plain RAM object lives in. */
+static const uint8_t *field_base(const agv_co_t *co, uint8_t k, uint8_t var)
+{
+    return var == CO_V_NODE_FIELD ? (const uint8_t *)&co->node[k]
+                                  : (const uint8_t *)&co->drive[k - 1u];
+}
+
+static uint32_t field_get(const uint8_t *p, uint8_t size)
+{
+    uint8_t v8 = 0;
+    uint16_t v16 = 0;
+    uint32_t v32 = 0;
+    switch (size) {
+    case 1: memcpy(&v8, p, 1); return v8;
+    case 2: memcpy(&v16, p, 2); return v16;
+    default: memcpy(&v32, p, 4); return v32;
+    }
+}
+
+static void field_set(uint8_t *p, uint8_t size, uint32_t value)
+{
+    const uint8_t v8 = (uint8_t)value;
+    const uint16_t v16 = (uint16_t)value;
+    switch (size) {
+    case 1: memcpy(p, &v8, 1); break;
+    case 2: memcpy(p, &v16, 2); break;
+    default: memcpy(p, &value, 4); break;
     }
 }
 
@@ -111,10 +130,8 @@ static uint32_t comm_value(const agv_co_t *co, uint8_t k, uint8_t var, uint8_t i
     case CO_V_ERR_FIELD: return s_off < n->err_n ? n->err_field[s_off] : 0u;
     case CO_V_STORE:
     case CO_V_RESTORE: return 1u; /* on command */
-    case CO_V_EMCY_INHIBIT: return n->emcy_inhibit;
     case CO_V_HB_CONSUMER: return n->hb[s_off].entry;
     case CO_V_HB_PRODUCER: return n->hb_producer_ms;
-    case CO_V_ERROR_BEHAVIOUR: return n->error_behaviour;
     default: break;
     }
     const bool rx = var <= CO_V_RPDO_MAP;
@@ -135,9 +152,11 @@ uint32_t co_read(const agv_co_t *co, uint8_t k, size_t row, uint8_t i_off, uint8
                  ((e->attr & AGV_CO_NODEID) != 0u ? co_node_id(co, k) : 0u);
     } else if (e->var == CO_V_STRING) {
         return CO_ABORT_UNSUPPORTED; /* strings go through the SDO server */
+    } else if (e->var == CO_V_NODE_FIELD || e->var == CO_V_DRIVE_FIELD) {
+        *value = field_get(field_base(co, k, e->var) + e->field, agv_co_type_size(e->type));
     } else if (e->var >= CO_V_TWIST_CMD) {
         *value = vehicle_value(e->var, (uint8_t)(e->sub + s_off), co, v);
-    } else if (e->var >= CO_V_ABORT_OPTION) {
+    } else if (e->var >= CO_V_CONTROLWORD) {
         *value = drive_value(co, k, e->var, v);
     } else {
         *value = comm_value(co, k, e->var, i_off, s_off);
@@ -148,18 +167,23 @@ uint32_t co_read(const agv_co_t *co, uint8_t k, size_t row, uint8_t i_off, uint8
 
 /* ---- writes ------------------------------------------------------------------- */
 
-static uint32_t check_limits(const agv_co_od_row_t *e, uint32_t value)
+static uint32_t check_value(const agv_co_od_row_t *e, uint32_t value)
 {
-    if ((e->attr & AGV_CO_LIMITS) == 0u) {
-        return 0u;
-    }
     const bool is_signed = e->type == AGV_CO_INTEGER8 || e->type == AGV_CO_INTEGER16 ||
                            e->type == AGV_CO_INTEGER32;
-    if (is_signed ? (int32_t)value < (int32_t)e->low : value < e->low) {
-        return CO_ABORT_TOO_LOW;
+    if ((e->attr & AGV_CO_LIMITS) != 0u) {
+        if (is_signed && (int32_t)value < 0) {
+            return CO_ABORT_TOO_LOW;
+        }
+        if (value > e->high) {
+            return CO_ABORT_TOO_HIGH;
+        }
     }
-    if (is_signed ? (int32_t)value > (int32_t)e->high : value > e->high) {
-        return CO_ABORT_TOO_HIGH;
+    if (e->index == 0x6060 && value != 3u) {
+        return CO_ABORT_INVALID; /* profile velocity is the only mode */
+    }
+    if (e->index == 0x605A && (value == 3u || value == 4u)) {
+        return CO_ABORT_INVALID; /* current / voltage limit stops: not supported */
     }
     return 0u;
 }
@@ -190,9 +214,6 @@ static uint32_t write_comm(agv_co_t *co, uint8_t k, uint8_t var, uint8_t i_off, 
             co->restore_defaults = var == CO_V_RESTORE;
         }
         return 0u;
-    case CO_V_EMCY_INHIBIT:
-        n->emcy_inhibit = apply ? (uint16_t)value : n->emcy_inhibit;
-        return 0u;
     case CO_V_HB_CONSUMER:
         return co_hb_consumer_write(co, k, s_off, value, how);
     case CO_V_HB_PRODUCER:
@@ -200,9 +221,6 @@ static uint32_t write_comm(agv_co_t *co, uint8_t k, uint8_t var, uint8_t i_off, 
             n->hb_producer_ms = (uint16_t)value;
             n->hb_next_us = co->now_us + value * 1000u;
         }
-        return 0u;
-    case CO_V_ERROR_BEHAVIOUR:
-        n->error_behaviour = apply ? (uint8_t)value : n->error_behaviour;
         return 0u;
     case CO_V_RPDO_MAP_N:
     case CO_V_RPDO_MAP:
@@ -224,36 +242,15 @@ static uint32_t write_comm(agv_co_t *co, uint8_t k, uint8_t var, uint8_t i_off, 
 }
 
 static uint32_t write_drive(agv_co_t *co, uint8_t k, uint8_t var, uint32_t value,
-                            const agv_co_view_t *v, uint8_t how)
+                            const agv_co_view_t *v)
 {
     agv_co_drive_t *d = &co->drive[k - 1u];
-    if (var == CO_V_MODE && (int32_t)value != 3) {
-        return CO_ABORT_INVALID; /* profile velocity is the only mode */
-    }
-    if (var == CO_V_QS_OPTION && (value == 3u || value == 4u)) {
-        return CO_ABORT_INVALID; /* current / voltage limit stops: not supported */
-    }
-    if ((how & CO_SET_CHECK) != 0u) {
-        return 0u;
-    }
-    switch (var) {
-    case CO_V_ABORT_OPTION: d->abort_option = (int16_t)value; break;
-    case CO_V_CONTROLWORD: co_402_controlword(co, k, (uint16_t)value, v); break;
-    case CO_V_QS_OPTION: d->qs_option = (int16_t)value; break;
-    case CO_V_FAULT_REACTION: d->fault_reaction = (int16_t)value; break;
-    case CO_V_MODE: d->mode = (int8_t)value; break;
-    case CO_V_VEL_WINDOW: d->vel_window = (uint16_t)value; break;
-    case CO_V_VEL_THRESHOLD: d->vel_threshold = (uint16_t)value; break;
-    case CO_V_MAX_VEL: d->max_vel = value; break;
-    case CO_V_ACCEL: d->accel = value; break;
-    case CO_V_DECEL: d->decel = value; break;
-    case CO_V_QS_DECEL: d->qs_decel = value; break;
-    case CO_V_TARGET:
-    default:
+    if (var == CO_V_CONTROLWORD) {
+        co_402_controlword(co, k, (uint16_t)value, v);
+    } else {
         d->target = (int32_t)value;
         d->target_us = co->now_us;
         d->flags |= AGV_CO_DRV_FRESH;
-        break;
     }
     return 0u;
 }
@@ -280,81 +277,61 @@ uint32_t co_write(agv_co_t *co, uint8_t k, size_t row, uint8_t i_off, uint8_t s_
         return CO_ABORT_READ_ONLY;
     }
     value = co_extend(e->type, value);
-    const uint32_t abort = check_limits(e, value);
-    if (abort != 0u) {
+    const uint32_t abort = check_value(e, value);
+    const bool apply = (how & CO_SET_CHECK) == 0u;
+    if (abort != 0u || (!apply && e->var >= CO_V_CONTROLWORD)) {
         return abort;
     }
-    if (e->var == CO_V_TWIST_CMD) {
-        if ((how & CO_SET_CHECK) == 0u) {
-            write_twist(co, (uint8_t)(e->sub + s_off), value);
+    if (e->var == CO_V_NODE_FIELD || e->var == CO_V_DRIVE_FIELD) {
+        if (apply) {
+            field_set((uint8_t *)field_base(co, k, e->var) + e->field, agv_co_type_size(e->type),
+                      value);
         }
         return 0u;
     }
-    if (e->var >= CO_V_ABORT_OPTION) {
-        return write_drive(co, k, e->var, value, v, how);
+    if (e->var == CO_V_TWIST_CMD) {
+        write_twist(co, (uint8_t)(e->sub + s_off), value);
+        return 0u;
+    }
+    if (e->var >= CO_V_CONTROLWORD) {
+        return write_drive(co, k, e->var, value, v);
     }
     return write_comm(co, k, e->var, i_off, s_off, value, v, how);
 }
 
 /* ---- defaults -------------------------------------------------------------------- */
 
-/* The default of a single-row object of node k's kind. */
-static uint32_t def_of(uint8_t k, uint16_t index, uint8_t sub)
-{
-    const agv_co_kind_t kind = co_kind(k);
-    uint8_t i_off = 0;
-    uint8_t s_off = 0;
-    const int row = agv_co_od_find(kind, index, sub, &i_off, &s_off, NULL);
-    return row < 0 ? 0u : agv_co_od_default(kind, (size_t)row, i_off, s_off);
-}
-
-static void comm_defaults(agv_co_t *co, uint8_t k)
-{
-    agv_co_node_t *n = &co->node[k];
-    n->emcy_inhibit = (uint16_t)def_of(k, 0x1015, 0);
-    n->hb_producer_ms = (uint16_t)def_of(k, 0x1017, 0);
-    n->error_behaviour = (uint8_t)def_of(k, 0x1029, 1);
-    for (int c = 0; c < AGV_CO_HB_CONSUMERS; c++) {
-        n->hb[c] = (agv_co_hb_consumer_t){0};
-    }
-    for (uint8_t p = 0; p < AGV_CO_RPDOS; p++) {
-        n->rpdo[p] = (agv_co_rpdo_t){0};
-        co_pdo_default_cfg(k, true, p, &n->rpdo[p].cfg);
-        n->rpdo[p].cfg.cob_id += co_node_id(co, k);
-    }
-    for (uint8_t p = 0; p < AGV_CO_TPDOS; p++) {
-        n->tpdo[p] = (agv_co_tpdo_t){0};
-        co_pdo_default_cfg(k, false, p, &n->tpdo[p].cfg);
-        n->tpdo[p].cfg.cob_id += co_node_id(co, k);
-    }
-}
-
-static void drive_defaults(agv_co_t *co, uint8_t k)
-{
-    agv_co_drive_t *d = &co->drive[k - 1u];
-    co_402_init(d);
-    d->abort_option = (int16_t)def_of(k, 0x6007, 0);
-    d->qs_option = (int16_t)def_of(k, 0x605A, 0);
-    d->fault_reaction = (int16_t)def_of(k, 0x605E, 0);
-    d->mode = (int8_t)def_of(k, 0x6060, 0);
-    d->vel_window = (uint16_t)def_of(k, 0x606D, 0);
-    d->vel_threshold = (uint16_t)def_of(k, 0x606F, 0);
-    d->max_vel = def_of(k, 0x607F, 0);
-    d->accel = def_of(k, 0x6083, 0);
-    d->decel = def_of(k, 0x6084, 0);
-    d->qs_decel = def_of(k, 0x6085, 0);
-}
-
 void co_defaults(agv_co_t *co, uint8_t k, uint8_t scope)
 {
+    agv_co_node_t *n = &co->node[k];
     if ((scope & AGV_CO_RESET_COMM) != 0u) {
-        comm_defaults(co, k);
+        memset(n->hb, 0, sizeof n->hb);
+        memset(n->rpdo, 0, sizeof n->rpdo);
+        memset(n->tpdo, 0, sizeof n->tpdo);
     }
     if ((scope & AGV_CO_RESET_APP) != 0u) {
         if (co_is_drive(k)) {
-            drive_defaults(co, k);
+            co_402_init(&co->drive[k - 1u]);
         } else {
             co->vehicle = (agv_co_vehicle_t){0};
+        }
+    }
+    /* Every stored object of the scope to its default, through the checked
+     * write (the table order loads mapping entries before their count). */
+    const agv_co_kind_t kind = co_kind(k);
+    const agv_co_view_t none = {.enable_blocked = true};
+    for (size_t r = 0; r < agv_co_od_rows(kind); r++) {
+        const agv_co_od_row_t *e = agv_co_od_row(kind, r);
+        const uint8_t need = e->index < 0x2000u ? AGV_CO_RESET_COMM : AGV_CO_RESET_APP;
+        if ((e->attr & AGV_CO_STORE) == 0u || (scope & need) == 0u) {
+            continue;
+        }
+        for (uint8_t i = 0; i < e->n_index; i++) {
+            for (uint8_t s = 0; s < e->n_sub; s++) {
+                const uint32_t def = agv_co_od_default(kind, r, i, s) +
+                                     ((e->attr & AGV_CO_NODEID) != 0u ? co_node_id(co, k) : 0u);
+                (void)co_write(co, k, r, i, s, def, &none, CO_SET_LOAD);
+            }
         }
     }
 }

@@ -5,6 +5,8 @@
  * docs/canopen.md. */
 #include "agv/canopen_od.h"
 
+#include <stddef.h>
+
 #include "canopen_internal.h"
 
 #define U8 AGV_CO_UNSIGNED8
@@ -27,7 +29,13 @@
 /* A row: index, first sub, subs, indices, object type, data type, access
  * and flags, value, default, limits. */
 #define ROW(idx, sub, nsub, nidx, ot, ty, at, var, def, lo, hi) \
-    {(idx), (sub), (nsub), (nidx), (ot), (ty), (at), (var), (def), (uint32_t)(lo), (uint32_t)(hi)}
+    {(idx), (sub), (nsub), (nidx), (ot), (ty), (at), (var), (hi), 0, (def)}
+/* A plain RAM object: a field of agv_co_node_t (NODE) or agv_co_drive_t (DRIVE). */
+#define NODE_FIELD(idx, sub, ot, ty, at, f, def, hi) \
+    {(idx), (sub), 1, 1, (ot), (ty), (at), CO_V_NODE_FIELD, (hi), offsetof(agv_co_node_t, f), (def)}
+#define DRIVE_FIELD(idx, ty, at, f, def, hi) \
+    {(idx), 0, 1, 1, AGV_CO_OBJ_VAR, (ty), (at), CO_V_DRIVE_FIELD, (hi), \
+     offsetof(agv_co_drive_t, f), (def)}
 #define VAR(idx, ty, at, var, def) ROW(idx, 0, 1, 1, AGV_CO_OBJ_VAR, ty, at, var, def, 0, 0)
 #define VARL(idx, ty, at, var, def, lo, hi) \
     ROW(idx, 0, 1, 1, AGV_CO_OBJ_VAR, ty, (at) | LIM, var, def, lo, hi)
@@ -50,7 +58,7 @@ static const agv_co_od_row_t k_common[] = {
     SUB0(0x1011, ARR, 1, 1),
     SUB(0x1011, 1, ARR, U32, RW, CO_V_RESTORE, 1),
     VAR(0x1014, U32, CONST | AGV_CO_NODEID, CO_V_CONST, 0x80),
-    VAR(0x1015, U16, RW | STORE, CO_V_EMCY_INHIBIT, 0),
+    NODE_FIELD(0x1015, 0, AGV_CO_OBJ_VAR, U16, RW | STORE, emcy_inhibit, 0, 0),
     SUB0(0x1016, ARR, AGV_CO_HB_CONSUMERS, 1),
     ROW(0x1016, 1, AGV_CO_HB_CONSUMERS, 1, ARR, U32, RW | STORE, CO_V_HB_CONSUMER, 0, 0, 0),
     VAR(0x1017, U16, RW | STORE, CO_V_HB_PRODUCER, 1000),
@@ -60,7 +68,7 @@ static const agv_co_od_row_t k_common[] = {
     SUB(0x1018, 3, REC, U32, CONST, CO_V_CONST, 0x00010000), /* revision 1.0 */
     SUB(0x1018, 4, REC, U32, CONST, CO_V_CONST, 0),          /* serial number */
     SUB0(0x1029, ARR, 1, 1),
-    ROW(0x1029, 1, 1, 1, ARR, U8, RW | STORE | LIM, CO_V_ERROR_BEHAVIOUR, 0, 0, 2),
+    NODE_FIELD(0x1029, 1, ARR, U8, RW | STORE | LIM, error_behaviour, 0, 2),
     /* RPDO 1..4 communication (0x1400..) and mapping (0x1600..) */
     SUB0(0x1400, REC, 5, AGV_CO_RPDOS),
     ROW(0x1400, 1, 1, AGV_CO_RPDOS, REC, U32, RW | STORE | AGV_CO_NODEID, CO_V_RPDO_COBID, 0, 0, 0),
@@ -85,26 +93,26 @@ static const agv_co_od_row_t k_common[] = {
  * mrad/s at the wheel, accelerations in mrad/s^2, torque and current in
  * per mille of 0x6076 / 0x6075. */
 static const agv_co_od_row_t k_drive[] = {
-    VARL(0x6007, I16, RW | STORE, CO_V_ABORT_OPTION, 1, 0, 3),
-    VAR(0x603F, U16, RO | PDO | EVENT, CO_V_ERROR_CODE, 0),
+    DRIVE_FIELD(0x6007, I16, RW | STORE | LIM, abort_option, 1, 3),
+    DRIVE_FIELD(0x603F, U16, RO | PDO | EVENT, error_code, 0, 0),
     VAR(0x6040, U16, RW | PDO, CO_V_CONTROLWORD, 0),
     VAR(0x6041, U16, RO | PDO | EVENT, CO_V_STATUSWORD, 0),
-    VARL(0x605A, I16, RW | STORE, CO_V_QS_OPTION, 2, 0, 6),
-    VARL(0x605E, I16, RW | STORE, CO_V_FAULT_REACTION, 2, 0, 2),
-    VAR(0x6060, I8, RW | PDO | STORE, CO_V_MODE, 3),
-    VAR(0x6061, I8, RO | PDO | EVENT, CO_V_MODE_DISPLAY, 3),
+    DRIVE_FIELD(0x605A, I16, RW | STORE | LIM, qs_option, 2, 6), /* 3, 4: refused */
+    DRIVE_FIELD(0x605E, I16, RW | STORE | LIM, fault_reaction, 2, 2),
+    DRIVE_FIELD(0x6060, I8, RW | PDO | STORE, mode, 3, 0),       /* 3 only */
+    DRIVE_FIELD(0x6061, I8, RO | PDO | EVENT, mode, 3, 0),
     VAR(0x606B, I32, RO | PDO, CO_V_VEL_DEMAND, 0),
     VAR(0x606C, I32, RO | PDO, CO_V_VEL_ACTUAL, 0),
-    VAR(0x606D, U16, RW | STORE, CO_V_VEL_WINDOW, 100),
-    VAR(0x606F, U16, RW | STORE, CO_V_VEL_THRESHOLD, 50),
+    DRIVE_FIELD(0x606D, U16, RW | STORE, vel_window, 100, 0),
+    DRIVE_FIELD(0x606F, U16, RW | STORE, vel_threshold, 50, 0),
     VAR(0x6075, U32, CONST, CO_V_CONST, 100000), /* rated current: 100 A */
     VAR(0x6076, U32, CONST, CO_V_CONST, 100000), /* rated torque: 100 N m */
     VAR(0x6077, I16, RO | PDO, CO_V_TORQUE_ACTUAL, 0),
     VAR(0x6078, I16, RO | PDO, CO_V_CURRENT_ACTUAL, 0),
-    VAR(0x607F, U32, RW | PDO | STORE, CO_V_MAX_VEL, 20000),
-    VAR(0x6083, U32, RW | PDO | STORE, CO_V_ACCEL, 0),
-    VAR(0x6084, U32, RW | PDO | STORE, CO_V_DECEL, 0),
-    VAR(0x6085, U32, RW | PDO | STORE, CO_V_QS_DECEL, 0),
+    DRIVE_FIELD(0x607F, U32, RW | PDO | STORE, max_vel, 20000, 0),
+    DRIVE_FIELD(0x6083, U32, RW | PDO | STORE, accel, 0, 0),
+    DRIVE_FIELD(0x6084, U32, RW | PDO | STORE, decel, 0, 0),
+    DRIVE_FIELD(0x6085, U32, RW | PDO | STORE, qs_decel, 0, 0),
     VAR(0x60FF, I32, RW | PDO, CO_V_TARGET, 0),
     VAR(0x6502, U32, CONST, CO_V_CONST, 0x00000004), /* profile velocity only */
 };
@@ -146,6 +154,8 @@ static const agv_co_od_row_t k_vehicle[] = {
 
 #define N_OF(a) (sizeof(a) / sizeof((a)[0]))
 #define N_COMMON N_OF(k_common)
+_Static_assert(sizeof(agv_co_drive_t) < 256 && offsetof(agv_co_node_t, err_field) < 256,
+               "plain RAM objects need a byte offset");
 _Static_assert(N_COMMON + N_OF(k_drive) < AGV_CO_MAP_DUMMY &&
                    N_COMMON + N_OF(k_vehicle) < AGV_CO_MAP_DUMMY,
                "row numbers must fit a mapping code below AGV_CO_MAP_DUMMY");
@@ -280,7 +290,7 @@ bool agv_co_od_entry_at(agv_co_kind_t kind, size_t k, agv_co_od_entry_t *out)
                                    .type = e->type,
                                    .attr = e->attr,
                                    .def = agv_co_od_default(kind, r, i_off, s_off),
-                                   .low = e->low,
+                                   .low = 0,
                                    .high = e->high,
                                    .row = (uint16_t)r};
         return true;

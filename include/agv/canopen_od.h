@@ -68,9 +68,9 @@ typedef struct {
     uint8_t type;    /* agv_co_type_t */
     uint8_t attr;    /* AGV_CO_* */
     uint8_t var;     /* where the value lives (src/canopen_internal.h) */
+    uint8_t high;    /* with AGV_CO_LIMITS the value range is 0..high */
+    uint8_t field;   /* byte offset of a plain RAM object in its struct */
     uint32_t def;    /* default (bits); families compute theirs (agv_co_od_default) */
-    uint32_t low;    /* limits (bits; signed types compare as int32) */
-    uint32_t high;
 } agv_co_od_row_t;
 
 /* A PDO mapping entry as stored: 0 none, 1.. = row number + 1 (rows of the

@@ -122,7 +122,9 @@ static void queue(uint16_t id, uint8_t dlc, const uint8_t *d)
     memset(f, 0, sizeof *f);
     f->id = id;
     f->dlc = dlc;
-    memcpy(f->data, d, dlc);
+    if (dlc > 0u) {
+        memcpy(f->data, d, dlc);
+    }
 }
 
 static void init_with(const agv_params_t *p)
