@@ -42,28 +42,12 @@ static uint32_t vehicle_value(uint8_t var, uint8_t sub, const agv_co_t *co,
                               const agv_co_view_t *v)
 {
     const agv_control_output_t *c = v->ctl;
-    const uint8_t i = (uint8_t)(sub - 1u);
     switch (var) {
     case CO_V_TWIST_CMD:
         return sub == 1 ? (uint32_t)(int32_t)co->vehicle.vx
                : sub == 2 ? (uint32_t)(int32_t)co->vehicle.vy
                : sub == 3 ? (uint32_t)(int32_t)co->vehicle.wz
                           : co->vehicle.frame;
-    case CO_V_POSE:
-        return sub == 1   ? scaled(c->pose.x_m, 1000.0f, I32_LIMIT)
-               : sub == 2 ? scaled(c->pose.y_m, 1000.0f, I32_LIMIT)
-                          : scaled(c->pose.theta_rad, 10000.0f, I16_LIMIT);
-    case CO_V_TWIST:
-        return sub == 1   ? scaled(c->twist_meas.vx_m_s, 1000.0f, I16_LIMIT)
-               : sub == 2 ? scaled(c->twist_meas.vy_m_s, 1000.0f, I16_LIMIT)
-               : sub == 3 ? scaled(c->twist_meas.wz_rad_s, 1000.0f, I16_LIMIT)
-                          : scaled(c->slip_residual_rad_s, 1000.0f, I16_LIMIT);
-    case CO_V_WRENCH:
-        return sub == 1   ? scaled(c->force.fx_n, 10.0f, I16_LIMIT)
-               : sub == 2 ? scaled(c->force.fy_n, 10.0f, I16_LIMIT)
-                          : scaled(c->force.mz_nm, 10.0f, I16_LIMIT);
-    case CO_V_TAU:
-        return scaled(c->torques.tau_d_nm[i & 3u], 100.0f, I16_LIMIT);
     case CO_V_STATE:
     default:
         return sub == 1   ? v->v1_state
@@ -82,8 +66,6 @@ static uint32_t drive_value(const agv_co_t *co, uint8_t k, uint8_t var, const ag
     case CO_V_CONTROLWORD: return d->controlword;
     case CO_V_STATUSWORD: return co_402_statusword(co, k, v);
     case CO_V_VEL_DEMAND: return (uint32_t)co_402_demand(co, k, v);
-    case CO_V_VEL_ACTUAL: return scaled(v->ctl->wheel_rad_s[w], 1000.0f, I32_LIMIT);
-    case CO_V_TORQUE_ACTUAL: return scaled(v->ctl->torques.tau_d_nm[w], 10.0f, I16_LIMIT);
     case CO_V_CURRENT_ACTUAL: return scaled(v->current_a[w], 10.0f, I16_LIMIT);
     case CO_V_TARGET:
     default: return (uint32_t)d->target;
@@ -154,6 +136,13 @@ uint32_t co_read(const agv_co_t *co, uint8_t k, size_t row, uint8_t i_off, uint8
         return CO_ABORT_UNSUPPORTED; /* strings go through the SDO server */
     } else if (e->var == CO_V_NODE_FIELD || e->var == CO_V_DRIVE_FIELD) {
         *value = field_get(field_base(co, k, e->var) + e->field, agv_co_type_size(e->type));
+    } else if (e->var == CO_V_CTL || e->var == CO_V_CTL_WHEEL) {
+        static const float pow10[] = {1.0f, 10.0f, 100.0f, 1000.0f, 10000.0f};
+        const size_t at = e->field + (e->var == CO_V_CTL_WHEEL ? 4u * (k - 1u) : 0u);
+        float x;
+        memcpy(&x, (const uint8_t *)v->ctl + at, sizeof x);
+        *value = scaled(x, pow10[e->high % 5u],
+                        agv_co_type_size(e->type) == 2u ? I16_LIMIT : I32_LIMIT);
     } else if (e->var >= CO_V_TWIST_CMD) {
         *value = vehicle_value(e->var, (uint8_t)(e->sub + s_off), co, v);
     } else if (e->var >= CO_V_CONTROLWORD) {

@@ -35,20 +35,18 @@ enum {
     CO_V_TPDO_EVENT,
     CO_V_TPDO_MAP_N,
     CO_V_TPDO_MAP,
+    /* measured: a float of the control output (row.field = its offset,
+     * row.high = the power of ten of the scale), saturated to the type */
+    CO_V_CTL,
+    CO_V_CTL_WHEEL,   /* the same, the drive's wheel element of an array */
     /* drive (besides its plain fields) */
     CO_V_CONTROLWORD,
     CO_V_STATUSWORD,
     CO_V_VEL_DEMAND,
-    CO_V_VEL_ACTUAL,
-    CO_V_TORQUE_ACTUAL,
     CO_V_CURRENT_ACTUAL,
     CO_V_TARGET,
     /* vehicle (the sub-index selects the field) */
     CO_V_TWIST_CMD,
-    CO_V_POSE,
-    CO_V_TWIST,
-    CO_V_WRENCH,
-    CO_V_TAU,
     CO_V_STATE
 };
 

@@ -33,6 +33,10 @@
 /* A plain RAM object: a field of agv_co_node_t (NODE) or agv_co_drive_t (DRIVE). */
 #define NODE_FIELD(idx, sub, ot, ty, at, f, def, hi) \
     {(idx), (sub), 1, 1, (ot), (ty), (at), CO_V_NODE_FIELD, (hi), offsetof(agv_co_node_t, f), (def)}
+/* A measured value: a float of agv_control_output_t times 10^p10. */
+#define CTL(idx, sub, ot, ty, var, member, p10) \
+    {(idx), (sub), 1, 1, (ot), (ty), RO | PDO, (var), (p10), \
+     offsetof(agv_control_output_t, member), 0}
 #define DRIVE_FIELD(idx, ty, at, f, def, hi) \
     {(idx), 0, 1, 1, AGV_CO_OBJ_VAR, (ty), (at), CO_V_DRIVE_FIELD, (hi), \
      offsetof(agv_co_drive_t, f), (def)}
@@ -102,12 +106,12 @@ static const agv_co_od_row_t k_drive[] = {
     DRIVE_FIELD(0x6060, I8, RW | PDO | STORE, mode, 3, 0),       /* 3 only */
     DRIVE_FIELD(0x6061, I8, RO | PDO | EVENT, mode, 3, 0),
     VAR(0x606B, I32, RO | PDO, CO_V_VEL_DEMAND, 0),
-    VAR(0x606C, I32, RO | PDO, CO_V_VEL_ACTUAL, 0),
+    CTL(0x606C, 0, AGV_CO_OBJ_VAR, I32, CO_V_CTL_WHEEL, wheel_rad_s, 3),
     DRIVE_FIELD(0x606D, U16, RW | STORE, vel_window, 100, 0),
     DRIVE_FIELD(0x606F, U16, RW | STORE, vel_threshold, 50, 0),
     VAR(0x6075, U32, CONST, CO_V_CONST, 100000), /* rated current: 100 A */
     VAR(0x6076, U32, CONST, CO_V_CONST, 100000), /* rated torque: 100 N m */
-    VAR(0x6077, I16, RO | PDO, CO_V_TORQUE_ACTUAL, 0),
+    CTL(0x6077, 0, AGV_CO_OBJ_VAR, I16, CO_V_CTL_WHEEL, torques.tau_d_nm, 1),
     VAR(0x6078, I16, RO | PDO, CO_V_CURRENT_ACTUAL, 0),
     DRIVE_FIELD(0x607F, U32, RW | PDO | STORE, max_vel, 20000, 0),
     DRIVE_FIELD(0x6083, U32, RW | PDO | STORE, accel, 0, 0),
@@ -127,23 +131,23 @@ static const agv_co_od_row_t k_vehicle[] = {
     SUB(0x2000, 3, REC, I16, RW | PDO, CO_V_TWIST_CMD, 0),
     ROW(0x2000, 4, 1, 1, REC, U8, RW | PDO | LIM, CO_V_TWIST_CMD, 0, 0, 1),
     SUB0(0x2001, REC, 3, 1),
-    SUB(0x2001, 1, REC, I32, RO | PDO, CO_V_POSE, 0),
-    SUB(0x2001, 2, REC, I32, RO | PDO, CO_V_POSE, 0),
-    SUB(0x2001, 3, REC, I16, RO | PDO, CO_V_POSE, 0),
+    CTL(0x2001, 1, REC, I32, CO_V_CTL, pose.x_m, 3),
+    CTL(0x2001, 2, REC, I32, CO_V_CTL, pose.y_m, 3),
+    CTL(0x2001, 3, REC, I16, CO_V_CTL, pose.theta_rad, 4),
     SUB0(0x2002, REC, 4, 1),
-    SUB(0x2002, 1, REC, I16, RO | PDO, CO_V_TWIST, 0),
-    SUB(0x2002, 2, REC, I16, RO | PDO, CO_V_TWIST, 0),
-    SUB(0x2002, 3, REC, I16, RO | PDO, CO_V_TWIST, 0),
-    SUB(0x2002, 4, REC, I16, RO | PDO, CO_V_TWIST, 0),
+    CTL(0x2002, 1, REC, I16, CO_V_CTL, twist_meas.vx_m_s, 3),
+    CTL(0x2002, 2, REC, I16, CO_V_CTL, twist_meas.vy_m_s, 3),
+    CTL(0x2002, 3, REC, I16, CO_V_CTL, twist_meas.wz_rad_s, 3),
+    CTL(0x2002, 4, REC, I16, CO_V_CTL, slip_residual_rad_s, 3),
     SUB0(0x2003, REC, 3, 1),
-    SUB(0x2003, 1, REC, I16, RO | PDO, CO_V_WRENCH, 0),
-    SUB(0x2003, 2, REC, I16, RO | PDO, CO_V_WRENCH, 0),
-    SUB(0x2003, 3, REC, I16, RO | PDO, CO_V_WRENCH, 0),
+    CTL(0x2003, 1, REC, I16, CO_V_CTL, force.fx_n, 1),
+    CTL(0x2003, 2, REC, I16, CO_V_CTL, force.fy_n, 1),
+    CTL(0x2003, 3, REC, I16, CO_V_CTL, force.mz_nm, 1),
     SUB0(0x2004, ARR, 4, 1),
-    SUB(0x2004, 1, ARR, I16, RO | PDO, CO_V_TAU, 0),
-    SUB(0x2004, 2, ARR, I16, RO | PDO, CO_V_TAU, 0),
-    SUB(0x2004, 3, ARR, I16, RO | PDO, CO_V_TAU, 0),
-    SUB(0x2004, 4, ARR, I16, RO | PDO, CO_V_TAU, 0),
+    CTL(0x2004, 1, ARR, I16, CO_V_CTL, torques.tau_d_nm[0], 2),
+    CTL(0x2004, 2, ARR, I16, CO_V_CTL, torques.tau_d_nm[1], 2),
+    CTL(0x2004, 3, ARR, I16, CO_V_CTL, torques.tau_d_nm[2], 2),
+    CTL(0x2004, 4, ARR, I16, CO_V_CTL, torques.tau_d_nm[3], 2),
     SUB0(0x2005, REC, 5, 1),
     SUB(0x2005, 1, REC, U8, RO | PDO | EVENT, CO_V_STATE, 0),
     SUB(0x2005, 2, REC, U16, RO | PDO | EVENT, CO_V_STATE, 0),
@@ -154,7 +158,8 @@ static const agv_co_od_row_t k_vehicle[] = {
 
 #define N_OF(a) (sizeof(a) / sizeof((a)[0]))
 #define N_COMMON N_OF(k_common)
-_Static_assert(sizeof(agv_co_drive_t) < 256 && offsetof(agv_co_node_t, err_field) < 256,
+_Static_assert(sizeof(agv_co_drive_t) < 256 && offsetof(agv_co_node_t, err_field) < 256 &&
+                   sizeof(agv_control_output_t) < 256,
                "plain RAM objects need a byte offset");
 _Static_assert(N_COMMON + N_OF(k_drive) < AGV_CO_MAP_DUMMY &&
                    N_COMMON + N_OF(k_vehicle) < AGV_CO_MAP_DUMMY,
