@@ -8,6 +8,7 @@
 #   dbc/         docs/agv_can.dbc, the protocol's source of truth, against the codec
 #   docs/        the docs against the tree: links, paths, function names
 #   vcan/        the firmware and agvctl on a real SocketCAN bus (vcan, UML)
+#   canopen/     the EDS files, and a CANopen master on vcan against the firmware
 #   paper/       the paper reproduction against physics, the doc against the runs
 #   speedloop/   the speed loop against its minimum-time bound
 #   target/      the Cortex-M4F: unit tests and boot under QEMU, instruction budget
@@ -19,6 +20,7 @@ include tests/sim/sim.mk
 include tests/dbc/dbc.mk
 include tests/docs/docs.mk
 include tests/vcan/vcan.mk
+include tests/canopen/canopen.mk
 include tests/paper/paper.mk
 include tests/speedloop/speedloop.mk
 include tests/target/unit/unit.mk
