@@ -12,6 +12,7 @@
  *   cmd_drive.c     drive
  *   cmd_rest.c      wait-rest
  *   cmd_raw.c       send-raw
+ *   cmd_sdo.c       sdo (CANopen SDO read / write)
  *
  * Only sim_host/board/socketcan.c talks to the kernel; agvctl sees frames.
  * Values decoded from the bus go through sim_host/common/telemetry.h.
@@ -142,6 +143,7 @@ int cmd_monitor(const opts_t *o, const agvctl_cmd_t *c);
 int cmd_drive(const opts_t *o, const agvctl_cmd_t *c);
 int cmd_wait_rest(const opts_t *o, const agvctl_cmd_t *c);
 int cmd_send_raw(const opts_t *o, const agvctl_cmd_t *c);
+int cmd_sdo(const opts_t *o, const agvctl_cmd_t *c);
 
 /* For the help text: |value| limits of TWIST_CMD vx and WHEEL_CMD w1 from
  * the message tables (cmd_motion.c); wait-rest's |w| threshold (cmd_rest.c). */

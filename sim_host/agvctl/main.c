@@ -71,6 +71,12 @@ static const agvctl_cmd_t k_commands[] = {
       "wait until WHEEL_SPEED shows every |w| <= %g rad/s", rest_w_limit,
       "for " R(REST_HOLD_MS) " ms (after drive, the disabled base coasts to\n"
       "rest); gives up after MS (default " R(REST_TIMEOUT_MS) ") with exit status 5" },
+    { "sdo", cmd_sdo, 0, O_TIMEOUT, 4, 5, "read|write NODE INDEX SUB [VALUE]",
+      "CANopen SDO upload / download (NODE is the CANopen node-id)", NULL,
+      "e.g. 'sdo read 0x21 0x6041 0', 'sdo write 0x21 0x1017 0 100'.\n"
+      "Prints '0xIIII.SS = value' or the abort code and its meaning\n"
+      "(exit 1); waits MS (default " R(GET_TIMEOUT_MS) ") per answer. Vehicle node\n"
+      "canopen_node_id (0x20), drives W1..W4 at +1..+4 (docs/canopen.md)" },
     { "send-raw", cmd_send_raw, 0, 0u, 1, 1, "ID#HEX",
       "send one frame verbatim (e.g. 0F1#F401000000000000)", NULL,
       "- no counter, no CRC: for fault tests" },
