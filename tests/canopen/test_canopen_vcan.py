@@ -668,6 +668,9 @@ def device_fault_and_fault_reset(m, fw, ctx):
 
 @check
 def protocol_v1_and_canopen_arbitration(m, fw, ctx):
+    # MODE_CMD from a new agvctl process: its alive counter restarts, which
+    # the node accepts after a silence of the command timeout (agvctl.h).
+    time.sleep(0.6)
     rc = subprocess.run([ctx["agvctl"], "enable"], capture_output=True, text=True).returncode
     assert rc == 0
     m.wait(lambda: m.read(VEHICLE, 0x2005, 1) == 2, 3.0, "v1 ENABLED")
