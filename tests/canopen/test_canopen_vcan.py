@@ -724,14 +724,39 @@ def agvctl_sdo(m, fw, ctx):
     assert r.returncode == 1 and "0x06010002" in r.stderr, (r.returncode, r.stderr)
 
 
+def drive_only(args):
+    """docs/canopen.md, bus load: both protocols at their defaults, the
+    four wheels driven by PDOs on a 100 Hz SYNC."""
+    with tempfile.TemporaryDirectory() as tmp:
+        fw = Firmware(args.sim, args.channel, os.path.join(tmp, "nv.bin"))
+        m = Master(args.channel)
+        try:
+            restart(m, fw)
+            m.hb_period = 0.1
+            enable_all_by_pdo(m)
+            targets = [round(x * 1000) for x in wheel_speeds(0.3, 0.1, 0.2)]
+            n = m.stream(0x000F, targets, args.drive)
+            print("drive: %d SYNC cycles in %.1f s" % (n, args.drive))
+        finally:
+            m.hb_period = None
+            m.close()
+            print(fw.stop()[-300:])
+    return 0
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--sim", default="build/host/agv_sim")
     ap.add_argument("--agvctl", default="build/host/agvctl")
     ap.add_argument("--eds-dir", default="docs/canopen")
     ap.add_argument("--channel", default="vcan0")
-    ap.add_argument("--only", default=None)
+    ap.add_argument("--only", default=None, help="comma-separated checks (and the first)")
+    ap.add_argument("--drive", type=float, default=None, metavar="S",
+                    help="no checks: a cyclic master for S seconds (SYNC and four RPDOs every "
+                         "10 ms, heartbeat 100 ms), the workload of the bus-load figure")
     args = ap.parse_args()
+    if args.drive is not None:
+        return drive_only(args)
     passed = failed = 0
     with tempfile.TemporaryDirectory() as tmp:
         fw = Firmware(args.sim, args.channel, os.path.join(tmp, "nv.bin"))
