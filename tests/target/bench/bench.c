@@ -492,6 +492,76 @@ static void run_node_bench(void)
            (unsigned long)quiet_max);
 }
 
+/* The node with a CANopen master: NMT start, the four drives enabled by
+ * PDO, then every 10 ticks four RPDOs (controlword, target) and a SYNC, the
+ * eight TPDOs of the default mapping on every SYNC. SYNC ticks and the
+ * others apart. */
+static void co_frame(agv_can_frame_t *f, uint16_t id, uint8_t dlc, const uint8_t *d)
+{
+    memset(f, 0, sizeof *f);
+    f->id = id;
+    f->dlc = dlc;
+    memcpy(f->data, d, dlc);
+}
+
+static void run_canopen_bench(void)
+{
+    bench_t *b = &g_b;
+    agv_node_t *n = &g_node;
+    agv_node_input_t in;
+    agv_node_output_t out;
+    agv_can_frame_t rx[6];
+    static uint32_t sync_ticks[MEASURED_TICKS / 10u];
+    uint32_t n_sync = 0;
+    uint32_t n_other = 0;
+    agv_node_init(n, &b->params, true, AGV_PRESET_DEFAULT, 0u, 0);
+    plant_init(&b->plant, &b->params);
+    for (uint32_t k = 0; k < WARMUP_TICKS + MEASURED_TICKS; k++) {
+        memset(&in, 0, sizeof in);
+        uint8_t nrx = 0;
+        if (k == 5u) {
+            const uint8_t start[2] = {0x01, 0x00};
+            co_frame(&rx[nrx++], 0x000, 2, start);
+        }
+        const bool sync = k > 10u && k % 10u == 0u;
+        if (sync) {
+            const uint16_t cw = k < 40u ? 0x0006 : (k < 50u ? 0x0007 : 0x000F);
+            const uint8_t d[6] = {(uint8_t)cw, 0, 0xD0, 0x07, 0, 0}; /* 2000 mrad/s */
+            for (uint16_t w = 1; w <= 4; w++) {
+                co_frame(&rx[nrx++], (uint16_t)(0x200u + 0x20u + w), 6, d);
+            }
+            co_frame(&rx[nrx++], 0x080, 0, d);
+        }
+        in.rx = rx;
+        in.rx_count = nrx;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            in.encoder_counts[i] = (uint32_t)b->plant.counts[i] & 0xFFFFu;
+            in.current_a[i] = b->plant.current_a[i];
+        }
+        in.supply_v = 24.0f;
+        const uint32_t t0 = count_now();
+        agv_node_step(n, &in, &out);
+        const uint32_t t1 = count_now();
+        if (out.load_stored) {
+            agv_node_load_stored(n, NULL, 0u);
+        }
+        if (k >= WARMUP_TICKS) {
+            if (sync) {
+                sync_ticks[n_sync++] = t1 - t0 - g_overhead;
+            } else {
+                g_all[n_other++] = t1 - t0 - g_overhead;
+            }
+        }
+        plant_step(&b->plant, n->last.wheel_ref_rad_s, n->last.voltage_v, b->cfg.dt_s);
+    }
+    printf("bench-target [%s]: agv_node_step with a CANopen master (100 Hz SYNC, 4 RPDOs, "
+           "8 TPDOs): state %s, owner %u, wheel 1 %.3f rad/s\n",
+           BENCH_OPT, n->state == AGV_CAN_STATE_ENABLED ? "ENABLED" : "NOT ENABLED",
+           (unsigned)n->enabled_by, (double)n->last.wheel_rad_s[0]);
+    print_stats("agv_node_step, CANopen SYNC ticks", stats_of(sync_ticks, n_sync));
+    print_stats("agv_node_step, CANopen other ticks", stats_of(g_all, n_other));
+}
+
 /* What a parameter write costs the tick: the node rebuilds the whole
  * configuration (kinematics, observers, filters, reference-model ZOH). */
 static __attribute__((noinline)) void report_config_rebuild(void)
@@ -514,6 +584,7 @@ int main(void)
     report_config_rebuild();
     run_core_bench();
     run_node_bench();
+    run_canopen_bench();
     if (g_errors != 0u) {
         printf("bench-target [%s]: %lu ticks with codec errors\n", BENCH_OPT,
                (unsigned long)g_errors);
