@@ -100,7 +100,10 @@ void agv_co_step(agv_co_t *co, const agv_co_view_t *v, agv_co_motion_t *m)
 
 /* ---- emission ---------------------------------------------------------------------- */
 
-typedef enum { PASS_BOOTUP, PASS_EMCY, PASS_TPDO, PASS_SDO, PASS_HEARTBEAT, PASS_COUNT } pass_t;
+/* The rare frames first, the TPDOs last: a SYNC every tick (eight TPDOs of
+ * the default mapping) must not starve SDO answers or heartbeats. A TPDO
+ * that waits is sent, sampled anew, in the next tick. */
+typedef enum { PASS_BOOTUP, PASS_EMCY, PASS_HEARTBEAT, PASS_SDO, PASS_TPDO, PASS_COUNT } pass_t;
 
 static bool next_frame(agv_co_t *co, uint8_t k, pass_t pass, const agv_co_view_t *v,
                        agv_can_frame_t *f)

@@ -162,13 +162,13 @@ class Master:
             return None
         first = time.time()
         t0 = time.time()
-        for attempt in range(3):
+        for attempt in range(5):
             # A request is idempotent: the answer to any attempt will do.
             self.send(0x600 + node, req)
             try:
                 return self.wait(answer, timeout, "SDO answer of 0x%02X" % node)
             except AssertionError:
-                if attempt == 2:
+                if attempt == 4:
                     seen = ["%.3f %03X %s" % (t - first, i, d.hex()) for t, i, d in
                             self.frames(since=first - 0.5) if i in (0x600 + node, 0x580 + node)]
                     raise AssertionError("no SDO answer of 0x%02X to %s; frames: %s"

@@ -276,6 +276,34 @@ static void test_sync_length(void **state)
     assert_int_equal(cof.co.rejects.sync, 1);
 }
 
+/* A SYNC every tick fills the budget with TPDOs; SDO answers and
+ * heartbeats still go out in their own tick. */
+static void test_tpdos_do_not_starve_sdo_and_heartbeat(void **state)
+{
+    (void)state;
+    cof_init();
+    cof_write_ok(DRIVE1, 0x1017, 0, 10, 2);
+    cof_nmt(0x01, 0);
+    unsigned heartbeats = 0;
+    unsigned tpdos = 0;
+    for (unsigned k = 0; k < 100; k++) {
+        cof_clear();
+        cof_send8(0x080, 0, 0, 0, 0, 0, 0, 0, 0, 0);
+        if (k % 10 == 5) {
+            cof_send8(0x600 + DRIVE1, 8, 0x40, 0x00, 0x10, 0x00, 0, 0, 0, 0);
+        }
+        cof_step();
+        if (k % 10 == 5) {
+            assert_int_equal(cof_count(0x580 + DRIVE1), 1); /* in this tick */
+        }
+        heartbeats += cof_count(0x700 + DRIVE1);
+        tpdos += cof_count(0x180 + DRIVE1);
+    }
+    assert_true(heartbeats >= 9u);
+    assert_true(tpdos >= 80u); /* TPDOs still in most ticks */
+    assert_true(cof.tx_max_per_tick <= 8u);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -288,6 +316,7 @@ int main(void)
         cmocka_unit_test(test_event_driven_tpdo),
         cmocka_unit_test(test_rpdo_deadline),
         cmocka_unit_test(test_sync_length),
+        cmocka_unit_test(test_tpdos_do_not_starve_sdo_and_heartbeat),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
