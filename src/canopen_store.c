@@ -6,52 +6,57 @@
 
 #define ID_NODE_SHIFT 8
 
-/* The k-th concrete sub-object with AGV_CO_STORE of node `node`. */
-static bool stored_at(uint8_t node, size_t k, agv_co_od_entry_t *e, uint8_t *i_off,
-                      uint8_t *s_off)
+/* Advances the cursor by one concrete sub-object; false past the end. */
+static bool advance(agv_co_store_cursor_t *c)
 {
-    const agv_co_kind_t kind = co_kind(node);
-    for (size_t at = 0; agv_co_od_entry_at(kind, at, e); at++) {
-        if ((e->attr & AGV_CO_STORE) == 0u) {
-            continue;
-        }
-        if (k-- == 0u) {
-            const agv_co_od_row_t *r = agv_co_od_row(kind, e->row);
-            *i_off = (uint8_t)(e->index - r->index);
-            *s_off = (uint8_t)(e->sub - r->sub);
-            return true;
-        }
+    const agv_co_od_row_t *e = agv_co_od_row(co_kind(c->node), c->row);
+    if (++c->s_off < e->n_sub) {
+        return true;
     }
-    return false;
+    c->s_off = 0;
+    if (++c->i_off < e->n_index) {
+        return true;
+    }
+    c->i_off = 0;
+    if (++c->row < agv_co_od_rows(co_kind(c->node))) {
+        return true;
+    }
+    c->row = 0;
+    return ++c->node < AGV_CO_NODES;
 }
 
-bool agv_co_store_entry(const agv_co_t *co, size_t k, uint16_t *id, uint16_t *aux,
-                        uint32_t *value)
+bool agv_co_store_next(const agv_co_t *co, agv_co_store_cursor_t *c, uint16_t *id,
+                       uint16_t *aux, uint32_t *value)
 {
     if (!co->enabled || co->restore_defaults) {
         return false;
     }
     const agv_co_view_t none = {0};
-    for (uint8_t node = 0; node < AGV_CO_NODES; node++) {
-        agv_co_od_entry_t e;
-        uint8_t i_off = 0;
-        uint8_t s_off = 0;
-        for (size_t j = 0; stored_at(node, j, &e, &i_off, &s_off); j++) {
-            uint32_t now = 0;
-            /* Stored objects are configuration: reading them needs no view. */
-            (void)co_read(co, node, e.row, i_off, s_off, &none, &now);
-            const uint32_t def = co_extend(e.type, e.def + ((e.attr & AGV_CO_NODEID) != 0u
-                                                                ? co_node_id(co, node)
-                                                                : 0u));
-            if (now == def) {
-                continue;
-            }
-            if (k-- == 0u) {
-                *id = (uint16_t)(AGV_CO_STORE_ID_BASE | (uint32_t)node << ID_NODE_SHIFT | e.sub);
-                *aux = e.index;
-                *value = now;
-                return true;
-            }
+    /* One pass over the five dictionaries: about 800 sub-objects. */
+    while (c->node < AGV_CO_NODES) {
+        const agv_co_kind_t kind = co_kind(c->node);
+        const agv_co_od_row_t *e = agv_co_od_row(kind, c->row);
+        const uint8_t node = c->node;
+        const size_t row = c->row;
+        const uint8_t i_off = c->i_off;
+        const uint8_t s_off = c->s_off;
+        (void)advance(c);
+        if ((e->attr & AGV_CO_STORE) == 0u) {
+            continue;
+        }
+        uint32_t now = 0;
+        /* Stored objects are configuration: reading them needs no view. */
+        (void)co_read(co, node, row, i_off, s_off, &none, &now);
+        const uint32_t def = co_extend(e->type, agv_co_od_default(kind, row, i_off, s_off) +
+                                                    ((e->attr & AGV_CO_NODEID) != 0u
+                                                         ? co_node_id(co, node)
+                                                         : 0u));
+        if (now != def) {
+            *id = (uint16_t)(AGV_CO_STORE_ID_BASE | (uint32_t)node << ID_NODE_SHIFT |
+                             (uint32_t)(e->sub + s_off));
+            *aux = (uint16_t)(e->index + i_off);
+            *value = now;
+            return true;
         }
     }
     return false;

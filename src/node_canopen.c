@@ -126,7 +126,8 @@ int agv_node_store_encode(const agv_node_t *node, uint32_t sequence, uint8_t *bu
     uint16_t id = 0;
     uint16_t aux = 0;
     uint32_t bits = 0;
-    for (size_t k = 0; len >= 0 && agv_co_store_entry(&node->co, k, &id, &aux, &bits); k++) {
+    agv_co_store_cursor_t cursor = {0};
+    while (len >= 0 && agv_co_store_next(&node->co, &cursor, &id, &aux, &bits)) {
         len = agv_param_store_add(buf, len, cap, id, aux, bits);
     }
     return agv_param_store_end(buf, len, cap);

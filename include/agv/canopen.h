@@ -269,10 +269,16 @@ void agv_co_storage_done(agv_co_t *co, int result);
  * logical node << 8 | sub-index, aux = index, value = the bits. */
 #define AGV_CO_STORE_ID_BASE 0xC000u
 
-/* k-th stored entry (k = 0, 1, ...); false at the end. With
- * co->restore_defaults set there are none. */
-bool agv_co_store_entry(const agv_co_t *co, size_t k, uint16_t *id, uint16_t *aux,
-                        uint32_t *value);
+/* Walks the stored entries: start with a zeroed cursor, each call yields
+ * the next one; false at the end (at once with co->restore_defaults). */
+typedef struct {
+    uint8_t node;
+    uint8_t i_off;
+    uint8_t s_off;
+    uint16_t row;
+} agv_co_store_cursor_t;
+bool agv_co_store_next(const agv_co_t *co, agv_co_store_cursor_t *c, uint16_t *id,
+                       uint16_t *aux, uint32_t *value);
 
 /* Loads one stored entry (through the same checks as an SDO write);
  * `scope` limits it (AGV_CO_RESET_* bits per node, AGV_CO_SCOPE_ALL at boot).

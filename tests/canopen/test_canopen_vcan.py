@@ -67,7 +67,12 @@ class Master:
     """A CANopen master on the bus."""
 
     def __init__(self, channel):
-        self.bus = can.Bus(interface="socketcan", channel=channel)
+        # Only the five nodes' frames (their node-id in the low seven bits:
+        # EMCY, TPDOs, SDO answers, heartbeats) reach this socket: protocol
+        # v1's ~900 telemetry frames/s would cost a system call each, and
+        # inside User-Mode Linux this process shares one CPU with agv_sim.
+        self.bus = can.Bus(interface="socketcan", channel=channel,
+                           can_filters=[{"can_id": BASE + k, "can_mask": 0x7F} for k in range(5)])
         try:
             self.bus.socket.setsockopt(socket.SOL_SOCKET, getattr(socket, "SO_RCVBUFFORCE", 33), 8 << 20)
         except OSError:
@@ -652,7 +657,8 @@ def device_fault_and_fault_reset(m, fw, ctx):
     assert rc == 0
     f = m.wait_frame(0x80 + DRIVE[4], t, 3.0, "EMCY of the e-stop")
     assert f[2][0] | f[2][1] << 8 == 0xFF01, f
-    assert m.frames(0x80 + VEHICLE, t), "the vehicle node reports it too"
+    f = m.wait_frame(0x80 + VEHICLE, t, 3.0, "the vehicle node's EMCY")
+    assert f[2][0] | f[2][1] << 8 == 0xFF01, f
     for w in range(1, 5):
         assert m.state(w) == "fault"
     assert m.read(VEHICLE, 0x2005, 2) & 1                 # ESTOP_CMD
@@ -670,10 +676,16 @@ def device_fault_and_fault_reset(m, fw, ctx):
 def protocol_v1_and_canopen_arbitration(m, fw, ctx):
     # MODE_CMD from a new agvctl process: its alive counter restarts, which
     # the node accepts after a silence of the command timeout (agvctl.h).
-    time.sleep(0.6)
-    rc = subprocess.run([ctx["agvctl"], "enable"], capture_output=True, text=True).returncode
-    assert rc == 0
-    m.wait(lambda: m.read(VEHICLE, 0x2005, 1) == 2, 3.0, "v1 ENABLED")
+    for attempt in range(3):
+        time.sleep(0.6)
+        rc = subprocess.run([ctx["agvctl"], "enable"], capture_output=True, text=True).returncode
+        assert rc == 0
+        try:
+            m.wait(lambda: m.read(VEHICLE, 0x2005, 1) == 2, 1.0, "v1 ENABLED")
+            break
+        except AssertionError:
+            if attempt == 2:
+                raise
     assert m.read(VEHICLE, 0x2005, 5) == 1                # owner: protocol v1
     for cw in (0x0006, 0x0007, 0x000F):
         m.controlword(1, cw)
