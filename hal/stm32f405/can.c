@@ -32,7 +32,7 @@
 #include "hal_internal.h"
 
 #define RX_RING 32u
-#define TX_RING 16u
+#define TX_RING 32u
 #define ENTER_INIT_TIMEOUT_US 2000u
 #define LEAVE_INIT_TIMEOUT_US 10000u /* needs 11 recessive bits: 88 us at 125 k */
 /* In the control loop: 11 recessive bits come after the longest frame
