@@ -20,7 +20,7 @@ void agv_co_init(agv_co_t *co, bool enabled, uint8_t base_id)
     co->base_id = base_id;
     for (uint8_t k = 0; k < AGV_CO_NODES; k++) {
         co->node[k].nmt = AGV_CO_NMT_INITIALISING;
-        co->node[k].emcy_last_us = 0u - 0x40000000u;
+        co->node[k].emcy_last_us = 0xC0000000u; /* 2^30 us before 0: no inhibit at start */
         co->reset[k] = AGV_CO_RESET_COMM | AGV_CO_RESET_APP; /* power-on: like reset node */
         co_defaults(co, k, AGV_CO_RESET_COMM | AGV_CO_RESET_APP);
     }

@@ -79,6 +79,12 @@ static const uint8_t *field_base(const agv_co_t *co, uint8_t k, uint8_t var)
                                   : (const uint8_t *)&co->drive[k - 1u];
 }
 
+/* The same, for a write. */
+static uint8_t *field_base_rw(agv_co_t *co, uint8_t k, uint8_t var)
+{
+    return var == CO_V_NODE_FIELD ? (uint8_t *)&co->node[k] : (uint8_t *)&co->drive[k - 1u];
+}
+
 static uint32_t field_get(const uint8_t *p, uint8_t size)
 {
     uint8_t v8 = 0;
@@ -156,7 +162,7 @@ uint32_t co_read(const agv_co_t *co, uint8_t k, size_t row, uint8_t i_off, uint8
 
 /* ---- writes ------------------------------------------------------------------- */
 
-static uint32_t check_value(const agv_co_od_row_t *e, uint32_t value)
+static uint32_t co_check_value(const agv_co_od_row_t *e, uint32_t value)
 {
     const bool is_signed = e->type == AGV_CO_INTEGER8 || e->type == AGV_CO_INTEGER16 ||
                            e->type == AGV_CO_INTEGER32;
@@ -265,27 +271,27 @@ uint32_t co_write(agv_co_t *co, uint8_t k, size_t row, uint8_t i_off, uint8_t s_
     if (access == AGV_CO_RO || access == AGV_CO_CONST) {
         return CO_ABORT_READ_ONLY;
     }
-    value = co_extend(e->type, value);
-    const uint32_t abort = check_value(e, value);
+    const uint32_t extended = co_extend(e->type, value);
+    const uint32_t abort = co_check_value(e, extended);
     const bool apply = (how & CO_SET_CHECK) == 0u;
     if (abort != 0u || (!apply && e->var >= CO_V_CONTROLWORD)) {
         return abort;
     }
     if (e->var == CO_V_NODE_FIELD || e->var == CO_V_DRIVE_FIELD) {
         if (apply) {
-            field_set((uint8_t *)field_base(co, k, e->var) + e->field, agv_co_type_size(e->type),
-                      value);
+            field_set(field_base_rw(co, k, e->var) + e->field, agv_co_type_size(e->type),
+                      extended);
         }
         return 0u;
     }
     if (e->var == CO_V_TWIST_CMD) {
-        write_twist(co, (uint8_t)(e->sub + s_off), value);
+        write_twist(co, (uint8_t)(e->sub + s_off), extended);
         return 0u;
     }
     if (e->var >= CO_V_CONTROLWORD) {
-        return write_drive(co, k, e->var, value, v);
+        return write_drive(co, k, e->var, extended, v);
     }
-    return write_comm(co, k, e->var, i_off, s_off, value, v, how);
+    return write_comm(co, k, e->var, i_off, s_off, extended, v, how);
 }
 
 /* ---- defaults -------------------------------------------------------------------- */

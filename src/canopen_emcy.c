@@ -20,7 +20,7 @@ typedef struct {
 
 /* By source (CO_ERR_*): the node's fault bits 0..11, then the
  * communication errors. */
-static const source_t k_sources[] = {
+static const source_t k_sources[CO_ERR_CAN_PASSIVE + 1] = {
     [0] = {0xFF01u, REG_MANUFACTURER},  /* ESTOP_CMD: e-stop commanded (protocol v1) */
     [1] = {0x9000u, REG_MANUFACTURER},  /* ESTOP_INPUT: external error */
     [2] = {0xFF02u, REG_COMM},          /* CMD_TIMEOUT: latched command watchdog */

@@ -175,11 +175,11 @@ const agv_co_od_row_t *agv_co_od_row(agv_co_kind_t kind, size_t row)
     if (row < N_COMMON) {
         return &k_common[row];
     }
-    row -= N_COMMON;
+    const size_t own = row - N_COMMON;
     if (kind == AGV_CO_KIND_DRIVE) {
-        return row < N_OF(k_drive) ? &k_drive[row] : NULL;
+        return own < N_OF(k_drive) ? &k_drive[own] : NULL;
     }
-    return row < N_OF(k_vehicle) ? &k_vehicle[row] : NULL;
+    return own < N_OF(k_vehicle) ? &k_vehicle[own] : NULL;
 }
 
 int agv_co_od_find(agv_co_kind_t kind, uint16_t index, uint8_t sub, uint8_t *i_off,
@@ -283,8 +283,9 @@ uint32_t agv_co_od_default(agv_co_kind_t kind, size_t row, uint8_t i_off, uint8_
     return e->def;
 }
 
-bool agv_co_od_entry_at(agv_co_kind_t kind, size_t k, agv_co_od_entry_t *out)
+bool agv_co_od_entry_at(agv_co_kind_t kind, size_t index, agv_co_od_entry_t *out)
 {
+    size_t k = index;
     const size_t n = agv_co_od_rows(kind);
     for (size_t r = 0; r < n; r++) {
         const agv_co_od_row_t *e = agv_co_od_row(kind, r);

@@ -41,7 +41,8 @@ void co_pdo_default_cfg(uint8_t k, bool rx, uint8_t p, agv_co_pdo_cfg_t *cfg)
      * of the vehicle node. */
     const bool valid = p == 0u || (!drive && !rx);
     memset(cfg, 0, sizeof *cfg);
-    cfg->cob_id = (rx ? 0x200u : 0x180u | CO_COBID_NO_RTR) + 0x100u * p;
+    const uint32_t base = rx ? 0x200u : (0x180u | CO_COBID_NO_RTR);
+    cfg->cob_id = base + 0x100u * (uint32_t)p;
     cfg->cob_id |= valid ? 0u : CO_COBID_INVALID;
     /* Drives and the vehicle's TPDOs run on SYNC; the twist command
      * applies on reception. */

@@ -166,7 +166,9 @@ typedef struct {
 } agv_co_drive_t;
 
 typedef struct {
-    int16_t vx, vy, wz;       /* 0x2000 sub1..3: mm/s, mm/s, mrad/s */
+    int16_t vx;               /* 0x2000 sub1: mm/s */
+    int16_t vy;               /* 0x2000 sub2: mm/s */
+    int16_t wz;               /* 0x2000 sub3: mrad/s */
     uint8_t frame;            /* 0x2000 sub4: 0 body, 1 world */
     bool written;             /* written since the base was enabled */
     uint32_t written_us;

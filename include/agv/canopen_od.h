@@ -111,7 +111,8 @@ typedef struct {
     uint8_t type;
     uint8_t attr;
     uint32_t def;       /* without node-id */
-    uint32_t low, high; /* valid when attr has AGV_CO_LIMITS */
+    uint32_t low;  /* valid when attr has AGV_CO_LIMITS */
+    uint32_t high;
     uint16_t row;
 } agv_co_od_entry_t;
 

@@ -87,7 +87,7 @@ enum {
     P_STOP_M = 0x0505, P_STOP_RAD = 0x0506, P_MAX_DUTY = 0x0508, P_DECEL_X = 0x0509,
     P_DECEL_Y = 0x050A, P_DECEL_WZ = 0x050B, P_WHEEL_ACCEL = 0x050F, P_WHEEL_DECEL = 0x0510,
     P_NODE_ID = 0x0701,
-    P_E2E_ENABLE = 0x0703, P_E2E_WINDOW = 0x0704, P_CMD_TIMEOUT = 0x0705, P_LATCHES = 0x0706,
+    P_E2E_ENABLE = 0x0703, P_CANOPEN_ENABLE = 0x0A01, P_E2E_WINDOW = 0x0704, P_CMD_TIMEOUT = 0x0705, P_LATCHES = 0x0706,
     P_UNDERVOLTAGE = 0x0801, P_OVERVOLTAGE = 0x0802, P_OVERCURRENT = 0x0803, P_PERIOD_US = 0x0409
 };
 
@@ -1211,6 +1211,10 @@ static void setup(harness_t *h, fz_in_t *in)
     if ((flags & 0x80u) != 0u) {
         (void)agv_param_set(&p, P_E2E_ENABLE, 0.0f, false);
     }
+    /* The model is the proprietary protocol's (docs/can-protocol.md); the
+     * CANopen interface (on by default) is off here: its frames are not in
+     * the model, and a write of canopen_enable only applies after a reboot. */
+    (void)agv_param_set(&p, P_CANOPEN_ENABLE, 0.0f, false);
     const bool from_storage = (flags & 2u) != 0u;
     const int can_rc = (flags & 0x0Cu) == 0x0Cu ? -110 : 0;
     agv_node_init(&h->node, &p, from_storage, AGV_PRESET_DEFAULT, 0u, can_rc);

@@ -342,7 +342,10 @@ static void script_case(const uint8_t *data, size_t size)
             }
             g_save_no++;
             g_saving = &p;
-            (void)save_params(&p);
+            /* The application saves its node: the parameters and the CANopen
+             * objects that differ from their defaults (none here). */
+            agv_node_init(&app_node, &p, true, AGV_PRESET_DEFAULT, 0u, 0);
+            (void)save_params(&app_node);
             g_saving = NULL;
             if (g_tear.dead) {
                 reboot_and_check();
