@@ -79,6 +79,7 @@ static int board_config(const sim_options_t *o, sim_fault_schedule_t *faults,
     }
     cfg->plant.current_noise_sigma_a = o->current_noise_a;
     cfg->plant.seed = o->seed;
+    cfg->plant.integrator = o->integrator;
     for (int k = 0; k < o->mismatch_count; k++) {
         if (sim_options_apply_mismatch(&cfg->plant, o->mismatch[k]) != 0) {
             fprintf(stderr, "agv_sim: bad --mismatch '%s'\n", o->mismatch[k]);

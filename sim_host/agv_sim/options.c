@@ -27,6 +27,7 @@ void sim_options_usage(FILE *out)
           "  --jack-stand        wheels off the ground\n"
           "  --current-noise A   sigma of the current measurement noise\n"
           "  --mismatch K=F      scale a plant parameter: R, L, Kt, Ke, J, b, mass, mu\n"
+          "  --integrator NAME   fast (default) | reference: the plant's integrator\n"
           "  --seed N            noise seed\n"
           "  --dump-params --json  print the parameter table and the plant constants of\n"
           "                      the preset as JSON, then exit\n"
@@ -114,6 +115,13 @@ static int take_option(int opt, const char *arg, sim_options_t *o, sim_fault_sch
         return 0;
     case 'S':
         return parse_seed(arg, &o->seed) ? 0 : usage_error("--seed: '%s' is not a number", arg);
+    case 'I':
+        if (strcmp(arg, "fast") == 0 || strcmp(arg, "reference") == 0) {
+            o->integrator = strcmp(arg, "reference") == 0 ? SIM_INTEGRATOR_REFERENCE
+                                                           : SIM_INTEGRATOR_FAST;
+            return 0;
+        }
+        return usage_error("unknown integrator '%s' (fast | reference)", arg);
     case 'f':
         if (sim_faults_add(faults, arg, why, sizeof why) != 0) {
             fprintf(stderr, "agv_sim: bad --fault '%s': %s\n", arg, why);
@@ -137,6 +145,7 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
         {"mismatch", required_argument, NULL, 'm'}, {"seed", required_argument, NULL, 'S'},
         {"fault", required_argument, NULL, 'f'},    {"help", no_argument, NULL, 'h'},
         {"dump-params", no_argument, NULL, 'D'},    {"json", no_argument, NULL, 'J'},
+        {"integrator", required_argument, NULL, 'I'},
         {NULL, 0, NULL, 0}};
     memset(o, 0, sizeof *o);
     o->duration_s = -1.0;

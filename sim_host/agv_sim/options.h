@@ -28,6 +28,7 @@ typedef struct {
     const char *mismatch[SIM_OPTIONS_MISMATCH_MAX];
     int mismatch_count;
     bool dump_params;            /* --dump-params --json */
+    sim_integrator_t integrator; /* --integrator (default fast) */
 } sim_options_t;
 
 /* Parses argv into *o and the --fault specs into *faults (initialised

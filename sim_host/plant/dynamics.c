@@ -22,31 +22,11 @@ enum {
     NY = NV + NP
 };
 
-typedef enum {
-    E_DRIVE = 0, /* V = duty V_bus */
-    E_SHORT = 1, /* V = 0 (brake) */
-    E_DIODE = 2, /* V = -sgn (V_bus + 2 V_d): freewheel diodes conduct */
-    E_OPEN = 3   /* i held at 0 */
-} elec_mode_t;
-
-/* Discrete state frozen over one sub-step. */
-typedef struct {
-    double source_v;
-    elec_mode_t emode[AGV_WHEEL_COUNT];
-    double sgn[AGV_WHEEL_COUNT];        /* E_DIODE: sign the current keeps */
-    double bus_gain[AGV_WHEEL_COUNT];   /* c_i = dV_i/dV_bus */
-    double bus_draw[AGV_WHEEL_COUNT];   /* u_i = dI_supply/di_i */
-    bool stalled[AGV_WHEEL_COUNT];
-    bool ground;
-} ctx_t;
-
 static const double ROS2_GAMMA = 1.7071067811865475; /* 1 + 1/sqrt(2): L-stable */
 
 /* ---- model ------------------------------------------------------------------------------ */
 
-/* Decides each motor's electrical mode for the coming sub-step from the
- * present state. */
-static void build_ctx(const sim_plant_t *pl, double source_v, ctx_t *c)
+void plant_build_ctx(const sim_plant_t *pl, double source_v, plant_ctx_t *c)
 {
     const sim_plant_params_t *p = &pl->p;
     c->source_v = source_v;
@@ -106,7 +86,7 @@ typedef struct {
     double slip, g, dg, roll, droll;
 } wheel_contact_t;
 
-static wheel_contact_t wheel_contact(const sim_plant_t *pl, const ctx_t *c, int k, double w,
+static wheel_contact_t wheel_contact(const sim_plant_t *pl, const plant_ctx_t *c, int k, double w,
                                      const double mk[3], const double q[3])
 {
     const sim_plant_params_t *p = &pl->p;
@@ -128,7 +108,7 @@ static wheel_contact_t wheel_contact(const sim_plant_t *pl, const ctx_t *c, int 
     return t;
 }
 
-static double terminal_voltage(const sim_plant_t *pl, const ctx_t *c, int k, double w,
+static double terminal_voltage(const sim_plant_t *pl, const plant_ctx_t *c, int k, double w,
                                double bus_v)
 {
     switch (c->emode[k]) {
@@ -146,7 +126,7 @@ static double terminal_voltage(const sim_plant_t *pl, const ctx_t *c, int k, dou
 
 /* Wheel k's two rows: J W' (Eq 15 with the contact and rolling torques) and
  * L i' (Eq 16), with their Jacobian rows. */
-static void motor_rows(const sim_plant_t *pl, const ctx_t *c, int k, const double *v,
+static void motor_rows(const sim_plant_t *pl, const plant_ctx_t *c, int k, const double *v,
                        const double mk[3], const wheel_contact_t *t, double vt, double f[NY],
                        double jac[NV][NV])
 {
@@ -187,7 +167,7 @@ static void motor_rows(const sim_plant_t *pl, const ctx_t *c, int k, const doubl
 
 /* The body's Jacobian rows from wheel k's contact: the generalised force
  * g_k m_k (world frame) depends on W_k and on the body velocity. */
-static void body_jacobian(const sim_plant_t *pl, const ctx_t *c, int k, const double mk[3],
+static void body_jacobian(const sim_plant_t *pl, const plant_ctx_t *c, int k, const double mk[3],
                           double dg, const double minv[3], double jac[NV][NV])
 {
     const double r = (double)pl->p.geometry.wheel_radius_m;
@@ -209,7 +189,7 @@ static void body_jacobian(const sim_plant_t *pl, const ctx_t *c, int k, const do
  * world frame, M q' = sum g_k m_k with m_k = k_k R(theta) (the corrected
  * Eq 9-14, see plant.h).
  */
-static void plant_rhs(const sim_plant_t *pl, const ctx_t *c, const double y[NY], double f[NY],
+static void plant_rhs(const sim_plant_t *pl, const plant_ctx_t *c, const double y[NY], double f[NY],
                       double jac[NV][NV], plant_outputs_t *out)
 {
     const sim_plant_params_t *p = &pl->p;
@@ -379,11 +359,12 @@ static void finish_positions(double k[NY], double gh)
     }
 }
 
-/* One ROS2 sub-step of length h with the source voltage of that interval. */
-static void plant_substep(sim_plant_t *pl, double h, double source_v)
+/* One ROS2 sub-step of length h with the source voltage of that interval
+ * (the reference integrator). */
+static void plant_substep_reference(sim_plant_t *pl, double h, double source_v)
 {
-    ctx_t c;
-    build_ctx(pl, source_v, &c);
+    plant_ctx_t c;
+    plant_build_ctx(pl, source_v, &c);
 
     double y[NY], f1[NY], f2[NY], k1[NY], k2[NY], y2[NY];
     double wm[NV][NV];
@@ -419,19 +400,22 @@ static void plant_substep(sim_plant_t *pl, double h, double source_v)
         y[j] += h * (1.5 * k1[j] + 0.5 * k2[j]);
     }
     unpack(pl, y);
+    plant_apply_constraints(pl, &c);
+}
 
-    /* Discrete constraints. */
+void plant_apply_constraints(sim_plant_t *pl, const plant_ctx_t *c)
+{
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        if (c.stalled[k]) {
+        if (c->stalled[k]) {
             pl->w_rad_s[k] = 0.0;
         }
-        if (c.emode[k] == E_OPEN) {
+        if (c->emode[k] == E_OPEN) {
             pl->i_a[k] = 0.0;
-        } else if (c.emode[k] == E_DIODE && c.sgn[k] * pl->i_a[k] <= 0.0) {
+        } else if (c->emode[k] == E_DIODE && c->sgn[k] * pl->i_a[k] <= 0.0) {
             pl->i_a[k] = 0.0; /* the diodes stop conducting; the current never reverses */
         }
     }
-    if (!c.ground) {
+    if (!c->ground) {
         pl->qdot[0] = pl->qdot[1] = pl->qdot[2] = 0.0;
     }
 }
@@ -439,14 +423,30 @@ static void plant_substep(sim_plant_t *pl, double h, double source_v)
 
 void plant_present_outputs(const sim_plant_t *pl, plant_outputs_t *out)
 {
-    ctx_t c;
+    plant_ctx_t c;
     double y[NY], f[NY];
-    build_ctx(pl, plant_source_at(pl, pl->time_ns), &c);
+    plant_build_ctx(pl, plant_source_at(pl, pl->time_ns), &c);
     pack(pl, y);
     plant_rhs(pl, &c, y, f, NULL, out);
 }
 
+double plant_bus_voltage(const sim_plant_t *pl)
+{
+    plant_ctx_t c;
+    plant_build_ctx(pl, plant_source_at(pl, pl->time_ns), &c);
+    double draw = 0.0;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        draw += c.bus_draw[k] * pl->i_a[k];
+    }
+    return c.source_v - pl->p.supply_resistance_ohm * draw;
+}
+
 /* ---- simulation -------------------------------------------------------------------------- */
+
+double sim_plant_substep_s(const sim_plant_t *plant)
+{
+    return plant != NULL ? plant->substep_s : (double)NAN;
+}
 
 unsigned sim_plant_substeps(const sim_plant_t *plant, double dt_s)
 {
@@ -454,8 +454,56 @@ unsigned sim_plant_substeps(const sim_plant_t *plant, double dt_s)
         return 0;
     }
     /* The small allowance keeps 1 ms / 50 us at 20, not 21, despite rounding. */
-    double n = ceil(dt_s / plant->p.max_substep_s - 1e-9);
+    double n = ceil(dt_s / plant->substep_s - 1e-9);
     return n < 1.0 ? 1u : (unsigned)n;
+}
+
+/* The earliest supply-sag window edge in (t_a, t_b), else t_b. */
+static int64_t next_source_edge(const sim_plant_t *pl, int64_t t_a, int64_t t_b)
+{
+    int64_t e = t_b;
+    const int64_t edges[2] = {pl->faults.sag_start_ns, pl->faults.sag_end_ns};
+    for (int k = 0; k < 2; k++) {
+        if (edges[k] > t_a && edges[k] < e) {
+            e = edges[k];
+        }
+    }
+    return e;
+}
+
+static bool diode_conducting(const plant_ctx_t *c)
+{
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        if (c->emode[k] == E_DIODE) {
+            return true;
+        }
+    }
+    return false;
+}
+
+/* The fast integrator over one regular sub-step (t_a, t_b]: pieces split at
+ * the supply-sag edges; while a diode conducts, the reference's grid of
+ * SIM_DEFAULT_SUBSTEP_S within the tick [t0, t0 + dt] (n_fine pieces), so
+ * that conduction ends at the same instants as in the reference. */
+static void fast_interval(sim_plant_t *pl, int64_t t_a, int64_t t_b, int64_t t0, int64_t dt_ns,
+                          int64_t n_fine)
+{
+    int64_t t = t_a;
+    while (t < t_b) {
+        int64_t t_end = next_source_edge(pl, t, t_b);
+        plant_ctx_t c;
+        plant_build_ctx(pl, plant_source_at(pl, t_end), &c);
+        if (diode_conducting(&c) && n_fine > 1) {
+            /* The next point of the fine grid after t. */
+            const int64_t j = ((t - t0) * n_fine) / dt_ns + 1;
+            const int64_t t_grid = t0 + (dt_ns * j) / n_fine;
+            if (t_grid < t_end) {
+                t_end = t_grid;
+            }
+        }
+        plant_substep_fast(pl, (double)(t_end - t) * 1e-9, &c);
+        t = t_end;
+    }
 }
 
 int sim_plant_step(sim_plant_t *plant, double dt_s)
@@ -466,10 +514,20 @@ int sim_plant_step(sim_plant_t *plant, double dt_s)
     }
     const int64_t t0 = plant->time_ns;
     const int64_t dt_ns = (int64_t)llround(dt_s * 1e9);
-    const double h = dt_s / (double)n;
-    for (unsigned s = 0; s < n; s++) {
-        const int64_t t_end = t0 + (dt_ns * (int64_t)(s + 1)) / (int64_t)n;
-        plant_substep(plant, h, plant_source_at(plant, t_end));
+    if (plant->p.integrator == SIM_INTEGRATOR_REFERENCE) {
+        const double h = dt_s / (double)n;
+        for (unsigned s = 0; s < n; s++) {
+            const int64_t t_end = t0 + (dt_ns * (int64_t)(s + 1)) / (int64_t)n;
+            plant_substep_reference(plant, h, plant_source_at(plant, t_end));
+        }
+    } else {
+        double nf = ceil(dt_s / SIM_DEFAULT_SUBSTEP_S - 1e-9);
+        const int64_t n_fine = nf < (double)n ? (int64_t)n : (int64_t)nf;
+        for (unsigned s = 0; s < n; s++) {
+            const int64_t t_a = t0 + (dt_ns * (int64_t)s) / (int64_t)n;
+            const int64_t t_b = t0 + (dt_ns * (int64_t)(s + 1)) / (int64_t)n;
+            fast_interval(plant, t_a, t_b, t0, dt_ns, n_fine);
+        }
     }
     plant->time_ns = t0 + dt_ns;
     sim_plant_sample_sensors(plant);

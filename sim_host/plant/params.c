@@ -60,7 +60,8 @@ int sim_plant_params_from_preset(sim_plant_params_t *p, sim_plant_preset_t prese
     p->counts_per_motor_rev = (uint32_t)c.enc_counts_per_rev;
     p->gear_ratio = (double)c.gear_ratio;
     p->counter_bits = (uint8_t)c.enc_counter_bits;
-    p->max_substep_s = SIM_DEFAULT_SUBSTEP_S;
+    p->integrator = SIM_INTEGRATOR_FAST;
+    p->max_substep_s = 0.0; /* the integrator's own */
     p->seed = 1;
     return 0;
 }
@@ -97,7 +98,9 @@ int sim_plant_params_check(const sim_plant_params_t *p)
         (p->counter_bits != 16 && p->counter_bits != 32) ||
         !plant_nonneg(p->current_noise_sigma_a) || !plant_nonneg(p->current_lsb_a) ||
         !plant_nonneg(p->current_full_scale_a) || !plant_nonneg(p->supply_noise_sigma_v) ||
-        !plant_nonneg(p->supply_lsb_v) || !plant_positive(p->max_substep_s) || p->max_substep_s > 1e-3) {
+        !plant_nonneg(p->supply_lsb_v) || !plant_nonneg(p->max_substep_s) ||
+        p->max_substep_s > 1e-3 ||
+        (p->integrator != SIM_INTEGRATOR_FAST && p->integrator != SIM_INTEGRATOR_REFERENCE)) {
         return -EINVAL;
     }
     return 0;
@@ -127,6 +130,9 @@ void plant_derive(sim_plant_t *pl)
     }
     pl->rad_per_count =
         2.0 * PLANT_PI / ((double)p->counts_per_motor_rev * p->gear_ratio);
+    pl->substep_s = p->max_substep_s > 0.0 ? p->max_substep_s
+                    : p->integrator == SIM_INTEGRATOR_REFERENCE ? SIM_DEFAULT_SUBSTEP_S
+                                                                : SIM_FAST_SUBSTEP_S;
 }
 
 double sim_plant_mass_kg(const sim_plant_t *plant)

@@ -48,18 +48,34 @@
  *  conduction into the supply).
  *
  * Files: params.c (presets, checks, derived constants), dynamics.c (the
- * right-hand side plant_rhs(), its Jacobian and the ROS2 step
- * plant_substep()), sensors.c (encoders, ADC noise and quantisation),
+ * modes of a sub-step, the world-frame right-hand side plant_rhs() with its
+ * Jacobian, the reference ROS2 step, sim_plant_step()), dynamics_fast.c (the
+ * body-frame right-hand side and the fast ROS4 step), sensors.c (encoders,
+ * ADC noise and quantisation),
  * faults.c (fault state and windows), plant.c (life cycle, inputs, state
  * set-up, truth).
  *
- * Integration: each call of sim_plant_step() advances by a control period in
- * equal sub-steps of at most max_substep_s, each one step of the
- * L-stable, second-order Rosenbrock method ROS2 (Verwer et al. 1999) on the
- * whole coupled state, with the analytic Jacobian of the wheel/motor/body
- * velocities. It is stable for the stiff contact and electrical modes at any
- * sub-step, and second order for the smooth motion. Discrete events (bridge
- * mode, diode conduction ending, faults) take effect at sub-step boundaries.
+ * Integration (params.integrator): each call of sim_plant_step() advances by
+ * a control period in sub-steps, with the same equations either way.
+ *  - SIM_INTEGRATOR_FAST (the default, dynamics_fast.c): the fourth-order,
+ *    L-stable Rosenbrock method ROS4 (Hairer and Wanner) in the body frame
+ *    (no rotation in the velocity equations: the Jacobian is exact), one
+ *    sub-step per 1 ms tick. The linear systems (1/(gamma h) - J) K = r are
+ *    solved by their structure: per wheel a 2x2 block (W_i, i_i), coupled
+ *    to the 3x3 body block only through the contact, eliminated into a 3x3
+ *    Schur complement; the supply resistance's coupling of the currents is
+ *    a rank-1 term (Sherman-Morrison). While a freewheel diode conducts the
+ *    sub-steps shrink to the reference's 50 us grid, so the end of conduction
+ *    is found at the same instants; supply-sag windows split the step.
+ *  - SIM_INTEGRATOR_REFERENCE (dynamics.c): equal sub-steps of at most
+ *    max_substep_s (50 us), each one step of the L-stable, second-order
+ *    Rosenbrock method ROS2 (Verwer et al. 1999) on the whole coupled state
+ *    in the world frame, with a general LU of the 11x11 velocity Jacobian.
+ *    This was the only integrator before the fast one; it is kept unchanged
+ *    as the reference the fast one is tested against (tests/plant).
+ * Both are stable for the stiff contact and electrical modes at any
+ * sub-step. Discrete events (bridge mode, diode conduction ending, faults)
+ * take effect at sub-step boundaries.
  *
  * Sensors are latched at the end of every step (and at init/reset); reading
  * them does not change the plant. Noise comes from a seeded generator owned
@@ -80,6 +96,11 @@ typedef enum {
     SIM_PRESET_DEFAULT = 0, /* the `default` parameter preset: datasheet-consistent motor */
     SIM_PRESET_PAPER = 1    /* the `paper` parameter preset: Table 1 textbook motor */
 } sim_plant_preset_t;
+
+typedef enum {
+    SIM_INTEGRATOR_FAST = 0,      /* body-frame ROS4, 1 ms sub-steps, structured solve */
+    SIM_INTEGRATOR_REFERENCE = 1  /* world-frame ROS2, 50 us sub-steps, general LU */
+} sim_integrator_t;
 
 typedef enum {
     SIM_ON_GROUND = 0,  /* wheels on the floor: contact and rolling resistance */
@@ -130,11 +151,14 @@ typedef struct {
     double supply_lsb_v;
 
     /* integration and noise */
-    double max_substep_s;           /* (0, 1e-3]; default SIM_DEFAULT_SUBSTEP_S */
+    sim_integrator_t integrator;    /* default SIM_INTEGRATOR_FAST */
+    double max_substep_s;           /* (0, 1e-3], or 0: the integrator's own
+                                       (SIM_DEFAULT_SUBSTEP_S, SIM_FAST_SUBSTEP_S) */
     uint64_t seed;
 } sim_plant_params_t;
 
-#define SIM_DEFAULT_SUBSTEP_S 50e-6
+#define SIM_DEFAULT_SUBSTEP_S 50e-6 /* the reference integrator's sub-step */
+#define SIM_FAST_SUBSTEP_S 1e-3     /* the fast integrator's sub-step */
 
 /* Faults; set through the sim_plant_fault_* functions at any time. */
 typedef struct {
@@ -191,6 +215,7 @@ typedef struct {
     double normal_n[AGV_WHEEL_COUNT];
     double g_max_n[AGV_WHEEL_COUNT];
     double rad_per_count;
+    double substep_s;                   /* max_substep_s or the integrator's own */
 
     /* state */
     double w_rad_s[AGV_WHEEL_COUNT];
@@ -209,6 +234,10 @@ typedef struct {
     sim_plant_faults_t faults;
     sim_plant_sensors_t sensors;
     sim_rng_t rng;                      /* sensor noise and encoder jitter */
+
+    /* fast integrator: cos and sin of pose[2] == trig_theta (a cache) */
+    double trig_theta, trig_cos, trig_sin;
+    bool trig_valid;
 } sim_plant_t;
 
 /* Fills p for a preset. The values the controller also has (geometry r, a,
@@ -218,7 +247,8 @@ typedef struct {
  * sources in docs/model.md, "Parameters"), so that the nominal plant and the
  * controller agree and a mismatch is always deliberate. Plant-only values:
  * I_w = 0.5 m_w r^2, I_b = 9.417 kg m^2, g = 9.81, w_s = 0.05 rad/s,
- * s0 = 5 mm/s, no noise, ideal source, 0.7 V diodes, sub-step 50 us, seed 1.
+ * s0 = 5 mm/s, no noise, ideal source, 0.7 V diodes, the fast integrator
+ * with its own sub-step (max_substep_s = 0), seed 1.
  * Note: the paper preset's Table 1 motor stalls at 0.24 N m, below the
  * 1.01 N m rolling resistance of each wheel: on the ground it barely creeps
  * (use the jack stand to reproduce its step responses).
@@ -261,12 +291,17 @@ void sim_plant_set_wheel_angle(sim_plant_t *plant, unsigned wheel, double angle_
 void sim_plant_sample_sensors(sim_plant_t *plant);
 
 /* ---- simulation ------------------------------------------------------------ */
-/* Advances by dt_s (0 < dt_s <= 1 s) in ceil(dt_s / max_substep_s) equal
- * sub-steps, then latches the sensors. Returns 0 or -EINVAL (nothing done). */
+/* Advances by dt_s (0 < dt_s <= 1 s) in ceil(dt_s / h) equal sub-steps (h
+ * the integrator's sub-step; the fast one may split further, see
+ * "Integration"), then latches the sensors. Returns 0 or -EINVAL (nothing
+ * done). */
 int sim_plant_step(sim_plant_t *plant, double dt_s);
 double sim_plant_time_s(const sim_plant_t *plant);
-/* Sub-steps per step of dt_s. */
+/* Sub-steps per step of dt_s (the regular ones, without the fast
+ * integrator's splits). */
 unsigned sim_plant_substeps(const sim_plant_t *plant, double dt_s);
+/* The sub-step h in use: max_substep_s, or the integrator's own. */
+double sim_plant_substep_s(const sim_plant_t *plant);
 
 /* ---- sensors (latched) -------------------------------------------------------- */
 const sim_plant_sensors_t *sim_plant_sensors(const sim_plant_t *plant);

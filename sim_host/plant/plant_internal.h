@@ -32,6 +32,40 @@ typedef struct {
     double f_body[2];
 } plant_outputs_t;
 
+/* The electrical mode of one motor over a sub-step. */
+typedef enum {
+    E_DRIVE = 0, /* V = duty V_bus */
+    E_SHORT = 1, /* V = 0 (brake) */
+    E_DIODE = 2, /* V = -sgn (V_bus + 2 V_d): freewheel diodes conduct */
+    E_OPEN = 3   /* i held at 0 */
+} plant_elec_mode_t;
+
+/* Discrete state frozen over one sub-step (both integrators). */
+typedef struct {
+    double source_v;
+    plant_elec_mode_t emode[AGV_WHEEL_COUNT];
+    double sgn[AGV_WHEEL_COUNT];        /* E_DIODE: sign the current keeps */
+    double bus_gain[AGV_WHEEL_COUNT];   /* c_i = dV_i/dV_bus */
+    double bus_draw[AGV_WHEEL_COUNT];   /* u_i = dI_supply/di_i */
+    bool stalled[AGV_WHEEL_COUNT];
+    bool ground;
+} plant_ctx_t;
+
+/* dynamics.c: each motor's electrical mode for the coming sub-step from the
+ * present state. */
+void plant_build_ctx(const sim_plant_t *pl, double source_v, plant_ctx_t *c);
+/* The bus voltage V_source - R_s I_supply of the present state (what
+ * plant_rhs() computes, without the rest). */
+double plant_bus_voltage(const sim_plant_t *pl);
+/* The discrete constraints after a sub-step: a stalled rotor stays at 0, an
+ * open bridge carries no current, a conducting diode stops at zero current,
+ * the jack stand holds the body. */
+void plant_apply_constraints(sim_plant_t *pl, const plant_ctx_t *c);
+
+/* dynamics_fast.c: one sub-step of length h of the fast integrator (ROS4,
+ * body frame) with the modes of c. */
+void plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c);
+
 /* params.c: the constants derived from the parameters at init. */
 void plant_derive(sim_plant_t *pl);
 

@@ -31,8 +31,6 @@ void sim_plant_sample_sensors(sim_plant_t *plant)
     const sim_plant_params_t *p = &plant->p;
     sim_plant_faults_t *fl = &plant->faults;
     const uint64_t mask = p->counter_bits == 16 ? 0xFFFFull : 0xFFFFFFFFull;
-    plant_outputs_t out;
-    plant_present_outputs(plant, &out);
 
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         if (!fl->encoder_dead[k]) {
@@ -56,7 +54,7 @@ void sim_plant_sample_sensors(sim_plant_t *plant)
         }
         plant->sensors.current_a[k] = quantise(i, p->current_lsb_a, p->current_full_scale_a);
     }
-    double vs = out.bus_v;
+    double vs = plant_bus_voltage(plant);
     if (p->supply_noise_sigma_v > 0.0) {
         vs += p->supply_noise_sigma_v * sim_rng_gauss(&plant->rng);
     }

@@ -1,0 +1,489 @@
+/*
+ * The fast integrator (plant.h, "Integration"): one sub-step of the
+ * fourth-order, L-stable Rosenbrock method ROS4 (Hairer and Wanner, Solving
+ * Ordinary Differential Equations II, section IV.7, the L-stable parameter
+ * set with gamma = 0.57282) on the plant's equations written in the body
+ * frame.
+ *
+ * The equations are those of plant.h (and of plant_rhs() in dynamics.c,
+ * which writes the body's in the world frame). In the body frame
+ * nu = [vx, vy, wz] = R(theta) [Xdot, Ydot, thetadot] they read
+ *    vx' = Fx / M + wz vy,   vy' = Fy / M - wz vx,   wz' = Mz / I_z,
+ *    [Fx, Fy, Mz] = sum_k g_k k_k,   s_k = r spin_k W_k - k_k . nu,
+ * so the velocities do not depend on the pose and their Jacobian is exact
+ * (ROS4 needs the exact one for its order). The pose follows as
+ * theta' = wz, [X, Y]' = R(theta)^T [vx, vy], integrated by the same
+ * stages with its exact (triangular) Jacobian rows.
+ *
+ * The stage systems G K = r, G = 1 / (gamma h) - J, are solved by their
+ * structure, not by a general LU:
+ *   - per wheel k a 2x2 block B_k over (W_k, i_k): Kt/J, b, the contact's
+ *     r^2 dg/ds, the rolling resistance's slope, Ke/L, R/L;
+ *   - the wheel rows couple to the body only through the contact (e_k: dW_k'
+ *     / dnu) and the body rows to the wheels the same way (m_k: dnu'/dW_k);
+ *     eliminating the wheel blocks leaves the 3x3 Schur complement
+ *     S = 1/(gamma h) - J_nn - sum_k [B_k^-1]_WW m_k e_k^T;
+ *   - the supply's internal resistance couples every current to every
+ *     other through the bus voltage: a rank-1 term rho u^T, handled by
+ *     Sherman-Morrison (one more solve per sub-step, none when R_s = 0).
+ * The non-linear parts are per wheel (contact force, rolling resistance):
+ * wheel_forces() is the one place a further per-wheel term (static and
+ * Coulomb friction, a stick state decided per sub-step like the diode
+ * modes) would enter, with its torque and slope.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "plant/plant_internal.h"
+
+enum {
+    FW = 0,  /* W_0..W_3 */
+    FI = 4,  /* i_0..i_3 */
+    FV = 8,  /* vx, vy, wz (body frame) */
+    FP = 11, /* phi_0..phi_3 */
+    FX = 15, /* X, Y (world) */
+    FY = 16,
+    FT = 17, /* theta */
+    NF = 18
+};
+
+/* ROS4 in the form G K_i = f(y0 + sum_j a_ij K_j) + sum_j c_ij / h K_j,
+ * y1 = y0 + sum_i m_i K_i (stage 4 evaluates f where stage 3 does). */
+static const double R4_GAMMA = 0.57282;
+static const double R4_A21 = 2.0;
+static const double R4_A31 = 1.867943637803922;
+static const double R4_A32 = 0.2344449711399156;
+static const double R4_C21 = -7.137615036412310;
+static const double R4_C31 = 2.580708087951457;
+static const double R4_C32 = 0.6515950076447975;
+static const double R4_C41 = -2.137148994382534;
+static const double R4_C42 = -0.3214669691237626;
+static const double R4_C43 = -0.6949742501781779;
+static const double R4_M[4] = {2.255570073418735, 0.2870493262186792, 0.4353179431840180,
+                               1.093502252409163};
+
+/* tanh to within 4e-16 relative of the C library's, about twice as fast: a
+ * rational minimax form below 0.625 (Cephes' coefficients), the exponential
+ * above, +-1 beyond 22 (where tanh is 1 in double precision). */
+static inline double fast_tanh(double x)
+{
+    const double ax = fabs(x);
+    if (ax < 0.625) {
+        const double z = x * x;
+        const double p = (-9.64399179425052238628e-1 * z - 9.92877231001918586564e1) * z -
+                         1.61468768441708447952e3;
+        const double q = ((z + 1.12811678491632931402e2) * z + 2.23548839060100448583e3) * z +
+                         4.84406305325125486048e3;
+        return x + x * z * p / q;
+    }
+    if (ax > 22.0) {
+        return x > 0.0 ? 1.0 : -1.0;
+    }
+    const double t = 1.0 - 2.0 / (exp(2.0 * ax) + 1.0);
+    return x > 0.0 ? t : -t;
+}
+
+/* cos and sin of theta0 + d from those of theta0: a Taylor series for the
+ * small angles of a sub-step (|d| < 1e-2: truncation below 2e-17), else
+ * the library. */
+static void rotate_by(double c0, double s0, double theta, double d, double *c, double *s)
+{
+    if (fabs(d) < 1e-2) {
+        const double d2 = d * d;
+        const double cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0)));
+        const double sd = d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0))));
+        *c = c0 * cd - s0 * sd;
+        *s = s0 * cd + c0 * sd;
+    } else {
+        *c = cos(theta);
+        *s = sin(theta);
+    }
+}
+
+/* The Jacobian at the start of the sub-step, in the pieces the structured
+ * solve needs. */
+typedef struct {
+    double jww[AGV_WHEEL_COUNT];   /* dW_k'/dW_k */
+    double jwi[AGV_WHEEL_COUNT];   /* dW_k'/di_k */
+    double e[AGV_WHEEL_COUNT][3];  /* dW_k'/dnu */
+    double jiw[AGV_WHEEL_COUNT];   /* di_k'/dW_k */
+    double jii[AGV_WHEEL_COUNT];   /* di_k'/di_k without the supply term */
+    double rho[AGV_WHEEL_COUNT];   /* di_k'/di_j = -rho_k u_j (the supply term) */
+    double m[AGV_WHEEL_COUNT][3];  /* dnu'/dW_k */
+    double jnn[3][3];              /* dnu'/dnu */
+    double jxt, jyt;               /* dX'/dtheta, dY'/dtheta */
+    double c0, s0;                 /* cos, sin of theta at the start */
+} fjac_t;
+
+/* The factored G = 1/(gamma h) - J. */
+typedef struct {
+    double d;                          /* 1 / (gamma h) */
+    double binv[AGV_WHEEL_COUNT][2][2];
+    double sinv[3][3];
+    bool supply;                       /* rank-1 supply term present */
+    double smw[NF];                    /* G0^-1 rho */
+    double smden;                      /* 1 + u . (G0^-1 rho) */
+} ffact_t;
+
+/* One wheel's contact force g with dg/ds, and its rolling (or bearing)
+ * torque with the slope in W. */
+typedef struct {
+    double g, dg, roll, droll;
+} wheel_force_t;
+
+static wheel_force_t wheel_forces(const sim_plant_t *pl, const plant_ctx_t *c, int k, double w,
+                                  const double nu[3])
+{
+    const sim_plant_params_t *p = &pl->p;
+    wheel_force_t t;
+    if (!c->ground) {
+        t.g = 0.0;
+        t.dg = 0.0;
+        t.roll = p->jack_bearing_nm_s_rad * w;
+        t.droll = p->jack_bearing_nm_s_rad;
+        return t;
+    }
+    const double r = (double)p->geometry.wheel_radius_m;
+    const double *kr = pl->k_row[k];
+    const double slip = r * pl->spin[k] * w - (kr[0] * nu[0] + kr[1] * nu[1] + kr[2] * nu[2]);
+    const double ts = fast_tanh(slip / p->slip_speed_m_s);
+    t.g = pl->g_max_n[k] * ts;
+    t.dg = pl->g_max_n[k] / p->slip_speed_m_s * (1.0 - ts * ts);
+    const double tr = p->rolling_mu * pl->normal_n[k] * r;
+    const double tw = fast_tanh(w / p->rolling_sign_speed_rad_s);
+    t.roll = tr * tw;
+    t.droll = tr / p->rolling_sign_speed_rad_s * (1.0 - tw * tw);
+    return t;
+}
+
+/* f(y) in the body frame; with jac != NULL also the Jacobian pieces. cs, sn
+ * are cos and sin of y[FT]. */
+static void fast_rhs(const sim_plant_t *pl, const plant_ctx_t *c, const double y[NF], double cs,
+                     double sn, double f[NF], fjac_t *jac)
+{
+    const sim_plant_params_t *p = &pl->p;
+    const double r = (double)p->geometry.wheel_radius_m;
+    const double *nu = y + FV;
+    double draw = 0.0;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        draw += c->bus_draw[k] * y[FI + k];
+    }
+    const double bus_v = c->source_v - p->supply_resistance_ohm * draw;
+    const double minv[3] = {1.0 / pl->mass_kg, 1.0 / pl->mass_kg, 1.0 / pl->yaw_inertia_kg_m2};
+    double fb[3] = {0.0, 0.0, 0.0};
+    if (jac != NULL) {
+        memset(jac->jnn, 0, sizeof jac->jnn);
+    }
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        const sim_motor_params_t *m = &p->motor[k];
+        const double w = y[FW + k];
+        const double i = y[FI + k];
+        const double jw = pl->wheel_j_kg_m2[k];
+        const double *kr = pl->k_row[k];
+        const wheel_force_t t = wheel_forces(pl, c, k, w, nu);
+        for (int a = 0; a < 3; a++) {
+            fb[a] += t.g * kr[a];
+        }
+        if (c->stalled[k]) {
+            f[FW + k] = 0.0;
+        } else {
+            f[FW + k] = (m->torque_const_nm_a * i - m->viscous_nm_s_rad * w -
+                         pl->spin[k] * r * t.g - t.roll - pl->load_torque_nm[k]) / jw;
+        }
+        double vt = 0.0;
+        switch (c->emode[k]) {
+        case E_DRIVE:
+            vt = pl->duty[k] * bus_v;
+            break;
+        case E_DIODE:
+            vt = -c->sgn[k] * (bus_v + 2.0 * p->diode_drop_v);
+            break;
+        case E_SHORT:
+        case E_OPEN:
+        default:
+            break;
+        }
+        const bool open = c->emode[k] == E_OPEN;
+        f[FI + k] = open ? 0.0
+                         : (vt - m->resistance_ohm * i - m->back_emf_v_s_rad * w) / m->inductance_h;
+        f[FP + k] = w;
+        if (jac == NULL) {
+            continue;
+        }
+        const double rs_dg = pl->spin[k] * r * t.dg;
+        if (c->stalled[k]) {
+            jac->jww[k] = 0.0;
+            jac->jwi[k] = 0.0;
+            jac->e[k][0] = jac->e[k][1] = jac->e[k][2] = 0.0;
+        } else {
+            jac->jww[k] = (-m->viscous_nm_s_rad - r * r * t.dg - t.droll) / jw;
+            jac->jwi[k] = m->torque_const_nm_a / jw;
+            for (int a = 0; a < 3; a++) {
+                jac->e[k][a] = rs_dg * kr[a] / jw;
+            }
+        }
+        if (open) {
+            jac->jiw[k] = jac->jii[k] = jac->rho[k] = 0.0;
+        } else {
+            jac->jiw[k] = -m->back_emf_v_s_rad / m->inductance_h;
+            jac->jii[k] = -m->resistance_ohm / m->inductance_h;
+            jac->rho[k] = p->supply_resistance_ohm * c->bus_gain[k] / m->inductance_h;
+        }
+        for (int a = 0; a < 3; a++) {
+            jac->m[k][a] = c->ground && !c->stalled[k] ? minv[a] * rs_dg * kr[a] : 0.0;
+            if (c->ground) {
+                for (int b = 0; b < 3; b++) {
+                    jac->jnn[a][b] -= minv[a] * t.dg * kr[a] * kr[b];
+                }
+            }
+        }
+    }
+    if (c->ground) {
+        f[FV + 0] = fb[0] * minv[0] + nu[2] * nu[1];
+        f[FV + 1] = fb[1] * minv[1] - nu[2] * nu[0];
+        f[FV + 2] = fb[2] * minv[2];
+    } else {
+        f[FV + 0] = f[FV + 1] = f[FV + 2] = 0.0;
+    }
+    f[FX] = cs * nu[0] - sn * nu[1];
+    f[FY] = sn * nu[0] + cs * nu[1];
+    f[FT] = nu[2];
+    if (jac != NULL) {
+        if (c->ground) {
+            jac->jnn[0][1] += nu[2];
+            jac->jnn[0][2] += nu[1];
+            jac->jnn[1][0] -= nu[2];
+            jac->jnn[1][2] -= nu[0];
+        }
+        jac->jxt = -(sn * nu[0] + cs * nu[1]);
+        jac->jyt = cs * nu[0] - sn * nu[1];
+        jac->c0 = cs;
+        jac->s0 = sn;
+    }
+}
+
+/* x = G0^-1 r for the structured G0 (without the supply term). */
+static void solve_g0(const fjac_t *j, const ffact_t *g, const double r[NF], double x[NF])
+{
+    /* Per wheel: [W; i] = B^-1 [rW + e . Knu; ri] = p + B^-1[:,0] (e . Knu). */
+    double pw[AGV_WHEEL_COUNT], pi[AGV_WHEEL_COUNT];
+    double rn[3] = {r[FV + 0], r[FV + 1], r[FV + 2]};
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        const double (*b)[2] = g->binv[k];
+        pw[k] = b[0][0] * r[FW + k] + b[0][1] * r[FI + k];
+        pi[k] = b[1][0] * r[FW + k] + b[1][1] * r[FI + k];
+        for (int a = 0; a < 3; a++) {
+            rn[a] += j->m[k][a] * pw[k];
+        }
+    }
+    for (int a = 0; a < 3; a++) {
+        x[FV + a] = g->sinv[a][0] * rn[0] + g->sinv[a][1] * rn[1] + g->sinv[a][2] * rn[2];
+    }
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        const double en = j->e[k][0] * x[FV + 0] + j->e[k][1] * x[FV + 1] + j->e[k][2] * x[FV + 2];
+        x[FW + k] = pw[k] + g->binv[k][0][0] * en;
+        x[FI + k] = pi[k] + g->binv[k][1][0] * en;
+    }
+}
+
+/* The position rows, downstream of the velocities: G K = r with the exact
+ * rows dphi' = dW, dtheta' = dwz, d[X, Y]' = R^T d[vx, vy] + d/dtheta. */
+static void solve_positions(const fjac_t *j, const ffact_t *g, const double r[NF], double x[NF])
+{
+    const double inv_d = 1.0 / g->d;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        x[FP + k] = (r[FP + k] + x[FW + k]) * inv_d;
+    }
+    x[FT] = (r[FT] + x[FV + 2]) * inv_d;
+    x[FX] = (r[FX] + j->c0 * x[FV + 0] - j->s0 * x[FV + 1] + j->jxt * x[FT]) * inv_d;
+    x[FY] = (r[FY] + j->s0 * x[FV + 0] + j->c0 * x[FV + 1] + j->jyt * x[FT]) * inv_d;
+}
+
+/* x = G^-1 r (velocities, then positions). */
+static void solve_g(const fjac_t *j, const ffact_t *g, const plant_ctx_t *c, const double r[NF],
+                    double x[NF])
+{
+    solve_g0(j, g, r, x);
+    if (g->supply) {
+        /* Sherman-Morrison: G = G0 + rho u^T over the current rows/columns. */
+        double uz = 0.0;
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            uz += c->bus_draw[k] * x[FI + k];
+        }
+        const double s = uz / g->smden;
+        for (int a = 0; a < FP; a++) {
+            x[a] -= s * g->smw[a];
+        }
+    }
+    solve_positions(j, g, r, x);
+}
+
+static bool invert3(double a[3][3], double inv[3][3])
+{
+    const double c00 = a[1][1] * a[2][2] - a[1][2] * a[2][1];
+    const double c01 = a[1][2] * a[2][0] - a[1][0] * a[2][2];
+    const double c02 = a[1][0] * a[2][1] - a[1][1] * a[2][0];
+    const double det = a[0][0] * c00 + a[0][1] * c01 + a[0][2] * c02;
+    if (det == 0.0 || !isfinite(det)) {
+        return false;
+    }
+    const double id = 1.0 / det;
+    inv[0][0] = c00 * id;
+    inv[1][0] = c01 * id;
+    inv[2][0] = c02 * id;
+    inv[0][1] = (a[0][2] * a[2][1] - a[0][1] * a[2][2]) * id;
+    inv[1][1] = (a[0][0] * a[2][2] - a[0][2] * a[2][0]) * id;
+    inv[2][1] = (a[0][1] * a[2][0] - a[0][0] * a[2][1]) * id;
+    inv[0][2] = (a[0][1] * a[1][2] - a[0][2] * a[1][1]) * id;
+    inv[1][2] = (a[0][2] * a[1][0] - a[0][0] * a[1][2]) * id;
+    inv[2][2] = (a[0][0] * a[1][1] - a[0][1] * a[1][0]) * id;
+    return true;
+}
+
+/* Factors G = d - J by its structure. False if singular (not for valid
+ * parameters: the system is dissipative). */
+static bool factor(const fjac_t *j, const plant_ctx_t *c, double d, ffact_t *g)
+{
+    g->d = d;
+    double s[3][3];
+    for (int a = 0; a < 3; a++) {
+        for (int b = 0; b < 3; b++) {
+            s[a][b] = (a == b ? d : 0.0) - j->jnn[a][b];
+        }
+    }
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        /* B = [[d - jww, -jwi], [-jiw, d - jii]] */
+        const double b00 = d - j->jww[k], b01 = -j->jwi[k];
+        const double b10 = -j->jiw[k], b11 = d - j->jii[k];
+        const double det = b00 * b11 - b01 * b10;
+        if (det == 0.0 || !isfinite(det)) {
+            return false;
+        }
+        const double id = 1.0 / det;
+        g->binv[k][0][0] = b11 * id;
+        g->binv[k][0][1] = -b01 * id;
+        g->binv[k][1][0] = -b10 * id;
+        g->binv[k][1][1] = b00 * id;
+        for (int a = 0; a < 3; a++) {
+            for (int b = 0; b < 3; b++) {
+                s[a][b] -= g->binv[k][0][0] * j->m[k][a] * j->e[k][b];
+            }
+        }
+    }
+    if (!invert3(s, g->sinv)) {
+        return false;
+    }
+    g->supply = false;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        g->supply = g->supply || (j->rho[k] != 0.0 && c->bus_draw[k] != 0.0);
+    }
+    if (g->supply) {
+        double rho[NF];
+        memset(rho, 0, sizeof rho);
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            rho[FI + k] = j->rho[k];
+        }
+        solve_g0(j, g, rho, g->smw);
+        double uw = 0.0;
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            uw += c->bus_draw[k] * g->smw[FI + k];
+        }
+        g->smden = 1.0 + uw;
+        if (g->smden == 0.0 || !isfinite(g->smden)) {
+            return false;
+        }
+    }
+    return true;
+}
+
+/* cos and sin at the stage's theta. */
+static void stage_trig(const fjac_t *j, const double y0[NF], const double ys[NF], double *c,
+                       double *s)
+{
+    rotate_by(j->c0, j->s0, ys[FT], ys[FT] - y0[FT], c, s);
+}
+
+void plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
+{
+    double y0[NF];
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        y0[FW + k] = pl->w_rad_s[k];
+        y0[FI + k] = pl->i_a[k];
+        y0[FP + k] = pl->phi_rad[k];
+    }
+    const double th = pl->pose[2];
+    if (!pl->trig_valid || pl->trig_theta != th) {
+        pl->trig_cos = cos(th);
+        pl->trig_sin = sin(th);
+        pl->trig_theta = th;
+        pl->trig_valid = true;
+    }
+    const double c0 = pl->trig_cos, s0 = pl->trig_sin;
+    y0[FV + 0] = c0 * pl->qdot[0] + s0 * pl->qdot[1];
+    y0[FV + 1] = -s0 * pl->qdot[0] + c0 * pl->qdot[1];
+    y0[FV + 2] = pl->qdot[2];
+    y0[FX] = pl->pose[0];
+    y0[FY] = pl->pose[1];
+    y0[FT] = th;
+
+    fjac_t jac;
+    ffact_t g;
+    double f[NF], r[NF], ys[NF], k1[NF], k2[NF], k3[NF], k4[NF];
+    fast_rhs(pl, c, y0, c0, s0, f, &jac);
+    if (!factor(&jac, c, 1.0 / (R4_GAMMA * h), &g)) {
+        return; /* unreachable for valid parameters; leave the state as is */
+    }
+    const double ih = 1.0 / h;
+    double cs, sn;
+
+    solve_g(&jac, &g, c, f, k1);
+
+    for (int a = 0; a < NF; a++) {
+        ys[a] = y0[a] + R4_A21 * k1[a];
+    }
+    stage_trig(&jac, y0, ys, &cs, &sn);
+    fast_rhs(pl, c, ys, cs, sn, f, NULL);
+    for (int a = 0; a < NF; a++) {
+        r[a] = f[a] + R4_C21 * ih * k1[a];
+    }
+    solve_g(&jac, &g, c, r, k2);
+
+    for (int a = 0; a < NF; a++) {
+        ys[a] = y0[a] + R4_A31 * k1[a] + R4_A32 * k2[a];
+    }
+    stage_trig(&jac, y0, ys, &cs, &sn);
+    fast_rhs(pl, c, ys, cs, sn, f, NULL);
+    for (int a = 0; a < NF; a++) {
+        r[a] = f[a] + (R4_C31 * k1[a] + R4_C32 * k2[a]) * ih;
+    }
+    solve_g(&jac, &g, c, r, k3);
+
+    for (int a = 0; a < NF; a++) {
+        r[a] = f[a] + (R4_C41 * k1[a] + R4_C42 * k2[a] + R4_C43 * k3[a]) * ih;
+    }
+    solve_g(&jac, &g, c, r, k4);
+
+    double y1[NF];
+    for (int a = 0; a < NF; a++) {
+        y1[a] = y0[a] + R4_M[0] * k1[a] + R4_M[1] * k2[a] + R4_M[2] * k3[a] + R4_M[3] * k4[a];
+    }
+
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        pl->w_rad_s[k] = y1[FW + k];
+        pl->i_a[k] = y1[FI + k];
+        pl->phi_rad[k] = y1[FP + k];
+    }
+    const double th1 = y1[FT];
+    const double c1 = cos(th1), s1 = sin(th1);
+    pl->pose[0] = y1[FX];
+    pl->pose[1] = y1[FY];
+    pl->pose[2] = th1;
+    pl->trig_theta = th1;
+    pl->trig_cos = c1;
+    pl->trig_sin = s1;
+    pl->qdot[0] = c1 * y1[FV + 0] - s1 * y1[FV + 1];
+    pl->qdot[1] = s1 * y1[FV + 0] + c1 * y1[FV + 1];
+    pl->qdot[2] = y1[FV + 2];
+    plant_apply_constraints(pl, c);
+}
