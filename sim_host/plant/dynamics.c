@@ -481,6 +481,62 @@ static bool diode_conducting(const plant_ctx_t *c)
     return false;
 }
 
+/* The state a fast sub-step changes (to repeat it in halves). */
+typedef struct {
+    double w[AGV_WHEEL_COUNT], i[AGV_WHEEL_COUNT], phi[AGV_WHEEL_COUNT];
+    double pose[3], qdot[3];
+    double trig_theta, trig_cos, trig_sin;
+    bool trig_valid;
+} fast_saved_t;
+
+#define FAST_MAX_HALVINGS 6 /* 1 ms down to 15.6 us */
+
+static void fast_save(const sim_plant_t *pl, fast_saved_t *s)
+{
+    memcpy(s->w, pl->w_rad_s, sizeof s->w);
+    memcpy(s->i, pl->i_a, sizeof s->i);
+    memcpy(s->phi, pl->phi_rad, sizeof s->phi);
+    memcpy(s->pose, pl->pose, sizeof s->pose);
+    memcpy(s->qdot, pl->qdot, sizeof s->qdot);
+    s->trig_theta = pl->trig_theta;
+    s->trig_cos = pl->trig_cos;
+    s->trig_sin = pl->trig_sin;
+    s->trig_valid = pl->trig_valid;
+}
+
+static void fast_restore(sim_plant_t *pl, const fast_saved_t *s)
+{
+    memcpy(pl->w_rad_s, s->w, sizeof s->w);
+    memcpy(pl->i_a, s->i, sizeof s->i);
+    memcpy(pl->phi_rad, s->phi, sizeof s->phi);
+    memcpy(pl->pose, s->pose, sizeof s->pose);
+    memcpy(pl->qdot, s->qdot, sizeof s->qdot);
+    pl->trig_theta = s->trig_theta;
+    pl->trig_cos = s->trig_cos;
+    pl->trig_sin = s->trig_sin;
+    pl->trig_valid = s->trig_valid;
+}
+
+/* One piece (t_a, t_b] with the modes at t_a and the source of the piece;
+ * repeated as two halves while the error estimate is above tolerance. */
+static void fast_piece(sim_plant_t *pl, int64_t t_a, int64_t t_b, int depth)
+{
+    plant_ctx_t c;
+    plant_build_ctx(pl, plant_source_at(pl, t_b), &c);
+    fast_saved_t saved;
+    const bool may_split = depth < FAST_MAX_HALVINGS && t_b - t_a >= 2;
+    if (may_split) {
+        fast_save(pl, &saved);
+    }
+    const double err = plant_substep_fast(pl, (double)(t_b - t_a) * 1e-9, &c);
+    if (err > 1.0 && may_split) {
+        fast_restore(pl, &saved);
+        const int64_t t_m = t_a + (t_b - t_a) / 2;
+        fast_piece(pl, t_a, t_m, depth + 1);
+        fast_piece(pl, t_m, t_b, depth + 1);
+    }
+}
+
 /* The fast integrator over one regular sub-step (t_a, t_b]: pieces split at
  * the supply-sag edges; while a diode conducts, the reference's grid of
  * SIM_DEFAULT_SUBSTEP_S within the tick [t0, t0 + dt] (n_fine pieces), so
@@ -501,7 +557,7 @@ static void fast_interval(sim_plant_t *pl, int64_t t_a, int64_t t_b, int64_t t0,
                 t_end = t_grid;
             }
         }
-        plant_substep_fast(pl, (double)(t_end - t) * 1e-9, &c);
+        fast_piece(pl, t, t_end, 0);
         t = t_end;
     }
 }

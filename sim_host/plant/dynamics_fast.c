@@ -62,6 +62,18 @@ static const double R4_C42 = -0.3214669691237626;
 static const double R4_C43 = -0.6949742501781779;
 static const double R4_M[4] = {2.255570073418735, 0.2870493262186792, 0.4353179431840180,
                                1.093502252409163};
+/* The embedded third-order solution's difference: err = sum_i e_i K_i. */
+static const double R4_E[4] = {-0.2815431932141155, -0.07276199124938920, -0.1082196201495311,
+                               -1.093502252409163};
+
+/* Error tolerances of a sub-step (the embedded estimate, absolute): far
+ * below what the tests compare (0.1 % of peak: 9e-3 rad/s, 1.3e-3 A on the
+ * jack stand) and below one encoder count per ms (0.064 rad/s); a regular
+ * 1 ms step of the turning scenario estimates at most 1e-4 rad/s, 7e-4 A,
+ * 1e-6 m/s. Steps beyond are halved (plant_substep_fast's caller). */
+#define TOL_W_RAD_S 1e-3
+#define TOL_I_A 2e-3
+#define TOL_NU 1e-4 /* m/s, rad/s */
 
 /* tanh to within 4e-16 relative of the C library's, about twice as fast: a
  * rational minimax form below 0.625 (Cephes' coefficients), the exponential
@@ -404,7 +416,7 @@ static void stage_trig(const fjac_t *j, const double y0[NF], const double ys[NF]
     rotate_by(j->c0, j->s0, ys[FT], ys[FT] - y0[FT], c, s);
 }
 
-void plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
+double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
 {
     double y0[NF];
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
@@ -432,7 +444,7 @@ void plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
     double f[NF], r[NF], ys[NF], k1[NF], k2[NF], k3[NF], k4[NF];
     fast_rhs(pl, c, y0, c0, s0, f, &jac);
     if (!factor(&jac, c, 1.0 / (R4_GAMMA * h), &g)) {
-        return; /* unreachable for valid parameters; leave the state as is */
+        return 0.0; /* unreachable for valid parameters; leave the state as is */
     }
     const double ih = 1.0 / h;
     double cs, sn;
@@ -468,6 +480,12 @@ void plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
     for (int a = 0; a < NF; a++) {
         y1[a] = y0[a] + R4_M[0] * k1[a] + R4_M[1] * k2[a] + R4_M[2] * k3[a] + R4_M[3] * k4[a];
     }
+    double err = 0.0;
+    for (int a = 0; a < FP; a++) {
+        const double e = R4_E[0] * k1[a] + R4_E[1] * k2[a] + R4_E[2] * k3[a] + R4_E[3] * k4[a];
+        const double tol = a < FI ? TOL_W_RAD_S : a < FV ? TOL_I_A : TOL_NU;
+        err = fmax(err, fabs(e) / tol);
+    }
 
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         pl->w_rad_s[k] = y1[FW + k];
@@ -486,4 +504,5 @@ void plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
     pl->qdot[1] = s1 * y1[FV + 0] + c1 * y1[FV + 1];
     pl->qdot[2] = y1[FV + 2];
     plant_apply_constraints(pl, c);
+    return err;
 }

@@ -63,8 +63,9 @@ double plant_bus_voltage(const sim_plant_t *pl);
 void plant_apply_constraints(sim_plant_t *pl, const plant_ctx_t *c);
 
 /* dynamics_fast.c: one sub-step of length h of the fast integrator (ROS4,
- * body frame) with the modes of c. */
-void plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c);
+ * body frame) with the modes of c. Returns its error estimate over the
+ * tolerances (> 1: too large; the caller repeats the interval in halves). */
+double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c);
 
 /* params.c: the constants derived from the parameters at init. */
 void plant_derive(sim_plant_t *pl);
