@@ -432,6 +432,9 @@ void plant_present_outputs(const sim_plant_t *pl, plant_outputs_t *out)
 
 double plant_bus_voltage(const sim_plant_t *pl)
 {
+    if (pl->p.supply_resistance_ohm == 0.0) {
+        return plant_source_at(pl, pl->time_ns); /* an ideal source (what follows gives) */
+    }
     plant_ctx_t c;
     plant_build_ctx(pl, plant_source_at(pl, pl->time_ns), &c);
     double draw = 0.0;
@@ -519,10 +522,15 @@ static void fast_restore(sim_plant_t *pl, const fast_saved_t *s)
 
 /* One piece (t_a, t_b] with the modes at t_a and the source of the piece;
  * repeated as two halves while the error estimate is above tolerance. */
-static void fast_piece(sim_plant_t *pl, int64_t t_a, int64_t t_b, int depth)
+static void fast_piece(sim_plant_t *pl, int64_t t_a, int64_t t_b, int depth,
+                       const plant_ctx_t *built)
 {
     plant_ctx_t c;
-    plant_build_ctx(pl, plant_source_at(pl, t_b), &c);
+    if (built != NULL) {
+        c = *built;
+    } else {
+        plant_build_ctx(pl, plant_source_at(pl, t_b), &c);
+    }
     fast_saved_t saved;
     const bool may_split = depth < FAST_MAX_HALVINGS && t_b - t_a >= 2;
     if (may_split) {
@@ -532,8 +540,8 @@ static void fast_piece(sim_plant_t *pl, int64_t t_a, int64_t t_b, int depth)
     if (err > 1.0 && may_split) {
         fast_restore(pl, &saved);
         const int64_t t_m = t_a + (t_b - t_a) / 2;
-        fast_piece(pl, t_a, t_m, depth + 1);
-        fast_piece(pl, t_m, t_b, depth + 1);
+        fast_piece(pl, t_a, t_m, depth + 1, &c);
+        fast_piece(pl, t_m, t_b, depth + 1, NULL);
     }
 }
 
@@ -554,10 +562,10 @@ static void fast_interval(sim_plant_t *pl, int64_t t_a, int64_t t_b, int64_t t0,
             const int64_t j = ((t - t0) * n_fine) / dt_ns + 1;
             const int64_t t_grid = t0 + (dt_ns * j) / n_fine;
             if (t_grid < t_end) {
-                t_end = t_grid;
+                t_end = t_grid; /* the same source: no edge before t_end */
             }
         }
-        fast_piece(pl, t, t_end, 0);
+        fast_piece(pl, t, t_end, 0, &c);
         t = t_end;
     }
 }

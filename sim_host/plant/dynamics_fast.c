@@ -41,10 +41,11 @@ enum {
     FW = 0,  /* W_0..W_3 */
     FI = 4,  /* i_0..i_3 */
     FV = 8,  /* vx, vy, wz (body frame) */
-    FP = 11, /* phi_0..phi_3 */
-    FX = 15, /* X, Y (world) */
-    FY = 16,
-    FT = 17, /* theta */
+    FT = 11, /* theta */
+    NS = 12, /* the states f depends on: W, i, nu, theta */
+    FP = 12, /* phi_0..phi_3 */
+    FX = 16, /* X, Y (world) */
+    FY = 17,
     NF = 18
 };
 
@@ -139,33 +140,31 @@ typedef struct {
 } ffact_t;
 
 /* One wheel's contact force g with dg/ds, and its rolling (or bearing)
- * torque with the slope in W. */
+ * torque with the slope in W (the slopes only if want_slopes). */
 typedef struct {
     double g, dg, roll, droll;
 } wheel_force_t;
 
-static wheel_force_t wheel_forces(const sim_plant_t *pl, const plant_ctx_t *c, int k, double w,
-                                  const double nu[3])
+static inline wheel_force_t wheel_forces(const sim_plant_t *pl, const plant_ctx_t *c, int k,
+                                         double w, const double nu[3], bool want_slopes)
 {
-    const sim_plant_params_t *p = &pl->p;
-    wheel_force_t t;
+    const sim_plant_fast_consts_t *fk = &pl->fk;
+    wheel_force_t t = {0.0, 0.0, 0.0, 0.0};
     if (!c->ground) {
-        t.g = 0.0;
-        t.dg = 0.0;
-        t.roll = p->jack_bearing_nm_s_rad * w;
-        t.droll = p->jack_bearing_nm_s_rad;
+        t.roll = pl->p.jack_bearing_nm_s_rad * w;
+        t.droll = pl->p.jack_bearing_nm_s_rad;
         return t;
     }
-    const double r = (double)p->geometry.wheel_radius_m;
     const double *kr = pl->k_row[k];
-    const double slip = r * pl->spin[k] * w - (kr[0] * nu[0] + kr[1] * nu[1] + kr[2] * nu[2]);
-    const double ts = fast_tanh(slip / p->slip_speed_m_s);
+    const double slip = fk->rs[k] * w - (kr[0] * nu[0] + kr[1] * nu[1] + kr[2] * nu[2]);
+    const double ts = fast_tanh(slip * fk->inv_s0);
+    const double tw = fast_tanh(w * fk->inv_ws);
     t.g = pl->g_max_n[k] * ts;
-    t.dg = pl->g_max_n[k] / p->slip_speed_m_s * (1.0 - ts * ts);
-    const double tr = p->rolling_mu * pl->normal_n[k] * r;
-    const double tw = fast_tanh(w / p->rolling_sign_speed_rad_s);
-    t.roll = tr * tw;
-    t.droll = tr / p->rolling_sign_speed_rad_s * (1.0 - tw * tw);
+    t.roll = fk->roll[k] * tw;
+    if (want_slopes) {
+        t.dg = fk->g_s0[k] * (1.0 - ts * ts);
+        t.droll = fk->roll_ws[k] * (1.0 - tw * tw);
+    }
     return t;
 }
 
@@ -175,104 +174,103 @@ static void fast_rhs(const sim_plant_t *pl, const plant_ctx_t *c, const double y
                      double sn, double f[NF], fjac_t *jac)
 {
     const sim_plant_params_t *p = &pl->p;
-    const double r = (double)p->geometry.wheel_radius_m;
+    const sim_plant_fast_consts_t *fk = &pl->fk;
     const double *nu = y + FV;
     double draw = 0.0;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         draw += c->bus_draw[k] * y[FI + k];
     }
     const double bus_v = c->source_v - p->supply_resistance_ohm * draw;
-    const double minv[3] = {1.0 / pl->mass_kg, 1.0 / pl->mass_kg, 1.0 / pl->yaw_inertia_kg_m2};
     double fb[3] = {0.0, 0.0, 0.0};
-    if (jac != NULL) {
-        memset(jac->jnn, 0, sizeof jac->jnn);
-    }
+    double dgs[AGV_WHEEL_COUNT];
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        const sim_motor_params_t *m = &p->motor[k];
         const double w = y[FW + k];
         const double i = y[FI + k];
-        const double jw = pl->wheel_j_kg_m2[k];
         const double *kr = pl->k_row[k];
-        const wheel_force_t t = wheel_forces(pl, c, k, w, nu);
-        for (int a = 0; a < 3; a++) {
-            fb[a] += t.g * kr[a];
-        }
-        if (c->stalled[k]) {
-            f[FW + k] = 0.0;
-        } else {
-            f[FW + k] = (m->torque_const_nm_a * i - m->viscous_nm_s_rad * w -
-                         pl->spin[k] * r * t.g - t.roll - pl->load_torque_nm[k]) / jw;
-        }
+        const wheel_force_t t = wheel_forces(pl, c, k, w, nu, jac != NULL);
+        fb[0] += t.g * kr[0];
+        fb[1] += t.g * kr[1];
+        fb[2] += t.g * kr[2];
+        f[FW + k] = c->stalled[k] ? 0.0
+                                  : fk->kt_j[k] * i - fk->b_j[k] * w - fk->rs_j[k] * t.g -
+                                        (t.roll + pl->load_torque_nm[k]) * fk->inv_j[k];
         double vt = 0.0;
-        switch (c->emode[k]) {
-        case E_DRIVE:
+        if (c->emode[k] == E_DRIVE) {
             vt = pl->duty[k] * bus_v;
-            break;
-        case E_DIODE:
+        } else if (c->emode[k] == E_DIODE) {
             vt = -c->sgn[k] * (bus_v + 2.0 * p->diode_drop_v);
-            break;
-        case E_SHORT:
-        case E_OPEN:
-        default:
-            break;
         }
         const bool open = c->emode[k] == E_OPEN;
-        f[FI + k] = open ? 0.0
-                         : (vt - m->resistance_ohm * i - m->back_emf_v_s_rad * w) / m->inductance_h;
+        f[FI + k] = open ? 0.0 : vt * fk->inv_l[k] - fk->r_l[k] * i - fk->ke_l[k] * w;
         f[FP + k] = w;
         if (jac == NULL) {
             continue;
         }
-        const double rs_dg = pl->spin[k] * r * t.dg;
+        dgs[k] = t.dg;
+        const double rs_dg = fk->rs_j[k] * t.dg;
         if (c->stalled[k]) {
-            jac->jww[k] = 0.0;
-            jac->jwi[k] = 0.0;
+            jac->jww[k] = jac->jwi[k] = 0.0;
             jac->e[k][0] = jac->e[k][1] = jac->e[k][2] = 0.0;
         } else {
-            jac->jww[k] = (-m->viscous_nm_s_rad - r * r * t.dg - t.droll) / jw;
-            jac->jwi[k] = m->torque_const_nm_a / jw;
-            for (int a = 0; a < 3; a++) {
-                jac->e[k][a] = rs_dg * kr[a] / jw;
-            }
+            jac->jww[k] = -fk->b_j[k] - fk->r2_j[k] * t.dg - t.droll * fk->inv_j[k];
+            jac->jwi[k] = fk->kt_j[k];
+            jac->e[k][0] = rs_dg * kr[0];
+            jac->e[k][1] = rs_dg * kr[1];
+            jac->e[k][2] = rs_dg * kr[2];
         }
         if (open) {
             jac->jiw[k] = jac->jii[k] = jac->rho[k] = 0.0;
         } else {
-            jac->jiw[k] = -m->back_emf_v_s_rad / m->inductance_h;
-            jac->jii[k] = -m->resistance_ohm / m->inductance_h;
-            jac->rho[k] = p->supply_resistance_ohm * c->bus_gain[k] / m->inductance_h;
+            jac->jiw[k] = -fk->ke_l[k];
+            jac->jii[k] = -fk->r_l[k];
+            jac->rho[k] = p->supply_resistance_ohm * c->bus_gain[k] * fk->inv_l[k];
         }
-        for (int a = 0; a < 3; a++) {
-            jac->m[k][a] = c->ground && !c->stalled[k] ? minv[a] * rs_dg * kr[a] : 0.0;
-            if (c->ground) {
-                for (int b = 0; b < 3; b++) {
-                    jac->jnn[a][b] -= minv[a] * t.dg * kr[a] * kr[b];
-                }
-            }
-        }
+        const double rdg = c->ground && !c->stalled[k] ? fk->rs[k] * t.dg : 0.0;
+        jac->m[k][0] = fk->minv[0] * rdg * kr[0];
+        jac->m[k][1] = fk->minv[1] * rdg * kr[1];
+        jac->m[k][2] = fk->minv[2] * rdg * kr[2];
     }
     if (c->ground) {
-        f[FV + 0] = fb[0] * minv[0] + nu[2] * nu[1];
-        f[FV + 1] = fb[1] * minv[1] - nu[2] * nu[0];
-        f[FV + 2] = fb[2] * minv[2];
+        f[FV + 0] = fb[0] * fk->minv[0] + nu[2] * nu[1];
+        f[FV + 1] = fb[1] * fk->minv[1] - nu[2] * nu[0];
+        f[FV + 2] = fb[2] * fk->minv[2];
     } else {
         f[FV + 0] = f[FV + 1] = f[FV + 2] = 0.0;
     }
     f[FX] = cs * nu[0] - sn * nu[1];
     f[FY] = sn * nu[0] + cs * nu[1];
     f[FT] = nu[2];
-    if (jac != NULL) {
-        if (c->ground) {
-            jac->jnn[0][1] += nu[2];
-            jac->jnn[0][2] += nu[1];
-            jac->jnn[1][0] -= nu[2];
-            jac->jnn[1][2] -= nu[0];
-        }
-        jac->jxt = -(sn * nu[0] + cs * nu[1]);
-        jac->jyt = cs * nu[0] - sn * nu[1];
-        jac->c0 = cs;
-        jac->s0 = sn;
+    if (jac == NULL) {
+        return;
     }
+    /* dnu'/dnu = -Minv sum_k dg_k k_k k_k^T + the rotation terms. */
+    double q[3][3] = {{0.0}};
+    if (c->ground) {
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            const double *kr = pl->k_row[k];
+            for (int a = 0; a < 3; a++) {
+                const double dk = dgs[k] * kr[a];
+                q[a][0] += dk * kr[0];
+                q[a][1] += dk * kr[1];
+                q[a][2] += dk * kr[2];
+            }
+        }
+    }
+    for (int a = 0; a < 3; a++) {
+        for (int b = 0; b < 3; b++) {
+            jac->jnn[a][b] = -fk->minv[a] * q[a][b];
+        }
+    }
+    if (c->ground) {
+        jac->jnn[0][1] += nu[2];
+        jac->jnn[0][2] += nu[1];
+        jac->jnn[1][0] -= nu[2];
+        jac->jnn[1][2] -= nu[0];
+    }
+    jac->jxt = -(sn * nu[0] + cs * nu[1]);
+    jac->jyt = cs * nu[0] - sn * nu[1];
+    jac->c0 = cs;
+    jac->s0 = sn;
 }
 
 /* x = G0^-1 r for the structured G0 (without the supply term). */
@@ -324,7 +322,7 @@ static void solve_g(const fjac_t *j, const ffact_t *g, const plant_ctx_t *c, con
             uz += c->bus_draw[k] * x[FI + k];
         }
         const double s = uz / g->smden;
-        for (int a = 0; a < FP; a++) {
+        for (int a = 0; a < FT; a++) {
             x[a] -= s * g->smw[a];
         }
     }
@@ -447,32 +445,35 @@ double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
         return 0.0; /* unreachable for valid parameters; leave the state as is */
     }
     const double ih = 1.0 / h;
+    const double c21 = R4_C21 * ih, c31 = R4_C31 * ih, c32 = R4_C32 * ih;
+    const double c41 = R4_C41 * ih, c42 = R4_C42 * ih, c43 = R4_C43 * ih;
     double cs, sn;
 
     solve_g(&jac, &g, c, f, k1);
 
-    for (int a = 0; a < NF; a++) {
+    /* Stage 2 (f needs only the first NS states). */
+    for (int a = 0; a < NS; a++) {
         ys[a] = y0[a] + R4_A21 * k1[a];
     }
     stage_trig(&jac, y0, ys, &cs, &sn);
     fast_rhs(pl, c, ys, cs, sn, f, NULL);
     for (int a = 0; a < NF; a++) {
-        r[a] = f[a] + R4_C21 * ih * k1[a];
+        r[a] = f[a] + c21 * k1[a];
     }
     solve_g(&jac, &g, c, r, k2);
 
-    for (int a = 0; a < NF; a++) {
+    /* Stage 3, and stage 4 at the same point. */
+    for (int a = 0; a < NS; a++) {
         ys[a] = y0[a] + R4_A31 * k1[a] + R4_A32 * k2[a];
     }
     stage_trig(&jac, y0, ys, &cs, &sn);
     fast_rhs(pl, c, ys, cs, sn, f, NULL);
     for (int a = 0; a < NF; a++) {
-        r[a] = f[a] + (R4_C31 * k1[a] + R4_C32 * k2[a]) * ih;
+        r[a] = f[a] + c31 * k1[a] + c32 * k2[a];
     }
     solve_g(&jac, &g, c, r, k3);
-
     for (int a = 0; a < NF; a++) {
-        r[a] = f[a] + (R4_C41 * k1[a] + R4_C42 * k2[a] + R4_C43 * k3[a]) * ih;
+        r[a] = f[a] + c41 * k1[a] + c42 * k2[a] + c43 * k3[a];
     }
     solve_g(&jac, &g, c, r, k4);
 
@@ -481,10 +482,11 @@ double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
         y1[a] = y0[a] + R4_M[0] * k1[a] + R4_M[1] * k2[a] + R4_M[2] * k3[a] + R4_M[3] * k4[a];
     }
     double err = 0.0;
-    for (int a = 0; a < FP; a++) {
+    for (int a = 0; a < FT; a++) {
         const double e = R4_E[0] * k1[a] + R4_E[1] * k2[a] + R4_E[2] * k3[a] + R4_E[3] * k4[a];
-        const double tol = a < FI ? TOL_W_RAD_S : a < FV ? TOL_I_A : TOL_NU;
-        err = fmax(err, fabs(e) / tol);
+        const double inv_tol = a < FI ? 1.0 / TOL_W_RAD_S : a < FV ? 1.0 / TOL_I_A : 1.0 / TOL_NU;
+        const double ea = fabs(e) * inv_tol;
+        err = ea > err ? ea : err;
     }
 
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {

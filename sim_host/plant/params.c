@@ -130,6 +130,28 @@ void plant_derive(sim_plant_t *pl)
     }
     pl->rad_per_count =
         2.0 * PLANT_PI / ((double)p->counts_per_motor_rev * p->gear_ratio);
+    sim_plant_fast_consts_t *fk = &pl->fk;
+    const double r = (double)p->geometry.wheel_radius_m;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        const sim_motor_params_t *m = &p->motor[k];
+        const double j = pl->wheel_j_kg_m2[k];
+        fk->kt_j[k] = m->torque_const_nm_a / j;
+        fk->b_j[k] = m->viscous_nm_s_rad / j;
+        fk->inv_j[k] = 1.0 / j;
+        fk->rs[k] = pl->spin[k] * r;
+        fk->rs_j[k] = pl->spin[k] * r / j;
+        fk->r2_j[k] = r * r / j;
+        fk->inv_l[k] = 1.0 / m->inductance_h;
+        fk->r_l[k] = m->resistance_ohm / m->inductance_h;
+        fk->ke_l[k] = m->back_emf_v_s_rad / m->inductance_h;
+        fk->g_s0[k] = pl->g_max_n[k] / p->slip_speed_m_s;
+        fk->roll[k] = p->rolling_mu * pl->normal_n[k] * r;
+        fk->roll_ws[k] = fk->roll[k] / p->rolling_sign_speed_rad_s;
+    }
+    fk->inv_s0 = 1.0 / p->slip_speed_m_s;
+    fk->inv_ws = 1.0 / p->rolling_sign_speed_rad_s;
+    fk->minv[0] = fk->minv[1] = 1.0 / pl->mass_kg;
+    fk->minv[2] = 1.0 / pl->yaw_inertia_kg_m2;
     pl->substep_s = p->max_substep_s > 0.0 ? p->max_substep_s
                     : p->integrator == SIM_INTEGRATOR_REFERENCE ? SIM_DEFAULT_SUBSTEP_S
                                                                 : SIM_FAST_SUBSTEP_S;

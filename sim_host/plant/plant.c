@@ -63,7 +63,9 @@ void sim_plant_set_bridge(sim_plant_t *plant, unsigned wheel, agv_bridge_mode_t 
         duty = 0.0;
     }
     plant->mode[wheel] = mode;
-    plant->duty[wheel] = mode == AGV_BRIDGE_DRIVE ? fmin(fmax(duty, -1.0), 1.0) : 0.0;
+    duty = duty > -1.0 ? duty : -1.0; /* as fmin(fmax(duty, -1), 1), without the calls */
+    duty = duty < 1.0 ? duty : 1.0;
+    plant->duty[wheel] = mode == AGV_BRIDGE_DRIVE ? duty : 0.0;
 }
 
 void sim_plant_set_bridges(sim_plant_t *plant, agv_bridge_mode_t mode,

@@ -204,6 +204,25 @@ typedef struct {
     double kinetic_energy_j;            /* body + wheel spin + 1/2 L i^2 */
 } sim_plant_truth_t;
 
+/* Constants of the fast integrator's right-hand side (dynamics_fast.c),
+ * derived at init: quotients taken once instead of per evaluation. */
+typedef struct {
+    double kt_j[AGV_WHEEL_COUNT];   /* Kt / J */
+    double b_j[AGV_WHEEL_COUNT];    /* b / J */
+    double inv_j[AGV_WHEEL_COUNT];  /* 1 / J */
+    double rs[AGV_WHEEL_COUNT];     /* spin r */
+    double rs_j[AGV_WHEEL_COUNT];   /* spin r / J */
+    double r2_j[AGV_WHEEL_COUNT];   /* r^2 / J */
+    double inv_l[AGV_WHEEL_COUNT];  /* 1 / L */
+    double r_l[AGV_WHEEL_COUNT];    /* R / L */
+    double ke_l[AGV_WHEEL_COUNT];   /* Ke / L */
+    double g_s0[AGV_WHEEL_COUNT];   /* g_max / s0 */
+    double roll[AGV_WHEEL_COUNT];   /* rolling_mu N r */
+    double roll_ws[AGV_WHEEL_COUNT];/* rolling_mu N r / w_s */
+    double inv_s0, inv_ws;
+    double minv[3];                 /* 1/M, 1/M, 1/I_z */
+} sim_plant_fast_consts_t;
+
 typedef struct {
     sim_plant_params_t p;
 
@@ -216,6 +235,7 @@ typedef struct {
     double g_max_n[AGV_WHEEL_COUNT];
     double rad_per_count;
     double substep_s;                   /* max_substep_s or the integrator's own */
+    sim_plant_fast_consts_t fk;
 
     /* state */
     double w_rad_s[AGV_WHEEL_COUNT];

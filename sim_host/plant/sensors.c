@@ -17,7 +17,8 @@ static double quantise(double x, double lsb, double full_scale)
         x = floor(x / lsb + 0.5) * lsb;
     }
     if (full_scale > 0.0) {
-        x = fmin(fmax(x, -full_scale), full_scale);
+        x = x > -full_scale ? x : -full_scale; /* fmin(fmax(..)), NaN to -full_scale too */
+        x = x < full_scale ? x : full_scale;
     }
     return x;
 }
@@ -37,7 +38,8 @@ void sim_plant_sample_sensors(sim_plant_t *plant)
             double c = floor((double)p->encoder_polarity[k] * plant->phi_rad[k] /
                              plant->rad_per_count);
             /* Beyond +-2^62 counts the angle is meaningless; keep the cast defined. */
-            c = fmin(fmax(c, -4.6e18), 4.6e18);
+            c = c > -4.6e18 ? c : -4.6e18; /* NaN too */
+            c = c < 4.6e18 ? c : 4.6e18;
             int64_t n = (int64_t)c + (int64_t)p->encoder_offset[k] + fl->encoder_glitch_counts[k];
             if (fl->encoder_jitter_counts[k] > 0) {
                 const uint64_t span = 2ull * fl->encoder_jitter_counts[k] + 1ull;
