@@ -3,6 +3,12 @@
  * closed-form solutions of the linear motor model (2x2 matrix exponential
  * from its eigenvalues), hand-solved steady states, conservation laws,
  * Newton's second law, and hand-computed encoder vectors.
+ *
+ * Every test runs twice, once per integrator (plant.h, "Integration"):
+ * the fast one (the default) and the reference. Where an assertion is about
+ * the integrator itself (its sub-step count, its order of convergence) it
+ * says so and holds per integrator; every assertion against the physics is
+ * the same for both.
  */
 #include "support/test_support.h"
 
@@ -20,10 +26,16 @@ static const double PI = 3.14159265358979323846;
 static const double FORWARD[4] = {1.0, 1.0, -1.0, -1.0};
 static const double ROTATE[4] = {1.0, 1.0, 1.0, 1.0};
 
+/* The integrator of the present run of the tests. */
+static sim_integrator_t integ = SIM_INTEGRATOR_FAST;
+
+static bool fast_mode(void) { return integ == SIM_INTEGRATOR_FAST; }
+
 static sim_plant_params_t preset(sim_plant_preset_t which)
 {
     sim_plant_params_t p;
     assert_int_equal(sim_plant_params_from_preset(&p, which), 0);
+    p.integrator = integ;
     return p;
 }
 
@@ -209,7 +221,18 @@ static void test_presets_and_derived(void **state)
     assert_int_equal(sim_plant_step(&pl, NAN), -EINVAL);
     assert_int_equal(sim_plant_step(&pl, 2.0), -EINVAL);
     assert_near(sim_plant_time_s(&pl), 0.0, 0.0);
-    assert_int_equal(sim_plant_substeps(&pl, 1e-3), (int)lround(1e-3 / SIM_DEFAULT_SUBSTEP_S));
+    /* The integrator's own sub-step: 50 us (reference), 1 ms (fast). */
+    const double h_own = fast_mode() ? SIM_FAST_SUBSTEP_S : SIM_DEFAULT_SUBSTEP_S;
+    assert_near(sim_plant_substep_s(&pl), h_own, 0.0);
+    assert_int_equal(sim_plant_substeps(&pl, 1e-3), (int)lround(1e-3 / h_own));
+    q = p;
+    q.max_substep_s = 100e-6;
+    make(&pl, &q);
+    assert_int_equal(sim_plant_substeps(&pl, 1e-3), 10);
+    q = p;
+    q.integrator = (sim_integrator_t)2;
+    assert_int_equal(sim_plant_params_check(&q), -EINVAL);
+    make(&pl, &p);
     assert_int_equal(sim_plant_step(&pl, 1e-3), 0);
     assert_near(sim_plant_time_s(&pl), 1e-3, 1e-15);
 }
@@ -226,23 +249,42 @@ static void test_jack_step_matches_analytic(void **state)
     jack_step_errors(p, 0.5, 0.3, &ew, &ei, &ephi, &wss);
     print_message("jack default 12 V, h = %g us: max |dW| = %.3g rad/s (of %.4g), max |di| = "
                   "%.3g A, max |dphi| = %.3g rad\n",
-                  p.max_substep_s * 1e6, ew, wss, ei, ephi);
+                  (fast_mode() ? SIM_FAST_SUBSTEP_S : SIM_DEFAULT_SUBSTEP_S) * 1e6, ew, wss, ei,
+                  ephi);
     /* ROS2 is second order: the error is ~ (h |lambda|)^2 = (50e-6 * 269)^2
      * = 1.8e-4 of the response. Stated bounds: 2e-4 of the 6.5 rad/s speed,
-     * 4e-4 of the ~68 A peak current (measured 1.4e-4 and 2.4e-4). */
+     * 4e-4 of the ~68 A peak current (measured 1.4e-4 and 2.4e-4). The fast
+     * integrator's 1 ms steps meet the same bounds (measured 9e-6 and
+     * 1.2e-5). */
     assert_true(ew < 2e-4 * wss);
     assert_true(ei < 4e-4 * 68.0);
     assert_true(ephi < 1e-5);
 
-    /* The same at the 100 us upper bound of the brief: error x ~4. */
-    p.max_substep_s = 100e-6;
-    double ew100, ei100, ephi100;
-    jack_step_errors(p, 0.5, 0.3, &ew100, &ei100, &ephi100, &wss);
-    print_message("jack default 12 V, h = 100 us: max |dW| = %.3g, |di| = %.3g, |dphi| = %.3g\n",
-                  ew100, ei100, ephi100);
-    assert_true(ew100 < 8e-4 * wss);
-    /* Second order: halving h divides the error by ~4 (3..5 accepted). */
-    assert_true(ew100 / ew > 3.0 && ew100 / ew < 5.0);
+    if (!fast_mode()) {
+        /* The same at the 100 us upper bound of the brief: error x ~4. */
+        p.max_substep_s = 100e-6;
+        double ew100, ei100, ephi100;
+        jack_step_errors(p, 0.5, 0.3, &ew100, &ei100, &ephi100, &wss);
+        print_message("jack default 12 V, h = 100 us: max |dW| = %.3g, |di| = %.3g, |dphi| = "
+                      "%.3g\n",
+                      ew100, ei100, ephi100);
+        assert_true(ew100 < 8e-4 * wss);
+        /* About the integrator: second order, halving h divides the error by
+         * ~4 (3..5 accepted). */
+        assert_true(ew100 / ew > 3.0 && ew100 / ew < 5.0);
+    } else {
+        /* About the integrator: ROS4 is fourth order, halving h divides the
+         * error by ~16 (10..22 accepted), at 250 and 125 us. */
+        double e1, e2, dummy;
+        p.max_substep_s = 250e-6;
+        jack_step_errors(p, 0.5, 0.3, &e1, &dummy, &dummy, &wss);
+        p.max_substep_s = 125e-6;
+        jack_step_errors(p, 0.5, 0.3, &e2, &dummy, &dummy, &wss);
+        print_message("jack default 12 V, fast: max |dW| = %.3g at 250 us, %.3g at 125 us "
+                      "(ratio %.1f)\n",
+                      e1, e2, e1 / e2);
+        assert_true(e1 / e2 > 10.0 && e1 / e2 < 22.0);
+    }
 
     /* Paper motor (real poles), with I_w: 24 V, 3 s. */
     p = preset(SIM_PRESET_PAPER);
@@ -724,7 +766,7 @@ static void test_substep_convergence(void **state)
     /* A ground run with slip, stick and turning: end state at the default
      * sub-step and at 100 us against a 5 us reference. */
     double ref[6] = {0}, res[2][6];
-    const double hs[3] = {5e-6, SIM_DEFAULT_SUBSTEP_S, 100e-6};
+    const double hs[3] = {5e-6, 0.0 /* the integrator's own */, 100e-6};
     for (int c = 0; c < 3; c++) {
         sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
         p.max_substep_s = hs[c];
@@ -747,7 +789,8 @@ static void test_substep_convergence(void **state)
     }
     print_message("sub-step convergence (1 s of slip/stick manoeuvre): pose error %.3g m|rad at "
                   "%g us, %.3g at 100 us; ref pose (%.4f, %.4f, %.4f)\n",
-                  e[0], SIM_DEFAULT_SUBSTEP_S * 1e6, e[1], ref[0], ref[1], ref[2]);
+                  e[0], (fast_mode() ? SIM_FAST_SUBSTEP_S : SIM_DEFAULT_SUBSTEP_S) * 1e6, e[1],
+                  ref[0], ref[1], ref[2]);
     /* Pose within 1 mm / 1 mrad of the fine reference at either sub-step. */
     assert_true(e[0] < 1e-3);
     assert_true(e[1] < 1e-3);
@@ -1220,5 +1263,10 @@ int main(void)
         cmocka_unit_test(test_inputs_clamped_and_jack_switch),
         cmocka_unit_test(test_sim_speed),
     };
-    return cmocka_run_group_tests(tests, NULL, NULL);
+    integ = SIM_INTEGRATOR_FAST;
+    const int failed_fast = cmocka_run_group_tests_name("plant, fast integrator", tests, NULL, NULL);
+    integ = SIM_INTEGRATOR_REFERENCE;
+    const int failed_ref =
+        cmocka_run_group_tests_name("plant, reference integrator", tests, NULL, NULL);
+    return failed_fast + failed_ref;
 }
