@@ -6,6 +6,7 @@
 #   common/    code the programs share (telemetry decoder, random numbers)
 #   agv_sim/   agv_sim: the firmware application on the simulated board
 #   agvctl/    agvctl: the CLI for people on a real or virtual CAN bus
+#   sweep/     agv_sim --summary: the run metrics of the robustness sweeps
 #   vcan/      with-vcan: a real SocketCAN vcan0, through User-Mode Linux if needed
 #   tools/     report generators, the demo script, setup-deps
 
@@ -22,7 +23,7 @@ PLANT_LIB_ASAN := $(ASAN)/libagvplant.a
 
 # The firmware application, unchanged, with the simulated board as its HAL.
 AGV_SIM_SRC := $(APP_SRC) $(BOARD_SRC) $(FAULTS_SRC) $(SCENARIO_SRC) $(COMMON_SRC) \
-               $(wildcard sim_host/agv_sim/*.c)
+               $(wildcard sim_host/agv_sim/*.c) $(wildcard sim_host/sweep/*.c)
 $(eval $(call host_program,host,agv_sim,$(AGV_SIM_SRC),$(PLANT_LIB) $(CORE_LIB),-lm))
 
 AGVCTL_SRC := $(wildcard sim_host/agvctl/*.c) sim_host/board/socketcan.c $(SCENARIO_SRC) \
@@ -43,3 +44,10 @@ demo: setup $(AGV_SIM) $(AGVCTL)
 	@echo "demo: results in out/demo/: candump.log (bus, candump -L), telemetry.csv (decoded"
 	@echo "      by agvctl monitor), sim.csv (telemetry + plant truth), path.png,"
 	@echo "      wheel_speeds.png, torques.png, forces.png, agv_sim.log, drive.log"
+
+SWEEP_RUNS ?= 1000
+SWEEP_OUT  ?= out/sweep
+.PHONY: sweep
+## sweep: the full robustness sweep: 1000 randomised lock-step turning runs on every core (out/sweep/)
+sweep: $(AGV_SIM)
+	@$(PY) sim_host/tools/sweep.py --sim $(AGV_SIM) --runs $(SWEEP_RUNS) --profile wide --out $(SWEEP_OUT)

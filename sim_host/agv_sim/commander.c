@@ -13,6 +13,28 @@ void sim_commander_init(sim_commander_t *c, uint8_t node_id, const sim_scenario_
     c->node_id = node_id;
     c->scenario = *scenario;
     c->next_cmd_s = first_s;
+    c->due_s = first_s;
+    c->period_s = SIM_COMMAND_PERIOD_S;
+    sim_rng_seed(&c->rng, 1);
+}
+
+void sim_commander_set_timing(sim_commander_t *c, double period_s, double jitter_s, double loss,
+                              uint64_t seed)
+{
+    c->period_s = period_s;
+    c->jitter_s = jitter_s;
+    c->loss = loss;
+    sim_rng_seed(&c->rng, seed);
+}
+
+/* The nominal grid advances by one period; the due time gets its jitter. */
+static void schedule_next(sim_commander_t *c)
+{
+    c->next_cmd_s += c->period_s;
+    c->due_s = c->next_cmd_s;
+    if (c->jitter_s > 0.0) {
+        c->due_s += c->jitter_s * (2.0 * sim_rng_uniform(&c->rng) - 1.0);
+    }
 }
 
 static void send_mode(sim_commander_t *c, agv_can_mode_t mode)
@@ -37,16 +59,17 @@ static void send_twist(sim_commander_t *c, double vx, double vy, double wz, bool
 
 void sim_commander_tick(sim_commander_t *c, double t_s)
 {
-    if (c->finished || t_s < c->next_cmd_s - 1e-9) {
+    if (c->finished || t_s < c->due_s - 1e-9) {
         return;
     }
-    c->next_cmd_s += SIM_COMMAND_PERIOD_S;
     if (!c->enabled_sent) {
         send_mode(c, AGV_CAN_MODE_ENABLE);
         c->enabled_sent = true;
-        c->scenario_start_s = t_s + SIM_COMMAND_PERIOD_S;
+        c->scenario_start_s = t_s + c->period_s;
+        schedule_next(c);
         return;
     }
+    schedule_next(c);
     const double ts = t_s - c->scenario_start_s;
     if (ts > sim_scenario_duration(&c->scenario)) {
         send_twist(c, 0.0, 0.0, 0.0, false);
@@ -59,5 +82,11 @@ void sim_commander_tick(sim_commander_t *c, double t_s)
     double wz = 0.0;
     bool world = false;
     sim_scenario_twist(&c->scenario, ts < 0.0 ? 0.0 : ts, &vx, &vy, &wz, &world);
+    if (c->loss > 0.0 && sim_rng_uniform(&c->rng) < c->loss) {
+        c->twist_counter++; /* sent and lost: the next one arrives with a gap in the counter */
+        c->twists_lost++;
+        return;
+    }
+    c->twists_sent++;
     send_twist(c, vx, vy, wz, world);
 }

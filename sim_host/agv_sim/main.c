@@ -24,6 +24,7 @@
 #include "agv_sim/options.h"
 #include "agv_sim/sim_log.h"
 #include "board/sim_board.h"
+#include "sweep/metrics.h"
 
 #define FIRST_COMMAND_S 0.05 /* the node leaves BOOT first */
 #define LOG_PERIOD_S 0.01    /* the telemetry period */
@@ -33,6 +34,8 @@ typedef struct {
     sim_commander_t commander;
     bool logging;
     sim_log_t log;
+    bool metering;         /* --summary */
+    sim_metrics_t metrics;
 } sim_run_t;
 
 static sim_run_t run;
@@ -52,6 +55,11 @@ static void on_tick(void *ctx, double t)
     if (run.logging) {
         sim_log_tick(&run.log, t, sim_board_plant());
     }
+    if (run.metering) {
+        const sim_commander_t *c = &run.commander;
+        const double ts = c->enabled_sent ? t - c->scenario_start_s : -1.0;
+        sim_metrics_tick(&run.metrics, t, ts, sim_board_plant());
+    }
 }
 
 static void on_frame(void *ctx, double t, const agv_can_frame_t *frame, bool to_node)
@@ -60,6 +68,9 @@ static void on_frame(void *ctx, double t, const agv_can_frame_t *frame, bool to_
     (void)t;
     if (run.logging) {
         sim_log_frame(&run.log, frame, to_node);
+    }
+    if (run.metering) {
+        sim_metrics_frame(&run.metrics, frame, to_node);
     }
 }
 
@@ -78,6 +89,13 @@ static int board_config(const sim_options_t *o, sim_fault_schedule_t *faults,
         return 2;
     }
     cfg->plant.current_noise_sigma_a = o->current_noise_a;
+    cfg->plant.current_lsb_a = o->current_lsb_a;
+    cfg->plant.supply_noise_sigma_v = o->supply_noise_v;
+    cfg->plant.supply_resistance_ohm = o->supply_r_ohm;
+    if (o->supply_v > 0.0) {
+        cfg->plant.supply_v = o->supply_v;
+    }
+    cfg->plant.body_mass_kg += o->payload_kg;
     cfg->plant.seed = o->seed;
     cfg->plant.integrator = o->integrator;
     for (int k = 0; k < o->mismatch_count; k++) {
@@ -135,7 +153,23 @@ int main(int argc, char **argv)
             return 2;
         }
         sim_commander_init(&run.commander, opt.node_id, &scenario, FIRST_COMMAND_S);
+        const double period = opt.cmd_rate_hz > 0.0 ? 1.0 / opt.cmd_rate_hz : SIM_COMMAND_PERIOD_S;
+        if (opt.cmd_jitter_s >= 0.5 * period) {
+            fprintf(stderr, "agv_sim: --cmd-jitter must be below half the command period\n");
+            return 2;
+        }
+        /* The commander's own draws: independent of the plant's and the bus's. */
+        sim_commander_set_timing(&run.commander, period, opt.cmd_jitter_s, opt.cmd_loss,
+                                 opt.seed ^ 0xC0AA4D5ull);
         run.commanding = true;
+        if (opt.summary) {
+            agv_params_t nominal;
+            agv_params_load_preset(&nominal, opt.preset == SIM_PRESET_PAPER ? AGV_PRESET_PAPER
+                                                                             : AGV_PRESET_DEFAULT);
+            sim_metrics_init(&run.metrics, opt.node_id, &scenario,
+                             (double)nominal.tracking_fault_rad_s);
+            run.metering = true;
+        }
         if (opt.duration_s < 0.0) {
             opt.duration_s = sim_scenario_duration(&scenario) + 1.0;
         }
@@ -163,6 +197,9 @@ int main(int argc, char **argv)
 
     sim_log_close(&run.log);
     sim_board_shutdown();
+    if (run.metering) {
+        sim_metrics_print(&run.metrics, stdout);
+    }
     print_stats();
     return rc == 0 ? 0 : 1;
 }

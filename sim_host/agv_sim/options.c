@@ -26,8 +26,18 @@ void sim_options_usage(FILE *out)
           "  --nv FILE           persistent parameter storage (two slots)\n"
           "  --jack-stand        wheels off the ground\n"
           "  --current-noise A   sigma of the current measurement noise\n"
-          "  --mismatch K=F      scale a plant parameter: R, L, Kt, Ke, J, b, mass, mu\n"
+          "  --mismatch K[:W]=F  scale a plant parameter: R, L, Kt, Ke, J, b (every motor,\n"
+          "                      or motor W = 1..4), mass, mu (rolling), grip (traction)\n"
+          "  --payload KG        extra mass on the body, unknown to the controller\n"
+          "  --supply V          source voltage (default: the preset's)\n"
+          "  --supply-r OHM      internal resistance of the supply (sag under load)\n"
+          "  --current-lsb A     current ADC quantisation step\n"
+          "  --supply-noise V    sigma of the supply measurement noise\n"
+          "  --cmd-rate HZ       --scenario: TWIST_CMD rate (default 50)\n"
+          "  --cmd-jitter S      --scenario: uniform send jitter +-S (below half a period)\n"
+          "  --cmd-loss P        --scenario: each TWIST_CMD lost with probability P\n"
           "  --integrator NAME   fast (default) | reference: the plant's integrator\n"
+          "  --summary           print one line of run metrics at the end (sweeps)\n"
           "  --seed N            noise seed\n"
           "  --dump-params --json  print the parameter table and the plant constants of\n"
           "                      the preset as JSON, then exit\n"
@@ -109,12 +119,45 @@ static int take_option(int opt, const char *arg, sim_options_t *o, sim_fault_sch
         return 0;
     case 'm':
         if (o->mismatch_count >= SIM_OPTIONS_MISMATCH_MAX) {
-            return usage_error("at most 8 --mismatch options (%s)", arg);
+            return usage_error("at most 32 --mismatch options (%s)", arg);
         }
         o->mismatch[o->mismatch_count++] = arg;
         return 0;
     case 'S':
         return parse_seed(arg, &o->seed) ? 0 : usage_error("--seed: '%s' is not a number", arg);
+    case 'P':
+        return parse_number(arg, 0.0, 1e4, &o->payload_kg)
+                   ? 0
+                   : usage_error("--payload: '%s' is not a mass in kg (0 .. 10000)", arg);
+    case 'V':
+        return parse_number(arg, 1.0, 100.0, &o->supply_v)
+                   ? 0
+                   : usage_error("--supply: '%s' is not a voltage (1 .. 100)", arg);
+    case 'R':
+        return parse_number(arg, 0.0, 10.0, &o->supply_r_ohm)
+                   ? 0
+                   : usage_error("--supply-r: '%s' is not a resistance (0 .. 10 ohm)", arg);
+    case 'q':
+        return parse_number(arg, 0.0, 100.0, &o->current_lsb_a)
+                   ? 0
+                   : usage_error("--current-lsb: '%s' is not a current (0 .. 100 A)", arg);
+    case 'N':
+        return parse_number(arg, 0.0, 100.0, &o->supply_noise_v)
+                   ? 0
+                   : usage_error("--supply-noise: '%s' is not a voltage (0 .. 100)", arg);
+    case 'r':
+        return parse_number(arg, 0.1, 1000.0, &o->cmd_rate_hz)
+                   ? 0
+                   : usage_error("--cmd-rate: '%s' is not a rate (0.1 .. 1000 Hz)", arg);
+    case 'J' + 256:
+        return parse_number(arg, 0.0, 10.0, &o->cmd_jitter_s)
+                   ? 0
+                   : usage_error("--cmd-jitter: '%s' is not a time (0 .. 10 s)", arg);
+    case 'L':
+        return parse_number(arg, 0.0, 1.0, &o->cmd_loss)
+                   ? 0
+                   : usage_error("--cmd-loss: '%s' is not a probability (0 .. 1)", arg);
+    case 'M': o->summary = true; return 0;
     case 'I':
         if (strcmp(arg, "fast") == 0 || strcmp(arg, "reference") == 0) {
             o->integrator = strcmp(arg, "reference") == 0 ? SIM_INTEGRATOR_REFERENCE
@@ -145,7 +188,12 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
         {"mismatch", required_argument, NULL, 'm'}, {"seed", required_argument, NULL, 'S'},
         {"fault", required_argument, NULL, 'f'},    {"help", no_argument, NULL, 'h'},
         {"dump-params", no_argument, NULL, 'D'},    {"json", no_argument, NULL, 'J'},
-        {"integrator", required_argument, NULL, 'I'},
+        {"integrator", required_argument, NULL, 'I'}, {"payload", required_argument, NULL, 'P'},
+        {"supply", required_argument, NULL, 'V'},     {"supply-r", required_argument, NULL, 'R'},
+        {"current-lsb", required_argument, NULL, 'q'},
+        {"supply-noise", required_argument, NULL, 'N'},
+        {"cmd-rate", required_argument, NULL, 'r'},   {"cmd-jitter", required_argument, NULL, 'J' + 256},
+        {"cmd-loss", required_argument, NULL, 'L'},   {"summary", no_argument, NULL, 'M'},
         {NULL, 0, NULL, 0}};
     memset(o, 0, sizeof *o);
     o->duration_s = -1.0;
@@ -188,18 +236,35 @@ int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec)
 {
     char key[16];
     double f = 0.0;
-    if (sscanf(spec, "%15[^=]=%lf", key, &f) != 2 || !(f > 0.0) || !isfinite(f)) {
+    char tail = 0;
+    if (sscanf(spec, "%15[^=]=%lf%c", key, &f, &tail) != 2 || !(f > 0.0) || !isfinite(f)) {
         return -EINVAL;
     }
-    if (strcmp(key, "mass") == 0) {
+    /* K:W names motor W (1..4) only. */
+    int first = 0, last = AGV_WHEEL_COUNT - 1;
+    char *colon = strchr(key, ':');
+    if (colon != NULL) {
+        *colon = '\0';
+        const char *w = colon + 1;
+        if (w[0] < '1' || w[0] > '0' + AGV_WHEEL_COUNT || w[1] != '\0') {
+            return -EINVAL;
+        }
+        first = last = w[0] - '1';
+    }
+    const bool per_motor = colon != NULL;
+    if (strcmp(key, "mass") == 0 && !per_motor) {
         p->body_mass_kg *= f;
         return 0;
     }
-    if (strcmp(key, "mu") == 0) {
+    if (strcmp(key, "mu") == 0 && !per_motor) {
         p->rolling_mu *= f;
         return 0;
     }
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+    if (strcmp(key, "grip") == 0 && !per_motor) {
+        p->traction_mu *= f;
+        return 0;
+    }
+    for (int i = first; i <= last; i++) {
         sim_motor_params_t *m = &p->motor[i];
         double *field = strcmp(key, "R") == 0    ? &m->resistance_ohm
                         : strcmp(key, "L") == 0  ? &m->inductance_h

@@ -11,7 +11,7 @@
 #include "faults/faults.h"
 #include "plant/plant.h"
 
-#define SIM_OPTIONS_MISMATCH_MAX 8
+#define SIM_OPTIONS_MISMATCH_MAX 32
 
 typedef struct {
     sim_plant_preset_t preset;   /* controller parameters and plant */
@@ -29,6 +29,17 @@ typedef struct {
     int mismatch_count;
     bool dump_params;            /* --dump-params --json */
     sim_integrator_t integrator; /* --integrator (default fast) */
+    /* the in-process host (--cmd-rate, --cmd-jitter, --cmd-loss) */
+    double cmd_rate_hz;          /* 0: 50 Hz */
+    double cmd_jitter_s;
+    double cmd_loss;
+    /* plant conditions beyond --mismatch */
+    double payload_kg;           /* --payload: unknown to the controller */
+    double supply_v;             /* --supply: source voltage (0: the preset's) */
+    double supply_r_ohm;         /* --supply-r: internal resistance */
+    double current_lsb_a;        /* --current-lsb: ADC quantisation */
+    double supply_noise_v;       /* --supply-noise */
+    bool summary;                /* --summary: one line of run metrics (sweep/metrics.h) */
 } sim_options_t;
 
 /* Parses argv into *o and the --fault specs into *faults (initialised
@@ -38,8 +49,9 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
 
 void sim_options_usage(FILE *out);
 
-/* --mismatch K=F: scales plant parameter K (R, L, Kt, Ke, J, b of every
- * motor; mass; mu) by F > 0. Returns 0 or -EINVAL. */
+/* --mismatch K[:W]=F: scales plant parameter K by F > 0: R, L, Kt, Ke, J,
+ * b of every motor, or of motor W (1..4) only; mass (body), mu (rolling
+ * resistance), grip (traction_mu). Returns 0 or -EINVAL. */
 int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec);
 
 #endif /* SIM_AGV_SIM_OPTIONS_H */

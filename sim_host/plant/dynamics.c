@@ -444,6 +444,11 @@ double plant_bus_voltage(const sim_plant_t *pl)
     return c.source_v - pl->p.supply_resistance_ohm * draw;
 }
 
+double sim_plant_bus_voltage(const sim_plant_t *plant)
+{
+    return plant != NULL ? plant_bus_voltage(plant) : (double)NAN;
+}
+
 /* ---- simulation -------------------------------------------------------------------------- */
 
 double sim_plant_substep_s(const sim_plant_t *plant)

@@ -333,6 +333,9 @@ double sim_plant_rad_per_count(const sim_plant_t *plant);
 
 /* ---- ground truth ------------------------------------------------------------- */
 void sim_plant_truth(const sim_plant_t *plant, sim_plant_truth_t *truth);
+/* The bus voltage V_bus of the present state (truth.bus_v, without
+ * evaluating the rest of the truth). */
+double sim_plant_bus_voltage(const sim_plant_t *plant);
 double sim_plant_mass_kg(const sim_plant_t *plant);
 double sim_plant_yaw_inertia_kg_m2(const sim_plant_t *plant);
 /* J_m + I_w of one wheel. */
