@@ -16,6 +16,10 @@ FAULTS_SRC   := $(wildcard sim_host/faults/*.c)
 SCENARIO_SRC := sim_host/scenario/scenario.c
 COMMON_SRC   := $(filter-out sim_host/common/rng.c,$(wildcard sim_host/common/*.c))
 
+# The fast integrator's loops have small fixed sizes: unrolled they run ~15 %
+# faster (same results: no reassociation, no FMA contraction on x86-64).
+$(BUILD)/host/obj/sim_host/plant/dynamics_fast.o: CFLAGS_host += -O3 -funroll-loops
+
 $(eval $(call host_library,host,libagvplant.a,$(PLANT_SRC)))
 $(eval $(call host_library,asan,libagvplant.a,$(PLANT_SRC)))
 PLANT_LIB      := $(HOST)/libagvplant.a
