@@ -54,4 +54,5 @@ SWEEP_OUT  ?= out/sweep
 .PHONY: sweep
 ## sweep: the full robustness sweep: 1000 randomised lock-step turning runs on every core (out/sweep/)
 sweep: $(AGV_SIM)
-	@$(PY) sim_host/tools/sweep.py --sim $(AGV_SIM) --runs $(SWEEP_RUNS) --profile wide --out $(SWEEP_OUT)
+	@$(PY) sim_host/tools/sweep.py --sim $(AGV_SIM) --runs $(SWEEP_RUNS) --profile wide --out $(SWEEP_OUT) \
+	  --figdir docs/figures

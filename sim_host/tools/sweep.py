@@ -229,8 +229,9 @@ def judge(kind, t_f, m):
     verdict = {k: (v[k] if k in applies else None) for k in CRIT}
     if kind != "none" and (t_f is None or t_f < SETTLE_END_S):
         verdict["settling"] = None  # a disturbance inside the settling window
-    if trip:
-        # Stopped for a physical reason: the motion criteria do not apply.
+    if bits != 0:
+        # The run ended in FAULT: its fault criterion judges it (detected,
+        # no_false_fault); the motion criteria do not apply.
         for k in ("tracking", "settling", "path", "odometry"):
             verdict[k] = None
     return verdict, trip
@@ -312,6 +313,8 @@ def main():
                     help="X,Y: a pass/fail map over two parameters (repeatable; default "
                          "rate,loss and mass_total,grip)")
     ap.add_argument("--check", action="store_true", help="exit 1 unless every run meets every criterion")
+    ap.add_argument("--figdir", default=None,
+                    help="also copy the plots there as sweep_*.png (make sweep: docs/figures)")
     a = ap.parse_args()
 
     dump = subprocess.run([a.sim, "--dump-params", "--json"], stdout=subprocess.PIPE, text=True,
@@ -407,6 +410,12 @@ def main():
         plots(rows, a.out, maps)
         print("sweep: results in %s: report.txt, results.csv, distributions.png, pass_fail_map*.png"
               % a.out)
+        if a.figdir:
+            import shutil
+            for name in sorted(os.listdir(a.out)):
+                if name.endswith(".png"):
+                    shutil.copy(os.path.join(a.out, name), os.path.join(a.figdir, "sweep_" + name))
+            print("sweep: plots copied to %s/sweep_*.png" % a.figdir)
     if a.check and n_ok != len(rows):
         print("sweep: FAILED: %d of %d runs miss a criterion" % (len(rows) - n_ok, len(rows)))
         sys.exit(1)
