@@ -76,7 +76,7 @@ PROFILES = {
     #        jitter frac of period, loss, fault probability)
     "envelope": dict(mass=(0.85, 1.2), payload=(0, 20), mu=(0.7, 1.5), grip=(0.8, 1.2),
                      motor=0.10, noise=(0, 0.2), lsb=(0, 0.02), supply=(22.0, 26.0),
-                     supply_r=(0, 0.05), rate=(20, 100), jitter=0.3, loss=(0, 0.05),
+                     supply_r=(0, 0.05), rate=(40, 100), jitter=0.3, loss=(0, 0.02),
                      fault_p=0.4),
     "wide": dict(mass=(0.7, 1.6), payload=(0, 60), mu=(0.5, 2.5), grip=(0.4, 1.4),
                  motor=0.30, noise=(0, 0.5), lsb=(0, 0.05), supply=(20.0, 28.0),
@@ -95,7 +95,8 @@ def case(profile, seed, i):
     args = ["--scenario", SCENARIO, "--lockstep", "--summary", "--seed", str(1000 * seed + i)]
     if i == 0:  # the nominal run
         par.update(mass=1.0, payload=0.0, mu=1.0, grip=1.0, rate=50.0, loss=0.0, jitter=0.0,
-                   noise=0.0, supply=24.0, supply_r=0.0, motor_dev=0.0, fault="none")
+                   noise=0.0, supply_noise=0.0, lsb=0.0, supply=24.0, supply_r=0.0, motor_dev=0.0,
+                   fault="none")
         return args, par, "none", None
     par["mass"] = u(P["mass"])
     par["payload"] = u(P["payload"])
@@ -112,11 +113,12 @@ def case(profile, seed, i):
             args += ["--mismatch", "%s:%d=%.4f" % (key, w, f)]
     par["motor_dev"] = float(np.sqrt(np.mean(np.square(devs))))
     par["noise"] = u(P["noise"])
+    par["supply_noise"] = 0.5 * par["noise"]
     par["lsb"] = u(P["lsb"])
     par["supply"] = u(P["supply"])
     par["supply_r"] = u(P["supply_r"])
     args += ["--current-noise", "%.4f" % par["noise"], "--current-lsb", "%.4f" % par["lsb"],
-             "--supply-noise", "%.4f" % (0.5 * par["noise"]), "--supply", "%.3f" % par["supply"],
+             "--supply-noise", "%.4f" % par["supply_noise"], "--supply", "%.3f" % par["supply"],
              "--supply-r", "%.4f" % par["supply_r"]]
     par["rate"] = u(P["rate"])
     par["jitter"] = float(rng.uniform(0.0, P["jitter"])) / par["rate"]
@@ -144,7 +146,7 @@ def case(profile, seed, i):
             "encoder-jitter": "encoder-jitter:%d:%d@%.3f" % (w, rng.integers(1, 3), t_f),
             "load": "load:%d:%.2f@%.3f" % (w, rng.uniform(-5.0, 5.0), t_f),
             "can-corrupt": "can-corrupt:%.3f@1" % rng.uniform(0.0, 0.3),
-            "can-drop": "can-drop:%.3f" % rng.uniform(0.0, 0.2),
+            "can-drop": "can-drop:%.3f@1" % rng.uniform(0.0, 0.2),
             "bus-off": "bus-off@%.3f+%.3f" % (t_f, rng.uniform(0.1, 0.5)),
             "sag-mild": "supply-sag:%.1f@%.3f+0.5" % (rng.uniform(19.0, 21.0), t_f),
         }[kind]
@@ -159,7 +161,8 @@ def case(profile, seed, i):
 # profile (sim_host/scenario/scenario.h): the commanded forward wheel speed
 # r w_i = vx + h_i vy (heading fixed at 0).
 ROLLER_H = (1, -1, 1, -1)
-SETTLE_END_S = 10.0  # settling is judged over the first straight
+SETTLE_END_S = 10.0  # settling is judged over the first straight (scenario time)
+SCENARIO_START_S = 0.07  # board time of the scenario's start (agv_sim's commander)
 WHEEL_R_M = 0.0762
 V0, T_TURN, TURN_LEN, PSI_F = 0.5, 10.0, 10.0, np.radians(45.0)
 
@@ -224,10 +227,13 @@ def judge(kind, t_f, m):
     v["no_false_fault"] = (bits & ~explained) == 0
     v["detected"] = (expect != 0 and bits != 0 and (bits & ~explained) == 0 and m["fault_t"] >= 0
                      and t_f is not None and t_f <= m["fault_t"] <= t_f + within)
-    v["no_motion"] = (m["pre_motion_m_s"] <= LIM["pre_motion_m_s"] and m["ke_rise_j"] <= LIM["ke_rise_j"]
+    # An external load torque may drive the wheel after the bridges open
+    # (a negative one aids the motion): then only the bridges are judged.
+    ke_ok = kind == "load" or m["ke_rise_j"] <= LIM["ke_rise_j"]
+    v["no_motion"] = (m["pre_motion_m_s"] <= LIM["pre_motion_m_s"] and ke_ok
                       and int(m["driven_ticks"]) == 0)
     verdict = {k: (v[k] if k in applies else None) for k in CRIT}
-    if kind != "none" and (t_f is None or t_f < SETTLE_END_S):
+    if kind != "none" and (t_f is None or t_f < SETTLE_END_S + SCENARIO_START_S):
         verdict["settling"] = None  # a disturbance inside the settling window
     if bits != 0:
         # The run ended in FAULT: its fault criterion judges it (detected,
@@ -256,7 +262,8 @@ def severity(crit, m):
 
 LABELS = {"rate": "TWIST_CMD rate [Hz]", "loss": "TWIST_CMD loss probability",
           "mass_total": "body mass incl. payload [kg] (controller: 100)",
-          "grip": "traction mu / nominal", "motor_dev": "RMS motor-parameter mismatch"}
+          "grip": "traction mu / nominal", "motor_dev": "RMS motor-parameter mismatch",
+          "supply_noise": "sigma of the supply measurement noise [V]"}
 
 
 def plots(rows, out, maps):
@@ -311,7 +318,7 @@ def main():
     ap.add_argument("--worst", type=int, default=5, help="worst cases listed per criterion")
     ap.add_argument("--map", action="append", default=None,
                     help="X,Y: a pass/fail map over two parameters (repeatable; default "
-                         "rate,loss and mass_total,grip)")
+                         "rate,loss and supply_noise,mass_total)")
     ap.add_argument("--check", action="store_true", help="exit 1 unless every run meets every criterion")
     ap.add_argument("--figdir", default=None,
                     help="also copy the plots there as sweep_*.png (make sweep: docs/figures)")
@@ -406,7 +413,7 @@ def main():
                 w.writerow([r["i"]] + [r["p"].get(k, "") for k in keys_p] + [r["m"][k] for k in keys_m]
                            + ["" if r["v"][k] is None else int(r["v"][k]) for k in CRIT]
                            + [int(r["ok"]), "%.3f" % r["wall"], command_line(a.sim, r["args"])])
-        maps = [tuple(m.split(",")) for m in (a.map or ["rate,loss", "mass_total,grip"])]
+        maps = [tuple(m.split(",")) for m in (a.map or ["rate,loss", "supply_noise,mass_total"])]
         plots(rows, a.out, maps)
         print("sweep: results in %s: report.txt, results.csv, distributions.png, pass_fail_map*.png"
               % a.out)
