@@ -26,10 +26,18 @@ static void feed_watchdog(agv_node_t *n)
     n->intake.timed_out = false;
 }
 
+/* Entering ENABLED forgets the command but not the last accepted counters:
+ * the next command may carry any counter except a repeat of the last one
+ * (agv_e2e_resync), so a transmitter stuck on one frame is not obeyed
+ * again after each re-enable; its frames keep failing and the watchdog
+ * stops the base. */
 static void enter_enabled(agv_node_t *n)
 {
     n->state = AGV_CAN_STATE_ENABLED;
-    agv_node_intake_reset(n);
+    n->intake.kind = AGV_CMD_STOP;
+    for (int i = 0; i < AGV_NODE_E2E_COUNT; i++) {
+        agv_e2e_resync(&n->intake.e2e[i]);
+    }
     feed_watchdog(n);
 }
 
@@ -184,6 +192,7 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
     const bool taken = code == AGV_MSG_TWIST_CMD ? take_twist(n, f) : take_wheels(n, f);
     if (taken) {
         feed_watchdog(n);
+        n->intake.fresh = true; /* a sample for the reference generator */
     }
 }
 
@@ -211,6 +220,7 @@ static void handle_frame(agv_node_t *n, const agv_can_frame_t *f)
 
 void agv_node_take_frames(agv_node_t *n, const agv_node_input_t *in)
 {
+    n->intake.fresh = false;
     const uint8_t rx_count = in->rx_count < AGV_NODE_RX_MAX ? in->rx_count : AGV_NODE_RX_MAX;
     for (uint8_t k = 0; k < rx_count; k++) {
         handle_frame(n, &in->rx[k]);

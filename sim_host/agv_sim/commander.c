@@ -7,34 +7,26 @@
 #include "board/sim_board.h"
 
 void sim_commander_init(sim_commander_t *c, uint8_t node_id, const sim_scenario_t *scenario,
-                        double first_s)
+                        double first_s, double rate_hz, double jitter, uint64_t seed)
 {
     memset(c, 0, sizeof *c);
     c->node_id = node_id;
     c->scenario = *scenario;
     c->next_cmd_s = first_s;
-    c->due_s = first_s;
-    c->period_s = SIM_COMMAND_PERIOD_S;
-    sim_rng_seed(&c->rng, 1);
-}
-
-void sim_commander_set_timing(sim_commander_t *c, double period_s, double jitter_s, double loss,
-                              uint64_t seed)
-{
-    c->period_s = period_s;
-    c->jitter_s = jitter_s;
-    c->loss = loss;
+    c->period_s = 1.0 / rate_hz;
+    c->jitter = jitter;
     sim_rng_seed(&c->rng, seed);
 }
 
-/* The nominal grid advances by one period; the due time gets its jitter. */
-static void schedule_next(sim_commander_t *c)
+void sim_commander_set_loss(sim_commander_t *c, double loss) { c->loss = loss; }
+
+/* The next period: nominal, or jittered uniformly by +-jitter. */
+static double next_period(sim_commander_t *c)
 {
-    c->next_cmd_s += c->period_s;
-    c->due_s = c->next_cmd_s;
-    if (c->jitter_s > 0.0) {
-        c->due_s += c->jitter_s * (2.0 * sim_rng_uniform(&c->rng) - 1.0);
+    if (c->jitter <= 0.0) {
+        return c->period_s;
     }
+    return c->period_s * (1.0 + c->jitter * (2.0 * sim_rng_uniform(&c->rng) - 1.0));
 }
 
 static void send_mode(sim_commander_t *c, agv_can_mode_t mode)
@@ -59,17 +51,17 @@ static void send_twist(sim_commander_t *c, double vx, double vy, double wz, bool
 
 void sim_commander_tick(sim_commander_t *c, double t_s)
 {
-    if (c->finished || t_s < c->due_s - 1e-9) {
+    if (c->finished || t_s < c->next_cmd_s - 1e-9) {
         return;
     }
     if (!c->enabled_sent) {
         send_mode(c, AGV_CAN_MODE_ENABLE);
         c->enabled_sent = true;
         c->scenario_start_s = t_s + c->period_s;
-        schedule_next(c);
+        c->next_cmd_s += c->period_s;
         return;
     }
-    schedule_next(c);
+    c->next_cmd_s += next_period(c);
     const double ts = t_s - c->scenario_start_s;
     if (ts > sim_scenario_duration(&c->scenario)) {
         send_twist(c, 0.0, 0.0, 0.0, false);
@@ -83,10 +75,9 @@ void sim_commander_tick(sim_commander_t *c, double t_s)
     bool world = false;
     sim_scenario_twist(&c->scenario, ts < 0.0 ? 0.0 : ts, &vx, &vy, &wz, &world);
     if (c->loss > 0.0 && sim_rng_uniform(&c->rng) < c->loss) {
-        c->twist_counter++; /* sent and lost: the next one arrives with a gap in the counter */
+        c->twist_counter++; /* lost on the host's side: the next one shows the gap */
         c->twists_lost++;
         return;
     }
-    c->twists_sent++;
     send_twist(c, vx, vy, wz, world);
 }

@@ -111,6 +111,11 @@ static int board_config(const sim_options_t *o, sim_fault_schedule_t *faults,
     agv_params_load_preset(&params, o->preset == SIM_PRESET_PAPER ? AGV_PRESET_PAPER
                                                                     : AGV_PRESET_DEFAULT);
     params.node_id = (float)o->node_id;
+    for (int k = 0; k < o->set_count; k++) {
+        if (sim_options_apply_set(&params, o->set[k]) != 0) {
+            return 2;
+        }
+    }
     const int len = agv_param_store_encode(&params, 1u, image, sizeof image);
     if (len > 0) {
         cfg->nv_initial = image;
@@ -152,15 +157,9 @@ int main(int argc, char **argv)
             fprintf(stderr, "agv_sim: bad --scenario '%s': %s\n", opt.scenario_spec, why);
             return 2;
         }
-        sim_commander_init(&run.commander, opt.node_id, &scenario, FIRST_COMMAND_S);
-        const double period = opt.cmd_rate_hz > 0.0 ? 1.0 / opt.cmd_rate_hz : SIM_COMMAND_PERIOD_S;
-        if (opt.cmd_jitter_s >= 0.5 * period) {
-            fprintf(stderr, "agv_sim: --cmd-jitter must be below half the command period\n");
-            return 2;
-        }
-        /* The commander's own draws: independent of the plant's and the bus's. */
-        sim_commander_set_timing(&run.commander, period, opt.cmd_jitter_s, opt.cmd_loss,
-                                 opt.seed ^ 0xC0AA4D5ull);
+        sim_commander_init(&run.commander, opt.node_id, &scenario, FIRST_COMMAND_S,
+                           opt.cmd_rate_hz, opt.cmd_jitter, opt.seed ^ 0xC0DEull);
+        sim_commander_set_loss(&run.commander, opt.cmd_loss);
         run.commanding = true;
         if (opt.summary) {
             agv_params_t nominal;

@@ -71,9 +71,10 @@ FAULT_KINDS = {
 }
 
 PROFILES = {
-    # name: (mass scale, payload kg, rolling-mu scale, grip scale, motor mismatch
-    #        +-frac, current noise A, supply V, supply R ohm, cmd rate Hz,
-    #        jitter frac of period, loss, fault probability)
+    # ranges of: body-mass scale, payload kg, rolling-mu scale, grip scale,
+    # motor mismatch (+-), current noise A, ADC step A, supply V, supply R ohm,
+    # command rate Hz, period jitter (fraction, agv_sim --cmd-jitter), loss,
+    # and the probability of an injected fault
     "envelope": dict(mass=(0.85, 1.2), payload=(0, 20), mu=(0.7, 1.5), grip=(0.8, 1.2),
                      motor=0.10, noise=(0, 0.2), lsb=(0, 0.02), supply=(22.0, 26.0),
                      supply_r=(0, 0.05), rate=(40, 100), jitter=0.3, loss=(0, 0.02),
@@ -121,9 +122,9 @@ def case(profile, seed, i):
              "--supply-noise", "%.4f" % par["supply_noise"], "--supply", "%.3f" % par["supply"],
              "--supply-r", "%.4f" % par["supply_r"]]
     par["rate"] = u(P["rate"])
-    par["jitter"] = float(rng.uniform(0.0, P["jitter"])) / par["rate"]
+    par["jitter"] = float(rng.uniform(0.0, P["jitter"]))  # fraction of the period
     par["loss"] = u(P["loss"])
-    args += ["--cmd-rate", "%.3f" % par["rate"], "--cmd-jitter", "%.5f" % par["jitter"],
+    args += ["--cmd-rate", "%.3f" % par["rate"], "--cmd-jitter", "%.4f" % par["jitter"],
              "--cmd-loss", "%.4f" % par["loss"]]
     kind, t_f = "none", None
     if rng.uniform() < P["fault_p"]:

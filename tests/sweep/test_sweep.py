@@ -81,7 +81,7 @@ def test_payload_and_grip_reach_the_plant():
 
 def test_bad_options_are_usage_errors():
     for bad in (["--mismatch", "R:5=1.1"], ["--mismatch", "R:1=x"], ["--mismatch", "grip:2=1.1"],
-                ["--cmd-jitter", "0.02"], ["--cmd-loss", "1.5"], ["--integrator", "rk4"]):
+                ["--cmd-jitter", "0.95"], ["--cmd-loss", "1.5"], ["--integrator", "rk4"]):
         summary(*bad, expect_rc=2)
 
 
