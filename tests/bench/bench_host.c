@@ -164,7 +164,8 @@ static double plant_batch(plant_loop_t *l)
     agv_control_output_t out;
     const double t0 = now_ns();
     for (int j = 0; j < PLANT_BATCH_TICKS; j++, l->k++) {
-        if (l->k % 20 == 0) {
+        l->in.cmd_new = l->k % 20 == 0;
+        if (l->in.cmd_new) {
             double vx, vy, wz;
             bool world;
             sim_scenario_twist(&l->sc, (double)l->k * 1e-3, &vx, &vy, &wz, &world);
