@@ -64,9 +64,13 @@
  *    solved by their structure: per wheel a 2x2 block (W_i, i_i), coupled
  *    to the 3x3 body block only through the contact, eliminated into a 3x3
  *    Schur complement; the supply resistance's coupling of the currents is
- *    a rank-1 term (Sherman-Morrison). While a freewheel diode conducts the
- *    sub-steps shrink to the reference's 50 us grid, so the end of conduction
- *    is found at the same instants; supply-sag windows split the step.
+ *    a rank-1 term (Sherman-Morrison). An embedded third-order solution
+ *    estimates each sub-step's error; above its tolerance (1e-3 rad/s,
+ *    2e-3 A, 1e-4 m/s) the sub-step is repeated as two halves, down to
+ *    1 ms / 64 (a saturating, very stiff contact). While a freewheel diode
+ *    conducts the sub-steps shrink to the reference's 50 us grid, so the end
+ *    of conduction is found at the same instants; supply-sag windows split
+ *    the step.
  *  - SIM_INTEGRATOR_REFERENCE (dynamics.c): equal sub-steps of at most
  *    max_substep_s (50 us), each one step of the L-stable, second-order
  *    Rosenbrock method ROS2 (Verwer et al. 1999) on the whole coupled state
