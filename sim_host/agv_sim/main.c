@@ -58,7 +58,7 @@ static void on_tick(void *ctx, double t)
     if (run.metering) {
         const sim_commander_t *c = &run.commander;
         const double ts = c->enabled_sent ? t - c->scenario_start_s : -1.0;
-        sim_metrics_tick(&run.metrics, t, ts, sim_board_plant());
+        sim_metrics_tick(&run.metrics, t, ts, !c->enabled_sent, sim_board_plant());
     }
 }
 

@@ -45,13 +45,14 @@ static double kinetic_energy(const sim_plant_t *pl)
     return ke;
 }
 
-void sim_metrics_tick(sim_metrics_t *m, double t_s, double ts, const sim_plant_t *pl)
+void sim_metrics_tick(sim_metrics_t *m, double t_s, double ts, bool before_enable,
+                      const sim_plant_t *pl)
 {
     const sim_telemetry_t *tl = &m->tlm;
     const double speed = hypot(pl->qdot[0], pl->qdot[1]);
     const double duration = sim_scenario_duration(&m->scenario);
     m->end_speed = speed;
-    if (ts < 0.0 && speed > m->pre_motion) {
+    if (before_enable && speed > m->pre_motion) {
         m->pre_motion = speed;
     }
     /* The plant's truth: the bus voltage the controller's supply input sees

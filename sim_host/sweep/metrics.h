@@ -27,7 +27,8 @@
  *                   1/2 L i^2) above its value then: > 0 means something
  *                   drove the base again
  *   driven_ticks    ticks after that with a bridge in DRIVE at non-zero duty
- *   pre_motion_m_s  the largest body speed before the scenario starts
+ *   pre_motion_m_s  the largest body speed before the host sends the enable
+ *                   (the bridges are open: nothing may move the base)
  *   end_speed_m_s   the body speed at the end of the run
  *   min_bus_v, max_current_a  the plant's true extremes (to tell a justified
  *                   UNDERVOLTAGE or OVERCURRENT from a false one)
@@ -85,8 +86,9 @@ void sim_metrics_init(sim_metrics_t *m, uint8_t node_id, const sim_scenario_t *s
 /* Every frame the node sends or receives. */
 void sim_metrics_frame(sim_metrics_t *m, const agv_can_frame_t *frame, bool to_node);
 /* Every tick: t_s the board time, ts the scenario time (< 0 before the
- * start). */
-void sim_metrics_tick(sim_metrics_t *m, double t_s, double ts, const sim_plant_t *plant);
+ * start), before_enable true until the host has sent the enable. */
+void sim_metrics_tick(sim_metrics_t *m, double t_s, double ts, bool before_enable,
+                      const sim_plant_t *plant);
 /* The `summary key=value ...` line. */
 void sim_metrics_print(const sim_metrics_t *m, FILE *out);
 

@@ -44,7 +44,7 @@ CRIT = {
     "no_false_fault": "no fault latched that neither the injected fault nor the plant's truth explains",
     "detected": "an injected tripping fault latched a fault (its own bit, or one the truth explains) "
                 "within its latency",
-    "no_motion": "no motion before the start; after a FAULT (or the final disable) no bridge driven "
+    "no_motion": "no motion before the enable; after a FAULT (or the final disable) no bridge driven "
                  "and the kinetic energy never rises (1 mJ)",
 }
 LIM = {"wheel_rms_pct": 2.0, "settle_s": 3.0, "path_err_m": 0.10, "odom_err_m": 0.05,
