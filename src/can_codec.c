@@ -6,8 +6,10 @@
 
 #include <errno.h>
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
+#include "agv/can_codec.h"
 #include "can_internal.h"
 
 /* ---- bit packer -------------------------------------------------------------
@@ -191,8 +193,8 @@ static uint8_t crc_byte_of(const agv_can_msg_desc_t *d)
     return 0u; /* not reached for E2E messages (checked by the unit tests) */
 }
 
-int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
-                   agv_can_frame_t *out)
+int agv_can_encode_table(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
+                         agv_can_frame_t *out)
 {
     if (d == NULL || msg == NULL || out == NULL) {
         return -EINVAL;
@@ -252,7 +254,7 @@ static frame_word_t dlc_mask(uint8_t dlc)
 AGV_CAN_MESSAGES(AGV_CAN_STAGING_CHECK)
 #undef AGV_CAN_STAGING_CHECK
 
-int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void *msg)
+int agv_can_decode_table(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void *msg)
 {
     if (d == NULL || in == NULL || msg == NULL) {
         return -EINVAL;
@@ -321,6 +323,114 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
         out[k] = base[k];
     }
     return 0;
+}
+
+/* ---- specialised paths for the per-tick messages ----------------------------
+ * The table walk above costs about 90 instructions per signal; the messages
+ * sent or received on every control tick take a straight-line path instead.
+ * Each one assumes its table's layout (start bits, lengths, factors, field
+ * offsets); tests/unit/test_can_fast.c checks those assumptions against the
+ * tables (which test-dbc checks against docs/agv_can.dbc) and that both paths
+ * give identical frames, structs and return codes for many random values. */
+
+/* The telemetry messages of four signed 16-bit signals at bits 0/16/32/48,
+ * one float field each, no E2E (SIG_WHEEL4_I16 in can_messages.c). */
+static bool is_wheel4_i16(const agv_can_msg_desc_t *d)
+{
+    return d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_SPEED] ||
+           d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_REF] ||
+           d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_TORQUE] ||
+           d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_VOLTAGE] ||
+           d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_CURRENT];
+}
+
+/* scaled_to_raw for a signed 16-bit telemetry signal (not a command):
+ * NaN gives 0, beyond the range the limit, both flagged as saturated. */
+AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
+                                      unsigned *saturated)
+{
+    const float x = v * raw_per_unit;
+    if (x >= -32768.0f && x <= 32767.0f) {
+        return (uint32_t)round_to_int(x) & 0xFFFFu;
+    }
+    *saturated |= bit;
+    if (x > 0.0f) {
+        return 0x7FFFu;
+    }
+    return x < 0.0f ? 0x8000u : 0u; /* the lower limit, or NaN */
+}
+
+static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
+                             agv_can_frame_t *out)
+{
+    const uint16_t id = agv_can_id(node, d->code);
+    if (id == 0u) {
+        return -EINVAL;
+    }
+    const agv_can_signal_t *const sig = d->signals;
+    const unsigned char *const base = msg;
+    uint32_t raw[AGV_WHEEL_COUNT];
+    unsigned saturated = 0u;
+    for (unsigned i = 0; i < AGV_WHEEL_COUNT; i++) {
+        float v;
+        memcpy(&v, base + sig[i].field_offset, sizeof v);
+        raw[i] = i16_to_raw(v, (float)sig[i].raw_per_unit, 1u << i, &saturated);
+    }
+    agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
+    const frame_word_t w = { raw[0] | raw[1] << 16, raw[2] | raw[3] << 16 };
+    store_word(f.data, w);
+    *out = f;
+    return (int)saturated;
+}
+
+/* TWIST_CMD: vx, vy, wz signed 16 bit at 0/16/32 (0.1 mm/s, 0.1 mrad/s),
+ * counter 4 bits at 48, frame 1 bit at 52, bits 53..55 unused, CRC at 56. */
+#define TWIST_RAW_PER_UNIT 10000.0f
+#define TWIST_UNUSED_HI 0x00E00000u /* bits 53..55 of the frame, in hi */
+
+static int decode_twist_cmd_fast(const agv_can_frame_t *in, agv_msg_twist_cmd_t *msg)
+{
+    agv_msg_code_t code;
+    if (agv_can_parse_id(in->id, NULL, &code) != 0 || code != AGV_MSG_TWIST_CMD) {
+        return -ENOMSG;
+    }
+    if (in->dlc != 8u) {
+        return -EBADMSG;
+    }
+    const frame_word_t w = load_word(in->data);
+    if ((w.hi & TWIST_UNUSED_HI) != 0u) {
+        return -EINVAL;
+    }
+    /* Staged as the table path does, so that padding bytes come out 0 too. */
+    uint32_t staging[(sizeof(agv_msg_twist_cmd_t) + 3u) / 4u] = { 0u };
+    unsigned char *const st = (unsigned char *)staging;
+    const float vx = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
+    const float vy = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
+    const float wz = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
+    memcpy(st + offsetof(agv_msg_twist_cmd_t, vx_m_s), &vx, sizeof vx);
+    memcpy(st + offsetof(agv_msg_twist_cmd_t, vy_m_s), &vy, sizeof vy);
+    memcpy(st + offsetof(agv_msg_twist_cmd_t, wz_rad_s), &wz, sizeof wz);
+    st[offsetof(agv_msg_twist_cmd_t, counter)] = (uint8_t)((w.hi >> 16) & 0x0Fu);
+    st[offsetof(agv_msg_twist_cmd_t, world_frame)] = (uint8_t)((w.hi >> 20) & 0x01u);
+    memcpy(msg, staging, sizeof *msg);
+    return 0;
+}
+
+int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
+                   agv_can_frame_t *out)
+{
+    if (d != NULL && msg != NULL && out != NULL && is_wheel4_i16(d)) {
+        return encode_wheel4_i16(d, msg, node, out);
+    }
+    return agv_can_encode_table(d, msg, node, out);
+}
+
+int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void *msg)
+{
+    if (in != NULL && msg != NULL && d == &agv_can_message_table[AGV_MSG_INDEX_TWIST_CMD]) {
+        return decode_twist_cmd_fast(in, msg);
+    }
+    return agv_can_decode_table(d, in, msg);
 }
 
 #define AGV_CAN_DEFINE_CODEC(CODE, name, type)                                      \

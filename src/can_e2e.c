@@ -8,6 +8,7 @@
 #include <errno.h>
 #include <stddef.h>
 
+#include "agv/can_codec.h"
 #include "can_internal.h"
 
 /* ---- CRC-8/SAE-J1850 ---------------------------------------------------------
@@ -87,8 +88,8 @@ uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t cr
     return (uint8_t)(crc ^ CRC8_XOROUT);
 }
 
-int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
-                       uint8_t *crc_byte_index, uint8_t *counter)
+int agv_can_e2e_fields_table(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
+                             uint8_t *crc_byte_index, uint8_t *counter)
 {
     if (d == NULL || in == NULL || (d->flags & AGV_CAN_MSG_E2E) == 0u) {
         return -EINVAL;
@@ -120,6 +121,26 @@ int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
         *crc_byte_index = crc_index;
     }
     return 0;
+}
+
+/* TWIST_CMD, received every tick, without the table walk: counter at bits
+ * 48..51, CRC in byte 7 (checked against the table by test_can_fast.c). */
+int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
+                       uint8_t *crc_byte_index, uint8_t *counter)
+{
+    if (in != NULL && d == &agv_can_message_table[AGV_MSG_INDEX_TWIST_CMD]) {
+        if (in->dlc != 8u) {
+            return -EBADMSG;
+        }
+        if (counter != NULL) {
+            *counter = (uint8_t)(in->data[6] & 0x0Fu);
+        }
+        if (crc_byte_index != NULL) {
+            *crc_byte_index = 7u;
+        }
+        return 0;
+    }
+    return agv_can_e2e_fields_table(d, in, crc_byte_index, counter);
 }
 
 void agv_e2e_reset(agv_e2e_rx_state_t *s)
