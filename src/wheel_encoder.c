@@ -98,6 +98,38 @@ float agv_encoder_rad_per_count(const agv_encoder_config_t *c)
     return enc_rad_per_count(c);
 }
 
+/* The count geometry of a configuration (see agv_encoder_config_t). */
+typedef struct {
+    float cpr;
+    float rpc;
+    int32_t n; /* exact counts per rev, 0 = not whole */
+} enc_geometry_t;
+
+static enc_geometry_t enc_geometry_compute(const agv_encoder_config_t *c)
+{
+    enc_geometry_t g;
+    g.cpr = enc_counts_per_wheel_rev(c);
+    g.rpc = ENC_TWO_PI_F / g.cpr;
+    g.n = 0;
+    if (g.cpr >= 1.0f && g.cpr <= ENC_EXACT_CPR_MAX && g.cpr == (float)(int32_t)g.cpr) {
+        g.n = (int32_t)g.cpr;
+    }
+    return g;
+}
+
+/* From the configuration when prepared for these inputs (two compares
+ * instead of a conversion, a product, a division and the whole-number
+ * test on every update), else computed. */
+AGV_ALWAYS_INLINE enc_geometry_t enc_geometry(const agv_encoder_config_t *c)
+{
+    if (c->prepared_cpmr == c->counts_per_motor_rev &&
+        c->prepared_gear_ratio == c->gear_ratio && c->prepared_cpmr != 0u) {
+        const enc_geometry_t g = { c->cpr, c->rad_per_count, c->cpr_exact };
+        return g;
+    }
+    return enc_geometry_compute(c);
+}
+
 /*
  * Gains of the alpha-beta tracking loop, i.e. the discrete form of the
  * type-2 PLL x' = v + kp e, v' = ki e with kp = 2 bw, ki = bw^2. The gains
@@ -120,6 +152,12 @@ int agv_encoder_config_prepare(agv_encoder_config_t *c, float nominal_dt_s)
     if (rc != 0) {
         return rc;
     }
+    const enc_geometry_t g = enc_geometry_compute(c);
+    c->cpr = g.cpr;
+    c->rad_per_count = g.rpc;
+    c->cpr_exact = g.n;
+    c->prepared_cpmr = c->counts_per_motor_rev;
+    c->prepared_gear_ratio = c->gear_ratio;
     c->prepared_dt_s = 0.0f;
     c->prepared_bw_rad_s = 0.0f;
     c->obs_alpha = 0.0f;
@@ -170,17 +208,21 @@ static int32_t enc_raw_delta(uint32_t raw, uint32_t last, uint8_t bits)
  * drifts however long the wheel turns. Otherwise (non-integer gear ratio)
  * the count within the revolution is a float and rounding accumulates.
  */
-static float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc)
+static float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc, int32_t n)
 {
-    if (cpr >= 1.0f && cpr <= ENC_EXACT_CPR_MAX && cpr == (float)(int32_t)cpr) {
-        const int32_t n = (int32_t)cpr;
+    if (n != 0) {
         float kf = angle_rad / rpc; /* within 0.01 of an integer */
         if (!(fabsf(kf) <= cpr)) {
             kf = 0.0f; /* corrupted state: restart the angle */
         }
         const int32_t k = (int32_t)(kf + (kf >= 0.0f ? 0.5f : -0.5f));
-        int32_t m = k + d % n; /* |m| < 1.5 n < 2^25: no overflow */
-        m %= n;
+        /* x % n is x for |x| < n: the divisions (2-12 cycles each) only
+         * when a tick moved a revolution or the state is off. */
+        const int32_t dr = (d < n && d > -n) ? d : d % n;
+        int32_t m = k + dr; /* |m| < 2 n <= 2^25: no overflow */
+        if (m >= n || m <= -n) {
+            m %= n;
+        }
         if (2 * m > n) {
             m -= n;
         } else if (2 * m <= -n) {
@@ -250,7 +292,8 @@ float agv_encoder_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
     if (s == NULL || c == NULL) {
         return 0.0f;
     }
-    const float rpc = enc_rad_per_count(c);
+    const enc_geometry_t g = enc_geometry(c);
+    const float rpc = g.rpc;
     /* the upper bits of a 16-bit timer register are not counts */
     const uint32_t count = (c->counter_bits == 16u) ? (raw_count & 0xFFFFu) : raw_count;
     if (!s->primed) {
@@ -269,7 +312,7 @@ float agv_encoder_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
     /* Direction applied modulo 2^32 (negating INT32_MIN must not overflow). */
     const int32_t d = (c->direction < 0) ? enc_sub_i32(0, raw_d) : raw_d;
     s->count_acc = enc_add_i32(s->count_acc, d);
-    s->angle_rad = enc_angle_update(s->angle_rad, d, enc_counts_per_wheel_rev(c), rpc);
+    s->angle_rad = enc_angle_update(s->angle_rad, d, g.cpr, rpc, g.n);
 
     const float bw = c->observer_bandwidth_rad_s;
     const float u = bw * dt_s;

@@ -28,6 +28,14 @@ typedef struct {
     float prepared_bw_rad_s;       /* bandwidth the gains are for */
     float obs_alpha;               /* 1 - p^2, p = e^{-bw dt} */
     float obs_beta_per_s;          /* (1 - p)^2 / dt [1/s] */
+    /* Also derived by agv_encoder_config_prepare(): the count geometry, valid
+     * while counts_per_motor_rev and gear_ratio equal the two copies (an
+     * update computes it itself otherwise, with the same result). */
+    uint32_t prepared_cpmr;        /* counts_per_motor_rev it is for; 0 = none */
+    float prepared_gear_ratio;     /* gear_ratio it is for */
+    float cpr;                     /* counts per wheel rev */
+    float rad_per_count;           /* 2 pi / cpr */
+    int32_t cpr_exact;             /* cpr as an integer when whole and <= 2^24, else 0 */
 } agv_encoder_config_t;
 
 typedef struct {
