@@ -114,7 +114,7 @@ void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
 
 /* The limit on a rate of the given sign at value v: acceleration while |v|
  * grows (or from rest), deceleration while it falls. */
-static float rate_limit(const agv_ref_limits_t *lim, uint8_t k, float v, float rate)
+AGV_ALWAYS_INLINE float rate_limit(const agv_ref_limits_t *lim, uint8_t k, float v, float rate)
 {
     const bool grows = v == 0.0f || (v > 0.0f) == (rate > 0.0f);
     const float l = grows ? lim->accel[k] : lim->decel[k];

@@ -6,6 +6,7 @@
 #include <stddef.h>
 #include <string.h>
 
+#include "agv/inline_util.h"
 #include "agv/matrix_exp.h"
 
 /* Observer: beyond this bandwidth * dt it is the plain difference
@@ -163,8 +164,10 @@ int agv_speed_ff_set_follow(agv_speed_ff_config_t *c, float follow_w, float foll
 void agv_speed_ff_follow(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
                          float target_rad_s, float w_observed_rad_s, float i_a)
 {
-    if (s == NULL || c == NULL || !isfinite(target_rad_s) || !isfinite(w_observed_rad_s) ||
-        !isfinite(i_a)) {
+    if (s == NULL || c == NULL ||
+        !(agv_finite_probe(target_rad_s) + agv_finite_probe(w_observed_rad_s) +
+              agv_finite_probe(i_a) ==
+          0.0f)) {
         return;
     }
     const float off_plant = w_observed_rad_s - s->obs_speed_rad_s;
@@ -202,7 +205,10 @@ agv_speed_ff_out_t agv_speed_ff_step(agv_speed_ff_state_t *s, const agv_speed_ff
     if (s == NULL || c == NULL) {
         return out;
     }
-    if (!isfinite(target_rad_s) || !isfinite(v_max_v) || !isfinite(i_limit_a)) {
+    /* isfinite of all three with one comparison (agv/inline_util.h) */
+    if (!(agv_finite_probe(target_rad_s) + agv_finite_probe(v_max_v) +
+              agv_finite_probe(i_limit_a) ==
+          0.0f)) {
         agv_speed_ff_reset(s, 0.0f, 0.0f);
         return out;
     }
@@ -255,7 +261,9 @@ agv_speed_ff_out_t agv_speed_ff_step(agv_speed_ff_state_t *s, const agv_speed_ff
         s->obs_speed_rad_s += c->obs_beta_per_s * err;
         s->obs_err_rad = (1.0f - c->obs_alpha) * err;
     }
-    if (!isfinite(s->w_rad_s) || !isfinite(s->i_a) || !isfinite(s->obs_speed_rad_s)) {
+    if (!(agv_finite_probe(s->w_rad_s) + agv_finite_probe(s->i_a) +
+              agv_finite_probe(s->obs_speed_rad_s) ==
+          0.0f)) {
         agv_speed_ff_reset(s, 0.0f, 0.0f);
         out.ff_v = 0.0f;
     }

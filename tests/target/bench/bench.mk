@@ -3,7 +3,9 @@
 # netduinoplus2 model; calibrated against known instruction blocks).
 #
 #   make bench-target       -Os (the firmware's CFLAGS_ARM) and -O2 numbers,
-#                           plus a per-function profile of one tick (-Os)
+#                           plus a per-function profile of one tick and a
+#                           cycle estimate of it (cycles.py: the model is in
+#                           its docstring and in docs/performance.md)
 #   make test-bench-target  fails when the -Os full-tick median exceeds
 #                           BENCH_TICK_BUDGET or the calibration is off
 # Uses the target unit tests' objects and flags (tests/target/unit/unit.mk,
@@ -15,8 +17,10 @@
 # word-wise codec, inline min/max/floor), +25 % headroom. Then the default
 # became the reference generator (interpolation and limits, +450) and the
 # dynamic feed-forward loop with plant following (+650): 5294, +6 %.
+# Then straight-line codec paths for the per-tick messages and the prepared
+# encoder geometry: 4737, +5 %.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 5600
+BENCH_TICK_BUDGET ?= 4980
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
@@ -67,6 +71,8 @@ bench-target: $(BENCH_ELF)
 	@$(BENCH_QEMU) -kernel $(BENCH_OUT)/bench-o2.elf 2>&1
 	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-Os $(BENCH_OUT)/bench-prof-os.elf
 	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-O2 $(BENCH_OUT)/bench-prof-o2.elf
+	@$(PY) $(BENCH_DIR)/cycles.py --qemu $(TGT_QEMU) --label=-Os $(BENCH_OUT)/bench-prof-os.elf
+	@$(PY) $(BENCH_DIR)/cycles.py --qemu $(TGT_QEMU) --label=-O2 $(BENCH_OUT)/bench-prof-o2.elf
 
 ## test-bench-target: fails when the -Os tick median exceeds BENCH_TICK_BUDGET
 test-bench-target: $(BENCH_OUT)/bench-os.elf
