@@ -95,7 +95,7 @@ static void write_uint_field(unsigned char *base, const agv_can_signal_t *s, uin
 
 /* roundf(x) (nearest, ties away from zero) for |x| <= 2^24, as an integer:
  * t = trunc(x) is exact there, and so is x - t (|x - t| < 1, same sign). */
-static int32_t round_to_int(float x)
+AGV_ALWAYS_INLINE int32_t round_to_int(float x)
 {
     int32_t t = (int32_t)x;
     const float frac = x - (float)t;
@@ -360,6 +360,15 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
     return x < 0.0f ? 0x8000u : 0u; /* the lower limit, or NaN */
 }
 
+/* Signal i of a four-wheel message, struct -> raw. */
+AGV_ALWAYS_INLINE uint32_t wheel4_raw(const agv_can_signal_t *sig, const unsigned char *base,
+                                      unsigned i, unsigned *saturated)
+{
+    float v;
+    memcpy(&v, base + sig[i].field_offset, sizeof v);
+    return i16_to_raw(v, (float)sig[i].raw_per_unit, 1u << i, saturated);
+}
+
 static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
                              agv_can_frame_t *out)
 {
@@ -369,15 +378,14 @@ static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const void *msg, uint8
     }
     const agv_can_signal_t *const sig = d->signals;
     const unsigned char *const base = msg;
-    uint32_t raw[AGV_WHEEL_COUNT];
     unsigned saturated = 0u;
-    for (unsigned i = 0; i < AGV_WHEEL_COUNT; i++) {
-        float v;
-        memcpy(&v, base + sig[i].field_offset, sizeof v);
-        raw[i] = i16_to_raw(v, (float)sig[i].raw_per_unit, 1u << i, &saturated);
-    }
+    /* Written out: -Os keeps a loop of four. */
+    const uint32_t r0 = wheel4_raw(sig, base, 0u, &saturated);
+    const uint32_t r1 = wheel4_raw(sig, base, 1u, &saturated);
+    const uint32_t r2 = wheel4_raw(sig, base, 2u, &saturated);
+    const uint32_t r3 = wheel4_raw(sig, base, 3u, &saturated);
     agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
-    const frame_word_t w = { raw[0] | raw[1] << 16, raw[2] | raw[3] << 16 };
+    const frame_word_t w = { r0 | r1 << 16, r2 | r3 << 16 };
     store_word(f.data, w);
     *out = f;
     return (int)saturated;

@@ -279,6 +279,30 @@ float agv_kin_slip_residual(const agv_kinematics_t *kin,
     return s * kin->slip_norm;
 }
 
+/* One wheel of agv_kin_saturate's scan: finiteness probe and largest |w|. */
+AGV_ALWAYS_INLINE void sat_scan(float wi, float *w_probe, float *w_max)
+{
+    *w_probe += agv_finite_probe(wi);
+    /* w_max is never NaN; a NaN |w| (then the probe is NaN and w_max
+     * unused) leaves it, as fmaxf would. */
+    const float a = fabsf(wi);
+    *w_max = a > *w_max ? a : *w_max;
+}
+
+/* One wheel of agv_kin_saturate's output. */
+AGV_ALWAYS_INLINE float sat_wheel(float wi, float factor, float wheel_limit_rad_s)
+{
+    if (factor == 0.0f) {
+        return 0.0f; /* the limit may be invalid here: no clamp */
+    }
+    if (factor < 1.0f) {
+        /* Rounding of limit / w_max can leave one ulp above the limit. */
+        /* all finite here (factor in (0, 1) needs finite inputs) */
+        return agv_min_nn(agv_max_nn(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+    }
+    return wi;
+}
+
 float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
                        float wheel_limit_rad_s, float wheel_rad_s[AGV_WHEEL_COUNT],
                        bool *limited)
@@ -287,13 +311,11 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
     agv_kin_inverse(kin, *body, w);
     float w_max = 0.0f;
     float w_probe = 0.0f; /* a finite twist can still overflow a wheel speed */
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        w_probe += agv_finite_probe(w[i]);
-        /* w_max is never NaN; a NaN |w| (then the probe is NaN and w_max
-         * unused) leaves it, as fmaxf would. */
-        const float a = fabsf(w[i]);
-        w_max = a > w_max ? a : w_max;
-    }
+    /* Written out per wheel for -Os (the loop's overhead was half of it). */
+    sat_scan(w[0], &w_probe, &w_max);
+    sat_scan(w[1], &w_probe, &w_max);
+    sat_scan(w[2], &w_probe, &w_max);
+    sat_scan(w[3], &w_probe, &w_max);
 
     float factor;
     const bool all_finite = w_probe + agv_finite_probe(wheel_limit_rad_s) +
@@ -321,17 +343,10 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
         }
     }
     if (wheel_rad_s != NULL) {
-        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            float wi = w[i];
-            if (factor == 0.0f) {
-                wi = 0.0f; /* the limit may be invalid here: no clamp */
-            } else if (factor < 1.0f) {
-                /* Rounding of limit / w_max can leave one ulp above the limit. */
-                /* all finite here (factor in (0, 1) needs finite inputs) */
-                wi = agv_min_nn(agv_max_nn(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
-            }
-            wheel_rad_s[i] = wi;
-        }
+        wheel_rad_s[0] = sat_wheel(w[0], factor, wheel_limit_rad_s);
+        wheel_rad_s[1] = sat_wheel(w[1], factor, wheel_limit_rad_s);
+        wheel_rad_s[2] = sat_wheel(w[2], factor, wheel_limit_rad_s);
+        wheel_rad_s[3] = sat_wheel(w[3], factor, wheel_limit_rad_s);
     }
     if (limited != NULL) {
         *limited = factor < 1.0f;
