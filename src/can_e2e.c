@@ -78,6 +78,18 @@ uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t cr
     const unsigned skip = crc_byte_index < n ? crc_byte_index : n;
     unsigned crc = k_crc8[CRC8_INIT ^ (id & 0xFFu)];
     crc = k_crc8[crc ^ ((unsigned)id >> 8)];
+    if (n == 8u && skip == 7u) {
+        /* The per-tick commands (TWIST_CMD, WHEEL_CMD): CRC in the last of
+         * eight bytes, the seven before it written out (no loop overhead). */
+        crc = k_crc8[crc ^ payload[0]];
+        crc = k_crc8[crc ^ payload[1]];
+        crc = k_crc8[crc ^ payload[2]];
+        crc = k_crc8[crc ^ payload[3]];
+        crc = k_crc8[crc ^ payload[4]];
+        crc = k_crc8[crc ^ payload[5]];
+        crc = k_crc8[crc ^ payload[6]];
+        return (uint8_t)(crc ^ CRC8_XOROUT);
+    }
     /* the bytes before and after the CRC byte */
     for (unsigned i = 0; i < skip; i++) {
         crc = k_crc8[crc ^ payload[i]];

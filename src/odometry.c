@@ -10,6 +10,8 @@
 #include <math.h>
 #include <stddef.h>
 
+#include "agv/inline_util.h"
+
 /* Below this |wz dt| the series of sin(d)/d and (1-cos d)/d is used: its
  * truncation error is < d^4/120 < 1e-14, far below float resolution. */
 #define ODOM_SERIES_MAX_RAD 1e-3f
@@ -54,8 +56,11 @@ void agv_odom_set(agv_odometry_t *odom, agv_pose_t pose)
 
 void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
 {
-    if (!isfinite(dt_s) || !(dt_s > 0.0f) || !isfinite(body.vx_m_s) ||
-        !isfinite(body.vy_m_s) || !isfinite(body.wz_rad_s)) {
+    /* isfinite of all four with one comparison (agv/inline_util.h) */
+    if (!(agv_finite_probe(dt_s) + agv_finite_probe(body.vx_m_s) + agv_finite_probe(body.vy_m_s) +
+              agv_finite_probe(body.wz_rad_s) ==
+          0.0f) ||
+        !(dt_s > 0.0f)) {
         return; /* never poison the pose with a bad sample */
     }
     const float d = body.wz_rad_s * dt_s; /* heading change over the step */
