@@ -17,10 +17,10 @@
 # word-wise codec, inline min/max/floor), +25 % headroom. Then the default
 # became the reference generator (interpolation and limits, +450) and the
 # dynamic feed-forward loop with plant following (+650): 5294, +6 %.
-# Then straight-line codec paths for the per-tick messages and the prepared
-# encoder geometry: 4737, +5 %.
+# Then straight-line codec paths for the per-tick messages, the prepared
+# encoder geometry, per-wheel code written out, fewer libc calls: 4470, +5 %.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 4980
+BENCH_TICK_BUDGET ?= 4700
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench

@@ -205,9 +205,13 @@ def model(seq, insn, level, passes):
                     mix["line miss (branch)"] += 1
                 cyc += stall
                 per_pc[pc] += stall
+                mix["~cycles flash fetch stall"] += stall
                 prev_line, line_cycles = line, 0
             c = core_cycles(mn, ops, level)
             base = mn.split(".")[0]
+            mix["~cycles base"] += 1
+            mix["~cycles " + ("divide/sqrt" if base in ("vdiv", "vsqrt", "sdiv", "udiv")
+                              else "memory and multiply-accumulate")] += c - 1
             if base in ("vdiv", "vsqrt", "sdiv", "udiv"):
                 mix[base] += 1
             if "[pc" in ops and base.startswith(("ldr", "vldr")):
@@ -219,10 +223,12 @@ def model(seq, insn, level, passes):
                     if not dcache.hit(addr // LINE):
                         c += WS
                         mix["literal miss"] += 1
+                        mix["~cycles flash literal stall"] += WS
             nxt = seq[i + 1] if i + 1 < len(seq) else None
             if nxt is not None and nxt != pc + size:
                 c += (1, 2, 3)[level]
                 mix["taken branch"] += 1
+                mix["~cycles branch refill"] += (1, 2, 3)[level]
             cyc += c
             per_pc[pc] += c
             line_cycles += c
@@ -254,8 +260,10 @@ def main():
         print(f"bench-cycles{lab}: {name} caches: {row[0]} / {row[1]} / {row[2]} cycles "
               f"(low / mid / high) = {row[1] / CLK_HZ * 1e6:.1f} us at 168 MHz, "
               f"{pct:.1f} % of the 1 ms period")
-        print(f"bench-cycles{lab}:   {name} mix: " +
-              ", ".join(f"{k} {v}" for k, v in sorted(mid_mix.items())))
+        print(f"bench-cycles{lab}:   {name} mix (mid): " +
+              ", ".join(f"{k} {v}" for k, v in sorted(mid_mix.items()) if k[0] != "~"))
+        print(f"bench-cycles{lab}:   {name} cycles (mid): " +
+              ", ".join(f"{k[8:]} {v}" for k, v in sorted(mid_mix.items()) if k[0] == "~"))
         if name == "warm":
             warm_pc = mid_pc
     # where the (warm, mid) cycles go, against the instructions
