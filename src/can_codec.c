@@ -334,111 +334,116 @@ int agv_can_decode_table(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
  * give identical frames, structs and return codes for many random values. */
 
 /* The telemetry messages of four signed 16-bit signals at bits 0/16/32/48,
- * one float field each, no E2E (SIG_WHEEL4_I16 in can_messages.c). */
+ * one float field each at offsets 0/4/8/12, no E2E (SIG_WHEEL4_I16 in
+ * can_messages.c). */
 static bool is_wheel4_i16(const agv_can_msg_desc_t *d)
 {
-    return d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_SPEED] ||
-           d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_REF] ||
-           d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_TORQUE] ||
-           d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_VOLTAGE] ||
-           d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_CURRENT];
+    return (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_SPEED]) ||
+           (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_REF]) ||
+           (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_TORQUE]) ||
+           (d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_VOLTAGE]) ||
+           (d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_CURRENT]);
 }
 
 /* scaled_to_raw for a signed 16-bit telemetry signal (not a command):
  * NaN gives 0, beyond the range the limit, both flagged as saturated. */
-AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
+AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, uint16_t raw_per_unit, unsigned bit,
                                       unsigned *saturated)
 {
-    const float x = v * raw_per_unit;
-    if (x >= -32768.0f && x <= 32767.0f) {
-        return (uint32_t)round_to_int(x) & 0xFFFFu;
+    const float x = v * (float)raw_per_unit;
+    uint32_t raw;
+    if ((x >= -32768.0f) && (x <= 32767.0f)) {
+        raw = (uint32_t)round_to_int(x) & 0xFFFFu;
+    } else {
+        *saturated |= bit;
+        if (x > 0.0f) {
+            raw = 0x7FFFu;
+        } else if (x < 0.0f) {
+            raw = 0x8000u;
+        } else {
+            raw = 0u; /* NaN */
+        }
     }
-    *saturated |= bit;
-    if (x > 0.0f) {
-        return 0x7FFFu;
-    }
-    return x < 0.0f ? 0x8000u : 0u; /* the lower limit, or NaN */
+    return raw;
 }
 
-/* Signal i of a four-wheel message, struct -> raw. */
-AGV_ALWAYS_INLINE uint32_t wheel4_raw(const agv_can_signal_t *sig, const unsigned char *base,
-                                      unsigned i, unsigned *saturated)
-{
-    float v;
-    memcpy(&v, base + sig[i].field_offset, sizeof v);
-    return i16_to_raw(v, (float)sig[i].raw_per_unit, 1u << i, saturated);
-}
-
-static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
+/* v: the message struct, four floats at 0/4/8/12 (checked by the tests). */
+static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const float *v, uint8_t node,
                              agv_can_frame_t *out)
 {
     const uint16_t id = agv_can_id(node, d->code);
-    if (id == 0u) {
-        return -EINVAL;
+    int rc = -EINVAL;
+    if (id != 0u) {
+        const agv_can_signal_t *const sig = d->signals;
+        unsigned saturated = 0u;
+        /* Written out: -Os keeps a loop of four. */
+        const uint32_t r0 = i16_to_raw(v[0], sig[0].raw_per_unit, 1u, &saturated);
+        const uint32_t r1 = i16_to_raw(v[1], sig[1].raw_per_unit, 2u, &saturated);
+        const uint32_t r2 = i16_to_raw(v[2], sig[2].raw_per_unit, 4u, &saturated);
+        const uint32_t r3 = i16_to_raw(v[3], sig[3].raw_per_unit, 8u, &saturated);
+        agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
+        const frame_word_t w = { r0 | (r1 << 16), r2 | (r3 << 16) };
+        store_word(f.data, w);
+        *out = f;
+        rc = (int)saturated;
     }
-    const agv_can_signal_t *const sig = d->signals;
-    const unsigned char *const base = msg;
-    unsigned saturated = 0u;
-    /* Written out: -Os keeps a loop of four. */
-    const uint32_t r0 = wheel4_raw(sig, base, 0u, &saturated);
-    const uint32_t r1 = wheel4_raw(sig, base, 1u, &saturated);
-    const uint32_t r2 = wheel4_raw(sig, base, 2u, &saturated);
-    const uint32_t r3 = wheel4_raw(sig, base, 3u, &saturated);
-    agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
-    const frame_word_t w = { r0 | r1 << 16, r2 | r3 << 16 };
-    store_word(f.data, w);
-    *out = f;
-    return (int)saturated;
+    return rc;
 }
 
 /* TWIST_CMD: vx, vy, wz signed 16 bit at 0/16/32 (0.1 mm/s, 0.1 mrad/s),
  * counter 4 bits at 48, frame 1 bit at 52, bits 53..55 unused, CRC at 56. */
 #define TWIST_RAW_PER_UNIT 10000.0f
 #define TWIST_UNUSED_HI 0x00E00000u /* bits 53..55 of the frame, in hi */
+/* The staging below relies on the struct layout vx 0, vy 4, wz 8, counter
+ * 12, world_frame 13, size 16: checked by test_can_fast.c (test_twist_layout). */
 
-static int decode_twist_cmd_fast(const agv_can_frame_t *in, agv_msg_twist_cmd_t *msg)
+static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
 {
     agv_msg_code_t code;
-    if (agv_can_parse_id(in->id, NULL, &code) != 0 || code != AGV_MSG_TWIST_CMD) {
-        return -ENOMSG;
-    }
-    if (in->dlc != 8u) {
-        return -EBADMSG;
-    }
     const frame_word_t w = load_word(in->data);
-    if ((w.hi & TWIST_UNUSED_HI) != 0u) {
-        return -EINVAL;
+    int rc = 0;
+    if ((agv_can_parse_id(in->id, NULL, &code) != 0) || (code != AGV_MSG_TWIST_CMD)) {
+        rc = -ENOMSG;
+    } else if (in->dlc != 8u) {
+        rc = -EBADMSG;
+    } else if ((w.hi & TWIST_UNUSED_HI) != 0u) {
+        rc = -EINVAL;
+    } else {
+        /* Staged as the table path does, so that padding bytes come out 0. */
+        float staging[4] = { 0.0f, 0.0f, 0.0f, 0.0f }; /* all bits 0 */
+        staging[0] = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
+        staging[1] = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
+        staging[2] = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
+        unsigned char *const tail = (unsigned char *)&staging[3]; /* bytes 12..15 */
+        tail[0] = (uint8_t)((w.hi >> 16) & 0x0Fu); /* counter */
+        tail[1] = (uint8_t)((w.hi >> 20) & 0x01u); /* world_frame */
+        (void)memcpy(msg, staging, sizeof(agv_msg_twist_cmd_t));
     }
-    /* Staged as the table path does, so that padding bytes come out 0 too. */
-    uint32_t staging[(sizeof(agv_msg_twist_cmd_t) + 3u) / 4u] = { 0u };
-    unsigned char *const st = (unsigned char *)staging;
-    const float vx = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
-    const float vy = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
-    const float wz = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
-    memcpy(st + offsetof(agv_msg_twist_cmd_t, vx_m_s), &vx, sizeof vx);
-    memcpy(st + offsetof(agv_msg_twist_cmd_t, vy_m_s), &vy, sizeof vy);
-    memcpy(st + offsetof(agv_msg_twist_cmd_t, wz_rad_s), &wz, sizeof wz);
-    st[offsetof(agv_msg_twist_cmd_t, counter)] = (uint8_t)((w.hi >> 16) & 0x0Fu);
-    st[offsetof(agv_msg_twist_cmd_t, world_frame)] = (uint8_t)((w.hi >> 20) & 0x01u);
-    memcpy(msg, staging, sizeof *msg);
-    return 0;
+    return rc;
 }
 
 int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
                    agv_can_frame_t *out)
 {
-    if (d != NULL && msg != NULL && out != NULL && is_wheel4_i16(d)) {
-        return encode_wheel4_i16(d, msg, node, out);
+    int rc;
+    if ((d != NULL) && (msg != NULL) && (out != NULL) && is_wheel4_i16(d)) {
+        rc = encode_wheel4_i16(d, msg, node, out);
+    } else {
+        rc = agv_can_encode_table(d, msg, node, out);
     }
-    return agv_can_encode_table(d, msg, node, out);
+    return rc;
 }
 
 int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void *msg)
 {
-    if (in != NULL && msg != NULL && d == &agv_can_message_table[AGV_MSG_INDEX_TWIST_CMD]) {
-        return decode_twist_cmd_fast(in, msg);
+    int rc;
+    if ((in != NULL) && (msg != NULL) &&
+        (d == &agv_can_message_table[AGV_MSG_INDEX_TWIST_CMD])) {
+        rc = decode_twist_cmd_fast(in, msg);
+    } else {
+        rc = agv_can_decode_table(d, in, msg);
     }
-    return agv_can_decode_table(d, in, msg);
+    return rc;
 }
 
 #define AGV_CAN_DEFINE_CODEC(CODE, name, type)                                      \

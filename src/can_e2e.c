@@ -78,7 +78,7 @@ uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t cr
     const unsigned skip = crc_byte_index < n ? crc_byte_index : n;
     unsigned crc = k_crc8[CRC8_INIT ^ (id & 0xFFu)];
     crc = k_crc8[crc ^ ((unsigned)id >> 8)];
-    if (n == 8u && skip == 7u) {
+    if ((n == 8u) && (skip == 7u)) {
         /* The per-tick commands (TWIST_CMD, WHEEL_CMD): CRC in the last of
          * eight bytes, the seven before it written out (no loop overhead). */
         crc = k_crc8[crc ^ payload[0]];
@@ -88,14 +88,14 @@ uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t cr
         crc = k_crc8[crc ^ payload[4]];
         crc = k_crc8[crc ^ payload[5]];
         crc = k_crc8[crc ^ payload[6]];
-        return (uint8_t)(crc ^ CRC8_XOROUT);
-    }
-    /* the bytes before and after the CRC byte */
-    for (unsigned i = 0; i < skip; i++) {
-        crc = k_crc8[crc ^ payload[i]];
-    }
-    for (unsigned i = skip + 1u; i < n; i++) {
-        crc = k_crc8[crc ^ payload[i]];
+    } else {
+        /* the bytes before and after the CRC byte */
+        for (unsigned i = 0; i < skip; i++) {
+            crc = k_crc8[crc ^ payload[i]];
+        }
+        for (unsigned i = skip + 1u; i < n; i++) {
+            crc = k_crc8[crc ^ payload[i]];
+        }
     }
     return (uint8_t)(crc ^ CRC8_XOROUT);
 }
@@ -140,19 +140,22 @@ int agv_can_e2e_fields_table(const agv_can_msg_desc_t *d, const agv_can_frame_t 
 int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
                        uint8_t *crc_byte_index, uint8_t *counter)
 {
-    if (in != NULL && d == &agv_can_message_table[AGV_MSG_INDEX_TWIST_CMD]) {
+    int rc = 0;
+    if ((in != NULL) && (d == &agv_can_message_table[AGV_MSG_INDEX_TWIST_CMD])) {
         if (in->dlc != 8u) {
-            return -EBADMSG;
+            rc = -EBADMSG;
+        } else {
+            if (counter != NULL) {
+                *counter = (uint8_t)(in->data[6] & 0x0Fu);
+            }
+            if (crc_byte_index != NULL) {
+                *crc_byte_index = 7u;
+            }
         }
-        if (counter != NULL) {
-            *counter = (uint8_t)(in->data[6] & 0x0Fu);
-        }
-        if (crc_byte_index != NULL) {
-            *crc_byte_index = 7u;
-        }
-        return 0;
+    } else {
+        rc = agv_can_e2e_fields_table(d, in, crc_byte_index, counter);
     }
-    return agv_can_e2e_fields_table(d, in, crc_byte_index, counter);
+    return rc;
 }
 
 void agv_e2e_reset(agv_e2e_rx_state_t *s)

@@ -234,8 +234,8 @@ _Static_assert(AGV_WHEEL_COUNT == 4, "agv_kin_inverse and agv_kin_forward are wr
 AGV_ALWAYS_INLINE float inv_rows_dot(const agv_kinematics_t *kin, int i, agv_twist_t body,
                                      float inv_r)
 {
-    return inv_r * (kin->a_rows[i][0] * body.vx_m_s + kin->a_rows[i][1] * body.vy_m_s +
-                    kin->a_rows[i][2] * body.wz_rad_s);
+    return inv_r * ((kin->a_rows[i][0] * body.vx_m_s) + (kin->a_rows[i][1] * body.vy_m_s) +
+                    (kin->a_rows[i][2] * body.wz_rad_s));
 }
 
 void agv_kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
@@ -254,8 +254,9 @@ AGV_ALWAYS_INLINE float fk_row_dot(const agv_kinematics_t *kin, int p,
                                    const float wheel_rad_s[AGV_WHEEL_COUNT])
 {
     const float *const f = kin->fk_rows[p];
-    return (((0.0f + f[0] * wheel_rad_s[0]) + f[1] * wheel_rad_s[1]) + f[2] * wheel_rad_s[2]) +
-           f[3] * wheel_rad_s[3];
+    return (((0.0f + (f[0] * wheel_rad_s[0])) + (f[1] * wheel_rad_s[1])) +
+            (f[2] * wheel_rad_s[2])) +
+           (f[3] * wheel_rad_s[3]);
 }
 
 agv_twist_t agv_kin_forward(const agv_kinematics_t *kin,
@@ -286,21 +287,23 @@ AGV_ALWAYS_INLINE void sat_scan(float wi, float *w_probe, float *w_max)
     /* w_max is never NaN; a NaN |w| (then the probe is NaN and w_max
      * unused) leaves it, as fmaxf would. */
     const float a = fabsf(wi);
-    *w_max = a > *w_max ? a : *w_max;
+    *w_max = (a > *w_max) ? a : *w_max;
 }
 
 /* One wheel of agv_kin_saturate's output. */
 AGV_ALWAYS_INLINE float sat_wheel(float wi, float factor, float wheel_limit_rad_s)
 {
+    float w = wi;
     if (factor == 0.0f) {
-        return 0.0f; /* the limit may be invalid here: no clamp */
-    }
-    if (factor < 1.0f) {
+        w = 0.0f; /* the limit may be invalid here: no clamp */
+    } else if (factor < 1.0f) {
         /* Rounding of limit / w_max can leave one ulp above the limit. */
         /* all finite here (factor in (0, 1) needs finite inputs) */
-        return agv_min_nn(agv_max_nn(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+        w = agv_min_nn(agv_max_nn(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+    } else {
+        /* not limited */
     }
-    return wi;
+    return w;
 }
 
 float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,

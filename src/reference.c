@@ -106,7 +106,7 @@ void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
         ip->extra_left--;
         extrapolate(ip);
     } else {
-        for (uint8_t k = 0; k < AGV_REF_DIM; k++) {
+        for (int k = 0; k < AGV_REF_DIM; k++) {
             ip->slope[k] = 0.0f; /* stores, not a memset call (37 instructions) */
         }
     }

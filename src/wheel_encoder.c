@@ -111,7 +111,7 @@ static enc_geometry_t enc_geometry_compute(const agv_encoder_config_t *c)
     g.cpr = enc_counts_per_wheel_rev(c);
     g.rpc = ENC_TWO_PI_F / g.cpr;
     g.n = 0;
-    if (g.cpr >= 1.0f && g.cpr <= ENC_EXACT_CPR_MAX && g.cpr == (float)(int32_t)g.cpr) {
+    if ((g.cpr >= 1.0f) && (g.cpr <= ENC_EXACT_CPR_MAX) && (g.cpr == (float)(int32_t)g.cpr)) {
         g.n = (int32_t)g.cpr;
     }
     return g;
@@ -122,12 +122,16 @@ static enc_geometry_t enc_geometry_compute(const agv_encoder_config_t *c)
  * test on every update), else computed. */
 AGV_ALWAYS_INLINE enc_geometry_t enc_geometry(const agv_encoder_config_t *c)
 {
-    if (c->prepared_cpmr == c->counts_per_motor_rev &&
-        c->prepared_gear_ratio == c->gear_ratio && c->prepared_cpmr != 0u) {
-        const enc_geometry_t g = { c->cpr, c->rad_per_count, c->cpr_exact };
-        return g;
+    enc_geometry_t g;
+    if ((c->prepared_cpmr == c->counts_per_motor_rev) &&
+        (c->prepared_gear_ratio == c->gear_ratio) && (c->prepared_cpmr != 0u)) {
+        g.cpr = c->cpr;
+        g.rpc = c->rad_per_count;
+        g.n = c->cpr_exact;
+    } else {
+        g = enc_geometry_compute(c);
     }
-    return enc_geometry_compute(c);
+    return g;
 }
 
 /*
@@ -218,9 +222,9 @@ static float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc, 
         const int32_t k = (int32_t)(kf + (kf >= 0.0f ? 0.5f : -0.5f));
         /* x % n is x for |x| < n: the divisions (2-12 cycles each) only
          * when a tick moved a revolution or the state is off. */
-        const int32_t dr = (d < n && d > -n) ? d : d % n;
+        const int32_t dr = ((d < n) && (d > -n)) ? d : (d % n);
         int32_t m = k + dr; /* |m| < 2 n <= 2^25: no overflow */
-        if (m >= n || m <= -n) {
+        if ((m >= n) || (m <= -n)) {
             m %= n;
         }
         if (2 * m > n) {

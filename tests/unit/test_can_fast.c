@@ -93,6 +93,7 @@ static void test_wheel4_layout(void **state)
             assert_int_equal(s->n_values, 0);
             assert_int_equal(s->field_kind, AGV_FIELD_FLOAT);
             assert_int_equal(s->field_size, 4);
+            assert_int_equal(s->field_offset, 4u * i);
             assert_true(s->raw_per_unit >= 1u);
         }
     }
@@ -108,6 +109,13 @@ static void test_twist_layout(void **state)
     assert_int_equal(d->flags, AGV_CAN_MSG_FROM_HOST | AGV_CAN_MSG_E2E);
     assert_int_equal(d->n_signals, 6);
     assert_int_equal(d->struct_size, sizeof(agv_msg_twist_cmd_t));
+    /* the staging of decode_twist_cmd_fast */
+    assert_int_equal(sizeof(agv_msg_twist_cmd_t), 16);
+    assert_int_equal(offsetof(agv_msg_twist_cmd_t, vx_m_s), 0);
+    assert_int_equal(offsetof(agv_msg_twist_cmd_t, vy_m_s), 4);
+    assert_int_equal(offsetof(agv_msg_twist_cmd_t, wz_rad_s), 8);
+    assert_int_equal(offsetof(agv_msg_twist_cmd_t, counter), 12);
+    assert_int_equal(offsetof(agv_msg_twist_cmd_t, world_frame), 13);
     static const size_t off[3] = { offsetof(agv_msg_twist_cmd_t, vx_m_s),
                                    offsetof(agv_msg_twist_cmd_t, vy_m_s),
                                    offsetof(agv_msg_twist_cmd_t, wz_rad_s) };
