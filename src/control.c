@@ -45,8 +45,13 @@ static int wheels_from_params(agv_control_config_t *c, const agv_params_t *p, fl
     return 0;
 }
 
+/* The estimator's configuration (prepared later, with the kinematics and
+ * the tick). The wheel's inertia J_m + I_w as the reference model's. */
 static agv_estimator_config_t estimator_from_params(const agv_params_t *p)
 {
+    const float r = p->wheel_radius_m;
+    const float lever2 = p->half_wheelbase_m * p->half_wheelbase_m +
+                         p->half_track_m * p->half_track_m;
     return (agv_estimator_config_t){
         .variant = (agv_estimator_variant_t)(int)p->est_variant,
         .body_mass_kg = p->body_mass_kg,
@@ -54,10 +59,23 @@ static agv_estimator_config_t estimator_from_params(const agv_params_t *p)
         .rolling_mu = p->rolling_mu,
         .traction_mu = p->traction_mu,
         .gravity_m_s2 = GRAVITY_M_S2,
-        .wheel_radius_m = p->wheel_radius_m,
+        .wheel_radius_m = r,
         .torque_const_nm_a = p->motor_kt_nm_a,
         .viscous_nm_s_rad = p->motor_b_nm_s_rad,
         .sign_speed_rad_s = p->est_sign_speed_rad_s,
+        .static_ratio = p->est_static_ratio,
+        .stribeck_speed_rad_s = p->est_stribeck_speed_rad_s,
+        .wheel_inertia_kg_m2 = p->motor_j_kg_m2 + 0.5f * p->wheel_mass_kg * r * r,
+        .observer_bw_rad_s = p->est_observer_bw_rad_s,
+        .observer_bw_yaw_rad_s = p->est_observer_bw_yaw_rad_s,
+        .adapt = p->est_adapt != 0.0f,
+        /* I_z = I_b + 4 m_w (a^2 + b^2) (docs/model.md, Eq 12); 0 keeps 0 */
+        .yaw_inertia_kg_m2 = p->body_yaw_inertia_kg_m2 > 0.0f
+                                 ? p->body_yaw_inertia_kg_m2 + 4.0f * p->wheel_mass_kg * lever2
+                                 : 0.0f,
+        .accel_min_m_s2 = p->est_accel_min_m_s2,
+        .current_sigma_a = p->est_current_sigma_a,
+        .standstill_mass_rate_kg = p->est_load_rate_kg,
     };
 }
 
@@ -112,7 +130,7 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
         return -EINVAL;
     }
     c.estimator = estimator_from_params(p);
-    if (agv_estimator_config_check(&c.estimator) != 0) {
+    if (agv_estimator_config_prepare(&c.estimator, &c.kin, dt_s) != 0) {
         return -EINVAL;
     }
 
@@ -142,6 +160,7 @@ void agv_control_config_set_dt(agv_control_config_t *cfg, float dt_s)
         (void)agv_encoder_config_prepare(&cfg->encoder[i], dt_s); /* checked when built */
     }
     (void)agv_speed_ff_config_set_dt(&cfg->speed_ff, &cfg->motor, dt_s);
+    (void)agv_estimator_config_set_dt(&cfg->estimator, dt_s);
 }
 
 void agv_control_reset(agv_control_state_t *s)
@@ -506,6 +525,9 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     speed_loops(s, cfg, in, out, w_ref, current_a);
 
     /* Estimator and body wrench. */
-    agv_estimate_torques(&cfg->estimator, out->wheel_rad_s, current_a, &out->torques);
+    const float angle_rad[AGV_WHEEL_COUNT] = {s->encoder[0].angle_rad, s->encoder[1].angle_rad,
+                                              s->encoder[2].angle_rad, s->encoder[3].angle_rad};
+    agv_estimator_step(&s->est, &cfg->estimator, &cfg->kin, cfg->dt_s, out->wheel_rad_s,
+                       current_a, angle_rad, out->pose.theta_rad, &out->torques, &out->payload);
     out->force = agv_body_force(&cfg->kin, out->pose.theta_rad, out->torques.tau_d_nm);
 }

@@ -1,18 +1,35 @@
 /*
- * Torque / friction estimator (paper Eq 4-8) and body wrench (Eq 13-14 as
- * the Jacobian transpose). See agv/estimator.h for the two variants.
+ * Torque / friction estimator (paper Eq 4-8), the traction observer of the
+ * physical variant, and the body wrench (Eq 13-14 as the Jacobian
+ * transpose). See agv/estimator.h and docs/estimator.md.
  */
 #include "agv/estimator.h"
 
 #include <errno.h>
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 #include "agv/inline_util.h"
 
 /* The paper's friction coefficients are well below 1; 2 is a generous cap
  * that still rejects unit mistakes (e.g. a percentage). */
 #define EST_MU_MAX 2.0f
+
+/* Prior uncertainty of the payload estimate (docs/estimator.md, "Payload"):
+ * the moving mass is known to within its prior's 3-fold (a forklift's load
+ * can be several times the empty base), the rolling resistance follows the
+ * mass (rho = mu g M) with another 20 % on mu, the viscous friction to
+ * 30 %, the yaw inertia to its prior's 3-fold. */
+#define EST_MASS_REL_SIGMA 3.0f
+#define EST_MU_REL_SIGMA 0.2f
+#define EST_VISC_REL_SIGMA 0.3f
+#define EST_YAW_REL_SIGMA 3.0f
+
+/* The payload filter skips windows in which a wheel turns, but slower than
+ * this many Stribeck speeds: there the friction's shape is least certain
+ * (the Stribeck curve, the plant's and the model's, differ most). */
+#define EST_SLOW_STRIBECK 3.0f
 
 static bool est_positive_finite(float x)
 {
@@ -41,12 +58,27 @@ int agv_estimator_config_check(const agv_estimator_config_t *c)
     }
     if (c->variant == AGV_EST_PHYSICAL) {
         if (!est_positive_finite(c->torque_const_nm_a) ||
-            !est_positive_finite(c->sign_speed_rad_s)) {
+            !est_positive_finite(c->sign_speed_rad_s) ||
+            !est_positive_finite(c->stribeck_speed_rad_s) ||
+            !est_positive_finite(c->wheel_inertia_kg_m2) ||
+            !est_positive_finite(c->observer_bw_rad_s) ||
+            !est_positive_finite(c->observer_bw_yaw_rad_s)) {
             return -EINVAL;
         }
         if (!(isfinite(c->viscous_nm_s_rad) && c->viscous_nm_s_rad >= 0.0f)) {
             return -EINVAL;
         }
+        if (!(isfinite(c->static_ratio) && c->static_ratio >= 1.0f)) {
+            return -EINVAL;
+        }
+    }
+    /* The payload filter's settings (used by both variants: the paper's
+     * reports the prior). */
+    if (!(isfinite(c->yaw_inertia_kg_m2) && c->yaw_inertia_kg_m2 >= 0.0f) ||
+        !est_positive_finite(c->accel_min_m_s2) ||
+        !(isfinite(c->current_sigma_a) && c->current_sigma_a >= 0.0f) ||
+        !(isfinite(c->standstill_mass_rate_kg) && c->standstill_mass_rate_kg >= 0.0f)) {
+        return -EINVAL;
     }
     return 0;
 }
@@ -54,6 +86,104 @@ int agv_estimator_config_check(const agv_estimator_config_t *c)
 float agv_estimator_wheel_normal_load_n(const agv_estimator_config_t *c)
 {
     return (c->body_mass_kg + 4.0f * c->wheel_mass_kg) * c->gravity_m_s2 * 0.25f;
+}
+
+/* The observer of one mode (docs/estimator.md, "Observer"): the wheel
+ * model J W' = u - d with the traction d as a ramp (d' = rate, rate' = 0),
+ * measured W; predictor form, all three poles at p = e^{-w dt}. With
+ * q = 1 - p the gains are l1 = 3 q, l2 = -J q^2 (6 - q) / (2 dt),
+ * l3 = -J q^3 / dt^2 (pole placement, closed form). */
+static void est_mode_gains(float bw_rad_s, float j_kg_m2, float dt_s, float g[3])
+{
+    const float q = -expm1f(-bw_rad_s * dt_s);
+    g[0] = 3.0f * q;
+    g[1] = -j_kg_m2 * q * q * (6.0f - q) / (2.0f * dt_s);
+    g[2] = -j_kg_m2 * q * q * q / (dt_s * dt_s);
+}
+
+static float est_mode_bw(const agv_estimator_config_t *c, int m)
+{
+    return m == 2 ? c->observer_bw_yaw_rad_s : c->observer_bw_rad_s;
+}
+
+/* The payload filter's configuration from the prior (docs/estimator.md,
+ * "Payload"). */
+static int est_payload_prepare(agv_estimator_config_t *c, const agv_kinematics_t *kin)
+{
+    const float m0 = c->body_mass_kg + 4.0f * c->wheel_mass_kg;
+    const float a = fabsf(kin->rotation_coeff_m);
+    agv_payload_config_t *pl = &c->payload;
+    pl->prior[AGV_PL_MASS] = m0;
+    pl->prior[AGV_PL_ROLL] = c->rolling_mu * c->gravity_m_s2 * m0;
+    pl->prior[AGV_PL_VISC] = c->viscous_nm_s_rad;
+    /* Without a configured I_z: the mass at gyration radius (a + b) / sqrt(3). */
+    pl->prior[AGV_PL_YAW] = c->yaw_inertia_kg_m2 > 0.0f ? c->yaw_inertia_kg_m2
+                                                        : m0 * a * a / 3.0f;
+    pl->prior_sigma[AGV_PL_MASS] = EST_MASS_REL_SIGMA * m0;
+    /* rho = mu g M: its variance from M's and from mu's. */
+    const float sr_m = EST_MASS_REL_SIGMA;
+    const float sr_rho = sqrtf(sr_m * sr_m + EST_MU_REL_SIGMA * EST_MU_REL_SIGMA);
+    pl->prior_sigma[AGV_PL_ROLL] = sr_rho * pl->prior[AGV_PL_ROLL];
+    pl->prior_mass_roll_corr = sr_m / sr_rho;
+    pl->prior_sigma[AGV_PL_VISC] = EST_VISC_REL_SIGMA * c->viscous_nm_s_rad;
+    pl->prior_sigma[AGV_PL_YAW] = EST_YAW_REL_SIGMA * pl->prior[AGV_PL_YAW];
+    pl->wheel_inertia_kg_m2 = c->wheel_inertia_kg_m2;
+    pl->wheel_radius_m = c->wheel_radius_m;
+    pl->adapt = c->adapt && c->variant == AGV_EST_PHYSICAL;
+    return agv_payload_config_init(pl, kin, c->accel_min_m_s2, c->current_sigma_a,
+                                   c->torque_const_nm_a, c->standstill_mass_rate_kg);
+}
+
+int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
+{
+    if (c == NULL || !est_positive_finite(dt_s)) {
+        return -EINVAL;
+    }
+    if (c->variant == AGV_EST_PHYSICAL) {
+        for (int m = 0; m < AGV_EST_MODES; m++) {
+            est_mode_gains(est_mode_bw(c, m), c->wheel_inertia_kg_m2, dt_s, c->gain[m]);
+        }
+    }
+    c->step_per_inertia = dt_s / c->wheel_inertia_kg_m2;
+    c->inv_radius_m = 1.0f / c->wheel_radius_m;
+    c->prepared_dt_s = dt_s;
+    return 0;
+}
+
+int agv_estimator_config_prepare(agv_estimator_config_t *c, const agv_kinematics_t *kin,
+                                 float dt_s)
+{
+    if (agv_estimator_config_check(c) != 0 || kin == NULL || !est_positive_finite(dt_s)) {
+        return -EINVAL;
+    }
+    /* Modal basis: A's columns (orthogonal for every rectangular layout,
+     * agv_kin_init) and the slip direction, each normalised. */
+    for (int m = 0; m < AGV_EST_MODES; m++) {
+        float nn = 0.0f;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            const float v = m < 3 ? kin->a_rows[i][m] : kin->slip_dir[i];
+            nn += v * v;
+        }
+        if (!(nn > 0.0f)) {
+            return -EINVAL;
+        }
+        const float inv = 1.0f / sqrtf(nn);
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            c->modal[m][i] = (m < 3 ? kin->a_rows[i][m] : kin->slip_dir[i]) * inv;
+        }
+    }
+    /* The roller passes force only along its axis (1, h_i) in the body
+     * frame, and the floor limits that force to mu N: the traction (its
+     * forward component) is at most mu N / |(1, h_i)|. */
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        const float hx = kin->a_rows[i][0];
+        const float hy = kin->a_rows[i][1];
+        c->grip_per_n[i] = c->wheel_radius_m / sqrtf(hx * hx + hy * hy);
+    }
+    if (est_payload_prepare(c, kin) != 0) {
+        return -EINVAL;
+    }
+    return agv_estimator_config_set_dt(c, dt_s);
 }
 
 /* sgn() of Eq 8 with sgn(0) = 0. */
@@ -68,20 +198,25 @@ static float est_sgn(float x)
     return 0.0f;
 }
 
-/* Beyond this |x|, float tanh(x) is exactly +-1: 1 - tanh(9.1) =
- * 2 / (e^18.2 + 1) = 2.5e-8, below half the float spacing under 1
- * (2^-25 = 2.98e-8), so tanhf rounds to 1 there; from 9.0109 on this holds
- * for the exact value. */
-#define EST_TANH_ONE_X 9.1f
-
-/* tanhf(x), the same value, without the library call where it is +-1
- * (any wheel faster than 9.1 w_s, i.e. nearly every moving wheel). */
-static float est_smooth_sign(float x)
+/* The friction at the configured (prior) levels. */
+static agv_friction_t est_prior_friction(const agv_estimator_config_t *c)
 {
-    if (fabsf(x) >= EST_TANH_ONE_X) {
-        return x > 0.0f ? 1.0f : -1.0f;
+    agv_friction_t f;
+    const float f_c = c->rolling_mu * agv_estimator_wheel_normal_load_n(c) * c->wheel_radius_m;
+    if (agv_friction_init(&f, c->viscous_nm_s_rad, f_c, c->static_ratio,
+                          c->stribeck_speed_rad_s, c->sign_speed_rad_s) != 0) {
+        memset(&f, 0, sizeof f); /* unreachable for a checked config */
     }
-    return tanhf(x);
+    return f;
+}
+
+static void est_zero_wheel(agv_wheel_torques_t *out, unsigned i)
+{
+    out->tau_c_nm[i] = 0.0f;
+    out->tau_f_nm[i] = 0.0f;
+    out->tau_d_nm[i] = 0.0f;
+    out->traction_n[i] = 0.0f;
+    out->traction_margin[i] = 1.0f;
 }
 
 void agv_estimate_torques(const agv_estimator_config_t *c,
@@ -95,13 +230,13 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
     const bool paper = (c->variant == AGV_EST_PAPER);
     const float r = c->wheel_radius_m;
     const float normal_n = agv_estimator_wheel_normal_load_n(c);
-    /* Eq 7 as printed loads every wheel with the whole weight; the physical
-     * variant uses the per-wheel share. */
-    const float f_s_n = paper ? c->rolling_mu * (c->body_mass_kg + 4.0f * c->wheel_mass_kg) *
-                                    c->gravity_m_s2
-                              : c->rolling_mu * normal_n;
-    /* Largest torque the contact can pass before the wheel spins. */
-    const float grip_nm = c->traction_mu * normal_n * r;
+    /* Eq 7 as printed loads every wheel with the whole weight. */
+    const float f_s_n = c->rolling_mu * (c->body_mass_kg + 4.0f * c->wheel_mass_kg) *
+                        c->gravity_m_s2;
+    /* Largest torque the contact can pass before the wheel spins: the
+     * paper variant's mu N r; the physical one's through the roller axis. */
+    const float grip_paper_nm = c->traction_mu * normal_n * r;
+    const agv_friction_t fr = paper ? (agv_friction_t){0} : est_prior_friction(c);
 
     unsigned overdrive = 0u;
     for (unsigned i = 0u; i < AGV_WHEEL_COUNT; ++i) {
@@ -114,32 +249,166 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
             /* A faulted sensor must not spread NaN into the body wrench:
              * this wheel contributes nothing and is not flagged (fault
              * detection belongs to the sensor layer). */
-            out->tau_c_nm[i] = 0.0f;
-            out->tau_f_nm[i] = 0.0f;
-            out->tau_d_nm[i] = 0.0f;
-            out->traction_margin[i] = 1.0f;
+            est_zero_wheel(out, i);
             continue;
         }
         float tau_c;
-        float f_n;
+        float tau_f;
+        float tau_m; /* the torque the margin compares with the grip */
+        float grip_nm;
         if (paper) {
             tau_c = c->wheel_mass_kg * w * r;  /* Eq 5 as printed [kg m/s] */
-            f_n = f_s_n * est_sgn(w);          /* Eq 8 */
+            tau_f = f_s_n * est_sgn(w) * r;    /* Eq 8, Eq 6 */
+            tau_m = tau_c;
+            grip_nm = grip_paper_nm;
         } else {
-            tau_c = c->torque_const_nm_a * current_a[i] - c->viscous_nm_s_rad * w;
-            f_n = f_s_n * est_smooth_sign(w / c->sign_speed_rad_s); /* no chatter at W = 0 */
+            tau_c = c->torque_const_nm_a * current_a[i];
+            tau_f = agv_friction_eval(&fr, w, tau_c).torque_nm;
+            tau_m = tau_c - tau_f;
+            grip_nm = c->traction_mu * normal_n * c->grip_per_n[i];
         }
-        const float tau_f = f_n * r;           /* Eq 6 */
         out->tau_c_nm[i] = tau_c;
         out->tau_f_nm[i] = tau_f;
         out->tau_d_nm[i] = tau_c - tau_f;      /* Eq 4 */
-        const float margin = 1.0f - fabsf(tau_c) / grip_nm;
+        out->traction_n[i] = (tau_c - tau_f) / r;
+        const float margin = 1.0f - fabsf(tau_m) / grip_nm;
         out->traction_margin[i] = margin;
         if (margin < 0.0f) {
             overdrive |= 1u << i;
         }
     }
     out->overdrive_mask = (uint8_t)overdrive;
+}
+
+/* Friction levels and grip from the payload estimate (kept in the state:
+ * it changes once per window). */
+static void est_apply_payload(agv_estimator_state_t *s, const agv_estimator_config_t *c)
+{
+    const agv_payload_estimate_t e = agv_payload_estimate(&s->payload, &c->payload);
+    s->estimate = e;
+    if (agv_friction_init(&s->friction, e.viscous_nm_s_rad,
+                          0.25f * e.rolling_force_n * c->wheel_radius_m, c->static_ratio,
+                          c->stribeck_speed_rad_s, c->sign_speed_rad_s) != 0) {
+        s->friction = est_prior_friction(c);
+    }
+    const float grip_n = c->traction_mu * 0.25f * e.mass_kg * c->gravity_m_s2;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        s->inv_grip_nm[i] = 1.0f / (grip_n * c->grip_per_n[i]);
+    }
+}
+
+void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
+                        const agv_kinematics_t *kin, float dt_s,
+                        const float wheel_rad_s[AGV_WHEEL_COUNT],
+                        const float current_a[AGV_WHEEL_COUNT],
+                        const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                        agv_wheel_torques_t *out, agv_payload_estimate_t *payload)
+{
+    if (c->variant != AGV_EST_PHYSICAL) {
+        agv_estimate_torques(c, wheel_rad_s, current_a, out);
+        *payload = agv_payload_estimate(&s->payload, &c->payload);
+        return;
+    }
+    if (!s->ready) {
+        agv_payload_reset(&s->payload, &c->payload);
+        est_apply_payload(s, c);
+        s->ready = true;
+    }
+    float gain_tmp[AGV_EST_MODES][3];
+    const float (*gain)[3] = c->gain;
+    float h_j = c->step_per_inertia;
+    if (dt_s != c->prepared_dt_s) {
+        /* A tick the gains were not derived for: derive them (slow path). */
+        for (int m = 0; m < AGV_EST_MODES; m++) {
+            est_mode_gains(est_mode_bw(c, m), c->wheel_inertia_kg_m2, dt_s, gain_tmp[m]);
+        }
+        gain = (const float (*)[3])gain_tmp;
+        h_j = dt_s / c->wheel_inertia_kg_m2;
+    }
+
+    /* Per wheel: the motor torque, the friction, and what is left for the
+     * wheel's acceleration and the floor. A faulted wheel is "as predicted"
+     * (no innovation): its drive is the last traction, its speed the
+     * observer's. */
+    float drive[AGV_WHEEL_COUNT];
+    float w_meas[AGV_WHEEL_COUNT];
+    float y_pl[AGV_WHEEL_COUNT];
+    float shape[AGV_WHEEL_COUNT];
+    float w_mov[AGV_WHEEL_COUNT];
+    unsigned faulted = 0u;
+    bool any_moving = false;
+    bool usable = true;
+    const float w_slow = EST_SLOW_STRIBECK * c->stribeck_speed_rad_s;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        const float w = wheel_rad_s[i];
+        if (agv_finite_probe(w) + agv_finite_probe(current_a[i]) != 0.0f) {
+            float w_pred = 0.0f;
+            float d_prev = 0.0f;
+            for (int m = 0; m < AGV_EST_MODES; m++) {
+                w_pred += c->modal[m][i] * s->w_hat[m];
+                d_prev += c->modal[m][i] * s->d_hat[m];
+            }
+            drive[i] = d_prev;
+            w_meas[i] = w_pred;
+            y_pl[i] = 0.0f;
+            shape[i] = 0.0f;
+            w_mov[i] = 0.0f;
+            faulted |= 1u << i;
+            usable = false; /* the payload window is lost */
+            continue;
+        }
+        const float u = c->torque_const_nm_a * current_a[i];
+        const agv_friction_out_t f = agv_friction_eval(&s->friction, w, u);
+        drive[i] = u - f.torque_nm;
+        w_meas[i] = w;
+        out->tau_c_nm[i] = u;
+        out->tau_f_nm[i] = f.torque_nm;
+        y_pl[i] = f.at_rest ? drive[i] : u;
+        shape[i] = f.coulomb_shape;
+        w_mov[i] = f.at_rest ? 0.0f : w;
+        any_moving = any_moving || !f.at_rest;
+        usable = usable && (f.at_rest || fabsf(w) >= w_slow);
+    }
+
+    /* The observer, one mode at a time. */
+    const float h2_2j = 0.5f * dt_s * h_j;
+    for (int m = 0; m < AGV_EST_MODES; m++) {
+        const float *t = c->modal[m];
+        const float um = t[0] * drive[0] + t[1] * drive[1] + t[2] * drive[2] + t[3] * drive[3];
+        const float wm = t[0] * w_meas[0] + t[1] * w_meas[1] + t[2] * w_meas[2] +
+                         t[3] * w_meas[3];
+        const float e = wm - s->w_hat[m];
+        const float d = s->d_hat[m];
+        const float rt = s->r_hat[m];
+        s->w_hat[m] += h_j * (um - d) - h2_2j * rt + gain[m][0] * e;
+        s->d_hat[m] = d + dt_s * rt + gain[m][1] * e;
+        s->r_hat[m] = rt + gain[m][2] * e;
+    }
+
+    /* Back to the wheels: traction torque, force and margin. */
+    unsigned overdrive = 0u;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        if ((faulted >> i) & 1u) {
+            est_zero_wheel(out, i);
+            continue;
+        }
+        const float d = c->modal[0][i] * s->d_hat[0] + c->modal[1][i] * s->d_hat[1] +
+                        c->modal[2][i] * s->d_hat[2] + c->modal[3][i] * s->d_hat[3];
+        out->tau_d_nm[i] = d;
+        out->traction_n[i] = d * c->inv_radius_m;
+        const float margin = 1.0f - fabsf(d) * s->inv_grip_nm[i];
+        out->traction_margin[i] = margin;
+        if (margin < 0.0f) {
+            overdrive |= 1u << i;
+        }
+    }
+    out->overdrive_mask = (uint8_t)overdrive;
+
+    if (agv_payload_tick(&s->payload, &c->payload, kin, dt_s, y_pl, shape, w_mov,
+                         wheel_angle_rad, theta_rad, any_moving, usable)) {
+        est_apply_payload(s, c);
+    }
+    *payload = s->estimate;
 }
 
 agv_body_force_t agv_body_force(const agv_kinematics_t *kin, float theta_rad,

@@ -12,7 +12,8 @@
  *          -> acceleration, deceleration and jerk limits -> wheel references
  *                                                    [reference, kinematics]
  *   references -> PID + feed-forward -> voltages     [speed_pid, motor_model]
- *   W, currents -> torques, body forces, margins     [estimator]
+ *   W, currents -> traction torques (observer), body forces, margins,
+ *          payload                                   [estimator, friction, payload]
  */
 #ifndef AGV_CONTROL_H
 #define AGV_CONTROL_H
@@ -88,6 +89,7 @@ typedef struct {
     bool target_valid;
     float ref_w[AGV_WHEEL_COUNT];          /* wheel reference of ref_y [rad/s] */
     agv_odometry_t odom;
+    agv_estimator_state_t est;             /* traction observer, payload estimate */
     bool enabled;                          /* outputs were enabled last tick */
 } agv_control_state_t;
 
@@ -113,6 +115,7 @@ typedef struct {
     agv_pose_t pose;
     agv_wheel_torques_t torques;
     agv_body_force_t force;                /* world frame */
+    agv_payload_estimate_t payload;        /* moving mass, yaw inertia, friction levels */
     float slip_residual_rad_s;
     uint8_t limited_by;                    /* AGV_LIMIT_* */
 } agv_control_output_t;

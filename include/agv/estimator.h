@@ -5,13 +5,17 @@
  * tau_f = f r,  f = f_s sgn(W)     (Eq 6, 8)
  * F = (1/r) J(theta)^T tau_d       (Eq 13-14 read as the Jacobian transpose)
  *
- * Two variants of tau_c and f_s:
- *  - AGV_EST_PAPER: exactly as printed: tau_c = m_w W r (Eq 5, which is a
- *    momentum-like quantity in kg m/s, not a torque), f_s = mu (m_b + 4 m_w) g
- *    (Eq 7, the whole weight on every wheel), hard sgn().
- *  - AGV_EST_PHYSICAL: tau_c = Kt i (measured current) minus the motor's
- *    viscous loss b W, f_s = mu (m_b + 4 m_w) g / 4 (per-wheel normal load),
- *    smooth sign tanh(W / w_s) near zero speed.
+ * Two variants:
+ *  - AGV_EST_PAPER: exactly as printed, stateless: tau_c = m_w W r (Eq 5,
+ *    a momentum-like quantity in kg m/s, not a torque), f_s = mu (m_b +
+ *    4 m_w) g (Eq 7, the whole weight on every wheel), hard sgn().
+ *  - AGV_EST_PHYSICAL: the traction torque each wheel passes to the floor
+ *    (docs/estimator.md): tau_c = Kt i from the measured current, tau_f the
+ *    friction with stiction (agv/friction.h), and tau_d = tau_c - tau_f -
+ *    J dW/dt, the wheel and rotor inertia taken out, through a designed
+ *    observer (a disturbance observer per mode of the base, bandwidth a
+ *    parameter). The friction levels and the normal load come from the
+ *    online payload estimate (agv/payload.h).
  */
 #ifndef AGV_ESTIMATOR_H
 #define AGV_ESTIMATOR_H
@@ -19,12 +23,17 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "agv/friction.h"
 #include "agv/kinematics.h"
+#include "agv/payload.h"
 
 typedef enum {
     AGV_EST_PAPER = 0,
     AGV_EST_PHYSICAL = 1
 } agv_estimator_variant_t;
+
+/* Modes of the base: body x, body y, yaw, and the internal (null) mode. */
+#define AGV_EST_MODES 4
 
 typedef struct {
     agv_estimator_variant_t variant;
@@ -34,16 +43,48 @@ typedef struct {
     float traction_mu;           /* grip coefficient for the traction margin */
     float gravity_m_s2;          /* g */
     float wheel_radius_m;        /* r */
-    float torque_const_nm_a;     /* Kt at the wheel shaft (physical variant) */
-    float viscous_nm_s_rad;      /* b to subtract (physical variant; 0 = keep) */
-    float sign_speed_rad_s;      /* w_s of the smooth sign (physical variant) */
+    /* physical variant */
+    float torque_const_nm_a;     /* Kt at the wheel shaft */
+    float viscous_nm_s_rad;      /* b (prior of the payload estimate) */
+    float sign_speed_rad_s;      /* w_rest: a wheel slower than this is at rest */
+    float static_ratio;          /* break-away / Coulomb level of the rolling friction */
+    float stribeck_speed_rad_s;  /* W_s of the Stribeck drop */
+    float wheel_inertia_kg_m2;   /* J = J_m + I_w */
+    float observer_bw_rad_s;     /* bandwidth of the x, y and internal modes */
+    float observer_bw_yaw_rad_s; /* bandwidth of the yaw mode */
+    bool adapt;                  /* estimate the payload and friction online */
+    float yaw_inertia_kg_m2;     /* prior I_z of the base (0: from the mass and lever) */
+    float accel_min_m_s2;        /* payload: excitation threshold */
+    float current_sigma_a;       /* payload: current noise the rows assume */
+    float standstill_mass_rate_kg; /* payload: 1-sigma load change per s of standstill */
+    /* derived by agv_estimator_config_prepare() */
+    agv_payload_config_t payload;
+    float modal[AGV_EST_MODES][AGV_WHEEL_COUNT]; /* orthonormal rows: d_m = modal d */
+    float grip_per_n[AGV_WHEEL_COUNT]; /* r / |(1, h_i)|: grip torque per N of load and mu */
+    float prepared_dt_s;         /* tick the gains are for; 0 = none */
+    float gain[AGV_EST_MODES][3];/* observer gains l1, l2, l3 of each mode */
+    float step_per_inertia;      /* dt / J for prepared_dt_s */
+    float inv_radius_m;          /* 1 / r */
 } agv_estimator_config_t;
+
+/* The physical variant's state. All zero is a valid start (agv_control_reset). */
+typedef struct {
+    float w_hat[AGV_EST_MODES];  /* modal wheel speed [rad/s] */
+    float d_hat[AGV_EST_MODES];  /* modal traction torque [N m] */
+    float r_hat[AGV_EST_MODES];  /* its rate [N m/s] */
+    agv_friction_t friction;     /* the levels of the payload estimate */
+    float inv_grip_nm[AGV_WHEEL_COUNT]; /* 1 / grip torque of the estimated load */
+    agv_payload_state_t payload;
+    agv_payload_estimate_t estimate; /* the payload estimate's last value */
+    bool ready;                  /* friction and grip set from the payload estimate */
+} agv_estimator_state_t;
 
 typedef struct {
     float tau_c_nm[AGV_WHEEL_COUNT];   /* "current" torque (Eq 5 or Kt i) */
-    float tau_f_nm[AGV_WHEEL_COUNT];   /* friction torque (Eq 6) */
-    float tau_d_nm[AGV_WHEEL_COUNT];   /* developed torque (Eq 4) */
-    float traction_margin[AGV_WHEEL_COUNT]; /* 1 - |tau_c| / (mu_t N r); < 0 over-driven */
+    float tau_f_nm[AGV_WHEEL_COUNT];   /* friction torque (Eq 6 or the model with stiction) */
+    float tau_d_nm[AGV_WHEEL_COUNT];   /* developed (Eq 4) or traction torque */
+    float traction_n[AGV_WHEEL_COUNT]; /* tau_d / r: force at the contact, W sign [N] */
+    float traction_margin[AGV_WHEEL_COUNT]; /* 1 - |tau| / grip; < 0 over-driven */
     uint8_t overdrive_mask;            /* bit i set: wheel i+1 over-driven */
 } agv_wheel_torques_t;
 
@@ -56,25 +97,57 @@ typedef struct {
 
 /* Returns 0 or -EINVAL. Requires positive finite masses, g and r,
  * rolling_mu in [0, 2], traction_mu in (0, 2]; for the physical variant
- * also Kt > 0, b >= 0 and w_s > 0 (all finite). */
+ * also Kt > 0, b >= 0, w_s > 0, static ratio >= 1, W_s > 0, J > 0,
+ * bandwidths > 0, I_z >= 0, accel_min > 0, current sigma and standstill
+ * rate >= 0 (all finite). */
 int agv_estimator_config_check(const agv_estimator_config_t *c);
 
-/* Per-wheel normal load N = (m_b + 4 m_w) g / 4 [N] (centred load). */
+/* Checks, then derives the modal basis from kin, the observer gains for
+ * dt_s and the payload prior and noises (agv_payload_config_init()).
+ * Returns 0 or -EINVAL. */
+int agv_estimator_config_prepare(agv_estimator_config_t *c, const agv_kinematics_t *kin,
+                                 float dt_s);
+
+/* Moves the observer gains to a prepared config's new tick (the payload
+ * filter counts time and needs nothing). 0 or -EINVAL. */
+int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s);
+
+/* Per-wheel normal load N = (m_b + 4 m_w) g / 4 [N] (centred load, the
+ * configured masses). */
 float agv_estimator_wheel_normal_load_n(const agv_estimator_config_t *c);
 
 /*
- * Per-wheel torques for a checked config. current_a is not used by the
- * paper variant (may be NULL). A wheel whose speed (or, physical variant,
- * current) is not finite, or all wheels when the physical variant gets
- * current_a == NULL, is reported as tau_c = tau_f = tau_d = 0, margin 1 and
- * not over-driven, so that no NaN reaches the body wrench; detecting the
- * sensor fault is the caller's job. In the paper variant the margin uses
- * Eq 5's tau_c, which is not a torque, so it is only indicative.
+ * The stateless per-wheel evaluation. Paper variant: Eq 4-8 as printed
+ * (current_a unused, may be NULL). Physical variant: tau_c = Kt i, tau_f
+ * the friction at the configured levels, tau_d = tau_c - tau_f (no
+ * inertia, no observer: agv_estimator_step() adds both). A wheel whose
+ * speed (or, physical variant, current) is not finite, or all wheels when
+ * the physical variant gets current_a == NULL, is reported as zero torques,
+ * margin 1 and not over-driven, so that no NaN reaches the body wrench;
+ * detecting the sensor fault is the caller's job. In the paper variant the
+ * margin uses Eq 5's tau_c, which is not a torque, so it is only indicative.
  */
 void agv_estimate_torques(const agv_estimator_config_t *c,
                           const float wheel_rad_s[AGV_WHEEL_COUNT],
                           const float current_a[AGV_WHEEL_COUNT],
                           agv_wheel_torques_t *out);
+
+/*
+ * One tick of the estimator. Paper variant: agv_estimate_torques(), and the
+ * payload estimate is the configured prior. Physical variant: friction,
+ * the modal disturbance observer, the traction force and its margin to the
+ * grip of the estimated load, and the payload estimate (updated once per
+ * window). wheel_angle_rad are the encoders' angles (agv_encoder_state_t),
+ * theta the odometry heading. A
+ * non-finite speed or current of a wheel makes that wheel report zero (as
+ * above) and leaves the observer's state finite.
+ */
+void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
+                        const agv_kinematics_t *kin, float dt_s,
+                        const float wheel_rad_s[AGV_WHEEL_COUNT],
+                        const float current_a[AGV_WHEEL_COUNT],
+                        const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                        agv_wheel_torques_t *out, agv_payload_estimate_t *payload);
 
 /* F = (1/r) J(theta)^T tau, J = A R(theta): world-frame wrench whose power
  * F . q equals sum(tau_i W_i). Non-finite inputs propagate. */

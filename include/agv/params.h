@@ -53,6 +53,7 @@
     X(0x0106, rolling_mu,          F32, "1",       0.0f,  1.0f,    0.05f,   0.05f,   AGV_PF_LIVE, "rolling-resistance coefficient mu (Eq 7)") \
     X(0x0107, traction_mu,         F32, "1",       0.01f, 2.0f,    0.5f,    0.5f,    AGV_PF_LIVE, "grip coefficient for the traction margin") \
     X(0x0108, wheel_polarity_mask, U32, "bits",    0.0f,  15.0f,   0.0f,    0.0f,    AGV_PF_NONE, "bit i: wheel i+1 motor and encoder wired reversed") \
+    X(0x010A, body_yaw_inertia_kg_m2, F32, "kg m^2", 0.0f, 10000.0f, 9.417f, 9.417f, AGV_PF_LIVE, "yaw inertia of the body about its centre I_b (the payload estimate's prior; 0 = from mass and lever)") \
     /* controller's motor model, at the wheel shaft (gearbox included) */                    \
     X(0x0201, motor_r_ohm,         F32, "ohm",     1e-3f, 100.0f,  AGV_DS_R_OHM, 1.0f, AGV_PF_NONE, "armature resistance R") \
     X(0x0202, motor_l_h,           F32, "H",       1e-6f, 10.0f,   0.5e-3f, 0.5f,    AGV_PF_NONE, "armature inductance L") \
@@ -100,9 +101,17 @@
     X(0x0512, cmd_smoothing,       BOOL, "bool",   0.0f,  1.0f,    1.0f,    0.0f,    AGV_PF_LIVE, "interpolate command samples over the measured command period") \
     /* estimator */                                                                          \
     X(0x0601, est_variant,         ENUM, "enum",   0.0f,  1.0f,    1.0f,    0.0f,    AGV_PF_LIVE, "0 paper Eq 4-8 as printed, 1 physical") \
-    X(0x0602, est_sign_speed_rad_s, F32, "rad/s",  1e-4f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "smooth-sign speed scale (physical)") \
+    X(0x0602, est_sign_speed_rad_s, F32, "rad/s",  1e-4f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "physical: a wheel slower than this is at rest (held by static friction)") \
     X(0x0603, slip_warn_rad_s,     F32, "rad/s",   0.0f,  100.0f,  0.5f,    0.5f,    AGV_PF_LIVE, "FK residual above which SLIP is warned") \
     X(0x0604, tracking_fault_rad_s, F32, "rad/s",  0.0f,  100.0f,  2.0f,    0.0f,    AGV_PF_LIVE, "wheel off its reference by more than this for 0.5 s: FAULT (0 = off)") \
+    X(0x0605, est_observer_bw_rad_s, F32, "rad/s", 0.1f, 500.0f,  15.0f,   15.0f,   AGV_PF_LIVE, "physical: traction observer bandwidth of the x, y and internal modes") \
+    X(0x0606, est_observer_bw_yaw_rad_s, F32, "rad/s", 0.1f, 500.0f, 2.0f,  2.0f,    AGV_PF_LIVE, "physical: traction observer bandwidth of the yaw mode") \
+    X(0x0607, est_static_ratio,    F32, "1",       1.0f,  10.0f,   1.5f,    1.5f,    AGV_PF_LIVE, "physical: break-away / Coulomb level of the rolling friction (stiction)") \
+    X(0x0608, est_stribeck_speed_rad_s, F32, "rad/s", 1e-3f, 100.0f, 0.5f,  0.5f,    AGV_PF_LIVE, "physical: Stribeck speed of the friction's drop from break-away to Coulomb") \
+    X(0x0609, est_adapt,           BOOL, "bool",   0.0f,  1.0f,    1.0f,    0.0f,    AGV_PF_LIVE, "physical: estimate the payload (mass, yaw inertia) and the friction levels online") \
+    X(0x060A, est_accel_min_m_s2,  F32, "m/s^2",   1e-3f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "payload: body acceleration below which the mass is not updated") \
+    X(0x060B, est_current_sigma_a, F32, "A",       0.0f,  100.0f,  0.05f,   0.05f,   AGV_PF_LIVE, "payload: current-measurement noise (1-sigma) the estimate assumes") \
+    X(0x060C, est_load_rate_kg,    F32, "kg",      0.0f,  10000.0f, 500.0f, 500.0f,  AGV_PF_LIVE, "payload: load change (1-sigma) the estimate allows per second of standstill") \
     /* command interface and watchdog */                                                     \
     X(0x0701, node_id,             U32, "1",       0.0f,  7.0f,    1.0f,    1.0f,    AGV_PF_NONE, "CAN node id") \
     X(0x0702, can_bitrate_kbps,    ENUM, "kbit/s", 125.0f, 1000.0f, 500.0f, 500.0f,  AGV_PF_NONE, "125, 250, 500 or 1000 (applies after save and reboot)") \

@@ -790,11 +790,12 @@ static void test_polarity_mask(void **state)
     assert_near(r->out.twist_meas.vx_m_s, 0.3, 0.002);
     /* The estimator sees currents in kinematic terms. Free-running at
      * constant speed the motor current only covers the viscous loss, so the
-     * physical tau_c = Kt i - b W is 0 on every wheel; a reversed wheel
-     * whose current sign were not folded would read -2 b W = -+1.29 N m.
-     * 0.05 N m: current ripple of the quantised loop. */
+     * physical tau_c = Kt i equals b W on every wheel, with the sign of W;
+     * a reversed wheel whose current sign were not folded would read -b W,
+     * 1.29 N m off. 0.05 N m: current ripple of the quantised loop. */
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        assert_near(r->out.torques.tau_c_nm[k], 0.0, 0.05);
+        assert_near(r->out.torques.tau_c_nm[k], r->p.motor_b_nm_s_rad * r->out.wheel_rad_s[k],
+                    0.05);
     }
 }
 

@@ -31,11 +31,17 @@ static agv_estimator_config_t paper_cfg(void)
         .torque_const_nm_a = 0.0f, /* unused by the paper variant */
         .viscous_nm_s_rad = 0.0f,
         .sign_speed_rad_s = 0.0f,
+        /* the payload filter's settings: both variants (the paper's reports
+         * the prior) */
+        .accel_min_m_s2 = 0.05f,
+        .current_sigma_a = 0.05f,
+        .standstill_mass_rate_kg = 500.0f,
     };
     return c;
 }
 
-/* Datasheet-consistent motor at the wheel shaft (docs/model.md, Table 1). */
+/* Datasheet-consistent motor at the wheel shaft (docs/model.md, Table 1),
+ * the default preset's friction with stiction and observer. */
 static agv_estimator_config_t physical_cfg(void)
 {
     agv_estimator_config_t c = paper_cfg();
@@ -43,6 +49,29 @@ static agv_estimator_config_t physical_cfg(void)
     c.torque_const_nm_a = 1.27599f;
     c.viscous_nm_s_rad = 0.163763f;
     c.sign_speed_rad_s = 0.05f;
+    c.static_ratio = 1.5f;
+    c.stribeck_speed_rad_s = 0.5f;
+    c.wheel_inertia_kg_m2 = 0.0634064f;
+    c.observer_bw_rad_s = 15.0f;
+    c.observer_bw_yaw_rad_s = 2.0f;
+    c.adapt = true;
+    c.yaw_inertia_kg_m2 = 0.0f;
+    c.accel_min_m_s2 = 0.05f;
+    c.current_sigma_a = 0.05f;
+    c.standstill_mass_rate_kg = 500.0f;
+    return c;
+}
+
+/* The physical config prepared for the paper layout (the grip per wheel
+ * comes from the roller axes). */
+static agv_estimator_config_t physical_prepared(void)
+{
+    agv_kin_geometry_t g;
+    agv_kinematics_t kin;
+    agv_kin_geometry_paper(&g, 0.0762f, 0.30f, 0.25f);
+    assert_int_equal(agv_kin_init(&kin, &g), 0);
+    agv_estimator_config_t c = physical_cfg();
+    assert_int_equal(agv_estimator_config_prepare(&c, &kin, 0.001f), 0);
     return c;
 }
 
@@ -97,7 +126,31 @@ static void test_config_check(void **st)
         c = physical_cfg();
         c.sign_speed_rad_s = v;
         assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
+        c = physical_cfg();
+        c.stribeck_speed_rad_s = v;
+        assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
+        c = physical_cfg();
+        c.wheel_inertia_kg_m2 = v;
+        assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
+        c = physical_cfg();
+        c.observer_bw_rad_s = v;
+        assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
+        c = physical_cfg();
+        c.observer_bw_yaw_rad_s = v;
+        assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
+        c = physical_cfg();
+        c.accel_min_m_s2 = v;
+        assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
     }
+    c = physical_cfg();
+    c.static_ratio = 0.99f; /* break-away below Coulomb: not a friction */
+    assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
+    c = physical_cfg();
+    c.current_sigma_a = -0.01f;
+    assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
+    c = physical_cfg();
+    c.yaw_inertia_kg_m2 = -1.0f;
+    assert_int_equal(agv_estimator_config_check(&c), -EINVAL);
     c = paper_cfg();
     c.rolling_mu = 0.0f; /* no friction term: allowed */
     assert_int_equal(agv_estimator_config_check(&c), 0);
@@ -162,7 +215,7 @@ static void test_paper_variant(void **st)
 
     /* sgn(0) = 0: a wheel at rest gets no friction, as printed; any non-zero
      * speed, however tiny, gets the full f_s (the chatter the physical
-     * variant's smooth sign avoids). */
+     * variant's static friction avoids). */
     const float w2[AGV_WHEEL_COUNT] = {0.0f, 1e-6f, -1e-6f, -0.0f};
     agv_estimate_torques(&c, w2, NULL, &t);
     assert_true(t.tau_f_nm[0] == 0.0f && t.tau_d_nm[0] == 0.0f);
@@ -174,86 +227,64 @@ static void test_paper_variant(void **st)
 static void test_physical_variant(void **st)
 {
     (void)st;
-    const agv_estimator_config_t c = physical_cfg();
+    const agv_estimator_config_t c = physical_prepared();
     const float w[AGV_WHEEL_COUNT] = {1.0f, -2.0f, 0.0f, 0.01f};
     const float i_a[AGV_WHEEL_COUNT] = {2.0f, -1.0f, 0.5f, 10.0f};
     agv_wheel_torques_t t;
     agv_estimate_torques(&c, w, i_a, &t);
     /*
-     * tau_c = Kt i - b W with Kt = 1.27599, b = 0.163763:
-     *   W1: 2.55198 - 0.163763 = 2.388217
-     *   W2: -1.27599 + 0.327526 = -0.948464
-     *   W3: 0.637995 - 0 = 0.637995
-     *   W4: 12.7599 - 0.00163763 = 12.75826237
-     * f_s = mu N = 0.05 x 264.87 = 13.2435 N; f_s r = 1.0091547 N m
-     * tau_f = f_s r tanh(W / 0.05): tanh(20) = 1 - 8e-18, tanh(-40) = -1,
-     *   tanh(0) = 0, tanh(0.2) = 0.19737532 -> 0.19918223
-     * tau_d = tau_c - tau_f: 1.3790623, 0.0606907, 0.637995, 12.5590801
-     * margin = 1 - |tau_c| / 10.091547: 0.76334481, 0.90601401, 0.93677927,
-     *   -0.26425239 -> wheel 4 over-driven (mask 0x08)
-     * Tolerances: float rounding, 1e-7 relative of magnitudes up to 13.
+     * Stateless: tau_c = Kt i (Kt = 1.27599), tau_f the friction at the
+     * configured levels, tau_d = tau_c - tau_f (no inertia term).
+     * F_c = mu N r = 0.05 x 264.87 x 0.0762 = 1.0091547 N m, F_s = 1.5 F_c
+     * = 1.5137321, b = 0.163763, W_s = 0.5, w_rest = 0.05:
+     *   W1 = 1:    f = 0.163763 + F_c (1 + 0.5/5) = 1.2738332, tau_d = 1.2781468
+     *   W2 = -2:   f = -0.327526 - F_c (1 + 0.5/17) = -1.3663617, tau_d = 0.0903717
+     *   W3 = 0:    at rest, |u| = 0.637995 < F_s: f = u, tau_d = 0
+     *   W4 = 0.01: at rest, u = 12.7599 > F_s: f = F_s, tau_d = 11.246168
+     * grip through the 45-degree roller: mu_t N r / sqrt(2) = 7.1358013 N m;
+     * margin = 1 - |tau_d| / grip: 0.82088251, 0.98733545, 1, -0.57602033.
+     * Tolerances: float rounding of values up to 13 (1e-7 relative).
      */
-    const double tau_c[] = {2.388217, -0.948464, 0.637995, 12.75826237};
-    const double tau_f[] = {1.0091547, -1.0091547, 0.0, 0.19918223};
-    const double tau_d[] = {1.3790623, 0.0606907, 0.637995, 12.5590801};
-    const double margin[] = {0.76334481, 0.90601401, 0.93677927, -0.26425239};
+    const double tau_c[] = {2.55198, -1.27599, 0.637995, 12.7599};
+    const double tau_f[] = {1.2738332, -1.3663617, 0.637995, 1.5137321};
+    const double tau_d[] = {1.2781468, 0.0903717, 0.0, 11.246168};
+    const double margin[] = {0.82088251, 0.98733545, 1.0, -0.57602033};
     for (int k = 0; k < AGV_WHEEL_COUNT; ++k) {
         assert_near(t.tau_c_nm[k], tau_c[k], 4e-6);
-        assert_near(t.tau_f_nm[k], tau_f[k], 1e-6);
+        assert_near(t.tau_f_nm[k], tau_f[k], 2e-6);
         assert_near(t.tau_d_nm[k], tau_d[k], 4e-6);
+        assert_near(t.traction_n[k], tau_d[k] / 0.0762, 6e-5);
         assert_near(t.traction_margin[k], margin[k], 1e-6);
     }
-    assert_true(t.tau_f_nm[2] == 0.0f); /* smooth sign is exactly 0 at rest */
+    assert_true(t.tau_d_nm[2] == 0.0f); /* static friction holds it: exactly 0 */
     assert_int_equal(t.overdrive_mask, 0x08);
-}
-
-static void test_smooth_sign(void **st)
-{
-    (void)st;
-    /* Pure friction (i = 0, b = 0): tau_d = -tau_f. At W = +-10 w_s,
-     * tanh(10) = 1 - 4.1e-9: the friction is +-f_s r to within 4.1e-9
-     * relative, below float resolution, so the check is float rounding of
-     * f_s r = 1.0091547 (2e-7 relative). */
-    agv_estimator_config_t c = physical_cfg();
-    c.viscous_nm_s_rad = 0.0f;
-    const float w[AGV_WHEEL_COUNT] = {0.5f, -0.5f, 0.0f, 0.025f};
-    const float i_a[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
-    agv_wheel_torques_t t;
-    agv_estimate_torques(&c, w, i_a, &t);
-    assert_near(t.tau_f_nm[0], 1.0091547, 2e-7 * 1.0091547);
-    assert_near(t.tau_f_nm[1], -1.0091547, 2e-7 * 1.0091547);
-    assert_near(t.tau_d_nm[0], -1.0091547, 2e-7 * 1.0091547);
-    assert_true(t.tau_f_nm[2] == 0.0f && t.tau_d_nm[2] == 0.0f);
-    /* Half of w_s: tanh(0.5) = 0.46211716 -> 0.46634770 N m. */
-    assert_near(t.tau_f_nm[3], 0.4663477, 1e-6);
-    /* Odd in W. */
-    const float wn[AGV_WHEEL_COUNT] = {-0.5f, 0.5f, -0.0f, -0.025f};
-    agv_wheel_torques_t tn;
-    agv_estimate_torques(&c, wn, i_a, &tn);
-    for (int k = 0; k < AGV_WHEEL_COUNT; ++k) {
-        assert_true(tn.tau_f_nm[k] == -t.tau_f_nm[k]);
-    }
 }
 
 static void test_overdrive_mask(void **st)
 {
     (void)st;
-    /* grip = traction_mu N r = 0.5 x 264.87 x 0.0762 = 10.091547 N m,
-     * i.e. Kt i = grip at i = 7.9088 A (W = 0, so b W = 0). */
-    const agv_estimator_config_t c = physical_cfg();
+    /* grip = mu_t N r / sqrt(2) = 7.1358013 N m; at rest the traction is
+     * what the motor torque exceeds the break-away level F_s = 1.5137321 by. */
+    const agv_estimator_config_t c = physical_prepared();
     const float w[AGV_WHEEL_COUNT] = {0.0f, -2.0f, 0.0f, 0.0f};
-    const float i_a[AGV_WHEEL_COUNT] = {7.80f, -9.0f, 8.00f, -7.95f};
+    const float i_a[AGV_WHEEL_COUNT] = {6.80f, -9.0f, 8.00f, -7.95f};
     agv_wheel_torques_t t;
     agv_estimate_torques(&c, w, i_a, &t);
-    /* W2: tau_c = -11.48391 + 0.327526 = -11.156384, margin -0.10551772
-     * (a reversed torque beyond grip counts too: |tau_c|).
-     * W1: 9.952722 -> 0.01374; W3: 10.20792 -> -0.01154; W4: -10.144121 ->
-     * -0.00521. */
-    assert_near(t.traction_margin[0], 1.0 - 9.952722 / 10.091547, 1e-6);
-    assert_near(t.traction_margin[1], -0.10551772, 1e-6);
-    assert_near(t.traction_margin[2], 1.0 - 10.207920 / 10.091547, 1e-6);
-    assert_near(t.traction_margin[3], 1.0 - 10.1441205 / 10.091547, 1e-6);
-    assert_int_equal(t.overdrive_mask, 0x0E);
+    /* W1: 8.676732 - 1.5137321 = 7.1629999 -> 1 - 7.163 / 7.1358 = -0.0038116
+     * W2: -11.48391 + 1.3663617 = -10.1175483 -> -0.41785734 (a reversed
+     *     torque beyond grip counts too)
+     * W3: 10.20792 - 1.5137321 = 8.6941879 -> -0.21838986
+     * W4: -10.1441205 + 1.5137321 = -8.6303884 -> -0.20944910 */
+    assert_near(t.traction_margin[0], 1.0 - 7.1629999 / 7.1358013, 1e-6);
+    assert_near(t.traction_margin[1], -0.41785734, 1e-6);
+    assert_near(t.traction_margin[2], -0.21838986, 1e-6);
+    assert_near(t.traction_margin[3], -0.20944910, 1e-6);
+    assert_int_equal(t.overdrive_mask, 0x0F);
+    /* Just inside the grip: 6.5 A -> 8.293935 - 1.5137321 = 6.7802029 */
+    const float i_b[AGV_WHEEL_COUNT] = {6.5f, 0.0f, 0.0f, 0.0f};
+    agv_estimate_torques(&c, w, i_b, &t);
+    assert_near(t.traction_margin[0], 1.0 - 6.7802029 / 7.1358013, 1e-6);
+    assert_true((t.overdrive_mask & 1u) == 0u);
 }
 
 static void test_non_finite_inputs(void **st)
@@ -263,16 +294,16 @@ static void test_non_finite_inputs(void **st)
     /* Physical: NaN speed on wheel 2, infinite current on wheel 3 -> those
      * wheels contribute zeros and margin 1, no flag; others unaffected
      * (wheel 4 would be over-driven and still is). */
-    agv_estimator_config_t c = physical_cfg();
+    agv_estimator_config_t c = physical_prepared();
     const float w[AGV_WHEEL_COUNT] = {1.0f, NAN, 0.0f, 0.01f};
     const float i_a[AGV_WHEEL_COUNT] = {2.0f, 50.0f, INFINITY, 10.0f};
     agv_estimate_torques(&c, w, i_a, &t);
     for (int k = 1; k <= 2; ++k) {
         assert_true(t.tau_c_nm[k] == 0.0f && t.tau_f_nm[k] == 0.0f && t.tau_d_nm[k] == 0.0f);
-        assert_true(t.traction_margin[k] == 1.0f);
+        assert_true(t.traction_n[k] == 0.0f && t.traction_margin[k] == 1.0f);
     }
-    assert_near(t.tau_d_nm[0], 1.3790623, 4e-6);
-    assert_near(t.tau_d_nm[3], 12.5590801, 4e-6);
+    assert_near(t.tau_d_nm[0], 1.2781468, 4e-6);
+    assert_near(t.tau_d_nm[3], 11.246168, 4e-6);
     assert_int_equal(t.overdrive_mask, 0x08);
 
     /* Physical without a current array: every wheel is unknown. */
@@ -425,40 +456,6 @@ static void test_paper_friction_opposes_motion(void **st)
     assert_near(f.mz_nm, 0.0, 1e-5);
 }
 
-/* The smooth sign near and beyond the speed where float tanh is exactly 1.
- * The estimator skips tanhf for |W / w_s| >= 9.1, where 1 - tanh < 2.5e-8
- * is below half the float spacing under 1 (2.98e-8): the friction must
- * equal tanh(x) times the fully saturated friction (that of W = 20 w_s,
- * checked against f_s r in test_physical_variant), with tanh from double,
- * to 2e-7 relative (tanhf within an ulp, two float roundings of the
- * products), be odd, and not decrease in x across the switch. */
-static void test_smooth_sign_saturation(void **st)
-{
-    (void)st;
-    agv_estimator_config_t c = physical_cfg();
-    c.viscous_nm_s_rad = 0.0f;
-    const float i_a[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
-    float last = 0.0f;
-    for (int k = 0; k <= 400; k++) {
-        const float x = 8.0f + 0.01f * (float)k; /* 8 .. 12 */
-        const float w_pos = x * c.sign_speed_rad_s;
-        const float w[AGV_WHEEL_COUNT] = {w_pos, -w_pos, 20.0f * c.sign_speed_rad_s, 1e30f};
-        agv_wheel_torques_t t;
-        agv_estimate_torques(&c, w, i_a, &t);
-        const double xd = (double)w_pos / (double)c.sign_speed_rad_s;
-        const double fsr = t.tau_f_nm[2];
-        assert_near(t.tau_f_nm[0], fsr * tanh(xd), 2e-7 * fsr);
-        assert_true(t.tau_f_nm[1] == -t.tau_f_nm[0]);
-        assert_true(t.tau_f_nm[0] >= last);
-        last = t.tau_f_nm[0];
-        if (xd >= 9.1) {
-            /* exactly the fully saturated value (that of W = 20 w_s) */
-            assert_true(t.tau_f_nm[0] == t.tau_f_nm[2]);
-        }
-        assert_true(t.tau_f_nm[3] == t.tau_f_nm[2]); /* huge W: the same */
-    }
-}
-
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -466,13 +463,11 @@ int main(void)
         cmocka_unit_test(test_normal_load),
         cmocka_unit_test(test_paper_variant),
         cmocka_unit_test(test_physical_variant),
-        cmocka_unit_test(test_smooth_sign),
         cmocka_unit_test(test_overdrive_mask),
         cmocka_unit_test(test_non_finite_inputs),
         cmocka_unit_test(test_body_force_hand_kin),
         cmocka_unit_test(test_body_force_kin_init),
         cmocka_unit_test(test_paper_friction_opposes_motion),
-        cmocka_unit_test(test_smooth_sign_saturation),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
