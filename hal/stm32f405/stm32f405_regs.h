@@ -2,15 +2,20 @@
  * STM32F405 and Cortex-M4 register definitions used by this HAL: base
  * addresses, offsets and bit positions as documented in ST RM0090 (STM32F405
  * reference manual) and the ARMv7-M / Cortex-M4 documentation. Only what the
- * HAL touches is defined. No vendor header is used.
+ * HAL touches is defined, with a few neighbouring fields that explain the
+ * used ones (docs/misra.md, rule 2.5). No vendor header is used.
  */
 #ifndef STM32F405_REGS_H
 #define STM32F405_REGS_H
 
 #include <stdint.h>
 
+/* A host test may map the registers onto a model of its own
+ * (tests/target/boot/hal_waits.c). */
+#ifndef REG32
 #define REG32(addr) (*(volatile uint32_t *)(uintptr_t)(addr))
 #define REG8(addr)  (*(volatile uint8_t *)(uintptr_t)(addr))
+#endif
 
 /* ======================= Cortex-M4 system control ======================= */
 
