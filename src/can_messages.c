@@ -148,6 +148,25 @@ static const agv_can_signal_t k_diag[] = {
     SIG_UINT("rx_overflow", 48u, 8u, 0u, agv_msg_diag_t, rx_overflow),
 };
 
+/* 0.1 N at each contact: +-3276 N covers mu N of any load the base carries. */
+static const agv_can_signal_t k_traction[] = {
+    SIG_WHEEL4_I16("f", "N", 10u, agv_msg_traction_t, f_n),
+};
+/* 0.001: the margin is at most 1; over-drive down to -32.768 (saturated). */
+static const agv_can_signal_t k_traction_margin[] = {
+    SIG_WHEEL4_I16("margin", "", 1000u, agv_msg_traction_margin_t, margin),
+};
+static const agv_can_signal_t k_payload[] = {
+    SIG_SCALED("mass", "kg", 0u, 16u, AGV_SIG_UNSIGNED, 10u, agv_msg_payload_t, mass_kg),
+    SIG_SCALED("mass_sigma", "kg", 16u, 16u, AGV_SIG_UNSIGNED, 10u, agv_msg_payload_t,
+               mass_sigma_kg),
+    SIG_SCALED("yaw_inertia", "kg.m2", 32u, 16u, AGV_SIG_UNSIGNED, 100u, agv_msg_payload_t,
+               yaw_inertia_kg_m2),
+    SIG_SCALED("yaw_sigma", "kg.m2", 48u, 12u, AGV_SIG_UNSIGNED, 10u, agv_msg_payload_t,
+               yaw_sigma_kg_m2),
+    SIG_UINT("flags", 60u, 4u, 0u, agv_msg_payload_t, flags),
+};
+
 #define N_OF(a) ((uint8_t)(sizeof(a) / sizeof((a)[0])))
 
 #define MSG(CODE, dlc, flags, sigs, type)                                          \
@@ -172,6 +191,9 @@ const agv_can_msg_desc_t agv_can_message_table[AGV_MSG_INDEX_COUNT] = {
     MSG(ODOM_POSE, 8u, 0u, k_odom_pose, agv_msg_odom_pose_t),
     MSG(BUS_STATUS, 8u, 0u, k_bus_status, agv_msg_bus_status_t),
     MSG(DIAG, 8u, 0u, k_diag, agv_msg_diag_t),
+    MSG(TRACTION, 8u, 0u, k_traction, agv_msg_traction_t),
+    MSG(TRACTION_MARGIN, 8u, 0u, k_traction_margin, agv_msg_traction_margin_t),
+    MSG(PAYLOAD, 8u, 0u, k_payload, agv_msg_payload_t),
 };
 
 #define N_MESSAGES (sizeof(agv_can_message_table) / sizeof(agv_can_message_table[0]))

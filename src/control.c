@@ -68,6 +68,11 @@ static agv_estimator_config_t estimator_from_params(const agv_params_t *p)
         .wheel_inertia_kg_m2 = p->motor_j_kg_m2 + 0.5f * p->wheel_mass_kg * r * r,
         .observer_bw_rad_s = p->est_observer_bw_rad_s,
         .observer_bw_yaw_rad_s = p->est_observer_bw_yaw_rad_s,
+        .resistance_ohm = p->motor_r_ohm,
+        .inductance_h = p->motor_l_h,
+        .back_emf_v_s_rad = p->motor_ke_v_s_rad,
+        .current_bw_rad_s = p->est_current_bw_rad_s,
+        .rigid_base = p->est_rigid_base != 0.0f,
         .adapt = p->est_adapt != 0.0f,
         /* I_z = I_b + 4 m_w (a^2 + b^2) (docs/model.md, Eq 12); 0 keeps 0 */
         .yaw_inertia_kg_m2 = p->body_yaw_inertia_kg_m2 > 0.0f
@@ -536,6 +541,7 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     const float angle_rad[AGV_WHEEL_COUNT] = {s->encoder[0].angle_rad, s->encoder[1].angle_rad,
                                               s->encoder[2].angle_rad, s->encoder[3].angle_rad};
     agv_estimator_step(&s->est, &cfg->estimator, &cfg->kin, cfg->dt_s, out->wheel_rad_s,
-                       current_a, angle_rad, out->pose.theta_rad, &out->torques, &out->payload);
+                       current_a, out->voltage_v, in->outputs_enabled, angle_rad,
+                       out->pose.theta_rad, &out->torques, &out->payload);
     out->force = agv_body_force(&cfg->kin, out->pose.theta_rad, out->torques.tau_d_nm);
 }

@@ -88,17 +88,48 @@ float agv_estimator_wheel_normal_load_n(const agv_estimator_config_t *c)
     return (c->body_mass_kg + 4.0f * c->wheel_mass_kg) * c->gravity_m_s2 * 0.25f;
 }
 
-/* The observer of one mode (docs/estimator.md, "Observer"): the wheel
- * model J W' = u - d with the traction d as a ramp (d' = rate, rate' = 0),
+/* The observer of one mode (docs/estimator.md, "Observer"): the model
+ * J_m W' = u - d with the disturbance d as a ramp (d' = rate, rate' = 0),
  * measured W; predictor form, all three poles at p = e^{-w dt}. With
- * q = 1 - p the gains are l1 = 3 q, l2 = -J q^2 (6 - q) / (2 dt),
- * l3 = -J q^3 / dt^2 (pole placement, closed form). */
-static void est_mode_gains(float bw_rad_s, float j_kg_m2, float dt_s, float g[3])
+ * q = 1 - p the gains are l1 = 3 q, l2 = -J_m q^2 (6 - q) / (2 dt),
+ * l3 = -J_m q^3 / dt^2 (pole placement, closed form). Returned per unit
+ * inertia (l1, l2 / J_m, l3 / J_m): J_m is the wheel's, or the wheel's and
+ * its share of the base's (the rigid-base model). */
+static void est_mode_gains(float bw_rad_s, float dt_s, float g[3])
 {
     const float q = -expm1f(-bw_rad_s * dt_s);
     g[0] = 3.0f * q;
-    g[1] = -j_kg_m2 * q * q * (6.0f - q) / (2.0f * dt_s);
-    g[2] = -j_kg_m2 * q * q * q / (dt_s * dt_s);
+    g[1] = -q * q * (6.0f - q) / (2.0f * dt_s);
+    g[2] = -q * q * q / (dt_s * dt_s);
+}
+
+/* The current filter's constants for the tick dt_s (docs/estimator.md,
+ * "Current"): the electrical equation L i' = V - R i - Ke W, exact over a
+ * tick with V held. State (i, voltage error v_e), filter form: the current
+ * follows the model (gain 0 on i: the measurement's noise stays out of it),
+ * the innovation corrects v_e. The error poles are then a = e^{-R dt/L}
+ * (the winding's own) and p = e^{-w_i dt} when l2 = (1 - p)(p - a) / (p b),
+ * b = (1 - a) / R the effect of v_e on the next current (their product is
+ * det = a, their sum the trace a + 1 - l2 b). Needs p > a: w_i below R / L;
+ * else (or w_i = 0) the filter is off (gain 0) and the measurement is used. */
+static void est_current_constants(const agv_estimator_config_t *c, float dt_s,
+                                  agv_current_filter_t *k)
+{
+    *k = (agv_current_filter_t){0.0f, 0.0f, 0.0f, 0.0f};
+    if (c->variant != AGV_EST_PHYSICAL || !(c->current_bw_rad_s > 0.0f) ||
+        !est_positive_finite(c->resistance_ohm) || !est_positive_finite(c->inductance_h)) {
+        return;
+    }
+    const float x = c->resistance_ohm * dt_s / c->inductance_h;
+    const float a = expf(-x);
+    const float p = expf(-c->current_bw_rad_s * dt_s);
+    if (p > a) {
+        const float b = -expm1f(-x) / c->resistance_ohm;
+        k->decay = a;
+        k->mean = -expm1f(-x) / x;
+        k->gain = (1.0f - p) * (p - a) / (p * b);
+        k->conductance = 1.0f / c->resistance_ohm;
+    }
 }
 
 static float est_mode_bw(const agv_estimator_config_t *c, int m)
@@ -141,11 +172,11 @@ int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
     }
     if (c->variant == AGV_EST_PHYSICAL) {
         for (int m = 0; m < AGV_EST_MODES; m++) {
-            est_mode_gains(est_mode_bw(c, m), c->wheel_inertia_kg_m2, dt_s, c->gain[m]);
+            est_mode_gains(est_mode_bw(c, m), dt_s, c->gain[m]);
         }
     }
-    c->step_per_inertia = dt_s / c->wheel_inertia_kg_m2;
     c->inv_radius_m = 1.0f / c->wheel_radius_m;
+    est_current_constants(c, dt_s, &c->cur);
     c->prepared_dt_s = dt_s;
     return 0;
 }
@@ -170,6 +201,9 @@ int agv_estimator_config_prepare(agv_estimator_config_t *c, const agv_kinematics
         const float inv = 1.0f / sqrtf(nn);
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             c->modal[m][i] = (m < 3 ? kin->a_rows[i][m] : kin->slip_dir[i]) * inv;
+        }
+        if (m < 3) {
+            c->inv_col2[m] = 1.0f / nn;
         }
     }
     /* The roller passes force only along its axis (1, h_i) in the body
@@ -291,6 +325,20 @@ static void est_apply_payload(agv_estimator_state_t *s, const agv_estimator_conf
                           c->stribeck_speed_rad_s, c->sign_speed_rad_s) != 0) {
         s->friction = est_prior_friction(c);
     }
+    /* The modes' inertias: the wheels' J, plus with the rigid-base model
+     * the base's share, mu = M r^2 / |a_m|^2 for x and y and I_z r^2 / |a_3|^2
+     * for yaw (a_m the column of A: d_m = mu W_m' for a rigid base); the
+     * internal mode has no body to move. */
+    const float r2 = c->wheel_radius_m * c->wheel_radius_m;
+    const float mu[AGV_EST_MODES] = {
+        c->rigid_base ? e.mass_kg * r2 * c->inv_col2[0] : 0.0f,
+        c->rigid_base ? e.mass_kg * r2 * c->inv_col2[1] : 0.0f,
+        c->rigid_base ? e.yaw_inertia_kg_m2 * r2 * c->inv_col2[2] : 0.0f, 0.0f};
+    for (int m = 0; m < AGV_EST_MODES; m++) {
+        s->mode_inertia[m] = c->wheel_inertia_kg_m2 + mu[m];
+        s->mode_inv_inertia[m] = 1.0f / s->mode_inertia[m];
+        s->mode_share[m] = mu[m] * s->mode_inv_inertia[m];
+    }
     const float grip_n = c->traction_mu * 0.25f * e.mass_kg * c->gravity_m_s2;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         s->inv_grip_nm[i] = 1.0f / (grip_n * c->grip_per_n[i]);
@@ -301,6 +349,7 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
                         const agv_kinematics_t *kin, float dt_s,
                         const float wheel_rad_s[AGV_WHEEL_COUNT],
                         const float current_a[AGV_WHEEL_COUNT],
+                        const float voltage_v[AGV_WHEEL_COUNT], bool driving,
                         const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
                         agv_wheel_torques_t *out, agv_payload_estimate_t *payload)
 {
@@ -316,14 +365,16 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     }
     float gain_tmp[AGV_EST_MODES][3];
     const float (*gain)[3] = c->gain;
-    float h_j = c->step_per_inertia;
+    agv_current_filter_t cur_tmp;
+    const agv_current_filter_t *cur = &c->cur;
     if (dt_s != c->prepared_dt_s) {
         /* A tick the gains were not derived for: derive them (slow path). */
         for (int m = 0; m < AGV_EST_MODES; m++) {
-            est_mode_gains(est_mode_bw(c, m), c->wheel_inertia_kg_m2, dt_s, gain_tmp[m]);
+            est_mode_gains(est_mode_bw(c, m), dt_s, gain_tmp[m]);
         }
         gain = (const float (*)[3])gain_tmp;
-        h_j = dt_s / c->wheel_inertia_kg_m2;
+        est_current_constants(c, dt_s, &cur_tmp);
+        cur = &cur_tmp;
     }
 
     /* Per wheel: the motor torque, the friction, and what is left for the
@@ -348,6 +399,9 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
                 w_pred += c->modal[m][i] * s->w_hat[m];
                 d_prev += c->modal[m][i] * s->d_hat[m];
             }
+            /* (d_hat is the disturbance of the mode's model: with the
+             * rigid base that is what its inertia does not explain, so the
+             * lost wheel's drive keeps the prediction) */
             drive[i] = d_prev;
             w_meas[i] = w_pred;
             y_pl[i] = 0.0f;
@@ -357,7 +411,28 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
             usable = false; /* the payload window is lost */
             continue;
         }
-        const float u = c->torque_const_nm_a * current_a[i];
+        /* The current: the measurement alone, or the filter that predicts
+         * it from the voltage of the last tick and corrects with it; the
+         * torque over the coming tick is its mean under the new voltage. */
+        float i_now = current_a[i];
+        float i_tick = i_now;
+        if (cur->gain > 0.0f) {
+            const float emf = c->back_emf_v_s_rad * w;
+            if (s->driving_prev) {
+                /* predict with last tick's voltage and the voltage error,
+                 * correct the voltage error with the measurement */
+                const float i_inf = (s->v_prev[i] + s->v_err[i] - emf) * cur->conductance;
+                i_now = i_inf + cur->decay * (s->i_hat[i] - i_inf);
+                s->v_err[i] += cur->gain * (current_a[i] - i_now);
+            }
+            s->i_hat[i] = i_now;
+            if (driving) {
+                const float i_inf = (voltage_v[i] + s->v_err[i] - emf) * cur->conductance;
+                i_tick = i_inf + cur->mean * (i_now - i_inf);
+            }
+            s->v_prev[i] = voltage_v[i];
+        }
+        const float u = c->torque_const_nm_a * i_tick;
         const agv_friction_out_t f = agv_friction_eval(&s->friction, w, u);
         drive[i] = u - f.torque_nm;
         w_meas[i] = w;
@@ -370,19 +445,25 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         usable = usable && (f.at_rest || fabsf(w) >= w_slow);
     }
 
-    /* The observer, one mode at a time. */
-    const float h2_2j = 0.5f * dt_s * h_j;
+    /* The observer, one mode at a time. A mode with the rigid-base model
+     * (inertia J + mu, mu the base's share) reports the traction as
+     * kappa u + (1 - kappa) d_hat, kappa = mu / (J + mu): what the base's
+     * inertia takes of the drive now, and the disturbance the model misses. */
+    float d_mode[AGV_EST_MODES];
     for (int m = 0; m < AGV_EST_MODES; m++) {
         const float *t = c->modal[m];
         const float um = t[0] * drive[0] + t[1] * drive[1] + t[2] * drive[2] + t[3] * drive[3];
         const float wm = t[0] * w_meas[0] + t[1] * w_meas[1] + t[2] * w_meas[2] +
                          t[3] * w_meas[3];
+        const float jm = s->mode_inertia[m];
+        const float h = dt_s * s->mode_inv_inertia[m];
         const float e = wm - s->w_hat[m];
         const float d = s->d_hat[m];
         const float rt = s->r_hat[m];
-        s->w_hat[m] += h_j * (um - d) - h2_2j * rt + gain[m][0] * e;
-        s->d_hat[m] = d + dt_s * rt + gain[m][1] * e;
-        s->r_hat[m] = rt + gain[m][2] * e;
+        s->w_hat[m] += h * (um - d - 0.5f * dt_s * rt) + gain[m][0] * e;
+        s->d_hat[m] = d + dt_s * rt + jm * gain[m][1] * e;
+        s->r_hat[m] = rt + jm * gain[m][2] * e;
+        d_mode[m] = s->mode_share[m] * um + (1.0f - s->mode_share[m]) * s->d_hat[m];
     }
 
     /* Back to the wheels: traction torque, force and margin. */
@@ -392,8 +473,8 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
             est_zero_wheel(out, i);
             continue;
         }
-        const float d = c->modal[0][i] * s->d_hat[0] + c->modal[1][i] * s->d_hat[1] +
-                        c->modal[2][i] * s->d_hat[2] + c->modal[3][i] * s->d_hat[3];
+        const float d = c->modal[0][i] * d_mode[0] + c->modal[1][i] * d_mode[1] +
+                        c->modal[2][i] * d_mode[2] + c->modal[3][i] * d_mode[3];
         out->tau_d_nm[i] = d;
         out->traction_n[i] = d * c->inv_radius_m;
         const float margin = 1.0f - fabsf(d) * s->inv_grip_nm[i];
@@ -404,6 +485,7 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     }
     out->overdrive_mask = (uint8_t)overdrive;
 
+    s->driving_prev = driving;
     if (agv_payload_tick(&s->payload, &c->payload, kin, dt_s, y_pl, shape, w_mov,
                          wheel_angle_rad, theta_rad, any_moving, usable)) {
         est_apply_payload(s, c);

@@ -1,5 +1,6 @@
 /* The CAN node's cyclic telemetry: the schedule table, the message builders
- * and the period means of WHEEL_TORQUE and BODY_FORCE (see agv/node.h). */
+ * and the period means of WHEEL_TORQUE, BODY_FORCE and TRACTION and the
+ * least TRACTION_MARGIN (see agv/node.h). */
 #include <errno.h>
 #include <stddef.h>
 #include <string.h>
@@ -28,6 +29,9 @@ static const telemetry_entry_t telemetry_table[] = {
     {AGV_MSG_ODOM_POSE, offsetof(agv_params_t, period_odom_ms), 8},
     {AGV_MSG_BUS_STATUS, offsetof(agv_params_t, period_bus_status_ms), 9},
     {AGV_MSG_DIAG, offsetof(agv_params_t, period_diag_ms), 7},
+    {AGV_MSG_TRACTION, offsetof(agv_params_t, period_traction_ms), 3},
+    {AGV_MSG_TRACTION_MARGIN, offsetof(agv_params_t, period_traction_margin_ms), 4},
+    {AGV_MSG_PAYLOAD, offsetof(agv_params_t, period_payload_ms), 5},
 };
 
 #define TELEMETRY_COUNT (sizeof telemetry_table / sizeof telemetry_table[0])
@@ -81,6 +85,17 @@ void agv_node_telemetry_sample(agv_node_t *n, const agv_node_input_t *in)
     t->force_sum[2] += n->last.force.mz_nm;
     t->force_ticks++;
     t->overdrive_seen |= n->last.torques.overdrive_mask;
+    if (t->traction_ticks == UINT16_MAX) {
+        memset(t->traction_sum_n, 0, sizeof t->traction_sum_n);
+        t->traction_ticks = 0;
+    }
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        t->traction_sum_n[i] += n->last.torques.traction_n[i];
+        const float m = n->last.torques.traction_margin[i];
+        t->margin_min[i] = (t->margin_open && !(m < t->margin_min[i])) ? t->margin_min[i] : m;
+    }
+    t->traction_ticks++;
+    t->margin_open = true;
 }
 
 void agv_node_emit(agv_node_t *n, agv_node_output_t *out, const agv_can_msg_desc_t *d,
@@ -122,6 +137,39 @@ static agv_msg_body_force_t body_force_mean(agv_node_telemetry_t *t)
     return m;
 }
 
+/* Mean traction force since the last TRACTION. */
+static agv_msg_traction_t traction_mean(agv_node_telemetry_t *t)
+{
+    agv_msg_traction_t m;
+    const float inv = t->traction_ticks > 0u ? 1.0f / (float)t->traction_ticks : 0.0f;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        m.f_n[i] = t->traction_sum_n[i] * inv;
+        t->traction_sum_n[i] = 0.0f;
+    }
+    t->traction_ticks = 0;
+    return m;
+}
+
+/* Least margin since the last TRACTION_MARGIN (1 before the first tick). */
+static agv_msg_traction_margin_t traction_margin_min(agv_node_telemetry_t *t)
+{
+    agv_msg_traction_margin_t m;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        m.margin[i] = t->margin_open ? t->margin_min[i] : 1.0f;
+    }
+    t->margin_open = false;
+    return m;
+}
+
+static agv_msg_payload_t payload(const agv_control_output_t *c)
+{
+    return (agv_msg_payload_t){.mass_kg = c->payload.mass_kg,
+                               .mass_sigma_kg = c->payload.mass_sigma_kg,
+                               .yaw_inertia_kg_m2 = c->payload.yaw_inertia_kg_m2,
+                               .yaw_sigma_kg_m2 = c->payload.yaw_sigma_kg_m2,
+                               .flags = (uint8_t)(c->payload.flags & 0x0Fu)};
+}
+
 static agv_msg_bus_status_t bus_status(const agv_node_t *n, const agv_node_input_t *in)
 {
     const agv_node_rejects_t *r = &n->intake.rejects;
@@ -158,6 +206,9 @@ static void telemetry_message(agv_node_t *n, const agv_node_input_t *in, agv_msg
         agv_msg_odom_pose_t op;
         agv_msg_bus_status_t bs;
         agv_msg_diag_t dg;
+        agv_msg_traction_t tr;
+        agv_msg_traction_margin_t tm;
+        agv_msg_payload_t pl;
     } m;
     memset(&m, 0, sizeof m);
     switch (code) {
@@ -198,6 +249,15 @@ static void telemetry_message(agv_node_t *n, const agv_node_input_t *in, agv_msg
         break;
     case AGV_MSG_DIAG:
         m.dg = diag(n, in);
+        break;
+    case AGV_MSG_TRACTION:
+        m.tr = traction_mean(&n->tlm);
+        break;
+    case AGV_MSG_TRACTION_MARGIN:
+        m.tm = traction_margin_min(&n->tlm);
+        break;
+    case AGV_MSG_PAYLOAD:
+        m.pl = payload(c);
         break;
     default:
         return;

@@ -21,7 +21,7 @@
  * below the momentum change of a normal acceleration, short enough that
  * the heading barely turns within it (the window rotates by its mid
  * heading). */
-#define PL_WINDOW_S 0.02f
+#define PL_WINDOW_S 0.05f
 
 /* Relative model error of each row (friction shape, tick alignment of
  * torque and speed): 2 % of the row's value, as a 1-sigma noise. */

@@ -57,7 +57,10 @@ typedef enum {
     AGV_MSG_BODY_FORCE = 0x0C,
     AGV_MSG_ODOM_POSE = 0x0D,
     AGV_MSG_BUS_STATUS = 0x0E,
-    AGV_MSG_DIAG = 0x10
+    AGV_MSG_DIAG = 0x10,
+    AGV_MSG_TRACTION = 0x1A,
+    AGV_MSG_TRACTION_MARGIN = 0x1B,
+    AGV_MSG_PAYLOAD = 0x1C
 } agv_msg_code_t;
 
 /* The id of `code` for `node`, or 0 when node > 7 or code is outside
@@ -204,6 +207,28 @@ typedef struct {
     uint32_t rx_overflow; /* frames the receive queue lost */
 } agv_msg_diag_t;
 
+/* Estimated traction force at each wheel's contact [N], W_i sign (the
+ * traction torque / r), period mean. */
+typedef struct {
+    float f_n[AGV_WHEEL_COUNT];
+} agv_msg_traction_t;
+
+/* Each wheel's margin to the available grip, 1 - |traction| / grip (< 0:
+ * over-driven), the smallest over the period. */
+typedef struct {
+    float margin[AGV_WHEEL_COUNT];
+} agv_msg_traction_margin_t;
+
+/* The online payload estimate: moving mass and yaw inertia with their
+ * 1-sigma, and how the last update went (AGV_PAYLOAD_* of agv/payload.h). */
+typedef struct {
+    float mass_kg;
+    float mass_sigma_kg;
+    float yaw_inertia_kg_m2;
+    float yaw_sigma_kg_m2;
+    uint8_t flags;
+} agv_msg_payload_t;
+
 /* ---- message descriptors ------------------------------------------------ */
 
 typedef enum {
@@ -314,7 +339,10 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
     X(BODY_FORCE, body_force, agv_msg_body_force_t)          \
     X(ODOM_POSE, odom_pose, agv_msg_odom_pose_t)             \
     X(BUS_STATUS, bus_status, agv_msg_bus_status_t)          \
-    X(DIAG, diag, agv_msg_diag_t)
+    X(DIAG, diag, agv_msg_diag_t)                            \
+    X(TRACTION, traction, agv_msg_traction_t)                \
+    X(TRACTION_MARGIN, traction_margin, agv_msg_traction_margin_t) \
+    X(PAYLOAD, payload, agv_msg_payload_t)
 
 #define AGV_CAN_DECLARE_CODEC(CODE, name, type)                                  \
     int agv_encode_##name(const type *msg, uint8_t node, agv_can_frame_t *out); \

@@ -35,6 +35,14 @@ typedef enum {
 /* Modes of the base: body x, body y, yaw, and the internal (null) mode. */
 #define AGV_EST_MODES 4
 
+/* The current filter's constants for one tick (agv_estimator_config_prepare). */
+typedef struct {
+    float decay;       /* a = e^{-R dt / L} */
+    float mean;        /* (1 - a) L / (R dt): the transient's mean over a tick */
+    float gain;        /* on the voltage error [V/A]; 0: filter off */
+    float conductance; /* 1 / R */
+} agv_current_filter_t;
+
 typedef struct {
     agv_estimator_variant_t variant;
     float body_mass_kg;          /* m_b */
@@ -52,6 +60,11 @@ typedef struct {
     float wheel_inertia_kg_m2;   /* J = J_m + I_w */
     float observer_bw_rad_s;     /* bandwidth of the x, y and internal modes */
     float observer_bw_yaw_rad_s; /* bandwidth of the yaw mode */
+    float resistance_ohm;        /* R, L, Ke of the motor model: the current filter */
+    float inductance_h;
+    float back_emf_v_s_rad;
+    float current_bw_rad_s;      /* current filter bandwidth; 0 = the measured current */
+    bool rigid_base;             /* the body modes' observers model the base's inertia */
     bool adapt;                  /* estimate the payload and friction online */
     float yaw_inertia_kg_m2;     /* prior I_z of the base (0: from the mass and lever) */
     float accel_min_m_s2;        /* payload: excitation threshold */
@@ -61,9 +74,10 @@ typedef struct {
     agv_payload_config_t payload;
     float modal[AGV_EST_MODES][AGV_WHEEL_COUNT]; /* orthonormal rows: d_m = modal d */
     float grip_per_n[AGV_WHEEL_COUNT]; /* r / |(1, h_i)|: grip torque per N of load and mu */
+    float inv_col2[3];           /* 1 / |a_m|^2 of A's columns */
     float prepared_dt_s;         /* tick the gains are for; 0 = none */
-    float gain[AGV_EST_MODES][3];/* observer gains l1, l2, l3 of each mode */
-    float step_per_inertia;      /* dt / J for prepared_dt_s */
+    float gain[AGV_EST_MODES][3];/* observer gains l1, l2/J_m, l3/J_m of each mode */
+    agv_current_filter_t cur;    /* the current filter for prepared_dt_s */
     float inv_radius_m;          /* 1 / r */
 } agv_estimator_config_t;
 
@@ -74,8 +88,15 @@ typedef struct {
     float r_hat[AGV_EST_MODES];  /* its rate [N m/s] */
     agv_friction_t friction;     /* the levels of the payload estimate */
     float inv_grip_nm[AGV_WHEEL_COUNT]; /* 1 / grip torque of the estimated load */
+    float mode_inertia[AGV_EST_MODES];  /* J_m of each mode's model */
+    float mode_inv_inertia[AGV_EST_MODES];
+    float mode_share[AGV_EST_MODES];    /* kappa = mu / J_m: the base's share (0: wheel alone) */
     agv_payload_state_t payload;
     agv_payload_estimate_t estimate; /* the payload estimate's last value */
+    float i_hat[AGV_WHEEL_COUNT];    /* filtered current [A] */
+    float v_err[AGV_WHEEL_COUNT];    /* the voltage the model misses [V] */
+    float v_prev[AGV_WHEEL_COUNT];   /* voltage applied over the last tick */
+    bool driving_prev;               /* the bridges drove over the last tick */
     bool ready;                  /* friction and grip set from the payload estimate */
 } agv_estimator_state_t;
 
@@ -137,8 +158,9 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
  * payload estimate is the configured prior. Physical variant: friction,
  * the modal disturbance observer, the traction force and its margin to the
  * grip of the estimated load, and the payload estimate (updated once per
- * window). wheel_angle_rad are the encoders' angles (agv_encoder_state_t),
- * theta the odometry heading. A
+ * window). voltage_v is the voltage this tick has just set for the next one
+ * (driving: the bridges apply it), wheel_angle_rad are the encoders' angles
+ * (agv_encoder_state_t), theta the odometry heading. A
  * non-finite speed or current of a wheel makes that wheel report zero (as
  * above) and leaves the observer's state finite.
  */
@@ -146,6 +168,7 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
                         const agv_kinematics_t *kin, float dt_s,
                         const float wheel_rad_s[AGV_WHEEL_COUNT],
                         const float current_a[AGV_WHEEL_COUNT],
+                        const float voltage_v[AGV_WHEEL_COUNT], bool driving,
                         const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
                         agv_wheel_torques_t *out, agv_payload_estimate_t *payload);
 

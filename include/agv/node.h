@@ -55,7 +55,7 @@ typedef enum {
 
 /* Entries of the telemetry schedule (the table in src/node_telemetry.c,
  * which asserts the count). */
-#define AGV_NODE_TELEMETRY_COUNT 11
+#define AGV_NODE_TELEMETRY_COUNT 14
 /* Frames the node may emit per tick: every telemetry message (each goes out
  * at most once per tick: its period may not be shorter than the tick) plus
  * one PARAM_RSP, so nothing enabled is ever dropped for want of room. */
@@ -97,7 +97,8 @@ typedef struct {
 } agv_node_supervision_t;
 
 /* Telemetry (src/node_telemetry.c): the schedule and what only telemetry
- * reports. WHEEL_TORQUE and BODY_FORCE report means over their period. */
+ * reports. WHEEL_TORQUE, BODY_FORCE and TRACTION report means over their
+ * period, TRACTION_MARGIN the least margin of it. */
 typedef struct {
     uint32_t next_due_us[AGV_NODE_TELEMETRY_COUNT]; /* by schedule index */
     uint8_t heartbeat_counter;
@@ -107,6 +108,10 @@ typedef struct {
     uint16_t tau_ticks;
     uint16_t force_ticks;
     uint8_t overdrive_seen;
+    float traction_sum_n[AGV_WHEEL_COUNT]; /* TRACTION: mean over its period */
+    uint16_t traction_ticks;
+    float margin_min[AGV_WHEEL_COUNT];     /* TRACTION_MARGIN: least over its period */
+    bool margin_open;                      /* margin_min holds a value */
     float supply_v;
     float current_a[AGV_WHEEL_COUNT];
 } agv_node_telemetry_t;

@@ -26,6 +26,18 @@ typedef struct {
      * reference and the speed at the same instant (tracking without the
      * up to 10 ms between a telemetry frame and the next row). */
     double w_true_at_ref[4];
+    /* The truth over the interval the last BODY_FORCE and TRACTION frames
+     * cover (each reports a mean since the previous frame): the body's
+     * momentum at each BODY_FORCE frame (the mean net force is its change
+     * over the time between), and the sum of the contact forces sampled
+     * every tick since the last TRACTION frame. */
+    double momentum_at_force[3];    /* M Xdot, M Ydot, I_z thetadot at the last frame */
+    double t_at_force;
+    bool have_force_frame;
+    double force_true_mean[3];      /* fx, fy [N], mz [N m] over the last frame's interval */
+    double contact_sum[4];          /* spin_i g_i, summed each tick [N] */
+    unsigned long contact_ticks;
+    double contact_true_mean[4];    /* over the last TRACTION frame's interval */
 } sim_log_t;
 
 /* Returns 0 or -errno (message on stderr). */

@@ -134,6 +134,19 @@ static void update_motion(sim_telemetry_t *t, agv_msg_code_t code)
     case AGV_MSG_ODOM_POSE:
         copy3(t->pose, m->odom_pose.x_m, m->odom_pose.y_m, m->odom_pose.theta_rad);
         break;
+    case AGV_MSG_TRACTION:
+        copy4(t->traction, m->traction.f_n);
+        break;
+    case AGV_MSG_TRACTION_MARGIN:
+        copy4(t->margin, m->traction_margin.margin);
+        break;
+    case AGV_MSG_PAYLOAD:
+        t->mass = (double)m->payload.mass_kg;
+        t->mass_sigma = (double)m->payload.mass_sigma_kg;
+        t->yaw_inertia = (double)m->payload.yaw_inertia_kg_m2;
+        t->yaw_sigma = (double)m->payload.yaw_sigma_kg_m2;
+        t->payload_flags = m->payload.flags;
+        break;
     default:
         break;
     }

@@ -67,6 +67,13 @@ typedef struct {
     double force[3];       /* BODY_FORCE fx, fy [N], mz [N m] */
     unsigned overdrive;    /* BODY_FORCE overdrive bits (bit i: wheel i+1) */
     double pose[3];        /* ODOM_POSE x, y [m], theta [rad] */
+    double traction[4];    /* TRACTION per-wheel traction force [N] (W sign) */
+    double margin[4];      /* TRACTION_MARGIN per wheel */
+    double mass;           /* PAYLOAD moving mass [kg] */
+    double mass_sigma;     /* PAYLOAD its 1-sigma [kg] */
+    double yaw_inertia;    /* PAYLOAD [kg m^2] */
+    double yaw_sigma;      /* PAYLOAD its 1-sigma [kg m^2] */
+    unsigned payload_flags;/* PAYLOAD flags (AGV_PAYLOAD_*) */
 
     /* BUS_STATUS */
     unsigned tec, rec;

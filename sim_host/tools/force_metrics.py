@@ -3,10 +3,14 @@
 agv_sim CSV log (agv_sim --log; 10 ms rows, telemetry as received).
 
   body wrench  per phase: RMS of BODY_FORCE (fx, fy, mz) minus the plant's true
-               net force on the body (fx_true, fy_true, mz_true, world frame),
-               against the limit max(0.25 N, TOL x the phase's peak true |F|
-               over both components) for fx, fy and 0.1 N m for mz; in the
-               cruise also the largest reported |mz| (limit 0.1 N m)
+               net force on the body (world frame), against the limit
+               max(0.25 N, TOL x the phase's peak true |F| over both
+               components) for fx, fy and 0.1 N m for mz; in the cruise also
+               the largest reported |mz| (limit 0.1 N m). The truth is the
+               mean net force over the interval the BODY_FORCE frame covers
+               (fx_true_mean..: the body's momentum change between two frames
+               over their time; BODY_FORCE is a period mean too), or with
+               --instant the plant's force at the row's instant (fx_true..)
   traction     per wheel over the whole run: RMS of TRACTION (ft1..ft4) minus
                the plant's contact force in the same sign (ft_true1..4), as %
                of its peak (limit 5 %); only when the log has the columns
@@ -16,7 +20,7 @@ agv_sim CSV log (agv_sim --log; 10 ms rows, telemetry as received).
 Phases: accel 0.5-3 s, turn 10-20 s, cruise 21-29.5 s. TOL is 5 % (issue 10)
 or what --tol says (10 % for the mismatch runs).
 
-  force_metrics.py out/run.csv [--tol 0.10] [--json] [--check]"""
+  force_metrics.py out/run.csv [--tol 0.10] [--instant] [--json] [--check]"""
 import argparse
 import json
 import sys
@@ -37,15 +41,23 @@ def rms(x):
     return float(np.sqrt(np.mean(np.asarray(x) ** 2)))
 
 
-def wrench(d, tol):
+def truth_columns(d, instant):
+    if not instant and "fx_true_mean" in d.dtype.names:
+        return "fx_true_mean", "fy_true_mean", "mz_true_mean"
+    return "fx_true", "fy_true", "mz_true"
+
+
+def wrench(d, tol, instant=False):
     out = {}
+    tx, ty, tz = truth_columns(d, instant)
     for name, (t0, t1) in PHASES.items():
         sel = (d["t"] >= t0) & (d["t"] < t1)
-        peak = float(max(np.abs(d["fx_true"][sel]).max(), np.abs(d["fy_true"][sel]).max()))
+        peak = float(max(np.abs(d[tx][sel]).max(), np.abs(d[ty][sel]).max()))
         row = {
-            "fx_rms_n": rms(d["fx"][sel] - d["fx_true"][sel]),
-            "fy_rms_n": rms(d["fy"][sel] - d["fy_true"][sel]),
-            "mz_rms_nm": rms(d["mz"][sel] - d["mz_true"][sel]),
+            "truth": tx,
+            "fx_rms_n": rms(d["fx"][sel] - d[tx][sel]),
+            "fy_rms_n": rms(d["fy"][sel] - d[ty][sel]),
+            "mz_rms_nm": rms(d["mz"][sel] - d[tz][sel]),
             "peak_true_n": peak,
             "limit_n": max(FLOOR_N, tol * peak),
         }
@@ -63,6 +75,11 @@ def traction(d):
     if not all(("ft%d" % i) in names and ("ft_true%d" % i) in names for i in range(1, 5)):
         return None
     out = {}
+    # rows from the first TRACTION frame on (before it both columns are 0)
+    first = np.nonzero(np.any([d["ft_true%d" % i] != 0.0 for i in range(1, 5)], axis=0))[0]
+    if len(first) == 0:
+        return None
+    d = d[first[0]:]
     for i in range(1, 5):
         truth = d["ft_true%d" % i]
         peak = float(np.abs(truth).max())
@@ -86,9 +103,10 @@ def payload(d):
     return out
 
 
-def metrics(path, tol=0.05):
+def metrics(path, tol=0.05, instant=False):
     d = load(path)
-    return {"tol": tol, "wrench": wrench(d, tol), "traction": traction(d), "payload": payload(d)}
+    return {"tol": tol, "wrench": wrench(d, tol, instant), "traction": traction(d),
+            "payload": payload(d)}
 
 
 def ok(m):
@@ -99,6 +117,9 @@ def ok(m):
 
 
 def print_table(m):
+    truth = next(iter(m["wrench"].values()))["truth"]
+    print("truth: %s" % ("mean net force over each BODY_FORCE frame's interval"
+                         if truth.endswith("_mean") else "net force at the row's instant"))
     print("| phase | F_X RMS error | F_Y RMS error | F_theta RMS error | peak true abs(F) "
           "| limit (F_X, F_Y) |")
     print("|---|---|---|---|---|---|")
@@ -125,8 +146,10 @@ def main():
     ap.add_argument("--tol", type=float, default=0.05, help="share of the peak (default 0.05)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--check", action="store_true", help="exit 1 when a limit is exceeded")
+    ap.add_argument("--instant", action="store_true",
+                    help="truth at the row's instant instead of the frame interval's mean")
     a = ap.parse_args()
-    m = metrics(a.csv, a.tol)
+    m = metrics(a.csv, a.tol, a.instant)
     if a.json:
         print(json.dumps(m, indent=1))
     else:

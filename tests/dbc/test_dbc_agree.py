@@ -54,7 +54,8 @@ SPEC_PERIOD_MS = {
     "MODE_CMD": 0, "TWIST_CMD": 20, "WHEEL_CMD": 20, "HEARTBEAT": 100, "PARAM_REQ": 0,
     "PARAM_RSP": 0, "WHEEL_REF": 10, "WHEEL_SPEED": 10, "WHEEL_TORQUE": 10,
     "MOTOR_VOLTAGE": 10, "MOTOR_CURRENT": 10, "BODY_TWIST": 10, "BODY_FORCE": 10,
-    "ODOM_POSE": 10, "BUS_STATUS": 100, "DIAG": 100,
+    "ODOM_POSE": 10, "BUS_STATUS": 100, "DIAG": 100, "TRACTION": 100, "TRACTION_MARGIN": 100,
+    "PAYLOAD": 100,
 }
 # Signals whose DBC comment lists the bits or codes of a status table
 # (codec_cli facts key), and those whose value table names them.

@@ -225,6 +225,9 @@ static void test_tables_consistent(void **state)
         { AGV_MSG_MOTOR_CURRENT, "MOTOR_CURRENT", 8 }, { AGV_MSG_BODY_TWIST, "BODY_TWIST", 8 },
         { AGV_MSG_BODY_FORCE, "BODY_FORCE", 8 },       { AGV_MSG_ODOM_POSE, "ODOM_POSE", 8 },
         { AGV_MSG_BUS_STATUS, "BUS_STATUS", 8 },       { AGV_MSG_DIAG, "DIAG", 8 },
+        { AGV_MSG_TRACTION, "TRACTION", 8 },
+        { AGV_MSG_TRACTION_MARGIN, "TRACTION_MARGIN", 8 },
+        { AGV_MSG_PAYLOAD, "PAYLOAD", 8 },
     };
     assert_int_equal(agv_can_msg_count(), sizeof spec / sizeof spec[0]);
     assert_null(agv_can_msg_at(agv_can_msg_count()));
@@ -386,6 +389,9 @@ typedef union {
     agv_msg_odom_pose_t pose;
     agv_msg_bus_status_t bus;
     agv_msg_diag_t diag;
+    agv_msg_traction_t trac;
+    agv_msg_traction_margin_t marg;
+    agv_msg_payload_t pay;
 } any_msg_t;
 
 typedef struct {
@@ -504,6 +510,28 @@ static const vector_t k_vectors[] = {
       0x079,
       8,
       { 0x60, 0x09, 0x01, 0x02, 0x03, 0x04, 0x05, 0x00 } },
+    /* code 0x1A: id (0xA << 7) | 0x70 | 0x08 | 1 = 0x579; x10: 123 = 0x007B,
+     * -45 = 0xFFD3, 1, -3000 = 0xF448 */
+    { AGV_MSG_TRACTION,
+      { .trac = { { 12.3f, -4.5f, 0.1f, -300.0f } } },
+      0x579,
+      8,
+      { 0x7B, 0x00, 0xD3, 0xFF, 0x01, 0x00, 0x48, 0xF4 } },
+    /* code 0x1B: 0x5F9; x1000: 1000 = 0x03E8, 500 = 0x01F4, -250 = 0xFF06,
+     * -2000 = 0xF830 */
+    { AGV_MSG_TRACTION_MARGIN,
+      { .marg = { { 1.0f, 0.5f, -0.25f, -2.0f } } },
+      0x5F9,
+      8,
+      { 0xE8, 0x03, 0xF4, 0x01, 0x06, 0xFF, 0x30, 0xF8 } },
+    /* code 0x1C: 0x679; mass 3085 = 0x0C0D, sigma 123 = 0x007B, yaw 2174 =
+     * 0x087E, yaw sigma 55 = 0x037 in bits 48..59, flags 9 in bits 60..63:
+     * byte 6 = 0x37, byte 7 = 0x0 | 9 << 4 = 0x90 */
+    { AGV_MSG_PAYLOAD,
+      { .pay = { 308.5f, 12.3f, 21.74f, 5.5f, 0x9 } },
+      0x679,
+      8,
+      { 0x0D, 0x0C, 0x7B, 0x00, 0x7E, 0x08, 0x37, 0x90 } },
 };
 
 #define N_VECTORS (sizeof k_vectors / sizeof k_vectors[0])

@@ -792,10 +792,11 @@ static void test_polarity_mask(void **state)
      * constant speed the motor current only covers the viscous loss, so the
      * physical tau_c = Kt i equals b W on every wheel, with the sign of W;
      * a reversed wheel whose current sign were not folded would read -b W,
-     * 1.29 N m off. 0.05 N m: current ripple of the quantised loop. */
+     * 1.29 N m off. 0.1 N m: current ripple of the quantised loop and the
+     * current filter's model (its voltage error settles in seconds). */
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         assert_near(r->out.torques.tau_c_nm[k], r->p.motor_b_nm_s_rad * r->out.wheel_rad_s[k],
-                    0.05);
+                    0.1);
     }
 }
 

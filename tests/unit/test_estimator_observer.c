@@ -45,6 +45,10 @@ typedef struct {
 
 static rig_t g;
 
+/* The current filter is off here (current_bw 0): these tests drive the
+ * mechanical observer with the current itself; voltages are not used. */
+static const float NO_VOLTS[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+
 static void rig_init(rig_t *r)
 {
     memset(r, 0, sizeof *r);
@@ -71,6 +75,8 @@ static void rig_init(rig_t *r)
         .accel_min_m_s2 = 0.05f,
         .current_sigma_a = 0.05f,
         .standstill_mass_rate_kg = 500.0f,
+        .current_bw_rad_s = 0.0f,
+        .rigid_base = false,
     };
     assert_int_equal(agv_estimator_config_prepare(&r->cfg, &r->kin, (float)DT), 0);
 }
@@ -100,7 +106,8 @@ static agv_wheel_torques_t rig_tick(rig_t *r, const double w[AGV_WHEEL_COUNT],
     }
     agv_wheel_torques_t out;
     agv_payload_estimate_t pl;
-    agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, r->angle, 0.0f, &out, &pl);
+    agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, NO_VOLTS, false, r->angle, 0.0f,
+                       &out, &pl);
     r->t += DT;
     return out;
 }
@@ -205,6 +212,8 @@ static void test_ramp_and_parabola(void **st)
              * the tick, may lag by up to one tick (k dt = 0.005 N m) */
             for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
                 assert_near(o.tau_d_nm[i], tau[i], k_ramp * DT);
+                /* the force at the contact: the torque over the radius */
+                assert_near(o.traction_n[i], (double)o.tau_d_nm[i] / R_M, 1e-5 * fabs(tau[i] / R_M));
             }
         }
     }
@@ -325,7 +334,8 @@ static void test_rest_no_chatter(void **st)
         }
         agv_wheel_torques_t o;
         agv_payload_estimate_t pl;
-        agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, r->angle, 0.0f, &o, &pl);
+        agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, NO_VOLTS, false, r->angle,
+                           0.0f, &o, &pl);
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             assert_true(o.tau_d_nm[i] == 0.0f);
             assert_true(o.traction_n[i] == 0.0f);
@@ -342,7 +352,8 @@ static void test_rest_no_chatter(void **st)
         float wf[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
         float ia[AGV_WHEEL_COUNT] = {(float)(3.0 / KT), 0.0f, 0.0f, 0.0f};
         agv_payload_estimate_t pl;
-        agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, r->angle, 0.0f, &o, &pl);
+        agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, NO_VOLTS, false, r->angle,
+                           0.0f, &o, &pl);
     }
     assert_near(o.tau_d_nm[0], 3.0 - FS, 1e-4);
     assert_near(o.tau_d_nm[1], 0.0, 1e-4);
@@ -369,7 +380,8 @@ static void test_faulted_wheel(void **st)
         ia[2] = NAN;
         agv_wheel_torques_t o;
         agv_payload_estimate_t pl;
-        agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, r->angle, 0.0f, &o, &pl);
+        agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, NO_VOLTS, false, r->angle,
+                           0.0f, &o, &pl);
         assert_true(o.tau_d_nm[2] == 0.0f && o.traction_margin[2] == 1.0f);
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             assert_true(isfinite(o.tau_d_nm[i]));

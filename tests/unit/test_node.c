@@ -1166,12 +1166,15 @@ static void test_telemetry_schedule(void **state)
     }
     assert_int_equal(t.count[AGV_MSG_BUS_STATUS], 10);
     assert_int_equal(t.count[AGV_MSG_DIAG], 10);
+    assert_int_equal(t.count[AGV_MSG_TRACTION], 10);
+    assert_int_equal(t.count[AGV_MSG_TRACTION_MARGIN], 10);
+    assert_int_equal(t.count[AGV_MSG_PAYLOAD], 10);
     assert_int_equal(t.count[AGV_MSG_PARAM_RSP], 0);
     unsigned total = 0;
     for (unsigned c = 0; c < 0x20u; c++) {
         total += t.count[c];
     }
-    assert_int_equal(total, 10 + 800 + 10 + 10);
+    assert_int_equal(total, 10 + 800 + 10 + 10 + 30);
     assert_true(t.max_per_tick <= AGV_NODE_TX_MAX);
     print_message("telemetry: at most %u frames per tick\n", t.max_per_tick);
     assert_int_equal(g.node.tlm.tx_dropped, 0);
