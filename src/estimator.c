@@ -31,6 +31,12 @@
  * (the Stribeck curve, the plant's and the model's, differ most). */
 #define EST_SLOW_STRIBECK 3.0f
 
+/* The observer and the payload windows run once per block of ticks, on the
+ * block's mean motor torque: the traction bandwidths (a few rad/s) need no
+ * 1 kHz, and the tick keeps only the current filter and one sum per wheel.
+ * 4 ms: 250 Hz, 60 times the translation bandwidth. */
+#define EST_BLOCK_S 0.004f
+
 static bool est_positive_finite(float x)
 {
     return isfinite(x) && x > 0.0f;
@@ -132,6 +138,14 @@ static void est_current_constants(const agv_estimator_config_t *c, float dt_s,
     }
 }
 
+/* Ticks per block for the tick dt_s: as many as come closest to EST_BLOCK_S
+ * (at least 1, at most 64). */
+static uint16_t est_block_ticks(float dt_s)
+{
+    const float n = floorf(EST_BLOCK_S / dt_s + 0.5f);
+    return (uint16_t)(n < 1.0f ? 1.0f : (n > 64.0f ? 64.0f : n));
+}
+
 static float est_mode_bw(const agv_estimator_config_t *c, int m)
 {
     return m == 2 ? c->observer_bw_yaw_rad_s : c->observer_bw_rad_s;
@@ -170,9 +184,11 @@ int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
     if (c == NULL || !est_positive_finite(dt_s)) {
         return -EINVAL;
     }
+    c->block_ticks = est_block_ticks(dt_s);
+    c->prepared_block_s = (float)c->block_ticks * dt_s;
     if (c->variant == AGV_EST_PHYSICAL) {
         for (int m = 0; m < AGV_EST_MODES; m++) {
-            est_mode_gains(est_mode_bw(c, m), dt_s, c->gain[m]);
+            est_mode_gains(est_mode_bw(c, m), c->prepared_block_s, c->gain[m]);
         }
     }
     c->inv_radius_m = 1.0f / c->wheel_radius_m;
@@ -345,97 +361,83 @@ static void est_apply_payload(agv_estimator_state_t *s, const agv_estimator_conf
     }
 }
 
-void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
-                        const agv_kinematics_t *kin, float dt_s,
-                        const float wheel_rad_s[AGV_WHEEL_COUNT],
-                        const float current_a[AGV_WHEEL_COUNT],
-                        const float voltage_v[AGV_WHEEL_COUNT], bool driving,
-                        const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
-                        agv_wheel_torques_t *out, agv_payload_estimate_t *payload)
+/* The current of wheel i over the coming tick (docs/estimator.md,
+ * "Current"): the measurement alone, or the filter that predicts it from the
+ * last tick's voltage and corrects the voltage error with it; then its mean
+ * over the coming tick under the new voltage. */
+static float est_current(agv_estimator_state_t *s, const agv_estimator_config_t *c,
+                         const agv_current_filter_t *cur, int i, float w, float i_meas,
+                         float v_new, bool driving)
 {
-    if (c->variant != AGV_EST_PHYSICAL) {
-        agv_estimate_torques(c, wheel_rad_s, current_a, out);
-        *payload = agv_payload_estimate(&s->payload, &c->payload);
-        return;
+    if (!(cur->gain > 0.0f)) {
+        return i_meas;
     }
-    if (!s->ready) {
-        agv_payload_reset(&s->payload, &c->payload);
-        est_apply_payload(s, c);
-        s->ready = true;
+    const float emf = c->back_emf_v_s_rad * w;
+    float i_now = i_meas;
+    if (s->driving_prev) {
+        const float i_inf = (s->v_prev[i] + s->v_err[i] - emf) * cur->conductance;
+        i_now = i_inf + cur->decay * (s->i_hat[i] - i_inf);
+        s->v_err[i] += cur->gain * (i_meas - i_now);
     }
+    s->i_hat[i] = i_now;
+    s->v_prev[i] = v_new;
+    if (!driving) {
+        return i_now;
+    }
+    const float i_inf = (v_new + s->v_err[i] - emf) * cur->conductance;
+    return i_inf + cur->mean * (i_now - i_inf);
+}
+
+/* One block of the observer (EST_BLOCK_S): friction of the block's mean
+ * torque at the present speed, the modal observer over the block, the
+ * traction per wheel into s->held, and the payload windows. */
+static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
+                      const agv_kinematics_t *kin, float dt_b,
+                      const float wheel_rad_s[AGV_WHEEL_COUNT],
+                      const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad)
+{
     float gain_tmp[AGV_EST_MODES][3];
     const float (*gain)[3] = c->gain;
-    agv_current_filter_t cur_tmp;
-    const agv_current_filter_t *cur = &c->cur;
-    if (dt_s != c->prepared_dt_s) {
-        /* A tick the gains were not derived for: derive them (slow path). */
+    if (dt_b != c->prepared_block_s) {
+        /* A block the gains were not derived for: derive them (slow path). */
         for (int m = 0; m < AGV_EST_MODES; m++) {
-            est_mode_gains(est_mode_bw(c, m), dt_s, gain_tmp[m]);
+            est_mode_gains(est_mode_bw(c, m), dt_b, gain_tmp[m]);
         }
         gain = (const float (*)[3])gain_tmp;
-        est_current_constants(c, dt_s, &cur_tmp);
-        cur = &cur_tmp;
     }
-
-    /* Per wheel: the motor torque, the friction, and what is left for the
-     * wheel's acceleration and the floor. A faulted wheel is "as predicted"
-     * (no innovation): its drive is the last traction, its speed the
-     * observer's. */
+    const float inv_n = 1.0f / (float)s->block_ticks;
+    agv_wheel_torques_t *out = &s->held;
     float drive[AGV_WHEEL_COUNT];
     float w_meas[AGV_WHEEL_COUNT];
     float y_pl[AGV_WHEEL_COUNT];
     float shape[AGV_WHEEL_COUNT];
     float w_mov[AGV_WHEEL_COUNT];
-    unsigned faulted = 0u;
     bool any_moving = false;
-    bool usable = true;
+    bool usable = s->faulted == 0u;
     const float w_slow = EST_SLOW_STRIBECK * c->stribeck_speed_rad_s;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        const float w = wheel_rad_s[i];
-        if (agv_finite_probe(w) + agv_finite_probe(current_a[i]) != 0.0f) {
+        if ((s->faulted >> i) & 1u) {
+            /* A faulted wheel is "as predicted" (no innovation): its drive
+             * keeps the modes' disturbance, its speed the observer's. */
             float w_pred = 0.0f;
             float d_prev = 0.0f;
             for (int m = 0; m < AGV_EST_MODES; m++) {
                 w_pred += c->modal[m][i] * s->w_hat[m];
                 d_prev += c->modal[m][i] * s->d_hat[m];
             }
-            /* (d_hat is the disturbance of the mode's model: with the
-             * rigid base that is what its inertia does not explain, so the
-             * lost wheel's drive keeps the prediction) */
             drive[i] = d_prev;
             w_meas[i] = w_pred;
-            y_pl[i] = 0.0f;
-            shape[i] = 0.0f;
-            w_mov[i] = 0.0f;
-            faulted |= 1u << i;
-            usable = false; /* the payload window is lost */
+            y_pl[i] = shape[i] = w_mov[i] = 0.0f;
             continue;
         }
-        /* The current: the measurement alone, or the filter that predicts
-         * it from the voltage of the last tick and corrects with it; the
-         * torque over the coming tick is its mean under the new voltage. */
-        float i_now = current_a[i];
-        float i_tick = i_now;
-        if (cur->gain > 0.0f) {
-            const float emf = c->back_emf_v_s_rad * w;
-            if (s->driving_prev) {
-                /* predict with last tick's voltage and the voltage error,
-                 * correct the voltage error with the measurement */
-                const float i_inf = (s->v_prev[i] + s->v_err[i] - emf) * cur->conductance;
-                i_now = i_inf + cur->decay * (s->i_hat[i] - i_inf);
-                s->v_err[i] += cur->gain * (current_a[i] - i_now);
-            }
-            s->i_hat[i] = i_now;
-            if (driving) {
-                const float i_inf = (voltage_v[i] + s->v_err[i] - emf) * cur->conductance;
-                i_tick = i_inf + cur->mean * (i_now - i_inf);
-            }
-            s->v_prev[i] = voltage_v[i];
-        }
-        const float u = c->torque_const_nm_a * i_tick;
+        /* The block's torque drove the wheel from its speed at the block's
+         * first tick (the observer's measurement) over the block; friction
+         * at the speed halfway. */
+        const float w = 0.5f * (s->w_first[i] + wheel_rad_s[i]);
+        const float u = s->acc_u[i] * inv_n;
         const agv_friction_out_t f = agv_friction_eval(&s->friction, w, u);
         drive[i] = u - f.torque_nm;
-        w_meas[i] = w;
+        w_meas[i] = s->w_first[i];
         out->tau_c_nm[i] = u;
         out->tau_f_nm[i] = f.torque_nm;
         y_pl[i] = f.at_rest ? drive[i] : u;
@@ -456,12 +458,12 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         const float wm = t[0] * w_meas[0] + t[1] * w_meas[1] + t[2] * w_meas[2] +
                          t[3] * w_meas[3];
         const float jm = s->mode_inertia[m];
-        const float h = dt_s * s->mode_inv_inertia[m];
+        const float h = dt_b * s->mode_inv_inertia[m];
         const float e = wm - s->w_hat[m];
         const float d = s->d_hat[m];
         const float rt = s->r_hat[m];
-        s->w_hat[m] += h * (um - d - 0.5f * dt_s * rt) + gain[m][0] * e;
-        s->d_hat[m] = d + dt_s * rt + jm * gain[m][1] * e;
+        s->w_hat[m] += h * (um - d - 0.5f * dt_b * rt) + gain[m][0] * e;
+        s->d_hat[m] = d + dt_b * rt + jm * gain[m][1] * e;
         s->r_hat[m] = rt + jm * gain[m][2] * e;
         d_mode[m] = s->mode_share[m] * um + (1.0f - s->mode_share[m]) * s->d_hat[m];
     }
@@ -469,8 +471,8 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     /* Back to the wheels: traction torque, force and margin. */
     unsigned overdrive = 0u;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        if ((faulted >> i) & 1u) {
-            est_zero_wheel(out, i);
+        if ((s->faulted >> i) & 1u) {
+            est_zero_wheel(out, (unsigned)i);
             continue;
         }
         const float d = c->modal[0][i] * d_mode[0] + c->modal[1][i] * d_mode[1] +
@@ -485,11 +487,71 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     }
     out->overdrive_mask = (uint8_t)overdrive;
 
-    s->driving_prev = driving;
-    if (agv_payload_tick(&s->payload, &c->payload, kin, dt_s, y_pl, shape, w_mov,
+    if (agv_payload_tick(&s->payload, &c->payload, kin, dt_b, y_pl, shape, w_mov,
                          wheel_angle_rad, theta_rad, any_moving, usable)) {
         est_apply_payload(s, c);
     }
+}
+
+void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
+                        const agv_kinematics_t *kin, float dt_s,
+                        const float wheel_rad_s[AGV_WHEEL_COUNT],
+                        const float current_a[AGV_WHEEL_COUNT],
+                        const float voltage_v[AGV_WHEEL_COUNT], bool driving,
+                        const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                        agv_wheel_torques_t *out, agv_payload_estimate_t *payload)
+{
+    if (c->variant != AGV_EST_PHYSICAL) {
+        agv_estimate_torques(c, wheel_rad_s, current_a, out);
+        *payload = agv_payload_estimate(&s->payload, &c->payload);
+        return;
+    }
+    if (!s->ready) {
+        agv_payload_reset(&s->payload, &c->payload);
+        est_apply_payload(s, c);
+        for (unsigned i = 0u; i < AGV_WHEEL_COUNT; i++) {
+            est_zero_wheel(&s->held, i);
+        }
+        s->held.overdrive_mask = 0u;
+        s->ready = true;
+    }
+    agv_current_filter_t cur_tmp;
+    const agv_current_filter_t *cur = &c->cur;
+    if (dt_s != c->prepared_dt_s) {
+        est_current_constants(c, dt_s, &cur_tmp); /* slow path, as the gains */
+        cur = &cur_tmp;
+    }
+    if (s->block_ticks == 0u) {
+        /* A block starts: as many ticks as come closest to EST_BLOCK_S. */
+        s->block_ticks = dt_s == c->prepared_dt_s ? c->block_ticks : est_block_ticks(dt_s);
+        s->block_count = 0u;
+        s->faulted = 0u;
+        memset(s->acc_u, 0, sizeof s->acc_u);
+    }
+    /* Every tick: the current filter and the block's sum of motor torque.
+     * A wheel whose speed or current is not finite reports zero at once and
+     * is left out of the block (agv_estimate_torques' rule). */
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        const float w = wheel_rad_s[i];
+        if (agv_finite_probe(w) + agv_finite_probe(current_a[i]) != 0.0f) {
+            s->faulted |= 1u << i;
+            est_zero_wheel(&s->held, (unsigned)i);
+            s->held.overdrive_mask &= (uint8_t)~(1u << i);
+            continue;
+        }
+        if (s->block_count == 0u) {
+            s->w_first[i] = w;
+        }
+        s->acc_u[i] += c->torque_const_nm_a *
+                       est_current(s, c, cur, i, w, current_a[i], voltage_v[i], driving);
+    }
+    s->driving_prev = driving;
+    if (++s->block_count >= s->block_ticks) {
+        est_block(s, c, kin, (float)s->block_ticks * dt_s, wheel_rad_s, wheel_angle_rad,
+                  theta_rad);
+        s->block_ticks = 0u;
+    }
+    *out = s->held;
     *payload = s->estimate;
 }
 

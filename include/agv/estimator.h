@@ -75,11 +75,22 @@ typedef struct {
     float modal[AGV_EST_MODES][AGV_WHEEL_COUNT]; /* orthonormal rows: d_m = modal d */
     float grip_per_n[AGV_WHEEL_COUNT]; /* r / |(1, h_i)|: grip torque per N of load and mu */
     float inv_col2[3];           /* 1 / |a_m|^2 of A's columns */
-    float prepared_dt_s;         /* tick the gains are for; 0 = none */
-    float gain[AGV_EST_MODES][3];/* observer gains l1, l2/J_m, l3/J_m of each mode */
+    float prepared_dt_s;         /* tick the constants are for; 0 = none */
+    uint16_t block_ticks;        /* ticks per observer block for prepared_dt_s */
+    float prepared_block_s;      /* that block's length */
+    float gain[AGV_EST_MODES][3];/* observer gains l1, l2/J_m, l3/J_m of each mode, per block */
     agv_current_filter_t cur;    /* the current filter for prepared_dt_s */
     float inv_radius_m;          /* 1 / r */
 } agv_estimator_config_t;
+
+typedef struct {
+    float tau_c_nm[AGV_WHEEL_COUNT];   /* "current" torque (Eq 5 or Kt i) */
+    float tau_f_nm[AGV_WHEEL_COUNT];   /* friction torque (Eq 6 or the model with stiction) */
+    float tau_d_nm[AGV_WHEEL_COUNT];   /* developed (Eq 4) or traction torque */
+    float traction_n[AGV_WHEEL_COUNT]; /* tau_d / r: force at the contact, W sign [N] */
+    float traction_margin[AGV_WHEEL_COUNT]; /* 1 - |tau| / grip; < 0 over-driven */
+    uint8_t overdrive_mask;            /* bit i set: wheel i+1 over-driven */
+} agv_wheel_torques_t;
 
 /* The physical variant's state. All zero is a valid start (agv_control_reset). */
 typedef struct {
@@ -93,6 +104,12 @@ typedef struct {
     float mode_share[AGV_EST_MODES];    /* kappa = mu / J_m: the base's share (0: wheel alone) */
     agv_payload_state_t payload;
     agv_payload_estimate_t estimate; /* the payload estimate's last value */
+    agv_wheel_torques_t held;        /* the last block's result, reported every tick */
+    float acc_u[AGV_WHEEL_COUNT];    /* the block's sum of motor torque [N m] */
+    float w_first[AGV_WHEEL_COUNT];  /* wheel speeds at the block's first tick */
+    uint16_t block_ticks;            /* ticks of the open block (0: none open) */
+    uint16_t block_count;            /* ticks in it so far */
+    uint8_t faulted;                 /* wheels with a non-finite input in the block */
     float i_hat[AGV_WHEEL_COUNT];    /* filtered current [A] */
     float v_err[AGV_WHEEL_COUNT];    /* the voltage the model misses [V] */
     float v_prev[AGV_WHEEL_COUNT];   /* voltage applied over the last tick */
@@ -100,14 +117,6 @@ typedef struct {
     bool ready;                  /* friction and grip set from the payload estimate */
 } agv_estimator_state_t;
 
-typedef struct {
-    float tau_c_nm[AGV_WHEEL_COUNT];   /* "current" torque (Eq 5 or Kt i) */
-    float tau_f_nm[AGV_WHEEL_COUNT];   /* friction torque (Eq 6 or the model with stiction) */
-    float tau_d_nm[AGV_WHEEL_COUNT];   /* developed (Eq 4) or traction torque */
-    float traction_n[AGV_WHEEL_COUNT]; /* tau_d / r: force at the contact, W sign [N] */
-    float traction_margin[AGV_WHEEL_COUNT]; /* 1 - |tau| / grip; < 0 over-driven */
-    uint8_t overdrive_mask;            /* bit i set: wheel i+1 over-driven */
-} agv_wheel_torques_t;
 
 /* Body wrench in the world frame: Fx, Fy [N], Ftheta [N m]. */
 typedef struct {

@@ -114,7 +114,7 @@
     X(0x060A, est_accel_min_m_s2,  F32, "m/s^2",   1e-3f, 10.0f,   0.05f,   0.05f,   AGV_PF_LIVE, "payload: body acceleration below which the mass is not updated") \
     X(0x060B, est_current_sigma_a, F32, "A",       0.0f,  100.0f,  0.05f,   0.05f,   AGV_PF_LIVE, "payload: current-measurement noise (1-sigma) the estimate assumes") \
     X(0x060C, est_load_rate_kg,    F32, "kg",      0.0f,  10000.0f, 500.0f, 500.0f,  AGV_PF_LIVE, "payload: load change (1-sigma) the estimate allows per second of standstill") \
-    X(0x060D, est_current_bw_rad_s, F32, "rad/s",  0.0f,  300.0f,  5.0f,    5.0f,    AGV_PF_LIVE, "physical: bandwidth of the current filter (voltage model corrected by the measurement); 0 = the measured current") \
+    X(0x060D, est_current_bw_rad_s, F32, "rad/s",  0.0f,  300.0f,  0.0f,    0.0f,    AGV_PF_LIVE, "physical: bandwidth of the current filter (voltage model corrected by the measurement); 0 = the measured current") \
     X(0x060E, est_rigid_base,      BOOL, "bool",   0.0f,  1.0f,    0.0f,    0.0f,    AGV_PF_LIVE, "physical: the body modes' observers model the base's inertia (from the payload estimate)") \
     /* command interface and watchdog */                                                     \
     X(0x0701, node_id,             U32, "1",       0.0f,  7.0f,    1.0f,    1.0f,    AGV_PF_NONE, "CAN node id") \

@@ -161,10 +161,12 @@ static void check_step(const double pat[AGV_WHEEL_COUNT], double bw)
     const int n = (int)(8.0 / bw / DT);
     for (int k = 1; k <= n; k++) {
         const agv_wheel_torques_t o = rig_tick(r, W_FWD, ZERO, tau, NULL);
-        /* The estimate after tick k has seen k samples of the step: compare
-         * with the closed form between (k-1) dt and k dt. */
+        /* The observer runs once per 4 ms block (4 ticks) and its result is
+         * held in between: the estimate after tick k has seen between k - 4
+         * and k samples of the step; compare with the closed form over that
+         * interval. */
         const double got = project(o.tau_d_nm, pat) / step;
-        const double lo = step_response(bw, (k - 1) * DT);
+        const double lo = step_response(bw, fmax(0.0, (k - 4) * DT));
         const double hi = step_response(bw, k * DT);
         const double err = got < fmin(lo, hi) ? fmin(lo, hi) - got
                            : got > fmax(lo, hi) ? got - fmax(lo, hi) : 0.0;
@@ -175,8 +177,8 @@ static void check_step(const double pat[AGV_WHEEL_COUNT], double bw)
     }
     print_message("step, bw %.0f rad/s: worst deviation from the closed form %.4f of the step\n",
                   bw, worst);
-    /* 2 % of the step: the discrete poles e^{-w dt} against the continuous
-     * ones (w dt = 0.015), and the per-tick input hold. */
+    /* 2 % of the step: the discrete poles e^{-w T} against the continuous
+     * ones (w T = 0.06 for the 4 ms block), and the block's input hold. */
     assert_true(worst < 0.02);
 }
 
@@ -208,10 +210,11 @@ static void test_ramp_and_parabola(void **st)
         const agv_wheel_torques_t o = rig_tick(r, W_FWD, ZERO, tau, NULL);
         if (k == 2000) {
             /* closed-form error t (wt + 1) e^{-wt} at 2 s: 1e-11, i.e. no
-             * lag; the discrete loop, which holds each tick's input over
-             * the tick, may lag by up to one tick (k dt = 0.005 N m) */
+             * lag; the discrete loop holds each block's mean input over the
+             * block and its result until the next: up to one block (4 ticks,
+             * 0.02 N m) behind */
             for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-                assert_near(o.tau_d_nm[i], tau[i], k_ramp * DT);
+                assert_near(o.tau_d_nm[i], tau[i], 4.0 * k_ramp * DT);
                 /* the force at the contact: the torque over the radius */
                 assert_near(o.traction_n[i], (double)o.tau_d_nm[i] / R_M, 1e-5 * fabs(tau[i] / R_M));
             }
@@ -233,9 +236,9 @@ static void test_ramp_and_parabola(void **st)
     }
     const double want = 3.0 * c / (BW * BW);
     print_message("parabola: error %.5f N m, closed form 3c/w^2 = %.5f\n", err, want);
-    /* plus at most one tick of lag on the slope c t = 8 N m/s (as for the
+    /* plus at most one block of lag on the slope c t = 8 N m/s (as for the
      * ramp), and 2 % */
-    assert_near(err, want, c * 2.0 * DT + 0.02 * want);
+    assert_near(err, want, c * 2.0 * 4.0 * DT + 0.02 * want);
 }
 
 /* A wheel that accelerates with no load: the inertia J W' is the motor's,
