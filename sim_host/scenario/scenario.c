@@ -138,6 +138,37 @@ static void arc_terms(double wz, double tau, double *S, double *C)
 
 /* ---- public ------------------------------------------------------------------ */
 
+/* Time the step has been on by t (pulses: the on-time of each period). */
+static double step_on_time(const sim_scenario_t *s, double t)
+{
+    const double u = t - s->t0_s;
+    if (u <= 0.0) {
+        return 0.0;
+    }
+    if (!(s->on_s > 0.0)) {
+        return u;
+    }
+    if (!(s->period_s > 0.0)) {
+        return fmin(u, s->on_s);
+    }
+    const double k = floor(u / s->period_s);
+    return k * s->on_s + fmin(s->on_s, u - k * s->period_s);
+}
+
+/* Whether the step is on at t. */
+static bool step_is_on(const sim_scenario_t *s, double t)
+{
+    const double u = t - s->t0_s;
+    if (u < 0.0) {
+        return false;
+    }
+    if (!(s->on_s > 0.0)) {
+        return true;
+    }
+    const double ph = s->period_s > 0.0 ? u - floor(u / s->period_s) * s->period_s : u;
+    return ph < s->on_s;
+}
+
 double sim_scenario_duration(const sim_scenario_t *s)
 {
     return s != NULL ? s->duration_s : 0.0;
@@ -160,7 +191,7 @@ void sim_scenario_twist(const sim_scenario_t *s, double t, double *vx, double *v
             world = true;
         } else {
             world = s->step_world;
-            if (t >= s->t0_s) {
+            if (step_is_on(s, t)) {
                 ox = s->vx_m_s;
                 oy = s->vy_m_s;
                 ow = s->wz_rad_s;
@@ -202,10 +233,12 @@ int sim_scenario_sample(const sim_scenario_t *s, double t, sim_scenario_sample_t
         o.theta_dot_rad_s = s->follow_heading ? o.psi_dot_rad_s : 0.0;
         turn_position(s, t, &o.x_m, &o.y_m);
     } else if (t >= s->t0_s) {
-        const double tau = t - s->t0_s;
+        /* Off phases pause the motion: the path is that of the on-time. */
+        const double tau = step_on_time(s, t);
+        const bool on = step_is_on(s, t);
         o.theta_rad = s->wz_rad_s * tau;
-        o.theta_dot_rad_s = s->wz_rad_s;
-        o.v_m_s = hypot(s->vx_m_s, s->vy_m_s);
+        o.theta_dot_rad_s = on ? s->wz_rad_s : 0.0;
+        o.v_m_s = on ? hypot(s->vx_m_s, s->vy_m_s) : 0.0;
         if (s->step_world) {
             o.psi_rad = o.v_m_s > 0.0 ? atan2(s->vy_m_s, s->vx_m_s) : 0.0;
             o.x_m = s->vx_m_s * tau;
@@ -268,7 +301,9 @@ enum {
     SEEN_VY = 1 << 6,
     SEEN_WZ = 1 << 7,
     SEEN_T0 = 1 << 8,
-    SEEN_FRAME = 1 << 9
+    SEEN_FRAME = 1 << 9,
+    SEEN_ON = 1 << 10,
+    SEEN_PERIOD = 1 << 11
 };
 
 typedef struct {
@@ -292,6 +327,8 @@ static const opt_def_t k_opts[] = {
     { "t0", SIM_SCENARIO_STEP, SEEN_T0, true },
     { "world", SIM_SCENARIO_STEP, SEEN_FRAME, false },
     { "body", SIM_SCENARIO_STEP, SEEN_FRAME, false },
+    { "on", SIM_SCENARIO_STEP, SEEN_ON, true },
+    { "period", SIM_SCENARIO_STEP, SEEN_PERIOD, true },
 };
 
 int sim_scenario_parse(const char *spec, sim_scenario_t *s)
@@ -353,6 +390,12 @@ static int set_option(sim_scenario_t *r, parse_state_t *ps, const char *key, dou
         r->t0_s = num;
     } else if (strcmp(key, "world") == 0) {
         r->step_world = true;
+    } else if (strcmp(key, "on") == 0 || strcmp(key, "period") == 0) {
+        if (!(num > 0.0 && num <= SIM_SCENARIO_T_MAX)) {
+            return fail(err, err_len, "%s=%g out of range (0, %g] s", key, num,
+                        SIM_SCENARIO_T_MAX);
+        }
+        *(key[0] == 'o' ? &r->on_s : &r->period_s) = num;
     }
     /* left, fixed and body are the defaults */
     return 0;
@@ -393,7 +436,12 @@ static int finish(sim_scenario_t *r, const parse_state_t *ps, char *err, size_t 
 {
     if (r->kind == SIM_SCENARIO_TURNING) {
         r->psi_f_rad = (ps->right ? -ps->angle_deg : ps->angle_deg) * DEG2RAD;
-    } else if ((ps->seen & SEEN_DURATION) == 0) {
+        return 0;
+    }
+    if ((ps->seen & SEEN_PERIOD) != 0 && !(r->on_s > 0.0 && r->on_s < r->period_s)) {
+        return fail(err, err_len, "period=%g needs on=S with 0 < on < period", r->period_s);
+    }
+    if ((ps->seen & SEEN_DURATION) == 0) {
         r->duration_s = r->t0_s + SIM_STEP_TAIL_S;
         if (r->duration_s > SIM_SCENARIO_T_MAX) {
             return fail(err, err_len, "t0 + %g s exceeds %g s", SIM_STEP_TAIL_S,
@@ -484,9 +532,17 @@ char *sim_scenario_describe(const sim_scenario_t *s, char *buf, size_t n)
                        s->follow_heading ? "follow" : "fixed", s->v0_m_s,
                        fabs(s->psi_f_rad) / DEG2RAD, s->duration_s);
     } else {
-        (void)snprintf(buf, n, "step:vx=%.10g,vy=%.10g,wz=%.10g,t0=%.10g,duration=%.10g,%s",
-                       s->vx_m_s, s->vy_m_s, s->wz_rad_s, s->t0_s, s->duration_s,
-                       s->step_world ? "world" : "body");
+        const int k = snprintf(buf, n, "step:vx=%.10g,vy=%.10g,wz=%.10g,t0=%.10g,duration=%.10g,%s",
+                               s->vx_m_s, s->vy_m_s, s->wz_rad_s, s->t0_s, s->duration_s,
+                               s->step_world ? "world" : "body");
+        if (k > 0 && (size_t)k < n && s->on_s > 0.0) {
+            if (s->period_s > 0.0) {
+                (void)snprintf(buf + k, n - (size_t)k, ",on=%.10g,period=%.10g", s->on_s,
+                               s->period_s);
+            } else {
+                (void)snprintf(buf + k, n - (size_t)k, ",on=%.10g", s->on_s);
+            }
+        }
     }
     return buf;
 }

@@ -14,17 +14,19 @@
  * odometry heading, i.e. W = (1/r) A R(theta) q as in the paper.
  *
  * "step" is a constant twist (vx, vy, wz) switched on at t0, in the body
- * frame unless `world` is given.
+ * frame unless `world` is given; with on=S it is switched off again after S
+ * seconds, and with period=P it repeats every P seconds (on for S, off for
+ * P - S): moves with standstills between, e.g. for a load put on at rest.
  *
  * Spec strings (sim_scenario_parse):
  *   turning[:OPT,OPT...]   OPT: left | right | fixed | follow | v0=M_S |
  *                          angle=DEG (|psi_f|, default 45) | duration=S
  *   step[:OPT,...]         OPT: vx=M_S | vy=M_S | wz=RAD_S | t0=S | duration=S |
- *                          world | body
+ *                          world | body | on=S | period=S (period needs on, on < period)
  * Defaults: turning = left, fixed heading, v0 = 0.5 m/s, 30 s;
  *           step = all zero, t0 = 0, duration = t0 + 5 s, body frame.
  * Examples: "turning", "turning:right,follow", "turning:left,v0=0.1",
- *           "step:vx=0.3,t0=0.5".
+ *           "step:vx=0.3,t0=0.5", "step:vx=0.5,t0=0.5,on=4,period=10,duration=20".
  *
  * Times in s, speeds in m/s, angles in rad (angle= in the spec is degrees).
  */
@@ -61,6 +63,8 @@ typedef struct {
     double wz_rad_s;
     double t0_s;
     bool step_world; /* (vx, vy) in the world frame */
+    double on_s;     /* > 0: on for this long from t0 (and from each period) */
+    double period_s; /* > 0: the step repeats with this period */
 } sim_scenario_t;
 
 /* The reference state of the scenario at time t. */

@@ -322,6 +322,44 @@ static void test_step(void **state)
     assert_near(sim_scenario_duration(&w), 4.0, 0.0);
 }
 
+/* Pulsed steps: on for `on` from t0 and from every period after; the path
+ * pauses while off (it is the path of the on-time). */
+static void test_step_pulses(void **state)
+{
+    (void)state;
+    const sim_scenario_t s = parse_ok("step:vx=0.5,t0=1,on=3,period=10,duration=30");
+    double vx, vy, wz;
+    bool world;
+    const struct { double t; double vx; } at[] = {
+        {0.99, 0.0}, {1.0, 0.5}, {3.99, 0.5}, {4.0, 0.0}, {10.99, 0.0}, {11.0, 0.5},
+        {13.5, 0.5}, {14.01, 0.0}, {21.5, 0.5}, {29.9, 0.0},
+    };
+    for (size_t k = 0; k < sizeof at / sizeof at[0]; k++) {
+        sim_scenario_twist(&s, at[k].t, &vx, &vy, &wz, &world);
+        assert_near(vx, at[k].vx, 0.0);
+    }
+    sim_scenario_sample_t o;
+    /* by 12 s: 3 s of the first pulse and 1 s of the second: 2 m */
+    assert_int_equal(sim_scenario_sample(&s, 12.0, &o), 0);
+    assert_near(o.x_m, 2.0, 1e-12);
+    assert_near(o.v_m_s, 0.5, 0.0);
+    /* standing between pulses: 1.5 m, no speed */
+    assert_int_equal(sim_scenario_sample(&s, 7.0, &o), 0);
+    assert_near(o.x_m, 1.5, 1e-12);
+    assert_near(o.v_m_s, 0.0, 0.0);
+    /* a single pulse (on without period) */
+    const sim_scenario_t p = parse_ok("step:vx=0.2,t0=0.5,on=2,duration=6");
+    assert_int_equal(sim_scenario_sample(&p, 5.0, &o), 0);
+    assert_near(o.x_m, 0.4, 1e-12);
+    sim_scenario_twist(&p, 2.6, &vx, &vy, &wz, &world);
+    assert_near(vx, 0.0, 0.0);
+    /* round trip through describe */
+    char buf[160];
+    const sim_scenario_t b = parse_ok(sim_scenario_describe(&s, buf, sizeof buf));
+    assert_near(b.on_s, 3.0, 0.0);
+    assert_near(b.period_s, 10.0, 0.0);
+}
+
 /* ---- parsing -------------------------------------------------------------------------- */
 
 static void test_parse_accepts(void **state)
@@ -374,7 +412,8 @@ static void test_parse_rejects(void **state)
         "turning:v0=40", "turning:v0=0.1,v0=0.2", "turning:left=1", "turning:angle=200",
         "turning:duration=0", "turning:duration=4000", "turning:vx=1", "step:left",
         "step:vx=40", "step:wz=-33", "step:t0=-1", "step:t0=2,duration=1", "step:world,body",
-        "step:vx=1e999", "step:t0=3599", "steps", "turning;left",
+        "step:vx=1e999", "step:t0=3599", "steps", "turning;left", "step:period=5",
+        "step:on=5,period=5", "step:on=0", "turning:on=1",
     };
     for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
         sim_scenario_t s;
@@ -402,7 +441,7 @@ int main(void)
         cmocka_unit_test(test_speed_profile),   cmocka_unit_test(test_psi_landmarks),
         cmocka_unit_test(test_path_rate),       cmocka_unit_test(test_curvature),
         cmocka_unit_test(test_command_magnitude), cmocka_unit_test(test_reference_path),
-        cmocka_unit_test(test_step),            cmocka_unit_test(test_parse_accepts),
+        cmocka_unit_test(test_step),            cmocka_unit_test(test_step_pulses),            cmocka_unit_test(test_parse_accepts),
         cmocka_unit_test(test_parse_rejects),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
