@@ -37,6 +37,11 @@
  * 4 ms: 250 Hz, 60 times the translation bandwidth. */
 #define EST_BLOCK_S 0.004f
 
+/* Slow wheels (below EST_SLOW_BAND_RAD_S) take their speed for friction
+ * from the encoder's angle over the last EST_SLOW_HIST blocks (20 ms). */
+#define EST_SLOW_BAND_RAD_S 0.1f
+#define EST_SLOW_HIST 5u
+
 static bool est_positive_finite(float x)
 {
     return isfinite(x) && x > 0.0f;
@@ -432,8 +437,16 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         }
         /* The block's torque drove the wheel from its speed at the block's
          * first tick (the observer's measurement) over the block; friction
-         * at the speed halfway. */
-        const float w = 0.5f * (s->w_first[i] + wheel_rad_s[i]);
+         * at the speed halfway, or, for a slow wheel, at its mean speed
+         * over the last EST_SLOW_HIST blocks from the encoder's angle: the
+         * speed observer turns each count into a blip of a few hundredths
+         * of a rad/s, which would flip the Coulomb sign of a wheel that
+         * stands or creeps; the angle over 20 ms resolves 3 mrad/s. */
+        float w = 0.5f * (s->w_first[i] + wheel_rad_s[i]);
+        if (fabsf(w) < EST_SLOW_BAND_RAD_S && s->hist_full) {
+            w = agv_wrap_angle(wheel_angle_rad[i] - s->angle_hist[s->hist_pos][i]) *
+                s->inv_hist_s;
+        }
         const float u = s->acc_u[i] * inv_n;
         const agv_friction_out_t f = agv_friction_eval(&s->friction, w, u);
         drive[i] = u - f.torque_nm;
@@ -490,6 +503,16 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     if (agv_payload_tick(&s->payload, &c->payload, kin, dt_b, y_pl, shape, w_mov,
                          wheel_angle_rad, theta_rad, any_moving, usable)) {
         est_apply_payload(s, c);
+    }
+    /* The angle history of the slow-wheel speed. */
+    memcpy(s->angle_hist[s->hist_pos], wheel_angle_rad, sizeof s->angle_hist[0]);
+    s->hist_pos = (uint8_t)((s->hist_pos + 1u) % EST_SLOW_HIST);
+    if (s->hist_pos == 0u) {
+        s->hist_full = true;
+    }
+    if (dt_b != s->hist_block_s) {
+        s->hist_block_s = dt_b;
+        s->inv_hist_s = 1.0f / ((float)EST_SLOW_HIST * dt_b);
     }
 }
 

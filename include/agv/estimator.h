@@ -107,6 +107,11 @@ typedef struct {
     agv_wheel_torques_t held;        /* the last block's result, reported every tick */
     float acc_u[AGV_WHEEL_COUNT];    /* the block's sum of motor torque [N m] */
     float w_first[AGV_WHEEL_COUNT];  /* wheel speeds at the block's first tick */
+    float angle_hist[5][AGV_WHEEL_COUNT]; /* wheel angles at the last blocks' ends */
+    uint8_t hist_pos;                /* the oldest entry */
+    bool hist_full;
+    float hist_block_s;              /* block length of inv_hist_s */
+    float inv_hist_s;                /* 1 / (history length) */
     uint16_t block_ticks;            /* ticks of the open block (0: none open) */
     uint16_t block_count;            /* ticks in it so far */
     uint8_t faulted;                 /* wheels with a non-finite input in the block */

@@ -362,6 +362,48 @@ static void test_rest_no_chatter(void **st)
     assert_near(o.tau_d_nm[1], 0.0, 1e-4);
 }
 
+/* A creeping wheel (0.03 rad/s, 3 w_rest) whose speed reading carries the
+ * speed observer's count blips (+-0.05 rad/s, so its sign flips): friction
+ * takes the sign of the angle's 20 ms mean, which stays right, and the
+ * traction stays near its truth instead of flipping by 2 F_s. */
+static void test_slow_wheel_sign(void **st)
+{
+    (void)st;
+    rig_t *r = &g;
+    rig_init(r);
+    r->cfg.sign_speed_rad_s = 0.01f;
+    assert_int_equal(agv_estimator_config_prepare(&r->cfg, &r->kin, (float)DT), 0);
+    const double w_true = 0.03;
+    const double tau = 0.2;
+    double worst = 0.0;
+    for (int k = 0; k < 6000; k++) {
+        float wf[AGV_WHEEL_COUNT];
+        float ia[AGV_WHEEL_COUNT];
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            /* a zero-mean ripple of +-0.05 rad/s over 3 ticks: one reading
+             * in three has the wrong sign */
+            const double blip = 0.05 * sin(2.0 * M_PI * (double)(k + i) / 3.0);
+            wf[i] = (float)(w_true + blip);
+            ia[i] = (float)((friction_moving(w_true) + tau) / KT);
+            r->angle[i] = agv_wrap_angle(r->angle[i] + (float)(w_true * DT));
+        }
+        agv_wheel_torques_t o;
+        agv_payload_estimate_t pl;
+        agv_estimator_step(&r->st, &r->cfg, &r->kin, (float)DT, wf, ia, NO_VOLTS, false, r->angle,
+                           0.0f, &o, &pl);
+        if (k > 3000) {
+            for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+                worst = fmax(worst, fabs((double)o.tau_d_nm[i] - tau));
+            }
+        }
+    }
+    print_message("creeping wheel with speed blips: largest traction error %.4f N m (2 F_s = %.2f)\n",
+                  worst, 2.0 * FS);
+    /* The Stribeck level at 0.03 rad/s against the blip-free truth:
+     * friction evaluated at the angle's mean speed is the truth's. */
+    assert_true(worst < 0.02);
+}
+
 static void test_faulted_wheel(void **st)
 {
     (void)st;
@@ -411,6 +453,7 @@ int main(void)
         cmocka_unit_test(test_inertia_removed),
         cmocka_unit_test(test_noise_gain),
         cmocka_unit_test(test_rest_no_chatter),
+        cmocka_unit_test(test_slow_wheel_sign),
         cmocka_unit_test(test_faulted_wheel),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
