@@ -27,9 +27,11 @@
 #define EST_YAW_REL_SIGMA 3.0f
 
 /* The payload filter skips windows in which a wheel turns, but slower than
- * this many Stribeck speeds: there the friction's shape is least certain
- * (the Stribeck curve, the plant's and the model's, differ most). */
-#define EST_SLOW_STRIBECK 3.0f
+ * this many Stribeck speeds: just above break-away the friction's level is
+ * least certain. 0.4 (0.2 rad/s): the acceleration from rest is used from
+ * its first tenths of a second, which is what corrects a wrong friction
+ * prior in time (docs/estimator.md, "Measured"). */
+#define EST_SLOW_STRIBECK 0.4f
 
 /* The observer and the payload windows run once per block of ticks, on the
  * block's mean motor torque: the traction bandwidths (a few rad/s) need no
