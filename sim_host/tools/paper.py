@@ -202,8 +202,8 @@ class Data:
 
     def _plant_forces(self):
         """The plant's true net force over the 0.2 s mean, from its velocity
-        (impulse = momentum change), and the wheel-inertia share the
-        estimator's tau_d also contains."""
+        (impulse = momentum change): what the physical estimator reports
+        (its traction torques leave the wheels' own J dW/dt out)."""
         d, m = self.d, self.m
         th = d["theta_true"]
         ct, st = np.cos(th), np.sin(th)
@@ -216,18 +216,13 @@ class Data:
             out[h:-h] = (y[2 * h:] - y[:-2 * h]) / (2 * h * 0.01)
             return out
         aX, aY, dwz = ddt(vX), ddt(vY), ddt(d["wz_true"])
-        dW = np.array([ddt(d["w_true%d" % i]) for i in range(1, 5)])
-        bj = (m.J / m.r) * (m.A.T @ dW)   # body frame: (J/r) A^T dW/dt
         self.ma = {"fx": m.M * aX, "fy": m.M * aY, "mz": m.I_z * dwz}
-        self.pred = {"fx": self.ma["fx"] + ct * bj[0] - st * bj[1],
-                     "fy": self.ma["fy"] + st * bj[0] + ct * bj[1],
-                     "mz": self.ma["mz"] + bj[2]}
-        # body-frame M a and predicted wheel torques (min-norm split + J dW/dt)
+        # body-frame M a and the predicted traction torques (min-norm split)
         fbx = ct * self.ma["fx"] + st * self.ma["fy"]
         fby = -st * self.ma["fx"] + ct * self.ma["fy"]
-        # tau = r A (A^T A)^-1 F_body + J dW/dt, (A^T A)^-1 = diag(1/4, 1/4, 1/(4 c^2))
+        # tau = r A (A^T A)^-1 F_body, (A^T A)^-1 = diag(1/4, 1/4, 1/(4 c^2))
         self.tau_pred = [m.r / 4.0 * (m.A[i, 0] * fbx + m.A[i, 1] * fby +
-                                      m.A[i, 2] * self.ma["mz"] / m.c ** 2) + m.J * dW[i]
+                                      m.A[i, 2] * self.ma["mz"] / m.c ** 2)
                          for i in range(4)]
 
 
@@ -318,8 +313,8 @@ def claims_torque(D, W):
         P = [tp_[D.win] for tp_ in D.tau_pred]
         pp = winners([np.nanmax(p) for p in P], True, TORQUE_TIE_ABS)
         pn = winners([np.nanmin(p) for p in P], False, TORQUE_TIE_ABS)
-        base = ("plant: tau_i = (r/4) A_i [M a_x, M a_y, I_z dwz/c]_body + J dW_i/dt (0.2 s "
-                "mean) predicts ")
+        base = ("plant: tau_i = (r/4) A_i [M a_x, M a_y, I_z dwz/c]_body (0.2 s mean) "
+                "predicts ")
         cond_tp = base + "the highest at %s (%s N m)" % (
             ", ".join(WHEELS[i] for i in pp), fmt(max(np.nanmax(P[i]) for i in pp), 2))
         cond_tn = base + "the most reversed at %s (%s N m)" % (
@@ -352,12 +347,10 @@ def claims_force(D, W):
                    % (zero, rms(m.c * m.m_w * np.sum(np.array(W), axis=0))))
     else:
         mx, my = (D.ma[k][D.win] for k in ("fx", "fy"))
-        px, py = (D.pred[k][D.win] for k in ("fx", "fy"))
-        cond_fx = ("estimator = M a + (J/r) R^T A^T dW/dt; plant: RMS X %.2f N, Y %.2f N "
-                   "(M a alone: X %.2f N, Y %.2f N)" % (rms(px), rms(py), rms(mx), rms(my)))
-        pt = D.pred["mz"][D.win]
-        cond_ft = ("plant: I_z dwz/dt + (J c/r) sum dW/dt, RMS %.3f N m (I_z = %.2f kg m^2)"
-                   % (rms(pt), m.I_z))
+        cond_fx = ("estimator = the net force M a; plant: RMS X %.2f N, Y %.2f N"
+                   % (rms(mx), rms(my)))
+        pt = D.ma["mz"][D.win]
+        cond_ft = ("plant: I_z dwz/dt, RMS %.3f N m (I_z = %.2f kg m^2)" % (rms(pt), m.I_z))
     out["fx_largest"] = (verdict_cell(0, fw, ["F_X", "F_Y"]) +
                          " (RMS %.1f vs %.1f N)" % (r_x, r_y), cond_fx)
     ratio = r_t / max(r_x, r_y)
@@ -412,12 +405,8 @@ def force_balance_rows(D):
         dt = d["t"][i2] - d["t"][i1]
         sl = slice(i1 + 1, i2 + 1)
         max_ = (m.M * (vX[i2] - vX[i1]) / dt, m.M * (vY[i2] - vY[i1]) / dt)
-        dW = np.array([d["w_true%d" % i][i2] - d["w_true%d" % i][i1] for i in range(1, 5)]) / dt
-        bj = (m.J / m.r) * (m.A.T @ dW)
-        thm = float(np.mean(th[sl]))
-        pj = (np.cos(thm) * bj[0] - np.sin(thm) * bj[1], np.sin(thm) * bj[0] + np.cos(thm) * bj[1])
         est = (float(np.mean(d["fx"][sl])), float(np.mean(d["fy"][sl])))
-        rows.append((t1, est, max_, (max_[0] + pj[0], max_[1] + pj[1])))
+        rows.append((t1, est, max_))
     return rows
 
 
@@ -451,11 +440,8 @@ def figures(data, figdir):
         extra = None
         if D.ground:
             extra = [({k: D.ma[k][D.win] for k in D.ma},
-                      "plant: M a, I_z dwz/dt (true net force, 0.2 s)",
-                      {"color": "k", "lw": 1.2, "ls": "--"}),
-                     ({k: D.pred[k][D.win] for k in D.pred},
-                      "plant: that + wheel inertia (J/r) J^T dW/dt",
-                      {"color": "tab:red", "lw": 1.2, "ls": ":"})]
+                      "plant: true net force M a, I_z dwz/dt (0.2 s)",
+                      {"color": "k", "lw": 1.2, "ls": "--"})]
         written.append(pr.plot_forces(w, figdir, pre, title, truth=D.ground,
                                       t_offset=SCENARIO_START_S, smoothed=sm, smooth_s=SMOOTH_S,
                                       extra=extra))
@@ -526,7 +512,10 @@ PARAM_ROWS = [
      "below W_max = 13.09 rad/s"),
     ("accel_x_m_s2", "ramp vx", "none", "project limit"),
     ("est_variant", "estimator", "the paper's Eq 4-8", "physical variant"),
-    ("est_sign_speed_rad_s", "w_s", "(unused by Eq 8's sgn)", "smooth-sign scale"),
+    ("est_sign_speed_rad_s", "w_rest", "(unused by Eq 8's sgn)",
+     "physical: below, a wheel is held by static friction"),
+    ("est_observer_bw_rad_s", "observer", "(unused)", "physical: traction observer bandwidth"),
+    ("est_adapt", "payload", "off", "physical: payload and friction estimated online"),
 ]
 PLANT_ROWS = [
     ("body_yaw_inertia_kg_m2", "I_b", "kg m^2",
@@ -649,12 +638,11 @@ def section_force_balance(data):
             continue
         out += ["", "`%s`:" % r["name"], "",
                 "| window [s] | estimator mean F_X, F_Y [N] | plant M dv/dt [N] | "
-                "M dv/dt + (J/r) J^T dW/dt [N] | estimator - prediction [N] |",
-                "|---|---|---|---|---|"]
-        for t1, est, ma, pred in force_balance_rows(data[r["name"]]):
-            out.append("| %g-%g | %.2f, %.2f | %.2f, %.2f | %.2f, %.2f | %.2f, %.2f |" % (
-                t1, t1 + 1, est[0], est[1], ma[0], ma[1], pred[0], pred[1],
-                est[0] - pred[0], est[1] - pred[1]))
+                "estimator - plant [N] |",
+                "|---|---|---|---|"]
+        for t1, est, ma in force_balance_rows(data[r["name"]]):
+            out.append("| %g-%g | %.2f, %.2f | %.2f, %.2f | %.2f, %.2f |" % (
+                t1, t1 + 1, est[0], est[1], ma[0], ma[1], est[0] - ma[0], est[1] - ma[1]))
     return "\n".join(out[1:])
 
 

@@ -297,8 +297,9 @@ def test_jacobian(runs):
 
 
 # ---- 4. force balance of the physical estimator -----------------------------------------
-def balance(run, inertia=True):
-    """1 s means of the estimator against M dv/dt (+ the wheels' J dW/dt)."""
+def balance(run, inertia=False):
+    """1 s means of the estimator against M dv/dt (inertia: plus the wheels'
+    J dW/dt, what an estimator that leaves them in would report)."""
     d = run.d
     vX, vY = world_vel(run)
     A = a_matrix()
@@ -321,7 +322,7 @@ def balance(run, inertia=True):
     return rows
 
 
-def balance_worst(run, inertia=True):
+def balance_worst(run, inertia=False):
     worst = 0.0
     for _, est, pred, n in balance(run, inertia):
         # 10 % of the prediction (sampling-phase bias of the pulses, seen
@@ -343,12 +344,12 @@ def test_balance(runs):
         if not run.ground:
             continue
         w = balance_worst(run)
-        check("force balance %s: F_est = M a + (J/r) J^T dW/dt" % run.name, w <= 1.0,
+        check("force balance %s: F_est = M a (the net force on the body)" % run.name, w <= 1.0,
               "largest error / tolerance %.2f" % w)
         if run.heading == "fixed":
-            w0 = balance_worst(run, inertia=False)
-            check("force balance %s rejects F_est = M a (no wheel inertia)" % run.name,
-                  w0 > 1.0, "largest error / tolerance %.2f" % w0)
+            w0 = balance_worst(run, inertia=True)
+            check("force balance %s rejects F_est = M a + (J/r) J^T dW/dt (wheel inertia left "
+                  "in)" % run.name, w0 > 1.0, "largest error / tolerance %.2f" % w0)
 
 
 # ---- 5. paths ------------------------------------------------------------------------------
@@ -522,14 +523,14 @@ def test_conditions(runs, mine):
             fY = np.sin(th) * fb[0] + np.cos(th) * fb[1]
             ok &= (c["F_X the largest force, estimator"] == "holds") == (rms(fX) > rms(fY))
         else:
-            # tau ~ (r/4) A F_body + J dW/dt from the plant's motion.
+            # traction tau ~ (r/4) A F_body from the plant's motion.
             aX, aY, mzt = plant_ma(run)
             th = run.d["theta_true"]
             fbx = np.cos(th) * aX + np.sin(th) * aY
             fby = -np.sin(th) * aX + np.cos(th) * aY
             A = a_matrix() * R_W
-            P = [(R_W / 4 * (A[i, 0] * fbx + A[i, 1] * fby + mzt / C_ROT) +
-                  run.J * ddt_02(run, run.d["w_true%d" % (i + 1)]))[run.win] for i in range(4)]
+            P = [(R_W / 4 * (A[i, 0] * fbx + A[i, 1] * fby + mzt / C_ROT))[run.win]
+                 for i in range(4)]
             pp = tie_set([np.nanmax(p) for p in P], True, 0.01)
             pn = tie_set([np.nanmin(p) for p in P], False, 0.01)
             ok &= bool(set(tp) & set(pp)) and bool(set(tn) & set(pn))
@@ -584,7 +585,7 @@ def test_stats(runs, doc):
         mine = balance(byname[name])
         for row, (t1, est, pred, _) in zip(rows, mine):
             e = [float(v) for v in row[1].split(",")]
-            p = [float(v) for v in row[3].split(",")]
+            p = [float(v) for v in row[2].split(",")]
             if max(abs(e[0] - est[0]), abs(e[1] - est[1]), abs(p[0] - pred[0]),
                    abs(p[1] - pred[1])) > 0.0051:
                 bad.append("%s %g s" % (name, t1))
