@@ -158,6 +158,19 @@ static float est_mode_bw(const agv_estimator_config_t *c, int m)
     return m == 2 ? c->observer_bw_yaw_rad_s : c->observer_bw_rad_s;
 }
 
+_Static_assert(AGV_EST_MODES == 4, "est_gains_for() lists the modes");
+
+/* The observer gains of every mode for a block of dt_b, into g; returns g. */
+static const float (*est_gains_for(const agv_estimator_config_t *c, float dt_b,
+                                   float g[AGV_EST_MODES][3]))[3]
+{
+    est_mode_gains(est_mode_bw(c, 0), dt_b, g[0]);
+    est_mode_gains(est_mode_bw(c, 1), dt_b, g[1]);
+    est_mode_gains(est_mode_bw(c, 2), dt_b, g[2]);
+    est_mode_gains(est_mode_bw(c, 3), dt_b, g[3]);
+    return (const float (*)[3])g;
+}
+
 /* The payload filter's configuration from the prior (docs/estimator.md,
  * "Payload"). */
 static int est_payload_prepare(agv_estimator_config_t *c, const agv_kinematics_t *kin)
@@ -293,7 +306,11 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
     /* Largest torque the contact can pass before the wheel spins: the
      * paper variant's mu N r; the physical one's through the roller axis. */
     const float grip_paper_nm = c->traction_mu * normal_n * r;
-    const agv_friction_t fr = paper ? (agv_friction_t){0} : est_prior_friction(c);
+    agv_friction_t fr;
+    memset(&fr, 0, sizeof fr);
+    if (!paper) {
+        fr = est_prior_friction(c);
+    }
 
     unsigned overdrive = 0u;
     for (unsigned i = 0u; i < AGV_WHEEL_COUNT; ++i) {
@@ -331,7 +348,7 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
         const float margin = 1.0f - fabsf(tau_m) / grip_nm;
         out->traction_margin[i] = margin;
         if (margin < 0.0f) {
-            overdrive |= 1u << i;
+            overdrive |= 1u << (unsigned)i;
         }
     }
     out->overdrive_mask = (uint8_t)overdrive;
@@ -403,27 +420,22 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
                       const float wheel_rad_s[AGV_WHEEL_COUNT],
                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad)
 {
+    /* A block the gains were not derived for: derive them (slow path). */
     float gain_tmp[AGV_EST_MODES][3];
-    const float (*gain)[3] = c->gain;
-    if (dt_b != c->prepared_block_s) {
-        /* A block the gains were not derived for: derive them (slow path). */
-        for (int m = 0; m < AGV_EST_MODES; m++) {
-            est_mode_gains(est_mode_bw(c, m), dt_b, gain_tmp[m]);
-        }
-        gain = (const float (*)[3])gain_tmp;
-    }
+    const float (*gain)[3] =
+        dt_b == c->prepared_block_s ? c->gain : est_gains_for(c, dt_b, gain_tmp);
     const float inv_n = 1.0f / (float)s->block_ticks;
     agv_wheel_torques_t *out = &s->held;
-    float drive[AGV_WHEEL_COUNT];
-    float w_meas[AGV_WHEEL_COUNT];
-    float y_pl[AGV_WHEEL_COUNT];
-    float shape[AGV_WHEEL_COUNT];
-    float w_mov[AGV_WHEEL_COUNT];
+    float drive[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float w_meas[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float y_pl[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float shape[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float w_mov[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
     bool any_moving = false;
     bool usable = s->faulted == 0u;
     const float w_slow = EST_SLOW_STRIBECK * c->stribeck_speed_rad_s;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        if ((s->faulted >> i) & 1u) {
+        if (((s->faulted >> (unsigned)i) & 1u) != 0u) {
             /* A faulted wheel is "as predicted" (no innovation): its drive
              * keeps the modes' disturbance, its speed the observer's. */
             float w_pred = 0.0f;
@@ -434,7 +446,9 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
             }
             drive[i] = d_prev;
             w_meas[i] = w_pred;
-            y_pl[i] = shape[i] = w_mov[i] = 0.0f;
+            y_pl[i] = 0.0f;
+            shape[i] = 0.0f;
+            w_mov[i] = 0.0f;
             continue;
         }
         /* The block's torque drove the wheel from its speed at the block's
@@ -486,7 +500,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     /* Back to the wheels: traction torque, force and margin. */
     unsigned overdrive = 0u;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        if ((s->faulted >> i) & 1u) {
+        if (((s->faulted >> (unsigned)i) & 1u) != 0u) {
             est_zero_wheel(out, (unsigned)i);
             continue;
         }
@@ -497,7 +511,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         const float margin = 1.0f - fabsf(d) * s->inv_grip_nm[i];
         out->traction_margin[i] = margin;
         if (margin < 0.0f) {
-            overdrive |= 1u << i;
+            overdrive |= 1u << (unsigned)i;
         }
     }
     out->overdrive_mask = (uint8_t)overdrive;
@@ -559,9 +573,9 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         const float w = wheel_rad_s[i];
         if (agv_finite_probe(w) + agv_finite_probe(current_a[i]) != 0.0f) {
-            s->faulted |= 1u << i;
+            s->faulted |= (uint8_t)(1u << (unsigned)i);
             est_zero_wheel(&s->held, (unsigned)i);
-            s->held.overdrive_mask &= (uint8_t)~(1u << i);
+            s->held.overdrive_mask &= (uint8_t)~(1u << (unsigned)i);
             continue;
         }
         if (s->block_count == 0u) {

@@ -196,7 +196,7 @@ static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float 
     const float inv = 1.0f / sv;
     float kg[AGV_PAYLOAD_NP];
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
-        kg[j] = ((consider >> j) & 1u) ? 0.0f : ph[j] * inv;
+        kg[j] = ((consider >> (unsigned)j) & 1u) != 0u ? 0.0f : ph[j] * inv;
         s->x[j] += kg[j] * innov;
     }
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
@@ -287,10 +287,10 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
             const float var_yaw = n * dt_s * dt_s * c->force_var_yaw;
             unsigned consider = 0u;
             if (!mass_exc) {
-                consider |= 1u << AGV_PL_MASS;
+                consider |= 1u << (unsigned)AGV_PL_MASS;
             }
             if (!yaw_exc) {
-                consider |= 1u << AGV_PL_YAW;
+                consider |= 1u << (unsigned)AGV_PL_YAW;
             }
             const float *pr = c->prior;
             /* Row noise: the currents, the two window means' velocity

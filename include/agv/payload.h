@@ -46,7 +46,11 @@
 
 #define AGV_PAYLOAD_NP 4 /* M, rho, b, I_z */
 
-enum { AGV_PL_MASS = 0, AGV_PL_ROLL = 1, AGV_PL_VISC = 2, AGV_PL_YAW = 3 };
+/* The parameters' places in the state vector. */
+#define AGV_PL_MASS 0
+#define AGV_PL_ROLL 1
+#define AGV_PL_VISC 2
+#define AGV_PL_YAW 3
 
 /* Flags of agv_payload_estimate_t. */
 #define AGV_PAYLOAD_MASS_EXCITED 0x01u /* the last window updated M */
