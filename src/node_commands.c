@@ -26,20 +26,23 @@ static void feed_watchdog(agv_node_t *n)
     n->intake.timed_out = false;
 }
 
-/* Entering ENABLED forgets the command but not the last accepted counters:
- * the next command may carry any counter except a repeat of the last one
- * (agv_e2e_resync), so a transmitter stuck on one frame is not obeyed
- * again after each re-enable; its frames keep failing and the watchdog
- * stops the base. */
-static void enter_enabled(agv_node_t *n)
+/* Entering ENABLED (from protocol v1 or CANopen) forgets the command but
+ * not the last accepted counters: the next command may carry any counter
+ * except a repeat of the last one (agv_e2e_resync), so a transmitter stuck
+ * on one frame is not obeyed again after each re-enable; its frames keep
+ * failing and the watchdog stops the base. */
+void agv_node_enter_enabled(agv_node_t *n, uint8_t source)
 {
     n->state = AGV_CAN_STATE_ENABLED;
+    n->enabled_by = source;
     n->intake.kind = AGV_CMD_STOP;
     for (int i = 0; i < AGV_NODE_E2E_COUNT; i++) {
         agv_e2e_resync(&n->intake.e2e[i]);
     }
     feed_watchdog(n);
 }
+
+void agv_node_feed_watchdog(agv_node_t *n) { feed_watchdog(n); }
 
 static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
 {
@@ -52,7 +55,7 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
         break;
     case AGV_CAN_MODE_ENABLE:
         if (n->state == AGV_CAN_STATE_IDLE) {
-            enter_enabled(n);
+            agv_node_enter_enabled(n, AGV_CO_OWNER_V1);
         } else if (n->state != AGV_CAN_STATE_ENABLED) {
             agv_node_note_reject(n, &rej->state);
             return;
@@ -129,8 +132,15 @@ static bool e2e_accept(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code_t c
     }
 }
 
-/* Motion commands are only taken while enabled: a stale twist must never
- * be waiting when the base is enabled. Each returns true when taken. */
+/* Motion commands are only taken while enabled, and only while protocol
+ * v1 enabled the base (not while CANopen owns it): a stale twist must
+ * never be waiting when the base is enabled. */
+static bool v1_may_command(const agv_node_t *n)
+{
+    return n->state == AGV_CAN_STATE_ENABLED && n->enabled_by == AGV_CO_OWNER_V1;
+}
+
+/* Each returns true when taken. */
 static bool take_twist(agv_node_t *n, const agv_can_frame_t *f)
 {
     agv_node_intake_t *in = &n->intake;
@@ -139,7 +149,7 @@ static bool take_twist(agv_node_t *n, const agv_can_frame_t *f)
         agv_node_note_reject(n, &in->rejects.range);
         return false;
     }
-    if (n->state != AGV_CAN_STATE_ENABLED) {
+    if (!v1_may_command(n)) {
         agv_node_note_reject(n, &in->rejects.state);
         return false;
     }
@@ -159,7 +169,7 @@ static bool take_wheels(agv_node_t *n, const agv_can_frame_t *f)
         agv_node_note_reject(n, &in->rejects.range);
         return false;
     }
-    if (n->state != AGV_CAN_STATE_ENABLED) {
+    if (!v1_may_command(n)) {
         agv_node_note_reject(n, &in->rejects.state);
         return false;
     }
@@ -196,12 +206,16 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
     }
 }
 
-static void handle_frame(agv_node_t *n, const agv_can_frame_t *f)
+static void handle_frame(agv_node_t *n, const agv_node_input_t *in, const agv_can_frame_t *f)
 {
     uint8_t node_id = 0;
     agv_msg_code_t code = AGV_MSG_MODE_CMD;
-    if (agv_can_parse_id(f->id, &node_id, &code) != 0 || node_id != n->node_id) {
-        return; /* another device's or another controller's traffic */
+    if (agv_can_parse_id(f->id, &node_id, &code) != 0) {
+        agv_node_canopen_rx(n, f, in); /* not protocol v1: CANopen's, or nobody's */
+        return;
+    }
+    if (node_id != n->node_id) {
+        return; /* another controller's traffic */
     }
     switch (code) {
     case AGV_MSG_MODE_CMD:
@@ -223,6 +237,6 @@ void agv_node_take_frames(agv_node_t *n, const agv_node_input_t *in)
     n->intake.fresh = false;
     const uint8_t rx_count = in->rx_count < AGV_NODE_RX_MAX ? in->rx_count : AGV_NODE_RX_MAX;
     for (uint8_t k = 0; k < rx_count; k++) {
-        handle_frame(n, &in->rx[k]);
+        handle_frame(n, in, &in->rx[k]);
     }
 }

@@ -8,8 +8,10 @@
 #   dbc/         docs/agv_can.dbc, the protocol's source of truth, against the codec
 #   docs/        the docs against the tree: links, paths, function names
 #   vcan/        the firmware and agvctl on a real SocketCAN bus (vcan, UML)
+#   canopen/     the EDS files, and a CANopen master on vcan against the firmware
 #   paper/       the paper reproduction against physics, the doc against the runs
 #   speedloop/   the speed loop against its minimum-time bound
+#   sweep/       the robustness sweep's options and a short sweep
 #   target/      the Cortex-M4F: unit tests and boot under QEMU, instruction budget
 #   bench/       host micro-benchmark (make bench; not a test)
 #   fuzz/        libFuzzer harnesses with independent oracles, and their regressions
@@ -21,8 +23,10 @@ include tests/sim/sim.mk
 include tests/dbc/dbc.mk
 include tests/docs/docs.mk
 include tests/vcan/vcan.mk
+include tests/canopen/canopen.mk
 include tests/paper/paper.mk
 include tests/speedloop/speedloop.mk
+include tests/sweep/sweep.mk
 include tests/target/unit/unit.mk
 include tests/target/boot/boot.mk
 include tests/target/bench/bench.mk

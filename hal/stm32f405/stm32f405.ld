@@ -1,15 +1,17 @@
 /*
  * STM32F405RG (1 MiB flash, 128 KiB SRAM, 64 KiB CCM) for the wheel-controller
- * image. Budgets: 64 KiB of flash, 16 KiB of static RAM (.stack + .data +
+ * image. Budgets: 128 KiB of flash, 16 KiB of static RAM (.stack + .data +
  * .bss + .noinit + .fault_stack, everything the image reserves in SRAM).
  *
  * Flash sectors 2 and 3 (0x08008000, 2 x 16 KiB) hold the two parameter slots
  * (hal_nv_*), so the image is split around them: sectors 0-1 (FLASH_LO,
- * 32 KiB) take the vector table, the HAL and the library code; sector 4
- * (FLASH_HI, from 0x08010000) takes the control core and the application.
+ * 32 KiB) take the vector table, the HAL and the library code; sectors 4-5
+ * (FLASH_HI, from 0x08010000, 64 + 128 KiB) take the control core, the
+ * CANopen stack and the application.
  * The split is by input file because ld cannot spill sections between
  * regions reliably (--enable-non-contiguous-regions breaks on merged string
- * sections). The 64 KiB budget is for both parts together.
+ * sections). The 128 KiB budget is for both parts together (it was 64 KiB
+ * until CANopen came; the chip has 1 MiB).
  */
 ENTRY(Reset_Handler)
 
@@ -17,7 +19,7 @@ MEMORY
 {
     FLASH_LO (rx)  : ORIGIN = 0x08000000, LENGTH = 32K  /* sectors 0-1 */
     NV_SLOTS (r)   : ORIGIN = 0x08008000, LENGTH = 32K  /* sectors 2-3, never linked */
-    FLASH_HI (rx)  : ORIGIN = 0x08010000, LENGTH = 64K  /* sector 4 */
+    FLASH_HI (rx)  : ORIGIN = 0x08010000, LENGTH = 192K /* sectors 4-5 */
     RAM (rwx)      : ORIGIN = 0x20000000, LENGTH = 128K /* SRAM1 112 KiB + SRAM2 16 KiB */
     CCM (rw)       : ORIGIN = 0x10000000, LENGTH = 64K  /* core-coupled RAM, unused */
 }
@@ -25,7 +27,7 @@ MEMORY
 AGV_MAIN_STACK = DEFINED(AGV_MAIN_STACK) ? AGV_MAIN_STACK : 4096;
 AGV_FAULT_STACK = 512;
 AGV_RAM_BUDGET = 16K;
-AGV_FLASH_BUDGET = 64K;
+AGV_FLASH_BUDGET = 128K;
 
 SECTIONS
 {
@@ -128,5 +130,5 @@ ASSERT(__static_ram_end - ORIGIN(RAM) <= AGV_RAM_BUDGET,
        "static RAM (stack + data + bss + noinit + fault stack) exceeds 16 KiB")
 ASSERT(SIZEOF(.isr_vector) + SIZEOF(.data) + SIZEOF(.text) + SIZEOF(.text_hi) +
        SIZEOF(.ARM.exidx) + SIZEOF(.init_array) <= AGV_FLASH_BUDGET,
-       "flash image exceeds 64 KiB")
+       "flash image exceeds 128 KiB")
 ASSERT(SIZEOF(.init_array) == 0, "constructors are not supported")

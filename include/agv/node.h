@@ -26,6 +26,7 @@
 
 #include "agv/can_frame.h"
 #include "agv/can_protocol.h"
+#include "agv/canopen.h"
 #include "agv/control.h"
 #include "agv/params.h"
 #include "agv/status_bits.h"
@@ -56,10 +57,15 @@ typedef enum {
 /* Entries of the telemetry schedule (the table in src/node_telemetry.c,
  * which asserts the count). */
 #define AGV_NODE_TELEMETRY_COUNT 14
-/* Frames the node may emit per tick: every telemetry message (each goes out
- * at most once per tick: its period may not be shorter than the tick) plus
- * one PARAM_RSP, so nothing enabled is ever dropped for want of room. */
-#define AGV_NODE_TX_MAX (AGV_NODE_TELEMETRY_COUNT + 1)
+/* Frames the node may emit per tick, one budget per protocol so that
+ * neither can starve the other. Protocol v1 first: every telemetry message
+ * (each goes out at most once per tick: its period may not be shorter than
+ * the tick) plus one PARAM_RSP, so nothing enabled is ever dropped for want
+ * of room; then CANopen (what does not fit waits for the next tick).
+ * Together they fit the board's transmit queue (hal/stm32f405/can.c). */
+#define AGV_NODE_TX_V1_MAX (AGV_NODE_TELEMETRY_COUNT + 1)
+#define AGV_NODE_TX_CO_MAX 8
+#define AGV_NODE_TX_MAX (AGV_NODE_TX_V1_MAX + AGV_NODE_TX_CO_MAX)
 
 /* Command intake (src/node_commands.c): the E2E receivers, the command in
  * force and its freshness, and the frames refused. */
@@ -72,6 +78,8 @@ typedef struct {
     uint32_t last_cmd_us;             /* time of the last valid, fresh command */
     bool fresh;                       /* a motion command was taken this tick */
     bool timed_out;                   /* the watchdog expired since then */
+    bool stop_requested;              /* CANopen quick stop / fault reaction: stop ramp */
+    agv_wheel_limits_t limits;        /* per-wheel profile limits of the command */
     agv_node_rejects_t rejects;
     uint32_t last_reject_us;
     bool any_reject;
@@ -134,11 +142,13 @@ typedef struct {
     bool clear_requested;
     bool estop_requested;             /* a MODE estop this tick: wins over a clear */
     uint8_t node_id;
+    uint8_t enabled_by;               /* agv_co_owner_t: V1 or DRIVES (CANopen) while ENABLED */
 
     agv_node_intake_t intake;
     agv_node_param_service_t params_svc;
     agv_node_supervision_t sup;
     agv_node_telemetry_t tlm;
+    agv_co_t co;                      /* CANopen (src/node_canopen.c) */
 } agv_node_t;
 
 typedef struct {
@@ -164,8 +174,10 @@ typedef struct {
     agv_can_frame_t tx[AGV_NODE_TX_MAX];
     uint8_t tx_count;
     bool can_recover;                    /* ask the HAL to leave bus-off */
-    bool save_params;                    /* store agv_node_params() in both slots,
-                                            then call agv_node_storage_done() */
+    bool save_params;                    /* store agv_node_store_encode() in both
+                                            slots, then call agv_node_storage_done() */
+    bool load_stored;                    /* pass the newest stored image to
+                                            agv_node_load_stored() (CANopen reset) */
     bool state_changed;                  /* for a log line */
 } agv_node_output_t;
 
@@ -191,5 +203,21 @@ const agv_params_t *agv_node_params(const agv_node_t *node);
 
 /* Acceptance filters for this node's commands: (id & mask) == match. */
 void agv_node_can_filter(uint8_t node_id, uint16_t *match, uint16_t *mask);
+
+/* Every acceptance filter the node needs with these parameters: protocol
+ * v1's and, with canopen_enable, CANopen's. Returns the count
+ * (<= AGV_NODE_FILTERS_MAX). */
+#define AGV_NODE_FILTERS_MAX (1 + AGV_CO_FILTERS_MAX)
+size_t agv_node_can_filters(const agv_params_t *p, uint16_t *match, uint16_t *mask,
+                            size_t cap);
+
+/* The image to store on save_params: the parameter table and the CANopen
+ * objects that differ from their defaults. Returns the length or -ENOSPC. */
+int agv_node_store_encode(const agv_node_t *node, uint32_t sequence, uint8_t *buf, size_t cap);
+
+/* The newest valid stored image (NULL / 0 when there is none), after
+ * init and when load_stored asks: completes CANopen's power-on and NMT
+ * resets with the stored objects. */
+void agv_node_load_stored(agv_node_t *node, const uint8_t *buf, size_t len);
 
 #endif /* AGV_NODE_H */

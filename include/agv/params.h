@@ -141,7 +141,10 @@
     X(0x090B, period_diag_ms,      U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "DIAG period") \
     X(0x090C, period_traction_ms,  U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "TRACTION period") \
     X(0x090D, period_traction_margin_ms, U32, "ms", 0.0f, 1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "TRACTION_MARGIN period") \
-    X(0x090E, period_payload_ms,   U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "PAYLOAD period")
+    X(0x090E, period_payload_ms,   U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "PAYLOAD period") \
+    /* CANopen next to protocol v1 (docs/canopen.md) */                                      \
+    X(0x0A01, canopen_enable,      BOOL, "bool",   0.0f,  1.0f,    1.0f,    1.0f,    AGV_PF_NONE, "CANopen interface on (applies after save and reboot)") \
+    X(0x0A02, canopen_node_id,     U32, "1",       1.0f,  107.0f,  32.0f,   32.0f,   AGV_PF_NONE, "CANopen node-id of the vehicle node; the drives of W1..W4 are +1..+4 (applies after save and reboot)")
 
 typedef enum {
     AGV_PT_F32 = 0,

@@ -18,6 +18,8 @@ void sim_commander_init(sim_commander_t *c, uint8_t node_id, const sim_scenario_
     sim_rng_seed(&c->rng, seed);
 }
 
+void sim_commander_set_loss(sim_commander_t *c, double loss) { c->loss = loss; }
+
 /* The next period: nominal, or jittered uniformly by +-jitter. */
 static double next_period(sim_commander_t *c)
 {
@@ -72,5 +74,10 @@ void sim_commander_tick(sim_commander_t *c, double t_s)
     double wz = 0.0;
     bool world = false;
     sim_scenario_twist(&c->scenario, ts < 0.0 ? 0.0 : ts, &vx, &vy, &wz, &world);
+    if (c->loss > 0.0 && sim_rng_uniform(&c->rng) < c->loss) {
+        c->twist_counter++; /* lost on the host's side: the next one shows the gap */
+        c->twists_lost++;
+        return;
+    }
     send_twist(c, vx, vy, wz, world);
 }

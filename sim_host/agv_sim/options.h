@@ -12,7 +12,7 @@
 #include "faults/faults.h"
 #include "plant/plant.h"
 
-#define SIM_OPTIONS_MISMATCH_MAX 8
+#define SIM_OPTIONS_MISMATCH_MAX 32
 #define SIM_OPTIONS_SET_MAX 32
 
 typedef struct {
@@ -34,6 +34,15 @@ typedef struct {
     bool dump_params;            /* --dump-params --json */
     double cmd_rate_hz;          /* the commander's rate */
     double cmd_jitter;           /* its period jitter, fraction */
+    double cmd_loss;             /* --cmd-loss: each TWIST_CMD lost with this probability */
+    sim_integrator_t integrator; /* --integrator (default fast) */
+    /* plant conditions beyond --mismatch */
+    double payload_kg;           /* --payload: unknown to the controller */
+    double supply_v;             /* --supply: source voltage (0: the preset's) */
+    double supply_r_ohm;         /* --supply-r: internal resistance */
+    double current_lsb_a;        /* --current-lsb: ADC quantisation */
+    double supply_noise_v;       /* --supply-noise */
+    bool summary;                /* --summary: one line of run metrics (sweep/metrics.h) */
 } sim_options_t;
 
 /* Parses argv into *o and the --fault specs into *faults (initialised
@@ -47,8 +56,9 @@ void sim_options_usage(FILE *out);
  * firmware's own checks. Returns 0 or -EINVAL (message printed). */
 int sim_options_apply_set(agv_params_t *p, const char *spec);
 
-/* --mismatch K=F: scales plant parameter K (R, L, Kt, Ke, J, b of every
- * motor; mass; mu) by F > 0. Returns 0 or -EINVAL. */
+/* --mismatch K[:W]=F: scales plant parameter K by F > 0: R, L, Kt, Ke, J,
+ * b of every motor, or of motor W (1..4) only; mass (body), mu (rolling
+ * resistance), grip (traction_mu). Returns 0 or -EINVAL. */
 int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec);
 
 #endif /* SIM_AGV_SIM_OPTIONS_H */
