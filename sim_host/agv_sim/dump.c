@@ -47,6 +47,8 @@ void sim_dump_params_json(FILE *out, sim_plant_preset_t preset)
     dump_json_number(out, "gravity_m_s2", pp.gravity_m_s2, true);
     dump_json_number(out, "rolling_mu", pp.rolling_mu, true);
     dump_json_number(out, "rolling_sign_speed_rad_s", pp.rolling_sign_speed_rad_s, true);
+    dump_json_number(out, "static_ratio", pp.static_ratio, true);
+    dump_json_number(out, "stribeck_speed_rad_s", pp.stribeck_speed_rad_s, true);
     dump_json_number(out, "traction_mu", pp.traction_mu, true);
     dump_json_number(out, "slip_speed_m_s", pp.slip_speed_m_s, true);
     dump_json_number(out, "supply_v", pp.supply_v, true);

@@ -103,8 +103,10 @@ static wheel_contact_t wheel_contact(const sim_plant_t *pl, const plant_ctx_t *c
     t.dg = pl->g_max_n[k] / p->slip_speed_m_s * (1.0 - ts * ts);
     const double tr = p->rolling_mu * pl->normal_n[k] * r;
     const double tw = tanh(w / p->rolling_sign_speed_rad_s);
-    t.roll = tr * tw;
-    t.droll = tr / p->rolling_sign_speed_rad_s * (1.0 - tw * tw);
+    double ds;
+    const double sf = plant_stribeck_factor(pl, w, &ds); /* stiction (friction.c) */
+    t.roll = tr * tw * sf;
+    t.droll = tr / p->rolling_sign_speed_rad_s * (1.0 - tw * tw) * sf + tr * tw * ds;
     return t;
 }
 

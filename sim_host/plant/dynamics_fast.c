@@ -159,11 +159,13 @@ static inline wheel_force_t wheel_forces(const sim_plant_t *pl, const plant_ctx_
     const double slip = fk->rs[k] * w - (kr[0] * nu[0] + kr[1] * nu[1] + kr[2] * nu[2]);
     const double ts = fast_tanh(slip * fk->inv_s0);
     const double tw = fast_tanh(w * fk->inv_ws);
+    double ds;
+    const double sf = plant_stribeck_factor(pl, w, &ds); /* stiction (friction.c) */
     t.g = pl->g_max_n[k] * ts;
-    t.roll = fk->roll[k] * tw;
+    t.roll = fk->roll[k] * tw * sf;
     if (want_slopes) {
         t.dg = fk->g_s0[k] * (1.0 - ts * ts);
-        t.droll = fk->roll_ws[k] * (1.0 - tw * tw);
+        t.droll = fk->roll_ws[k] * (1.0 - tw * tw) * sf + fk->roll[k] * tw * ds;
     }
     return t;
 }

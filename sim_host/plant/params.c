@@ -16,7 +16,16 @@
 /* Plant-only constants (the controller has no such parameter). */
 #define BODY_YAW_INERTIA_KG_M2 9.417 /* I_b: a 0.8 x 0.7 m plate of 100 kg */
 #define GRAVITY_M_S2 9.81
-#define ROLLING_SIGN_SPEED_RAD_S 0.05 /* w_s: tanh(W / w_s) instead of sgn(W) */
+#define ROLLING_SIGN_SPEED_RAD_S 0.05 /* w_s: tanh(W / w_s) instead of sgn(W) (paper) */
+/* The default preset's floor has stiction (friction.c): break-away 1.5 times
+ * the Coulomb level, a Stribeck speed of 0.5 rad/s (the values the
+ * controller's estimator starts from, est_static_ratio and
+ * est_stribeck_speed_rad_s, so the nominal plant agrees with it; the shapes
+ * differ) and a sharper sign, so that a wheel below break-away creeps at a
+ * few mrad/s at most. */
+#define DEFAULT_STATIC_RATIO 1.5
+#define DEFAULT_STRIBECK_SPEED_RAD_S 0.5
+#define DEFAULT_SIGN_SPEED_RAD_S 0.005
 #define SLIP_SPEED_M_S 0.005          /* s0: the contact force saturates past ~3 s0 */
 #define DIODE_DROP_V 0.7
 
@@ -53,7 +62,15 @@ int sim_plant_params_from_preset(sim_plant_params_t *p, sim_plant_preset_t prese
     p->body_yaw_inertia_kg_m2 = BODY_YAW_INERTIA_KG_M2;
     p->gravity_m_s2 = GRAVITY_M_S2;
     p->rolling_mu = (double)c.rolling_mu;
-    p->rolling_sign_speed_rad_s = ROLLING_SIGN_SPEED_RAD_S;
+    if (preset == SIM_PRESET_PAPER) {
+        p->rolling_sign_speed_rad_s = ROLLING_SIGN_SPEED_RAD_S;
+        p->static_ratio = 1.0;                 /* pure Coulomb, as the paper's Eq 7 */
+        p->stribeck_speed_rad_s = DEFAULT_STRIBECK_SPEED_RAD_S; /* unused at s = 1 */
+    } else {
+        p->rolling_sign_speed_rad_s = DEFAULT_SIGN_SPEED_RAD_S;
+        p->static_ratio = DEFAULT_STATIC_RATIO;
+        p->stribeck_speed_rad_s = DEFAULT_STRIBECK_SPEED_RAD_S;
+    }
     p->traction_mu = (double)c.traction_mu;
     p->slip_speed_m_s = SLIP_SPEED_M_S;
 
@@ -94,6 +111,8 @@ int sim_plant_params_check(const sim_plant_params_t *p)
         !plant_positive(p->body_mass_kg) || !plant_nonneg(p->wheel_mass_kg) ||
         !plant_positive(p->body_yaw_inertia_kg_m2) || !plant_positive(p->gravity_m_s2) || !plant_nonneg(p->rolling_mu) ||
         !plant_positive(p->rolling_sign_speed_rad_s) || !plant_nonneg(p->traction_mu) ||
+        !(isfinite(p->static_ratio) && p->static_ratio >= 1.0) ||
+        !plant_positive(p->stribeck_speed_rad_s) ||
         !plant_positive(p->slip_speed_m_s) || p->counts_per_motor_rev == 0 || !plant_positive(p->gear_ratio) ||
         (p->counter_bits != 16 && p->counter_bits != 32) ||
         !plant_nonneg(p->current_noise_sigma_a) || !plant_nonneg(p->current_lsb_a) ||
@@ -128,6 +147,7 @@ void plant_derive(sim_plant_t *pl)
         pl->g_max_n[k] = p->traction_mu * pl->normal_n[k] / sqrt(2.0);
         pl->wheel_j_kg_m2[k] = p->motor[k].inertia_kg_m2 + p->wheel_inertia_kg_m2;
     }
+    pl->stribeck_inv = 1.0 / p->stribeck_speed_rad_s;
     pl->rad_per_count =
         2.0 * PLANT_PI / ((double)p->counts_per_motor_rev * p->gear_ratio);
     sim_plant_fast_consts_t *fk = &pl->fk;

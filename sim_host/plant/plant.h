@@ -29,8 +29,11 @@
  *  g_max = traction_mu N_i / sqrt(2) (force along the roller axis limited by
  *  mu N; g is its forward component), acting on the body as the generalised
  *  force g_i k_i (body frame) and on the wheel as the torque r g_i.
- *  Rolling resistance tau_roll = rolling_mu N_i r tanh(W / w_s) (the
- *  friction of Eq 6-8, with the per-wheel normal load and a smooth sign).
+ *  Rolling resistance with stiction tau_roll = F_c S(W) tanh(W / w_s),
+ *  F_c = rolling_mu N_i r (the friction of Eq 6-8 with the per-wheel normal
+ *  load and a smooth sign), S(W) = 1 + (s - 1) exp(-(W / W_s)^2) the
+ *  Stribeck rise to the break-away level s F_c at standstill (friction.c;
+ *  s = 1 is pure Coulomb).
  *  Body: M = m_b + 4 m_w, I_z = I_b + 4 m_w (a^2 + b^2), Newton-Euler in
  *  the world frame: M Xddot = sum g_i m_i,x, M Yddot = sum g_i m_i,y,
  *  I_z thetaddot = sum g_i m_i,theta with m_i = k_i R(theta) the no-slip row
@@ -50,7 +53,8 @@
  * Files: params.c (presets, checks, derived constants), dynamics.c (the
  * modes of a sub-step, the world-frame right-hand side plant_rhs() with its
  * Jacobian, the reference ROS2 step, sim_plant_step()), dynamics_fast.c (the
- * body-frame right-hand side and the fast ROS4 step), sensors.c (encoders,
+ * body-frame right-hand side and the fast ROS4 step), friction.c (the
+ * rolling friction's stiction), sensors.c (encoders,
  * ADC noise and quantisation),
  * faults.c (fault state and windows), plant.c (life cycle, inputs, state
  * set-up, truth).
@@ -139,6 +143,8 @@ typedef struct {
     double normal_load_n[AGV_WHEEL_COUNT]; /* per-wheel N_i; <= 0: M g / 4 (centred) */
     double rolling_mu;              /* rolling-resistance coefficient */
     double rolling_sign_speed_rad_s;/* w_s of tanh(W / w_s) */
+    double static_ratio;            /* s >= 1: break-away / Coulomb level of tau_roll */
+    double stribeck_speed_rad_s;    /* W_s of the Stribeck drop exp(-(W / W_s)^2) */
     double traction_mu;             /* grip along the roller axis */
     double slip_speed_m_s;          /* s0 of tanh(s / s0) */
 
@@ -238,6 +244,7 @@ typedef struct {
     double normal_n[AGV_WHEEL_COUNT];
     double g_max_n[AGV_WHEEL_COUNT];
     double rad_per_count;
+    double stribeck_inv;                /* 1 / stribeck_speed_rad_s */
     double substep_s;                   /* max_substep_s or the integrator's own */
     sim_plant_fast_consts_t fk;
 
@@ -270,7 +277,9 @@ typedef struct {
  * controller's parameter table preset of the same name (include/agv/params.h,
  * sources in docs/model.md, "Parameters"), so that the nominal plant and the
  * controller agree and a mismatch is always deliberate. Plant-only values:
- * I_w = 0.5 m_w r^2, I_b = 9.417 kg m^2, g = 9.81, w_s = 0.05 rad/s,
+ * I_w = 0.5 m_w r^2, I_b = 9.417 kg m^2, g = 9.81, the rolling friction's
+ * stiction (default preset: s = 1.5, W_s = 0.5 rad/s, w_s = 5 mrad/s; paper
+ * preset: pure Coulomb, s = 1, w_s = 0.05 rad/s),
  * s0 = 5 mm/s, no noise, ideal source, 0.7 V diodes, the fast integrator
  * with its own sub-step (max_substep_s = 0), seed 1.
  * Note: the paper preset's Table 1 motor stalls at 0.24 N m, below the

@@ -67,6 +67,11 @@ void plant_apply_constraints(sim_plant_t *pl, const plant_ctx_t *c);
  * tolerances (> 1: too large; the caller repeats the interval in halves). */
 double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c);
 
+/* friction.c: the Stribeck factor S(W) of the rolling resistance
+ * (tau_roll = F_c S(W) tanh(W / w_s)) and dS/dW in *ds_dw. 1 (and 0) when
+ * static_ratio is 1. */
+double plant_stribeck_factor(const sim_plant_t *pl, double w, double *ds_dw);
+
 /* params.c: the constants derived from the parameters at init. */
 void plant_derive(sim_plant_t *pl);
 

@@ -1215,6 +1215,57 @@ static void test_inputs_clamped_and_jack_switch(void **state)
     assert_near(truth(&a).contact_force_n[0], 0.0, 0.0);
 }
 
+/* The rolling friction's stiction (sim_host/plant/friction.c) against its
+ * formula written out here: F_c (1 + (s - 1) exp(-(W / W_s)^2)) tanh(W / w_s),
+ * and its effect: a drive between the Coulomb and the break-away level
+ * leaves the wheels stuck (creeping at a few mrad/s), where pure Coulomb
+ * friction lets them roll. */
+static void test_stiction(void **state)
+{
+    (void)state;
+    sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    assert_near(p.static_ratio, 1.5, 0.0);
+    assert_near(p.stribeck_speed_rad_s, 0.5, 0.0);
+    assert_near(p.rolling_sign_speed_rad_s, 0.005, 0.0);
+    const double fc = 0.05 * 108.0 * 9.81 / 4.0 * 0.0762; /* mu N r, 1.009 N m */
+    sim_plant_t pl;
+    make(&pl, &p);
+    static const double speeds[] = {0.0, 0.002, 0.01, 0.1, 0.5, 1.0, 3.0, -0.3};
+    for (size_t n = 0; n < sizeof speeds / sizeof speeds[0]; n++) {
+        const double w = speeds[n];
+        sim_plant_set_wheel_speeds(&pl, (const double[4]){w, w, w, w});
+        const double hand = fc * (1.0 + 0.5 * exp(-(w / 0.5) * (w / 0.5))) * tanh(w / 0.005);
+        assert_near(truth(&pl).rolling_torque_nm[0], hand, 1e-6 * fc);
+    }
+    assert_near(fc, 1.0088, 1e-3);
+
+    /* Stall torque Kt V / R: duty 0.0075 (0.18 V) gives 1.31 N m, between
+     * F_c and the break-away 1.5 F_c = 1.51 N m. */
+    const sim_motor_params_t *m = &p.motor[0];
+    const double duty = 0.0075;
+    const double t_stall = m->torque_const_nm_a * duty * p.supply_v / m->resistance_ohm;
+    assert_true(t_stall > 1.2 * fc && t_stall < 1.4 * fc);
+    make(&pl, &p);
+    drive(&pl, FORWARD, duty);
+    run(&pl, 3.0, 1e-3);
+    const double w_stuck = truth(&pl).wheel_rad_s[0];
+    p.static_ratio = 1.0; /* pure Coulomb: the same drive rolls */
+    make(&pl, &p);
+    drive(&pl, FORWARD, duty);
+    run(&pl, 3.0, 1e-3);
+    const double w_coulomb = truth(&pl).wheel_rad_s[0];
+    print_message("stiction: drive %.3f N m (F_c %.3f, break-away %.3f): W %.4f rad/s, "
+                  "pure Coulomb %.4f rad/s\n", t_stall, fc, 1.5 * fc, w_stuck, w_coulomb);
+    assert_true(fabs(w_stuck) < 0.01);
+    assert_true(w_coulomb > 0.015);
+    /* Above break-away it rolls. */
+    p.static_ratio = 1.5;
+    make(&pl, &p);
+    drive(&pl, FORWARD, 2.0 * duty);
+    run(&pl, 3.0, 1e-3);
+    assert_true(truth(&pl).wheel_rad_s[0] > 0.05);
+}
+
 static void test_sim_speed(void **state)
 {
     (void)state;
@@ -1248,6 +1299,7 @@ int main(void)
         cmocka_unit_test(test_ground_straight_steady),
         cmocka_unit_test(test_ground_pure_rotation),
         cmocka_unit_test(test_glide_momentum),
+        cmocka_unit_test(test_stiction),
         cmocka_unit_test(test_overdrive_slip_saturates),
         cmocka_unit_test(test_net_force_equals_mass_acceleration),
         cmocka_unit_test(test_energy_balance),
