@@ -42,6 +42,8 @@ static const kind_desc_t k_kinds[SIM_FAULT_KIND_COUNT] = {
                         "an external load torque on wheel W"},
     [SIM_FAULT_SUPPLY_SAG] = {"supply-sag", F_VALUE | F_DURATION, "supply-sag:V@T+D",
                               "the source drops to V volts"},
+    [SIM_FAULT_PAYLOAD] = {"payload", F_VALUE, "payload:KG@T[+D]",
+                           "KG kilograms put on the body (at its centre)"},
     [SIM_FAULT_CAN_DROP] = {"can-drop", F_VALUE | F_PROB, "can-drop:P[@T[+D]]",
                             "each received frame is lost with probability P"},
     [SIM_FAULT_CAN_CORRUPT] = {"can-corrupt", F_VALUE | F_PROB, "can-corrupt:P[@T[+D]]",
@@ -250,12 +252,15 @@ static void apply_to_plant(const sim_fault_t *f, sim_plant_t *plant, bool on)
             sim_plant_fault_supply_sag(plant, f->value, f->duration_s);
         }
         break;
+    case SIM_FAULT_PAYLOAD:
+        sim_plant_set_payload(plant, on ? f->value : 0.0);
+        break;
     default:
         break; /* the board's faults are asked for, not applied */
     }
 }
 
-static bool is_plant_fault(sim_fault_kind_t k) { return k <= SIM_FAULT_SUPPLY_SAG; }
+static bool is_plant_fault(sim_fault_kind_t k) { return k <= SIM_FAULT_PAYLOAD; }
 
 void sim_faults_tick(sim_fault_schedule_t *s, sim_plant_t *plant, double t_s)
 {

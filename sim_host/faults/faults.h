@@ -11,6 +11,7 @@
  *   current-spike:W:A@T+D        A amperes added to W's current samples
  *   load:W:NM@T[+D]              an external load torque on W's wheel
  *   supply-sag:V@T+D             the source drops to V volts
+ *   payload:KG@T[+D]             KG kilograms put on the body (at its centre)
  *   can-drop:P[@T[+D]]           each received frame is lost with probability P
  *   can-corrupt:P[@T[+D]]        ... or gets one payload bit flipped
  *   bus-off@T+D                  the CAN controller is bus-off
@@ -49,6 +50,7 @@ typedef enum {
     SIM_FAULT_CURRENT_SPIKE,
     SIM_FAULT_LOAD,
     SIM_FAULT_SUPPLY_SAG,
+    SIM_FAULT_PAYLOAD,
     SIM_FAULT_CAN_DROP,
     SIM_FAULT_CAN_CORRUPT,
     SIM_FAULT_BUS_OFF,
@@ -60,7 +62,7 @@ typedef enum {
 typedef struct {
     sim_fault_kind_t kind;
     int wheel;        /* 0..3, or -1 */
-    double value;     /* amperes, volts, N m, counts, probability, write number */
+    double value;     /* amperes, volts, N m, kg, counts, probability, write number */
     double start_s;
     double duration_s; /* INFINITY: until the end */
 } sim_fault_t;

@@ -20,8 +20,8 @@
 /* The default preset's floor has stiction (friction.c): break-away 1.5 times
  * the Coulomb level, a Stribeck speed of 0.5 rad/s (the values the
  * controller's estimator starts from, est_static_ratio and
- * est_stribeck_speed_rad_s, so the nominal plant agrees with it; the shapes
- * differ) and a sharper sign, so that a wheel below break-away creeps at a
+ * est_stribeck_speed_rad_s, and its curve's family, so the nominal plant
+ * agrees with it) and a sharper sign, so that a wheel below break-away creeps at a
  * few mrad/s at most. */
 #define DEFAULT_STATIC_RATIO 1.5
 #define DEFAULT_STRIBECK_SPEED_RAD_S 0.5
@@ -130,7 +130,7 @@ void plant_derive(sim_plant_t *pl)
     const sim_plant_params_t *p = &pl->p;
     const double a = (double)p->geometry.half_wheelbase_m;
     const double b = (double)p->geometry.half_track_m;
-    pl->mass_kg = p->body_mass_kg + 4.0 * p->wheel_mass_kg;
+    pl->mass_kg = p->body_mass_kg + pl->payload_kg + 4.0 * p->wheel_mass_kg;
     pl->yaw_inertia_kg_m2 = p->body_yaw_inertia_kg_m2;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         const agv_wheel_geometry_t *w = &p->geometry.wheel[k];

@@ -42,6 +42,10 @@ void sim_plant_reset(sim_plant_t *plant)
     }
     plant->time_ns = 0;
     plant->support = SIM_ON_GROUND;
+    if (plant->payload_kg != 0.0) {
+        plant->payload_kg = 0.0;
+        plant_derive(plant);
+    }
     memset(&plant->sensors, 0, sizeof plant->sensors);
     sim_rng_seed(&plant->rng, plant->p.seed);
     sim_plant_fault_clear_all(plant);
@@ -83,6 +87,14 @@ void sim_plant_set_load_torque(sim_plant_t *plant, unsigned wheel, double torque
 {
     if (plant != NULL && wheel < AGV_WHEEL_COUNT && isfinite(torque_nm)) {
         plant->load_torque_nm[wheel] = torque_nm;
+    }
+}
+
+void sim_plant_set_payload(sim_plant_t *plant, double payload_kg)
+{
+    if (plant != NULL && plant_nonneg(payload_kg)) {
+        plant->payload_kg = payload_kg;
+        plant_derive(plant); /* mass, normal loads, grip, rolling levels */
     }
 }
 

@@ -31,7 +31,7 @@
  *  force g_i k_i (body frame) and on the wheel as the torque r g_i.
  *  Rolling resistance with stiction tau_roll = F_c S(W) tanh(W / w_s),
  *  F_c = rolling_mu N_i r (the friction of Eq 6-8 with the per-wheel normal
- *  load and a smooth sign), S(W) = 1 + (s - 1) exp(-(W / W_s)^2) the
+ *  load and a smooth sign), S(W) = 1 + (s - 1) / (1 + (W / W_s)^2) the
  *  Stribeck rise to the break-away level s F_c at standstill (friction.c;
  *  s = 1 is pure Coulomb).
  *  Body: M = m_b + 4 m_w, I_z = I_b + 4 m_w (a^2 + b^2), Newton-Euler in
@@ -144,7 +144,7 @@ typedef struct {
     double rolling_mu;              /* rolling-resistance coefficient */
     double rolling_sign_speed_rad_s;/* w_s of tanh(W / w_s) */
     double static_ratio;            /* s >= 1: break-away / Coulomb level of tau_roll */
-    double stribeck_speed_rad_s;    /* W_s of the Stribeck drop exp(-(W / W_s)^2) */
+    double stribeck_speed_rad_s;    /* W_s of the Stribeck drop 1 / (1 + (W / W_s)^2) */
     double traction_mu;             /* grip along the roller axis */
     double slip_speed_m_s;          /* s0 of tanh(s / s0) */
 
@@ -244,6 +244,7 @@ typedef struct {
     double normal_n[AGV_WHEEL_COUNT];
     double g_max_n[AGV_WHEEL_COUNT];
     double rad_per_count;
+    double payload_kg;                  /* sim_plant_set_payload(), on top of m_b */
     double stribeck_inv;                /* 1 / stribeck_speed_rad_s */
     double substep_s;                   /* max_substep_s or the integrator's own */
     sim_plant_fast_consts_t fk;
@@ -306,6 +307,11 @@ void sim_plant_set_bridges(sim_plant_t *plant, agv_bridge_mode_t mode,
 /* External load torque on the wheel [N m], opposing positive W_i like the
  * controller model's T_load. */
 void sim_plant_set_load_torque(sim_plant_t *plant, unsigned wheel, double torque_nm);
+/* Extra mass on the body [kg, >= 0] from now on (a load put on, at the
+ * body's centre: the yaw inertia stays): the mass, the wheels' normal loads
+ * and with them the rolling friction and the grip follow. The velocity is
+ * kept (meant for standstill). Negative or non-finite values are ignored. */
+void sim_plant_set_payload(sim_plant_t *plant, double payload_kg);
 /* Switching to the jack stand stops the body (it is held). */
 void sim_plant_set_support(sim_plant_t *plant, sim_support_t support);
 

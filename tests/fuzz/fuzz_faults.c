@@ -32,6 +32,7 @@ static const syntax_t k_syntax[SIM_FAULT_KIND_COUNT] = {
     {"current-spike", true, true, false, T_REQUIRED, T_REQUIRED},
     {"load", true, true, false, T_REQUIRED, T_OPTIONAL},
     {"supply-sag", false, true, false, T_REQUIRED, T_REQUIRED},
+    {"payload", false, true, false, T_REQUIRED, T_OPTIONAL},
     {"can-drop", false, true, true, T_OPTIONAL, T_OPTIONAL},
     {"can-corrupt", false, true, true, T_OPTIONAL, T_OPTIONAL},
     {"bus-off", false, false, false, T_REQUIRED, T_REQUIRED},

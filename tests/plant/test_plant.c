@@ -493,7 +493,9 @@ static double steady_wheel_speed(const sim_plant_params_t *p, double volts)
         double w = 0.5 * (lo + hi);
         double res = m->torque_const_nm_a * (volts - m->back_emf_v_s_rad * w) / m->resistance_ohm -
                      m->viscous_nm_s_rad * w -
-                     p->rolling_mu * n * r * tanh(w / p->rolling_sign_speed_rad_s);
+                     p->rolling_mu * n * r * tanh(w / p->rolling_sign_speed_rad_s) *
+                         (1.0 + (p->static_ratio - 1.0) /
+                                    (1.0 + (w / p->stribeck_speed_rad_s) * (w / p->stribeck_speed_rad_s)));
         if (res > 0.0) lo = w; else hi = w;
     }
     return 0.5 * (lo + hi);
@@ -1216,7 +1218,7 @@ static void test_inputs_clamped_and_jack_switch(void **state)
 }
 
 /* The rolling friction's stiction (sim_host/plant/friction.c) against its
- * formula written out here: F_c (1 + (s - 1) exp(-(W / W_s)^2)) tanh(W / w_s),
+ * formula written out here: F_c (1 + (s - 1) / (1 + (W / W_s)^2)) tanh(W / w_s),
  * and its effect: a drive between the Coulomb and the break-away level
  * leaves the wheels stuck (creeping at a few mrad/s), where pure Coulomb
  * friction lets them roll. */
@@ -1234,7 +1236,7 @@ static void test_stiction(void **state)
     for (size_t n = 0; n < sizeof speeds / sizeof speeds[0]; n++) {
         const double w = speeds[n];
         sim_plant_set_wheel_speeds(&pl, (const double[4]){w, w, w, w});
-        const double hand = fc * (1.0 + 0.5 * exp(-(w / 0.5) * (w / 0.5))) * tanh(w / 0.005);
+        const double hand = fc * (1.0 + 0.5 / (1.0 + (w / 0.5) * (w / 0.5))) * tanh(w / 0.005);
         assert_near(truth(&pl).rolling_torque_nm[0], hand, 1e-6 * fc);
     }
     assert_near(fc, 1.0088, 1e-3);
@@ -1264,6 +1266,28 @@ static void test_stiction(void **state)
     drive(&pl, FORWARD, 2.0 * duty);
     run(&pl, 3.0, 1e-3);
     assert_true(truth(&pl).wheel_rad_s[0] > 0.05);
+}
+
+/* A load put on the body: mass, grip and rolling level follow; reset
+ * takes it off. */
+static void test_payload_set(void **state)
+{
+    (void)state;
+    sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    sim_plant_t pl;
+    make(&pl, &p);
+    const double iz = sim_plant_yaw_inertia_kg_m2(&pl);
+    sim_plant_set_payload(&pl, 200.0);
+    assert_near(sim_plant_mass_kg(&pl), 308.0, 1e-12);
+    assert_near(sim_plant_traction_limit_n(&pl, 2), 0.5 * 308.0 * 9.81 / 4.0 / sqrt(2.0), 1e-9);
+    assert_near(sim_plant_yaw_inertia_kg_m2(&pl), iz, 0.0); /* at the centre */
+    sim_plant_set_wheel_speeds(&pl, (const double[4]){1.0, 1.0, 1.0, 1.0});
+    const double fc = 0.05 * 308.0 * 9.81 / 4.0 * 0.0762;
+    assert_near(truth(&pl).rolling_torque_nm[1], fc * (1.0 + 0.5 / 5.0) * tanh(200.0), 1e-6 * fc);
+    sim_plant_set_payload(&pl, -1.0); /* ignored */
+    assert_near(sim_plant_mass_kg(&pl), 308.0, 1e-12);
+    sim_plant_reset(&pl);
+    assert_near(sim_plant_mass_kg(&pl), 108.0, 1e-12);
 }
 
 static void test_sim_speed(void **state)
@@ -1300,6 +1324,7 @@ int main(void)
         cmocka_unit_test(test_ground_pure_rotation),
         cmocka_unit_test(test_glide_momentum),
         cmocka_unit_test(test_stiction),
+        cmocka_unit_test(test_payload_set),
         cmocka_unit_test(test_overdrive_slip_saturates),
         cmocka_unit_test(test_net_force_equals_mass_acceleration),
         cmocka_unit_test(test_energy_balance),
