@@ -525,7 +525,12 @@ PLANT_ROWS = [
     ("gravity_m_s2", "g", "m/s^2", "standard gravity"),
     ("traction_mu", "mu_t", "1", "plant assumption: grip along the roller axis"),
     ("slip_speed_m_s", "s0", "m/s", "plant assumption: slip scale of tanh(s/s0)"),
-    ("rolling_sign_speed_rad_s", "w_s (plant)", "rad/s", "plant assumption"),
+    ("rolling_sign_speed_rad_s", "w_s (plant)", "rad/s",
+     "plant assumption: the rolling friction's smooth sign tanh(W/w_s)"),
+    ("static_ratio", "s (plant)", "1",
+     "plant assumption: break-away / Coulomb level of the rolling friction (1: pure Coulomb)"),
+    ("stribeck_speed_rad_s", "W_s (plant)", "rad/s",
+     "plant assumption: Stribeck speed (unused at s = 1)"),
 ]
 
 
@@ -554,16 +559,14 @@ def section_params(params, plant):
             name, sym, pd[name]["unit"], enum_text(pp[name]), src_p, enum_text(pd[name]),
             src_d if src_d is not None else src_p))
     out.append("")
-    out.append("Plant-only values (`sim_host/plant/params.c`, both presets):")
+    out.append("Plant-only values (`sim_host/plant/params.c`; the default preset's floor has "
+               "stiction, `sim_host/plant/friction.c`):")
     out.append("")
-    out.append("| value | symbol | unit | | source |")
-    out.append("|---|---|---|---|---|")
+    out.append("| value | symbol | unit | `paper` preset | `default` preset | source |")
+    out.append("|---|---|---|---|---|---|")
     for name, sym, unit, src in PLANT_ROWS:
-        if plant["paper"][name] != plant["default"][name]:
-            raise SystemExit("paper: plant %s differs between the presets; the table "
-                             "shows one column" % name)
-        out.append("| `%s` | %s | %s | %s | %s |" % (name, sym, unit, g4(plant["default"][name]),
-                                                      src))
+        out.append("| `%s` | %s | %s | %s | %s | %s |" % (
+            name, sym, unit, g4(plant["paper"][name]), g4(plant["default"][name]), src))
     return "\n".join(out)
 
 
