@@ -107,7 +107,7 @@
     X(0x0603, slip_warn_rad_s,     F32, "rad/s",   0.0f,  100.0f,  0.5f,    0.5f,    AGV_PF_LIVE, "FK residual above which SLIP is warned") \
     X(0x0604, tracking_fault_rad_s, F32, "rad/s",  0.0f,  100.0f,  2.0f,    0.0f,    AGV_PF_LIVE, "wheel off its reference by more than this for 0.5 s: FAULT (0 = off)") \
     X(0x0605, est_observer_bw_rad_s, F32, "rad/s", 0.1f, 500.0f,  16.0f,   16.0f,   AGV_PF_LIVE, "physical: traction observer bandwidth of the x, y and internal modes") \
-    X(0x0606, est_observer_bw_yaw_rad_s, F32, "rad/s", 0.1f, 500.0f, 2.0f,  2.0f,    AGV_PF_LIVE, "physical: traction observer bandwidth of the yaw mode") \
+    X(0x0606, est_observer_bw_yaw_rad_s, F32, "rad/s", 0.1f, 500.0f, 3.0f,  3.0f,    AGV_PF_LIVE, "physical: traction observer bandwidth of the yaw mode") \
     X(0x0607, est_static_ratio,    F32, "1",       1.0f,  10.0f,   1.5f,    1.5f,    AGV_PF_LIVE, "physical: break-away / Coulomb level of the rolling friction (stiction)") \
     X(0x0608, est_stribeck_speed_rad_s, F32, "rad/s", 1e-3f, 100.0f, 0.5f,  0.5f,    AGV_PF_LIVE, "physical: Stribeck speed of the friction's drop from break-away to Coulomb") \
     X(0x0609, est_adapt,           BOOL, "bool",   0.0f,  1.0f,    1.0f,    0.0f,    AGV_PF_LIVE, "physical: estimate the payload (mass, yaw inertia) and the friction levels online") \
