@@ -69,13 +69,14 @@ enum {
 };
 
 /* The telemetry messages and their period parameters. */
-#define NTLM 11
+#define NTLM 14
 static const struct {
     unsigned code;
     uint16_t param;
 } k_tlm[NTLM] = {
     {0x03, 0x0901}, {0x06, 0x0902}, {0x07, 0x0903}, {0x08, 0x0904}, {0x09, 0x0905}, {0x0A, 0x0906},
     {0x0B, 0x0907}, {0x0C, 0x0908}, {0x0D, 0x0909}, {0x0E, 0x090A}, {0x10, 0x090B},
+    {0x1A, 0x090C}, {0x1B, 0x090D}, {0x1C, 0x090E}, /* TRACTION, TRACTION_MARGIN, PAYLOAD */
 };
 #define PHASE_MAX_US 10000u /* "each message has its own phase (one per millisecond)" */
 
