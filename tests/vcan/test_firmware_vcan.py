@@ -152,8 +152,8 @@ class Host:
             self.send("TWIST_CMD", vx=vx, vy=vy, wz=wz)
             time.sleep(period)
 
-    def param(self, op, param, value=0.0, timeout=2.0, attempts=2):
-        """One PARAM_REQ and its PARAM_RSP. Sent again once if no answer came
+    def param(self, op, param, value=0.0, timeout=2.0, attempts=4):
+        """One PARAM_REQ and its PARAM_RSP. Sent again (up to three times) if no answer came
         (the requests are idempotent), as a host would on a loaded bus."""
         for _ in range(attempts):
             t0 = time.monotonic()
@@ -403,9 +403,12 @@ def command_to_wheel_reference_latency(h, fw):
     ref_id, _ = h.frame_bytes("WHEEL_REF")
     probe = can.Bus(interface="socketcan", channel=h.channel,
                     can_filters=[{"can_id": ref_id, "can_mask": 0x7FF}])
-    # The main socket stops taking the 1 kHz WHEEL_REF meanwhile.
-    h.bus.set_filters([{"can_id": f.arbitration_id.id, "can_mask": 0x7FF}
-                       for f in h.db.frames if f.arbitration_id.id != ref_id])
+    # The main socket takes only what this test reads meanwhile: inside a
+    # loaded User-Mode Linux the reader thread cannot keep up with the full
+    # telemetry plus a 1 kHz WHEEL_REF, and a full receive queue drops the
+    # PARAM_RSP frames.
+    h.bus.set_filters([{"can_id": h.db.frame_by_name(n).arbitration_id.id, "can_mask": 0x7FF}
+                       for n in ("HEARTBEAT", "PARAM_RSP")])
     status, _ = h.param(1, 0x0902, 1.0)  # period_wheel_ref_ms
     assert status == 0, status
     h.send("MODE_CMD", mode=1)
