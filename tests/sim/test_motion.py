@@ -14,6 +14,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "..", "sim_host", "tools"))
 import motion_metrics  # noqa: E402
 
+sys.path.insert(0, os.path.join(HERE, "..", "support"))
+from runner import run_tests  # noqa: E402
+
 SIM = sys.argv[1] if len(sys.argv) > 1 else "build/host/agv_sim"
 BASE = ["--scenario", "turning:left", "--lockstep", "--current-noise", "0.05"]
 # A 20 Hz host needs a timeout of four of its periods (docs/speed-loop.md).
@@ -54,14 +57,4 @@ def test_20hz_jitter_and_losses():
 TESTS = [test_50hz, test_20hz_jitter_and_losses]
 
 if __name__ == "__main__":
-    passed = failed = 0
-    for t in TESTS:
-        try:
-            t()
-            print("PASS", t.__name__)
-            passed += 1
-        except (AssertionError, subprocess.SubprocessError) as e:
-            print("FAIL", t.__name__, e)
-            failed += 1
-    print("motion: %d passed, %d failed" % (passed, failed))
-    sys.exit(1 if failed else 0)
+    run_tests("motion", TESTS)

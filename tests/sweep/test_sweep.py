@@ -3,8 +3,12 @@
 plant's truth and the firmware's telemetry in agv_sim --summary), then a
 short sweep (sim_host/tools/sweep.py, profile `envelope`) in which every run
 must meet every criterion. The last line is 'N passed, M failed'."""
+import os
 import subprocess
 import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from runner import run_tests  # noqa: E402
 
 SIM = sys.argv[1] if len(sys.argv) > 1 else "build/host/agv_sim"
 RUNS = int(sys.argv[2]) if len(sys.argv) > 2 else 50
@@ -97,14 +101,4 @@ def test_short_sweep():
 TESTS = [v for k, v in sorted(globals().items()) if k.startswith("test_")]
 
 if __name__ == "__main__":
-    passed = failed = 0
-    for t in TESTS:
-        try:
-            t()
-            passed += 1
-            print("PASS", t.__name__)
-        except AssertionError as e:
-            failed += 1
-            print("FAIL", t.__name__, e)
-    print("sweep: %d passed, %d failed" % (passed, failed))
-    sys.exit(1 if failed else 0)
+    run_tests("sweep", TESTS)
