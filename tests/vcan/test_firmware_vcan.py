@@ -438,7 +438,12 @@ def command_to_wheel_reference_latency(h, fw):
     print("     command -> WHEEL_REF latency over vcan: median %.2f ms, p90 %.2f ms, max %.2f ms "
           "(%d samples)" % (latencies[len(latencies) // 2], latencies[int(len(latencies) * 0.9)],
                             latencies[-1], len(latencies)))
-    assert latencies[len(latencies) // 2] < 10.0, latencies
+    # The figure is a measurement (docs/performance.md), not a timing
+    # criterion: inside User-Mode Linux on a shared machine it moves with the
+    # load (0.7-1.4 ms quiet, 10 ms with a load of 10 on two cores). The
+    # bound only catches a command that waits for something (a tick it
+    # should not need, a telemetry period, the next command).
+    assert latencies[len(latencies) // 2] < 50.0, latencies
 
 
 def main():
