@@ -9,7 +9,10 @@
 TGT          := $(BUILD)/target
 TGT_DIR      := tests/target/unit
 TGT_QEMU     := qemu-system-arm
-TGT_TIMEOUT  ?= 300
+# Per image, wall time: it only catches a hang. QEMU emulates in one thread, so the
+# slowest image (test_control, about 2 minutes quiet) takes several times that on a
+# loaded machine.
+TGT_TIMEOUT  ?= 900
 
 # Tests that cannot run on the target, with the reason (names without .c):
 #   (none so far)
