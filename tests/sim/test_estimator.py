@@ -23,6 +23,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "..", "sim_host", "tools"))
 import force_metrics  # noqa: E402
 import motion_metrics  # noqa: E402
+sys.path.insert(0, os.path.join(HERE, "..", "support"))
+from runner import run_tests  # noqa: E402
 
 SIM = sys.argv[1] if len(sys.argv) > 1 else "build/host/agv_sim"
 TURNING = ["--scenario", "turning:left", "--lockstep", "--current-noise", "0.05"]
@@ -145,14 +147,4 @@ TESTS = [test_nominal_wrench_traction_payload_smoothness, test_negative_control_
          test_payload_300_and_600_kg, test_load_put_on_at_standstill, test_mismatch_15_percent]
 
 if __name__ == "__main__":
-    passed = failed = 0
-    for t in TESTS:
-        try:
-            t()
-            print("PASS %s" % t.__name__)
-            passed += 1
-        except (AssertionError, subprocess.SubprocessError) as e:
-            print("FAIL %s: %s" % (t.__name__, e))
-            failed += 1
-    print("estimator: %d passed, %d failed" % (passed, failed))
-    sys.exit(1 if failed else 0)
+    run_tests("estimator", TESTS)
