@@ -14,7 +14,10 @@ CPPCHECK := cppcheck -q --std=c11 --enable=warning,style,performance,portability
             -j2 --template='{file}:{line}:{column}: {severity}: {message} [{id}]'
 MISRA    := $(PY) tests/static/misra.py --baseline tests/static/misra_baseline.txt \
             --doc docs/misra.md
-MISRA_ARGS := --std=c11 --platform=unix32 --addon=misra -j2 -Iinclude -Ihal \
+# Each cppcheck run has its own build folder: without one, cppcheck writes its
+# .dump and .ctu-info files beside the sources, and two runs at once (make -j)
+# overwrite each other's and count different whole-program hits.
+MISRA_ARGS := --cppcheck-build-dir=$(STATIC)/misra --std=c11 --platform=unix32 --addon=misra -j2 -Iinclude -Ihal \
               -Ihal/stm32f405 -UHAL_HOST_TEST src hal/stm32f405
 
 ANALYZE_HOST_SRC := $(CORE_SRC) $(APP_SRC) $(shell find sim_host -name '*.c' | sort)
@@ -41,15 +44,19 @@ $(STATIC)/arm/%.ok: %.c
 ## test-static: cppcheck, gcc -fanalyzer (host and Cortex-M4F) and the MISRA baseline
 test-static: test-cppcheck test-analyzer test-misra
 test-cppcheck:
-	@$(CPPCHECK) -Iinclude -Ihal src
-	@$(CPPCHECK) -Iinclude -Ihal -Ihal/stm32f405 -UHAL_HOST_TEST hal/stm32f405
-	@$(CPPCHECK) -Iinclude -Ihal -Isim_host sim_host
+	@mkdir -p $(STATIC)/cppcheck/src $(STATIC)/cppcheck/hal $(STATIC)/cppcheck/sim_host
+	@$(CPPCHECK) --cppcheck-build-dir=$(STATIC)/cppcheck/src -Iinclude -Ihal src
+	@$(CPPCHECK) --cppcheck-build-dir=$(STATIC)/cppcheck/hal -Iinclude -Ihal -Ihal/stm32f405 \
+	  -UHAL_HOST_TEST hal/stm32f405
+	@$(CPPCHECK) --cppcheck-build-dir=$(STATIC)/cppcheck/sim_host -Iinclude -Ihal -Isim_host sim_host
 	@echo "cppcheck: src/, hal/, sim_host/ clean (warning, style, performance, portability)"
 test-analyzer: $(ANALYZE_HOST_OK) $(ANALYZE_ARM_OK)
 	@echo "gcc -fanalyzer: $(words $(ANALYZE_HOST_OK)) host and $(words $(ANALYZE_ARM_OK)) Cortex-M4F sources clean"
 test-misra:
+	@mkdir -p $(STATIC)/misra
 	@$(MISRA) -- $(MISRA_ARGS)
 ## misra-baseline: record the MISRA hits after a fix (tests/static/misra_baseline.txt, docs/misra.md)
 misra-baseline:
+	@mkdir -p $(STATIC)/misra
 	@$(MISRA) --update -- $(MISRA_ARGS)
 TEST_SUITES += test-static
