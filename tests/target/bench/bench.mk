@@ -18,7 +18,7 @@
 # became the reference generator (interpolation and limits, +450) and the
 # dynamic feed-forward loop with plant following (+650): 5294, +6 %.
 # Then straight-line codec paths for the per-tick messages, the prepared
-# encoder geometry, per-wheel code written out, fewer libc calls: 4462, +5 %.
+# encoder geometry, per-wheel code written out, fewer libc calls: 4462, +5 % (4424 after main's estimator rework).
 # The project goal is <= 2000; lower this as the core gets faster.
 BENCH_TICK_BUDGET ?= 4700
 
