@@ -465,7 +465,10 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
                                                                      : AGV_REF_SPACE_TWIST);
 
     float target[AGV_REF_DIM];
-    float rate[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float rate[AGV_REF_DIM];
+    for (int k = 0; k < AGV_REF_DIM; k++) {
+        rate[k] = 0.0f;
+    }
     out->limited_by |= limiter_target(s, cfg, kind, target);
     for (int k = 0; k < AGV_REF_DIM && s->target_valid; k++) {
         rate[k] = (target[k] - s->target_y[k]) / cfg->dt_s;
@@ -538,7 +541,6 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
     const float v_max = supply_ok ? cfg->max_duty * in->supply_v : 0.0f;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         out->wheel_ref_rad_s[i] = w_ref[i];
-        float ff_v = in->outputs_enabled ? feedforward_v(cfg, w_ref[i]) : 0.0f;
         float pid_ref = w_ref[i];
         const bool dynamic = cfg->feedforward == AGV_FF_MODEL_DYNAMIC;
         /* Activation is bumpless: for a reference equal to the measured
@@ -558,6 +560,7 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
         float lo;
         float hi;
         const bool current_clamp = output_window(cfg, out->wheel_rad_s[i], v_max, &lo, &hi);
+        float ff_v;
         if (dynamic && in->outputs_enabled && s->pid[i].active) {
             /* 2-DOF: the reference model's voltage, and its speed as seen
              * through the observer for the feedback (agv/speed_ff.h). */
@@ -567,6 +570,8 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
                                                            w_ref[i], v_max, cfg->current_limit_a);
             ff_v = f.ff_v;
             pid_ref = f.ref_rad_s;
+        } else {
+            ff_v = in->outputs_enabled ? feedforward_v(cfg, w_ref[i]) : 0.0f;
         }
         const agv_pid_result_t r = agv_pid_step(&s->pid[i], &cfg->pid, pid_ref,
                                                 out->wheel_rad_s[i], ff_v, lo, hi, cfg->dt_s);

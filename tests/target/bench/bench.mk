@@ -20,7 +20,7 @@
 # Then straight-line codec paths for the per-tick messages, the prepared
 # encoder geometry, per-wheel code written out, fewer libc calls: 4462, +5 % (4424 after main's estimator rework).
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 4700
+BENCH_TICK_BUDGET ?= 4500
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
