@@ -140,7 +140,10 @@ void sim_board_set_frame_observer(sim_frame_observer_t observer, void *ctx)
 
 int sim_board_inject_rx(const agv_can_frame_t *frame)
 {
-    if (!board.can_started || board.bus_off_fault_active || !filters_pass(frame->id)) {
+    /* A controller that is bus-off takes no part in the bus: deaf until it
+     * has recovered, whatever put it there (error frame or injected fault). */
+    if (!board.can_started || board.can_status.state == AGV_CAN_BUS_OFF ||
+        !filters_pass(frame->id)) {
         return 0; /* the controller would not have seen it */
     }
     agv_can_frame_t f = *frame;
@@ -240,23 +243,51 @@ static void pace_real_time(void)
     }
 }
 
-/* A real CAN interface reports its controller state in error frames. */
+/* A real CAN interface reports its controller's state in error frames; the
+ * simulated controller takes what they say (docs/simulation.md, "CAN error
+ * frames"). A bus-off counts once per entry; the restart of the kernel's
+ * controller (restart-ms) clears the error counters as a recovery does.
+ * Frames lost by the controller count where the board's own losses do. */
 static void apply_bus_event(const socketcan_event_t *ev)
 {
     agv_can_status_t *st = &board.can_status;
-    if (ev->flags & SOCKETCAN_EV_COUNTERS) {
+    const bool counters = (ev->flags & SOCKETCAN_EV_COUNTERS) != 0u;
+    if (counters) {
         st->tec = ev->tx_errors;
         st->rec = ev->rx_errors;
     }
     if (ev->flags & SOCKETCAN_EV_BUS_OFF) {
+        if (st->state != AGV_CAN_BUS_OFF) {
+            st->bus_off_count++;
+        }
         st->state = AGV_CAN_BUS_OFF;
-        st->bus_off_count++;
+        if (!counters) {
+            st->tec = 255; /* beyond 255 by definition: saturated */
+        }
+    } else if (ev->flags & SOCKETCAN_EV_RESTARTED) {
+        st->state = AGV_CAN_ERROR_ACTIVE;
+        if (!counters) {
+            st->tec = 0;
+            st->rec = 0;
+        }
     } else if (ev->flags & SOCKETCAN_EV_ERROR_PASSIVE) {
         st->state = AGV_CAN_ERROR_PASSIVE;
     } else if (ev->flags & SOCKETCAN_EV_ERROR_WARNING) {
         st->state = AGV_CAN_ERROR_WARNING;
-    } else if (ev->flags & (SOCKETCAN_EV_ERROR_ACTIVE | SOCKETCAN_EV_RESTARTED)) {
+    } else if (ev->flags & SOCKETCAN_EV_ERROR_ACTIVE) {
         st->state = AGV_CAN_ERROR_ACTIVE;
+    }
+    if (ev->flags & SOCKETCAN_EV_RX_OVERFLOW) {
+        st->rx_overflow++;
+    }
+    if (ev->flags & (SOCKETCAN_EV_TX_OVERFLOW | SOCKETCAN_EV_TX_TIMEOUT)) {
+        st->tx_dropped++;
+    }
+    /* SOCKETCAN_EV_ARB_LOST: the controller sends the frame again once the
+     * bus is free (how CAN prioritises), nothing is lost. SOCKETCAN_EV_NO_ACK:
+     * its effect on the error counters comes as a state change. */
+    if (board.bus_off_fault_active) {
+        st->state = AGV_CAN_BUS_OFF; /* the injected fault holds it off */
     }
 }
 
@@ -269,8 +300,9 @@ static void poll_socket(void)
         agv_can_frame_t f;
         socketcan_event_t ev;
         const int rc = socketcan_recv(board.fd, &f, &ev, NULL);
-        if (rc == 1) {
-            if (filters_pass(f.id) && board.observer != NULL) {
+        if (rc == SOCKETCAN_RX_DATA) {
+            if (filters_pass(f.id) && board.can_status.state != AGV_CAN_BUS_OFF &&
+                board.observer != NULL) {
                 board.observer(board.observer_ctx, now_s(), &f, true);
             }
             (void)sim_board_inject_rx(&f);
@@ -286,9 +318,11 @@ static void update_bus_fault(void)
 {
     const bool off = board.cfg.faults != NULL && sim_faults_bus_off(board.cfg.faults, now_s());
     if (off && !board.bus_off_fault_active) {
+        if (board.can_status.state != AGV_CAN_BUS_OFF) {
+            board.can_status.bus_off_count++;
+        }
         board.can_status.state = AGV_CAN_BUS_OFF;
         board.can_status.tec = 255;
-        board.can_status.bus_off_count++;
         board.rx_tail = board.rx_head; /* the controller lost what it had */
     }
     board.bus_off_fault_active = off;
@@ -428,8 +462,10 @@ int hal_can_recover(void)
         return -EALREADY;
     }
     if (!board.bus_off_fault_active) {
+        /* Rejoins with both error counters cleared (ISO 11898-1). */
         board.can_status.state = AGV_CAN_ERROR_ACTIVE;
         board.can_status.tec = 0;
+        board.can_status.rec = 0;
     }
     return 0;
 }

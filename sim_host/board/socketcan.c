@@ -81,8 +81,12 @@ int socketcan_open(const char *iface, int *fd)
 
     const int off = 0;
     const int on = 1;
+    /* Not subscribed: protocol, transceiver and bus errors (CAN_ERR_PROT,
+     * _TRX, _BUSERROR), which may come once per damaged frame; their effect
+     * on the controller arrives as a CRTL state change anyway. */
     const can_err_mask_t err_mask = CAN_ERR_BUSOFF | CAN_ERR_CRTL | CAN_ERR_RESTARTED |
-                                    CAN_ERR_TX_TIMEOUT | CAN_ERR_ACK;
+                                    CAN_ERR_TX_TIMEOUT | CAN_ERR_ACK | CAN_ERR_LOSTARB |
+                                    CAN_ERR_CNT;
     if (setsockopt(s, SOL_CAN_RAW, CAN_RAW_RECV_OWN_MSGS, &off, sizeof off) < 0 ||
         setsockopt(s, SOL_CAN_RAW, CAN_RAW_ERR_FILTER, &err_mask, sizeof err_mask) < 0) {
         rc = neg_errno();
@@ -184,6 +188,9 @@ static void decode_error_frame(const struct can_frame *cf, socketcan_event_t *ev
     if ((cls & CAN_ERR_ACK) != 0u) {
         fl |= SOCKETCAN_EV_NO_ACK;
     }
+    if ((cls & CAN_ERR_LOSTARB) != 0u) {
+        fl |= SOCKETCAN_EV_ARB_LOST;
+    }
     if ((cls & CAN_ERR_CRTL) != 0u && cf->can_dlc >= 2u) {
         const uint8_t c = cf->data[1];
         if ((c & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)) != 0u) {
@@ -203,7 +210,7 @@ static void decode_error_frame(const struct can_frame *cf, socketcan_event_t *ev
         }
     }
     if ((cls & ~(canid_t)(CAN_ERR_BUSOFF | CAN_ERR_RESTARTED | CAN_ERR_TX_TIMEOUT | CAN_ERR_ACK |
-                          CAN_ERR_CRTL | CAN_ERR_CNT)) != 0u) {
+                          CAN_ERR_LOSTARB | CAN_ERR_CRTL | CAN_ERR_CNT)) != 0u) {
         fl |= SOCKETCAN_EV_OTHER;
     }
     ev->tx_errors = 0u;
@@ -345,6 +352,7 @@ char *socketcan_event_str(const socketcan_event_t *ev, char *buf, size_t n)
         { SOCKETCAN_EV_TX_OVERFLOW, "controller tx overflow" },
         { SOCKETCAN_EV_TX_TIMEOUT, "tx timeout" },
         { SOCKETCAN_EV_NO_ACK, "no ACK" },
+        { SOCKETCAN_EV_ARB_LOST, "arbitration lost" },
         { SOCKETCAN_EV_OTHER, "other bus error" },
     };
     if (buf == NULL || n == 0u) {

@@ -22,8 +22,12 @@
 #include "agv/can_frame.h"
 
 /* ---- error events ------------------------------------------------------------
- * Bits of socketcan_event_t.flags, decoded from a driver's error frame. vcan
- * never produces any; a real controller (e.g. an USB adapter) does. */
+ * Bits of socketcan_event_t.flags, decoded from a driver's error frame
+ * (linux/can/error.h: the class in the id, data[1] the controller status,
+ * data[6]/data[7] TEC/REC). A real controller (e.g. an USB adapter) sends
+ * them; vcan only carries those another socket writes (tests/vcan/
+ * test_can_errors.py). What the simulated board makes of each:
+ * docs/simulation.md, "CAN error frames". */
 #define SOCKETCAN_EV_BUS_OFF       (1u << 0)  /* controller went bus-off */
 #define SOCKETCAN_EV_ERROR_PASSIVE (1u << 1)  /* TEC or REC reached 128 */
 #define SOCKETCAN_EV_ERROR_WARNING (1u << 2)  /* TEC or REC reached 96 */
@@ -34,6 +38,7 @@
 #define SOCKETCAN_EV_TX_TIMEOUT    (1u << 7)  /* frame not sent in time (by the driver) */
 #define SOCKETCAN_EV_NO_ACK        (1u << 8)  /* nobody acknowledged a frame */
 #define SOCKETCAN_EV_COUNTERS      (1u << 9)  /* tx_errors and rx_errors are valid */
+#define SOCKETCAN_EV_ARB_LOST      (1u << 10) /* a frame lost arbitration (retried by the controller) */
 #define SOCKETCAN_EV_OTHER         (1u << 15) /* another error class (protocol, transceiver...) */
 
 typedef struct {
@@ -52,7 +57,7 @@ typedef struct {
  * every standard data frame of other sockets and nodes (until
  * socketcan_set_filters), never its own frames, and error frames for bus-off,
  * controller state changes (warning, passive, active, overflow), restarts,
- * transmit timeouts and missing ACKs. Frames it sends are still looped back
+ * transmit timeouts, missing ACKs, lost arbitration and error counters. Frames it sends are still looped back
  * to the other sockets of this machine (candump, a simulator).
  * Receive timestamps are the kernel's (CLOCK_REALTIME).
  * Errors: -EINVAL null argument, empty name or longer than 15 characters;

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Runs inside sim_host/vcan/with-vcan: the firmware (agv_sim) on vcan0, driven by
-# the Python/DBC host and by agvctl. The last line sums both.
+# the Python/DBC host and by agvctl, and its CAN controller fed error frames
+# (test_can_errors.py). The last line sums them.
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 passed=0 failed=0
-for suite in "/usr/bin/python3 tests/vcan/test_firmware_vcan.py" "tests/vcan/test_firmware_agvctl.sh"; do
+for suite in "/usr/bin/python3 tests/vcan/test_firmware_vcan.py" "tests/vcan/test_firmware_agvctl.sh" \
+             "/usr/bin/python3 tests/vcan/test_can_errors.py"; do
   out=$($suite 2>&1); rc=$?
   printf '%s\n' "$out"
   line=$(printf '%s\n' "$out" | grep -E '[0-9]+ passed, [0-9]+ failed' | tail -n 1)
