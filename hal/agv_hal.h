@@ -31,6 +31,7 @@
 #define AGV_HAL_BOOT_HARDFAULT_SEEN  (1u << 2) /* a fault record survived reboot */
 #define AGV_HAL_BOOT_CAN_INIT_FAILED (1u << 3) /* CAN controller did not answer */
 #define AGV_HAL_BOOT_NV_FAILED       (1u << 4) /* storage unreadable */
+#define AGV_HAL_BOOT_BROWNOUT_RESET  (1u << 5) /* last reset by the brown-out detector */
 
 /* Brings up clocks and peripherals with every output off.
  * Returns 0, or -EIO when a peripheral failed (details in hal_boot_status);
@@ -47,9 +48,12 @@ uint32_t hal_time_us(void);
 /* Control tick period configured at init [us]. */
 int hal_tick_configure(uint32_t period_us);  /* 0 or -EINVAL (out of 250..10000) */
 
-/* Waits for the next control tick. Returns 0, or -ETIMEDOUT if no tick
- * came within two periods (tick source dead: the application faults),
- * or -ECANCELED when the host simulation is ending (never on target). */
+/* Waits for the next control tick. Returns 0; N > 0 when the application
+ * came back late and N ticks passed unseen (they are lost: this one is
+ * handed out at once); -ETIMEDOUT if no tick came within two periods (tick
+ * source dead); -ECANCELED when the host simulation is ending or its board
+ * resets (never on target). The node faults on -ETIMEDOUT and on missed
+ * ticks beyond its margin (docs/can-protocol.md, TICK). */
 int hal_wait_tick(void);
 
 /* ---- motors ------------------------------------------------------------- */

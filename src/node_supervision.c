@@ -12,6 +12,9 @@
 #define TRACKING_TIME_US 500000u
 #define STALL_DUTY 0.5f               /* share of the drive window at standstill */
 #define STALL_SPEED_RAD_S 0.2f
+#define TICK_MISSED_AT_ONCE 2u        /* the tick did not come within two periods */
+#define TICK_DEBT_PER_MISS 16u        /* sustained: more than one missed tick in 16 */
+#define TICK_DEBT_LIMIT 32u
 
 /* Counts the consecutive ticks of a condition; true once they span
  * limit_us, the count then held at the limit. */
@@ -30,6 +33,30 @@ bool agv_node_current_plausible(const agv_node_t *n, float current_a)
     return fabsf(current_a) <= AGV_NODE_CURRENT_PLAUSIBLE_X * n->params.overcurrent_a;
 }
 
+/* Missed ticks. The node's clock, speed measurement, ramps and watchdog
+ * count ticks of one period each, so a tick the application did not run is
+ * time they do not see. Two at once (the tick did not come within two
+ * periods), or more than one in 16 on average (an overloaded loop): TICK.
+ * A single late tick now and then is within the loop's margin. The first
+ * tick after boot is not judged: booting takes what it takes. */
+static bool ticks_missed(agv_node_t *n, const agv_node_input_t *in)
+{
+    agv_node_supervision_t *sup = &n->sup;
+    const uint32_t missed = n->tick > 1u ? in->ticks_missed : 0u;
+    uint32_t debt = sup->tick_debt;
+    if (missed > 0u) {
+        debt += missed < TICK_DEBT_LIMIT ? missed * TICK_DEBT_PER_MISS
+                                         : TICK_DEBT_LIMIT * TICK_DEBT_PER_MISS;
+    }
+    const bool fault = missed >= TICK_MISSED_AT_ONCE || (missed > 0u && debt > TICK_DEBT_LIMIT);
+    /* Held below limit + one miss: after an overload, 48 good ticks make a
+     * single late one harmless again. */
+    debt = debt > TICK_DEBT_LIMIT + TICK_DEBT_PER_MISS ? TICK_DEBT_LIMIT + TICK_DEBT_PER_MISS
+                                                       : debt;
+    sup->tick_debt = (uint16_t)(debt > 0u ? debt - 1u : 0u);
+    return fault;
+}
+
 /* Supply and e-stop inputs, implausible sensors and over-current
  * (debounced). */
 static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
@@ -39,7 +66,7 @@ static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
     if (in->estop_input) {
         f |= AGV_FAULT_ESTOP_INPUT;
     }
-    if (in->tick_late) {
+    if (in->tick_late || ticks_missed(n, in)) {
         f |= AGV_FAULT_TICK;
     }
     if (!isfinite(in->supply_v)) {

@@ -174,6 +174,12 @@ uint32_t reset_cause_read_and_clear(void)
     if ((csr & RCC_CSR_IWDGRSTF) != 0u) {
         hal_boot_flag(AGV_HAL_BOOT_WATCHDOG_RESET);
     }
+    /* A power-on sets BORRSTF too: a brown-out is BOR without POR. It needs
+     * a BOR level above the power-down threshold in the option bytes
+     * (BOR_LEV; docs/board.md), otherwise every dip reads as a power-on. */
+    if ((csr & RCC_CSR_BORRSTF) != 0u && (csr & RCC_CSR_PORRSTF) == 0u) {
+        hal_boot_flag(AGV_HAL_BOOT_BROWNOUT_RESET);
+    }
     return csr;
 }
 

@@ -157,10 +157,12 @@ int hal_wait_tick(void)
     uint32_t seen = s_seen_seq;
     uint32_t now_seq = s_tick_seq;
     if (now_seq != seen) {
-        /* The tick came while the application was still busy. */
-        s_overruns += now_seq - seen - 1u;
+        /* The tick came while the application was still busy; the ticks
+         * before it are lost, and said so. */
+        uint32_t missed = now_seq - seen - 1u;
+        s_overruns += missed;
         s_seen_seq = now_seq;
-        return 0;
+        return missed > (uint32_t)INT32_MAX ? INT32_MAX : (int)missed;
     }
 
     TIM_CR1(TIM7_BASE) = TIM_CR1_URS;
@@ -189,7 +191,9 @@ int hal_wait_tick(void)
     TIM_CR1(TIM7_BASE) = TIM_CR1_URS;
     now_seq = s_tick_seq;
     if (rc == 0 && now_seq - seen > 1u) {
-        s_overruns += now_seq - seen - 1u;
+        uint32_t missed = now_seq - seen - 1u;
+        s_overruns += missed;
+        rc = missed > (uint32_t)INT32_MAX ? INT32_MAX : (int)missed;
     }
     s_seen_seq = now_seq;
     return rc;

@@ -91,6 +91,7 @@ typedef struct {
     uint16_t overcurrent_ticks;
     uint16_t stall_ticks;
     uint16_t tracking_ticks;
+    uint16_t tick_debt;               /* missed ticks, leaky (node_supervision.c) */
     uint32_t bus_off_since_us;
     bool bus_off;
     uint32_t cmd_timeouts;            /* watchdog expiries */
@@ -143,6 +144,8 @@ typedef struct {
     float supply_v;
     bool estop_input;
     bool tick_late;                   /* the tick source missed a period */
+    uint32_t ticks_missed;            /* ticks that passed unseen before this one
+                                         (the application ran late) */
     /* CAN controller status (as the HAL reports it) */
     uint8_t bus_state;                /* agv_bus_state_t (agv/status_bits.h) */
     uint8_t tec;

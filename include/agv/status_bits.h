@@ -29,7 +29,8 @@
                 "than 0.2 rad/s for 0.5 s (locked rotor or dead encoder)")                   \
     X(7, SENSOR, "an implausible current or supply reading: NaN or infinite, or a current " \
                  "beyond 10 x `overcurrent_a`")                                           \
-    X(8, TICK, "the control tick did not come within two periods")                           \
+    X(8, TICK, "the control tick did not come within two periods, or the application "       \
+               "misses ticks often (more than one in 16)")                                   \
     X(9, CAN_INIT, "the CAN controller did not start (cannot be cleared)")                   \
     X(10, CONFIG, "the stored parameters do not form a valid configuration; factory values " \
                   "run the estimator, the bridges stay off (cannot be cleared)")             \
@@ -47,7 +48,8 @@
     X(4, BUS_OFF_SEEN, "a bus-off happened since boot (recovered)")                          \
     X(5, NV_DEFAULTS, "no valid stored parameters: defaults in use")                         \
     X(6, CLOCK_FALLBACK, "the crystal or PLL failed: running on the internal oscillator")    \
-    X(7, RESET_CAUSE, "the last reset was by the watchdog or followed a hard fault")         \
+    X(7, RESET_CAUSE, "the last reset was by the watchdog or the brown-out detector, or "    \
+                      "followed a hard fault")                                               \
     X(8, CMD_REJECTED, "a frame for this node was rejected or refused in the last second "   \
                        "(any reason in the table below)")
 

@@ -117,6 +117,14 @@ static void print_stats(void)
             (unsigned long long)st.ticks, (unsigned long long)st.overruns,
             st.max_lateness_s * 1e3, (unsigned long long)st.rx_frames,
             (unsigned long long)st.tx_frames);
+    if (st.ticks_missed + st.resets_watchdog + st.resets_brownout + st.flood_blocked > 0u) {
+        fprintf(stderr,
+                "agv_sim: %llu ticks missed, resets: %llu watchdog, %llu brown-out; flood: %llu "
+                "frames received, %llu frames lost arbitration\n",
+                (unsigned long long)st.ticks_missed, (unsigned long long)st.resets_watchdog,
+                (unsigned long long)st.resets_brownout, (unsigned long long)st.flood_frames,
+                (unsigned long long)st.flood_blocked);
+    }
 }
 
 int main(int argc, char **argv)
@@ -164,7 +172,7 @@ int main(int argc, char **argv)
     signal(SIGINT, on_signal);
     signal(SIGTERM, on_signal);
 
-    const int rc = agv_app_main();
+    const int rc = sim_board_run(); /* agv_app_main(), again after each reset */
 
     sim_log_close(&run.log);
     sim_board_shutdown();

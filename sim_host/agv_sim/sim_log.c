@@ -13,7 +13,9 @@ static const char header[] =
     "v1,v2,v3,v4,i1,i2,i3,i4,i_true1,i_true2,i_true3,i_true4,"
     "tau1,tau2,tau3,tau4,fx,fy,mz,fx_true,fy_true,mz_true,overdrive,"
     "state,faults,warnings,limited_by,supply_v,"
-    "w_true_at_ref1,w_true_at_ref2,w_true_at_ref3,w_true_at_ref4\n";
+    "w_true_at_ref1,w_true_at_ref2,w_true_at_ref3,w_true_at_ref4,"
+    "hb_counter,bus_state,tec,rec,bus_off_count,rej_crc,rej_unknown,rej_state,cmd_timeouts,"
+    "tx_dropped,rx_overflow\n";
 
 int sim_log_open(sim_log_t *log, const char *path, uint8_t node_id, double period_s)
 {
@@ -85,6 +87,9 @@ void sim_log_tick(sim_log_t *log, double t_s, const sim_plant_t *plant)
     fprintf(f, ",%d,%u,%u,%u,%.4g", m->state, m->faults, m->warnings, m->limited_by,
             m->supply_v);
     put4(f, log->w_true_at_ref);
+    fprintf(f, ",%u,%u,%u,%u,%lu,%lu,%lu,%lu,%lu,%lu,%lu", m->heartbeat_counter, m->bus_state,
+            m->tec, m->rec, m->bus_off_count, m->rej_crc, m->rej_unknown, m->rej_state,
+            m->cmd_timeouts, m->tx_dropped, m->rx_overflow);
     fputc('\n', f);
 }
 

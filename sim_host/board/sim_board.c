@@ -9,14 +9,19 @@
 #include <string.h>
 #include <time.h>
 
+#include "agv/app.h"
 #include "agv_hal.h"
 #include "board/sim_board.h"
 #include "board/socketcan.h"
+#include "common/rng.h"
 
-#define RX_QUEUE_LEN 256u            /* power of two */
+#define RX_QUEUE_LEN SIM_BOARD_RX_QUEUE /* power of two */
 #define NV_SLOT_BYTES 16384u         /* like one 16 KiB flash sector */
 #define CATCH_UP_LIMIT_S 1.0         /* real time: a backlog longer than this is dropped (debugger stop) */
 #define SOCKET_RX_PER_TICK 64u       /* bounded drain of the socket per tick */
+/* A flooding node's frame: 8 data bytes, 111 bits before stuffing, at most
+ * 135 after (docs/can-protocol.md, "Bus load"); a middle value. */
+#define FLOOD_BITS_PER_FRAME 125.0
 
 typedef struct {
     sim_board_config_t cfg;
@@ -34,6 +39,8 @@ typedef struct {
     uint32_t rx_head, rx_tail;
     agv_can_status_t can_status;
     bool bus_off_fault_active;
+    uint32_t bitrate_bps;
+    double flood_credit;             /* fractional flood frames carried to the next tick */
 
     /* storage */
     uint8_t nv[AGV_HAL_NV_SLOTS][NV_SLOT_BYTES];
@@ -42,6 +49,18 @@ typedef struct {
     /* time */
     struct timespec wall_start;
     struct timespec next_deadline;
+    bool booted_once;
+    int64_t boot_ns;                 /* plant time of the last boot (hal_time_us counts from it) */
+    double late_s;                   /* how late the application started the current tick */
+    double jitter_s;                 /* offset of the current tick from its nominal instant */
+    sim_rng_t rng;                   /* tick jitter draws */
+
+    /* supervision and resets */
+    double last_kick_s;
+    double hang_over_s;              /* a hang ended by a reset is over */
+    uint32_t boot_status;            /* hal_boot_status() of this boot */
+    bool reset_pending;
+    uint32_t reset_cause;            /* AGV_HAL_BOOT_* of the pending reset */
 
     sim_tick_hook_t hook;
     void *hook_ctx;
@@ -103,6 +122,7 @@ int sim_board_configure(const sim_board_config_t *cfg)
         return -EINVAL;
     }
     sim_plant_set_support(&board.plant, cfg->support);
+    sim_rng_seed(&board.rng, cfg->plant.seed ^ 0x7117E5ull);
     memset(board.nv, 0xFF, sizeof board.nv); /* erased flash reads all ones */
     bool loaded = false;
     if (cfg->nv_path != NULL) {
@@ -158,8 +178,23 @@ int sim_board_inject_rx(const agv_can_frame_t *frame)
     return 0;
 }
 
+/* A node flooding the bus with id `flood` wins every arbitration against a
+ * higher id: such a frame never gets on the bus while the flood lasts. */
+static bool loses_to_flood(uint16_t id)
+{
+    const int flood = board.cfg.faults != NULL ? sim_faults_can_flood(board.cfg.faults, now_s()) : -1;
+    if (flood >= 0 && id >= (uint16_t)flood) {
+        board.stats.flood_blocked++;
+        return true;
+    }
+    return false;
+}
+
 int sim_board_host_send(const agv_can_frame_t *frame)
 {
+    if (loses_to_flood(frame->id)) {
+        return 0; /* lost: a real host would send it late, stale */
+    }
     if (board.fd >= 0) {
         (void)socketcan_send(board.fd, frame); /* let other bus users see it */
     }
@@ -194,17 +229,35 @@ void sim_board_shutdown(void)
 
 /* ---- HAL: boot and time --------------------------------------------------------- */
 
+/* Every boot, also after a reset: the MCU's peripherals and RAM start
+ * afresh (the CAN controller off the bus, no filters, nothing received),
+ * the watchdog runs; the plant, the storage and the bus go on. */
 int hal_init(void)
 {
-    clock_gettime(CLOCK_MONOTONIC, &board.wall_start);
+    if (!board.booted_once) {
+        clock_gettime(CLOCK_MONOTONIC, &board.wall_start);
+        board.booted_once = true;
+    }
     board.period_us = 1000u;
+    memset(&board.can_status, 0, sizeof board.can_status);
     board.can_status.state = AGV_CAN_ERROR_ACTIVE;
+    board.can_started = false;
+    board.filter_count = 0u;
+    board.rx_tail = board.rx_head;
+    board.bus_off_fault_active = false;
+    board.flood_credit = 0.0;
+    board.boot_ns = board.plant.time_ns;
+    board.late_s = 0.0;
+    board.jitter_s = 0.0;
+    board.last_kick_s = now_s(); /* watchdog_start() kicks */
+    board.led = AGV_LED_OFF;
     return 0;
 }
 
-uint32_t hal_boot_status(void) { return 0; }
+uint32_t hal_boot_status(void) { return board.boot_status; }
 
-uint32_t hal_time_us(void) { return (uint32_t)(board.plant.time_ns / 1000); }
+/* Since boot, like SysTick's count on the board. */
+uint32_t hal_time_us(void) { return (uint32_t)((board.plant.time_ns - board.boot_ns) / 1000); }
 
 int hal_tick_configure(uint32_t period_us)
 {
@@ -328,29 +381,172 @@ static void update_bus_fault(void)
     board.bus_off_fault_active = off;
 }
 
-int hal_wait_tick(void)
+/* A flooding node fills the bus: frames of its id at the bit rate, those
+ * that pass the filters into the receive queue (where overflow counts).
+ * The frames of one period: how many (fractions carried over), and how
+ * many of them come before the other senders' frames of the period (the
+ * hook's), drawn uniformly: those arrive at some instant within it. */
+static unsigned flood_frames(double dt_s, unsigned *before)
 {
-    if (board.stop_requested ||
-        (board.cfg.duration_s > 0.0 && now_s() >= board.cfg.duration_s - 1e-9)) {
+    const int id = board.cfg.faults != NULL ? sim_faults_can_flood(board.cfg.faults, now_s()) : -1;
+    if (id < 0 || !board.can_started) {
+        board.flood_credit = 0.0;
+        *before = 0u;
+        return 0u;
+    }
+    board.flood_credit += dt_s * (double)board.bitrate_bps / FLOOD_BITS_PER_FRAME;
+    const unsigned n = (unsigned)floor(board.flood_credit);
+    board.flood_credit -= (double)n;
+    *before = (unsigned)floor(sim_rng_uniform(&board.rng) * (double)(n + 1u));
+    *before = *before > n ? n : *before;
+    return n;
+}
+
+static void flood_inject(unsigned n)
+{
+    const int id = board.cfg.faults != NULL ? sim_faults_can_flood(board.cfg.faults, now_s()) : -1;
+    const agv_can_frame_t f = {.id = (uint16_t)(id < 0 ? 0 : id), .dlc = 8u};
+    for (unsigned k = 0; k < n && id >= 0; k++) {
+        if (filters_pass(f.id) && board.can_status.state != AGV_CAN_BUS_OFF) {
+            board.stats.flood_frames++;
+            (void)sim_board_inject_rx(&f);
+        }
+    }
+}
+
+static bool run_over(void)
+{
+    return board.stop_requested ||
+           (board.cfg.duration_s > 0.0 && now_s() >= board.cfg.duration_s - 1e-9);
+}
+
+/* One period of the world: the plant, the bus, the faults, the hooks.
+ * Returns 0, or -ECANCELED when the run ends. */
+static int advance(double dt_s)
+{
+    if (run_over()) {
         return -ECANCELED;
     }
     if (!board.cfg.lockstep) {
         pace_real_time();
     }
     board.started = true;
-    if (sim_plant_step(&board.plant, (double)board.period_us * 1e-6) != 0) {
+    if (sim_plant_step(&board.plant, dt_s) != 0) {
         return -ECANCELED;
     }
     board.stats.ticks++;
     update_bus_fault();
     poll_socket();
+    unsigned before = 0u;
+    const unsigned flooded = flood_frames(dt_s, &before);
+    flood_inject(before);
     if (board.cfg.faults != NULL) {
         sim_faults_tick(board.cfg.faults, &board.plant, now_s());
     }
     if (board.hook != NULL) {
         board.hook(board.hook_ctx, now_s());
     }
+    flood_inject(flooded - before);
     return 0;
+}
+
+static bool browned_out(void) { return sim_plant_read_supply(&board.plant) < SIM_BOARD_BROWNOUT_V; }
+
+/* The MCU resets: the bridges coast at once (their pins fall to the reset
+ * state), and the application ends so that sim_board_run boots it again. */
+static int board_reset(uint32_t cause, const char *why)
+{
+    const double zero[AGV_WHEEL_COUNT] = {0.0, 0.0, 0.0, 0.0};
+    sim_plant_set_bridges(&board.plant, AGV_BRIDGE_COAST, zero);
+    board.reset_pending = true;
+    board.reset_cause = cause;
+    if (cause == AGV_HAL_BOOT_WATCHDOG_RESET) {
+        board.stats.resets_watchdog++;
+    } else {
+        board.stats.resets_brownout++;
+    }
+    fprintf(stderr, "[%9.3f] sim_board: reset (%s)\n", now_s(), why);
+    return -ECANCELED;
+}
+
+/* The world runs on while the application works (or hangs) for busy_s
+ * past the start of its tick: the ticks that pass are missed, the
+ * watchdog is not kicked, the brown-out detector watches the supply.
+ * Returns the ticks missed (>= 0), or -ECANCELED (reset or end of run). */
+static int run_while_busy(double busy_s)
+{
+    const double period_s = (double)board.period_us * 1e-6;
+    const double end = board.late_s + busy_s; /* since the current tick */
+    if (end < period_s) {
+        /* On time: the next tick, off its instant by the jitter. */
+        const double amp = board.cfg.faults != NULL
+                               ? fmin(sim_faults_tick_jitter_s(board.cfg.faults, now_s()),
+                                      0.45 * period_s)
+                               : 0.0;
+        const double next = amp > 0.0 ? amp * (2.0 * sim_rng_uniform(&board.rng) - 1.0) : 0.0;
+        const int rc = advance(period_s + next - board.jitter_s);
+        board.jitter_s = next;
+        board.late_s = 0.0;
+        return rc != 0 ? rc : (browned_out() ? board_reset(AGV_HAL_BOOT_BROWNOUT_RESET, "brown-out")
+                                             : 0);
+    }
+    const double ticks = floor(end / period_s + 1e-9);
+    for (double k = 0.0; k < ticks; k += 1.0) {
+        const int rc = advance(period_s);
+        if (rc != 0) {
+            return rc;
+        }
+        if (browned_out()) {
+            return board_reset(AGV_HAL_BOOT_BROWNOUT_RESET, "brown-out");
+        }
+        if (now_s() - board.last_kick_s >= SIM_BOARD_IWDG_TIMEOUT_S - 1e-9) {
+            return board_reset(AGV_HAL_BOOT_WATCHDOG_RESET, "watchdog: main loop stalled");
+        }
+    }
+    board.late_s = fmax(end - ticks * period_s, 0.0);
+    const double missed = ticks - 1.0;
+    board.stats.ticks_missed += (uint64_t)missed;
+    return missed > (double)INT32_MAX ? INT32_MAX : (int)missed;
+}
+
+int hal_wait_tick(void)
+{
+    if (run_over()) {
+        return -ECANCELED;
+    }
+    /* What the application's last tick cost: an injected overrun, or a
+     * hang of the main loop until its window ends (or a reset ends it). */
+    double busy = 0.0;
+    double hang_end = 0.0;
+    if (board.cfg.faults != NULL) {
+        busy = sim_faults_tick_overrun_s(board.cfg.faults, now_s());
+        if (sim_faults_hang(board.cfg.faults, now_s(), &hang_end) &&
+            hang_end > board.hang_over_s) {
+            busy = fmax(busy, hang_end - now_s());
+            board.hang_over_s = hang_end;
+        }
+    }
+    return run_while_busy(busy);
+}
+
+int sim_board_run(void)
+{
+    for (;;) {
+        const int rc = agv_app_main();
+        if (!board.reset_pending) {
+            return rc;
+        }
+        board.reset_pending = false;
+        /* Held in reset while the supply is below the release level. */
+        const double period_s = (double)board.period_us * 1e-6;
+        while (sim_plant_read_supply(&board.plant) < SIM_BOARD_BROWNOUT_RELEASE_V) {
+            if (advance(period_s) != 0) {
+                return 0;
+            }
+        }
+        board.boot_status = board.reset_cause;
+        fprintf(stderr, "[%9.3f] sim_board: boot after the reset\n", now_s());
+    }
 }
 
 /* ---- HAL: motors and sensors ----------------------------------------------------- */
@@ -394,6 +590,7 @@ int hal_can_start(uint32_t bitrate_bps)
         return -EINVAL;
     }
     board.can_started = true; /* SocketCAN: the interface's bit rate is set by ip link */
+    board.bitrate_bps = bitrate_bps;
     return 0;
 }
 
@@ -423,6 +620,10 @@ int hal_can_send(const agv_can_frame_t *frame)
     }
     if (!board.can_started || board.can_status.state == AGV_CAN_BUS_OFF) {
         return -ENETDOWN;
+    }
+    if (loses_to_flood(frame->id)) {
+        board.can_status.tx_dropped++; /* the transmit queue is full within two ticks */
+        return -EAGAIN;
     }
     if (board.fd >= 0) {
         const int rc = socketcan_send(board.fd, frame);
@@ -501,7 +702,11 @@ int hal_nv_write(unsigned slot, const void *buf, size_t len)
     return 0;
 }
 
-void hal_watchdog_kick(void) { board.stats.watchdog_kicks++; }
+void hal_watchdog_kick(void)
+{
+    board.stats.watchdog_kicks++;
+    board.last_kick_s = now_s();
+}
 
 void hal_led_set(agv_led_pattern_t pattern) { board.led = pattern; }
 

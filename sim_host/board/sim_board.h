@@ -14,6 +14,13 @@
  *
  * CAN: either a SocketCAN interface (sim_host/board/socketcan.c) or an in-process
  * bus where the simulator injects frames and observes what the node sends.
+ *
+ * The board also has what a board has around the firmware: an independent
+ * watchdog that resets it when the main loop stops kicking it, a brown-out
+ * detector that holds it in reset while the supply is too low for its logic,
+ * and a reset after which the application boots again (sim_board_run), with
+ * the cause in hal_boot_status(). Injected timing faults make ticks late,
+ * jittered or missing (docs/simulation.md, "Overload, timing and resets").
  */
 #ifndef SIM_BOARD_H
 #define SIM_BOARD_H
@@ -24,6 +31,15 @@
 #include "agv/can_frame.h"
 #include "faults/faults.h"
 #include "plant/plant.h"
+
+/* The simulated board's supervision, as on hal/stm32f405 (fault.c): */
+#define SIM_BOARD_IWDG_TIMEOUT_S 0.075   /* LSI / 4, reload 599, at the LSI's nominal 32 kHz */
+/* The logic supply comes from the motor supply through the board's
+ * regulators: below this the MCU is held in reset (brown-out), and it
+ * boots again once the supply is back above the release level. */
+#define SIM_BOARD_BROWNOUT_V 7.0
+#define SIM_BOARD_BROWNOUT_RELEASE_V 7.5
+#define SIM_BOARD_RX_QUEUE 32u           /* received frames waiting for the application */
 
 typedef struct {
     sim_plant_params_t plant;
@@ -44,6 +60,10 @@ typedef struct {
     uint64_t rx_frames, tx_frames;
     uint64_t rx_dropped_fault, rx_corrupted_fault;
     uint64_t watchdog_kicks;
+    uint64_t ticks_missed;          /* ticks the application was too late for */
+    uint64_t resets_watchdog, resets_brownout;
+    uint64_t flood_frames;          /* frames of a flooding node that reached the queue */
+    uint64_t flood_blocked;         /* host frames and node frames that lost to the flood */
     double max_lateness_s;
     double wall_s;
 } sim_board_stats_t;
@@ -66,6 +86,10 @@ int sim_board_inject_rx(const agv_can_frame_t *frame);
 /* Sends a frame onto the bus as another node would (in-process: straight
  * into the node's queue; SocketCAN: onto the interface). */
 int sim_board_host_send(const agv_can_frame_t *frame);
+
+/* Runs the firmware application (agv_app_main) on the board, again after
+ * every reset, until the run ends. Returns agv_app_main's result. */
+int sim_board_run(void);
 
 /* Ends the run at the next tick (signal handlers may call it). */
 void sim_board_request_stop(void);

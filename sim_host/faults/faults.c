@@ -47,6 +47,14 @@ static const kind_desc_t k_kinds[SIM_FAULT_KIND_COUNT] = {
     [SIM_FAULT_ESTOP] = {"estop", F_DURATION, "estop@T+D", "the e-stop input is asserted"},
     [SIM_FAULT_NV_TEAR] = {"nv-tear", F_VALUE | F_NO_TIME, "nv-tear:N",
                            "the N-th storage write is torn half way (power loss)"},
+    [SIM_FAULT_TICK_OVERRUN] = {"tick-overrun", F_VALUE, "tick-overrun:MS@T[+D]",
+                                "each control tick's work takes MS ms (0 < MS <= 1000)"},
+    [SIM_FAULT_TICK_JITTER] = {"tick-jitter", F_VALUE, "tick-jitter:US@T[+D]",
+                               "each tick comes up to +-US us off its instant (< half a period)"},
+    [SIM_FAULT_HANG] = {"hang", F_DURATION, "hang@T+D",
+                        "the main loop stops for D s: no tick, no watchdog kick"},
+    [SIM_FAULT_CAN_FLOOD] = {"can-flood", F_VALUE, "can-flood:ID[@T[+D]]",
+                             "another node sends id ID (0..0x7FF) back to back: full bus load"},
 };
 
 void sim_faults_init(sim_fault_schedule_t *s, uint64_t seed)
@@ -114,6 +122,16 @@ static int parse_fields(const char **p, const kind_desc_t *d, sim_fault_t *f, ch
         }
         if (f->kind == SIM_FAULT_NV_TEAR && (f->value < 1.0 || f->value != floor(f->value))) {
             return fail(err, n, "nv-tear: write number %g is not 1, 2, ...", f->value);
+        }
+        if (f->kind == SIM_FAULT_TICK_OVERRUN && !(f->value > 0.0 && f->value <= 1000.0)) {
+            return fail(err, n, "tick-overrun: %g ms outside (0, 1000]", f->value);
+        }
+        if (f->kind == SIM_FAULT_TICK_JITTER && !(f->value >= 0.0 && f->value <= 5000.0)) {
+            return fail(err, n, "tick-jitter: %g us outside 0..5000", f->value);
+        }
+        if (f->kind == SIM_FAULT_CAN_FLOOD &&
+            (f->value < 0.0 || f->value > 2047.0 || f->value != floor(f->value))) {
+            return fail(err, n, "can-flood: id %g is not 0..0x7FF", f->value);
         }
     }
     return 0;
@@ -307,6 +325,33 @@ bool sim_faults_can_rx(sim_fault_schedule_t *s, double t_s, agv_can_frame_t *fra
         s->rx_corrupted++;
     }
     return true;
+}
+
+double sim_faults_tick_overrun_s(const sim_fault_schedule_t *s, double t_s)
+{
+    const sim_fault_t *f = find_active(s, SIM_FAULT_TICK_OVERRUN, t_s);
+    return f != NULL ? f->value * 1e-3 : 0.0;
+}
+
+double sim_faults_tick_jitter_s(const sim_fault_schedule_t *s, double t_s)
+{
+    const sim_fault_t *f = find_active(s, SIM_FAULT_TICK_JITTER, t_s);
+    return f != NULL ? f->value * 1e-6 : 0.0;
+}
+
+bool sim_faults_hang(const sim_fault_schedule_t *s, double t_s, double *end_s)
+{
+    const sim_fault_t *f = find_active(s, SIM_FAULT_HANG, t_s);
+    if (f != NULL && end_s != NULL) {
+        *end_s = f->start_s + f->duration_s;
+    }
+    return f != NULL;
+}
+
+int sim_faults_can_flood(const sim_fault_schedule_t *s, double t_s)
+{
+    const sim_fault_t *f = find_active(s, SIM_FAULT_CAN_FLOOD, t_s);
+    return f != NULL ? (int)f->value : -1;
 }
 
 bool sim_faults_nv_tear(const sim_fault_schedule_t *s, int write_number)

@@ -16,6 +16,10 @@
  *   bus-off@T+D                  the CAN controller is bus-off
  *   estop@T+D                    the e-stop input is asserted
  *   nv-tear:N                    the N-th storage write is torn half way (power loss)
+ *   tick-overrun:MS@T[+D]        each control tick's work takes MS ms (an overloaded loop)
+ *   tick-jitter:US@T[+D]         each tick comes up to +-US us off its nominal instant
+ *   hang@T+D                     the main loop stops for D s: no tick, no watchdog kick
+ *   can-flood:ID[@T[+D]]         another node sends id ID back to back (full bus load)
  *
  * Without @START a fault is active from the start; without +DURATION it
  * stays (a glitch is an event, so it has none). The window is [START,
@@ -25,7 +29,7 @@
  *
  * Plant faults are applied by sim_faults_tick() through the plant's fault
  * API; the simulated board asks the schedule about its own (CAN, e-stop,
- * storage) when its HAL functions run.
+ * storage, tick timing, main loop) when its HAL functions run.
  */
 #ifndef SIM_FAULTS_H
 #define SIM_FAULTS_H
@@ -53,13 +57,17 @@ typedef enum {
     SIM_FAULT_BUS_OFF,
     SIM_FAULT_ESTOP,
     SIM_FAULT_NV_TEAR,
+    SIM_FAULT_TICK_OVERRUN,
+    SIM_FAULT_TICK_JITTER,
+    SIM_FAULT_HANG,
+    SIM_FAULT_CAN_FLOOD,
     SIM_FAULT_KIND_COUNT
 } sim_fault_kind_t;
 
 typedef struct {
     sim_fault_kind_t kind;
     int wheel;        /* 0..3, or -1 */
-    double value;     /* amperes, volts, N m, counts, probability, write number */
+    double value;     /* amperes, volts, N m, counts, probability, write number, ms, us, id */
     double start_s;
     double duration_s; /* INFINITY: until the end */
 } sim_fault_t;
@@ -100,5 +108,13 @@ bool sim_faults_bus_off(const sim_fault_schedule_t *s, double t_s);
 bool sim_faults_can_rx(sim_fault_schedule_t *s, double t_s, agv_can_frame_t *frame);
 /* True when storage write number `write_number` (1-based) is torn. */
 bool sim_faults_nv_tear(const sim_fault_schedule_t *s, int write_number);
+/* Timing faults at t_s: the work of a tick [s] (0: none), the tick jitter
+ * amplitude [s] (0: none). */
+double sim_faults_tick_overrun_s(const sim_fault_schedule_t *s, double t_s);
+double sim_faults_tick_jitter_s(const sim_fault_schedule_t *s, double t_s);
+/* A hang active at t_s: true, with the end of its window in *end_s. */
+bool sim_faults_hang(const sim_fault_schedule_t *s, double t_s, double *end_s);
+/* The id a flooding node sends at t_s, or -1. */
+int sim_faults_can_flood(const sim_fault_schedule_t *s, double t_s);
 
 #endif /* SIM_FAULTS_H */

@@ -24,6 +24,9 @@ static agv_node_t app_node;
 static uint8_t nv_image[NV_IMAGE_CAPACITY];
 static uint32_t nv_sequence;
 static unsigned nv_newest_slot;
+/* A save erases flash with the CPU stalled (outputs off: only while not
+ * ENABLED); the ticks it takes are not the loop's overload. */
+static bool storage_stalled;
 
 /* Appends "0x" and four hex digits. */
 static char *put_hex16(char *p, uint16_t v)
@@ -63,6 +66,8 @@ static void log_state(const agv_node_t *n)
 static bool load_params(agv_params_t *params)
 {
     bool found = false;
+    nv_sequence = 0u; /* as after a reset, also when a simulated board reboots */
+    nv_newest_slot = 0u;
     /* Read the whole image buffer, not this firmware's image size: an image
      * written by a firmware with more (or fewer) parameters carries its own
      * count, and the decoder takes what it knows by id. */
@@ -127,7 +132,8 @@ static uint16_t boot_warnings(uint32_t boot)
     if (boot & AGV_HAL_BOOT_CLOCK_FALLBACK) {
         w |= AGV_WARN_CLOCK_FALLBACK;
     }
-    if (boot & (AGV_HAL_BOOT_WATCHDOG_RESET | AGV_HAL_BOOT_HARDFAULT_SEEN)) {
+    if (boot & (AGV_HAL_BOOT_WATCHDOG_RESET | AGV_HAL_BOOT_HARDFAULT_SEEN |
+                AGV_HAL_BOOT_BROWNOUT_RESET)) {
         w |= AGV_WARN_RESET_CAUSE;
     }
     return w;
@@ -202,6 +208,8 @@ static void read_inputs(agv_node_input_t *in, agv_can_frame_t rx[AGV_NODE_RX_MAX
     }
     in->rx = rx;
     in->tick_late = tick_rc == -ETIMEDOUT;
+    in->ticks_missed = tick_rc > 0 && !storage_stalled ? (uint32_t)tick_rc : 0u;
+    storage_stalled = false;
     hal_encoder_read(in->encoder_counts);
     if (hal_analog_read(in->current_a, &in->supply_v) != 0) {
         in->supply_v = NAN; /* SENSOR fault; never drive blind */
@@ -229,6 +237,7 @@ static void apply_outputs(const agv_node_output_t *out)
     }
     if (out->save_params) {
         agv_node_storage_done(&app_node, save_params(agv_node_params(&app_node)));
+        storage_stalled = true;
     }
     if (out->state_changed) {
         log_state(&app_node);

@@ -4,12 +4,14 @@
 #                        reaction checked against the plant's truth
 #   make test-motion     smooth motion by default: tracking, torque smoothness and
 #                        no watchdog stop at 50 Hz and at 20 Hz with jitter and losses
+#   make test-overload   overload, timing faults and resets of the simulated board:
+#                        long ticks, jitter, a stalled loop (IWDG), brown-out, a flooded bus
 
 $(eval $(call host_program,host,scenario/test_scenario,\
     tests/sim/test_scenario.c $(SCENARIO_SRC) $(SUPPORT_SRC),$(CORE_LIB),-lcmocka -lm))
 all: $(HOST)/scenario/test_scenario
 
-.PHONY: test-scenario test-faults test-motion
+.PHONY: test-scenario test-faults test-motion test-overload
 ## test-scenario: the motion scenarios against their closed forms
 test-scenario: $(HOST)/scenario/test_scenario
 	@$(PY) tests/run_unit.py $<
@@ -19,4 +21,7 @@ test-faults: $(AGV_SIM)
 ## test-motion: tracking and torque smoothness on agv_sim, 50 Hz and 20 Hz with jitter and losses
 test-motion: $(AGV_SIM)
 	@$(PY) tests/sim/test_motion.py $(AGV_SIM)
-TEST_SUITES += test-scenario test-faults test-motion
+## test-overload: long ticks, jitter, a stalled loop, brown-out and a flooded bus on agv_sim
+test-overload: $(AGV_SIM)
+	@$(PY) tests/sim/test_overload.py $(AGV_SIM)
+TEST_SUITES += test-scenario test-faults test-motion test-overload

@@ -1302,6 +1302,59 @@ static void expect_fault_then_clear(uint16_t bit)
     assert_true((g.node.faults & bit) != 0u);
 }
 
+/* Missed ticks (the application came back late): the node counts time in
+ * ticks, so the spec (docs/can-protocol.md, TICK) faults when the tick did
+ * not come within two periods (two missed at once) or ticks are missed
+ * more often than one in 16; a single late tick now and then is not a
+ * fault, and the boot tick is not judged. */
+static unsigned steps_until_fault(unsigned missed, unsigned every, unsigned limit)
+{
+    for (unsigned k = 1; k <= limit; k++) {
+        g.in.ticks_missed = (k % every) == 0u ? missed : 0u;
+        step();
+        if (g.node.state == AGV_CAN_STATE_FAULT) {
+            g.in.ticks_missed = 0u;
+            assert_int_equal(g.node.faults, AGV_FAULT_TICK);
+            assert_false(g.out.drive);
+            return k;
+        }
+    }
+    g.in.ticks_missed = 0u;
+    return 0u;
+}
+
+static void test_missed_ticks(void **state)
+{
+    (void)state;
+    fx_init();
+    g.in.ticks_missed = 500u; /* boot took half a second */
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    g.in.ticks_missed = 0u;
+    enable();
+    /* one missed tick in 16 (or fewer), for 10 s: within the margin */
+    assert_int_equal(steps_until_fault(1u, 16u, 10000u), 0u);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    /* two at once: the tick did not come within two periods */
+    assert_int_equal(steps_until_fault(2u, 1u, 1u), 1u);
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE); /* the condition is gone */
+    steps(100);
+    /* one missed tick in each of three ticks in a row (ticks of 2 ms at a
+     * 1 ms period): the third trips */
+    assert_int_equal(steps_until_fault(1u, 1u, 10u), 3u);
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    steps(100);
+    /* one in 8, sustained: more than one in 16 on average */
+    const unsigned k = steps_until_fault(1u, 8u, 1000u);
+    assert_true(k > 16u && k <= 64u);
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+}
+
 static void test_supply_and_sensor_faults(void **state)
 {
     (void)state;
@@ -1833,6 +1886,7 @@ int main(void)
         cmocka_unit_test(test_telemetry_back_after_long_off),
         cmocka_unit_test(test_absurd_current_is_a_sensor_fault),
         cmocka_unit_test(test_no_replay_after_reenable),
+        cmocka_unit_test(test_missed_ticks),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
