@@ -9,6 +9,7 @@
 
 #define PERIOD_EMA_WEIGHT 0.125f  /* the mean of about the last 8 intervals */
 #define LOST_FRAME_RATIO 1.6f     /* an interval this much longer: lost frames */
+#define LOST_RUN_RATE_CHANGE 4u   /* that many in a row: the sender got slower */
 #define PERIOD_MAX_TICKS 60000.0f /* longer silences are the watchdog's business */
 #define NO_LIMIT FLT_MAX
 /* "On the target" to rounding: an absolute floor plus 10 ppm of the value. */
@@ -37,11 +38,21 @@ static void update_period(agv_cmd_interp_t *ip)
         return; /* first sample, or a second one in the same tick */
     }
     const float periods = interval / ip->period_ticks;
+    bool replace = !ip->period_known;
     if (ip->period_known && periods > LOST_FRAME_RATIO) {
-        interval /= agv_floorf(periods + 0.5f);
+        /* Lost frames are random; a gap every time is a slower sender (the
+         * rate fell from 50 to 20 Hz, say), whose interval is the period. */
+        if (++ip->lost_run >= LOST_RUN_RATE_CHANGE) {
+            replace = true;
+            ip->lost_run = 0u;
+        } else {
+            interval /= agv_floorf(periods + 0.5f);
+        }
+    } else {
+        ip->lost_run = 0u;
     }
     /* The first interval replaces the hint; later ones are averaged. */
-    ip->period_ticks += (ip->period_known ? PERIOD_EMA_WEIGHT : 1.0f) * (interval - ip->period_ticks);
+    ip->period_ticks += (replace ? 1.0f : PERIOD_EMA_WEIGHT) * (interval - ip->period_ticks);
     ip->period_known = true;
     ip->period_ticks = agv_fminf(agv_fmaxf(ip->period_ticks, 1.0f), PERIOD_MAX_TICKS);
 }
@@ -52,6 +63,11 @@ void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
     const float n = agv_floorf(ip->period_ticks + 0.5f);
     const uint16_t ticks = (uint16_t)agv_fmaxf(1.0f, n);
     for (uint8_t k = 0; k < ip->dim; k++) {
+        /* The segment catches up from the present value; a late next
+         * sample continues the samples' own trend, not the catch-up (which
+         * would overshoot a constant command by what it caught up, and
+         * again the other way at the next sample: a limit cycle). */
+        ip->trend[k] = (sample[k] - ip->target[k]) / (float)ticks;
         ip->target[k] = sample[k];
         ip->slope[k] = (sample[k] - ip->value[k]) / (float)ticks;
     }
@@ -68,6 +84,7 @@ void agv_cmd_interp_hold(agv_cmd_interp_t *ip, const float *sample)
         ip->target[k] = sample[k];
         ip->value[k] = sample[k];
         ip->slope[k] = 0.0f;
+        ip->trend[k] = 0.0f;
     }
     ip->ticks_left = 0;
     ip->extra_left = 0;
@@ -75,16 +92,28 @@ void agv_cmd_interp_hold(agv_cmd_interp_t *ip, const float *sample)
     ip->has_sample = true;
 }
 
-/* Past the end of the segment: the slope goes on for a while (a late or
+/* The change per tick past the end of a segment: the segment's slope, but
+ * never against the samples' trend and never faster than it (a constant
+ * command is held: continuing the catch-up would overshoot it). */
+static float extrapolation_step(float slope, float trend)
+{
+    if (slope * trend <= 0.0f) {
+        return 0.0f;
+    }
+    return fabsf(slope) <= fabsf(trend) ? slope : trend;
+}
+
+/* Past the end of the segment: the motion goes on for a while (a late or
  * lost sample), but a coordinate never passes through zero: stopping is
  * never extrapolated into a reversal. */
 static void extrapolate(agv_cmd_interp_t *ip)
 {
     for (uint8_t k = 0; k < ip->dim; k++) {
-        const float next = ip->value[k] + ip->slope[k];
+        const float next = ip->value[k] + extrapolation_step(ip->slope[k], ip->trend[k]);
         if (ip->target[k] == 0.0f || next * ip->target[k] < 0.0f) {
             ip->value[k] = ip->target[k] == 0.0f ? ip->value[k] : 0.0f;
             ip->slope[k] = 0.0f;
+            ip->trend[k] = 0.0f;
         } else {
             ip->value[k] = next;
         }

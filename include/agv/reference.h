@@ -13,9 +13,11 @@
  *     period later, so the reference has no step at a command instant and
  *     lags the commands by one period less one tick. The period is a
  *     running mean of the arrival intervals (a gap of about n periods counts
- *     as n lost frames). When a segment ends before the next sample
- *     (jitter, a lost frame), its slope is continued for at most half a
- *     period, never through zero, then held.
+ *     as n lost frames; four such gaps in a row are a slower sender, whose
+ *     interval becomes the period). When a segment ends before the next
+ *     sample (jitter, a lost frame), the samples' own trend is continued
+ *     for at most one period, never through zero, then held: a constant
+ *     command is held, never overshot.
  *
  *  2. The limiter (agv_ref_limit_step), on the reference and its rate in
  *     some linear coordinates with a limit per coordinate: the maximum
@@ -46,11 +48,14 @@ typedef struct {
     float value[AGV_REF_DIM];  /* the interpolated command at this tick */
     float target[AGV_REF_DIM]; /* the latest sample */
     float slope[AGV_REF_DIM];  /* change per tick of the present segment */
+    float trend[AGV_REF_DIM];  /* the samples' own change per tick (what a late
+                                  sample continues; 0 for a constant command) */
     float period_ticks;        /* estimated command period [ticks] */
     uint32_t since_sample;     /* ticks since the latest sample */
     uint16_t ticks_left;       /* of the present segment */
     uint16_t extra_left;       /* ticks the slope may still be continued */
     uint8_t dim;               /* coordinates in use */
+    uint8_t lost_run;          /* intervals in a row taken for lost frames */
     bool has_sample;           /* at least one sample since the reset */
     bool period_known;         /* an interval was measured (else the hint) */
 } agv_cmd_interp_t;

@@ -303,6 +303,44 @@ static void test_interp_bridges_a_lost_frame(void **state)
     assert_true(worst_lag <= 10.5 * (double)slope);
 }
 
+/* The host drops its rate from 50 to 20 Hz and holds a command (the soak
+ * found it: tests/soak). Two and a half periods per interval are not lost
+ * frames once they come every time: the period becomes 50 ticks; and a
+ * late sample continues the samples' trend (zero here), not the segment's
+ * catch-up, so the constant command is held instead of overshot by the
+ * catch-up at every sample, one way and then the other, for ever. */
+static void test_interp_rate_drop_holds_a_constant_command(void **state)
+{
+    (void)state;
+    agv_cmd_interp_t ip;
+    const float c1[3] = {0.297f, 0.109f, 0.0f};
+    const float c2[3] = {-0.021f, 0.021f, 0.041f};
+    agv_cmd_interp_reset(&ip, c1, 3, 20.0f);
+    double worst_late = 0.0;
+    for (int k = 0; k < 9000; k++) {
+        const int t = k - 3000;
+        if (t < 0 && k % 20 == 0) {
+            agv_cmd_interp_sample(&ip, c1);
+        }
+        if (t >= 0 && t % 50 == 0) {
+            agv_cmd_interp_sample(&ip, c2);
+        }
+        agv_cmd_interp_tick(&ip);
+        if (t >= 50) {
+            /* from the second 20 Hz sample on: on the command, never beyond */
+            for (int i = 0; i < 3; i++) {
+                const double e = fabs((double)ip.value[i] - (double)c2[i]);
+                worst_late = t >= 1000 ? fmax(worst_late, e) : worst_late;
+                assert_true(e <= fabs((double)c2[i] - (double)c1[i]) + 1e-6);
+            }
+        }
+    }
+    print_message("rate drop 50 -> 20 Hz: period %.1f ticks, off the command by %.2g after 1 s\n",
+                  (double)ip.period_ticks, worst_late);
+    assert_true(worst_late <= 1e-6);
+    assert_near(ip.period_ticks, 50.0, 0.5);
+}
+
 /* Continuing a slope never passes through zero: a stop is not extrapolated
  * into a reversal. */
 static void test_interp_never_through_zero(void **state)
@@ -373,6 +411,7 @@ int main(void)
         cmocka_unit_test(test_interp_first_order_hold),
         cmocka_unit_test(test_interp_period_and_lost_frames),
         cmocka_unit_test(test_interp_bridges_a_lost_frame),
+        cmocka_unit_test(test_interp_rate_drop_holds_a_constant_command),
         cmocka_unit_test(test_interp_never_through_zero),
         cmocka_unit_test(test_interp_jitter),
     };
