@@ -5,6 +5,7 @@
 #   unit/        cmocka unit tests of the core, plain and under ASan+UBSan
 #   plant/       the simulated plant against analytic solutions and invariants
 #   sim/         scenarios (cmocka) and fault injection on agv_sim (lock-step)
+#   soak/        a simulated day of random commands and faults (make soak; short in make test)
 #   dbc/         docs/agv_can.dbc, the protocol's source of truth, against the codec
 #   docs/        the docs against the tree: links, paths, function names
 #   vcan/        the firmware and agvctl on a real SocketCAN bus (vcan, UML)
@@ -16,6 +17,7 @@
 include tests/unit/unit.mk
 include tests/plant/plant.mk
 include tests/sim/sim.mk
+include tests/soak/soak.mk
 include tests/dbc/dbc.mk
 include tests/docs/docs.mk
 include tests/vcan/vcan.mk

@@ -210,6 +210,7 @@ double sim_board_time_s(void) { return now_s(); }
 void sim_board_stats(sim_board_stats_t *stats)
 {
     *stats = board.stats;
+    stats->nv_writes = (uint64_t)board.nv_writes;
     if (board.cfg.faults != NULL) {
         stats->rx_dropped_fault = board.cfg.faults->rx_dropped;
         stats->rx_corrupted_fault = board.cfg.faults->rx_corrupted;

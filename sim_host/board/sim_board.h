@@ -64,6 +64,7 @@ typedef struct {
     uint64_t resets_watchdog, resets_brownout;
     uint64_t flood_frames;          /* frames of a flooding node that reached the queue */
     uint64_t flood_blocked;         /* host frames and node frames that lost to the flood */
+    uint64_t nv_writes;             /* storage writes (torn ones included) */
     double max_lateness_s;
     double wall_s;
 } sim_board_stats_t;

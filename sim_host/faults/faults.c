@@ -207,6 +207,24 @@ int sim_faults_add(sim_fault_schedule_t *s, const char *spec, char *err, size_t 
     return 0;
 }
 
+int sim_faults_prune(sim_fault_schedule_t *s, double before_s, int writes_done)
+{
+    int kept = 0;
+    for (int k = 0; k < s->count; k++) {
+        const sim_fault_t *f = &s->fault[k];
+        const bool over = f->kind == SIM_FAULT_NV_TEAR
+                              ? (int)f->value <= writes_done
+                              : f->start_s + f->duration_s < before_s &&
+                                    (f->kind > SIM_FAULT_SUPPLY_SAG || s->state[k] == 2u);
+        if (!over) {
+            s->fault[kept] = *f;
+            s->state[kept++] = s->state[k];
+        }
+    }
+    s->count = kept;
+    return kept;
+}
+
 void sim_faults_usage(char *buf, size_t n)
 {
     size_t used = 0;

@@ -93,6 +93,12 @@ int sim_fault_parse(const char *spec, sim_fault_t *f, char *err, size_t n);
  * -ENOSPC (more than SIM_FAULTS_MAX faults). */
 int sim_faults_add(sim_fault_schedule_t *s, const char *spec, char *err, size_t n);
 
+/* For a long run that keeps adding faults: drops those whose window ended
+ * before before_s (a plant fault only once switched off) and the torn
+ * writes numbered up to writes_done, keeping the order of the rest.
+ * Returns the number of faults left. */
+int sim_faults_prune(sim_fault_schedule_t *s, double before_s, int writes_done);
+
 /* Writes the list of kinds, one line each with its syntax and meaning. */
 void sim_faults_usage(char *buf, size_t n);
 
