@@ -8,8 +8,8 @@
  * pauses (watchdog stops), disables, e-stops, writes random parameters
  * (live ones while driving, others while idle, also refused ones), reads
  * them back, saves (some saves torn by a power loss), restores defaults.
- * Faults of every kind the board knows come at random (tests/soak/README:
- * docs/simulation.md, "Soak"). At every wrap of the node's 32-bit
+ * Faults of every kind the board knows come at random (docs/simulation.md,
+ * "Soak"). At every wrap of the node's 32-bit
  * microsecond clock (71.6 min) a probe measures the watchdog, the bus-off
  * recovery and the reject warning across the wrap. The last part of the run
  * adds faults that reset the board (a stalled loop, a brown-out).
