@@ -20,6 +20,7 @@
  *   tick-jitter:US@T[+D]         each tick comes up to +-US us off its nominal instant
  *   hang@T+D                     the main loop stops for D s: no tick, no watchdog kick
  *   can-flood:ID[@T[+D]]         another node sends id ID back to back (full bus load)
+ * Counts (N of the encoder faults) are limited to +-1e9, write numbers to INT_MAX.
  *
  * Without @START a fault is active from the start; without +DURATION it
  * stays (a glitch is an event, so it has none). The window is [START,
