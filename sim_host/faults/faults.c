@@ -218,15 +218,19 @@ int sim_faults_add(sim_fault_schedule_t *s, const char *spec, char *err, size_t 
     return 0;
 }
 
+static bool is_plant_fault(sim_fault_kind_t k) { return k <= SIM_FAULT_SUPPLY_SAG; }
+
 int sim_faults_prune(sim_fault_schedule_t *s, double before_s, int writes_done)
 {
     int kept = 0;
     for (int k = 0; k < s->count; k++) {
         const sim_fault_t *f = &s->fault[k];
-        const bool over = f->kind == SIM_FAULT_NV_TEAR
-                              ? (int)f->value <= writes_done
-                              : f->start_s + f->duration_s < before_s &&
-                                    (f->kind > SIM_FAULT_SUPPLY_SAG || s->state[k] == 2u);
+        /* a plant fault once switched off (an event, like a glitch, as
+         * soon as it happened), a board fault once its window is over */
+        const bool over = f->kind == SIM_FAULT_NV_TEAR ? (int)f->value <= writes_done
+                          : is_plant_fault(f->kind)
+                              ? s->state[k] == 2u && f->start_s < before_s
+                              : f->start_s + f->duration_s < before_s;
         if (!over) {
             s->fault[kept] = *f;
             s->state[kept++] = s->state[k];
@@ -291,7 +295,6 @@ static void apply_to_plant(const sim_fault_t *f, sim_plant_t *plant, bool on)
     }
 }
 
-static bool is_plant_fault(sim_fault_kind_t k) { return k <= SIM_FAULT_SUPPLY_SAG; }
 
 void sim_faults_tick(sim_fault_schedule_t *s, sim_plant_t *plant, double t_s)
 {

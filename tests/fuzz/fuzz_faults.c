@@ -5,7 +5,8 @@
  * Any string goes to sim_fault_parse. When it is accepted, the fault must
  * satisfy what faults.h documents (wheel 1..4 where the kind has one, a
  * probability in 0..1, start >= 0, duration > 0 or open, nv-tear's write
- * number 1, 2, ...), and a spec written back from it with the syntax of
+ * number 1, 2, ...; tick-overrun's ms in (0, 1000], tick-jitter's us in
+ * 0..5000, can-flood's id 0..0x7FF), and a spec written back from it with the syntax of
  * faults.h (written here, not by the code) must parse to the same fault
  * (parse(spec(x)) = x). The accepted fault then goes through the schedule
  * (sim_faults_add, the board's queries and sim_faults_tick on a plant) at
@@ -37,6 +38,10 @@ static const syntax_t k_syntax[SIM_FAULT_KIND_COUNT] = {
     {"bus-off", false, false, false, T_REQUIRED, T_REQUIRED},
     {"estop", false, false, false, T_REQUIRED, T_REQUIRED},
     {"nv-tear", false, true, false, T_NONE, T_NONE},
+    {"tick-overrun", false, true, false, T_OPTIONAL, T_OPTIONAL},
+    {"tick-jitter", false, true, false, T_OPTIONAL, T_OPTIONAL},
+    {"hang", false, false, false, T_REQUIRED, T_REQUIRED},
+    {"can-flood", false, true, false, T_OPTIONAL, T_OPTIONAL},
 };
 
 static sim_plant_t g_plant;
@@ -55,7 +60,11 @@ static void check_fault(const char *spec, const sim_fault_t *f)
         fz_fail(0, "'%s': wheel %d", spec, f->wheel);
     }
     if (!isfinite(f->value) || (k->prob && !(f->value >= 0.0 && f->value <= 1.0)) ||
-        (f->kind == SIM_FAULT_NV_TEAR && !(f->value >= 1.0 && f->value == floor(f->value)))) {
+        (f->kind == SIM_FAULT_NV_TEAR && !(f->value >= 1.0 && f->value == floor(f->value))) ||
+        (f->kind == SIM_FAULT_TICK_OVERRUN && !(f->value > 0.0 && f->value <= 1000.0)) ||
+        (f->kind == SIM_FAULT_TICK_JITTER && !(f->value >= 0.0 && f->value <= 5000.0)) ||
+        (f->kind == SIM_FAULT_CAN_FLOOD &&
+         !(f->value >= 0.0 && f->value <= 2047.0 && f->value == floor(f->value)))) {
         fz_fail(0, "'%s': value %g", spec, f->value);
     }
     if (!(f->start_s >= 0.0) || !isfinite(f->start_s) || !(f->duration_s > 0.0) ||
@@ -112,7 +121,19 @@ static void exercise(const sim_fault_t *f, const char *spec)
         (void)sim_faults_estop(&s, times[i]);
         (void)sim_faults_bus_off(&s, times[i]);
         (void)sim_faults_can_rx(&s, times[i], &frame);
+        double end = 0.0;
+        const double overrun = sim_faults_tick_overrun_s(&s, times[i]);
+        const double jitter = sim_faults_tick_jitter_s(&s, times[i]);
+        const int flood = sim_faults_can_flood(&s, times[i]);
+        if (!(overrun >= 0.0 && overrun <= 1.0) || !(jitter >= 0.0 && jitter <= 5e-3) ||
+            flood < -1 || flood > 0x7FF ||
+            (sim_faults_hang(&s, times[i], &end) &&
+             !(end >= times[i] - 1e-9 * fmax(1.0, fabs(times[i]))))) {
+            fz_fail(0, "'%s' at %g: overrun %g, jitter %g, flood %d, hang end %g", spec, times[i],
+                    overrun, jitter, flood, end);
+        }
     }
+    (void)sim_faults_prune(&s, 1e300, 0);
     (void)sim_faults_nv_tear(&s, 1);
     (void)sim_faults_nv_tear(&s, 2147483647);
 }

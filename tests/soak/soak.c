@@ -59,9 +59,13 @@
 #define MAX_INJECTED 4096
 #define MAX_FAILS 24
 /* ODOM_POSE against perfect wheel odometry [m] after d metres since the
- * last anchor: 2 mm, plus a random walk of (2 / bw) dv = 0.6 mm steps per
- * 1.3 m of the host's segments (bw 1000 rad/s, dv 0.3 m/s rms). */
-#define ODOM_BOUND(d) (0.002 + 0.00053 * sqrt(fmax((d), 0.0)))
+ * last anchor. The observer's delay of 2 / bw leaves (2 / bw) dv behind at
+ * every change dv of the velocity: from one speed to another at most
+ * 2.5 ms x 0.9 m/s = 2.25 mm (bw down to 800 rad/s), plus 0.5 mm of
+ * telemetry resolution and quantisation; and as the changes come in other
+ * headings, a random walk of 0.6 mm steps ((2 / bw) x 0.3 m/s rms) per
+ * 1.3 m (the host's segments). */
+#define ODOM_BOUND(d) (0.003 + 0.00053 * sqrt(fmax((d), 0.0)))
 
 /* Geometry of the default preset (docs/model.md, Parameters), for the
  * independent forward kinematics of Eq 1. */
@@ -161,7 +165,9 @@ typedef struct {
     bool expect_value_valid;
     int idle_ops_left;
     bool tear_next_save;
-    int cur_timeout_ms;
+    int cur_timeout_ms, saved_timeout_ms;
+    double cur_bw, saved_bw;       /* enc_observer_bw_rad_s in force and stored */
+    bool save_keeps_old;           /* the pending save's first write is torn */
 
     /* the node as seen */
     int state;
@@ -211,6 +217,10 @@ typedef struct {
 
     /* odometry */
     double ideal[3];
+    double delayed[3];             /* the same of the wheel motion 2 / bw ago */
+    double inc[16][4];             /* the last ticks' wheel angle increments */
+    unsigned inc_n;
+    double max_err_delay;
     double phi_prev[4];
     bool ideal_anchor;             /* set the ideal pose to the node's next ODOM_POSE */
     double anchor_after_s;
@@ -705,6 +715,7 @@ static void on_odom(void)
         const sim_plant_t *p = sim_board_plant();
         S.anchor_distance_m = S.distance_m;
         for (int k = 0; k < 3; k++) {
+            S.delayed[k] = S.tlm.pose[k];
             S.ideal[k] = S.tlm.pose[k];
             S.anchor_ideal[k] = S.ideal[k];
             S.anchor_truth[k] = p->pose[k];
@@ -715,14 +726,16 @@ static void on_odom(void)
         return; /* judged again from the re-anchor after it */
     }
     const double e = hypot(S.tlm.pose[0] - S.ideal[0], S.tlm.pose[1] - S.ideal[1]);
+    const double ed = hypot(S.tlm.pose[0] - S.delayed[0], S.tlm.pose[1] - S.delayed[1]);
+    S.max_err_delay = fmax(S.max_err_delay, ed);
     const double eth = fabs(wrap_pi(S.tlm.pose[2] - S.ideal[2]));
     S.max_err_fw = fmax(S.max_err_fw, e);
     static double next_trace;
     if (S.verbose && S.t >= next_trace) {
         next_trace = S.t + 60.0;
         fprintf(stderr, "soak: t %.0f s, %.1f m: odometry %.2f mm from perfect wheel odometry, "
-                        "%.4f rad; state %d\n",
-                S.t, S.distance_m, e * 1e3, eth, S.state);
+                        "%.4f rad, %.3f mm from its delayed model; state %d\n",
+                S.t, S.distance_m, e * 1e3, eth, ed * 1e3, S.state);
     }
     S.max_err_th = fmax(S.max_err_th, eth);
     /* the stated model (docs/simulation.md, Soak): the observer's lag of
@@ -790,6 +803,9 @@ static void on_param_rsp(const agv_msg_param_t *rsp)
             if (rsp->param == 0x0705) {
                 S.cur_timeout_ms = (int)rsp->value;
             }
+            if (rsp->param == 0x0304) {
+                S.cur_bw = rsp->value;
+            }
         } else {
             S.writes_refused++;
         }
@@ -802,6 +818,11 @@ static void on_param_rsp(const agv_msg_param_t *rsp)
              (double)S.expect_value);
     }
     if (rsp->op == AGV_CAN_OP_SAVE) {
+        /* what a reboot loads: the new image unless the first write tore */
+        if (st == 0 || (st == 5 && !S.save_keeps_old)) {
+            S.saved_timeout_ms = S.cur_timeout_ms;
+            S.saved_bw = S.cur_bw;
+        }
         if (st == 0) {
             S.saves_ok++;
         } else if (st == 5) {
@@ -813,6 +834,7 @@ static void on_param_rsp(const agv_msg_param_t *rsp)
     if (rsp->op == AGV_CAN_OP_RESTORE_DEFAULTS && st == 0) {
         S.restores++;
         S.cur_timeout_ms = 100;
+        S.cur_bw = 1000.0;
     }
 }
 
@@ -867,19 +889,15 @@ static void on_frame(void *ctx, double t, const agv_can_frame_t *frame, bool to_
 
 /* ---- perfect wheel odometry (Eq 1, forward kinematics, exact arc) ------------------ */
 
-static void ideal_odometry(void)
+/* One tick of exact arc integration of the forward kinematics (Eq 1) of
+ * the wheel angle increments d into pose. Returns the distance. */
+static double integrate(double pose[3], const double d[4])
 {
-    const sim_plant_t *p = sim_board_plant();
-    double d[4];
-    for (int i = 0; i < 4; i++) {
-        d[i] = p->phi_rad[i] - S.phi_prev[i];
-        S.phi_prev[i] = p->phi_rad[i];
-    }
     const double c = -(HALF_A + HALF_B);
     const double dx = R_W * (d[0] + d[1] - d[2] - d[3]) / 4.0;
     const double dy = R_W * (d[0] - d[1] - d[2] + d[3]) / 4.0;
     const double dth = R_W * (d[0] + d[1] + d[2] + d[3]) / (4.0 * c);
-    const double th0 = S.ideal[2];
+    const double th0 = pose[2];
     double wx, wy;
     if (fabs(dth) < 1e-9) {
         wx = dx * cos(th0) - dy * sin(th0);
@@ -891,10 +909,39 @@ static void ideal_odometry(void)
         wx = dx * s - dy * k;
         wy = dx * k + dy * s;
     }
-    S.ideal[0] += wx;
-    S.ideal[1] += wy;
-    S.ideal[2] = wrap_pi(th0 + dth);
-    S.distance_m += hypot(wx, wy);
+    pose[0] += wx;
+    pose[1] += wy;
+    pose[2] = wrap_pi(th0 + dth);
+    return hypot(wx, wy);
+}
+
+/* Perfect wheel odometry from the plant's true wheel angles, and the same
+ * of the motion delayed by the encoder observer's 2 / bw (the stated
+ * model: the firmware integrates the observer's speeds, which follow the
+ * wheels' with that delay). */
+static void ideal_odometry(void)
+{
+    const sim_plant_t *p = sim_board_plant();
+    double d[4];
+    for (int i = 0; i < 4; i++) {
+        d[i] = p->phi_rad[i] - S.phi_prev[i];
+        S.phi_prev[i] = p->phi_rad[i];
+    }
+    S.distance_m += integrate(S.ideal, d);
+    memcpy(S.inc[S.inc_n % 16u], d, sizeof d);
+    S.inc_n++;
+    const double lag = 2.0 / S.cur_bw / 1e-3; /* ticks */
+    const unsigned whole = (unsigned)lag;
+    const double frac = lag - (double)whole;
+    if (S.inc_n > whole + 2u) {
+        const double *a = S.inc[(S.inc_n - 1u - whole) % 16u];
+        const double *b = S.inc[(S.inc_n - 2u - whole) % 16u];
+        double dd[4];
+        for (int i = 0; i < 4; i++) {
+            dd[i] = (1.0 - frac) * a[i] + frac * b[i];
+        }
+        (void)integrate(S.delayed, dd);
+    }
 }
 
 /* ---- the host's plan ---------------------------------------------------------------- */
@@ -1023,10 +1070,12 @@ static void param_work(bool enabled)
         sim_board_stats(&st);
         if (chance(0.15)) {
             char spec[32];
-            snprintf(spec, sizeof spec, "nv-tear:%d", (int)st.nv_writes + (chance(0.5) ? 1 : 2));
+            S.save_keeps_old = chance(0.5);
+            snprintf(spec, sizeof spec, "nv-tear:%d", (int)st.nv_writes + (S.save_keeps_old ? 1 : 2));
             inject(spec, S.t, 0.0, 0, 0, false, false);
             send_param(AGV_CAN_OP_SAVE, 0, 0.0f, 5, false);
         } else {
+            S.save_keeps_old = false;
             send_param(AGV_CAN_OP_SAVE, 0, 0.0f, 0, false);
         }
     } else {
@@ -1291,7 +1340,8 @@ static void on_tick(void *ctx, double t)
         S.hb_counter = -1;
         S.faults_seen = 0u;
         S.param_pending = false;
-        S.cur_timeout_ms = 100; /* stored value reloaded: the soak never saves a different one */
+        S.cur_timeout_ms = S.saved_timeout_ms; /* the stored values come back */
+        S.cur_bw = S.saved_bw;
         if (boots > 1u) {
             S.phase = P_AFTER_RESET;
             S.reset_boot_s = t;
@@ -1416,12 +1466,13 @@ static void report(double wall_s)
     printf("\nsoak: bad-CRC commands taken %llu, bus-offs injected %llu\n",
            (unsigned long long)S.bad_crc_taken, (unsigned long long)S.busoffs_injected);
     printf("soak: odometry over %.2f km: ODOM_POSE vs perfect wheel odometry max %.2f mm, "
-           "%.2g rad (bound 2 mm + 0.53 mm x sqrt(m since the anchor): %.1f mm over the whole "
-           "run); %llu re-anchors after faults that upset it (largest offset then %.1f mm); "
-           "perfect wheel odometry vs the plant (slip, faults included) max %.1f mm\n",
+           "%.2g rad (bound 3 mm + 0.53 mm x sqrt(m since the anchor): %.1f mm over the whole "
+           "run), %.2f mm from the same delayed by the observer's 2 / bw; %llu re-anchors after "
+           "faults that upset it (largest offset then %.1f mm); perfect wheel odometry vs the "
+           "plant (slip, faults included) max %.1f mm\n",
            S.distance_m / 1000.0, S.max_err_fw * 1e3, S.max_err_th,
-           ODOM_BOUND(S.distance_m) * 1e3, (unsigned long long)S.reanchors, S.max_jump * 1e3,
-           S.max_err_slip * 1e3);
+           ODOM_BOUND(S.distance_m) * 1e3, S.max_err_delay * 1e3, (unsigned long long)S.reanchors,
+           S.max_jump * 1e3, S.max_err_slip * 1e3);
     printf("soak: HEARTBEATs %llu, largest ODOM_POSE gap outside injected losses %.1f ms\n",
            (unsigned long long)S.hb_seen, S.max_odom_gap * 1e3);
     for (int k = 0; k < S.n_fail; k++) {
@@ -1452,7 +1503,8 @@ int main(int argc, char **argv)
     S.host_estop_s = -1e9;
     S.wd_delay_min = S.busoff_gap_min = 1e9;
     S.last_busoff_end_s = S.last_flood_end_s = S.last_timing_end_s = -1e9;
-    S.cur_timeout_ms = 100;
+    S.cur_timeout_ms = S.saved_timeout_ms = 100;
+    S.cur_bw = S.saved_bw = 1000.0;
     for (int k = 0; k < 8; k++) {
         S.sat_s[k] = -1.0;
     }
