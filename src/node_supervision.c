@@ -15,6 +15,7 @@
 #define TICK_MISSED_AT_ONCE 2u        /* the tick did not come within two periods */
 #define TICK_DEBT_PER_MISS 16u        /* sustained: more than one missed tick in 16 */
 #define TICK_DEBT_LIMIT 32u
+#define TICK_DEBT_HOLD (TICK_DEBT_LIMIT + TICK_DEBT_PER_MISS)
 
 /* Counts the consecutive ticks of a condition; true once they span
  * limit_us, the count then held at the limit. */
@@ -42,18 +43,26 @@ bool agv_node_current_plausible(const agv_node_t *n, float current_a)
 static bool ticks_missed(agv_node_t *n, const agv_node_input_t *in)
 {
     agv_node_supervision_t *sup = &n->sup;
-    const uint32_t missed = n->tick > 1u ? in->ticks_missed : 0u;
+    uint32_t missed = 0u;
+    if (n->tick > 1u) {
+        missed = in->ticks_missed;
+    }
     uint32_t debt = sup->tick_debt;
-    if (missed > 0u) {
-        debt += missed < TICK_DEBT_LIMIT ? missed * TICK_DEBT_PER_MISS
-                                         : TICK_DEBT_LIMIT * TICK_DEBT_PER_MISS;
+    if (missed >= TICK_DEBT_LIMIT) {
+        debt += TICK_DEBT_LIMIT * TICK_DEBT_PER_MISS;
+    } else {
+        debt += missed * TICK_DEBT_PER_MISS;
     }
     const bool fault = missed >= TICK_MISSED_AT_ONCE || (missed > 0u && debt > TICK_DEBT_LIMIT);
     /* Held below limit + one miss: after an overload, 48 good ticks make a
-     * single late one harmless again. */
-    debt = debt > TICK_DEBT_LIMIT + TICK_DEBT_PER_MISS ? TICK_DEBT_LIMIT + TICK_DEBT_PER_MISS
-                                                       : debt;
-    sup->tick_debt = (uint16_t)(debt > 0u ? debt - 1u : 0u);
+     * single late one harmless again; one is paid back per tick. */
+    if (debt > TICK_DEBT_HOLD) {
+        debt = TICK_DEBT_HOLD;
+    }
+    if (debt > 0u) {
+        debt--;
+    }
+    sup->tick_debt = (uint16_t)debt;
     return fault;
 }
 
