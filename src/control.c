@@ -286,6 +286,10 @@ static uint8_t limiter_target(const agv_control_state_t *s, const agv_control_co
 {
     const float *v = s->interp.value;
     bool limited = false;
+    if (s->ref_space == AGV_REF_SPACE_WHEELS && kind != AGV_CMD_WHEELS) {
+        memset(y, 0, AGV_REF_DIM * sizeof y[0]); /* a per-wheel stop */
+        return 0u;
+    }
     if (kind == AGV_CMD_WHEELS) {
         float largest = 0.0f;
         bool finite = true;
@@ -317,6 +321,49 @@ static uint8_t limiter_target(const agv_control_state_t *s, const agv_control_co
     y[2] = t.wz_rad_s;
     y[3] = 0.0f; /* a rigid motion: no slip */
     return limited ? AGV_LIMIT_WHEEL_SPEED : 0u;
+}
+
+/* A wheel command's limits: the table's per-wheel limits, each replaced by
+ * the command's own (CANopen 0x6083 / 0x6084) where it carries one. */
+static const agv_ref_limits_t *wheel_cmd_limits(const agv_control_config_t *cfg,
+                                                const agv_wheel_limits_t *cmd,
+                                                agv_ref_limits_t *own)
+{
+    *own = cfg->wheel_limits;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        if (cmd->accel_rad_s2[i] > 0.0f) {
+            own->accel[i] = cmd->accel_rad_s2[i];
+        }
+        if (cmd->decel_rad_s2[i] > 0.0f) {
+            own->decel[i] = cmd->decel_rad_s2[i];
+        }
+    }
+    return own;
+}
+
+/* A stop with per-wheel decelerations (CANopen 0x6085, or 0x6084 for some
+ * quick-stop codes): each wheel brakes at its own, the slip coordinate's
+ * stop deceleration where none is set, under the wheel jerk limit. False
+ * (own untouched) when the command carries none: the stop is then the twist
+ * path's. */
+static bool wheel_stop_limits(const agv_control_config_t *cfg, const agv_wheel_limits_t *cmd,
+                              agv_ref_limits_t *own)
+{
+    bool any = false;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        any = any || cmd->stop_decel_rad_s2[i] > 0.0f;
+    }
+    if (!any) {
+        return false;
+    }
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        const float d = cmd->stop_decel_rad_s2[i] > 0.0f ? cmd->stop_decel_rad_s2[i]
+                                                          : cfg->stop_limits.decel[3];
+        own->accel[i] = d;
+        own->decel[i] = d;
+        own->jerk[i] = cfg->wheel_limits.jerk[i];
+    }
+    return true;
 }
 
 /* Moves the limiter's state into `space` (the reference and its rate are
@@ -388,7 +435,10 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     agv_control_input_t cmd = *in;
     cmd.kind = kind;
     interpolate(s, cfg, &cmd);
-    enter_ref_space(s, cfg, kind == AGV_CMD_WHEELS ? AGV_REF_SPACE_WHEELS : AGV_REF_SPACE_TWIST);
+    agv_ref_limits_t own;
+    const bool per_wheel_stop = in->stopping && wheel_stop_limits(cfg, &in->wheel_limits, &own);
+    enter_ref_space(s, cfg, kind == AGV_CMD_WHEELS || per_wheel_stop ? AGV_REF_SPACE_WHEELS
+                                                                     : AGV_REF_SPACE_TWIST);
 
     float target[AGV_REF_DIM];
     float rate[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
@@ -399,9 +449,16 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     memcpy(s->target_y, target, sizeof s->target_y);
     s->target_valid = true;
 
-    const agv_ref_limits_t *lim = in->stopping            ? &cfg->stop_limits
-                                  : kind == AGV_CMD_WHEELS ? &cfg->wheel_limits
-                                                           : &cfg->twist_limits;
+    const agv_ref_limits_t *lim = &cfg->twist_limits;
+    if (per_wheel_stop) {
+        lim = &own;
+    } else if (in->stopping) {
+        lim = &cfg->stop_limits;
+    } else if (kind == AGV_CMD_WHEELS) {
+        lim = wheel_cmd_limits(cfg, &in->wheel_limits, &own);
+    } else {
+        /* a twist command: the twist path's limits */
+    }
     if (agv_ref_limit_step(s->ref_y, s->ref_rate_y, target, rate, AGV_REF_DIM, lim, cfg->dt_s)) {
         out->limited_by |= AGV_LIMIT_ACCEL;
     }
