@@ -8,6 +8,7 @@
 
 #define BUS_OFF_RETRY_US 100000u      /* like SocketCAN restart-ms 100 */
 #define OVERCURRENT_DEBOUNCE_TICKS 2u /* one noisy sample never trips */
+#define UNDERVOLTAGE_DEBOUNCE_TICKS 5u /* neither do a few near the threshold */
 #define STALL_TIME_US 500000u
 #define TRACKING_TIME_US 500000u
 #define STALL_DUTY 0.5f               /* share of the drive window at standstill */
@@ -78,12 +79,22 @@ static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
     if (in->tick_late || ticks_missed(n, in)) {
         f |= AGV_FAULT_TICK;
     }
-    if (!isfinite(in->supply_v)) {
+    const bool supply_finite = isfinite(in->supply_v);
+    if (!supply_finite) {
         f |= AGV_FAULT_SENSOR;
-    } else if (in->supply_v < p->undervoltage_v) {
-        f |= AGV_FAULT_UNDERVOLTAGE;
-    } else if (in->supply_v > p->overvoltage_v) {
+    }
+    if (supply_finite && in->supply_v > p->overvoltage_v) {
         f |= AGV_FAULT_OVERVOLTAGE;
+    }
+    /* Under-voltage needs UNDERVOLTAGE_DEBOUNCE_TICKS samples in a row: a
+     * bus running just above the threshold with a noisy measurement does
+     * not trip on one low sample (a real sag lasts far longer). */
+    agv_node_supervision_t *sup = &n->sup;
+    const bool under = supply_finite && in->supply_v < p->undervoltage_v;
+    sup->undervoltage_ticks = under ? (uint16_t)(sup->undervoltage_ticks + 1u) : 0u;
+    if (sup->undervoltage_ticks >= UNDERVOLTAGE_DEBOUNCE_TICKS) {
+        f |= AGV_FAULT_UNDERVOLTAGE;
+        sup->undervoltage_ticks = UNDERVOLTAGE_DEBOUNCE_TICKS;
     }
     bool over = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -93,7 +104,6 @@ static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
             over = true;
         }
     }
-    agv_node_supervision_t *sup = &n->sup;
     sup->overcurrent_ticks = over ? (uint16_t)(sup->overcurrent_ticks + 1u) : 0u;
     if (sup->overcurrent_ticks >= OVERCURRENT_DEBOUNCE_TICKS) {
         f |= AGV_FAULT_OVERCURRENT;

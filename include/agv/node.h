@@ -97,6 +97,7 @@ typedef struct {
 /* Supervision (src/node_supervision.c): fault debouncing, bus, watchdog. */
 typedef struct {
     uint16_t overcurrent_ticks;
+    uint16_t undervoltage_ticks;
     uint16_t stall_ticks;
     uint16_t tracking_ticks;
     uint16_t tick_debt;               /* missed ticks, leaky (node_supervision.c) */

@@ -21,7 +21,8 @@
     X(0, ESTOP_CMD, "MODE_CMD estop received")                                               \
     X(1, ESTOP_INPUT, "e-stop input asserted (open wire counts as asserted)")                \
     X(2, CMD_TIMEOUT, "watchdog expired with `timeout_latches` = 1")                         \
-    X(3, UNDERVOLTAGE, "supply below `undervoltage_v` (18 V)")                               \
+    X(3, UNDERVOLTAGE, "supply below `undervoltage_v` (18 V) in 5 consecutive ticks (one "    \
+                       "noisy sample near the threshold never trips)")                       \
     X(4, OVERVOLTAGE, "supply above `overvoltage_v` (30 V)")                                 \
     X(5, OVERCURRENT, "a motor current above `overcurrent_a` (120 A) in 2 consecutive ticks " \
                       "(each tick's value is the mean of the ADC samples of that period)")   \

@@ -147,6 +147,7 @@ typedef struct {
     bool timed_out;
     uint64_t last_feed_us;
     unsigned oc_ticks;
+    unsigned uv_ticks; /* consecutive ticks with the supply below undervoltage_v */
     agv_can_frame_t q[AGV_NODE_PARAM_QUEUE];
     int qlen;
     bool save_answer_due;
@@ -915,10 +916,13 @@ static void tick(harness_t *h)
         must |= F_TICK;
     }
     bool under_or_over = false;
+    /* docs: UNDERVOLTAGE once the supply is below in 5 consecutive ticks */
+    const bool below = isfinite(in->supply_v) && in->supply_v < mp(m, P_UNDERVOLTAGE);
+    m->uv_ticks = below ? m->uv_ticks + 1u : 0u;
     if (!isfinite(in->supply_v)) {
         must |= F_SENSOR;
     } else {
-        const bool under = in->supply_v < mp(m, P_UNDERVOLTAGE);
+        const bool under = below && m->uv_ticks >= 5u;
         const bool over = in->supply_v > mp(m, P_OVERVOLTAGE);
         if (under && over) {
             may |= F_UNDERVOLTAGE | F_OVERVOLTAGE; /* at least one of them */

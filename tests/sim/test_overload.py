@@ -201,7 +201,7 @@ def test_brownout_resets_and_reports_the_cause():
 
 def test_undervoltage_above_the_brownout_level_latches():
     d = run("supply-sag:8@3+0.5")
-    faulted_with(d, F_UNDERVOLTAGE, 3.0, 0.002)
+    faulted_with(d, F_UNDERVOLTAGE, 3.0, 0.005)  # 5 ticks below (debounce)
     assert "sim_board: reset" not in d.stderr and not bits(d, "warnings") & W_RESET_CAUSE, \
         "reset above 7 V"
 

@@ -33,7 +33,8 @@
  *    back; saves answer 0, 3 while enabled, 5 when torn.
  *
  * Prints its figures at the end; exit status 1 on any failure.
- *   build/host/soak/agv_soak --hours 24.5 [--seed N] [--substep-us US]
+ *   build/host/soak/agv_soak --hours 24.5 [--seed N] [--integrator fast|reference]
+ *                            [--substep-us US]
  */
 #include <errno.h>
 #include <getopt.h>
@@ -129,7 +130,9 @@ typedef struct {
     double fault_mean_s;           /* mean time between random faults */
     bool segment_streamed;         /* the host streamed through the whole segment */
     uint64_t seed;
-    double substep_s;
+    double substep_s;              /* 0: the integrator's own */
+    double plant_substep_s;        /* the one in use */
+    sim_integrator_t integrator;
     bool verbose;
 
     sim_fault_schedule_t faults;
@@ -1366,7 +1369,8 @@ static void on_tick(void *ctx, double t)
 
 static void usage(void)
 {
-    fputs("usage: agv_soak [--hours H] [--seed N] [--substep-us US] [--reset-phase-min M] [-v]\n"
+    fputs("usage: agv_soak [--hours H] [--seed N] [--integrator fast|reference] [--substep-us US]\n"
+          "                [--reset-phase-min M] [--fault-mean-s S] [-v]\n"
           "  the firmware on the simulated board, lock-step, with a random host and random\n"
           "  faults (docs/simulation.md, Soak); prints its figures, exit 1 on any failure\n",
           stderr);
@@ -1377,13 +1381,15 @@ static int parse(int argc, char **argv)
     static const struct option opts[] = {{"hours", required_argument, NULL, 'H'},
                                          {"seed", required_argument, NULL, 's'},
                                          {"substep-us", required_argument, NULL, 'u'},
+                                         {"integrator", required_argument, NULL, 'i'},
                                          {"reset-phase-min", required_argument, NULL, 'r'},
                                          {"fault-mean-s", required_argument, NULL, 'f'},
                                          {"help", no_argument, NULL, 'h'},
                                          {NULL, 0, NULL, 0}};
     S.hours = 24.5;
     S.seed = 1;
-    S.substep_s = SIM_DEFAULT_SUBSTEP_S;
+    S.substep_s = 0.0; /* the fast integrator's own 1 ms sub-step */
+    S.integrator = SIM_INTEGRATOR_FAST;
     S.reset_phase_s = 1200.0;
     S.fault_mean_s = 30.0;
     int o;
@@ -1392,13 +1398,21 @@ static int parse(int argc, char **argv)
         case 'H': S.hours = atof(optarg); break;
         case 's': S.seed = strtoull(optarg, NULL, 0); break;
         case 'u': S.substep_s = atof(optarg) * 1e-6; break;
+        case 'i':
+            if (strcmp(optarg, "fast") != 0 && strcmp(optarg, "reference") != 0) {
+                usage();
+                return 2;
+            }
+            S.integrator = strcmp(optarg, "reference") == 0 ? SIM_INTEGRATOR_REFERENCE
+                                                            : SIM_INTEGRATOR_FAST;
+            break;
         case 'r': S.reset_phase_s = atof(optarg) * 60.0; break;
         case 'f': S.fault_mean_s = atof(optarg); break;
         case 'v': S.verbose = true; break;
         default: usage(); return 2;
         }
     }
-    if (!(S.hours > 0.0) || !(S.substep_s > 0.0 && S.substep_s <= 1e-3) || S.reset_phase_s < 0.0 ||
+    if (!(S.hours > 0.0) || !(S.substep_s >= 0.0 && S.substep_s <= 1e-3) || S.reset_phase_s < 0.0 ||
         !(S.fault_mean_s > 2.0)) {
         usage();
         return 2;
@@ -1411,14 +1425,20 @@ static void report(double wall_s)
     const double sim_s = sim_board_time_s();
     sim_board_stats_t st;
     sim_board_stats(&st);
-    printf("soak: %.2f simulated h in %.0f s wall (%.0f x real time), seed %llu, plant sub-step %.0f us\n",
-           sim_s / 3600.0, wall_s, sim_s / wall_s, (unsigned long long)S.seed, S.substep_s * 1e6);
+    printf("soak: %.2f simulated h in %.0f s wall (%.0f x real time), seed %llu, plant: %s "
+           "integrator, sub-step %.0f us\n",
+           sim_s / 3600.0, wall_s, sim_s / wall_s, (unsigned long long)S.seed,
+           S.integrator == SIM_INTEGRATOR_FAST ? "fast" : "reference", S.plant_substep_s * 1e6);
     printf("soak: %llu ticks, %d clock wraps crossed with a probe (%d watchdog, %d bus-off), %d skipped\n",
            (unsigned long long)st.ticks, S.wraps_crossed, S.probes_wd, S.probes_busoff,
            S.probes_skipped);
     if (S.probes_wd > 0) {
-        printf("soak: watchdog stop across the wraps after %.4f .. %.4f s; bus-off gap %.4f .. %.4f s\n",
-               S.wd_delay_min, S.wd_delay_max, S.busoff_gap_min, S.busoff_gap_max);
+        printf("soak: watchdog stop across the wraps after %.4f .. %.4f s\n", S.wd_delay_min,
+               S.wd_delay_max);
+    }
+    if (S.probes_busoff > 0) {
+        printf("soak: bus-off gap across the wraps %.4f .. %.4f s\n", S.busoff_gap_min,
+               S.busoff_gap_max);
     }
     printf("soak: host sent %llu twists, %llu wheel commands, %llu mode, %llu param requests; "
            "%llu enables, %llu e-stops\n",
@@ -1456,11 +1476,11 @@ static void report(double wall_s)
            (unsigned long long)S.reboots_verified, (unsigned long long)S.follow_checks);
     static const char *const cn[8] = {"bus_off_count", "rej_crc", "rej_counter", "rej_dlc",
                                       "rej_range", "cmd_timeouts", "tx_dropped", "rx_overflow"};
-    printf("soak: counters (last value; saturated at 255 since):");
+    printf("soak: counters (last value, since the last boot; when one first reached 255):");
     for (int k = 0; k < 8; k++) {
         printf(" %s %lu", cn[k], S.prev_rej[k]);
         if (S.sat_s[k] >= 0.0) {
-            printf(" (%.2f h)", S.sat_s[k] / 3600.0);
+            printf(" (255 at %.2f h)", S.sat_s[k] / 3600.0);
         }
     }
     printf("\nsoak: bad-CRC commands taken %llu, bus-offs injected %llu\n",
@@ -1523,6 +1543,10 @@ int main(int argc, char **argv)
         return 1;
     }
     cfg.plant.max_substep_s = S.substep_s;
+    cfg.plant.integrator = S.integrator;
+    S.plant_substep_s = S.substep_s > 0.0 ? S.substep_s
+                        : S.integrator == SIM_INTEGRATOR_FAST ? SIM_FAST_SUBSTEP_S
+                                                              : SIM_DEFAULT_SUBSTEP_S;
     cfg.plant.seed = S.seed;
     cfg.lockstep = true;
     cfg.duration_s = S.end_s;

@@ -1359,6 +1359,41 @@ static void test_missed_ticks(void **state)
     assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
 }
 
+/* UNDERVOLTAGE (docs/can-protocol.md): the supply below undervoltage_v in 5
+ * consecutive ticks. A bus just above the threshold read with noise (here
+ * up to four low samples in a row, between good ones, for 2 s) never trips;
+ * a sag trips in its fifth tick with the bridges off in that tick. */
+static void test_undervoltage_debounced(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    enable();
+    uint32_t lcg = 12345u;
+    for (unsigned k = 0; k < 2000u; k++) {
+        const unsigned run = k % 5u; /* 0 above, then 1..4 below */
+        lcg = lcg * 1664525u + 1013904223u;
+        const float below = 0.001f + 0.5f * (float)(lcg >> 8) / 16777216.0f;
+        g.in.supply_v = run == 0u ? 18.05f : 18.0f - below;
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+        assert_int_equal(g.node.faults, 0);
+    }
+    g.in.supply_v = 24.0f;
+    step();
+    for (unsigned k = 1u; k <= 5u; k++) {
+        g.in.supply_v = 17.99f;
+        step();
+        if (k < 5u) {
+            assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+            assert_true(g.out.drive);
+        }
+    }
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_int_equal(g.node.faults, AGV_FAULT_UNDERVOLTAGE);
+    assert_false(g.out.drive);
+}
+
 static void test_supply_and_sensor_faults(void **state)
 {
     (void)state;
@@ -1367,12 +1402,13 @@ static void test_supply_and_sensor_faults(void **state)
         float current;
         bool tick_late;
         uint16_t fault;
+        unsigned ticks; /* of the condition until it trips (the spec's debounce) */
     } cases[] = {
-        {17.0f, 0.0f, false, AGV_FAULT_UNDERVOLTAGE},
-        {31.0f, 0.0f, false, AGV_FAULT_OVERVOLTAGE},
-        {NAN, 0.0f, false, AGV_FAULT_SENSOR},
-        {24.0f, NAN, false, AGV_FAULT_SENSOR},
-        {24.0f, 0.0f, true, AGV_FAULT_TICK},
+        {17.0f, 0.0f, false, AGV_FAULT_UNDERVOLTAGE, 5u},
+        {31.0f, 0.0f, false, AGV_FAULT_OVERVOLTAGE, 1u},
+        {NAN, 0.0f, false, AGV_FAULT_SENSOR, 1u},
+        {24.0f, NAN, false, AGV_FAULT_SENSOR, 1u},
+        {24.0f, 0.0f, true, AGV_FAULT_TICK, 1u},
     };
     for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
         for (int from_enabled = 0; from_enabled < 2; from_enabled++) {
@@ -1384,6 +1420,10 @@ static void test_supply_and_sensor_faults(void **state)
             g.in.supply_v = cases[c].supply;
             g.in.current_a[2] = cases[c].current;
             g.in.tick_late = cases[c].tick_late;
+            for (unsigned k = 1u; k < cases[c].ticks; k++) {
+                step();
+                assert_int_not_equal(g.node.state, AGV_CAN_STATE_FAULT);
+            }
             expect_fault_then_clear(cases[c].fault);
             assert_false(g.out.drive); /* in that very tick */
             /* clear refused while the condition lasts */
@@ -1907,6 +1947,7 @@ int main(void)
         cmocka_unit_test(test_heartbeat_counter_and_content),
         cmocka_unit_test(test_telemetry_content),
         cmocka_unit_test(test_supply_and_sensor_faults),
+        cmocka_unit_test(test_undervoltage_debounced),
         cmocka_unit_test(test_overcurrent_debounce),
         cmocka_unit_test(test_stall),
         cmocka_unit_test(test_tracking_fault),
