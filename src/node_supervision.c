@@ -54,7 +54,8 @@ static bool ticks_missed(agv_node_t *n, const agv_node_input_t *in)
     } else {
         debt += missed * TICK_DEBT_PER_MISS;
     }
-    const bool fault = missed >= TICK_MISSED_AT_ONCE || (missed > 0u && debt > TICK_DEBT_LIMIT);
+    const bool fault =
+        (missed >= TICK_MISSED_AT_ONCE) || ((missed > 0u) && (debt > TICK_DEBT_LIMIT));
     /* Held below limit + one miss: after an overload, 48 good ticks make a
      * single late one harmless again; one is paid back per tick. */
     if (debt > TICK_DEBT_HOLD) {
@@ -83,14 +84,14 @@ static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
     if (!supply_finite) {
         f |= AGV_FAULT_SENSOR;
     }
-    if (supply_finite && in->supply_v > p->overvoltage_v) {
+    if (supply_finite && (in->supply_v > p->overvoltage_v)) {
         f |= AGV_FAULT_OVERVOLTAGE;
     }
     /* Under-voltage needs UNDERVOLTAGE_DEBOUNCE_TICKS samples in a row: a
      * bus running just above the threshold with a noisy measurement does
      * not trip on one low sample (a real sag lasts far longer). */
     agv_node_supervision_t *sup = &n->sup;
-    const bool under = supply_finite && in->supply_v < p->undervoltage_v;
+    const bool under = supply_finite && (in->supply_v < p->undervoltage_v);
     sup->undervoltage_ticks = under ? (uint16_t)(sup->undervoltage_ticks + 1u) : 0u;
     if (sup->undervoltage_ticks >= UNDERVOLTAGE_DEBOUNCE_TICKS) {
         f |= AGV_FAULT_UNDERVOLTAGE;

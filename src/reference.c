@@ -39,7 +39,7 @@ static void update_period(agv_cmd_interp_t *ip)
     }
     const float periods = interval / ip->period_ticks;
     bool replace = !ip->period_known;
-    if (ip->period_known && periods > LOST_FRAME_RATIO) {
+    if (ip->period_known && (periods > LOST_FRAME_RATIO)) {
         /* Lost frames are random; a gap every time is a slower sender (the
          * rate fell from 50 to 20 Hz, say), whose interval is the period. */
         if (++ip->lost_run >= LOST_RUN_RATE_CHANGE) {
@@ -97,10 +97,11 @@ void agv_cmd_interp_hold(agv_cmd_interp_t *ip, const float *sample)
  * command is held: continuing the catch-up would overshoot it). */
 static float extrapolation_step(float slope, float trend)
 {
-    if (slope * trend <= 0.0f) {
-        return 0.0f;
+    float step = 0.0f;
+    if ((slope * trend) > 0.0f) {
+        step = (fabsf(slope) <= fabsf(trend)) ? slope : trend;
     }
-    return fabsf(slope) <= fabsf(trend) ? slope : trend;
+    return step;
 }
 
 /* Past the end of the segment: the motion goes on for a while (a late or
@@ -110,8 +111,8 @@ static void extrapolate(agv_cmd_interp_t *ip)
 {
     for (uint8_t k = 0; k < ip->dim; k++) {
         const float next = ip->value[k] + extrapolation_step(ip->slope[k], ip->trend[k]);
-        if (ip->target[k] == 0.0f || next * ip->target[k] < 0.0f) {
-            ip->value[k] = ip->target[k] == 0.0f ? ip->value[k] : 0.0f;
+        if ((ip->target[k] == 0.0f) || ((next * ip->target[k]) < 0.0f)) {
+            ip->value[k] = (ip->target[k] == 0.0f) ? ip->value[k] : 0.0f;
             ip->slope[k] = 0.0f;
             ip->trend[k] = 0.0f;
         } else {
@@ -129,7 +130,7 @@ void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
         ip->ticks_left--;
         for (uint8_t k = 0; k < ip->dim; k++) {
             /* The segment ends exactly on the sample, whatever the rounding. */
-            ip->value[k] = ip->ticks_left == 0u ? ip->target[k] : ip->value[k] + ip->slope[k];
+            ip->value[k] = (ip->ticks_left == 0u) ? ip->target[k] : (ip->value[k] + ip->slope[k]);
         }
     } else if (ip->extra_left > 0u) {
         ip->extra_left--;

@@ -182,7 +182,7 @@ uint32_t reset_cause_read_and_clear(void)
     /* A power-on sets BORRSTF too: a brown-out is BOR without POR. It needs
      * a BOR level above the power-down threshold in the option bytes
      * (BOR_LEV; docs/board.md), otherwise every dip reads as a power-on. */
-    if ((csr & RCC_CSR_BORRSTF) != 0u && (csr & RCC_CSR_PORRSTF) == 0u) {
+    if (((csr & RCC_CSR_BORRSTF) != 0u) && ((csr & RCC_CSR_PORRSTF) == 0u)) {
         hal_boot_flag(AGV_HAL_BOOT_BROWNOUT_RESET);
     }
     return csr;

@@ -235,7 +235,7 @@ static void read_inputs(agv_node_input_t *in, agv_can_frame_t rx[AGV_NODE_RX_MAX
     }
     in->rx = rx;
     in->tick_late = tick_rc == -ETIMEDOUT;
-    in->ticks_missed = tick_rc > 0 && !storage_stalled ? (uint32_t)tick_rc : 0u;
+    in->ticks_missed = ((tick_rc > 0) && !storage_stalled) ? (uint32_t)tick_rc : 0u;
     storage_stalled = false;
     hal_encoder_read(in->encoder_counts);
     if (hal_analog_read(in->current_a, &in->supply_v) != 0) {
