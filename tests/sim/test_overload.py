@@ -224,11 +224,15 @@ def test_flood_below_our_priority_costs_only_blocked_telemetry():
     """Another node's id 0x6F2 back to back: the host's TWIST_CMD (0x0F1)
     wins every arbitration, our acceptance filter drops the flood; only
     our frames with a higher id than the flood lose: BUS_STATUS (0x771, one
-    per 100 ms: 10 in the second), counted in DIAG tx_dropped."""
-    d = run("can-flood:0x6F2@3+1")
-    on_track(d, tol=0.002)
-    assert d["cmd_timeouts"].max() == 0 and d["rx_overflow"].max() == 0
-    assert d["tx_dropped"][-1] == 10, "tx_dropped %d, want 10" % d["tx_dropped"][-1]
+    per 100 ms: 10 in the second) and, with CANopen on (the default), the
+    heartbeats of its five node-ids (0x700 + id, one per 1000 ms each:
+    docs/canopen.md), counted in DIAG tx_dropped."""
+    for canopen, want in ((1, 10 + 5), (0, 10)):
+        d = run("can-flood:0x6F2@3+1", sets=("canopen_enable=%d" % canopen,))
+        on_track(d, tol=0.002)
+        assert d["cmd_timeouts"].max() == 0 and d["rx_overflow"].max() == 0
+        assert d["tx_dropped"][-1] == want, \
+            "CANopen %d: tx_dropped %d, want %d" % (canopen, d["tx_dropped"][-1], want)
 
 
 def test_flood_above_our_priority_stops_the_base_and_says_why_after():
