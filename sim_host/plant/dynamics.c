@@ -565,7 +565,14 @@ static void fast_interval(sim_plant_t *pl, int64_t t_a, int64_t t_b, int64_t t0,
         if (diode_conducting(&c) && n_fine > 1) {
             /* The next point of the fine grid after t. */
             const int64_t j = ((t - t0) * n_fine) / dt_ns + 1;
-            const int64_t t_grid = t0 + (dt_ns * j) / n_fine;
+            int64_t t_grid = t0 + (dt_ns * j) / n_fine;
+            if (t_grid <= t) {
+                /* t is grid point j itself, rounded down (a tick that is not a
+                 * multiple of n_fine ns): the next one, or the loop would not
+                 * advance (found by the soak: a jittered tick while a diode
+                 * conducts) */
+                t_grid = t0 + (dt_ns * (j + 1)) / n_fine;
+            }
             if (t_grid < t_end) {
                 t_end = t_grid; /* the same source: no edge before t_end */
             }

@@ -16,6 +16,7 @@
 #include <stdio.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 #include "plant/plant.h"
 
@@ -452,6 +453,36 @@ static void test_jack_coast_diodes(void **state)
     /* After conduction the open-circuit terminal shows the back-EMF. */
     sim_plant_truth_t tr = truth(&pl);
     assert_near(tr.terminal_v[0], m->back_emf_v_s_rad * tr.wheel_rad_s[0], 1e-12);
+}
+
+/* Ticks that are not a whole number of the fine grid's pieces (tick jitter:
+ * 914858 ns here, 19 pieces of 48150.4 ns) while a diode conducts: each step
+ * advances by its dt and ends, conduction still ends (the soak found a step
+ * that never returned: a grid point rounded down was taken as the next one).
+ * SIGALRM ends the test if a step hangs. */
+static void test_coast_with_jittered_ticks_advances(void **state)
+{
+    (void)state;
+    sim_plant_params_t p = preset(SIM_PRESET_PAPER);
+    sim_plant_t pl;
+    make(&pl, &p);
+    sim_plant_set_support(&pl, SIM_JACK_STAND);
+    sim_plant_set_bridge(&pl, 0, AGV_BRIDGE_DRIVE, 1.0);
+    run(&pl, 8.0, 1e-3);
+    assert_true(truth(&pl).current_a[0] > 23.9);
+    sim_plant_set_bridge(&pl, 0, AGV_BRIDGE_COAST, 0.0);
+    static const double dts[] = {914858e-9, 1000001e-9, 1085142e-9, 999999e-9, 1234567e-9};
+    alarm(20);
+    bool ended = false;
+    for (int s = 0; s < 1500; s++) {
+        const double dt = dts[s % 5];
+        const double t_before = sim_plant_time_s(&pl);
+        assert_int_equal(sim_plant_step(&pl, dt), 0);
+        assert_near(sim_plant_time_s(&pl) - t_before, dt, 1e-9);
+        ended = ended || truth(&pl).current_a[0] == 0.0;
+    }
+    alarm(0);
+    assert_true(ended);
 }
 
 static void test_coast_emf_above_clamp_conducts(void **state)
@@ -1245,6 +1276,7 @@ int main(void)
         cmocka_unit_test(test_jack_brake_and_load),
         cmocka_unit_test(test_jack_coast_diodes),
         cmocka_unit_test(test_coast_emf_above_clamp_conducts),
+        cmocka_unit_test(test_coast_with_jittered_ticks_advances),
         cmocka_unit_test(test_ground_straight_steady),
         cmocka_unit_test(test_ground_pure_rotation),
         cmocka_unit_test(test_glide_momentum),
