@@ -176,6 +176,7 @@ typedef struct {
     int state;
     unsigned faults_seen;          /* the faults of the previous HEARTBEAT */
     double hb_t;
+    double silence_reported_s;
     int hb_counter;
     double last_fault_bit_s[16];
     double reject_sent_s;
@@ -1354,6 +1355,14 @@ static void on_tick(void *ctx, double t)
     }
     if (t < FIRST_ACTION_S) {
         return;
+    }
+    /* no stuck node or bus: a HEARTBEAT at least every second, except
+     * while an injected fault may cost telemetry (and just after a boot) */
+    if (t - S.hb_t > 1.0 && t - S.boot_s > 1.0 && !any_active(t, loses)) {
+        if (t - S.silence_reported_s > 1.0) {
+            fail("no HEARTBEAT for %.2f s, no telemetry loss injected", t - S.hb_t);
+        }
+        S.silence_reported_s = t;
     }
     if (t >= S.next_fault_s) {
         if (!near_wrap(t, 6.0) && S.probe == PROBE_NONE) {
