@@ -383,6 +383,19 @@ static bool any_active(double t, bool (*pred)(const injected_t *))
     return false;
 }
 
+/* An injected fault active at some time in [t0, t1], or within recover_s
+ * before t0 (what it upset, a watchdog stop say, takes that to recover). */
+static bool any_during(double t0, double t1, double recover_s)
+{
+    for (int k = S.n_inj - 1; k >= 0 && k >= S.n_inj - 64; k--) {
+        const injected_t *f = &S.inj[k];
+        if (f->start_s - 0.01 <= t1 && f->end_s + recover_s >= t0) {
+            return true;
+        }
+    }
+    return false;
+}
+
 static bool holds(const injected_t *f) { return f->holds; }
 static bool loses(const injected_t *f) { return f->loses_telemetry; }
 static bool corrupts(const injected_t *f)
@@ -990,11 +1003,13 @@ static void new_command(void)
 }
 
 /* The plant follows a steady command (truth): checked at the end of
- * every steady body-frame segment of 2 s or more without an injected fault. */
+ * every steady body-frame segment of 2 s or more with no injected fault in
+ * it, nor in the 1.5 s before its end (a flood or a bus-off in the middle
+ * of it stops the base by the watchdog, and the ramp back takes time). */
 static void check_following(void)
 {
     if (S.cmd_world || !S.segment_streamed || S.state != ST_ENABLED || S.t - S.steady_since < 2.0 ||
-        any_active(S.t, NULL) || any_active(S.steady_since, NULL) || S.probe != PROBE_NONE) {
+        any_during(S.steady_since, S.t, 1.5) || S.probe != PROBE_NONE) {
         return;
     }
     const sim_plant_t *p = sim_board_plant();
