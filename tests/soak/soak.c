@@ -19,7 +19,8 @@
  *    (or the host's e-stop); every fault that must latch one does;
  *  - no stuck state: after each fault the node clears and enables within
  *    2 s; after each reset it is IDLE with RESET_CAUSE and does not move;
- *    every steady command is followed by the plant (truth);
+ *    every steady command is followed by the plant (truth); a HEARTBEAT
+ *    at least every second outside injected losses of telemetry;
  *  - counters: rej_crc equals the bad-CRC commands the node took (CRC-8/
  *    SAE-J1850 computed here from the standard), bus_off_count the bus-offs
  *    injected, each saturating at 255 and never wrapping; rx_overflow stays

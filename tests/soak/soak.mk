@@ -19,7 +19,7 @@ SOAK_SEED  ?= 1
 SOAK_ARGS  ?=
 
 .PHONY: soak test-soak
-## soak: 24.5 simulated hours of random commands, faults, parameter writes and saves (about 10 min)
+## soak: 24.5 simulated hours of random commands, faults, parameter writes and saves (about 8 min)
 soak: $(SOAK)
 	@mkdir -p out/soak
 	@$(SOAK) --hours $(SOAK_HOURS) --seed $(SOAK_SEED) $(SOAK_ARGS) \
