@@ -8,10 +8,15 @@
 
 #define BUS_OFF_RETRY_US 100000u      /* like SocketCAN restart-ms 100 */
 #define OVERCURRENT_DEBOUNCE_TICKS 2u /* one noisy sample never trips */
+#define UNDERVOLTAGE_DEBOUNCE_TICKS 5u /* neither do a few near the threshold */
 #define STALL_TIME_US 500000u
 #define TRACKING_TIME_US 500000u
 #define STALL_DUTY 0.5f               /* share of the drive window at standstill */
 #define STALL_SPEED_RAD_S 0.2f
+#define TICK_MISSED_AT_ONCE 2u        /* the tick did not come within two periods */
+#define TICK_DEBT_PER_MISS 16u        /* sustained: more than one missed tick in 16 */
+#define TICK_DEBT_LIMIT 32u
+#define TICK_DEBT_HOLD (TICK_DEBT_LIMIT + TICK_DEBT_PER_MISS)
 
 /* Counts the consecutive ticks of a condition; true once they span
  * limit_us, the count then held at the limit. */
@@ -30,6 +35,39 @@ bool agv_node_current_plausible(const agv_node_t *n, float current_a)
     return fabsf(current_a) <= AGV_NODE_CURRENT_PLAUSIBLE_X * n->params.overcurrent_a;
 }
 
+/* Missed ticks. The node's clock, speed measurement, ramps and watchdog
+ * count ticks of one period each, so a tick the application did not run is
+ * time they do not see. Two at once (the tick did not come within two
+ * periods), or more than one in 16 on average (an overloaded loop): TICK.
+ * A single late tick now and then is within the loop's margin. The first
+ * tick after boot is not judged: booting takes what it takes. */
+static bool ticks_missed(agv_node_t *n, const agv_node_input_t *in)
+{
+    agv_node_supervision_t *sup = &n->sup;
+    uint32_t missed = 0u;
+    if (n->tick > 1u) {
+        missed = in->ticks_missed;
+    }
+    uint32_t debt = sup->tick_debt;
+    if (missed >= TICK_DEBT_LIMIT) {
+        debt += TICK_DEBT_LIMIT * TICK_DEBT_PER_MISS;
+    } else {
+        debt += missed * TICK_DEBT_PER_MISS;
+    }
+    const bool fault =
+        (missed >= TICK_MISSED_AT_ONCE) || ((missed > 0u) && (debt > TICK_DEBT_LIMIT));
+    /* Held below limit + one miss: after an overload, 48 good ticks make a
+     * single late one harmless again; one is paid back per tick. */
+    if (debt > TICK_DEBT_HOLD) {
+        debt = TICK_DEBT_HOLD;
+    }
+    if (debt > 0u) {
+        debt--;
+    }
+    sup->tick_debt = (uint16_t)debt;
+    return fault;
+}
+
 /* Supply and e-stop inputs, implausible sensors and over-current
  * (debounced). */
 static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
@@ -39,15 +77,25 @@ static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
     if (in->estop_input) {
         f |= AGV_FAULT_ESTOP_INPUT;
     }
-    if (in->tick_late) {
+    if (in->tick_late || ticks_missed(n, in)) {
         f |= AGV_FAULT_TICK;
     }
-    if (!isfinite(in->supply_v)) {
+    const bool supply_finite = isfinite(in->supply_v);
+    if (!supply_finite) {
         f |= AGV_FAULT_SENSOR;
-    } else if (in->supply_v < p->undervoltage_v) {
-        f |= AGV_FAULT_UNDERVOLTAGE;
-    } else if (in->supply_v > p->overvoltage_v) {
+    }
+    if (supply_finite && (in->supply_v > p->overvoltage_v)) {
         f |= AGV_FAULT_OVERVOLTAGE;
+    }
+    /* Under-voltage needs UNDERVOLTAGE_DEBOUNCE_TICKS samples in a row: a
+     * bus running just above the threshold with a noisy measurement does
+     * not trip on one low sample (a real sag lasts far longer). */
+    agv_node_supervision_t *sup = &n->sup;
+    const bool under = supply_finite && (in->supply_v < p->undervoltage_v);
+    sup->undervoltage_ticks = under ? (uint16_t)(sup->undervoltage_ticks + 1u) : 0u;
+    if (sup->undervoltage_ticks >= UNDERVOLTAGE_DEBOUNCE_TICKS) {
+        f |= AGV_FAULT_UNDERVOLTAGE;
+        sup->undervoltage_ticks = UNDERVOLTAGE_DEBOUNCE_TICKS;
     }
     bool over = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -57,7 +105,6 @@ static uint16_t input_conditions(agv_node_t *n, const agv_node_input_t *in)
             over = true;
         }
     }
-    agv_node_supervision_t *sup = &n->sup;
     sup->overcurrent_ticks = over ? (uint16_t)(sup->overcurrent_ticks + 1u) : 0u;
     if (sup->overcurrent_ticks >= OVERCURRENT_DEBOUNCE_TICKS) {
         f |= AGV_FAULT_OVERCURRENT;

@@ -16,7 +16,9 @@ static const char header[] =
     "w_true_at_ref1,w_true_at_ref2,w_true_at_ref3,w_true_at_ref4,"
     "ft1,ft2,ft3,ft4,ft_true1,ft_true2,ft_true3,ft_true4,margin1,margin2,margin3,margin4,"
     "mass,mass_sigma,yaw_inertia,yaw_sigma,payload_flags,mass_true,yaw_inertia_true,"
-    "fx_true_mean,fy_true_mean,mz_true_mean\n";
+    "fx_true_mean,fy_true_mean,mz_true_mean,"
+    "hb_counter,bus_state,tec,rec,bus_off_count,rej_crc,rej_unknown,rej_state,cmd_timeouts,"
+    "tx_dropped,rx_overflow\n";
 
 int sim_log_open(sim_log_t *log, const char *path, uint8_t node_id, double period_s)
 {
@@ -132,6 +134,9 @@ void sim_log_tick(sim_log_t *log, double t_s, const sim_plant_t *plant)
             sim_plant_yaw_inertia_kg_m2(plant));
     fprintf(f, ",%.6g,%.6g,%.6g", log->force_true_mean[0], log->force_true_mean[1],
             log->force_true_mean[2]);
+    fprintf(f, ",%u,%u,%u,%u,%lu,%lu,%lu,%lu,%lu,%lu,%lu", m->heartbeat_counter, m->bus_state,
+            m->tec, m->rec, m->bus_off_count, m->rej_crc, m->rej_unknown, m->rej_state,
+            m->cmd_timeouts, m->tx_dropped, m->rx_overflow);
     fputc('\n', f);
 }
 

@@ -52,7 +52,20 @@ static const kind_desc_t k_kinds[SIM_FAULT_KIND_COUNT] = {
     [SIM_FAULT_ESTOP] = {"estop", F_DURATION, "estop@T+D", "the e-stop input is asserted"},
     [SIM_FAULT_NV_TEAR] = {"nv-tear", F_VALUE | F_NO_TIME, "nv-tear:N",
                            "the N-th storage write is torn half way (power loss)"},
+    [SIM_FAULT_TICK_OVERRUN] = {"tick-overrun", F_VALUE, "tick-overrun:MS@T[+D]",
+                                "each control tick's work takes MS ms (0 < MS <= 1000)"},
+    [SIM_FAULT_TICK_JITTER] = {"tick-jitter", F_VALUE, "tick-jitter:US@T[+D]",
+                               "each tick comes up to +-US us off its instant (< half a period)"},
+    [SIM_FAULT_HANG] = {"hang", F_DURATION, "hang@T+D",
+                        "the main loop stops for D s: no tick, no watchdog kick"},
+    [SIM_FAULT_CAN_FLOOD] = {"can-flood", F_VALUE, "can-flood:ID[@T[+D]]",
+                             "another node sends id ID (0..0x7FF) back to back: full bus load"},
 };
+
+const char *sim_fault_kind_name(sim_fault_kind_t kind)
+{
+    return (unsigned)kind < SIM_FAULT_KIND_COUNT ? k_kinds[kind].name : "?";
+}
 
 void sim_faults_init(sim_fault_schedule_t *s, uint64_t seed)
 {
@@ -128,6 +141,16 @@ static int parse_fields(const char **p, const kind_desc_t *d, sim_fault_t *f, ch
             !(fabs(f->value) <= COUNTS_MAX)) {
             return fail(err, n, "%s: %g counts outside +-%g", d->name, f->value, COUNTS_MAX);
         }
+        if (f->kind == SIM_FAULT_TICK_OVERRUN && !(f->value > 0.0 && f->value <= 1000.0)) {
+            return fail(err, n, "tick-overrun: %g ms outside (0, 1000]", f->value);
+        }
+        if (f->kind == SIM_FAULT_TICK_JITTER && !(f->value >= 0.0 && f->value <= 5000.0)) {
+            return fail(err, n, "tick-jitter: %g us outside 0..5000", f->value);
+        }
+        if (f->kind == SIM_FAULT_CAN_FLOOD &&
+            (f->value < 0.0 || f->value > 2047.0 || f->value != floor(f->value))) {
+            return fail(err, n, "can-flood: id %g is not 0..0x7FF", f->value);
+        }
     }
     return 0;
 }
@@ -202,6 +225,28 @@ int sim_faults_add(sim_fault_schedule_t *s, const char *spec, char *err, size_t 
     return 0;
 }
 
+static bool is_plant_fault(sim_fault_kind_t k) { return k <= SIM_FAULT_PAYLOAD; }
+
+int sim_faults_prune(sim_fault_schedule_t *s, double before_s, int writes_done)
+{
+    int kept = 0;
+    for (int k = 0; k < s->count; k++) {
+        const sim_fault_t *f = &s->fault[k];
+        /* a plant fault once switched off (an event, like a glitch, as
+         * soon as it happened), a board fault once its window is over */
+        const bool over = f->kind == SIM_FAULT_NV_TEAR ? (int)f->value <= writes_done
+                          : is_plant_fault(f->kind)
+                              ? s->state[k] == 2u && f->start_s < before_s
+                              : f->start_s + f->duration_s < before_s;
+        if (!over) {
+            s->fault[kept] = *f;
+            s->state[kept++] = s->state[k];
+        }
+    }
+    s->count = kept;
+    return kept;
+}
+
 void sim_faults_usage(char *buf, size_t n)
 {
     size_t used = 0;
@@ -260,7 +305,6 @@ static void apply_to_plant(const sim_fault_t *f, sim_plant_t *plant, bool on)
     }
 }
 
-static bool is_plant_fault(sim_fault_kind_t k) { return k <= SIM_FAULT_PAYLOAD; }
 
 void sim_faults_tick(sim_fault_schedule_t *s, sim_plant_t *plant, double t_s)
 {
@@ -323,6 +367,33 @@ bool sim_faults_can_rx(sim_fault_schedule_t *s, double t_s, agv_can_frame_t *fra
         s->rx_corrupted++;
     }
     return true;
+}
+
+double sim_faults_tick_overrun_s(const sim_fault_schedule_t *s, double t_s)
+{
+    const sim_fault_t *f = find_active(s, SIM_FAULT_TICK_OVERRUN, t_s);
+    return f != NULL ? f->value * 1e-3 : 0.0;
+}
+
+double sim_faults_tick_jitter_s(const sim_fault_schedule_t *s, double t_s)
+{
+    const sim_fault_t *f = find_active(s, SIM_FAULT_TICK_JITTER, t_s);
+    return f != NULL ? f->value * 1e-6 : 0.0;
+}
+
+bool sim_faults_hang(const sim_fault_schedule_t *s, double t_s, double *end_s)
+{
+    const sim_fault_t *f = find_active(s, SIM_FAULT_HANG, t_s);
+    if (f != NULL && end_s != NULL) {
+        *end_s = f->start_s + f->duration_s;
+    }
+    return f != NULL;
+}
+
+int sim_faults_can_flood(const sim_fault_schedule_t *s, double t_s)
+{
+    const sim_fault_t *f = find_active(s, SIM_FAULT_CAN_FLOOD, t_s);
+    return f != NULL ? (int)f->value : -1;
 }
 
 bool sim_faults_nv_tear(const sim_fault_schedule_t *s, int write_number)

@@ -17,6 +17,10 @@
  *   bus-off@T+D                  the CAN controller is bus-off
  *   estop@T+D                    the e-stop input is asserted
  *   nv-tear:N                    the N-th storage write is torn half way (power loss)
+ *   tick-overrun:MS@T[+D]        each control tick's work takes MS ms (an overloaded loop)
+ *   tick-jitter:US@T[+D]         each tick comes up to +-US us off its nominal instant
+ *   hang@T+D                     the main loop stops for D s: no tick, no watchdog kick
+ *   can-flood:ID[@T[+D]]         another node sends id ID back to back (full bus load)
  * Counts (N of the encoder faults) are limited to +-1e9, write numbers to INT_MAX.
  *
  * Without @START a fault is active from the start; without +DURATION it
@@ -27,7 +31,7 @@
  *
  * Plant faults are applied by sim_faults_tick() through the plant's fault
  * API; the simulated board asks the schedule about its own (CAN, e-stop,
- * storage) when its HAL functions run.
+ * storage, tick timing, main loop) when its HAL functions run.
  */
 #ifndef SIM_FAULTS_H
 #define SIM_FAULTS_H
@@ -56,13 +60,17 @@ typedef enum {
     SIM_FAULT_BUS_OFF,
     SIM_FAULT_ESTOP,
     SIM_FAULT_NV_TEAR,
+    SIM_FAULT_TICK_OVERRUN,
+    SIM_FAULT_TICK_JITTER,
+    SIM_FAULT_HANG,
+    SIM_FAULT_CAN_FLOOD,
     SIM_FAULT_KIND_COUNT
 } sim_fault_kind_t;
 
 typedef struct {
     sim_fault_kind_t kind;
     int wheel;        /* 0..3, or -1 */
-    double value;     /* amperes, volts, N m, kg, counts, probability, write number */
+    double value;     /* amperes, volts, N m, kg, counts, probability, write number, ms, us, id */
     double start_s;
     double duration_s; /* INFINITY: until the end */
 } sim_fault_t;
@@ -88,8 +96,17 @@ int sim_fault_parse(const char *spec, sim_fault_t *f, char *err, size_t n);
  * -ENOSPC (more than SIM_FAULTS_MAX faults). */
 int sim_faults_add(sim_fault_schedule_t *s, const char *spec, char *err, size_t n);
 
+/* For a long run that keeps adding faults: drops those whose window ended
+ * before before_s (a plant fault only once switched off) and the torn
+ * writes numbered up to writes_done, keeping the order of the rest.
+ * Returns the number of faults left. */
+int sim_faults_prune(sim_fault_schedule_t *s, double before_s, int writes_done);
+
 /* Writes the list of kinds, one line each with its syntax and meaning. */
 void sim_faults_usage(char *buf, size_t n);
+
+/* The kind's name in the spec syntax ("encoder-dead", ...); "?" out of range. */
+const char *sim_fault_kind_name(sim_fault_kind_t kind);
 
 /* Once per tick, after the plant step, at simulated time t_s: starts and
  * ends the plant faults whose windows begin or end. */
@@ -103,5 +120,13 @@ bool sim_faults_bus_off(const sim_fault_schedule_t *s, double t_s);
 bool sim_faults_can_rx(sim_fault_schedule_t *s, double t_s, agv_can_frame_t *frame);
 /* True when storage write number `write_number` (1-based) is torn. */
 bool sim_faults_nv_tear(const sim_fault_schedule_t *s, int write_number);
+/* Timing faults at t_s: the work of a tick [s] (0: none), the tick jitter
+ * amplitude [s] (0: none). */
+double sim_faults_tick_overrun_s(const sim_fault_schedule_t *s, double t_s);
+double sim_faults_tick_jitter_s(const sim_fault_schedule_t *s, double t_s);
+/* A hang active at t_s: true, with the end of its window in *end_s. */
+bool sim_faults_hang(const sim_fault_schedule_t *s, double t_s, double *end_s);
+/* The id a flooding node sends at t_s, or -1. */
+int sim_faults_can_flood(const sim_fault_schedule_t *s, double t_s);
 
 #endif /* SIM_FAULTS_H */

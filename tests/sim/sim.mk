@@ -7,12 +7,14 @@
 #   make test-estimator  issue 10's criteria: body wrench, per-wheel traction,
 #                        payload, 15 % mismatch, torque smoothness, against the
 #                        plant's truth
+#   make test-overload   overload, timing faults and resets of the simulated board:
+#                        long ticks, jitter, a stalled loop (IWDG), brown-out, a flooded bus
 
 $(eval $(call host_program,host,scenario/test_scenario,\
     tests/sim/test_scenario.c $(SCENARIO_SRC) $(SUPPORT_SRC),$(CORE_LIB),-lcmocka -lm))
 all: $(HOST)/scenario/test_scenario
 
-.PHONY: test-scenario test-faults test-motion test-estimator
+.PHONY: test-scenario test-faults test-motion test-estimator test-overload
 ## test-scenario: the motion scenarios against their closed forms
 test-scenario: $(HOST)/scenario/test_scenario
 	@$(PY) tests/run_unit.py $<
@@ -25,4 +27,7 @@ test-motion: $(AGV_SIM)
 ## test-estimator: the estimator's forces, traction, payload and smoothness against the plant's truth
 test-estimator: $(AGV_SIM)
 	@$(PY) tests/sim/test_estimator.py $(AGV_SIM)
-TEST_SUITES += test-scenario test-faults test-motion test-estimator
+## test-overload: long ticks, jitter, a stalled loop, brown-out and a flooded bus on agv_sim
+test-overload: $(AGV_SIM)
+	@$(PY) tests/sim/test_overload.py $(AGV_SIM)
+TEST_SUITES += test-scenario test-faults test-motion test-estimator test-overload

@@ -1309,6 +1309,94 @@ static void expect_fault_then_clear(uint16_t bit)
     assert_true((g.node.faults & bit) != 0u);
 }
 
+/* Missed ticks (the application came back late): the node counts time in
+ * ticks, so the spec (docs/can-protocol.md, TICK) faults when the tick did
+ * not come within two periods (two missed at once) or ticks are missed
+ * more often than one in 16; a single late tick now and then is not a
+ * fault, and the boot tick is not judged. */
+static unsigned steps_until_fault(unsigned missed, unsigned every, unsigned limit)
+{
+    for (unsigned k = 1; k <= limit; k++) {
+        g.in.ticks_missed = (k % every) == 0u ? missed : 0u;
+        step();
+        if (g.node.state == AGV_CAN_STATE_FAULT) {
+            g.in.ticks_missed = 0u;
+            assert_int_equal(g.node.faults, AGV_FAULT_TICK);
+            assert_false(g.out.drive);
+            return k;
+        }
+    }
+    g.in.ticks_missed = 0u;
+    return 0u;
+}
+
+static void test_missed_ticks(void **state)
+{
+    (void)state;
+    fx_init();
+    g.in.ticks_missed = 500u; /* boot took half a second */
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    g.in.ticks_missed = 0u;
+    enable();
+    /* one missed tick in 16 (or fewer), for 10 s: within the margin */
+    assert_int_equal(steps_until_fault(1u, 16u, 10000u), 0u);
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    /* two at once: the tick did not come within two periods */
+    assert_int_equal(steps_until_fault(2u, 1u, 1u), 1u);
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE); /* the condition is gone */
+    steps(100);
+    /* one missed tick in each of three ticks in a row (ticks of 2 ms at a
+     * 1 ms period): the third trips */
+    assert_int_equal(steps_until_fault(1u, 1u, 10u), 3u);
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    steps(100);
+    /* one in 8, sustained: more than one in 16 on average */
+    const unsigned k = steps_until_fault(1u, 8u, 1000u);
+    assert_true(k > 16u && k <= 64u);
+    queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+}
+
+/* UNDERVOLTAGE (docs/can-protocol.md): the supply below undervoltage_v in 5
+ * consecutive ticks. A bus just above the threshold read with noise (here
+ * up to four low samples in a row, between good ones, for 2 s) never trips;
+ * a sag trips in its fifth tick with the bridges off in that tick. */
+static void test_undervoltage_debounced(void **state)
+{
+    (void)state;
+    fx_init();
+    step();
+    enable();
+    uint32_t lcg = 12345u;
+    for (unsigned k = 0; k < 2000u; k++) {
+        const unsigned run = k % 5u; /* 0 above, then 1..4 below */
+        lcg = lcg * 1664525u + 1013904223u;
+        const float below = 0.001f + 0.5f * (float)(lcg >> 8) / 16777216.0f;
+        g.in.supply_v = run == 0u ? 18.05f : 18.0f - below;
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+        assert_int_equal(g.node.faults, 0);
+    }
+    g.in.supply_v = 24.0f;
+    step();
+    for (unsigned k = 1u; k <= 5u; k++) {
+        g.in.supply_v = 17.99f;
+        step();
+        if (k < 5u) {
+            assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+            assert_true(g.out.drive);
+        }
+    }
+    assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+    assert_int_equal(g.node.faults, AGV_FAULT_UNDERVOLTAGE);
+    assert_false(g.out.drive);
+}
+
 static void test_supply_and_sensor_faults(void **state)
 {
     (void)state;
@@ -1317,12 +1405,13 @@ static void test_supply_and_sensor_faults(void **state)
         float current;
         bool tick_late;
         uint16_t fault;
+        unsigned ticks; /* of the condition until it trips (the spec's debounce) */
     } cases[] = {
-        {17.0f, 0.0f, false, AGV_FAULT_UNDERVOLTAGE},
-        {31.0f, 0.0f, false, AGV_FAULT_OVERVOLTAGE},
-        {NAN, 0.0f, false, AGV_FAULT_SENSOR},
-        {24.0f, NAN, false, AGV_FAULT_SENSOR},
-        {24.0f, 0.0f, true, AGV_FAULT_TICK},
+        {17.0f, 0.0f, false, AGV_FAULT_UNDERVOLTAGE, 5u},
+        {31.0f, 0.0f, false, AGV_FAULT_OVERVOLTAGE, 1u},
+        {NAN, 0.0f, false, AGV_FAULT_SENSOR, 1u},
+        {24.0f, NAN, false, AGV_FAULT_SENSOR, 1u},
+        {24.0f, 0.0f, true, AGV_FAULT_TICK, 1u},
     };
     for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
         for (int from_enabled = 0; from_enabled < 2; from_enabled++) {
@@ -1334,6 +1423,10 @@ static void test_supply_and_sensor_faults(void **state)
             g.in.supply_v = cases[c].supply;
             g.in.current_a[2] = cases[c].current;
             g.in.tick_late = cases[c].tick_late;
+            for (unsigned k = 1u; k < cases[c].ticks; k++) {
+                step();
+                assert_int_not_equal(g.node.state, AGV_CAN_STATE_FAULT);
+            }
             expect_fault_then_clear(cases[c].fault);
             assert_false(g.out.drive); /* in that very tick */
             /* clear refused while the condition lasts */
@@ -1857,6 +1950,7 @@ int main(void)
         cmocka_unit_test(test_heartbeat_counter_and_content),
         cmocka_unit_test(test_telemetry_content),
         cmocka_unit_test(test_supply_and_sensor_faults),
+        cmocka_unit_test(test_undervoltage_debounced),
         cmocka_unit_test(test_overcurrent_debounce),
         cmocka_unit_test(test_stall),
         cmocka_unit_test(test_tracking_fault),
@@ -1868,6 +1962,7 @@ int main(void)
         cmocka_unit_test(test_telemetry_back_after_long_off),
         cmocka_unit_test(test_absurd_current_is_a_sensor_fault),
         cmocka_unit_test(test_no_replay_after_reenable),
+        cmocka_unit_test(test_missed_ticks),
         cmocka_unit_test(test_estop_wins_over_clear_in_one_tick),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
