@@ -11,6 +11,10 @@
 #define LOST_FRAME_RATIO 1.6f     /* an interval this much longer: lost frames */
 #define LOST_RUN_RATE_CHANGE 4u   /* that many in a row: the sender got slower */
 #define PERIOD_MAX_TICKS 60000.0f /* longer silences are the watchdog's business */
+/* How long a late or lost sample's trend goes on: two periods bridge one lost
+ * frame with its jitter without a hold (a hold, then the catch-up, is a torque
+ * dip and a bump on every lost frame). */
+#define EXTRAPOLATION_PERIODS 2u
 #define NO_LIMIT FLT_MAX
 /* "On the target" to rounding: an absolute floor plus 10 ppm of the value. */
 #define TRACK_TOL(v) (1e-6f + 1e-5f * fabsf(v))
@@ -67,12 +71,14 @@ void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
          * sample continues the samples' own trend, not the catch-up (which
          * would overshoot a constant command by what it caught up, and
          * again the other way at the next sample: a limit cycle). */
+        ip->trend_before[k] = ip->trend[k];
         ip->trend[k] = (sample[k] - ip->target[k]) / (float)ticks;
         ip->target[k] = sample[k];
         ip->slope[k] = (sample[k] - ip->value[k]) / (float)ticks;
     }
     ip->ticks_left = ticks;
-    ip->extra_left = (uint16_t)(ticks);
+    const uint32_t extra = EXTRAPOLATION_PERIODS * (uint32_t)ticks;
+    ip->extra_left = (uint16_t)(extra < UINT16_MAX ? extra : UINT16_MAX);
     ip->since_sample = 0;
     ip->has_sample = true;
 }
@@ -85,6 +91,7 @@ void agv_cmd_interp_hold(agv_cmd_interp_t *ip, const float *sample)
         ip->value[k] = sample[k];
         ip->slope[k] = 0.0f;
         ip->trend[k] = 0.0f;
+        ip->trend_before[k] = 0.0f;
     }
     ip->ticks_left = 0;
     ip->extra_left = 0;
@@ -93,13 +100,16 @@ void agv_cmd_interp_hold(agv_cmd_interp_t *ip, const float *sample)
 }
 
 /* The change per tick past the end of a segment: the segment's slope, but
- * never against the samples' trend and never faster than it (a constant
- * command is held: continuing the catch-up would overshoot it). */
-static float extrapolation_step(float slope, float trend)
+ * only along a trend the last two intervals agree on (a ramp: a step is one
+ * interval's trend, and continuing it would overshoot the step by its own
+ * size) and never faster than either (a constant command is held:
+ * continuing the catch-up would overshoot it). */
+static float extrapolation_step(float slope, float trend, float trend_before)
 {
     float step = 0.0f;
-    if ((slope * trend) > 0.0f) {
+    if (((slope * trend) > 0.0f) && ((trend * trend_before) > 0.0f)) {
         step = (fabsf(slope) <= fabsf(trend)) ? slope : trend;
+        step = (fabsf(step) <= fabsf(trend_before)) ? step : trend_before;
     }
     return step;
 }
@@ -110,11 +120,13 @@ static float extrapolation_step(float slope, float trend)
 static void extrapolate(agv_cmd_interp_t *ip)
 {
     for (uint8_t k = 0; k < ip->dim; k++) {
-        const float next = ip->value[k] + extrapolation_step(ip->slope[k], ip->trend[k]);
+        const float next = ip->value[k] + extrapolation_step(ip->slope[k], ip->trend[k],
+                                                                  ip->trend_before[k]);
         if ((ip->target[k] == 0.0f) || ((next * ip->target[k]) < 0.0f)) {
             ip->value[k] = (ip->target[k] == 0.0f) ? ip->value[k] : 0.0f;
             ip->slope[k] = 0.0f;
             ip->trend[k] = 0.0f;
+            ip->trend_before[k] = 0.0f;
         } else {
             ip->value[k] = next;
         }

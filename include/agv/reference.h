@@ -15,9 +15,10 @@
  *     running mean of the arrival intervals (a gap of about n periods counts
  *     as n lost frames; four such gaps in a row are a slower sender, whose
  *     interval becomes the period). When a segment ends before the next
- *     sample (jitter, a lost frame), the samples' own trend is continued
- *     for at most one period, never through zero, then held: a constant
- *     command is held, never overshot.
+ *     sample (jitter, a lost frame), the samples' own trend, where the last
+ *     two intervals agree on it (a ramp), is continued for at most two
+ *     periods, never through zero, then held: a constant command and a step
+ *     are held, never overshot.
  *
  *  2. The limiter (agv_ref_limit_step), on the reference and its rate in
  *     some linear coordinates with a limit per coordinate: the maximum
@@ -48,8 +49,10 @@ typedef struct {
     float value[AGV_REF_DIM];  /* the interpolated command at this tick */
     float target[AGV_REF_DIM]; /* the latest sample */
     float slope[AGV_REF_DIM];  /* change per tick of the present segment */
-    float trend[AGV_REF_DIM];  /* the samples' own change per tick (what a late
-                                  sample continues; 0 for a constant command) */
+    float trend[AGV_REF_DIM];  /* the samples' own change per tick over the last
+                                  interval (0 for a constant command) */
+    float trend_before[AGV_REF_DIM]; /* the same over the interval before: a late
+                                  sample continues only a trend both agree on */
     float period_ticks;        /* estimated command period [ticks] */
     uint32_t since_sample;     /* ticks since the latest sample */
     uint16_t ticks_left;       /* of the present segment */

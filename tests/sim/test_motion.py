@@ -41,9 +41,8 @@ def judge(m, tracking_limit):
     assert m["tracking_pct"] <= tracking_limit, "tracking %.4f %% > %g %%" % (
         m["tracking_pct"], tracking_limit)
     assert max(acc.values()) <= 5.0, "acceleration-phase torque smoothness above 5 %"
+    assert max(turn.values()) <= 5.0, "turn torque smoothness above 5 %"
     assert m["watchdog_stops"] == 0, "%d watchdog stops" % m["watchdog_stops"]
-    # The turn's smoothness (<= 5 % wanted) is limited by the torque estimate
-    # from the raw current (docs/speed-loop.md): reported, not asserted.
 
 
 def test_50hz():

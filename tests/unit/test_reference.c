@@ -274,8 +274,9 @@ static void test_interp_period_and_lost_frames(void **state)
     assert_near(ip.period_ticks, 20.0, 1e-2);
 }
 
-/* A lost frame in a ramp: the slope goes on for half a period, then holds
- * until the next sample; the reference never turns back. */
+/* A lost frame in a ramp: the ramp goes on through the gap (two periods of
+ * extrapolation bridge it), so the reference does not hold and catch up; it
+ * never turns back. */
 static void test_interp_bridges_a_lost_frame(void **state)
 {
     (void)state;
@@ -297,10 +298,11 @@ static void test_interp_bridges_a_lost_frame(void **state)
         }
         prev = ip.value[0];
     }
-    /* Held for the second half of the lost period: at most 10 ticks behind. */
+    /* Bridged: no extra lag beyond rounding (one period of extrapolation
+     * held the second half of the gap: 20 ticks behind at its end). */
     print_message("lost frame: worst extra lag %.4f (%.1f ticks)\n", worst_lag,
                   worst_lag / (double)slope);
-    assert_true(worst_lag <= 10.5 * (double)slope);
+    assert_true(worst_lag <= 0.01 * (double)slope);
 }
 
 /* The host drops its rate from 50 to 20 Hz and holds a command (the soak
@@ -342,15 +344,21 @@ static void test_interp_rate_drop_holds_a_constant_command(void **state)
 }
 
 /* Continuing a slope never passes through zero: a stop is not extrapolated
- * into a reversal. */
+ * into a reversal. A ramp down (two intervals of the same trend) whose next
+ * samples are lost goes on to zero and holds there. */
 static void test_interp_never_through_zero(void **state)
 {
     (void)state;
     agv_cmd_interp_t ip;
     const float start[1] = {0.03f};
     agv_cmd_interp_reset(&ip, start, 1, 20.0f);
-    const float s1 = 0.002f;
-    agv_cmd_interp_sample(&ip, &s1); /* slope -0.0014 per tick */
+    const float ramp[2] = {0.016f, 0.002f}; /* -0.0007 per tick */
+    for (int n = 0; n < 2; n++) {
+        agv_cmd_interp_sample(&ip, &ramp[n]);
+        for (int t = 0; t < 20; t++) {
+            agv_cmd_interp_tick(&ip);
+        }
+    }
     for (int t = 0; t < 100; t++) {
         agv_cmd_interp_tick(&ip);
         assert_true(ip.value[0] >= 0.0f);
@@ -363,6 +371,30 @@ static void test_interp_never_through_zero(void **state)
         agv_cmd_interp_tick(&ip);
         assert_true(ip.value[0] == 0.0f);
     }
+}
+
+/* A step (one interval's change) is never continued: with the next samples
+ * lost the reference holds the step's value, it does not go on beyond it by
+ * the step's size. */
+static void test_interp_step_then_lost_frames_holds(void **state)
+{
+    (void)state;
+    agv_cmd_interp_t ip;
+    const float c0[1] = {0.1f};
+    agv_cmd_interp_reset(&ip, c0, 1, 20.0f);
+    for (int t = 0; t < 200; t++) {
+        if (t % 20 == 0) {
+            agv_cmd_interp_sample(&ip, c0);
+        }
+        agv_cmd_interp_tick(&ip);
+    }
+    const float c1[1] = {0.4f};
+    agv_cmd_interp_sample(&ip, c1); /* then nothing for 100 ticks */
+    for (int t = 0; t < 100; t++) {
+        agv_cmd_interp_tick(&ip);
+        assert_true(ip.value[0] <= c1[0]);
+    }
+    assert_true(ip.value[0] == c1[0]);
 }
 
 /* Arrival jitter of +-25 %: the values are the command at the send time;
@@ -437,6 +469,7 @@ int main(void)
         cmocka_unit_test(test_interp_bridges_a_lost_frame),
         cmocka_unit_test(test_interp_rate_drop_holds_a_constant_command),
         cmocka_unit_test(test_interp_never_through_zero),
+        cmocka_unit_test(test_interp_step_then_lost_frames_holds),
         cmocka_unit_test(test_interp_jitter),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
