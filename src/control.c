@@ -24,13 +24,16 @@ static agv_pid_config_t pid_from_params(const agv_params_t *p, float dt_s)
     return pid;
 }
 
-/* Encoders and motor polarity per wheel (one mask bit reverses both). */
+/* Encoders and motor polarity per wheel (one wheel_polarity_mask bit
+ * reverses both; a motor_polarity_mask bit reverses the motor alone). */
 static int wheels_from_params(agv_control_config_t *c, const agv_params_t *p, float dt_s)
 {
     const uint32_t polarity_mask = (uint32_t)p->wheel_polarity_mask;
+    const uint32_t motor_mask = (uint32_t)p->motor_polarity_mask;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         const bool reversed = (polarity_mask >> i) & 1u;
-        c->motor_polarity[i] = reversed ? -1.0f : 1.0f;
+        const bool motor_reversed = reversed != (((motor_mask >> i) & 1u) != 0u);
+        c->motor_polarity[i] = motor_reversed ? -1.0f : 1.0f;
         c->encoder[i] = (agv_encoder_config_t){
             .counts_per_motor_rev = (uint32_t)p->enc_counts_per_rev,
             .gear_ratio = p->gear_ratio,

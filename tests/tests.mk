@@ -10,6 +10,7 @@
 #   vcan/        the firmware and agvctl on a real SocketCAN bus (vcan, UML)
 #   paper/       the paper reproduction against physics, the doc against the runs
 #   speedloop/   the speed loop against its minimum-time bound
+#   ident/       motor identification and self-tuning against the plant
 #   target/      the Cortex-M4F: unit tests and boot under QEMU, instruction budget
 #   bench/       host micro-benchmark (make bench; not a test)
 
@@ -21,6 +22,7 @@ include tests/docs/docs.mk
 include tests/vcan/vcan.mk
 include tests/paper/paper.mk
 include tests/speedloop/speedloop.mk
+include tests/ident/ident.mk
 include tests/target/unit/unit.mk
 include tests/target/boot/boot.mk
 include tests/target/bench/bench.mk

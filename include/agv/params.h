@@ -53,6 +53,7 @@
     X(0x0106, rolling_mu,          F32, "1",       0.0f,  1.0f,    0.05f,   0.05f,   AGV_PF_LIVE, "rolling-resistance coefficient mu (Eq 7)") \
     X(0x0107, traction_mu,         F32, "1",       0.01f, 2.0f,    0.5f,    0.5f,    AGV_PF_LIVE, "grip coefficient for the traction margin") \
     X(0x0108, wheel_polarity_mask, U32, "bits",    0.0f,  15.0f,   0.0f,    0.0f,    AGV_PF_NONE, "bit i: wheel i+1 motor and encoder wired reversed") \
+    X(0x0109, motor_polarity_mask, U32, "bits",    0.0f,  15.0f,   0.0f,    0.0f,    AGV_PF_NONE, "bit i: wheel i+1 motor leads reversed against its encoder (duty and current only; set by identification)") \
     /* controller's motor model, at the wheel shaft (gearbox included) */                    \
     X(0x0201, motor_r_ohm,         F32, "ohm",     1e-3f, 100.0f,  AGV_DS_R_OHM, 1.0f, AGV_PF_NONE, "armature resistance R") \
     X(0x0202, motor_l_h,           F32, "H",       1e-6f, 10.0f,   0.5e-3f, 0.5f,    AGV_PF_NONE, "armature inductance L") \
@@ -79,6 +80,7 @@
     X(0x0409, control_period_us,   U32, "us",      250.0f, 10000.0f, 1000.0f, 1000.0f, AGV_PF_NONE, "control tick period") \
     X(0x040A, ff_v_margin,         F32, "1",       0.5f,  1.0f,    0.9f,    0.9f,    AGV_PF_NONE, "dynamic feed-forward: share of the voltage clamp its reference model uses") \
     X(0x040B, ff_horizon_s,        F32, "s",       1e-4f, 0.1f,    0.002f,  0.002f,  AGV_PF_NONE, "dynamic feed-forward: deadbeat horizon (two model steps)") \
+    X(0x040C, tune_bw_rad_s,       F32, "rad/s",   1.0f,  2000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "self-tuning: speed-loop bandwidth the identified model's gains are designed for") \
     /* limits */                                                                             \
     X(0x0501, wheel_limit_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 12.5f,   2.3f,    AGV_PF_LIVE, "wheel speed limit for kinematic saturation") \
     X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "ramp limit on vx (0 = none)") \
@@ -104,6 +106,10 @@
     X(0x0801, undervoltage_v,      F32, "V",       0.0f,  100.0f,  18.0f,   18.0f,   AGV_PF_LIVE, "supply below this: FAULT") \
     X(0x0802, overvoltage_v,       F32, "V",       1.0f,  120.0f,  30.0f,   30.0f,   AGV_PF_LIVE, "supply above this: FAULT") \
     X(0x0803, overcurrent_a,       F32, "A",       1.0f,  1000.0f, 120.0f,  60.0f,   AGV_PF_LIVE, "measured current above this: FAULT") \
+    /* motor identification (jack stand; docs/identification.md) */                         \
+    X(0x0A01, ident_current_a,     F32, "A",       0.5f,  500.0f,  30.0f,   10.0f,   AGV_PF_NONE, "identification: bound on each motor current") \
+    X(0x0A02, ident_speed_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 10.0f,   2.0f,    AGV_PF_NONE, "identification: bound on each wheel speed") \
+    X(0x0A03, ident_lock_angle_rad, F32, "rad",    1e-3f, 1.0f,    0.02f,   0.02f,   AGV_PF_NONE, "identification: wheel turn that aborts the locked-rotor step") \
     /* telemetry periods (0 = off) */                                                        \
     X(0x0901, period_heartbeat_ms, U32, "ms",      10.0f, 1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "HEARTBEAT period") \
     X(0x0902, period_wheel_ref_ms, U32, "ms",      0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "WHEEL_REF period") \

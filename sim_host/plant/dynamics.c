@@ -60,12 +60,15 @@ static void build_ctx(const sim_plant_t *pl, double source_v, ctx_t *c)
         c->bus_gain[k] = 0.0;
         c->bus_draw[k] = 0.0;
         switch (pl->mode[k]) {
-        case AGV_BRIDGE_DRIVE:
+        case AGV_BRIDGE_DRIVE: {
+            /* Swapped leads: the motor sees -duty; the supply draw is the same. */
+            const double d = p->motor_reversed[k] ? -pl->duty[k] : pl->duty[k];
             c->emode[k] = E_DRIVE;
-            c->bus_gain[k] = pl->duty[k];
-            c->bus_draw[k] = pl->duty[k];
-            draw += pl->duty[k] * pl->i_a[k];
+            c->bus_gain[k] = d;
+            c->bus_draw[k] = d;
+            draw += d * pl->i_a[k];
             break;
+        }
         case AGV_BRIDGE_BRAKE:
             c->emode[k] = E_SHORT;
             break;
@@ -133,7 +136,7 @@ static double terminal_voltage(const sim_plant_t *pl, const ctx_t *c, int k, dou
 {
     switch (c->emode[k]) {
     case E_DRIVE:
-        return pl->duty[k] * bus_v;
+        return c->bus_gain[k] * bus_v; /* duty, sign of the wiring included */
     case E_DIODE:
         return -c->sgn[k] * (bus_v + 2.0 * pl->p.diode_drop_v);
     case E_OPEN:
@@ -159,10 +162,14 @@ static void motor_rows(const sim_plant_t *pl, const ctx_t *c, int k, const doubl
     if (c->stalled[k]) {
         f[IW + k] = 0.0;
     } else {
-        f[IW + k] = (m->torque_const_nm_a * i - m->viscous_nm_s_rad * w -
+        /* Coulomb friction of the drive train, smooth sign as the rolling's. */
+        const double th = tanh(w / p->rolling_sign_speed_rad_s);
+        const double tc = m->coulomb_nm * th;
+        const double dtc = m->coulomb_nm * (1.0 - th * th) / p->rolling_sign_speed_rad_s;
+        f[IW + k] = (m->torque_const_nm_a * i - m->viscous_nm_s_rad * w - tc -
                      pl->spin[k] * r * t->g - t->roll - pl->load_torque_nm[k]) / jw;
         if (jac != NULL) {
-            jac[IW + k][IW + k] = (-m->viscous_nm_s_rad - r * r * t->dg - t->droll) / jw;
+            jac[IW + k][IW + k] = (-m->viscous_nm_s_rad - dtc - r * r * t->dg - t->droll) / jw;
             jac[IW + k][II + k] = m->torque_const_nm_a / jw;
             for (int a = 0; a < 3; a++) {
                 jac[IW + k][IQ + a] = pl->spin[k] * r * t->dg * mk[a] / jw;

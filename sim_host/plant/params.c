@@ -76,7 +76,7 @@ int sim_plant_params_check(const sim_plant_params_t *p)
         const sim_motor_params_t *m = &p->motor[k];
         if (!plant_positive(m->resistance_ohm) || !plant_positive(m->inductance_h) || !plant_positive(m->torque_const_nm_a) ||
             !plant_positive(m->back_emf_v_s_rad) || !plant_positive(m->inertia_kg_m2) ||
-            !plant_nonneg(m->viscous_nm_s_rad)) {
+            !plant_nonneg(m->viscous_nm_s_rad) || !plant_nonneg(m->coulomb_nm)) {
             return -EINVAL;
         }
         const agv_wheel_geometry_t *w = &p->geometry.wheel[k];

@@ -20,7 +20,7 @@
  *
  * Model (per wheel, referred to the wheel shaft; the paper's equations as
  * corrected in docs/model.md):
- *    J W' = Kt i - b W - spin r g - tau_roll - T_ext       (J = J_m + I_w)
+ *    J W' = Kt i - b W - Tc tanh(W / w_s) - spin r g - tau_roll - T_ext   (J = J_m + I_w)
  *    L i' = V_term - R i - Ke W
  *  are Eq 15 and Eq 16 with Kt and Ke kept apart, plus the wheel's contact
  *  and rolling torques (Eq 17-21 are their Laplace forms). Slip
@@ -38,7 +38,10 @@
  *  floor, P = 0, the kinetic energy of Eq 12 with the wheels' spin split off
  *  into the motor equations and the contact forces as the generalised
  *  forces of Eq 13/14).
- *  Bridge: DRIVE V_term = duty V_bus (duty clamped to [-1, 1], NaN -> 0);
+ *  Tc is the drive train's Coulomb friction (0 in the presets), with the
+ *  smooth sign of the rolling resistance.
+ *  Bridge: DRIVE V_term = duty V_bus (duty clamped to [-1, 1], NaN -> 0;
+ *  -duty V_bus for a motor whose leads are swapped, motor_reversed);
  *  BRAKE V_term = 0; COAST: open bridge, current through the freewheel
  *  diodes V_term = -sign(i) (V_bus + 2 V_diode) until it reaches zero (it
  *  never changes sign), then i = 0 and the rotor spins freely; only a
@@ -94,6 +97,7 @@ typedef struct {
     double back_emf_v_s_rad;    /* Ke */
     double inertia_kg_m2;       /* J_m: rotor + gearbox reflected to the wheel */
     double viscous_nm_s_rad;    /* b */
+    double coulomb_nm;          /* Tc: Coulomb friction Tc tanh(W / w_s) of the drive train (0: none) */
 } sim_motor_params_t;
 
 typedef struct {
@@ -104,6 +108,8 @@ typedef struct {
     double supply_resistance_ohm;   /* internal resistance (0 = ideal) */
     double diode_drop_v;            /* freewheel diode forward drop */
     double jack_bearing_nm_s_rad;   /* viscous bearing friction on the jack stand */
+    bool motor_reversed[AGV_WHEEL_COUNT]; /* leads swapped at the bridge: the motor sees
+                                             -duty V_bus, the bridge's current sensor -i */
 
     /* vehicle */
     agv_kin_geometry_t geometry;    /* r, a, b and per-wheel signs */

@@ -47,7 +47,7 @@ void sim_plant_sample_sensors(sim_plant_t *plant)
             }
             plant->sensors.encoder_counts[k] = (uint32_t)((uint64_t)n & mask);
         }
-        double i = plant->i_a[k];
+        double i = p->motor_reversed[k] ? -plant->i_a[k] : plant->i_a[k]; /* at the bridge */
         if (p->current_noise_sigma_a > 0.0) {
             i += p->current_noise_sigma_a * sim_rng_gauss(&plant->rng);
         }

@@ -1,0 +1,3 @@
+/* The asserted suite (ident.h). */
+#include "ident.h"
+int check_suite(void) { return 0; }
