@@ -45,15 +45,18 @@ static const float LEVEL_FRAC[AGV_IDENT_SPEED_LEVELS] = {0.2f,  0.45f,  0.7f,  0
 #define WIRE_MIN_CURRENT_FRAC 0.15f /* of the expected V / R */
 #define WIRE_MIN_COUNTS 20
 #define WIRE_LOCKED_FRAC 0.5f       /* end current / peak current above: rotor held */
+#define WIRE_TAIL 5u                /* ticks at the end of the pulse for its back-EMF */
 
 /* Acceptance of the fits (relative standard errors) and of Ke against
- * its prior (beyond: the encoder scale is wrong). */
+ * its prior: beyond 0.7 .. 1/0.7 the encoder scale is wrong. For motors
+ * within +-25 % of the prior this tells a factor of 2 or more (x1, x2, x4
+ * decoding, a wrong gear ratio) from the spread. */
 #define Q_MAX_R 0.05f
 #define Q_MAX_L 0.2f
 #define Q_MAX_KE 0.02f
 #define Q_MAX_J 0.05f
-#define KE_RATIO_MIN 0.6f
-#define KE_RATIO_MAX 1.6f
+#define KE_RATIO_MIN 0.7f
+#define KE_RATIO_MAX 1.43f
 #define FIT_ROUNDS 3
 
 static uint32_t ticks_of(float t_s, float dt_s)
@@ -118,10 +121,10 @@ int agv_ident_config_from_params(agv_ident_config_t *c, const agv_params_t *p,
     const uint32_t wheel_mask = (uint32_t)p->wheel_polarity_mask;
     const uint32_t motor_rev = (uint32_t)p->motor_polarity_mask;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        const bool unit_rev = ((wheel_mask >> i) & 1u) != 0u;
-        const bool motor_flip = ((motor_rev >> i) & 1u) != 0u;
-        k.encoder_direction[i] = unit_rev ? -1 : 1;
-        k.motor_polarity[i] = (unit_rev != motor_flip) ? -1 : 1;
+        /* XOR of the masks (as control.c: GCC 12.2 -O2 miscompiles the
+         * bool comparison form). */
+        k.encoder_direction[i] = ((wheel_mask >> i) & 1u) != 0u ? -1 : 1;
+        k.motor_polarity[i] = (((wheel_mask ^ motor_rev) >> i) & 1u) != 0u ? -1 : 1;
     }
     k.motor_mask = motor_mask;
     if (agv_ident_config_check(&k) != 0) {
@@ -186,12 +189,15 @@ uint32_t agv_ident_max_ticks(const agv_ident_config_t *c)
 
 /* ---- life cycle ------------------------------------------------------------------------------ */
 
+/* No parameters, but what was found about each channel stays reported. */
 static void set_abort(agv_ident_state_t *s, agv_ident_abort_t why)
 {
     s->status = AGV_IDENT_ABORTED;
     s->abort = why;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         s->result[k].valid = false;
+        s->result[k].flags = s->m[k].flags;
+        s->m[k].active = false;
     }
 }
 
@@ -344,9 +350,23 @@ static void wiring_verdict(agv_ident_motor_t *m, const agv_ident_config_t *c, ui
     } else if (still < WIRE_MIN_COUNTS) {
         m->flags |= m->wire_i_end > WIRE_LOCKED_FRAC * m->wire_i_peak ? AGV_IDENT_F_ROTOR_LOCKED
                                                                         : AGV_IDENT_F_ENCODER_DEAD;
-    } else if (moved < 0) {
-        m->flags |= AGV_IDENT_F_REVERSED;
-        m->flip = -1.0f;
+    } else {
+        if (moved < 0) {
+            m->flags |= AGV_IDENT_F_REVERSED;
+            m->flip = -1.0f;
+        }
+        /* Near the end the rotor runs at about V / (Ke + R b / Kt): the
+         * back-EMF per count rate says whether the encoder scale fits the
+         * motor (a wrong count per revolution or gear ratio scales Ke). */
+        const float w_end = fabsf((float)(m->count - m->wire_count_tail)) * c->rad_per_count /
+                            ((float)WIRE_TAIL * c->dt_s);
+        const float ke = (v_w - c->prior.resistance_ohm * m->wire_i_end) / w_end;
+        const float ratio = ke / c->prior.back_emf_v_s_rad;
+        if (!(ratio >= KE_RATIO_MIN && ratio <= KE_RATIO_MAX)) {
+            m->flags |= AGV_IDENT_F_ENCODER_SCALE;
+        } else {
+            m->ke_est = ke;
+        }
     }
     if ((m->flags & AGV_IDENT_F_FAULTS) != 0u) {
         m->active = false;
@@ -386,6 +406,9 @@ static void phase_wiring(agv_ident_state_t *s, const agv_ident_config_t *c, floa
             m->wire_i_peak = m->i_a > m->wire_i_peak ? m->i_a : m->wire_i_peak;
             m->wire_i_trough = m->i_a < m->wire_i_trough ? m->i_a : m->wire_i_trough;
             m->wire_i_end = m->i_a;
+        }
+        if (s->phase_tick + WIRE_TAIL == n) {
+            m->wire_count_tail = m->count;
         }
         if (s->phase_tick >= n) {
             wiring_verdict(m, c, n, v_w);

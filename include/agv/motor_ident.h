@@ -213,6 +213,7 @@ typedef struct {
     float w_tick_rad_s;               /* count difference of the last tick */
     /* wiring pulse */
     float wire_i_end, wire_i_peak, wire_i_trough;
+    int32_t wire_count_tail;          /* count WIRE_TAIL ticks before the pulse ends */
     /* estimates while running (size the next steps) */
     float r_est, ke_est, a0_est, v_level;
     /* locked rotor */

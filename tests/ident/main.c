@@ -110,6 +110,7 @@ int main(int argc, char **argv)
     plant_spec_t ps;
     plant_spec_default(&ps);
     float bw = 100.0f;
+    float cpr = 0.0f;
     const char *trace = NULL;
     for (int k = 2; k < argc; k++) {
         const char *a = argv[k];
@@ -133,6 +134,8 @@ int main(int argc, char **argv)
             ps.supply_r_ohm = strtod(v, NULL), k++;
         } else if (strcmp(a, "--noise") == 0) {
             ps.noise_a = strtod(v, NULL), k++;
+        } else if (strcmp(a, "--cpr") == 0) {
+            cpr = strtof(v, NULL), k++;
         } else if (strcmp(a, "--coulomb") == 0) {
             ps.coulomb_nm = strtod(v, NULL), k++;
         } else if (strcmp(a, "--bw") == 0) {
@@ -147,6 +150,9 @@ int main(int argc, char **argv)
     sim_plant_t pl;
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    if (cpr > 0.0f) {
+        p.enc_counts_per_rev = cpr; /* the controller's belief; the plant keeps 4096 */
+    }
     if (make_ident_plant(&ps, &pl) != 0) {
         return 1;
     }
