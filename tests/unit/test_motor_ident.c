@@ -4,7 +4,7 @@
  * Independent references written here:
  *  - four wheel drives J w' = Kt i - b w - Tc tanh(w / 0.05),
  *    L i' = V - R i - Ke w, theta' = w, each with its own values, integrated
- *    in double precision by classic RK4 at dt / 50 (the fastest mode is
+ *    in double precision by classic RK4 at dt / 20 (the fastest mode is
  *    ~1 ms: exact to far below the tolerances), behind ideal bridges on a
  *    24 V source; 32-bit encoder counters floor(theta / rad_per_count); no
  *    noise; one drive with its leads swapped (it sees -V, its current
@@ -29,7 +29,7 @@
 #include "agv/speed_pid.h"
 
 #define DT 1e-3
-#define RK_STEPS 50
+#define RK_STEPS 20
 #define W_S 0.05
 
 typedef struct {
