@@ -198,6 +198,7 @@ static void set_abort(agv_ident_state_t *s, agv_ident_abort_t why)
         s->result[k].valid = false;
         s->result[k].flags = s->m[k].flags;
         s->m[k].active = false;
+        s->m[k].halt = false;
     }
 }
 
@@ -247,6 +248,11 @@ static void measure(agv_ident_state_t *s, const agv_ident_config_t *c,
         m->last_raw = in->encoder_counts[k];
         m->count_prev = m->count;
         m->count += (int32_t)c->encoder_direction[k] * d;
+        if (d != 0) {
+            m->still_ticks = 0u;
+        } else if (m->still_ticks < UINT16_MAX) {
+            m->still_ticks++;
+        }
         m->w_tick_rad_s = (float)(m->count - m->count_prev) * c->rad_per_count / c->dt_s;
         m->i_prev_a = m->i_a;
         m->i_a = (float)c->motor_polarity[k] * m->flip * in->current_a[k];
@@ -265,8 +271,9 @@ static agv_ident_abort_t check_bounds(agv_ident_state_t *s, const agv_ident_conf
                                       const agv_ident_input_t *in)
 {
     if (in->abort != 0u) {
-        return in->abort <= (uint8_t)AGV_IDENT_ABORT_CONFIG ? (agv_ident_abort_t)in->abort
-                                                            : AGV_IDENT_ABORT_REQUEST;
+        /* The caller's reasons pass through; anything else stops as a request. */
+        return in->abort <= (uint8_t)AGV_IDENT_ABORT_WATCHDOG ? (agv_ident_abort_t)in->abort
+                                                              : AGV_IDENT_ABORT_REQUEST;
     }
     if (!isfinite(in->supply_v) || in->supply_v < c->supply_min_v || in->supply_v <= 1.0f) {
         return AGV_IDENT_ABORT_SUPPLY;
@@ -325,6 +332,34 @@ static unsigned active_count(const agv_ident_state_t *s)
 
 /* ---- phases ------------------------------------------------------------------------------- */
 
+/* Motor m drops out with `flag`: no parameters; it is brought to rest. */
+static void drop(agv_ident_motor_t *m, uint8_t flag)
+{
+    m->flags |= flag;
+    m->active = false;
+    m->halt = true;
+}
+
+/* Dropped-out motors: towards 0 V inside the current window while their
+ * speed reading is trusted, else at 0 V (the speed is low then: the fault
+ * was found by the wiring pulse or the locked-rotor step), until the
+ * counter has been still for T_STILL_S. */
+static void halt_motors(agv_ident_state_t *s, const agv_ident_config_t *c, float v_out[])
+{
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        agv_ident_motor_t *m = &s->m[k];
+        if (!m->halt) {
+            continue;
+        }
+        const bool trusted =
+            (m->flags & (AGV_IDENT_F_ENCODER_DEAD | AGV_IDENT_F_ENCODER_SCALE)) == 0u;
+        v_out[k] = trusted ? windowed(m, c, 0.0f, NULL) : 0.0f;
+        if (m->still_ticks >= ticks_of(T_STILL_S, c->dt_s)) {
+            m->halt = false;
+        }
+    }
+}
+
 static void enter(agv_ident_state_t *s, agv_ident_phase_t ph)
 {
     s->phase = ph;
@@ -369,7 +404,7 @@ static void wiring_verdict(agv_ident_motor_t *m, const agv_ident_config_t *c, ui
         }
     }
     if ((m->flags & AGV_IDENT_F_FAULTS) != 0u) {
-        m->active = false;
+        drop(m, 0u);
     }
 }
 
@@ -490,8 +525,7 @@ static void phase_locked(agv_ident_state_t *s, const agv_ident_config_t *c, floa
             if (isfinite(r) && r > 0.0f) {
                 m->r_est = r;
             } else {
-                m->flags |= AGV_IDENT_F_FIT;
-                m->active = false;
+                drop(m, AGV_IDENT_F_FIT);
             }
         }
     }
@@ -515,8 +549,8 @@ static float window_speed(const agv_ident_config_t *c, uint8_t j)
 }
 
 /* Steady window j of motor m closes at this tick's counts. */
-static void close_window(agv_ident_motor_t *m, const agv_ident_config_t *c, uint8_t j,
-                         uint32_t n)
+static void close_window(agv_ident_state_t *s, agv_ident_motor_t *m,
+                         const agv_ident_config_t *c, uint8_t j, uint32_t n)
 {
     agv_ident_steady_t *st = &m->steady[j];
     st->n = (uint16_t)n;
@@ -529,10 +563,10 @@ static void close_window(agv_ident_motor_t *m, const agv_ident_config_t *c, uint
     }
     if (fabsf(st->w_mean) < 0.25f * fabsf(w_t)) {
         /* Driven but not turning (or not counting). */
-        m->flags |= fabsf(st->i_mean) * m->r_est > 0.5f * fabsf(st->v_mean)
-                        ? AGV_IDENT_F_ROTOR_LOCKED
-                        : AGV_IDENT_F_ENCODER_DEAD;
-        m->active = false;
+        drop(m, fabsf(st->i_mean) * m->r_est > 0.5f * fabsf(st->v_mean)
+                    ? AGV_IDENT_F_ROTOR_LOCKED
+                    : AGV_IDENT_F_ENCODER_DEAD);
+        s->channel_failed = true;
         return;
     }
     m->a0_est = st->v_mean / st->w_mean;
@@ -578,7 +612,7 @@ static bool levels_next(agv_ident_state_t *s, const agv_ident_config_t *c)
         if (!m->active) {
             continue;
         }
-        close_window(m, c, j, average_ticks(c, j));
+        close_window(s, m, c, j, average_ticks(c, j));
         if (m->active && j <= AGV_IDENT_SPEED_LEVELS) {
             m->tr_i_first = m->i_a;
             m->tr[j].i_int_as = m->i_a;
@@ -633,9 +667,11 @@ static void levels_drive(agv_ident_state_t *s, const agv_ident_config_t *c, floa
         bool inside = true;
         v_out[k] = windowed(m, c, rest ? 0.0f : m->v_level, &inside);
         if (late && !inside) {
-            m->flags |= AGV_IDENT_F_FIT; /* the wheel does not follow its voltage */
-            m->active = false;
-            v_out[k] = 0.0f;
+            /* The wheel does not follow its voltage: not a count since the
+             * while (T_STILL_S) means the encoder, else the drive. */
+            drop(m, m->still_ticks >= ticks_of(T_STILL_S, c->dt_s) ? AGV_IDENT_F_ENCODER_DEAD
+                                                                   : AGV_IDENT_F_FIT);
+            s->channel_failed = true;
         }
         all_inside = all_inside && (inside || !m->active);
     }
@@ -668,7 +704,12 @@ static void phase_levels(agv_ident_state_t *s, const agv_ident_config_t *c, floa
         }
     }
     if (s->sub == 2u && p >= average_ticks(c, j)) {
-        if (levels_next(s, c)) {
+        const bool last = levels_next(s, c);
+        if (s->channel_failed) {
+            set_abort(s, AGV_IDENT_ABORT_CHANNEL);
+            return;
+        }
+        if (last) {
             finish(s, c);
             return;
         }
@@ -680,6 +721,9 @@ static void phase_levels(agv_ident_state_t *s, const agv_ident_config_t *c, floa
         return;
     }
     levels_drive(s, c, v_out);
+    if (s->channel_failed) {
+        set_abort(s, AGV_IDENT_ABORT_CHANNEL);
+    }
 }
 
 /* ---- the step ------------------------------------------------------------------------------ */
@@ -690,8 +734,8 @@ static void outputs(const agv_ident_state_t *s, const agv_ident_config_t *c,
     const bool running = s->status == AGV_IDENT_RUNNING;
     const float v_max = c->max_duty * in->supply_v;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        const bool drive = running && s->m[k].active && isfinite(v_max) && v_max > 0.0f &&
-                           s->phase != AGV_IDENT_PH_REST;
+        const bool drive = running && (s->m[k].active || s->m[k].halt) && isfinite(v_max) &&
+                           v_max > 0.0f && s->phase != AGV_IDENT_PH_REST;
         const float vk = drive ? clampf(v[k], -v_max, v_max) : 0.0f;
         out->drive[k] = drive;
         out->voltage_v[k] = vk;
@@ -738,6 +782,9 @@ void agv_ident_step(agv_ident_state_t *s, const agv_ident_config_t *c,
     case AGV_IDENT_PH_DONE:
     default:
         break;
+    }
+    if (s->status == AGV_IDENT_RUNNING) {
+        halt_motors(s, c, v);
     }
     outputs(s, c, in, v, out);
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {

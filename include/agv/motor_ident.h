@@ -103,11 +103,16 @@ typedef enum {
     AGV_IDENT_ABORT_NOT_AT_REST = 8, /* a wheel kept moving before the start */
     AGV_IDENT_ABORT_SUPPLY = 9,      /* supply below supply_min_v or not finite */
     AGV_IDENT_ABORT_NO_MOTOR = 10,   /* no selected motor left to identify */
-    AGV_IDENT_ABORT_CONFIG = 11      /* invalid configuration */
+    AGV_IDENT_ABORT_CONFIG = 11,     /* invalid configuration */
+    AGV_IDENT_ABORT_CHANNEL = 12     /* a channel failed while its wheel ran at a level:
+                                        everything coasts (see the motor's flags) */
 } agv_ident_abort_t;
 
 /* Per-motor findings. A motor with any AGV_IDENT_F_FAULTS bit gets no
- * parameters (it coasts for the rest of the run). */
+ * parameters. Found before the levels (the wheel turns slowly at most), the
+ * motor is brought to rest inside the current window (at 0 V when its speed
+ * reading cannot be trusted), then coasts, and the others go on; found at a
+ * level, the run aborts (CHANNEL). */
 #define AGV_IDENT_F_NO_CURRENT     0x01u /* no current under voltage, wheel still: motor open, bridge dead */
 #define AGV_IDENT_F_CURRENT_SENSE  0x02u /* current reads reversed, or zero while the wheel turns */
 #define AGV_IDENT_F_ENCODER_DEAD   0x04u /* current falls as a free rotor speeds up, but no counts */
@@ -200,6 +205,8 @@ typedef struct {
 
 typedef struct {
     bool active;
+    bool halt;                        /* dropped out: being brought to rest */
+    uint16_t still_ticks;             /* ticks since the count last changed */
     uint8_t flags;
     float flip;                       /* -1 when the leads are swapped against the encoder */
     uint32_t last_raw;
@@ -235,6 +242,7 @@ typedef struct {
     uint8_t step;                     /* LEVELS and STOP: steady window 0..9 */
     uint8_t sub;                      /* 0 ramp, 1 settle, 2 average */
     bool primed;
+    bool channel_failed;              /* a motor dropped out at a level */
     float supply_prev_v;              /* supply measured one tick ago */
     float peak_current_a;             /* largest |i| sample of the run */
     float peak_speed_rad_s;           /* largest |w| (count difference) of the run */

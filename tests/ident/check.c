@@ -198,6 +198,8 @@ static void channel_hook(void *ctx, uint32_t tick, const agv_ident_state_t *st, 
 
 static void expect_fault_only(const ident_run_t *r, int wheel, uint8_t flag, const char *name)
 {
+    expect(r->peak_current_true_a <= 30.0, "  largest true |i| of the run [A]",
+           r->peak_current_true_a, "<=", 30.0);
     char what[96];
     snprintf(what, sizeof what, "W%d reported %s, no parameters", wheel + 1, name);
     const agv_ident_result_t *res = &r->st.result[wheel];
@@ -334,7 +336,8 @@ typedef enum {
     EV_LOAD,       /* a load torque on the wheel from a phase on */
     EV_SPIKE,      /* a current spike */
     EV_SAG,        /* supply sag */
-    EV_SPIN        /* the wheel is driven at the start */
+    EV_SPIN,       /* the wheel is driven at the start */
+    EV_ENC_DEAD    /* the wheel's encoder stops counting */
 } ev_kind_t;
 
 typedef struct {
@@ -381,6 +384,9 @@ static void abort_hook(void *ctx, uint32_t tick, const agv_ident_state_t *st, si
             sim_plant_fault_supply_sag(pl, a->value, INFINITY);
         }
         break;
+    case EV_ENC_DEAD:
+        sim_plant_fault_encoder_dead(pl, (unsigned)a->wheel, true);
+        break;
     case EV_SPIN:
     default:
         break;
@@ -414,6 +420,8 @@ static int check_aborts(void)
          "supply sags to 15 V (undervoltage 18 V)"},
         {{EV_SPIN, AGV_IDENT_PH_REST, 0, 0, -2.0, 0, false}, AGV_IDENT_ABORT_NOT_AT_REST,
          "W1 kept turning at the start"},
+        {{EV_ENC_DEAD, AGV_IDENT_PH_LEVELS, 3, 2, 0.0, 0, false}, AGV_IDENT_ABORT_CHANNEL,
+         "W3's encoder dies at 7 rad/s"},
     };
     agv_params_t p;
     default_params(&p);
@@ -436,6 +444,11 @@ static int check_aborts(void)
                (double)r.st.abort, "==", (double)cases[c].expect);
         snprintf(what, sizeof what, "  ... no results, bridges open from that tick");
         expect(valid == 0 && r.coasted_after_abort, what, (double)valid, "==", 0.0);
+        if (cases[c].expect == AGV_IDENT_ABORT_CHANNEL) {
+            const uint8_t f = r.st.result[2].flags;
+            expect((f & AGV_IDENT_F_ENCODER_DEAD) != 0u, "  ... W3 reported ENCODER_DEAD",
+                   (double)f, "has", (double)AGV_IDENT_F_ENCODER_DEAD);
+        }
         snprintf(what, sizeof what, "  ... largest true |i| [A] (run and 20 ms after)");
         const double peak = fmax(r.peak_current_true_a, r.current_after_abort_a);
         expect(peak <= (double)p.ident_current_a, what, peak, "<=", (double)p.ident_current_a);
