@@ -42,8 +42,9 @@
         SIG_I16(p "4", unit, 48u, per_unit, type, member[3])
 
 static const agv_can_signal_t k_mode_cmd[] = {
-    SIG_UINT("mode", 0u, 8u, 4u, agv_msg_mode_cmd_t, mode),
+    SIG_UINT("mode", 0u, 8u, 5u, agv_msg_mode_cmd_t, mode),
     SIG_COUNTER(8u, agv_msg_mode_cmd_t),
+    SIG_UINT("motors", 12u, 4u, 0u, agv_msg_mode_cmd_t, motors),
     SIG_CRC(16u),
 };
 
@@ -148,6 +149,30 @@ static const agv_can_signal_t k_diag[] = {
     SIG_UINT("rx_overflow", 48u, 8u, 0u, agv_msg_diag_t, rx_overflow),
 };
 
+/* Enumerations of agv/motor_ident.h (the DBC's value tables name them). */
+static const agv_can_signal_t k_ident_status[] = {
+    SIG_UINT("status", 0u, 2u, 4u, agv_msg_ident_status_t, status),
+    SIG_UINT("phase", 2u, 3u, 7u, agv_msg_ident_status_t, phase),
+    SIG_UINT("abort", 8u, 4u, 13u, agv_msg_ident_status_t, abort_reason),
+    SIG_UINT("step", 12u, 4u, 0u, agv_msg_ident_status_t, step),
+    SIG_UINT("progress", 16u, 8u, 0u, agv_msg_ident_status_t, progress_pct),
+    SIG_UINT("flags1", 24u, 8u, 0u, agv_msg_ident_status_t, flags[0]),
+    SIG_UINT("flags2", 32u, 8u, 0u, agv_msg_ident_status_t, flags[1]),
+    SIG_UINT("flags3", 40u, 8u, 0u, agv_msg_ident_status_t, flags[2]),
+    SIG_UINT("flags4", 48u, 8u, 0u, agv_msg_ident_status_t, flags[3]),
+    SIG_UINT("motors", 56u, 4u, 0u, agv_msg_ident_status_t, motors),
+    SIG_UINT("applied", 60u, 1u, 2u, agv_msg_ident_status_t, applied),
+};
+
+static const agv_can_signal_t k_ident_result[] = {
+    SIG_UINT("motor", 0u, 2u, 0u, agv_msg_ident_result_t, motor),
+    SIG_UINT("item", 2u, 3u, 7u, agv_msg_ident_result_t, item),
+    SIG_UINT("valid", 5u, 1u, 2u, agv_msg_ident_result_t, valid),
+    SIG_SCALED("quality", "%", 8u, 16u, AGV_SIG_UNSIGNED, 1000u, agv_msg_ident_result_t,
+               quality_pct),
+    SIG_FLOAT32("value", 32u, agv_msg_ident_result_t, value),
+};
+
 #define N_OF(a) ((uint8_t)(sizeof(a) / sizeof((a)[0])))
 
 #define MSG(CODE, dlc, flags, sigs, type)                                          \
@@ -172,6 +197,8 @@ const agv_can_msg_desc_t agv_can_message_table[] = {
     MSG(ODOM_POSE, 8u, 0u, k_odom_pose, agv_msg_odom_pose_t),
     MSG(BUS_STATUS, 8u, 0u, k_bus_status, agv_msg_bus_status_t),
     MSG(DIAG, 8u, 0u, k_diag, agv_msg_diag_t),
+    MSG(IDENT_STATUS, 8u, 0u, k_ident_status, agv_msg_ident_status_t),
+    MSG(IDENT_RESULT, 8u, 0u, k_ident_result, agv_msg_ident_result_t),
 };
 
 #define N_MESSAGES (sizeof(agv_can_message_table) / sizeof(agv_can_message_table[0]))

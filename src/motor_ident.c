@@ -187,6 +187,35 @@ uint32_t agv_ident_max_ticks(const agv_ident_config_t *c)
            2u * rest + AGV_IDENT_SPEED_LEVELS * level + 1u;
 }
 
+uint8_t agv_ident_progress_pct(const agv_ident_state_t *s)
+{
+    if (s == NULL || s->status == AGV_IDENT_IDLE) {
+        return 0u;
+    }
+    if (s->status == AGV_IDENT_DONE) {
+        return 100u;
+    }
+    /* Shares of the nominal schedule (docs/identification.md). */
+    switch (s->phase) {
+    case AGV_IDENT_PH_REST:
+        return 0u;
+    case AGV_IDENT_PH_WIRING:
+    case AGV_IDENT_PH_BRAKE:
+        return 3u;
+    case AGV_IDENT_PH_LOCKED:
+        return (uint8_t)(6u + 19u * (s->phase_tick < LOCKED_CYCLES * PATTERN_CYCLE_TICKS
+                                         ? s->phase_tick
+                                         : LOCKED_CYCLES * PATTERN_CYCLE_TICKS) /
+                                   (LOCKED_CYCLES * PATTERN_CYCLE_TICKS));
+    case AGV_IDENT_PH_LEVELS:
+    case AGV_IDENT_PH_STOP:
+        return (uint8_t)(25u + 7u * (uint32_t)s->step + 2u * (uint32_t)s->sub);
+    case AGV_IDENT_PH_DONE:
+    default:
+        return 99u;
+    }
+}
+
 /* ---- life cycle ------------------------------------------------------------------------------ */
 
 /* No parameters, but what was found about each channel stays reported. */

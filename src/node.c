@@ -57,6 +57,10 @@ static void update_state(agv_node_t *n, const agv_node_input_t *in)
     if (n->state == AGV_CAN_STATE_BOOT) {
         n->state = n->faults != 0u ? AGV_CAN_STATE_FAULT : AGV_CAN_STATE_IDLE;
     } else if (n->faults != 0u) {
+        if (n->state == AGV_CAN_STATE_IDENTIFY) {
+            const bool estop = (n->faults & (AGV_FAULT_ESTOP_CMD | AGV_FAULT_ESTOP_INPUT)) != 0u;
+            agv_node_ident_abort(n, (uint8_t)(estop ? AGV_IDENT_ABORT_ESTOP : AGV_IDENT_ABORT_FAULT));
+        }
         n->state = AGV_CAN_STATE_FAULT;
     } else if (n->state == AGV_CAN_STATE_FAULT && n->clear_requested) {
         n->state = AGV_CAN_STATE_IDLE;
@@ -102,6 +106,7 @@ void agv_node_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t 
     agv_node_take_frames(n, in);
     agv_node_params_serve(n, out);
     agv_node_supervise_watchdog(n);
+    agv_node_ident_watchdog(n);
     update_state(n, in);
     run_control(n, in);
 
@@ -109,6 +114,7 @@ void agv_node_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t 
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         out->duty[i] = out->drive ? n->last.duty[i] : 0.0f;
     }
+    agv_node_ident_step(n, in, out);
     agv_node_telemetry_sample(n, in);
     agv_node_telemetry(n, in, out);
     out->state_changed = n->state != before;

@@ -36,6 +36,13 @@ static void enter_enabled(agv_node_t *n)
 static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
 {
     agv_node_rejects_t *rej = &n->intake.rejects;
+    /* Any MODE_CMD but identify ends an identification (estop through
+     * its fault, see node.c). */
+    const bool identifying = n->state == AGV_CAN_STATE_IDENTIFY;
+    if (identifying && m->mode != AGV_CAN_MODE_IDENTIFY && m->mode != AGV_CAN_MODE_ESTOP) {
+        agv_node_ident_abort(n, (uint8_t)AGV_IDENT_ABORT_REQUEST);
+        n->state = AGV_CAN_STATE_IDLE;
+    }
     switch (m->mode) {
     case AGV_CAN_MODE_DISABLE:
         if (n->state == AGV_CAN_STATE_ENABLED) {
@@ -43,6 +50,10 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
         }
         break;
     case AGV_CAN_MODE_ENABLE:
+        if (identifying) {
+            agv_node_note_reject(n, &rej->state); /* stopped, not enabled */
+            return;
+        }
         if (n->state == AGV_CAN_STATE_IDLE) {
             enter_enabled(n);
         } else if (n->state != AGV_CAN_STATE_ENABLED) {
@@ -55,6 +66,9 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
         break;
     case AGV_CAN_MODE_CLEAR_FAULTS:
         n->clear_requested = true;
+        break;
+    case AGV_CAN_MODE_IDENTIFY:
+        agv_node_ident_mode(n, m->motors);
         break;
     default:
         agv_node_note_reject(n, &rej->range);

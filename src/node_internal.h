@@ -61,6 +61,21 @@ void agv_node_supervise_watchdog(agv_node_t *n);
 /* The HEARTBEAT warnings: sticky ones plus the live conditions. */
 uint16_t agv_node_warnings(const agv_node_t *n, const agv_node_input_t *in);
 
+/* ---- identification (node_ident.c) ---------------------------------------- */
+
+/* MODE identify: from IDLE starts a run on `motors` (0 = all four) and
+ * enters IDENTIFY; in IDENTIFY it is the keep-alive; refused otherwise. */
+void agv_node_ident_mode(agv_node_t *n, uint8_t motors);
+/* Any other MODE_CMD, a fault or the keep-alive's expiry ends the run with
+ * `why` (agv_ident_abort_t); the caller sets the next state. */
+void agv_node_ident_abort(agv_node_t *n, uint8_t why);
+/* Keep-alive expiry in IDENTIFY: abort (WATCHDOG), back to IDLE. */
+void agv_node_ident_watchdog(agv_node_t *n);
+/* One tick of the run on this tick's sensors: the bridges while in
+ * IDENTIFY, the results into the parameters once done, and the
+ * identification's messages. */
+void agv_node_ident_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out);
+
 /* ---- telemetry (node_telemetry.c) ---------------------------------------- */
 
 /* First due time of each scheduled message: its phase. */

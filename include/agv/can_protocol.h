@@ -57,7 +57,9 @@ typedef enum {
     AGV_MSG_BODY_FORCE = 0x0C,
     AGV_MSG_ODOM_POSE = 0x0D,
     AGV_MSG_BUS_STATUS = 0x0E,
-    AGV_MSG_DIAG = 0x10
+    AGV_MSG_DIAG = 0x10,
+    AGV_MSG_IDENT_STATUS = 0x11,
+    AGV_MSG_IDENT_RESULT = 0x12
 } agv_msg_code_t;
 
 /* The id of `code` for `node`, or 0 when node > 7 or code is outside
@@ -77,7 +79,8 @@ typedef enum {
     AGV_CAN_MODE_DISABLE = 0,
     AGV_CAN_MODE_ENABLE = 1,
     AGV_CAN_MODE_ESTOP = 2,
-    AGV_CAN_MODE_CLEAR_FAULTS = 3
+    AGV_CAN_MODE_CLEAR_FAULTS = 3,
+    AGV_CAN_MODE_IDENTIFY = 4 /* from IDLE: motor identification (wheels off the ground) */
 } agv_can_mode_t;
 
 typedef enum {
@@ -113,6 +116,7 @@ typedef enum { AGV_STATE_TABLE(AGV_CAN_STATE_DEFINE) } agv_can_ctrl_state_t;
 typedef struct {
     agv_can_mode_t mode;
     uint8_t counter;
+    uint8_t motors; /* identify: bit i = wheel i+1, 0 = all four; 0 otherwise */
 } agv_msg_mode_cmd_t;
 
 typedef struct {
@@ -203,6 +207,27 @@ typedef struct {
     uint32_t tx_dropped;
     uint32_t rx_overflow; /* frames the receive queue lost */
 } agv_msg_diag_t;
+
+/* Motor identification (agv/motor_ident.h): the run's state, and one
+ * identified value with its quality. */
+typedef struct {
+    uint8_t status;       /* agv_ident_status_t */
+    uint8_t phase;        /* agv_ident_phase_t */
+    uint8_t abort_reason; /* agv_ident_abort_t */
+    uint8_t step;         /* steady window 0..9 of the levels */
+    uint8_t progress_pct;
+    uint8_t flags[AGV_WHEEL_COUNT]; /* AGV_IDENT_F_* per motor */
+    uint8_t motors;       /* motors under identification (bit i = wheel i+1) */
+    uint8_t applied;      /* the results are in the live parameters */
+} agv_msg_ident_status_t;
+
+typedef struct {
+    uint8_t motor;        /* 0..3: wheel 1..4 */
+    uint8_t item;         /* agv_ident_value_t: R, L, Ke, Kt, J, b, Tc */
+    uint8_t valid;
+    float quality_pct;    /* relative standard error [%] (saturates at 65.535) */
+    float value;          /* SI (ohm, H, V s/rad, N m/A, kg m^2, N m s/rad, N m) */
+} agv_msg_ident_result_t;
 
 /* ---- message descriptors ------------------------------------------------ */
 
@@ -314,7 +339,9 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
     X(BODY_FORCE, body_force, agv_msg_body_force_t)          \
     X(ODOM_POSE, odom_pose, agv_msg_odom_pose_t)             \
     X(BUS_STATUS, bus_status, agv_msg_bus_status_t)          \
-    X(DIAG, diag, agv_msg_diag_t)
+    X(DIAG, diag, agv_msg_diag_t)                            \
+    X(IDENT_STATUS, ident_status, agv_msg_ident_status_t)    \
+    X(IDENT_RESULT, ident_result, agv_msg_ident_result_t)
 
 #define AGV_CAN_DECLARE_CODEC(CODE, name, type)                                  \
     int agv_encode_##name(const type *msg, uint8_t node, agv_can_frame_t *out); \

@@ -273,6 +273,9 @@ void agv_ident_start(agv_ident_state_t *s, const agv_ident_config_t *c);
 void agv_ident_step(agv_ident_state_t *s, const agv_ident_config_t *c,
                     const agv_ident_input_t *in, agv_ident_output_t *out);
 
+/* How far the run has come through its schedule [%]: 100 once done. */
+uint8_t agv_ident_progress_pct(const agv_ident_state_t *s);
+
 /* Total test time for c in ticks (the schedule is fixed, except the ramps
  * and the wait for rest, which have bounded durations): an upper bound. */
 uint32_t agv_ident_max_ticks(const agv_ident_config_t *c);

@@ -9,14 +9,16 @@
  * service, the control step and the telemetry schedule. No HAL, no clock:
  * time enters only as the tick count, so host tests drive it directly.
  *
- * State machine:  BOOT -> IDLE (outputs off) <-> ENABLED;  any -> FAULT
- * (latched, outputs off) -> IDLE on clear_faults once no fault condition
- * remains. See docs/can-protocol.md for the behaviour on every input.
+ * State machine:  BOOT -> IDLE (outputs off) <-> ENABLED;  IDLE <-> IDENTIFY
+ * (motor identification, agv/motor_ident.h);  any -> FAULT (latched,
+ * outputs off) -> IDLE on clear_faults once no fault condition remains. See
+ * docs/can-protocol.md for the behaviour on every input.
  *
  * Implemented in src/node.c (init, the step, the state machine),
  * src/node_commands.c (command intake), src/node_params.c (parameter
- * service), src/node_supervision.c (faults, bus, watchdog, warnings) and
- * src/node_telemetry.c (schedule and messages).
+ * service), src/node_supervision.c (faults, bus, watchdog, warnings),
+ * src/node_telemetry.c (schedule and messages) and src/node_ident.c (the
+ * identification mode).
  */
 #ifndef AGV_NODE_H
 #define AGV_NODE_H
@@ -27,6 +29,7 @@
 #include "agv/can_frame.h"
 #include "agv/can_protocol.h"
 #include "agv/control.h"
+#include "agv/motor_ident.h"
 #include "agv/params.h"
 #include "agv/status_bits.h"
 
@@ -108,6 +111,21 @@ typedef struct {
     float current_a[AGV_WHEEL_COUNT];
 } agv_node_telemetry_t;
 
+/* The identification mode (src/node_ident.c): the run, its keep-alive, the
+ * results' application and reports. */
+typedef struct {
+    agv_ident_state_t run;
+    agv_ident_config_t cfg;
+    uint32_t keepalive_us;            /* last MODE identify while identifying */
+    uint32_t left_us;                 /* when the node left IDENTIFY */
+    uint32_t status_due_us;           /* next IDENT_STATUS */
+    uint8_t abort_request;            /* agv_ident_abort_t for the run this tick */
+    uint8_t result_next;              /* IDENT_RESULT round robin over motor x value */
+    bool started;                     /* a run has been started since boot */
+    bool apply_pending;               /* done: the results go in next tick */
+    bool applied;                     /* the results are in the live parameters */
+} agv_node_ident_t;
+
 /* The node: what every part reads (parameters, control, state, faults,
  * time), then one sub-struct per part. */
 typedef struct {
@@ -130,6 +148,7 @@ typedef struct {
     agv_node_param_service_t params_svc;
     agv_node_supervision_t sup;
     agv_node_telemetry_t tlm;
+    agv_node_ident_t ident;
 } agv_node_t;
 
 typedef struct {

@@ -80,7 +80,7 @@
     X(0x0409, control_period_us,   U32, "us",      250.0f, 10000.0f, 1000.0f, 1000.0f, AGV_PF_NONE, "control tick period") \
     X(0x040A, ff_v_margin,         F32, "1",       0.5f,  1.0f,    0.9f,    0.9f,    AGV_PF_NONE, "dynamic feed-forward: share of the voltage clamp its reference model uses") \
     X(0x040B, ff_horizon_s,        F32, "s",       1e-4f, 0.1f,    0.002f,  0.002f,  AGV_PF_NONE, "dynamic feed-forward: deadbeat horizon (two model steps)") \
-    X(0x040C, tune_bw_rad_s,       F32, "rad/s",   1.0f,  2000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "self-tuning: speed-loop bandwidth the identified model's gains are designed for") \
+    X(0x040C, tune_bw_rad_s,       F32, "rad/s",   0.0f,  2000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "self-tuning: speed-loop bandwidth the identified model's gains are designed for (0: identification writes the model only)") \
     /* limits */                                                                             \
     X(0x0501, wheel_limit_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 12.5f,   2.3f,    AGV_PF_LIVE, "wheel speed limit for kinematic saturation") \
     X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "acceleration limit on vx while |vx| grows (0 = none)") \

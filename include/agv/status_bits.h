@@ -63,7 +63,8 @@
     X(0, BOOT, "lasts one tick after reset")                                                 \
     X(1, IDLE, "bridges off, ready to enable")                                               \
     X(2, ENABLED, "speed loops drive the wheels")                                            \
-    X(3, FAULT, "latched fault, bridges off")
+    X(3, FAULT, "latched fault, bridges off")                                                \
+    X(4, IDENTIFY, "motor identification: its test voltages drive the bridges (jack stand)")
 
 /* CAN controller states (BUS_STATUS bus_state, as the HAL reports them). */
 #define AGV_BUS_STATE_TABLE(X)                                                               \

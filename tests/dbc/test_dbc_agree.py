@@ -54,7 +54,7 @@ SPEC_PERIOD_MS = {
     "MODE_CMD": 0, "TWIST_CMD": 20, "WHEEL_CMD": 20, "HEARTBEAT": 100, "PARAM_REQ": 0,
     "PARAM_RSP": 0, "WHEEL_REF": 10, "WHEEL_SPEED": 10, "WHEEL_TORQUE": 10,
     "MOTOR_VOLTAGE": 10, "MOTOR_CURRENT": 10, "BODY_TWIST": 10, "BODY_FORCE": 10,
-    "ODOM_POSE": 10, "BUS_STATUS": 100, "DIAG": 100,
+    "ODOM_POSE": 10, "BUS_STATUS": 100, "DIAG": 100, "IDENT_STATUS": 0, "IDENT_RESULT": 0,
 }
 # Signals whose DBC comment lists the bits or codes of a status table
 # (codec_cli facts key), and those whose value table names them.
@@ -67,7 +67,9 @@ RESERVED = re.compile(r"\bBits? (\d+)(?:\.\.(\d+))? reserved")
 # Signals that carry a value table in the DBC (the spec's enumerations).
 SPEC_ENUMS = {("MODE_CMD", "mode"), ("TWIST_CMD", "frame"), ("HEARTBEAT", "state"),
               ("PARAM_REQ", "op"), ("PARAM_RSP", "op"), ("PARAM_RSP", "status"),
-              ("BUS_STATUS", "bus_state")}
+              ("BUS_STATUS", "bus_state"), ("IDENT_STATUS", "status"),
+              ("IDENT_STATUS", "phase"), ("IDENT_STATUS", "abort"),
+              ("IDENT_STATUS", "applied"), ("IDENT_RESULT", "item"), ("IDENT_RESULT", "valid")}
 
 
 def f32(x):

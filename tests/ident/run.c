@@ -117,9 +117,9 @@ int run_identification(sim_plant_t *pl, const agv_params_t *p, uint8_t motor_mas
 
 void jack_step_overrides(agv_params_t *p)
 {
-    p->accel_x_m_s2 = 0.0f;
-    p->accel_y_m_s2 = 0.0f;
-    p->accel_wz_rad_s2 = 0.0f;
+    p->wheel_accel_rad_s2 = 0.0f;
+    p->wheel_decel_rad_s2 = 0.0f;
+    p->wheel_jerk_rad_s3 = 0.0f;
     p->current_limit_a = 0.0f;
 }
 
@@ -160,6 +160,7 @@ int run_step_wheel(const plant_spec_t *ps, const agv_params_t *p, int k, double 
     agv_control_input_t in;
     memset(&in, 0, sizeof in);
     in.kind = AGV_CMD_WHEELS;
+    in.cmd_new = true; /* a fresh command every tick: the loop's own step response */
     in.outputs_enabled = true;
     agv_control_output_t out;
     for (long t = -20; t < n_ticks; t++) {

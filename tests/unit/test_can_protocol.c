@@ -225,11 +225,12 @@ static void test_tables_consistent(void **state)
         { AGV_MSG_MOTOR_CURRENT, "MOTOR_CURRENT", 8 }, { AGV_MSG_BODY_TWIST, "BODY_TWIST", 8 },
         { AGV_MSG_BODY_FORCE, "BODY_FORCE", 8 },       { AGV_MSG_ODOM_POSE, "ODOM_POSE", 8 },
         { AGV_MSG_BUS_STATUS, "BUS_STATUS", 8 },       { AGV_MSG_DIAG, "DIAG", 8 },
+        { AGV_MSG_IDENT_STATUS, "IDENT_STATUS", 8 },   { AGV_MSG_IDENT_RESULT, "IDENT_RESULT", 8 },
     };
     assert_int_equal(agv_can_msg_count(), sizeof spec / sizeof spec[0]);
     assert_null(agv_can_msg_at(agv_can_msg_count()));
     assert_null(agv_can_msg_find((agv_msg_code_t)0x0F));
-    assert_null(agv_can_msg_find((agv_msg_code_t)0x11));
+    assert_null(agv_can_msg_find((agv_msg_code_t)0x13));
     for (size_t m = 0; m < agv_can_msg_count(); m++) {
         const agv_can_msg_desc_t *d = agv_can_msg_at(m);
         assert_int_equal(d->code, spec[m].code);
@@ -386,6 +387,8 @@ typedef union {
     agv_msg_odom_pose_t pose;
     agv_msg_bus_status_t bus;
     agv_msg_diag_t diag;
+    agv_msg_ident_status_t istat;
+    agv_msg_ident_result_t ires;
 } any_msg_t;
 
 typedef struct {
@@ -403,9 +406,9 @@ typedef struct {
  */
 static const vector_t k_vectors[] = {
     /* mode 1, counter 5 -> 01 05 crc */
-    { AGV_MSG_MODE_CMD, { .mode = { AGV_CAN_MODE_ENABLE, 5 } }, 0x071, 3, { 0x01, 0x05, 0x1A } },
+    { AGV_MSG_MODE_CMD, { .mode = { AGV_CAN_MODE_ENABLE, 5, 0 } }, 0x071, 3, { 0x01, 0x05, 0x1A } },
     /* mode 2, counter 15 */
-    { AGV_MSG_MODE_CMD, { .mode = { AGV_CAN_MODE_ESTOP, 15 } }, 0x071, 3, { 0x02, 0x0F, 0x1C } },
+    { AGV_MSG_MODE_CMD, { .mode = { AGV_CAN_MODE_ESTOP, 15, 0 } }, 0x071, 3, { 0x02, 0x0F, 0x1C } },
     /* 0.1 mm/s, 0.1 mrad/s (protocol 2): vx 5000 = 0x1388, vy -2500 = 0xF63C,
      * wz 10000 = 0x2710, byte 6 = counter 7 | frame 1 << 4 */
     { AGV_MSG_TWIST_CMD,
@@ -504,6 +507,23 @@ static const vector_t k_vectors[] = {
       0x079,
       8,
       { 0x60, 0x09, 0x01, 0x02, 0x03, 0x04, 0x05, 0x00 } },
+    /* identify, counter 3, motors 0b0101 -> 04 (3 | 5 << 4 = 53) crc; the
+     * CRC-8/J1850 of 71 00 04 53 is 0xEB (tests/support/crc8_j1850.py) */
+    { AGV_MSG_MODE_CMD, { .mode = { AGV_CAN_MODE_IDENTIFY, 3, 5 } }, 0x071, 3, { 0x04, 0x53, 0xEB } },
+    /* running (1) | levels (4) << 2 = 0x11; abort 0 | step 3 << 4 = 0x30; 46 %;
+     * flags 00 40 00 04; motors 0xF, applied 0 */
+    { AGV_MSG_IDENT_STATUS,
+      { .istat = { 1, 4, 0, 3, 46, { 0x00, 0x40, 0x00, 0x04 }, 0x0F, 0 } },
+      0x0F9,
+      8,
+      { 0x11, 0x30, 0x2E, 0x00, 0x40, 0x00, 0x04, 0x0F } },
+    /* motor 2 | J (4) << 2 | valid << 5 = 0x32; quality 1.234 % = 1234 = 0x04D2;
+     * value 0.0634f = 0x3D81D7DC */
+    { AGV_MSG_IDENT_RESULT,
+      { .ires = { 2, 4, 1, 1.234f, 0.0634f } },
+      0x179,
+      8,
+      { 0x32, 0xD2, 0x04, 0x00, 0xDC, 0xD7, 0x81, 0x3D } },
 };
 
 #define N_VECTORS (sizeof k_vectors / sizeof k_vectors[0])
@@ -728,7 +748,7 @@ static void test_command_encode_errors(void **state)
     assert_int_equal(agv_encode_twist_cmd(&t, 1, &f), -ERANGE);
     agv_msg_wheel_cmd_t w = { { 0.0f, 0.0f, 0.0f, INFINITY }, 0 };
     assert_int_equal(agv_encode_wheel_cmd(&w, 1, &f), -ERANGE);
-    agv_msg_mode_cmd_t m = { (agv_can_mode_t)4, 0 };
+    agv_msg_mode_cmd_t m = { (agv_can_mode_t)5, 0, 0 };
     assert_int_equal(agv_encode_mode_cmd(&m, 1, &f), -EINVAL);
     m.mode = AGV_CAN_MODE_ENABLE;
     assert_int_equal(agv_encode_mode_cmd(&m, 8, &f), -EINVAL); /* node 8 */
@@ -814,8 +834,6 @@ static void test_decode_rejects(void **state)
         uint8_t dlc;
         uint8_t byte, bit;
     } reserved[] = {
-        { AGV_MSG_MODE_CMD, 0x071, 3, 1, 4 },   /* bits 12..15 */
-        { AGV_MSG_MODE_CMD, 0x071, 3, 1, 7 },
         { AGV_MSG_TWIST_CMD, 0x0F1, 8, 6, 5 },  /* bits 53..55 */
         { AGV_MSG_TWIST_CMD, 0x0F1, 8, 6, 7 },
         { AGV_MSG_HEARTBEAT, 0x1F1, 8, 7, 0 },  /* bits 56..63 */
@@ -825,6 +843,10 @@ static void test_decode_rejects(void **state)
         { AGV_MSG_BUS_STATUS, 0x771, 8, 2, 2 }, /* bits 18..23 */
         { AGV_MSG_DIAG, 0x079, 8, 7, 0 },       /* bits 56..63 */
         { AGV_MSG_DIAG, 0x079, 8, 7, 7 },
+        { AGV_MSG_IDENT_STATUS, 0x0F9, 8, 0, 5 }, /* bits 5..7 */
+        { AGV_MSG_IDENT_STATUS, 0x0F9, 8, 7, 5 }, /* bits 61..63 */
+        { AGV_MSG_IDENT_RESULT, 0x179, 8, 0, 6 }, /* bits 6..7 */
+        { AGV_MSG_IDENT_RESULT, 0x179, 8, 3, 0 }, /* bits 24..31 */
     };
     for (size_t i = 0; i < sizeof reserved / sizeof reserved[0]; i++) {
         f = frame_of(reserved[i].id, reserved[i].dlc, (const uint8_t[8]){ 0 });
@@ -834,10 +856,16 @@ static void test_decode_rejects(void **state)
     }
 
     /* enumerations out of range */
-    f = frame_of(0x071, 3, (const uint8_t[3]){ 0x04, 0x00, 0x00 });
+    f = frame_of(0x071, 3, (const uint8_t[3]){ 0x05, 0x00, 0x00 });
     expect_decode(&f, AGV_MSG_MODE_CMD, -EINVAL);
-    f = frame_of(0x1F1, 8, (const uint8_t[8]){ 0x04 });
+    f = frame_of(0x1F1, 8, (const uint8_t[8]){ 0x05 });
     expect_decode(&f, AGV_MSG_HEARTBEAT, -EINVAL);
+    f = frame_of(0x0F9, 8, (const uint8_t[8]){ 0x1C }); /* phase 7 */
+    expect_decode(&f, AGV_MSG_IDENT_STATUS, -EINVAL);
+    f = frame_of(0x0F9, 8, (const uint8_t[8]){ 0x00, 0x0D }); /* abort 13 */
+    expect_decode(&f, AGV_MSG_IDENT_STATUS, -EINVAL);
+    f = frame_of(0x179, 8, (const uint8_t[8]){ 0x1C }); /* item 7 */
+    expect_decode(&f, AGV_MSG_IDENT_RESULT, -EINVAL);
     f = frame_of(0x2F1, 8, (const uint8_t[8]){ 0x00, 0x00, 0x00, 0x07 });
     expect_decode(&f, AGV_MSG_PARAM_RSP, -EINVAL);
     f.data[3] = 0x06;

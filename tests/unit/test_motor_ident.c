@@ -2,13 +2,9 @@
  * Motor identification (src/motor_ident.c) against independent truth.
  *
  * Independent references written here:
- *  - four wheel drives J w' = Kt i - b w - Tc tanh(w / 0.05),
- *    L i' = V - R i - Ke w, theta' = w, each with its own values, integrated
- *    in double precision by classic RK4 at dt / 20 (the fastest mode is
- *    ~1 ms: exact to far below the tolerances), behind ideal bridges on a
- *    24 V source; 32-bit encoder counters floor(theta / rad_per_count); no
- *    noise; one drive with its leads swapped (it sees -V, its current
- *    reads -i);
+ *  - four wheel drives, each with its own values (tests/unit/support/
+ *    drive_sim.h: RK4 in double, ideal bridges, exact counters, no noise,
+ *    W2's leads swapped), here with 32-bit counters;
  *  - the design rule by hand: a0 = Ke + R b / Kt, a1 = (J R + b L) / Kt,
  *    Kp = bw a1, Ki = bw a0;
  *  - the reference model's own step, simulated here in continuous time
@@ -27,80 +23,20 @@
 #include "agv/motor_ident.h"
 #include "agv/speed_ff.h"
 #include "agv/speed_pid.h"
+#include "support/drive_sim.h"
 
 #define DT 1e-3
-#define RK_STEPS 20
-#define W_S 0.05
 
-typedef struct {
-    double r, l, kt, ke, j, b, tc; /* j: motor + wheel */
-    bool swapped;
-    double w, i, th;
-} drive_t;
-
-static void drive_f(const drive_t *d, double w, double i, double v, double *dw, double *di)
-{
-    *dw = (d->kt * i - d->b * w - d->tc * tanh(w / W_S)) / d->j;
-    *di = (v - d->r * i - d->ke * w) / d->l;
-}
-
-/* One control period with terminal voltage v (RK4). */
-static void drive_step(drive_t *d, double v)
-{
-    const double h = DT / RK_STEPS;
-    for (int s = 0; s < RK_STEPS; s++) {
-        double w1, i1, w2, i2, w3, i3, w4, i4;
-        drive_f(d, d->w, d->i, v, &w1, &i1);
-        drive_f(d, d->w + 0.5 * h * w1, d->i + 0.5 * h * i1, v, &w2, &i2);
-        drive_f(d, d->w + 0.5 * h * w2, d->i + 0.5 * h * i2, v, &w3, &i3);
-        drive_f(d, d->w + h * w3, d->i + h * i3, v, &w4, &i4);
-        d->th += h / 6.0 * (d->w + 2.0 * (d->w + 0.5 * h * w1) + 2.0 * (d->w + 0.5 * h * w2) +
-                            (d->w + h * w3));
-        d->w += h / 6.0 * (w1 + 2.0 * w2 + 2.0 * w3 + w4);
-        d->i += h / 6.0 * (i1 + 2.0 * i2 + 2.0 * i3 + i4);
-    }
-}
-
-typedef struct {
-    drive_t d[AGV_WHEEL_COUNT];
-    double rad_per_count;
-    double supply_v;
-} rig_t;
+typedef drive_rig_t rig_t;
 
 static void rig_init(rig_t *rg, const agv_params_t *p)
 {
-    memset(rg, 0, sizeof *rg);
-    const double iw = 0.5 * (double)p->wheel_mass_kg * (double)p->wheel_radius_m *
-                      (double)p->wheel_radius_m;
-    /* Four different drives around the default preset's motor. */
-    static const double f[AGV_WHEEL_COUNT][6] = {
-        {1.0, 1.0, 1.0, 1.0, 1.0, 1.0},
-        {1.2, 0.8, 0.9, 1.15, 0.85, 1.1},
-        {0.85, 1.2, 1.1, 0.9, 1.2, 0.8},
-        {1.1, 1.1, 0.8, 1.2, 0.9, 1.2},
-    };
-    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        drive_t *d = &rg->d[k];
-        d->r = (double)p->motor_r_ohm * f[k][0];
-        d->l = (double)p->motor_l_h * f[k][1];
-        d->ke = (double)p->motor_ke_v_s_rad * f[k][2];
-        d->kt = (double)p->motor_kt_nm_a * f[k][2]; /* the prior's Kt/Ke holds */
-        d->j = (double)p->motor_j_kg_m2 * f[k][3] + iw;
-        d->b = (double)p->motor_b_nm_s_rad * f[k][4];
-        d->tc = 0.4 * f[k][5];
-    }
-    rg->d[1].swapped = true;
-    rg->rad_per_count = 2.0 * M_PI / ((double)p->enc_counts_per_rev * (double)p->gear_ratio);
-    rg->supply_v = 24.0;
+    drive_rig_init(rg, p);
 }
 
 static void rig_read(const rig_t *rg, agv_ident_input_t *in)
 {
-    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        const drive_t *d = &rg->d[k];
-        in->encoder_counts[k] = (uint32_t)(int64_t)floor(d->th / rg->rad_per_count);
-        in->current_a[k] = (float)(d->swapped ? -d->i : d->i);
-    }
+    drive_rig_read(rg, in->encoder_counts, in->current_a);
     in->supply_v = (float)rg->supply_v;
     in->abort = 0u;
 }
@@ -108,17 +44,7 @@ static void rig_read(const rig_t *rg, agv_ident_input_t *in)
 static void rig_apply(rig_t *rg, const agv_ident_output_t *out)
 {
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        drive_t *d = &rg->d[k];
-        if (out->drive[k]) {
-            const double v = (double)out->duty[k] * rg->supply_v;
-            drive_step(d, d->swapped ? -v : v);
-        } else {
-            /* Open bridge, i = 0: the rotor spins down on its friction
-             * (the back-EMF stays below the supply: no diode current). */
-            d->i = 0.0;
-            drive_step(d, d->ke * d->w);
-            d->i = 0.0;
-        }
+        drive_rig_apply(rg, k, out->drive[k], out->duty[k], DT);
     }
 }
 
@@ -437,10 +363,10 @@ static double model_overshoot(const agv_params_t *p, float iw, double w_t)
         const double h = DT / 200.0;
         for (int q = 0; q < 200; q++) {
             double w1, i1, w2, i2, w3, i3, w4, i4;
-            drive_f(&d, d.w, d.i, v, &w1, &i1);
-            drive_f(&d, d.w + 0.5 * h * w1, d.i + 0.5 * h * i1, v, &w2, &i2);
-            drive_f(&d, d.w + 0.5 * h * w2, d.i + 0.5 * h * i2, v, &w3, &i3);
-            drive_f(&d, d.w + h * w3, d.i + h * i3, v, &w4, &i4);
+            drive_deriv(&d, d.w, d.i, v, &w1, &i1);
+            drive_deriv(&d, d.w + 0.5 * h * w1, d.i + 0.5 * h * i1, v, &w2, &i2);
+            drive_deriv(&d, d.w + 0.5 * h * w2, d.i + 0.5 * h * i2, v, &w3, &i3);
+            drive_deriv(&d, d.w + h * w3, d.i + h * i3, v, &w4, &i4);
             d.w += h / 6.0 * (w1 + 2.0 * w2 + 2.0 * w3 + w4);
             d.i += h / 6.0 * (i1 + 2.0 * i2 + 2.0 * i3 + i4);
             peak = fmax(peak, d.w);
