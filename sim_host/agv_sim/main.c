@@ -85,6 +85,9 @@ static int board_config(const sim_options_t *o, sim_fault_schedule_t *faults,
             return 2;
         }
     }
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        cfg->plant.motor_reversed[k] = ((o->reversed_motors >> k) & 1u) != 0u;
+    }
     /* The board's storage comes from the factory holding the chosen preset
      * and node id (as if saved), unless --nv names an existing image. */
     static uint8_t image[1024];

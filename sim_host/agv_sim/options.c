@@ -27,7 +27,10 @@ void sim_options_usage(FILE *out)
           "  --nv FILE           persistent parameter storage (two slots)\n"
           "  --jack-stand        wheels off the ground\n"
           "  --current-noise A   sigma of the current measurement noise\n"
-          "  --mismatch K=F      scale a plant parameter: R, L, Kt, Ke, J, b, mass, mu\n"
+          "  --mismatch [W:]K=F  scale a plant parameter: R, L, Kt, Ke, J, b (of every\n"
+          "                      motor, or of wheel W only), mass, mu; [W:]Tc=NM sets the\n"
+          "                      drive train's Coulomb friction [N m] (repeatable, 32)\n"
+          "  --reverse-motor W   wheel W's motor leads swapped at the bridge (repeatable)\n"
           "  --set NAME=VALUE    a controller parameter in the stored image (repeatable)\n"
           "  --seed N            noise seed\n"
           "  --cmd-rate HZ       the in-process commander's TWIST_CMD rate (1..1000, default 50)\n"
@@ -112,9 +115,15 @@ static int take_option(int opt, const char *arg, sim_options_t *o, sim_fault_sch
         return 0;
     case 'm':
         if (o->mismatch_count >= SIM_OPTIONS_MISMATCH_MAX) {
-            return usage_error("at most 8 --mismatch options (%s)", arg);
+            return usage_error("at most 32 --mismatch options (%s)", arg);
         }
         o->mismatch[o->mismatch_count++] = arg;
+        return 0;
+    case 'M':
+        if (!parse_number(arg, 1.0, 4.0, &v) || v != floor(v)) {
+            return usage_error("--reverse-motor: '%s' is not a wheel 1..4", arg);
+        }
+        o->reversed_motors |= (uint8_t)(1u << (unsigned)(v - 1.0));
         return 0;
     case 'P':
         if (o->set_count >= SIM_OPTIONS_SET_MAX) {
@@ -158,7 +167,7 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
         {"fault", required_argument, NULL, 'f'},    {"help", no_argument, NULL, 'h'},
         {"dump-params", no_argument, NULL, 'D'},    {"json", no_argument, NULL, 'J'},
         {"cmd-rate", required_argument, NULL, 'R'}, {"cmd-jitter", required_argument, NULL, 'T'},
-        {"set", required_argument, NULL, 'P'},
+        {"set", required_argument, NULL, 'P'},      {"reverse-motor", required_argument, NULL, 'M'},
         {NULL, 0, NULL, 0}};
     memset(o, 0, sizeof *o);
     o->duration_s = -1.0;
@@ -202,19 +211,32 @@ int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec)
 {
     char key[16];
     double f = 0.0;
-    if (sscanf(spec, "%15[^=]=%lf", key, &f) != 2 || !(f > 0.0) || !isfinite(f)) {
+    int wheel = 0; /* 0: every motor */
+    if (spec[0] >= '1' && spec[0] <= '4' && spec[1] == ':') {
+        wheel = spec[0] - '0';
+        spec += 2;
+    }
+    if (sscanf(spec, "%15[^=]=%lf", key, &f) != 2 || !isfinite(f) ||
+        !(f > 0.0 || (f == 0.0 && strcmp(key, "Tc") == 0))) {
         return -EINVAL;
     }
-    if (strcmp(key, "mass") == 0) {
+    if (wheel == 0 && strcmp(key, "mass") == 0) {
         p->body_mass_kg *= f;
         return 0;
     }
-    if (strcmp(key, "mu") == 0) {
+    if (wheel == 0 && strcmp(key, "mu") == 0) {
         p->rolling_mu *= f;
         return 0;
     }
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         sim_motor_params_t *m = &p->motor[i];
+        if (wheel != 0 && i != wheel - 1) {
+            continue;
+        }
+        if (strcmp(key, "Tc") == 0) {
+            m->coulomb_nm = f;
+            continue;
+        }
         double *field = strcmp(key, "R") == 0    ? &m->resistance_ohm
                         : strcmp(key, "L") == 0  ? &m->inductance_h
                         : strcmp(key, "Kt") == 0 ? &m->torque_const_nm_a

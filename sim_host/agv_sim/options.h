@@ -12,7 +12,7 @@
 #include "faults/faults.h"
 #include "plant/plant.h"
 
-#define SIM_OPTIONS_MISMATCH_MAX 8
+#define SIM_OPTIONS_MISMATCH_MAX 32
 #define SIM_OPTIONS_SET_MAX 32
 
 typedef struct {
@@ -29,6 +29,7 @@ typedef struct {
     uint64_t seed;
     const char *mismatch[SIM_OPTIONS_MISMATCH_MAX];
     int mismatch_count;
+    uint8_t reversed_motors;     /* --reverse-motor W: bit W-1, leads swapped */
     const char *set[SIM_OPTIONS_SET_MAX];  /* --set NAME=VALUE: stored parameters */
     int set_count;
     bool dump_params;            /* --dump-params --json */
@@ -47,8 +48,10 @@ void sim_options_usage(FILE *out);
  * firmware's own checks. Returns 0 or -EINVAL (message printed). */
 int sim_options_apply_set(agv_params_t *p, const char *spec);
 
-/* --mismatch K=F: scales plant parameter K (R, L, Kt, Ke, J, b of every
- * motor; mass; mu) by F > 0. Returns 0 or -EINVAL. */
+/* --mismatch [W:]K=F: scales plant parameter K (R, L, Kt, Ke, J, b of every
+ * motor, or of wheel W = 1..4 only; mass; mu) by F > 0; Tc=NM sets the
+ * drive train's Coulomb friction [N m] (the presets have none). Returns 0
+ * or -EINVAL. */
 int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec);
 
 #endif /* SIM_AGV_SIM_OPTIONS_H */

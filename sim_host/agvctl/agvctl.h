@@ -12,6 +12,7 @@
  *   cmd_drive.c     drive
  *   cmd_rest.c      wait-rest
  *   cmd_raw.c       send-raw
+ *   cmd_identify.c  identify
  *
  * Only sim_host/board/socketcan.c talks to the kernel; agvctl sees frames.
  * Values decoded from the bus go through sim_host/common/telemetry.h.
@@ -52,6 +53,8 @@ enum {
 #define REST_TIMEOUT_MS  10000 /* wait-rest */
 #define REST_HOLD_MS     100   /* wait-rest: still for this long */
 #define REST_W_RAD_S     0.05  /* wait-rest: still = every |w| at or below this */
+#define IDENT_TIMEOUT_MS 15000 /* identify: the whole run */
+#define IDENT_KEEPALIVE_MS 40  /* identify: MODE identify repeated this often */
 
 #define AGVCTL_STR_(x) #x
 #define AGVCTL_STR(x)  AGVCTL_STR_(x)
@@ -142,6 +145,8 @@ int cmd_monitor(const opts_t *o, const agvctl_cmd_t *c);
 int cmd_drive(const opts_t *o, const agvctl_cmd_t *c);
 int cmd_wait_rest(const opts_t *o, const agvctl_cmd_t *c);
 int cmd_send_raw(const opts_t *o, const agvctl_cmd_t *c);
+int cmd_identify(const opts_t *o, const agvctl_cmd_t *c);
+
 
 /* For the help text: |value| limits of TWIST_CMD vx and WHEEL_CMD w1 from
  * the message tables (cmd_motion.c); wait-rest's |w| threshold (cmd_rest.c). */
@@ -215,6 +220,9 @@ int bus_filter_id(bus_t *b, uint16_t id);
 /* ---- frames and streaming (cmd_mode.c, cmd_motion.c) ------------------------- */
 
 int make_mode(bus_t *b, agv_can_mode_t mode, agv_can_frame_t *f);
+/* MODE identify for the wheels in `motors` (bit i = wheel i+1, 0 = all). */
+int make_identify(bus_t *b, uint8_t motors, agv_can_frame_t *f);
+int param_read(bus_t *b, const char *name, float *value);
 int send_mode(bus_t *b, agv_can_mode_t mode, const char *what);
 int make_twist(bus_t *b, double vx, double vy, double wz, bool world, agv_can_frame_t *f);
 

@@ -7,6 +7,13 @@ int make_mode(bus_t *b, agv_can_mode_t mode, agv_can_frame_t *f)
     return agv_encode_mode_cmd(&m, b->node, f) < 0 ? EX_USAGE : EX_OK;
 }
 
+int make_identify(bus_t *b, uint8_t motors, agv_can_frame_t *f)
+{
+    const agv_msg_mode_cmd_t m = { .mode = AGV_CAN_MODE_IDENTIFY, .counter = b->ctr_mode++,
+                                   .motors = motors };
+    return agv_encode_mode_cmd(&m, b->node, f) < 0 ? EX_USAGE : EX_OK;
+}
+
 int send_mode(bus_t *b, agv_can_mode_t mode, const char *what)
 {
     agv_can_frame_t f;

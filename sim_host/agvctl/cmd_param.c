@@ -134,6 +134,22 @@ static int param_transaction(bus_t *b, agv_can_param_op_t op, uint16_t param, fl
     return EX_OK;
 }
 
+/* A read by name for other commands (identify); 0 and *value, else an EX_ code. */
+int param_read(bus_t *b, const char *name, float *value)
+{
+    const agv_param_desc_t *d = agv_param_find_name(name);
+    if (d == NULL) {
+        errmsg("internal: no parameter %s", name);
+        return EX_USAGE;
+    }
+    agv_msg_param_t rsp;
+    const int e = param_transaction(b, AGV_CAN_OP_READ, d->id, 0.0f, GET_TIMEOUT_MS, name, &rsp);
+    if (e == EX_OK) {
+        *value = rsp.value;
+    }
+    return e;
+}
+
 /* ---- get, set ------------------------------------------------------------------------ */
 
 static void print_param(const agv_param_desc_t *d, uint16_t id, float v)

@@ -71,6 +71,14 @@ static const agvctl_cmd_t k_commands[] = {
       "wait until WHEEL_SPEED shows every |w| <= %g rad/s", rest_w_limit,
       "for " R(REST_HOLD_MS) " ms (after drive, the disabled base coasts to\n"
       "rest); gives up after MS (default " R(REST_TIMEOUT_MS) ") with exit status 5" },
+    { "identify", cmd_identify, 0, O_TIMEOUT, 0, 1, "[WHEELS]",
+      "identify the motors (WHEELS e.g. 13, default 1234): wheels off the ground!", NULL,
+      "MODE identify, kept alive every " R(IDENT_KEEPALIVE_MS) " ms until the controller is\n"
+      "done (about 2.2 s), then MODE disable; prints per value the old\n"
+      "parameter, each wheel's identified value with its quality and the\n"
+      "new live value (not stored: 'agvctl save'). Gives up after MS\n"
+      "(default " R(IDENT_TIMEOUT_MS) "); exit 1 if the run was aborted or a wheel\n"
+      "reported a fault" },
     { "send-raw", cmd_send_raw, 0, 0u, 1, 1, "ID#HEX",
       "send one frame verbatim (e.g. 0F1#F401000000000000)", NULL,
       "- no counter, no CRC: for fault tests" },

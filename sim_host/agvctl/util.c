@@ -129,6 +129,7 @@ const char *mode_name(unsigned mode)
         [AGV_CAN_MODE_ENABLE] = "enable",
         [AGV_CAN_MODE_ESTOP] = "estop",
         [AGV_CAN_MODE_CLEAR_FAULTS] = "clear_faults",
+        [AGV_CAN_MODE_IDENTIFY] = "identify",
     };
     return NAME_OF(k_names, mode);
 }

@@ -4,7 +4,8 @@
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 passed=0 failed=0
-for suite in "/usr/bin/python3 tests/vcan/test_firmware_vcan.py" "tests/vcan/test_firmware_agvctl.sh"; do
+for suite in "/usr/bin/python3 tests/vcan/test_firmware_vcan.py" "tests/vcan/test_firmware_agvctl.sh" \
+             "tests/vcan/test_identify_vcan.sh"; do
   out=$($suite 2>&1); rc=$?
   printf '%s\n' "$out"
   line=$(printf '%s\n' "$out" | grep -E '[0-9]+ passed, [0-9]+ failed' | tail -n 1)

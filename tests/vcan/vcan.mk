@@ -3,7 +3,8 @@
 #   make test-with-vcan         with-vcan itself: vcan up, exit status and output passed back
 #   make test-agvctl-loopback   agvctl's frames checked with candump as the only peer
 #   make test-vcan-firmware     the firmware (agv_sim) on vcan0 driven by a Python host
-#                               built from the DBC and by agvctl (one guest boot)
+#                               built from the DBC and by agvctl, agvctl identify
+#                               against a mismatched plant (one guest boot)
 
 .PHONY: test-with-vcan test-agvctl-loopback test-vcan-firmware
 ## test-with-vcan: sim_host/vcan/with-vcan itself
