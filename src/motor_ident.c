@@ -716,8 +716,14 @@ static void levels_drive(agv_ident_state_t *s, const agv_ident_config_t *c, floa
  * runs from the tick window j-1 closes to the tick window j starts
  * averaging, both samples included.
  */
+static void fit_step(agv_ident_state_t *s, const agv_ident_config_t *c);
+
 static void phase_levels(agv_ident_state_t *s, const agv_ident_config_t *c, float v_out[])
 {
+    if (s->sub == 3u) {
+        fit_step(s, c);
+        return;
+    }
     const uint32_t p = s->phase_tick;
     const uint8_t j = s->step;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
@@ -739,7 +745,8 @@ static void phase_levels(agv_ident_state_t *s, const agv_ident_config_t *c, floa
             return;
         }
         if (last) {
-            finish(s, c);
+            s->sub = 3u; /* fitting, one motor per tick from the next */
+            s->fit_next = 0u;
             return;
         }
     } else if (s->sub == 1u && p >= ticks_of(T_SETTLE_S, c->dt_s)) {
@@ -763,8 +770,9 @@ static void outputs(const agv_ident_state_t *s, const agv_ident_config_t *c,
     const bool running = s->status == AGV_IDENT_RUNNING;
     const float v_max = c->max_duty * in->supply_v;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        const bool fitting = s->phase == AGV_IDENT_PH_STOP && s->sub == 3u;
         const bool drive = running && (s->m[k].active || s->m[k].halt) && isfinite(v_max) &&
-                           v_max > 0.0f && s->phase != AGV_IDENT_PH_REST;
+                           v_max > 0.0f && s->phase != AGV_IDENT_PH_REST && !fitting;
         const float vk = drive ? clampf(v[k], -v_max, v_max) : 0.0f;
         out->drive[k] = drive;
         out->voltage_v[k] = vk;
@@ -1136,9 +1144,6 @@ static void finish(agv_ident_state_t *s, const agv_ident_config_t *c)
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         agv_ident_motor_t *m = &s->m[k];
         agv_ident_result_t *res = &s->result[k];
-        if (m->active) {
-            fit_motor(m, c, res);
-        }
         res->flags = m->flags;
         res->valid = selected(c, k) && (m->flags & AGV_IDENT_F_FAULTS) == 0u && m->active;
         m->active = false;
@@ -1147,15 +1152,32 @@ static void finish(agv_ident_state_t *s, const agv_ident_config_t *c)
     s->status = AGV_IDENT_DONE;
 }
 
+/* The fits of one motor per tick (about 30 000 instructions each on the
+ * Cortex-M4F: four in one tick would not fit in a 1 ms period), then the
+ * results. The bridges are off meanwhile (every wheel is at rest). */
+static void fit_step(agv_ident_state_t *s, const agv_ident_config_t *c)
+{
+    while (s->fit_next < AGV_WHEEL_COUNT && !s->m[s->fit_next].active) {
+        s->fit_next++;
+    }
+    if (s->fit_next < AGV_WHEEL_COUNT) {
+        agv_ident_motor_t *m = &s->m[s->fit_next];
+        fit_motor(m, c, &s->result[s->fit_next]);
+        s->fit_next++;
+        return;
+    }
+    finish(s, c);
+}
+
 /* ---- self-tuning ---------------------------------------------------------------------------- */
 
 #define TUNE_MAX_MODEL_TICKS 3u
 #define TUNE_OVERSHOOT_MAX 0.005f /* of the step, within the ticks too */
-#define TUNE_STEP_TICKS 60u
-#define TUNE_SUBSTEPS 8
-#define TUNE_AMPLITUDES 9
+#define TUNE_STEP_TICKS 30u         /* the model's transient takes at most ~15 */
+#define TUNE_SUBSTEPS 4
+#define TUNE_AMPLITUDES 5
 
-/* The model over an eighth of a tick, exactly: (w, i) under V held. */
+/* The model over a quarter of a tick, exactly: (w, i) under V held. */
 typedef struct {
     float a[2][2];
     float b[2];
@@ -1184,8 +1206,8 @@ static int sub_step_init(sub_step_t *st, const agv_motor_params_t *m, float extr
 }
 
 /* Largest overshoot of the reference model of q (agv/speed_ff.h), within
- * the ticks as well, over steps from rest to 10 .. 90 % of the speed the
- * model's share of the nominal supply holds. */
+ * the ticks as well, over steps from rest to 10, 30, 50, 70 and 90 % of the
+ * speed the model's share of the nominal supply holds. */
 static float ff_overshoot(const agv_params_t *q, float wheel_inertia_kg_m2)
 {
     agv_motor_params_t motor;
@@ -1202,7 +1224,7 @@ static float ff_overshoot(const agv_params_t *q, float wheel_inertia_kg_m2)
     const float w_hold = q->ff_v_margin * v_max / ff.hold_v_per_w;
     float worst = 0.0f;
     for (int a = 1; a <= TUNE_AMPLITUDES; a++) {
-        const float w_t = 0.1f * (float)a * w_hold;
+        const float w_t = (0.2f * (float)a - 0.1f) * w_hold;
         agv_speed_ff_state_t st;
         agv_speed_ff_reset(&st, 0.0f, 0.0f);
         float peak = 0.0f;

@@ -31,7 +31,7 @@ void agv_node_ident_mode(agv_node_t *n, uint8_t motors)
     id->abort_request = (uint8_t)AGV_IDENT_ABORT_NONE;
     id->result_next = 0u;
     id->started = true;
-    id->apply_pending = false;
+    id->apply_stage = 0u;
     id->applied = false;
     n->state = AGV_CAN_STATE_IDENTIFY;
 }
@@ -54,32 +54,34 @@ void agv_node_ident_watchdog(agv_node_t *n)
     }
 }
 
-/* The results into the live parameters: the mean model of the motors with
- * parameters (the table holds one), the speed loop tuned for it when
- * tune_bw_rad_s > 0, and each swapped motor's bit toggled in
- * motor_polarity_mask. All or nothing: a set that does not form a valid
- * configuration is not applied. Not stored until save. */
-static void apply_results(agv_node_t *n)
+/* The results into the live parameters, in two ticks (the tuning and the
+ * rebuild of the configuration each take a good part of a 1 ms tick on the
+ * Cortex-M4F): first the mean model of the motors with results (the table
+ * holds one), the speed loop tuned for it when tune_bw_rad_s > 0, and each
+ * swapped motor's bit toggled in motor_polarity_mask; then the whole set,
+ * all or nothing (a set that does not form a valid configuration is not
+ * applied). Not stored until save. */
+static bool stage_results(agv_node_t *n)
 {
     agv_node_ident_t *id = &n->ident;
     agv_ident_result_t mean;
     if (agv_ident_combine(id->run.result, id->cfg.motor_mask, &mean) == 0u) {
-        return;
+        return false;
     }
-    agv_params_t before = n->params;
-    agv_params_t p = n->params;
+    agv_params_t *p = &id->staged;
+    *p = n->params;
     const float iw = id->cfg.wheel_inertia_kg_m2;
     int rc = 0;
-    if (p.tune_bw_rad_s > 0.0f) {
-        rc = agv_ident_tune(&p, &mean, p.tune_bw_rad_s, iw);
+    if (p->tune_bw_rad_s > 0.0f) {
+        rc = agv_ident_tune(p, &mean, p->tune_bw_rad_s, iw);
     } else {
-        p.motor_r_ohm = mean.value[AGV_IDV_R];
-        p.motor_l_h = mean.value[AGV_IDV_L];
-        p.motor_ke_v_s_rad = mean.value[AGV_IDV_KE];
-        p.motor_kt_nm_a = mean.value[AGV_IDV_KT];
-        p.motor_j_kg_m2 = mean.value[AGV_IDV_J] - iw;
-        p.motor_b_nm_s_rad = mean.value[AGV_IDV_B];
-        rc = agv_params_validate(&p, NULL);
+        p->motor_r_ohm = mean.value[AGV_IDV_R];
+        p->motor_l_h = mean.value[AGV_IDV_L];
+        p->motor_ke_v_s_rad = mean.value[AGV_IDV_KE];
+        p->motor_kt_nm_a = mean.value[AGV_IDV_KT];
+        p->motor_j_kg_m2 = mean.value[AGV_IDV_J] - iw;
+        p->motor_b_nm_s_rad = mean.value[AGV_IDV_B];
+        rc = agv_params_validate(p, NULL);
     }
     uint32_t flip = 0u;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
@@ -87,16 +89,19 @@ static void apply_results(agv_node_t *n)
             flip |= 1u << k;
         }
     }
-    p.motor_polarity_mask = (float)((uint32_t)p.motor_polarity_mask ^ flip);
-    if (rc != 0) {
-        return;
-    }
-    n->params = p;
+    p->motor_polarity_mask = (float)((uint32_t)p->motor_polarity_mask ^ flip);
+    return rc == 0;
+}
+
+static void apply_staged(agv_node_t *n)
+{
+    const agv_params_t before = n->params;
+    n->params = n->ident.staged;
     if (agv_node_apply_params(n) != 0) {
         n->params = before;
         return;
     }
-    id->applied = true;
+    n->ident.applied = true;
 }
 
 static void send_status(agv_node_t *n, agv_node_output_t *out)
@@ -158,9 +163,11 @@ static void reports(agv_node_t *n, agv_node_output_t *out)
 void agv_node_ident_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out)
 {
     agv_node_ident_t *id = &n->ident;
-    if (id->apply_pending) { /* the tick after the fits: spread the work */
-        id->apply_pending = false;
-        apply_results(n);
+    if (id->apply_stage == 2u) {
+        id->apply_stage = 0u;
+        apply_staged(n);
+    } else if (id->apply_stage == 1u) {
+        id->apply_stage = stage_results(n) ? 2u : 0u;
     }
     if (id->run.status == AGV_IDENT_RUNNING) {
         agv_ident_input_t ii;
@@ -184,7 +191,7 @@ void agv_node_ident_step(agv_node_t *n, const agv_node_input_t *in, agv_node_out
         }
         out->drive = any;
         if (id->run.status == AGV_IDENT_DONE) {
-            id->apply_pending = true;
+            id->apply_stage = 1u;
         }
     }
     id->abort_request = (uint8_t)AGV_IDENT_ABORT_NONE;

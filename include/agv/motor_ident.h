@@ -32,7 +32,8 @@
  *            from the impulse of each transition between two steady states
  *   STOP     current-bounded ramp to rest, a final rest window, coast
  *   DONE     the fits (a few iterations between the electrical and the
- *            mechanical fit) and the checks
+ *            mechanical fit, one motor per tick at the end of STOP) and the
+ *            checks
  *
  * What the data can separate (docs/identification.md derives it): R, L and
  * Ke are absolute (volts, amperes and the encoder angle). The mechanical
@@ -240,7 +241,8 @@ typedef struct {
     uint32_t phase_tick;              /* since the phase (or sub-step) began */
     uint32_t still_ticks;             /* BRAKE: ticks without a count */
     uint8_t step;                     /* LEVELS and STOP: steady window 0..9 */
-    uint8_t sub;                      /* 0 ramp, 1 settle, 2 average */
+    uint8_t sub;                      /* 0 ramp, 1 settle, 2 average; 3 fitting (STOP) */
+    uint8_t fit_next;                 /* fitting: the next motor (one per tick) */
     bool primed;
     bool channel_failed;              /* a motor dropped out at a level */
     float supply_prev_v;              /* supply measured one tick ago */

@@ -122,8 +122,9 @@ typedef struct {
     uint8_t abort_request;            /* agv_ident_abort_t for the run this tick */
     uint8_t result_next;              /* IDENT_RESULT round robin over motor x value */
     bool started;                     /* a run has been started since boot */
-    bool apply_pending;               /* done: the results go in next tick */
+    uint8_t apply_stage;              /* done: 1 tune next tick, 2 apply the tick after */
     bool applied;                     /* the results are in the live parameters */
+    agv_params_t staged;              /* the tuned parameters between the two */
 } agv_node_ident_t;
 
 /* The node: what every part reads (parameters, control, state, faults,
