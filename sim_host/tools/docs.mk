@@ -37,6 +37,17 @@ speedloop-report: $(HOST)/speedloop
 	$(PY) sim_host/tools/speedloop_report.py --harness $(HOST)/speedloop \
 	  --work $(SPEEDLOOP_OUT) --doc docs/speed-loop.md --figures docs/figures
 
+# The figures of docs/identification.md: one identification run of the
+# tests/ident harness (seed 1: motors within +-25 %, W3's leads swapped),
+# logged at 1 kHz and plotted.
+IDENT_OUT := $(BUILD)/ident
+.PHONY: identification-figures
+## identification-figures: regenerate the figures of docs/identification.md
+identification-figures: $(HOST)/identify
+	@mkdir -p $(IDENT_OUT) docs/figures
+	$(HOST)/identify run --seed 1 --trace $(IDENT_OUT)/trace.csv > $(IDENT_OUT)/run.txt
+	$(PY) sim_host/tools/ident_plot.py $(IDENT_OUT)/trace.csv docs/figures
+
 # The architecture pictures (docs/architecture.md) from their Graphviz
 # sources in docs/figures/src/.
 ARCH_FIGURES := $(foreach f,layers tick,docs/figures/$(f).svg docs/figures/$(f).png)

@@ -50,6 +50,33 @@ static void print_results(const sim_plant_t *pl, const ident_run_t *r)
     }
 }
 
+/* The step of each wheel with the one model the parameter table holds (the
+ * mean of the four, what the node applies). */
+static void print_common_steps(const plant_spec_t *ps, const ident_run_t *r, float bw)
+{
+    agv_ident_result_t mean;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    jack_step_overrides(&p);
+    const float iw = 0.5f * p.wheel_mass_kg * p.wheel_radius_m * p.wheel_radius_m;
+    if (agv_ident_combine(r->st.result, 0x0Fu, &mean) == 0u || agv_ident_tune(&p, &mean, bw, iw) != 0) {
+        printf("mean model: no tuning\n");
+        return;
+    }
+    uint32_t mask = 0u;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        mask |= (r->st.result[k].flags & AGV_IDENT_F_REVERSED) != 0u ? 1u << k : 0u;
+    }
+    p.motor_polarity_mask = (float)mask;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        step_result_t sr;
+        if (run_step_wheel(ps, &p, k, 6.0, &sr) == 0) {
+            printf("W%d step with the mean model: settle %.3f ms (%.2fx) overshoot %.2f %%\n",
+                   k + 1, sr.settle_s * 1e3, sr.settle_s / sr.bound_s, sr.overshoot_pct);
+        }
+    }
+}
+
 static void print_steps(const plant_spec_t *ps, const ident_run_t *r, float bw)
 {
     agv_params_t pre;
@@ -168,5 +195,6 @@ int main(int argc, char **argv)
     }
     print_results(&pl, &r);
     print_steps(&ps, &r, bw);
+    print_common_steps(&ps, &r, bw);
     return 0;
 }
