@@ -34,8 +34,8 @@ static int wheels_from_params(agv_control_config_t *c, const agv_params_t *p, fl
         const bool reversed = (polarity_mask >> i) & 1u;
         /* The XOR of the masks, not `reversed != motor bit`: GCC 12.2 at -O2
          * (x86-64) miscompiles that bool comparison in this loop. */
-        const uint32_t motor_reversed = ((polarity_mask ^ motor_mask) >> i) & 1u;
-        c->motor_polarity[i] = motor_reversed != 0u ? -1.0f : 1.0f;
+        const uint32_t motor_reversed = ((polarity_mask ^ motor_mask) >> (uint32_t)i) & 1u;
+        c->motor_polarity[i] = (motor_reversed != 0u) ? -1.0f : 1.0f;
         c->encoder[i] = (agv_encoder_config_t){
             .counts_per_motor_rev = (uint32_t)p->enc_counts_per_rev,
             .gear_ratio = p->gear_ratio,

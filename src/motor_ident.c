@@ -28,18 +28,10 @@
 #define RAMP_CURRENT_FRAC 0.6f    /* window of the ramps */
 #define ABORT_CURRENT_FRAC 0.95f  /* any sample above: abort */
 
-/* Zero-mean symbol patterns of the locked-rotor step (one symbol per
- * tick): A alternates fastest, B holds two ticks; both integrate to zero,
- * so the rotor only jitters. Two spectra make i_k and V_k independent
- * regressors. A cycle is A ten times, then B eight times. */
-static const int8_t PATTERN_A[6] = {1, -1, -1, 1, -1, 1};
-static const int8_t PATTERN_B[8] = {1, 1, -1, -1, -1, -1, 1, 1};
+/* The locked-rotor patterns: see pattern_symbol(). */
 #define PATTERN_A_TICKS 60u
 #define PATTERN_CYCLE_TICKS 124u
 
-/* Speeds of the steady windows 1..8 as fractions of the top speed. */
-static const float LEVEL_FRAC[AGV_IDENT_SPEED_LEVELS] = {0.2f,  0.45f,  0.7f,  0.9f,
-                                                         -0.2f, -0.45f, -0.7f, -0.9f};
 
 /* Wiring verdict thresholds. */
 #define WIRE_MIN_CURRENT_FRAC 0.15f /* of the expected V / R */
@@ -65,14 +57,14 @@ static uint32_t ticks_of(float t_s, float dt_s)
     return n < 1.0f ? 1u : (uint32_t)n;
 }
 
-static float clampf(float x, float lo, float hi)
+static float ident_clamp(float x, float lo, float hi)
 {
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
 static bool selected(const agv_ident_config_t *c, int k)
 {
-    return ((c->motor_mask >> k) & 1u) != 0u;
+    return ((c->motor_mask >> (unsigned)k) & 1u) != 0u;
 }
 
 /* ---- configuration ------------------------------------------------------------------------ */
@@ -123,8 +115,8 @@ int agv_ident_config_from_params(agv_ident_config_t *c, const agv_params_t *p,
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         /* XOR of the masks (as control.c: GCC 12.2 -O2 miscompiles the
          * bool comparison form). */
-        k.encoder_direction[i] = ((wheel_mask >> i) & 1u) != 0u ? -1 : 1;
-        k.motor_polarity[i] = (((wheel_mask ^ motor_rev) >> i) & 1u) != 0u ? -1 : 1;
+        k.encoder_direction[i] = (((wheel_mask >> (uint32_t)i) & 1u) != 0u) ? -1 : 1;
+        k.motor_polarity[i] = ((((wheel_mask ^ motor_rev) >> (uint32_t)i) & 1u) != 0u) ? -1 : 1;
     }
     k.motor_mask = motor_mask;
     if (agv_ident_config_check(&k) != 0) {
@@ -149,8 +141,14 @@ static float top_speed(const agv_ident_config_t *c)
     return c->speed_bound_rad_s < w_supply ? c->speed_bound_rad_s : w_supply;
 }
 
+/* Zero-mean symbol patterns of the locked-rotor step (one symbol per
+ * tick): A alternates fastest, B holds two ticks; both integrate to zero,
+ * so the rotor only jitters. Two spectra make i_k and V_k independent
+ * regressors. A cycle is A ten times, then B eight times. */
 static int8_t pattern_symbol(uint32_t t)
 {
+    static const int8_t PATTERN_A[6] = {1, -1, -1, 1, -1, 1};
+    static const int8_t PATTERN_B[8] = {1, 1, -1, -1, -1, -1, 1, 1};
     const uint32_t p = t % PATTERN_CYCLE_TICKS;
     return p < PATTERN_A_TICKS ? PATTERN_A[p % 6u] : PATTERN_B[(p - PATTERN_A_TICKS) % 8u];
 }
@@ -261,14 +259,15 @@ void agv_ident_start(agv_ident_state_t *s, const agv_ident_config_t *c)
 
 static int32_t count_delta(const agv_ident_config_t *c, uint32_t raw, uint32_t last)
 {
+    const uint32_t d32 = raw - last;
     if (c->counter_bits == 16u) {
-        return (int32_t)(int16_t)(uint16_t)(raw - last);
+        return (int32_t)(int16_t)(uint16_t)d32;
     }
-    return (int32_t)(raw - last);
+    return (int32_t)d32;
 }
 
 /* Counts, speed and current of every motor, in wheel sign. */
-static void measure(agv_ident_state_t *s, const agv_ident_config_t *c,
+static void ident_measure(agv_ident_state_t *s, const agv_ident_config_t *c,
                     const agv_ident_input_t *in)
 {
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
@@ -281,8 +280,11 @@ static void measure(agv_ident_state_t *s, const agv_ident_config_t *c,
             m->still_ticks = 0u;
         } else if (m->still_ticks < UINT16_MAX) {
             m->still_ticks++;
+        } else {
+            /* still for a minute: stays at the maximum */
         }
-        m->w_tick_rad_s = (float)(m->count - m->count_prev) * c->rad_per_count / c->dt_s;
+        const int32_t dc = m->count - m->count_prev;
+        m->w_tick_rad_s = (float)dc * c->rad_per_count / c->dt_s;
         m->i_prev_a = m->i_a;
         m->i_a = (float)c->motor_polarity[k] * m->flip * in->current_a[k];
         /* The bus sags and recovers with the load within a tick (source
@@ -333,7 +335,7 @@ static float windowed(const agv_ident_motor_t *m, const agv_ident_config_t *c, f
 {
     const float emf = m->ke_est * m->w_tick_rad_s;
     const float head = m->r_est * RAMP_CURRENT_FRAC * c->current_bound_a;
-    const float v = clampf(target, emf - head, emf + head);
+    const float v = ident_clamp(target, emf - head, emf + head);
     if (inside != NULL) {
         *inside = v == target;
     }
@@ -422,7 +424,8 @@ static void wiring_verdict(agv_ident_motor_t *m, const agv_ident_config_t *c, ui
         /* Near the end the rotor runs at about V / (Ke + R b / Kt): the
          * back-EMF per count rate says whether the encoder scale fits the
          * motor (a wrong count per revolution or gear ratio scales Ke). */
-        const float w_end = fabsf((float)(m->count - m->wire_count_tail)) * c->rad_per_count /
+        const int32_t tail = m->count - m->wire_count_tail;
+        const float w_end = fabsf((float)tail) * c->rad_per_count /
                             ((float)WIRE_TAIL * c->dt_s);
         const float ke = (v_w - c->prior.resistance_ohm * m->wire_i_end) / w_end;
         const float ratio = ke / c->prior.back_emf_v_s_rad;
@@ -452,6 +455,8 @@ static void phase_rest(agv_ident_state_t *s, const agv_ident_config_t *c, float 
         phase_wiring(s, c, v_out); /* the pulse starts in the tick rest is confirmed */
     } else if (s->tick > ticks_of(T_REST_MAX_S, c->dt_s)) {
         set_abort(s, AGV_IDENT_ABORT_NOT_AT_REST);
+    } else {
+        /* still waiting for rest */
     }
 }
 
@@ -504,6 +509,8 @@ static void phase_brake(agv_ident_state_t *s, const agv_ident_config_t *c, float
         }
     } else if (s->phase_tick > ticks_of(T_BRAKE_MAX_S, c->dt_s)) {
         set_abort(s, AGV_IDENT_ABORT_NOT_AT_REST);
+    } else {
+        /* still braking */
     }
 }
 
@@ -549,7 +556,10 @@ static void phase_locked(agv_ident_state_t *s, const agv_ident_config_t *c, floa
         if (t < n) {
             v_out[k] = s->v_pattern * (float)pattern_symbol(t);
         } else {
-            float r, l, qr, ql;
+            float r;
+            float l;
+            float qr;
+            float ql;
             elec_estimate(m, c->prior.back_emf_v_s_rad, 0.0f, c->dt_s, &r, &l, &qr, &ql);
             if (isfinite(r) && r > 0.0f) {
                 m->r_est = r;
@@ -571,6 +581,9 @@ static void phase_locked(agv_ident_state_t *s, const agv_ident_config_t *c, floa
 /* The target speed of steady window j (0 and the last: rest). */
 static float window_speed(const agv_ident_config_t *c, uint8_t j)
 {
+    /* Speeds of the steady windows 1..8 as fractions of the top speed. */
+    static const float LEVEL_FRAC[AGV_IDENT_SPEED_LEVELS] = {0.2f,  0.45f,  0.7f,  0.9f,
+                                                             -0.2f, -0.45f, -0.7f, -0.9f};
     if (j == 0u || j > AGV_IDENT_SPEED_LEVELS) {
         return 0.0f;
     }
@@ -585,7 +598,8 @@ static void close_window(agv_ident_state_t *s, agv_ident_motor_t *m,
     st->n = (uint16_t)n;
     st->v_mean = m->win_v_sum / (float)n;
     st->i_mean = m->win_i_sum / (float)n;
-    st->w_mean = (float)(m->count - m->count_mark) * c->rad_per_count / ((float)n * c->dt_s);
+    const int32_t counted = m->count - m->count_mark;
+    st->w_mean = (float)counted * c->rad_per_count / ((float)n * c->dt_s);
     const float w_t = window_speed(c, j);
     if (w_t == 0.0f) {
         return;
@@ -618,7 +632,8 @@ static void transition_close(agv_ident_motor_t *m, agv_ident_transition_t *tr,
     /* i_int_as holds the sum of the samples from the first to this one:
      * the trapezoid takes half of each end. */
     tr->i_int_as = c->dt_s * (tr->i_int_as - 0.5f * (m->tr_i_first + m->i_a));
-    tr->dtheta_rad = (float)(m->count - m->count_mark) * c->rad_per_count;
+    const int32_t counted = m->count - m->count_mark;
+    tr->dtheta_rad = (float)counted * c->rad_per_count;
     tr->t_s = (float)tr->n * c->dt_s;
 }
 
@@ -736,6 +751,8 @@ static void phase_levels(agv_ident_state_t *s, const agv_ident_config_t *c, floa
             m->win_i_sum += p < average_ticks(c, j) ? m->i_a : 0.0f;
         } else if (s->sub != 2u && p >= 1u && j > 0u) {
             transition_add(m, &m->tr[j - 1u], c->dt_s);
+        } else {
+            /* the first tick of a sub-step: its sample was taken when it began */
         }
     }
     if (s->sub == 2u && p >= average_ticks(c, j)) {
@@ -751,6 +768,8 @@ static void phase_levels(agv_ident_state_t *s, const agv_ident_config_t *c, floa
         }
     } else if (s->sub == 1u && p >= ticks_of(T_SETTLE_S, c->dt_s)) {
         levels_average(s, c);
+    } else {
+        /* ramping, settling or averaging on */
     }
     if (active_count(s) == 0u) {
         set_abort(s, AGV_IDENT_ABORT_NO_MOTOR);
@@ -773,7 +792,7 @@ static void outputs(const agv_ident_state_t *s, const agv_ident_config_t *c,
         const bool fitting = s->phase == AGV_IDENT_PH_STOP && s->sub == 3u;
         const bool drive = running && (s->m[k].active || s->m[k].halt) && isfinite(v_max) &&
                            v_max > 0.0f && s->phase != AGV_IDENT_PH_REST && !fitting;
-        const float vk = drive ? clampf(v[k], -v_max, v_max) : 0.0f;
+        const float vk = drive ? ident_clamp(v[k], -v_max, v_max) : 0.0f;
         out->drive[k] = drive;
         out->voltage_v[k] = vk;
         out->duty[k] = drive ? (float)c->motor_polarity[k] * s->m[k].flip * vk / in->supply_v
@@ -791,7 +810,7 @@ void agv_ident_step(agv_ident_state_t *s, const agv_ident_config_t *c,
     if (s == NULL || c == NULL || in == NULL || s->status != AGV_IDENT_RUNNING) {
         return;
     }
-    measure(s, c, in);
+    ident_measure(s, c, in);
     const agv_ident_abort_t why = check_bounds(s, c, in);
     s->primed = true;
     if (why != AGV_IDENT_ABORT_NONE) {
@@ -850,7 +869,10 @@ static void elec_estimate(agv_ident_motor_t *m, float ke, float kt_over_j, float
                           float *r, float *l, float *q_r, float *q_l)
 {
     const agv_ident_moments_t *mo = &m->mom;
-    *r = *l = *q_r = *q_l = NAN;
+    *r = NAN;
+    *l = NAN;
+    *q_r = NAN;
+    *q_l = NAN;
     if (mo->n < 8u) {
         return;
     }
@@ -867,9 +889,13 @@ static void elec_estimate(agv_ident_motor_t *m, float ke, float kt_over_j, float
     const float bf = (s11 * s2y - s12 * s1y) / det;
     float rss = mo->c[3][3] - af * s1y - bf * s2y;
     rss = rss > 0.0f ? rss : 0.0f;
-    const float var = rss / (float)(mo->n - 3u);
-    const float var_a = var * s22 / det, var_b = var * s11 / det, cov_ab = -var * s12 / det;
-    float a = af, b = bf;
+    const uint32_t dof = (uint32_t)mo->n - 3u;
+    const float var = rss / (float)dof;
+    const float var_a = var * s22 / det;
+    const float var_b = var * s11 / det;
+    const float cov_ab = -var * s12 / det;
+    float a = af;
+    float b = bf;
     for (int it = 0; it < 3 && kt_over_j > 0.0f; it++) {
         if (!(a > 0.0f && a < 1.0f) || !(b > 0.0f)) {
             return;
@@ -891,7 +917,8 @@ static void elec_estimate(agv_ident_motor_t *m, float ke, float kt_over_j, float
     *r = one_a / b;
     *l = -(*r) * dt / ln_a;
     /* d ln R = -da/(1-a) - db/b;  d ln L = -da (1/(1-a) + 1/(a ln a)) - db/b */
-    const float ga_r = -1.0f / one_a, gb = -1.0f / b;
+    const float ga_r = -1.0f / one_a;
+    const float gb = -1.0f / b;
     const float ga_l = ga_r - 1.0f / (a * ln_a);
     *q_r = sqrtf(fabsf(ga_r * ga_r * var_a + 2.0f * ga_r * gb * cov_ab + gb * gb * var_b));
     *q_l = sqrtf(fabsf(ga_l * ga_l * var_a + 2.0f * ga_l * gb * cov_ab + gb * gb * var_b));
@@ -901,8 +928,10 @@ static void elec_estimate(agv_ident_motor_t *m, float ke, float kt_over_j, float
  * window lengths; relative standard error from the residual and from R's. */
 static void ke_estimate(const agv_ident_motor_t *m, float r, float q_r, float *ke, float *q)
 {
-    float num = 0.0f, den = 0.0f, iw = 0.0f;
-    for (int j = 1; j <= AGV_IDENT_SPEED_LEVELS; j++) {
+    float num = 0.0f;
+    float den = 0.0f;
+    float iw = 0.0f;
+    for (unsigned j = 1u; j <= AGV_IDENT_SPEED_LEVELS; j++) {
         const agv_ident_steady_t *st = &m->steady[j];
         const float n = (float)st->n;
         num += n * (st->v_mean - r * st->i_mean) * st->w_mean;
@@ -911,12 +940,13 @@ static void ke_estimate(const agv_ident_motor_t *m, float r, float q_r, float *k
     }
     *ke = den > 0.0f ? num / den : NAN;
     float rss = 0.0f;
-    for (int j = 1; j <= AGV_IDENT_SPEED_LEVELS; j++) {
+    for (unsigned j = 1u; j <= AGV_IDENT_SPEED_LEVELS; j++) {
         const agv_ident_steady_t *st = &m->steady[j];
         const float e = st->v_mean - r * st->i_mean - *ke * st->w_mean;
         rss += (float)st->n * e * e;
     }
-    const float var_fit = rss / (float)(AGV_IDENT_SPEED_LEVELS - 1) / den;
+    const uint32_t dof = AGV_IDENT_SPEED_LEVELS - 1u; /* one slope fitted */
+    const float var_fit = rss / (float)dof / den;
     const float dke_dr = -iw / den * r * q_r; /* absolute, from R's relative error */
     *q = sqrtf(var_fit + dke_dr * dke_dr) / fabsf(*ke);
 }
@@ -1024,7 +1054,7 @@ static float mech_estimate(const agv_ident_motor_t *m, float ke, float l, float 
     float a[LS_ROWS][LS_COLS];
     float y[LS_ROWS];
     int rows = 0;
-    for (int j = 0; j < AGV_IDENT_STEADY; j++) {
+    for (unsigned j = 0u; j < AGV_IDENT_STEADY; j++) {
         const agv_ident_steady_t *st = &m->steady[j];
         const float wgt = sqrtf((float)st->n);
         const float sg = st->w_mean > 0.0f ? 1.0f : (st->w_mean < 0.0f ? -1.0f : 0.0f);
@@ -1035,7 +1065,7 @@ static float mech_estimate(const agv_ident_motor_t *m, float ke, float l, float 
         y[rows] = wgt * st->i_mean;
         rows++;
     }
-    for (int t = 0; t < AGV_IDENT_TRANSITIONS; t++) {
+    for (unsigned t = 0u; t < AGV_IDENT_TRANSITIONS; t++) {
         const agv_ident_transition_t *tr = &m->tr[t];
         const float wgt = 1.0f / (dt * sqrtf((float)(tr->n > 0u ? tr->n : 1u)));
         a[rows][0] = wgt * (m->steady[t + 1].w_mean - m->steady[t].w_mean);
@@ -1045,20 +1075,21 @@ static float mech_estimate(const agv_ident_motor_t *m, float ke, float l, float 
         y[rows] = wgt * tr->i_int_as;
         rows++;
     }
-    float var[LS_COLS];
+    float var[LS_COLS] = {0.0f, 0.0f, 0.0f, 0.0f};
     const float rss = lsq_solve(a, y, rows, x, var);
     if (!(rss >= 0.0f)) {
         return -1.0f;
     }
     x[0] += ke * dt * dt / (12.0f * l);
-    const float s2 = rss / (float)(rows - LS_COLS);
+    const int dof = rows - LS_COLS;
+    const float s2 = rss / (float)dof;
     for (int j = 0; j < LS_COLS; j++) {
         sd[j] = sqrtf(s2 * var[j]);
     }
     return sqrtf(rss / (float)rows);
 }
 
-static bool all_finite(const float *v, int n)
+static bool ident_finite(const float *v, int n)
 {
     for (int k = 0; k < n; k++) {
         if (!isfinite(v[k])) {
@@ -1079,21 +1110,28 @@ static void fit_motor(agv_ident_motor_t *m, const agv_ident_config_t *c,
                       agv_ident_result_t *res)
 {
     const float dt = c->dt_s;
-    float r = NAN, l = NAN, q_r = NAN, q_l = NAN, ke = c->prior.back_emf_v_s_rad, q_ke = NAN;
+    float r = NAN;
+    float l = NAN;
+    float q_r = NAN;
+    float q_l = NAN;
+    float ke = c->prior.back_emf_v_s_rad;
+    float q_ke = NAN;
     float kt_over_j = 0.0f;
-    float x[LS_COLS] = {NAN, NAN, NAN, NAN}, sd[LS_COLS] = {NAN, NAN, NAN, NAN};
+    float x[LS_COLS] = {NAN, NAN, NAN, NAN};
+    float sd[LS_COLS] = {NAN, NAN, NAN, NAN};
     float rms = -1.0f;
-    for (int it = 0; it < FIT_ROUNDS; it++) {
+    bool going = true;
+    for (int it = 0; it < FIT_ROUNDS && going; it++) {
         elec_estimate(m, ke, kt_over_j, dt, &r, &l, &q_r, &q_l);
-        if (!isfinite(r)) {
-            break;
+        going = isfinite(r);
+        if (going) {
+            ke_estimate(m, r, q_r, &ke, &q_ke);
+            rms = mech_estimate(m, ke, l, dt, x, sd);
+            going = (rms >= 0.0f) && (x[0] > 0.0f);
         }
-        ke_estimate(m, r, q_r, &ke, &q_ke);
-        rms = mech_estimate(m, ke, l, dt, x, sd);
-        if (!(rms >= 0.0f) || !(x[0] > 0.0f)) {
-            break;
+        if (going) {
+            kt_over_j = 1.0f / x[0];
         }
-        kt_over_j = 1.0f / x[0];
     }
     const float kt = c->prior.torque_const_nm_a / c->prior.back_emf_v_s_rad * ke;
     res->value[AGV_IDV_R] = r;
@@ -1117,8 +1155,8 @@ static void fit_motor(agv_ident_motor_t *m, const agv_ident_config_t *c,
     res->current_offset_a = x[3];
     res->rms_residual_a = rms;
 
-    const bool finite = all_finite(res->value, AGV_IDV_COUNT) &&
-                        all_finite(res->quality, AGV_IDV_COUNT) && rms >= 0.0f;
+    const bool finite = ident_finite(res->value, AGV_IDV_COUNT) &&
+                        ident_finite(res->quality, AGV_IDV_COUNT) && rms >= 0.0f;
     if (!finite || !(r > 0.0f) || !(l > 0.0f) || !(x[0] > 0.0f) || q_r > Q_MAX_R ||
         q_l > Q_MAX_L || q_ke > Q_MAX_KE || res->quality[AGV_IDV_J] > Q_MAX_J) {
         m->flags |= AGV_IDENT_F_FIT;
@@ -1229,7 +1267,8 @@ static float ff_overshoot(const agv_params_t *q, float wheel_inertia_kg_m2)
         agv_speed_ff_reset(&st, 0.0f, 0.0f);
         float peak = 0.0f;
         for (uint32_t t = 0; t < TUNE_STEP_TICKS; t++) {
-            float w = st.w_rad_s, i = st.i_a;
+            float w = st.w_rad_s;
+            float i = st.i_a;
             const agv_speed_ff_out_t o = agv_speed_ff_step(&st, &ff, w_t, v_max, 0.0f);
             for (int k = 0; k < TUNE_SUBSTEPS; k++) {
                 const float w2 = sub.a[0][0] * w + sub.a[0][1] * i + sub.b[0] * o.ff_v;
@@ -1261,14 +1300,17 @@ static void tune_horizon(agv_params_t *q, float wheel_inertia_kg_m2)
 int agv_ident_tune(agv_params_t *p, const agv_ident_result_t *r, float bandwidth_rad_s,
                    float wheel_inertia_kg_m2)
 {
-    if (p == NULL || r == NULL || !r->valid || !all_finite(r->value, AGV_IDV_COUNT) ||
+    if (p == NULL || r == NULL || !r->valid || !ident_finite(r->value, AGV_IDV_COUNT) ||
         !(bandwidth_rad_s > 0.0f) || !isfinite(bandwidth_rad_s) ||
         !(wheel_inertia_kg_m2 >= 0.0f)) {
         return -EINVAL;
     }
-    const float rr = r->value[AGV_IDV_R], ll = r->value[AGV_IDV_L];
-    const float ke = r->value[AGV_IDV_KE], kt = r->value[AGV_IDV_KT];
-    const float jj = r->value[AGV_IDV_J], bb = r->value[AGV_IDV_B];
+    const float rr = r->value[AGV_IDV_R];
+    const float ll = r->value[AGV_IDV_L];
+    const float ke = r->value[AGV_IDV_KE];
+    const float kt = r->value[AGV_IDV_KT];
+    const float jj = r->value[AGV_IDV_J];
+    const float bb = r->value[AGV_IDV_B];
     const float a0 = ke + rr * bb / kt;
     const float a1 = (jj * rr + bb * ll) / kt;
     agv_params_t q = *p;
@@ -1281,7 +1323,7 @@ int agv_ident_tune(agv_params_t *p, const agv_ident_result_t *r, float bandwidth
     q.pid_kp = bandwidth_rad_s * a1;
     q.pid_ki = bandwidth_rad_s * a0;
     q.pid_kd = 0.0f;
-    q.enc_observer_bw_rad_s = clampf(10.0f * bandwidth_rad_s, 150.0f, 5000.0f);
+    q.enc_observer_bw_rad_s = ident_clamp(10.0f * bandwidth_rad_s, 150.0f, 5000.0f);
     q.pid_feedforward = (float)AGV_FF_MODEL_DYNAMIC;
     if (agv_params_validate(&q, NULL) != 0) {
         return -EINVAL;
@@ -1304,7 +1346,7 @@ unsigned agv_ident_combine(const agv_ident_result_t r[AGV_WHEEL_COUNT], uint8_t 
     memset(&acc, 0, sizeof acc);
     unsigned n = 0u;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        if (((motor_mask >> k) & 1u) == 0u || !r[k].valid) {
+        if ((((unsigned)motor_mask >> (unsigned)k) & 1u) == 0u || !r[k].valid) {
             continue;
         }
         n++;

@@ -47,7 +47,7 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
     /* Any MODE_CMD but identify ends an identification (estop through
      * its fault, see node.c). */
     const bool identifying = n->state == AGV_CAN_STATE_IDENTIFY;
-    if (identifying && m->mode != AGV_CAN_MODE_IDENTIFY && m->mode != AGV_CAN_MODE_ESTOP) {
+    if (identifying && (m->mode != AGV_CAN_MODE_IDENTIFY) && (m->mode != AGV_CAN_MODE_ESTOP)) {
         agv_node_ident_abort(n, (uint8_t)AGV_IDENT_ABORT_REQUEST);
         n->state = AGV_CAN_STATE_IDLE;
     }
@@ -60,9 +60,7 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
     case AGV_CAN_MODE_ENABLE:
         if (identifying) {
             agv_node_note_reject(n, &rej->state); /* stopped, not enabled */
-            return;
-        }
-        if (n->state == AGV_CAN_STATE_IDLE) {
+        } else if (n->state == AGV_CAN_STATE_IDLE) {
             enter_enabled(n);
         } else if (n->state != AGV_CAN_STATE_ENABLED) {
             agv_node_note_reject(n, &rej->state);

@@ -86,10 +86,11 @@ static bool stage_results(agv_node_t *n)
     uint32_t flip = 0u;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         if (id->run.result[k].valid && (id->run.result[k].flags & AGV_IDENT_F_REVERSED) != 0u) {
-            flip |= 1u << k;
+            flip |= 1u << (unsigned)k;
         }
     }
-    p->motor_polarity_mask = (float)((uint32_t)p->motor_polarity_mask ^ flip);
+    const uint32_t mask = (uint32_t)p->motor_polarity_mask ^ flip;
+    p->motor_polarity_mask = (float)mask;
     return rc == 0;
 }
 
@@ -150,7 +151,8 @@ static void reports(agv_node_t *n, agv_node_output_t *out)
     if (!id->started || (!identifying && n->now_us - id->left_us > IDENT_REPORT_AFTER_US)) {
         return;
     }
-    if ((int32_t)(n->now_us - id->status_due_us) >= 0) {
+    const uint32_t since_due = n->now_us - id->status_due_us;
+    if ((int32_t)since_due >= 0) {
         id->status_due_us = n->now_us + IDENT_STATUS_PERIOD_US;
         send_status(n, out);
     }
@@ -168,6 +170,8 @@ void agv_node_ident_step(agv_node_t *n, const agv_node_input_t *in, agv_node_out
         apply_staged(n);
     } else if (id->apply_stage == 1u) {
         id->apply_stage = stage_results(n) ? 2u : 0u;
+    } else {
+        /* nothing to apply */
     }
     if (id->run.status == AGV_IDENT_RUNNING) {
         agv_ident_input_t ii;

@@ -100,7 +100,8 @@ static void handle_param(agv_node_t *n, const agv_can_frame_t *f, agv_node_outpu
     }
     agv_msg_param_t rsp = {.op = req.op, .param = req.param, .status = AGV_CAN_PST_OK};
     /* Identifying drives the motors too: live writes only, no storage. */
-    const bool enabled = n->state == AGV_CAN_STATE_ENABLED || n->state == AGV_CAN_STATE_IDENTIFY;
+    const bool enabled =
+        (n->state == AGV_CAN_STATE_ENABLED) || (n->state == AGV_CAN_STATE_IDENTIFY);
     switch (req.op) {
     case AGV_CAN_OP_READ:
         if (agv_param_find(req.param) == NULL) {

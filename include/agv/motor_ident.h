@@ -69,7 +69,7 @@
 #include "agv/params.h"
 #include "agv/wheels.h"
 
-#define AGV_IDENT_SPEED_LEVELS 8 /* +-4 speeds */
+#define AGV_IDENT_SPEED_LEVELS 8u /* +-4 speeds */
 #define AGV_IDENT_STEADY (AGV_IDENT_SPEED_LEVELS + 2)      /* rest, levels, rest */
 #define AGV_IDENT_TRANSITIONS (AGV_IDENT_SPEED_LEVELS + 1) /* between steady windows */
 
@@ -186,7 +186,9 @@ typedef struct {
 /* ---- internal state (fields are not an interface) --------------------------------------- */
 
 typedef struct {
-    float v_mean, i_mean, w_mean;     /* w from the counts over the window */
+    float v_mean;
+    float i_mean;
+    float w_mean;                     /* from the counts over the window */
     uint16_t n;
 } agv_ident_steady_t;
 
@@ -214,20 +216,27 @@ typedef struct {
     int32_t count;                    /* accumulated, wheel sign */
     int32_t count_mark;               /* count at the start of the present window */
     int32_t count_prev;               /* count one tick ago */
-    float i_a, i_prev_a;              /* current, wheel sign: this tick, last tick */
+    float i_a;                        /* current, wheel sign, this tick */
+    float i_prev_a;                   /* ... last tick */
     float v_prev_v;                   /* voltage commanded for the last tick */
     float v_applied_v;                /* ... as applied: its duty times the mean of the
                                          supply measured at both ends of the tick */
     float w_tick_rad_s;               /* count difference of the last tick */
     /* wiring pulse */
-    float wire_i_end, wire_i_peak, wire_i_trough;
+    float wire_i_end;
+    float wire_i_peak;
+    float wire_i_trough;
     int32_t wire_count_tail;          /* count WIRE_TAIL ticks before the pulse ends */
     /* estimates while running (size the next steps) */
-    float r_est, ke_est, a0_est, v_level;
+    float r_est;
+    float ke_est;
+    float a0_est;
+    float v_level;
     /* locked rotor */
     agv_ident_moments_t mom;
     /* steady windows and transitions */
-    float win_v_sum, win_i_sum;
+    float win_v_sum;
+    float win_i_sum;
     agv_ident_steady_t steady[AGV_IDENT_STEADY];
     agv_ident_transition_t tr[AGV_IDENT_TRANSITIONS];
     float tr_i_first;                 /* first current sample of the transition */
