@@ -151,8 +151,8 @@ static void reports(agv_node_t *n, agv_node_output_t *out)
     if (!id->started || (!identifying && n->now_us - id->left_us > IDENT_REPORT_AFTER_US)) {
         return;
     }
-    const uint32_t since_due = n->now_us - id->status_due_us;
-    if ((int32_t)since_due >= 0) {
+    const uint32_t since_due = n->now_us - id->status_due_us; /* wraps: due if < 2^31 */
+    if (since_due < 0x80000000u) {
         id->status_due_us = n->now_us + IDENT_STATUS_PERIOD_US;
         send_status(n, out);
     }
