@@ -65,7 +65,7 @@ $(FW_HEX): $(FW_ELF)
 $(FW)/check.ok: $(FW_ELF) $(FW_HAL_DIR)/fw_check.py $(FW_HAL_DIR)/stack_check.py
 	$(PY) $(FW_HAL_DIR)/fw_check.py --elf $(FW_ELF) --objdir $(FW)/obj \
 	  --board $(FW_HAL_DIR)/board.h --tool-prefix $(ARM_PREFIX) \
-	  --flash-budget 65536 --ram-budget 16384 --report $(FW)/report.txt
+	  --flash-budget 131072 --ram-budget 16384 --report $(FW)/report.txt
 	@touch $@
 
 ## flash: program the board with openocd and an ST-Link (writes the .elf: stored parameters survive)

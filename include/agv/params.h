@@ -118,10 +118,6 @@
     X(0x0801, undervoltage_v,      F32, "V",       0.0f,  100.0f,  18.0f,   18.0f,   AGV_PF_LIVE, "supply below this: FAULT") \
     X(0x0802, overvoltage_v,       F32, "V",       1.0f,  120.0f,  30.0f,   30.0f,   AGV_PF_LIVE, "supply above this: FAULT") \
     X(0x0803, overcurrent_a,       F32, "A",       1.0f,  1000.0f, 120.0f,  60.0f,   AGV_PF_LIVE, "measured current above this: FAULT") \
-    /* motor identification (jack stand; docs/identification.md) */                         \
-    X(0x0A01, ident_current_a,     F32, "A",       0.5f,  500.0f,  30.0f,   10.0f,   AGV_PF_NONE, "identification: bound on each motor current") \
-    X(0x0A02, ident_speed_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 10.0f,   2.0f,    AGV_PF_NONE, "identification: bound on each wheel speed") \
-    X(0x0A03, ident_lock_angle_rad, F32, "rad",    1e-3f, 1.0f,    0.02f,   0.02f,   AGV_PF_NONE, "identification: wheel turn that aborts the locked-rotor step") \
     /* telemetry periods (0 = off) */                                                        \
     X(0x0901, period_heartbeat_ms, U32, "ms",      10.0f, 1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "HEARTBEAT period") \
     X(0x0902, period_wheel_ref_ms, U32, "ms",      0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "WHEEL_REF period") \
@@ -133,7 +129,14 @@
     X(0x0908, period_body_force_ms, U32, "ms",     0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "BODY_FORCE period") \
     X(0x0909, period_odom_ms,      U32, "ms",      0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "ODOM_POSE period") \
     X(0x090A, period_bus_status_ms, U32, "ms",     0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "BUS_STATUS period") \
-    X(0x090B, period_diag_ms,      U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "DIAG period")
+    X(0x090B, period_diag_ms,      U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "DIAG period") \
+    /* CANopen next to protocol v1 (docs/canopen.md) */                                      \
+    X(0x0A01, canopen_enable,      BOOL, "bool",   0.0f,  1.0f,    1.0f,    1.0f,    AGV_PF_NONE, "CANopen interface on (applies after save and reboot)") \
+    X(0x0A02, canopen_node_id,     U32, "1",       1.0f,  107.0f,  32.0f,   32.0f,   AGV_PF_NONE, "CANopen node-id of the vehicle node; the drives of W1..W4 are +1..+4 (applies after save and reboot)") \
+    /* motor identification (jack stand; docs/identification.md) */                         \
+    X(0x0B01, ident_current_a,     F32, "A",       0.5f,  500.0f,  30.0f,   10.0f,   AGV_PF_NONE, "identification: bound on each motor current") \
+    X(0x0B02, ident_speed_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 10.0f,   2.0f,    AGV_PF_NONE, "identification: bound on each wheel speed") \
+    X(0x0B03, ident_lock_angle_rad, F32, "rad",    1e-3f, 1.0f,    0.02f,   0.02f,   AGV_PF_NONE, "identification: wheel turn that aborts the locked-rotor step")
 
 typedef enum {
     AGV_PT_F32 = 0,

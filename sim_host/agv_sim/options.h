@@ -35,6 +35,15 @@ typedef struct {
     bool dump_params;            /* --dump-params --json */
     double cmd_rate_hz;          /* the commander's rate */
     double cmd_jitter;           /* its period jitter, fraction */
+    double cmd_loss;             /* --cmd-loss: each TWIST_CMD lost with this probability */
+    sim_integrator_t integrator; /* --integrator (default fast) */
+    /* plant conditions beyond --mismatch */
+    double payload_kg;           /* --payload: unknown to the controller */
+    double supply_v;             /* --supply: source voltage (0: the preset's) */
+    double supply_r_ohm;         /* --supply-r: internal resistance */
+    double current_lsb_a;        /* --current-lsb: ADC quantisation */
+    double supply_noise_v;       /* --supply-noise */
+    bool summary;                /* --summary: one line of run metrics (sweep/metrics.h) */
 } sim_options_t;
 
 /* Parses argv into *o and the --fault specs into *faults (initialised
@@ -48,10 +57,10 @@ void sim_options_usage(FILE *out);
  * firmware's own checks. Returns 0 or -EINVAL (message printed). */
 int sim_options_apply_set(agv_params_t *p, const char *spec);
 
-/* --mismatch [W:]K=F: scales plant parameter K (R, L, Kt, Ke, J, b of every
- * motor, or of wheel W = 1..4 only; mass; mu) by F > 0; Tc=NM sets the
- * drive train's Coulomb friction [N m] (the presets have none). Returns 0
- * or -EINVAL. */
+/* --mismatch K[:W]=F: scales plant parameter K by F > 0: R, L, Kt, Ke, J,
+ * b of every motor, or of motor W (1..4) only; mass (body), mu (rolling
+ * resistance), grip (traction_mu); Tc[:W]=NM sets the drive train's Coulomb
+ * friction [N m] (the presets have none). Returns 0 or -EINVAL. */
 int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec);
 
 #endif /* SIM_AGV_SIM_OPTIONS_H */

@@ -79,6 +79,12 @@ static const agvctl_cmd_t k_commands[] = {
       "new live value (not stored: 'agvctl save'). Gives up after MS\n"
       "(default " R(IDENT_TIMEOUT_MS) "); exit 1 if the run was aborted or a wheel\n"
       "reported a fault" },
+    { "sdo", cmd_sdo, 0, O_TIMEOUT, 4, 5, "read|write NODE INDEX SUB [VALUE]",
+      "CANopen SDO upload / download (NODE is the CANopen node-id)", NULL,
+      "e.g. 'sdo read 0x21 0x6041 0', 'sdo write 0x21 0x1017 0 100'.\n"
+      "Prints '0xIIII.SS = value' or the abort code and its meaning\n"
+      "(exit 1); waits MS (default " R(GET_TIMEOUT_MS) ") per answer. Vehicle node\n"
+      "canopen_node_id (0x20), drives W1..W4 at +1..+4 (docs/canopen.md)" },
     { "send-raw", cmd_send_raw, 0, 0u, 1, 1, "ID#HEX",
       "send one frame verbatim (e.g. 0F1#F401000000000000)", NULL,
       "- no counter, no CRC: for fault tests" },

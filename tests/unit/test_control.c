@@ -1172,9 +1172,80 @@ static void test_set_dt_matches_params(void **state)
     }
 }
 
+/* A wheel command's own limits (CANopen 0x6083 / 0x6084 / 0x6085, in
+ * agv_control_input_t.wheel_limits): hand-counted ticks of the vector ramp
+ * (jerk off, samples taken at once). */
+static int ticks_until(agv_control_state_t *s, const agv_control_config_t *cfg,
+                       agv_control_input_t *in, float target, int max_ticks)
+{
+    agv_control_output_t out;
+    for (int k = 1; k <= max_ticks; k++) {
+        agv_control_step(s, cfg, in, &out);
+        in->cmd_new = false;
+        bool there = true;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            there = there && out.wheel_ref_rad_s[i] == target;
+        }
+        if (there) {
+            return k;
+        }
+    }
+    return -1;
+}
+
+static void test_wheel_command_limits(void **state)
+{
+    (void)state;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    p.cmd_smoothing = 0.0f;
+    p.wheel_jerk_rad_s3 = 0.0f;
+    p.jerk_x_m_s3 = p.jerk_y_m_s3 = p.jerk_wz_rad_s3 = 0.0f;
+    agv_control_config_t cfg;
+    assert_int_equal(agv_control_config_from_params(&cfg, &p), 0);
+    agv_control_state_t s;
+    agv_control_reset(&s);
+    agv_control_input_t in;
+    memset(&in, 0, sizeof in);
+    in.kind = AGV_CMD_WHEELS;
+    in.supply_v = 24.0f;
+    in.outputs_enabled = true;
+    agv_control_output_t out;
+    agv_control_step(&s, &cfg, &in, &out); /* the enabling tick, at rest */
+    /* 0 -> 1 rad/s on every wheel; W1 may take 2 rad/s^2, W3 4, the others
+     * the table's 13: the whole vector at the slowest, 500 ticks. */
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        in.wheel_rad_s[i] = 1.0f;
+    }
+    in.wheel_limits.accel_rad_s2[0] = 2.0f;
+    in.wheel_limits.accel_rad_s2[2] = 4.0f;
+    in.cmd_new = true;
+    assert_int_equal(ticks_until(&s, &cfg, &in, 1.0f, 2000), 500);
+    /* Back to 0 with the command's deceleration 10 rad/s^2: 100 ticks. */
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        in.wheel_rad_s[i] = 0.0f;
+        in.wheel_limits.decel_rad_s2[i] = 10.0f;
+    }
+    in.cmd_new = true;
+    assert_int_equal(ticks_until(&s, &cfg, &in, 0.0f, 2000), 100);
+    /* Up again (table's 13 for all but W1 2, W3 4: 500 ticks), then a stop
+     * at the command's quick-stop deceleration 4 rad/s^2: 250 ticks. */
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        in.wheel_rad_s[i] = 1.0f;
+    }
+    in.cmd_new = true;
+    assert_int_equal(ticks_until(&s, &cfg, &in, 1.0f, 2000), 500);
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        in.wheel_limits.stop_decel_rad_s2[i] = 4.0f;
+    }
+    in.stopping = true;
+    assert_int_equal(ticks_until(&s, &cfg, &in, 0.0f, 2000), 250);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_wheel_command_limits),
         cmocka_unit_test(test_config_from_params),
         cmocka_unit_test(test_twist_tracking_default),
         cmocka_unit_test(test_twist_tracking_paper),

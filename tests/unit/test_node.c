@@ -122,7 +122,9 @@ static void step(void)
         const agv_can_frame_t *f = &g.out.tx[k];
         uint8_t node = 0xFF;
         agv_msg_code_t code;
-        assert_int_equal(agv_can_parse_id(f->id, &node, &code), 0);
+        if (agv_can_parse_id(f->id, &node, &code) != 0) {
+            continue; /* CANopen's frames: tests/unit/test_canopen_node.c */
+        }
         assert_int_equal(node, NODE);
         if (code == AGV_MSG_HEARTBEAT) {
             assert_int_equal(agv_decode_heartbeat(f, &g.hb), 0);
@@ -1130,7 +1132,9 @@ static tally_t run_tally(unsigned n)
         for (uint8_t j = 0; j < g.out.tx_count; j++) {
             const agv_can_frame_t *f = &g.out.tx[j];
             agv_msg_code_t code;
-            assert_int_equal(agv_can_parse_id(f->id, NULL, &code), 0);
+            if (agv_can_parse_id(f->id, NULL, &code) != 0) {
+                continue; /* CANopen's, within its own budget */
+            }
             assert_true((unsigned)code < 0x20u);
             const agv_can_msg_desc_t *d = agv_can_msg_find(code);
             assert_non_null(d);
@@ -1790,6 +1794,34 @@ static void test_no_replay_after_reenable(void **state)
     assert_int_equal(g.node.intake.kind, AGV_CMD_TWIST_BODY);
 }
 
+/* Finding 21 (the project's fuzzer): clear_faults and estop in one tick, in
+ * either order: the estop stands. */
+static void test_estop_wins_over_clear_in_one_tick(void **state)
+{
+    (void)state;
+    for (int estop_first = 0; estop_first < 2; estop_first++) {
+        fx_init();
+        step();
+        queue(mode_frame(AGV_CAN_MODE_ESTOP));
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+        if (estop_first) {
+            queue(mode_frame(AGV_CAN_MODE_ESTOP));
+            queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+        } else {
+            queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+            queue(mode_frame(AGV_CAN_MODE_ESTOP));
+        }
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_FAULT);
+        assert_true((g.node.faults & AGV_FAULT_ESTOP_CMD) != 0u);
+        /* a clear alone, later, clears it */
+        queue(mode_frame(AGV_CAN_MODE_CLEAR_FAULTS));
+        step();
+        assert_int_equal(g.node.state, AGV_CAN_STATE_IDLE);
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1833,6 +1865,7 @@ int main(void)
         cmocka_unit_test(test_telemetry_back_after_long_off),
         cmocka_unit_test(test_absurd_current_is_a_sensor_fault),
         cmocka_unit_test(test_no_replay_after_reenable),
+        cmocka_unit_test(test_estop_wins_over_clear_in_one_tick),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

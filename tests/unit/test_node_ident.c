@@ -79,7 +79,9 @@ static void step(void)
         const agv_can_frame_t *f = &g.out.tx[k];
         agv_msg_code_t code;
         uint8_t node;
-        assert_int_equal(agv_can_parse_id(f->id, &node, &code), 0);
+        if (agv_can_parse_id(f->id, &node, &code) != 0) {
+            continue; /* CANopen's (heartbeat, boot-up): not protocol v1 */
+        }
         if (code == AGV_MSG_IDENT_STATUS) {
             assert_int_equal(agv_decode_ident_status(f, &g.status), 0);
             g.status_count++;
