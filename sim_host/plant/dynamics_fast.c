@@ -150,9 +150,17 @@ static inline wheel_force_t wheel_forces(const sim_plant_t *pl, const plant_ctx_
 {
     const sim_plant_fast_consts_t *fk = &pl->fk;
     wheel_force_t t = {0.0, 0.0, 0.0, 0.0};
+    /* The drive train's Coulomb friction Tc tanh(W / w_s) (as dynamics.c;
+     * 0 in the presets), carried in the rolling torque's slot. */
+    const double tc = pl->p.motor[k].coulomb_nm;
     if (!c->ground) {
         t.roll = pl->p.jack_bearing_nm_s_rad * w;
         t.droll = pl->p.jack_bearing_nm_s_rad;
+        if (tc != 0.0) {
+            const double tw = fast_tanh(w * fk->inv_ws);
+            t.roll += tc * tw;
+            t.droll += tc * fk->inv_ws * (1.0 - tw * tw);
+        }
         return t;
     }
     const double *kr = pl->k_row[k];
@@ -160,10 +168,10 @@ static inline wheel_force_t wheel_forces(const sim_plant_t *pl, const plant_ctx_
     const double ts = fast_tanh(slip * fk->inv_s0);
     const double tw = fast_tanh(w * fk->inv_ws);
     t.g = pl->g_max_n[k] * ts;
-    t.roll = fk->roll[k] * tw;
+    t.roll = (fk->roll[k] + tc) * tw;
     if (want_slopes) {
         t.dg = fk->g_s0[k] * (1.0 - ts * ts);
-        t.droll = fk->roll_ws[k] * (1.0 - tw * tw);
+        t.droll = (fk->roll_ws[k] + tc * fk->inv_ws) * (1.0 - tw * tw);
     }
     return t;
 }
@@ -196,7 +204,7 @@ static void fast_rhs(const sim_plant_t *pl, const plant_ctx_t *c, const double y
                                         (t.roll + pl->load_torque_nm[k]) * fk->inv_j[k];
         double vt = 0.0;
         if (c->emode[k] == E_DRIVE) {
-            vt = pl->duty[k] * bus_v;
+            vt = c->bus_gain[k] * bus_v; /* the duty, negated for swapped leads */
         } else if (c->emode[k] == E_DIODE) {
             vt = -c->sgn[k] * (bus_v + 2.0 * p->diode_drop_v);
         }

@@ -344,6 +344,49 @@ static void test_jack_dc_gain(void **state)
     assert_near(settle, 2.065, 2e-3);
 }
 
+/* The identification's plant options (docs/simulation.md): a drive train's
+ * Coulomb friction Tc tanh(W / w_s) and a motor whose leads are swapped at
+ * the bridge. Steady state on the jack stand at duty d: Kt (d V - Ke W) / R
+ * = (b + bearing) W + Tc sign(W) (tanh = 1 to 1e-16 at W / w_s > 20), so
+ * W = (Kt d V / R - Tc) / (Kt Ke / R + b + bearing); the swapped motor turns
+ * the other way, its true current is negative and its sensor (at the
+ * bridge) reads it positive. */
+static void test_jack_coulomb_and_swapped_leads(void **state)
+{
+    (void)state;
+    sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    p.jack_bearing_nm_s_rad = 0.002;
+    p.motor[0].coulomb_nm = 0.3;
+    p.motor[1].coulomb_nm = 0.3;
+    p.motor_reversed[1] = true;
+    p.motor_reversed[2] = true;
+    sim_plant_t pl;
+    make(&pl, &p);
+    sim_plant_set_support(&pl, SIM_JACK_STAND);
+    const double d = 0.5;
+    drive(&pl, ROTATE, d);
+    run(&pl, 2.0, 1e-3);
+    sim_plant_truth_t t = truth(&pl);
+    sim_plant_sample_sensors(&pl);
+    double meas[4];
+    sim_plant_read_currents(&pl, meas);
+    const sim_motor_params_t *m = &p.motor[0];
+    const double v = d * sim_plant_bus_voltage(&pl);
+    const double den = m->torque_const_nm_a * m->back_emf_v_s_rad / m->resistance_ohm +
+                       m->viscous_nm_s_rad + p.jack_bearing_nm_s_rad;
+    const double w_free = m->torque_const_nm_a * v / m->resistance_ohm / den;
+    const double w_tc = (m->torque_const_nm_a * v / m->resistance_ohm - 0.3) / den;
+    const double want[4] = {w_tc, -w_tc, -w_free, w_free};
+    for (int k = 0; k < 4; k++) {
+        assert_near(t.wheel_rad_s[k], want[k], 1e-6 * fabs(want[k]));
+        const double i = (m->back_emf_v_s_rad * -fabs(want[k]) + v) / m->resistance_ohm;
+        assert_near(t.current_a[k], want[k] > 0.0 ? i : -i, 1e-6 * i);
+        assert_true(meas[k] > 0.5 * i); /* at the bridge: the sign of the duty */
+    }
+    print_message("Tc 0.3 N m: %.6f rad/s (analytic %.6f), free %.6f, swapped %.6f\n",
+                  t.wheel_rad_s[0], w_tc, t.wheel_rad_s[3], t.wheel_rad_s[2]);
+}
+
 static void test_jack_brake_and_load(void **state)
 {
     (void)state;
@@ -1242,6 +1285,7 @@ int main(void)
         cmocka_unit_test(test_presets_and_derived),
         cmocka_unit_test(test_jack_step_matches_analytic),
         cmocka_unit_test(test_jack_dc_gain),
+        cmocka_unit_test(test_jack_coulomb_and_swapped_leads),
         cmocka_unit_test(test_jack_brake_and_load),
         cmocka_unit_test(test_jack_coast_diodes),
         cmocka_unit_test(test_coast_emf_above_clamp_conducts),

@@ -30,8 +30,8 @@ FACTORS="1.2 0.85 0.9 0.9 1.2 0.8 0.5
 args=()
 w=1
 while read -r r l ke kt j b tc; do
-  args+=(--mismatch "$w:R=$r" --mismatch "$w:L=$l" --mismatch "$w:Ke=$ke" --mismatch "$w:Kt=$kt"
-         --mismatch "$w:J=$j" --mismatch "$w:b=$b" --mismatch "$w:Tc=$tc")
+  args+=(--mismatch "R:$w=$r" --mismatch "L:$w=$l" --mismatch "Ke:$w=$ke" --mismatch "Kt:$w=$kt"
+         --mismatch "J:$w=$j" --mismatch "b:$w=$b" --mismatch "Tc:$w=$tc")
   w=$((w + 1))
 done <<<"$FACTORS"
 
