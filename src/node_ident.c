@@ -184,16 +184,21 @@ void agv_node_ident_step(agv_node_t *n, const agv_node_input_t *in, agv_node_out
         }
         agv_ident_output_t o;
         agv_ident_step(&id->run, &id->cfg, &ii, &o);
-        const bool drive = n->state == AGV_CAN_STATE_IDENTIFY && id->run.status == AGV_IDENT_RUNNING;
-        bool any = false;
-        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-            /* One bridge mode for all four: a motor the run does not drive
-             * gets 0 V (it is at rest then, see agv/motor_ident.h). */
-            out->duty[k] = drive && o.drive[k] ? o.duty[k] : 0.0f;
-            n->last.voltage_v[k] = drive && o.drive[k] ? o.voltage_v[k] : 0.0f;
-            any = any || (drive && o.drive[k]);
+        /* The bridges are the run's only in IDENTIFY: a run aborted in a tick
+         * that left it (e.g. disable and enable in one tick) leaves this
+         * tick's outputs to the state the node is in now. */
+        if (n->state == AGV_CAN_STATE_IDENTIFY) {
+            const bool drive = id->run.status == AGV_IDENT_RUNNING;
+            bool any = false;
+            for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+                /* One bridge mode for all four: a motor the run does not
+                 * drive gets 0 V (it is at rest then, see agv/motor_ident.h). */
+                out->duty[k] = drive && o.drive[k] ? o.duty[k] : 0.0f;
+                n->last.voltage_v[k] = drive && o.drive[k] ? o.voltage_v[k] : 0.0f;
+                any = any || (drive && o.drive[k]);
+            }
+            out->drive = any;
         }
-        out->drive = any;
         if (id->run.status == AGV_IDENT_DONE) {
             id->apply_stage = 1u;
         }

@@ -19,7 +19,16 @@
  * inconsistent) the model accepts every documented outcome and then
  * follows the node's.
  *
- * Invariants on every tick: outputs off unless ENABLED, |duty| <= max_duty;
+ * The identification (docs: "Identification") is in the model as far as
+ * the doc states it: MODE identify from IDLE (bits 12..15 its motor mask),
+ * the keep-alive and each way out of IDENTIFY, its parameter rules, when
+ * IDENT_STATUS and IDENT_RESULT may go out and their fields' ranges. What
+ * the run itself does on the harness's sensors (its phases, its findings,
+ * when it is done) is the node's: the model follows the parameters the
+ * results are documented to write, and only those.
+ *
+ * Invariants on every tick: outputs off unless ENABLED (or IDENTIFY, then
+ * within the max_duty the run began with), |duty| <= max_duty;
  * no NaN or infinity in any output or telemetry value; while ENABLED no
  * wheel reference beyond wheel_limit_rad_s (unless it is coming down from
  * beyond it) and no reference change faster than the active acceleration
@@ -42,7 +51,7 @@
 
 /* ---- protocol facts, from docs/can-protocol.md ------------------------------ */
 
-enum { ST_BOOT = 0, ST_IDLE = 1, ST_ENABLED = 2, ST_FAULT = 3 };
+enum { ST_BOOT = 0, ST_IDLE = 1, ST_ENABLED = 2, ST_FAULT = 3, ST_IDENT = 4 };
 
 #define F_ESTOP_CMD (1u << 0)
 #define F_ESTOP_INPUT (1u << 1)
@@ -65,8 +74,20 @@ enum { ST_BOOT = 0, ST_IDLE = 1, ST_ENABLED = 2, ST_FAULT = 3 };
 
 enum {
     C_MODE = 0x00, C_TWIST = 0x01, C_WHEEL = 0x02, C_HEARTBEAT = 0x03, C_PARAM_REQ = 0x04,
-    C_PARAM_RSP = 0x05, C_BUS_STATUS = 0x0E, C_DIAG = 0x10
+    C_PARAM_RSP = 0x05, C_BUS_STATUS = 0x0E, C_DIAG = 0x10, C_IDENT_STATUS = 0x11,
+    C_IDENT_RESULT = 0x12
 };
+
+/* docs/can-protocol.md, "Identification": MODE identify (4) from IDLE,
+ * IDENT_STATUS every 50 ms in IDENTIFY and for 1 s after it, IDENT_RESULT
+ * only in IDENTIFY; the parameters the results go into (the motor model,
+ * the tuned loop, motor_polarity_mask). */
+#define MODE_IDENTIFY 4u
+#define IDENT_STATUS_PERIOD_US 50000u
+#define IDENT_REPORT_AFTER_US 1000000u
+static const uint16_t k_ident_writes[] = {0x0109, 0x0201, 0x0202, 0x0203, 0x0204, 0x0205,
+                                          0x0206, 0x0304, 0x0401, 0x0402, 0x0403, 0x0408,
+                                          0x040B};
 
 /* The telemetry messages and their period parameters. */
 #define NTLM 11
@@ -157,6 +178,14 @@ typedef struct {
     bool hb_started;    /* the first HEARTBEAT sets the counter's phase */
     bool bus_off_seen;
     bool from_storage;
+    /* identification */
+    bool id_started;
+    uint64_t id_keepalive_us;
+    uint64_t id_left_us;
+    uint32_t id_left_tick;
+    uint64_t id_status_deadline_us;
+    unsigned id_mask;
+    float id_max_duty; /* the largest max_duty since the run began (it takes its own at start) */
     float p[128];
 } model_t;
 
@@ -223,6 +252,25 @@ static void note_reject(model_t *m, uint32_t *counter)
     (*counter)++;
     m->any_reject = true;
     m->last_reject_us = m->now;
+}
+
+/* IDENTIFY ends (docs: any other MODE, the keep-alive's lapse, a fault). */
+static void leave_ident(harness_t *h)
+{
+    model_t *m = &h->m;
+    m->id_left_us = m->now;
+    m->id_left_tick = h->ticks;
+}
+
+static void enter_ident(harness_t *h, unsigned motors)
+{
+    model_t *m = &h->m;
+    m->state = ST_IDENT;
+    m->id_started = true;
+    m->id_keepalive_us = m->now;
+    m->id_status_deadline_us = m->now; /* the first IDENT_STATUS in the entering tick */
+    m->id_mask = motors == 0u ? 15u : motors;
+    m->id_max_duty = mp(m, P_MAX_DUTY);
 }
 
 static void enter_enabled(harness_t *h)
@@ -307,9 +355,18 @@ static void take_command(harness_t *h, tick_ctx_t *t, const agv_can_frame_t *f, 
     /* Decode: reserved bits and enumerations. */
     if (code == C_MODE) {
         const unsigned mode = f->data[0];
-        if (fz_get_bits(f->data, 12, 4) != 0u || mode > 3u) {
+        /* bits 12..15 are the identify mode's motor mask (ignored with the
+         * other modes) */
+        if (mode > MODE_IDENTIFY) {
             note_reject(m, &m->rej_range);
             return;
+        }
+        /* docs: any MODE but identify ends an identification (estop through
+         * its fault); enable is refused as well */
+        const bool identifying = m->state == ST_IDENT;
+        if (identifying && mode != MODE_IDENTIFY && mode != 2u) {
+            m->state = ST_IDLE;
+            leave_ident(h);
         }
         const bool boot = m->state == ST_BOOT;
         const int as = boot ? ST_IDLE : m->state; /* "frames in BOOT are handled as in IDLE" */
@@ -321,7 +378,9 @@ static void take_command(harness_t *h, tick_ctx_t *t, const agv_can_frame_t *f, 
             break;
         case 1:
             h->boot_enable |= boot;
-            if (as == ST_IDLE && !(boot && h->boot_semantics_code)) {
+            if (identifying) {
+                note_reject(m, &m->rej_state);
+            } else if (as == ST_IDLE && !(boot && h->boot_semantics_code)) {
                 enter_enabled(h);
             } else if (as != ST_ENABLED) {
                 note_reject(m, &m->rej_state);
@@ -331,6 +390,15 @@ static void take_command(harness_t *h, tick_ctx_t *t, const agv_can_frame_t *f, 
             t->events |= F_ESTOP_CMD;
             if (t->clear) {
                 t->after_clear |= F_ESTOP_CMD;
+            }
+            break;
+        case MODE_IDENTIFY:
+            if (as == ST_IDLE) {
+                enter_ident(h, (unsigned)fz_get_bits(f->data, 12, 4));
+            } else if (m->state == ST_IDENT) {
+                m->id_keepalive_us = m->now; /* the keep-alive */
+            } else {
+                note_reject(m, &m->rej_state);
             }
             break;
         default:
@@ -367,7 +435,8 @@ static uint8_t write_statuses(const model_t *m, const agv_param_desc_t *d, float
 {
     uint8_t s = 0u;
     *adopt = false;
-    const bool enabled = m->state == ST_ENABLED;
+    /* docs: IDENTIFY takes PARAM writes only to live parameters, no save/restore */
+    const bool enabled = m->state == ST_ENABLED || m->state == ST_IDENT;
     const bool not_live = enabled && (d->flags & AGV_PF_LIVE) == 0u;
     if (!isfinite(v)) {
         s |= 1u << 6;
@@ -427,7 +496,7 @@ static void serve_params(harness_t *h, rsp_exp_t *exp, int *nexp, bool *expect_s
     memcpy(&v, &f.data[4], sizeof v);
     const size_t i = pidx(id);
     const agv_param_desc_t *d = i != SIZE_MAX ? agv_param_desc_at(i) : NULL;
-    const bool enabled = m->state == ST_ENABLED;
+    const bool enabled = m->state == ST_ENABLED || m->state == ST_IDENT;
     rsp_exp_t e = {.op = op, .param = id};
     switch (op) {
     case 0:
@@ -694,16 +763,67 @@ static void check_rsps(harness_t *h, const agv_node_output_t *out, rsp_exp_t *ex
     }
 }
 
+/* IDENT_STATUS and IDENT_RESULT (docs/can-protocol.md, their tables and
+ * "Identification"): when they may be sent and that every field is in its
+ * range with the reserved bits 0. */
+static void check_ident_frame(harness_t *h, const agv_can_frame_t *f, unsigned code, bool *status_sent)
+{
+    model_t *m = &h->m;
+    const uint8_t *d = f->data;
+    const bool ident = m->state == ST_IDENT;
+    if (code == C_IDENT_STATUS) {
+        const bool after = m->id_started && !ident &&
+                           m->now - m->id_left_us <= IDENT_REPORT_AFTER_US + m->period_us;
+        const unsigned status = (unsigned)fz_get_bits(d, 0, 2);
+        const unsigned phase = (unsigned)fz_get_bits(d, 2, 3);
+        const unsigned abort = (unsigned)fz_get_bits(d, 8, 4);
+        const unsigned step = (unsigned)fz_get_bits(d, 12, 4);
+        const unsigned motors = (unsigned)fz_get_bits(d, 56, 4);
+        const unsigned applied = (unsigned)fz_get_bits(d, 60, 1);
+        bool ok = (ident || after) && !*status_sent;
+        ok = ok && phase <= 6u && fz_get_bits(d, 5, 3) == 0u && abort <= 12u && step <= 9u &&
+             d[2] <= 100u && fz_get_bits(d, 61, 3) == 0u;
+        ok = ok && (abort != 0u) == (status == 3u) && (status != 1u || ident) &&
+             (applied == 0u || status == 2u) && motors == m->id_mask;
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            ok = ok && (d[3 + k] & 0x80u) == 0u; /* flags: bits 0..6 */
+        }
+        if (!ok) {
+            fz_fail(0, "tick %u: IDENT_STATUS %02X%02X%02X%02X%02X%02X%02X%02X in state %d (left "
+                    "%llu us ago, motors 0x%X, %s this tick)", h->ticks, d[0], d[1], d[2], d[3],
+                    d[4], d[5], d[6], d[7], m->state,
+                    m->id_started ? (unsigned long long)(m->now - m->id_left_us) : 0ull,
+                    m->id_mask, *status_sent ? "already sent" : "first");
+        }
+        *status_sent = true;
+        m->id_status_deadline_us = m->now + IDENT_STATUS_PERIOD_US + m->period_us;
+        return;
+    }
+    float v;
+    memcpy(&v, &d[4], sizeof v);
+    const unsigned valid = (unsigned)fz_get_bits(d, 5, 1);
+    const bool ok = ident && fz_get_bits(d, 2, 3) <= 6u && fz_get_bits(d, 6, 2) == 0u &&
+                    d[3] == 0u && isfinite(v) &&
+                    (valid == 0u || ((m->id_mask >> fz_get_bits(d, 0, 2)) & 1u) != 0u);
+    if (!ok) {
+        fz_fail(0, "tick %u: IDENT_RESULT %02X%02X%02X%02X%02X%02X%02X%02X in state %d (motors 0x%X)",
+                h->ticks, d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], m->state, m->id_mask);
+    }
+}
+
 static void check_outputs(harness_t *h, const agv_node_output_t *out)
 {
     model_t *m = &h->m;
     const bool enabled = m->state == ST_ENABLED;
-    if (out->drive != enabled) {
+    /* IDENTIFY: the identification's test voltages drive the bridges (or
+     * not, once it is done), within the max_duty the run began with */
+    const bool ident = m->state == ST_IDENT;
+    if (out->drive != enabled && !ident) {
         fz_fail(0, "tick %u: drive %d in state %d", h->ticks, out->drive, m->state);
     }
-    const float max_duty = mp(m, P_MAX_DUTY);
+    const float max_duty = ident ? fmaxf(mp(m, P_MAX_DUTY), m->id_max_duty) : mp(m, P_MAX_DUTY);
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        if ((!enabled && out->duty[i] != 0.0f) || fabsf(out->duty[i]) > max_duty + 1e-6f) {
+        if ((!out->drive && out->duty[i] != 0.0f) || fabsf(out->duty[i]) > max_duty + 1e-6f) {
             fz_fail(0, "tick %u: duty %d = %g in state %d (max_duty %g)", h->ticks, i + 1,
                     (double)out->duty[i], m->state, (double)max_duty);
         }
@@ -713,6 +833,7 @@ static void check_outputs(harness_t *h, const agv_node_output_t *out)
     }
     const bool tx_full = out->tx_count == AGV_NODE_TX_MAX;
     bool sent[NTLM] = {false};
+    bool ident_status_sent = false;
     for (unsigned k = 0; k < out->tx_count; k++) {
         const agv_can_frame_t *f = &out->tx[k];
         unsigned code = 0;
@@ -722,6 +843,10 @@ static void check_outputs(harness_t *h, const agv_node_output_t *out)
         }
         if (code == C_PARAM_RSP) {
             continue; /* check_rsps */
+        }
+        if (code == C_IDENT_STATUS || code == C_IDENT_RESULT) {
+            check_ident_frame(h, f, code, &ident_status_sent);
+            continue;
         }
         int t = -1;
         for (int j = 0; j < NTLM; j++) {
@@ -795,6 +920,11 @@ static void check_outputs(harness_t *h, const agv_node_output_t *out)
             }
 #undef SAT
         }
+    }
+    if (ident && !ident_status_sent && m->now > m->id_status_deadline_us) {
+        fz_fail(0, "tick %u: no IDENT_STATUS for %llu us in IDENTIFY (every %u us)", h->ticks,
+                (unsigned long long)(m->now - m->id_status_deadline_us + IDENT_STATUS_PERIOD_US),
+                IDENT_STATUS_PERIOD_US);
     }
     /* The schedule: every enabled message at its period. */
     for (int t = 0; t < NTLM; t++) {
@@ -902,6 +1032,14 @@ static void tick(harness_t *h)
             t.events |= F_CMD_TIMEOUT;
         }
     }
+    /* docs: the identification's keep-alive lapses after cmd_timeout_ms:
+     * aborted (counted as a timeout), back to IDLE, no fault */
+    if (m->state == ST_IDENT &&
+        m->now - m->id_keepalive_us >= (uint64_t)mp(m, P_CMD_TIMEOUT) * 1000u) {
+        m->cmd_timeouts++;
+        m->state = ST_IDLE;
+        leave_ident(h);
+    }
     if (in->bus_off_count > 0u) {
         m->bus_off_seen = true;
     }
@@ -968,6 +1106,9 @@ static void tick(harness_t *h)
     if (m->state == ST_BOOT) {
         m->state = m->faults != 0u ? ST_FAULT : ST_IDLE;
     } else if (m->faults != 0u) {
+        if (m->state == ST_IDENT) {
+            leave_ident(h);
+        }
         m->state = ST_FAULT;
     } else if (m->state == ST_FAULT && clearing) {
         m->state = ST_IDLE;
@@ -1000,6 +1141,17 @@ static void tick(harness_t *h)
     }
     check_finite(h, &out);
     check_references(h, m->state == ST_ENABLED);
+
+    /* docs: once a run is done its results go into the live parameters
+     * (the tuning takes two ticks, so also just after IDENTIFY ends): the
+     * model follows the node's values of the parameters the results may
+     * write, and of those only */
+    if (m->id_started && (m->state == ST_IDENT || h->ticks - m->id_left_tick <= 3u)) {
+        for (size_t k = 0; k < sizeof k_ident_writes / sizeof k_ident_writes[0]; k++) {
+            const size_t i = pidx(k_ident_writes[k]);
+            set_param(h, i, agv_param_get(&n->params, agv_param_desc_at(i)));
+        }
+    }
 
     if (out.save_params) {
         const int rc = h->save_fails ? -5 : 0;
@@ -1282,7 +1434,7 @@ static void run_script(harness_t *h, fz_in_t *in)
             break;
         }
         case 3:
-            push_mode(h, in, op >= 200u ? fz_u8(in) : (uint8_t)((op >> 2) % 4u));
+            push_mode(h, in, op >= 200u ? fz_u8(in) : (uint8_t)((op / 20u) % 5u)); /* 0..4 */
             break;
         case 4:
         case 5: {

@@ -145,6 +145,23 @@ def node_seeds():
     s["e2e-off"] = Node(e2e_off=True, from_storage=False).tick(2).enable().twist(100, policy=5).tick(5)
     s["fast-tick-sensors"] = (Node(period_idx=1).tick(2).enable().supply(1).tick().supply(0)
                               .current(1, 1).tick(2).current(1, 0).mode(3).tick(3))
+    # Identification (MODE 4): kept alive and ended by disable, by the
+    # keep-alive's lapse, by an estop; enable refused in it; a motor mask in
+    # bits 12..15 (corrupt 9 sets them under a good CRC); parameter service
+    # in IDENTIFY; refused while ENABLED.
+    ka = Node().tick(2).mode(4)
+    for _ in range(6):
+        ka = ka.tick(30).mode(4)
+    s["identify-keepalive-disable"] = ka.tick(10).mode(0).tick(256).tick(256).tick(256).tick(256)
+    s["identify-watchdog"] = Node().tick(2).mode(4).tick(40).mode(4).tick(200)
+    s["identify-estop-clear"] = (Node().tick(2).mode(4).tick(10).mode(2).tick(5).mode(3).tick(3)
+                                 .mode(4).tick(20).mode(3).tick(3))
+    s["identify-mask-enable-refused"] = (Node().tick(2).mode(4, corrupt=9 | (4 << 4)).tick(5)
+                                         .enable().tick(3).mode(4, corrupt=9).tick(60))
+    s["identify-params"] = (Node().tick(2).mode(4).tick().op(2).tick().write("pid_kp", 1).tick()
+                            .write("ident_current_a", 1).tick().op(3).tick().mode(4).tick(40))
+    s["identify-refused-enabled"] = Node().tick(2).enable().tick().mode(4).tick(3).mode(0).tick(2)
+    s["identify-10ms"] = Node(period_idx=7).tick(2).mode(4).tick(8).mode(4).tick(8).mode(4).tick(30)
     return {k: bytes(v.b) for k, v in s.items()}
 
 

@@ -321,6 +321,29 @@ static void test_abort_watchdog(void **state)
     assert_int_equal(g.node.sup.cmd_timeouts, 1u);
 }
 
+/* Disable and enable in one tick while identifying (a fuzz_node finding):
+ * the run ends, the node is ENABLED and its speed loops own that tick's
+ * bridges (the aborted run must not switch them off). */
+static void test_disable_enable_one_tick(void **state)
+{
+    (void)state;
+    fx_init();
+    start_identify(0u);
+    run_keepalive(900u);
+    assert_int_equal(g.node.ident.run.status, AGV_IDENT_RUNNING);
+    queue_mode(AGV_CAN_MODE_DISABLE, 0u);
+    queue_mode(AGV_CAN_MODE_ENABLE, 0u);
+    step();
+    assert_int_equal(g.node.state, AGV_CAN_STATE_ENABLED);
+    assert_int_equal(g.node.ident.run.status, AGV_IDENT_ABORTED);
+    assert_int_equal(g.node.ident.run.abort, AGV_IDENT_ABORT_REQUEST);
+    assert_true(g.out.drive);
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        assert_true(g.out.duty[k] == g.node.last.duty[k]);
+    }
+    assert_false(g.drove_outside);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -328,7 +351,7 @@ int main(void)
         cmocka_unit_test(test_abort_disable),   cmocka_unit_test(test_abort_enable),
         cmocka_unit_test(test_abort_clear),     cmocka_unit_test(test_abort_estop_cmd),
         cmocka_unit_test(test_abort_estop_input), cmocka_unit_test(test_abort_fault),
-        cmocka_unit_test(test_abort_watchdog),
+        cmocka_unit_test(test_abort_watchdog), cmocka_unit_test(test_disable_enable_one_tick),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
