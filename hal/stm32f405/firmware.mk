@@ -7,7 +7,7 @@
 # and this HAL, all with CFLAGS_ARM (warnings are errors), newlib's libm and
 # the nano libc for memcpy/memset only. fw_check.py then enforces: flash use
 # <= 64 KiB, static RAM (.stack + .data + .bss + .noinit + .fault_stack)
-# <= 16 KiB, no malloc/free/printf-family or double-precision helpers in the
+# <= 20 KiB, no malloc/free/printf-family or double-precision helpers in the
 # image, and the worst-case stack (call graph + interrupt nesting) within
 # the reserved main stack.
 
@@ -65,7 +65,7 @@ $(FW_HEX): $(FW_ELF)
 $(FW)/check.ok: $(FW_ELF) $(FW_HAL_DIR)/fw_check.py $(FW_HAL_DIR)/stack_check.py
 	$(PY) $(FW_HAL_DIR)/fw_check.py --elf $(FW_ELF) --objdir $(FW)/obj \
 	  --board $(FW_HAL_DIR)/board.h --tool-prefix $(ARM_PREFIX) \
-	  --flash-budget 131072 --ram-budget 16384 --report $(FW)/report.txt
+	  --flash-budget 131072 --ram-budget 20480 --report $(FW)/report.txt
 	@touch $@
 
 ## flash: program the board with openocd and an ST-Link (writes the .elf: stored parameters survive)

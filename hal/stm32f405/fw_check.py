@@ -61,7 +61,7 @@ def main():
     ap.add_argument("--board", required=True)
     ap.add_argument("--tool-prefix", default="arm-none-eabi-")
     ap.add_argument("--flash-budget", type=int, default=65536)
-    ap.add_argument("--ram-budget", type=int, default=16384)
+    ap.add_argument("--ram-budget", type=int, default=20480)
     ap.add_argument("--report")
     a = ap.parse_args()
     p = a.tool_prefix

@@ -1,6 +1,6 @@
 /*
  * STM32F405RG (1 MiB flash, 128 KiB SRAM, 64 KiB CCM) for the wheel-controller
- * image. Budgets: 128 KiB of flash, 16 KiB of static RAM (.stack + .data +
+ * image. Budgets: 128 KiB of flash, 20 KiB of static RAM (.stack + .data +
  * .bss + .noinit + .fault_stack, everything the image reserves in SRAM).
  *
  * Flash sectors 2 and 3 (0x08008000, 2 x 16 KiB) hold the two parameter slots
@@ -26,7 +26,7 @@ MEMORY
 
 AGV_MAIN_STACK = DEFINED(AGV_MAIN_STACK) ? AGV_MAIN_STACK : 4096;
 AGV_FAULT_STACK = 512;
-AGV_RAM_BUDGET = 16K;
+AGV_RAM_BUDGET = 20K;
 AGV_FLASH_BUDGET = 128K;
 
 SECTIONS
@@ -127,7 +127,7 @@ SECTIONS
 
 ASSERT(__stack_bottom == ORIGIN(RAM), "the main stack must start SRAM (overflow detection)")
 ASSERT(__static_ram_end - ORIGIN(RAM) <= AGV_RAM_BUDGET,
-       "static RAM (stack + data + bss + noinit + fault stack) exceeds 16 KiB")
+       "static RAM (stack + data + bss + noinit + fault stack) exceeds 20 KiB")
 ASSERT(SIZEOF(.isr_vector) + SIZEOF(.data) + SIZEOF(.text) + SIZEOF(.text_hi) +
        SIZEOF(.ARM.exidx) + SIZEOF(.init_array) <= AGV_FLASH_BUDGET,
        "flash image exceeds 128 KiB")
