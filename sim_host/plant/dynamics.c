@@ -571,8 +571,14 @@ static void fast_interval(sim_plant_t *pl, int64_t t_a, int64_t t_b, int64_t t0,
         plant_build_ctx(pl, plant_source_at(pl, t_end), &c);
         if (diode_conducting(&c) && n_fine > 1) {
             /* The next point of the fine grid after t. */
-            const int64_t j = ((t - t0) * n_fine) / dt_ns + 1;
-            const int64_t t_grid = t0 + (dt_ns * j) / n_fine;
+            int64_t j = ((t - t0) * n_fine) / dt_ns + 1;
+            int64_t t_grid = t0 + (dt_ns * j) / n_fine;
+            if (t_grid <= t) {
+                /* t is itself a (rounded-down) grid point: the next one
+                 * (else a piece of zero length, and no progress) */
+                j++;
+                t_grid = t0 + (dt_ns * j) / n_fine;
+            }
             if (t_grid < t_end) {
                 t_end = t_grid; /* the same source: no edge before t_end */
             }

@@ -387,6 +387,37 @@ static void test_jack_coulomb_and_swapped_leads(void **state)
                   t.wheel_rad_s[0], w_tc, t.wheel_rad_s[3], t.wheel_rad_s[2]);
 }
 
+/* A coasting motor whose diodes conduct, stepped by a tick that is not a
+ * whole number of the reference grid (1 ms / 10 in float, a hair above
+ * 1e-4 s: 3 fine pieces of 33 333, 33 333, 33 334 ns): every step must make progress (the fast
+ * integrator once met its own rounded-down grid point and looped) and the
+ * current must decay to zero through the diodes. */
+static void test_coast_odd_tick(void **state)
+{
+    (void)state;
+    sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    sim_plant_t pl;
+    make(&pl, &p);
+    sim_plant_set_support(&pl, SIM_JACK_STAND);
+    drive(&pl, ROTATE, 0.8);
+    for (unsigned k = 0; k < 4; k++) {
+        sim_plant_set_load_torque(&pl, k, 20.0); /* ~16 A: the diodes take ~0.3 ms */
+    }
+    run(&pl, 0.5, 1e-3);
+    assert_true(fabs(truth(&pl).current_a[0]) > 10.0);
+    for (unsigned k = 0; k < 4; k++) {
+        sim_plant_set_load_torque(&pl, k, 0.0);
+    }
+    sim_plant_set_bridges(&pl, AGV_BRIDGE_COAST, (const double[4]){0.0, 0.0, 0.0, 0.0});
+    const double dt = (double)(1e-3f / 10.0f); /* 1.00000005e-4 s, as tests/ident steps */
+    const double t_start = sim_plant_time_s(&pl);
+    for (int s = 0; s < 2000; s++) {
+        assert_int_equal(sim_plant_step(&pl, dt), 0);
+    }
+    assert_near(sim_plant_time_s(&pl) - t_start, 2000.0 * dt, 1e-6);
+    assert_near(truth(&pl).current_a[0], 0.0, 1e-9);
+}
+
 static void test_jack_brake_and_load(void **state)
 {
     (void)state;
@@ -1286,6 +1317,7 @@ int main(void)
         cmocka_unit_test(test_jack_step_matches_analytic),
         cmocka_unit_test(test_jack_dc_gain),
         cmocka_unit_test(test_jack_coulomb_and_swapped_leads),
+        cmocka_unit_test(test_coast_odd_tick),
         cmocka_unit_test(test_jack_brake_and_load),
         cmocka_unit_test(test_jack_coast_diodes),
         cmocka_unit_test(test_coast_emf_above_clamp_conducts),
