@@ -173,6 +173,25 @@ static const agv_can_signal_t k_ident_result[] = {
     SIG_FLOAT32("value", 32u, agv_msg_ident_result_t, value),
 };
 
+/* 0.1 N at each contact: +-3276 N covers mu N of any load the base carries. */
+static const agv_can_signal_t k_traction[] = {
+    SIG_WHEEL4_I16("f", "N", 10u, agv_msg_traction_t, f_n),
+};
+/* 0.001: the margin is at most 1; over-drive down to -32.768 (saturated). */
+static const agv_can_signal_t k_traction_margin[] = {
+    SIG_WHEEL4_I16("margin", "", 1000u, agv_msg_traction_margin_t, margin),
+};
+static const agv_can_signal_t k_payload[] = {
+    SIG_SCALED("mass", "kg", 0u, 16u, AGV_SIG_UNSIGNED, 10u, agv_msg_payload_t, mass_kg),
+    SIG_SCALED("mass_sigma", "kg", 16u, 16u, AGV_SIG_UNSIGNED, 10u, agv_msg_payload_t,
+               mass_sigma_kg),
+    SIG_SCALED("yaw_inertia", "kg.m2", 32u, 16u, AGV_SIG_UNSIGNED, 100u, agv_msg_payload_t,
+               yaw_inertia_kg_m2),
+    SIG_SCALED("yaw_sigma", "kg.m2", 48u, 12u, AGV_SIG_UNSIGNED, 10u, agv_msg_payload_t,
+               yaw_sigma_kg_m2),
+    SIG_UINT("flags", 60u, 4u, 0u, agv_msg_payload_t, flags),
+};
+
 #define N_OF(a) ((uint8_t)(sizeof(a) / sizeof((a)[0])))
 
 #define MSG(CODE, dlc, flags, sigs, type)                                          \
@@ -199,6 +218,9 @@ const agv_can_msg_desc_t agv_can_message_table[AGV_MSG_INDEX_COUNT] = {
     MSG(DIAG, 8u, 0u, k_diag, agv_msg_diag_t),
     MSG(IDENT_STATUS, 8u, 0u, k_ident_status, agv_msg_ident_status_t),
     MSG(IDENT_RESULT, 8u, 0u, k_ident_result, agv_msg_ident_result_t),
+    MSG(TRACTION, 8u, 0u, k_traction, agv_msg_traction_t),
+    MSG(TRACTION_MARGIN, 8u, 0u, k_traction_margin, agv_msg_traction_margin_t),
+    MSG(PAYLOAD, 8u, 0u, k_payload, agv_msg_payload_t),
 };
 
 #define N_MESSAGES (sizeof(agv_can_message_table) / sizeof(agv_can_message_table[0]))

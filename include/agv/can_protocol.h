@@ -59,7 +59,10 @@ typedef enum {
     AGV_MSG_BUS_STATUS = 0x0E,
     AGV_MSG_DIAG = 0x10,
     AGV_MSG_IDENT_STATUS = 0x11,
-    AGV_MSG_IDENT_RESULT = 0x12
+    AGV_MSG_IDENT_RESULT = 0x12,
+    AGV_MSG_TRACTION = 0x1A,
+    AGV_MSG_TRACTION_MARGIN = 0x1B,
+    AGV_MSG_PAYLOAD = 0x1C
 } agv_msg_code_t;
 
 /* The id of `code` for `node`, or 0 when node > 7 or code is outside
@@ -228,6 +231,27 @@ typedef struct {
     float quality_pct;    /* relative standard error [%] (saturates at 65.535) */
     float value;          /* SI (ohm, H, V s/rad, N m/A, kg m^2, N m s/rad, N m) */
 } agv_msg_ident_result_t;
+/* Estimated traction force at each wheel's contact [N], W_i sign (the
+ * traction torque / r), period mean. */
+typedef struct {
+    float f_n[AGV_WHEEL_COUNT];
+} agv_msg_traction_t;
+
+/* Each wheel's margin to the available grip, 1 - |traction| / grip (< 0:
+ * over-driven), the smallest over the period. */
+typedef struct {
+    float margin[AGV_WHEEL_COUNT];
+} agv_msg_traction_margin_t;
+
+/* The online payload estimate: moving mass and yaw inertia with their
+ * 1-sigma, and how the last update went (AGV_PAYLOAD_* of agv/payload.h). */
+typedef struct {
+    float mass_kg;
+    float mass_sigma_kg;
+    float yaw_inertia_kg_m2;
+    float yaw_sigma_kg_m2;
+    uint8_t flags;
+} agv_msg_payload_t;
 
 /* ---- message descriptors ------------------------------------------------ */
 
@@ -341,7 +365,10 @@ int agv_can_decode(const agv_can_msg_desc_t *d, const agv_can_frame_t *in, void 
     X(BUS_STATUS, bus_status, agv_msg_bus_status_t)          \
     X(DIAG, diag, agv_msg_diag_t)                            \
     X(IDENT_STATUS, ident_status, agv_msg_ident_status_t)    \
-    X(IDENT_RESULT, ident_result, agv_msg_ident_result_t)
+    X(IDENT_RESULT, ident_result, agv_msg_ident_result_t) \
+    X(TRACTION, traction, agv_msg_traction_t)                \
+    X(TRACTION_MARGIN, traction_margin, agv_msg_traction_margin_t) \
+    X(PAYLOAD, payload, agv_msg_payload_t)
 
 #define AGV_CAN_DECLARE_CODEC(CODE, name, type)                                  \
     int agv_encode_##name(const type *msg, uint8_t node, agv_can_frame_t *out); \

@@ -55,6 +55,7 @@ SPEC_PERIOD_MS = {
     "PARAM_RSP": 0, "WHEEL_REF": 10, "WHEEL_SPEED": 10, "WHEEL_TORQUE": 10,
     "MOTOR_VOLTAGE": 10, "MOTOR_CURRENT": 10, "BODY_TWIST": 10, "BODY_FORCE": 10,
     "ODOM_POSE": 10, "BUS_STATUS": 100, "DIAG": 100, "IDENT_STATUS": 0, "IDENT_RESULT": 0,
+    "TRACTION": 100, "TRACTION_MARGIN": 100, "PAYLOAD": 100,
 }
 # Signals whose DBC comment lists the bits or codes of a status table
 # (codec_cli facts key), and those whose value table names them.
