@@ -8,6 +8,7 @@
 #include <errno.h>
 #include <stddef.h>
 
+#include "agv/can_codec.h"
 #include "can_internal.h"
 
 /* ---- CRC-8/SAE-J1850 ---------------------------------------------------------
@@ -77,18 +78,30 @@ uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t cr
     const unsigned skip = crc_byte_index < n ? crc_byte_index : n;
     unsigned crc = k_crc8[CRC8_INIT ^ (id & 0xFFu)];
     crc = k_crc8[crc ^ ((unsigned)id >> 8)];
-    /* the bytes before and after the CRC byte */
-    for (unsigned i = 0; i < skip; i++) {
-        crc = k_crc8[crc ^ payload[i]];
-    }
-    for (unsigned i = skip + 1u; i < n; i++) {
-        crc = k_crc8[crc ^ payload[i]];
+    if ((n == 8u) && (skip == 7u)) {
+        /* The per-tick commands (TWIST_CMD, WHEEL_CMD): CRC in the last of
+         * eight bytes, the seven before it written out (no loop overhead). */
+        crc = k_crc8[crc ^ payload[0]];
+        crc = k_crc8[crc ^ payload[1]];
+        crc = k_crc8[crc ^ payload[2]];
+        crc = k_crc8[crc ^ payload[3]];
+        crc = k_crc8[crc ^ payload[4]];
+        crc = k_crc8[crc ^ payload[5]];
+        crc = k_crc8[crc ^ payload[6]];
+    } else {
+        /* the bytes before and after the CRC byte */
+        for (unsigned i = 0; i < skip; i++) {
+            crc = k_crc8[crc ^ payload[i]];
+        }
+        for (unsigned i = skip + 1u; i < n; i++) {
+            crc = k_crc8[crc ^ payload[i]];
+        }
     }
     return (uint8_t)(crc ^ CRC8_XOROUT);
 }
 
-int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
-                       uint8_t *crc_byte_index, uint8_t *counter)
+int agv_can_e2e_fields_table(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
+                             uint8_t *crc_byte_index, uint8_t *counter)
 {
     if (d == NULL || in == NULL || (d->flags & AGV_CAN_MSG_E2E) == 0u) {
         return -EINVAL;
@@ -120,6 +133,29 @@ int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
         *crc_byte_index = crc_index;
     }
     return 0;
+}
+
+/* TWIST_CMD, received every tick, without the table walk: counter at bits
+ * 48..51, CRC in byte 7 (checked against the table by test_can_fast.c). */
+int agv_can_e2e_fields(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
+                       uint8_t *crc_byte_index, uint8_t *counter)
+{
+    int rc = 0;
+    if ((in != NULL) && (d == &agv_can_message_table[AGV_MSG_INDEX_TWIST_CMD])) {
+        if (in->dlc != 8u) {
+            rc = -EBADMSG;
+        } else {
+            if (counter != NULL) {
+                *counter = (uint8_t)(in->data[6] & 0x0Fu);
+            }
+            if (crc_byte_index != NULL) {
+                *crc_byte_index = 7u;
+            }
+        }
+    } else {
+        rc = agv_can_e2e_fields_table(d, in, crc_byte_index, counter);
+    }
+    return rc;
 }
 
 void agv_e2e_reset(agv_e2e_rx_state_t *s)

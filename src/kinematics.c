@@ -229,28 +229,44 @@ agv_twist_t agv_twist_body_to_world(agv_twist_t body, float theta_rad)
     return world;
 }
 
+_Static_assert(AGV_WHEEL_COUNT == 4, "agv_kin_inverse and agv_kin_forward are written for 4 wheels");
+
+AGV_ALWAYS_INLINE float inv_rows_dot(const agv_kinematics_t *kin, int i, agv_twist_t body,
+                                     float inv_r)
+{
+    return inv_r * ((kin->a_rows[i][0] * body.vx_m_s) + (kin->a_rows[i][1] * body.vy_m_s) +
+                    (kin->a_rows[i][2] * body.wz_rad_s));
+}
+
 void agv_kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
                      float wheel_rad_s[AGV_WHEEL_COUNT])
 {
     const float inv_r = 1.0f / kin->wheel_radius_m;
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        wheel_rad_s[i] = inv_r * (kin->a_rows[i][0] * body.vx_m_s + kin->a_rows[i][1] * body.vy_m_s +
-                                  kin->a_rows[i][2] * body.wz_rad_s);
-    }
+    /* Written out per wheel: -Os keeps the loop, and its counter and
+     * address arithmetic cost as much as the sums. */
+    wheel_rad_s[0] = inv_rows_dot(kin, 0, body, inv_r);
+    wheel_rad_s[1] = inv_rows_dot(kin, 1, body, inv_r);
+    wheel_rad_s[2] = inv_rows_dot(kin, 2, body, inv_r);
+    wheel_rad_s[3] = inv_rows_dot(kin, 3, body, inv_r);
+}
+
+AGV_ALWAYS_INLINE float fk_row_dot(const agv_kinematics_t *kin, int p,
+                                   const float wheel_rad_s[AGV_WHEEL_COUNT])
+{
+    const float *const f = kin->fk_rows[p];
+    return (((0.0f + (f[0] * wheel_rad_s[0])) + (f[1] * wheel_rad_s[1])) +
+            (f[2] * wheel_rad_s[2])) +
+           (f[3] * wheel_rad_s[3]);
 }
 
 agv_twist_t agv_kin_forward(const agv_kinematics_t *kin,
                             const float wheel_rad_s[AGV_WHEEL_COUNT])
 {
-    float nu[3];
-    for (int p = 0; p < 3; p++) {
-        float s = 0.0f;
-        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            s += kin->fk_rows[p][i] * wheel_rad_s[i];
-        }
-        nu[p] = s;
-    }
-    agv_twist_t body = {.vx_m_s = nu[0], .vy_m_s = nu[1], .wz_rad_s = nu[2]};
+    /* The sums of the loop it replaced, in its order (from +0, so that a
+     * -0 product still sums to +0); written out for -Os, as above. */
+    agv_twist_t body = {.vx_m_s = fk_row_dot(kin, 0, wheel_rad_s),
+                        .vy_m_s = fk_row_dot(kin, 1, wheel_rad_s),
+                        .wz_rad_s = fk_row_dot(kin, 2, wheel_rad_s)};
     return body;
 }
 
@@ -264,6 +280,32 @@ float agv_kin_slip_residual(const agv_kinematics_t *kin,
     return s * kin->slip_norm;
 }
 
+/* One wheel of agv_kin_saturate's scan: finiteness probe and largest |w|. */
+AGV_ALWAYS_INLINE void sat_scan(float wi, float *w_probe, float *w_max)
+{
+    *w_probe += agv_finite_probe(wi);
+    /* w_max is never NaN; a NaN |w| (then the probe is NaN and w_max
+     * unused) leaves it, as fmaxf would. */
+    const float a = fabsf(wi);
+    *w_max = (a > *w_max) ? a : *w_max;
+}
+
+/* One wheel of agv_kin_saturate's output. */
+AGV_ALWAYS_INLINE float sat_wheel(float wi, float factor, float wheel_limit_rad_s)
+{
+    float w = wi;
+    if (factor == 0.0f) {
+        w = 0.0f; /* the limit may be invalid here: no clamp */
+    } else if (factor < 1.0f) {
+        /* Rounding of limit / w_max can leave one ulp above the limit. */
+        /* all finite here (factor in (0, 1) needs finite inputs) */
+        w = agv_min_nn(agv_max_nn(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+    } else {
+        /* not limited */
+    }
+    return w;
+}
+
 float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
                        float wheel_limit_rad_s, float wheel_rad_s[AGV_WHEEL_COUNT],
                        bool *limited)
@@ -272,13 +314,11 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
     agv_kin_inverse(kin, *body, w);
     float w_max = 0.0f;
     float w_probe = 0.0f; /* a finite twist can still overflow a wheel speed */
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        w_probe += agv_finite_probe(w[i]);
-        /* w_max is never NaN; a NaN |w| (then the probe is NaN and w_max
-         * unused) leaves it, as fmaxf would. */
-        const float a = fabsf(w[i]);
-        w_max = a > w_max ? a : w_max;
-    }
+    /* Written out per wheel for -Os (the loop's overhead was half of it). */
+    sat_scan(w[0], &w_probe, &w_max);
+    sat_scan(w[1], &w_probe, &w_max);
+    sat_scan(w[2], &w_probe, &w_max);
+    sat_scan(w[3], &w_probe, &w_max);
 
     float factor;
     const bool all_finite = w_probe + agv_finite_probe(wheel_limit_rad_s) +
@@ -306,17 +346,10 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
         }
     }
     if (wheel_rad_s != NULL) {
-        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            float wi = w[i];
-            if (factor == 0.0f) {
-                wi = 0.0f; /* the limit may be invalid here: no clamp */
-            } else if (factor < 1.0f) {
-                /* Rounding of limit / w_max can leave one ulp above the limit. */
-                /* all finite here (factor in (0, 1) needs finite inputs) */
-                wi = agv_min_nn(agv_max_nn(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
-            }
-            wheel_rad_s[i] = wi;
-        }
+        wheel_rad_s[0] = sat_wheel(w[0], factor, wheel_limit_rad_s);
+        wheel_rad_s[1] = sat_wheel(w[1], factor, wheel_limit_rad_s);
+        wheel_rad_s[2] = sat_wheel(w[2], factor, wheel_limit_rad_s);
+        wheel_rad_s[3] = sat_wheel(w[3], factor, wheel_limit_rad_s);
     }
     if (limited != NULL) {
         *limited = factor < 1.0f;
