@@ -30,7 +30,7 @@ static void view_of(const agv_node_t *n, const agv_node_input_t *in, agv_co_view
         .supply_ok = isfinite(supply) && supply >= n->params.undervoltage_v &&
                      supply <= n->params.overvoltage_v,
         .enable_blocked = n->state == AGV_CAN_STATE_FAULT || n->state == AGV_CAN_STATE_BOOT ||
-                          n->faults != 0u || (enabled && n->enabled_by == AGV_CO_OWNER_V1),
+                          n->state == AGV_CAN_STATE_IDENTIFY || n->faults != 0u || (enabled && n->enabled_by == AGV_CO_OWNER_V1),
         .ctl = &n->last,
         .current_a = n->tlm.current_a,
     };

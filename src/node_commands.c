@@ -47,6 +47,13 @@ void agv_node_feed_watchdog(agv_node_t *n) { feed_watchdog(n); }
 static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
 {
     agv_node_rejects_t *rej = &n->intake.rejects;
+    /* Any MODE_CMD but identify ends an identification (estop through
+     * its fault, see node.c). */
+    const bool identifying = n->state == AGV_CAN_STATE_IDENTIFY;
+    if (identifying && (m->mode != AGV_CAN_MODE_IDENTIFY) && (m->mode != AGV_CAN_MODE_ESTOP)) {
+        agv_node_ident_abort(n, (uint8_t)AGV_IDENT_ABORT_REQUEST);
+        n->state = AGV_CAN_STATE_IDLE;
+    }
     switch (m->mode) {
     case AGV_CAN_MODE_DISABLE:
         if (n->state == AGV_CAN_STATE_ENABLED) {
@@ -54,7 +61,9 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
         }
         break;
     case AGV_CAN_MODE_ENABLE:
-        if (n->state == AGV_CAN_STATE_IDLE) {
+        if (identifying) {
+            agv_node_note_reject(n, &rej->state); /* stopped, not enabled */
+        } else if (n->state == AGV_CAN_STATE_IDLE) {
             agv_node_enter_enabled(n, AGV_CO_OWNER_V1);
         } else if (n->state != AGV_CAN_STATE_ENABLED) {
             agv_node_note_reject(n, &rej->state);
@@ -66,6 +75,9 @@ static void handle_mode(agv_node_t *n, const agv_msg_mode_cmd_t *m)
         break;
     case AGV_CAN_MODE_CLEAR_FAULTS:
         n->clear_requested = true;
+        break;
+    case AGV_CAN_MODE_IDENTIFY:
+        agv_node_ident_mode(n, m->motors);
         break;
     default:
         agv_node_note_reject(n, &rej->range);

@@ -8,22 +8,21 @@
 
 int agv_node_apply_params(agv_node_t *n)
 {
-    agv_control_config_t cfg;
     /* The tick that runs now and the one the stored value would give. */
     const uint32_t stored_tick_us = (uint32_t)n->params.control_period_us;
     const uint32_t tick_us = n->period_us > stored_tick_us ? n->period_us : stored_tick_us;
     int rc = agv_node_telemetry_check(&n->params, tick_us);
     if (rc == 0) {
-        rc = agv_control_config_from_params(&cfg, &n->params);
+        /* Built in place: agv_control_config_from_params leaves the running
+         * configuration untouched when it fails, and a copy here would put a
+         * second configuration on the deepest stack path (docs/board.md). */
+        rc = agv_control_config_from_params(&n->control_cfg, &n->params);
     }
-    if (rc == 0) {
-        if (n->period_us != 0u) {
-            /* The tick runs at the period the application configured at
-             * boot: a written control_period_us applies after save and
-             * reboot (like the bit rate), never to the running loop. */
-            agv_control_config_set_dt(&cfg, (float)n->period_us * 1e-6f);
-        }
-        n->control_cfg = cfg;
+    if (rc == 0 && n->period_us != 0u) {
+        /* The tick runs at the period the application configured at boot: a
+         * written control_period_us applies after save and reboot (like the
+         * bit rate), never to the running loop. */
+        agv_control_config_set_dt(&n->control_cfg, (float)n->period_us * 1e-6f);
     }
     return rc;
 }
@@ -99,7 +98,9 @@ static void handle_param(agv_node_t *n, const agv_can_frame_t *f, agv_node_outpu
         return;
     }
     agv_msg_param_t rsp = {.op = req.op, .param = req.param, .status = AGV_CAN_PST_OK};
-    const bool enabled = n->state == AGV_CAN_STATE_ENABLED;
+    /* Identifying drives the motors too: live writes only, no storage. */
+    const bool enabled =
+        (n->state == AGV_CAN_STATE_ENABLED) || (n->state == AGV_CAN_STATE_IDENTIFY);
     switch (req.op) {
     case AGV_CAN_OP_READ:
         if (agv_param_find(req.param) == NULL) {

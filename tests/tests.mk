@@ -12,6 +12,7 @@
 #   canopen/     the EDS files, and a CANopen master on vcan against the firmware
 #   paper/       the paper reproduction against physics, the doc against the runs
 #   speedloop/   the speed loop against its minimum-time bound
+#   ident/       motor identification and self-tuning against the plant
 #   sweep/       the robustness sweep's options and a short sweep
 #   target/      the Cortex-M4F: unit tests and boot under QEMU, instruction budget
 #   bench/       host micro-benchmark (make bench; not a test)
@@ -28,6 +29,7 @@ include tests/vcan/vcan.mk
 include tests/canopen/canopen.mk
 include tests/paper/paper.mk
 include tests/speedloop/speedloop.mk
+include tests/ident/ident.mk
 include tests/sweep/sweep.mk
 include tests/target/unit/unit.mk
 include tests/target/boot/boot.mk

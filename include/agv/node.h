@@ -9,14 +9,16 @@
  * service, the control step and the telemetry schedule. No HAL, no clock:
  * time enters only as the tick count, so host tests drive it directly.
  *
- * State machine:  BOOT -> IDLE (outputs off) <-> ENABLED;  any -> FAULT
- * (latched, outputs off) -> IDLE on clear_faults once no fault condition
- * remains. See docs/can-protocol.md for the behaviour on every input.
+ * State machine:  BOOT -> IDLE (outputs off) <-> ENABLED;  IDLE <-> IDENTIFY
+ * (motor identification, agv/motor_ident.h);  any -> FAULT (latched,
+ * outputs off) -> IDLE on clear_faults once no fault condition remains. See
+ * docs/can-protocol.md for the behaviour on every input.
  *
  * Implemented in src/node.c (init, the step, the state machine),
  * src/node_commands.c (command intake), src/node_params.c (parameter
- * service), src/node_supervision.c (faults, bus, watchdog, warnings) and
- * src/node_telemetry.c (schedule and messages).
+ * service), src/node_supervision.c (faults, bus, watchdog, warnings),
+ * src/node_telemetry.c (schedule and messages) and src/node_ident.c (the
+ * identification mode).
  */
 #ifndef AGV_NODE_H
 #define AGV_NODE_H
@@ -28,6 +30,7 @@
 #include "agv/can_protocol.h"
 #include "agv/canopen.h"
 #include "agv/control.h"
+#include "agv/motor_ident.h"
 #include "agv/params.h"
 #include "agv/status_bits.h"
 
@@ -60,10 +63,13 @@ typedef enum {
 /* Frames the node may emit per tick, one budget per protocol so that
  * neither can starve the other. Protocol v1 first: every telemetry message
  * (each goes out at most once per tick: its period may not be shorter than
- * the tick) plus one PARAM_RSP, so nothing enabled is ever dropped for want
- * of room; then CANopen (what does not fit waits for the next tick).
- * Together they fit the board's transmit queue (hal/stm32f405/can.c). */
-#define AGV_NODE_TX_V1_MAX (AGV_NODE_TELEMETRY_COUNT + 1)
+ * the tick) plus one PARAM_RSP and the identification's IDENT_STATUS and
+ * IDENT_RESULT (at most one each per tick, src/node_ident.c), so nothing
+ * enabled is ever dropped for want of room; then CANopen (what does not fit
+ * waits for the next tick). Together they fit the board's transmit queue
+ * (hal/stm32f405/can.c). */
+#define AGV_NODE_IDENT_TX 2
+#define AGV_NODE_TX_V1_MAX (AGV_NODE_TELEMETRY_COUNT + 1 + AGV_NODE_IDENT_TX)
 #define AGV_NODE_TX_CO_MAX 8
 #define AGV_NODE_TX_MAX (AGV_NODE_TX_V1_MAX + AGV_NODE_TX_CO_MAX)
 
@@ -126,6 +132,22 @@ typedef struct {
     float current_a[AGV_WHEEL_COUNT];
 } agv_node_telemetry_t;
 
+/* The identification mode (src/node_ident.c): the run, its keep-alive, the
+ * results' application and reports. */
+typedef struct {
+    agv_ident_state_t run;
+    agv_ident_config_t cfg;
+    uint32_t keepalive_us;            /* last MODE identify while identifying */
+    uint32_t left_us;                 /* when the node left IDENTIFY */
+    uint32_t status_due_us;           /* next IDENT_STATUS */
+    uint8_t abort_request;            /* agv_ident_abort_t for the run this tick */
+    uint8_t result_next;              /* IDENT_RESULT round robin over motor x value */
+    bool started;                     /* a run has been started since boot */
+    uint8_t apply_stage;              /* done: 1 tune next tick, 2 apply the tick after */
+    bool applied;                     /* the results are in the live parameters */
+    agv_params_t staged;              /* the tuned parameters between the two */
+} agv_node_ident_t;
+
 /* The node: what every part reads (parameters, control, state, faults,
  * time), then one sub-struct per part. */
 typedef struct {
@@ -150,6 +172,7 @@ typedef struct {
     agv_node_param_service_t params_svc;
     agv_node_supervision_t sup;
     agv_node_telemetry_t tlm;
+    agv_node_ident_t ident;
     agv_co_t co;                      /* CANopen (src/node_canopen.c) */
 } agv_node_t;
 

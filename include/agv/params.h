@@ -53,6 +53,7 @@
     X(0x0106, rolling_mu,          F32, "1",       0.0f,  1.0f,    0.05f,   0.05f,   AGV_PF_LIVE, "rolling-resistance coefficient mu (Eq 7)") \
     X(0x0107, traction_mu,         F32, "1",       0.01f, 2.0f,    0.5f,    0.5f,    AGV_PF_LIVE, "grip coefficient for the traction margin") \
     X(0x0108, wheel_polarity_mask, U32, "bits",    0.0f,  15.0f,   0.0f,    0.0f,    AGV_PF_NONE, "bit i: wheel i+1 motor and encoder wired reversed") \
+    X(0x0109, motor_polarity_mask, U32, "bits",    0.0f,  15.0f,   0.0f,    0.0f,    AGV_PF_NONE, "bit i: wheel i+1 motor leads reversed against its encoder (duty and current only; set by identification)") \
     X(0x010A, body_yaw_inertia_kg_m2, F32, "kg m^2", 0.0f, 10000.0f, 9.417f, 9.417f, AGV_PF_LIVE, "yaw inertia of the body about its centre I_b (the payload estimate's prior; 0 = from mass and lever)") \
     /* controller's motor model, at the wheel shaft (gearbox included) */                    \
     X(0x0201, motor_r_ohm,         F32, "ohm",     1e-3f, 100.0f,  AGV_DS_R_OHM, 1.0f, AGV_PF_NONE, "armature resistance R") \
@@ -82,6 +83,7 @@
     X(0x040B, ff_horizon_s,        F32, "s",       1e-4f, 0.1f,    0.002f,  0.002f,  AGV_PF_NONE, "dynamic feed-forward: deadbeat horizon (two model steps)") \
     X(0x040C, ff_follow_w,         F32, "1",       0.0f,  1.0f,    0.5f,    0.0f,    AGV_PF_NONE, "dynamic feed-forward: share of the wheel-speed difference the model takes per tick in a large transient (0 = off)") \
     X(0x040D, ff_follow_i,         F32, "1",       0.0f,  1.0f,    0.3f,    0.0f,    AGV_PF_NONE, "dynamic feed-forward: share of the current difference the model takes per tick in a large transient (0 = off)") \
+    X(0x040E, tune_bw_rad_s,       F32, "rad/s",   0.0f,  2000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "self-tuning: speed-loop bandwidth the identified model's gains are designed for (0: identification writes the model only)") \
     /* limits */                                                                             \
     X(0x0501, wheel_limit_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 12.5f,   2.3f,    AGV_PF_LIVE, "wheel speed limit for kinematic saturation") \
     X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "acceleration limit on vx while |vx| grows (0 = none)") \
@@ -144,7 +146,11 @@
     X(0x090E, period_payload_ms,   U32, "ms",      0.0f,  1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "PAYLOAD period") \
     /* CANopen next to protocol v1 (docs/canopen.md) */                                      \
     X(0x0A01, canopen_enable,      BOOL, "bool",   0.0f,  1.0f,    1.0f,    1.0f,    AGV_PF_NONE, "CANopen interface on (applies after save and reboot)") \
-    X(0x0A02, canopen_node_id,     U32, "1",       1.0f,  107.0f,  32.0f,   32.0f,   AGV_PF_NONE, "CANopen node-id of the vehicle node; the drives of W1..W4 are +1..+4 (applies after save and reboot)")
+    X(0x0A02, canopen_node_id,     U32, "1",       1.0f,  107.0f,  32.0f,   32.0f,   AGV_PF_NONE, "CANopen node-id of the vehicle node; the drives of W1..W4 are +1..+4 (applies after save and reboot)") \
+    /* motor identification (jack stand; docs/identification.md) */                         \
+    X(0x0B01, ident_current_a,     F32, "A",       0.5f,  500.0f,  30.0f,   10.0f,   AGV_PF_NONE, "identification: bound on each motor current") \
+    X(0x0B02, ident_speed_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 10.0f,   2.0f,    AGV_PF_NONE, "identification: bound on each wheel speed") \
+    X(0x0B03, ident_lock_angle_rad, F32, "rad",    1e-3f, 1.0f,    0.02f,   0.02f,   AGV_PF_NONE, "identification: wheel turn that aborts the locked-rotor step")
 
 typedef enum {
     AGV_PT_F32 = 0,

@@ -28,7 +28,9 @@ void sim_options_usage(FILE *out)
           "  --jack-stand        wheels off the ground\n"
           "  --current-noise A   sigma of the current measurement noise\n"
           "  --mismatch K[:W]=F  scale a plant parameter: R, L, Kt, Ke, J, b (every motor,\n"
-          "                      or motor W = 1..4), mass, mu (rolling), grip (traction)\n"
+          "                      or motor W = 1..4), mass, mu (rolling), grip (traction);\n"
+          "                      Tc[:W]=NM sets the drive train's Coulomb friction [N m]\n"
+          "  --reverse-motor W   wheel W's motor leads swapped at the bridge (repeatable)\n"
           "  --payload KG        extra mass on the body, unknown to the controller\n"
           "  --supply V          source voltage (default: the preset's)\n"
           "  --supply-r OHM      internal resistance of the supply (sag under load)\n"
@@ -125,6 +127,12 @@ static int take_option(int opt, const char *arg, sim_options_t *o, sim_fault_sch
         }
         o->mismatch[o->mismatch_count++] = arg;
         return 0;
+    case 'W':
+        if (!parse_number(arg, 1.0, 4.0, &v) || v != floor(v)) {
+            return usage_error("--reverse-motor: '%s' is not a wheel 1..4", arg);
+        }
+        o->reversed_motors |= (uint8_t)(1u << (unsigned)(v - 1.0));
+        return 0;
     case 'P':
         if (o->set_count >= SIM_OPTIONS_SET_MAX) {
             return usage_error("at most 32 --set options (%s)", arg);
@@ -205,6 +213,7 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
         {"current-lsb", required_argument, NULL, 'q'},
         {"supply-noise", required_argument, NULL, 'N'},
         {"cmd-loss", required_argument, NULL, 'L'},   {"summary", no_argument, NULL, 'M'},
+        {"reverse-motor", required_argument, NULL, 'W'},
         {NULL, 0, NULL, 0}};
     memset(o, 0, sizeof *o);
     o->duration_s = -1.0;
@@ -249,7 +258,7 @@ int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec)
     char key[16];
     double f = 0.0;
     char tail = 0;
-    if (sscanf(spec, "%15[^=]=%lf%c", key, &f, &tail) != 2 || !(f > 0.0) || !isfinite(f)) {
+    if (sscanf(spec, "%15[^=]=%lf%c", key, &f, &tail) != 2 || !isfinite(f) || !(f >= 0.0)) {
         return -EINVAL;
     }
     /* K:W names motor W (1..4) only. */
@@ -264,6 +273,9 @@ int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec)
         first = last = w[0] - '1';
     }
     const bool per_motor = colon != NULL;
+    if (!(f > 0.0) && strcmp(key, "Tc") != 0) {
+        return -EINVAL; /* a factor; only Tc, a value, may be 0 */
+    }
     if (strcmp(key, "mass") == 0 && !per_motor) {
         p->body_mass_kg *= f;
         return 0;
@@ -278,6 +290,10 @@ int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec)
     }
     for (int i = first; i <= last; i++) {
         sim_motor_params_t *m = &p->motor[i];
+        if (strcmp(key, "Tc") == 0) {
+            m->coulomb_nm = f;
+            continue;
+        }
         double *field = strcmp(key, "R") == 0    ? &m->resistance_ohm
                         : strcmp(key, "L") == 0  ? &m->inductance_h
                         : strcmp(key, "Kt") == 0 ? &m->torque_const_nm_a

@@ -29,6 +29,7 @@ typedef struct {
     uint64_t seed;
     const char *mismatch[SIM_OPTIONS_MISMATCH_MAX];
     int mismatch_count;
+    uint8_t reversed_motors;     /* --reverse-motor W: bit W-1, leads swapped */
     const char *set[SIM_OPTIONS_SET_MAX];  /* --set NAME=VALUE: stored parameters */
     int set_count;
     bool dump_params;            /* --dump-params --json */
@@ -58,7 +59,8 @@ int sim_options_apply_set(agv_params_t *p, const char *spec);
 
 /* --mismatch K[:W]=F: scales plant parameter K by F > 0: R, L, Kt, Ke, J,
  * b of every motor, or of motor W (1..4) only; mass (body), mu (rolling
- * resistance), grip (traction_mu). Returns 0 or -EINVAL. */
+ * resistance), grip (traction_mu); Tc[:W]=NM sets the drive train's Coulomb
+ * friction [N m] (the presets have none). Returns 0 or -EINVAL. */
 int sim_options_apply_mismatch(sim_plant_params_t *p, const char *spec);
 
 #endif /* SIM_AGV_SIM_OPTIONS_H */

@@ -436,7 +436,7 @@ static agv_node_t g_node;
 
 static void node_frame_mode(agv_can_frame_t *f, uint8_t counter)
 {
-    agv_msg_mode_cmd_t m = {AGV_CAN_MODE_ENABLE, counter};
+    agv_msg_mode_cmd_t m = {AGV_CAN_MODE_ENABLE, counter, 0u};
     (void)agv_encode_mode_cmd(&m, (uint8_t)NODE_ID, f);
 }
 
