@@ -208,7 +208,8 @@ static void test_full_run_applies(void **state)
 /* ---- aborts ---------------------------------------------------------------------------- */
 
 typedef enum {
-    END_DISABLE, END_ENABLE, END_CLEAR, END_ESTOP_CMD, END_ESTOP_INPUT, END_SUPPLY, END_SILENCE
+    END_DISABLE, END_ENABLE, END_CLEAR, END_ESTOP_CMD, END_ESTOP_INPUT, END_SUPPLY, END_TICK,
+    END_SILENCE
 } end_t;
 
 static void abort_case(end_t how, agv_can_ctrl_state_t state_after, agv_ident_abort_t why)
@@ -240,13 +241,21 @@ static void abort_case(end_t how, agv_can_ctrl_state_t state_after, agv_ident_ab
         g.in.supply_v = 15.0f;
         g.rig.supply_v = 15.0;
         break;
+    case END_TICK:
+        g.in.tick_late = true;
+        g.in.ticks_missed = 2u; /* two at once: FAULT TICK */
+        break;
     case END_SILENCE:
     default:
         break;
     }
-    const unsigned n = how == END_SILENCE ? 101u : 1u; /* cmd_timeout_ms = 100 */
+    /* cmd_timeout_ms = 100; UNDERVOLTAGE needs 5 ticks below the threshold
+     * (docs/can-protocol.md, the fault table) */
+    const unsigned n = how == END_SILENCE ? 101u : how == END_SUPPLY ? 5u : 1u;
     for (unsigned t = 0; t < n; t++) {
         step();
+        g.in.tick_late = false;
+        g.in.ticks_missed = 0u;
     }
     assert_int_equal(g.node.state, state_after);
     assert_int_equal(g.node.ident.run.status, AGV_IDENT_ABORTED);
@@ -307,10 +316,21 @@ static void test_abort_estop_input(void **state)
     assert_true((g.node.faults & AGV_FAULT_ESTOP_INPUT) != 0u);
 }
 
+/* A node fault the identification cannot see itself (two ticks missed). */
 static void test_abort_fault(void **state)
 {
     (void)state;
-    abort_case(END_SUPPLY, AGV_CAN_STATE_FAULT, AGV_IDENT_ABORT_FAULT);
+    abort_case(END_TICK, AGV_CAN_STATE_FAULT, AGV_IDENT_ABORT_FAULT);
+    assert_true((g.node.faults & AGV_FAULT_TICK) != 0u);
+}
+
+/* The supply falls below the identification's minimum: the run stops at
+ * once on its own check, and the node latches UNDERVOLTAGE after its
+ * debounce. */
+static void test_abort_supply(void **state)
+{
+    (void)state;
+    abort_case(END_SUPPLY, AGV_CAN_STATE_FAULT, AGV_IDENT_ABORT_SUPPLY);
     assert_true((g.node.faults & AGV_FAULT_UNDERVOLTAGE) != 0u);
 }
 
@@ -351,6 +371,7 @@ int main(void)
         cmocka_unit_test(test_abort_disable),   cmocka_unit_test(test_abort_enable),
         cmocka_unit_test(test_abort_clear),     cmocka_unit_test(test_abort_estop_cmd),
         cmocka_unit_test(test_abort_estop_input), cmocka_unit_test(test_abort_fault),
+        cmocka_unit_test(test_abort_supply),
         cmocka_unit_test(test_abort_watchdog), cmocka_unit_test(test_disable_enable_one_tick),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
