@@ -1,6 +1,7 @@
 # libFuzzer harnesses (clang-14 from Debian, with ASan + UBSan), each with an
 # oracle of its own (tests/fuzz/README.md):
 #   fuzz_node          agv_node_step against a model of docs/can-protocol.md
+#   fuzz_canopen       the CANopen interface against rules of CiA 301 and docs/canopen.md
 #   fuzz_store         the parameter image and the two-slot save/load, torn writes
 #   fuzz_codec         the CAN codec against docs/agv_can.dbc
 #   fuzz_agvctl_args   agvctl's command line
@@ -16,7 +17,7 @@ FUZZ_CC     := clang-14
 FUZZ_SAN    := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
 FUZZ_CFLAGS := $(STD) $(WARN) $(FP) -O1 -g $(FUZZ_SAN) -fsanitize=fuzzer-no-link
 FUZZ_INC    := $(INC_sim) -Itests/fuzz -I$(FUZZ_DIR)
-FUZZ_NAMES  := fuzz_node fuzz_store fuzz_codec fuzz_agvctl_args fuzz_scenario fuzz_faults
+FUZZ_NAMES  := fuzz_node fuzz_canopen fuzz_store fuzz_codec fuzz_agvctl_args fuzz_scenario fuzz_faults
 FUZZ_BIN    := $(FUZZ_NAMES:%=$(FUZZ_DIR)/%)
 FUZZ_TEST_S ?= 12
 # The node harness runs slower (hundreds of ticks per input): more time.
@@ -38,6 +39,7 @@ DEPFILES += $(patsubst %.o,%.d,$(call fuzzobj,$(2)))
 endef
 
 $(eval $(call fuzz_harness,fuzz_node,tests/fuzz/fuzz_node.c $(CORE_SRC)))
+$(eval $(call fuzz_harness,fuzz_canopen,tests/fuzz/fuzz_canopen.c $(CORE_SRC)))
 $(eval $(call fuzz_harness,fuzz_store,tests/fuzz/fuzz_store.c $(CORE_SRC)))
 $(eval $(call fuzz_harness,fuzz_codec,tests/fuzz/fuzz_codec.c $(CORE_SRC)))
 $(eval $(call fuzz_harness,fuzz_agvctl_args,tests/fuzz/fuzz_agvctl_args.c \
