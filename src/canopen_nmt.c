@@ -21,7 +21,7 @@ void co_nmt_enter(agv_co_t *co, uint8_t k, uint8_t state)
     if (state != AGV_CO_NMT_OPERATIONAL) {
         n->sdo.state = 0; /* a stopped node forgets its transfer; so does a restart */
     }
-    if (state == AGV_CO_NMT_STOPPED) {
+    if (state == (uint8_t)AGV_CO_NMT_STOPPED) {
         /* An answer not sent yet is dropped: a stopped node sends only its
          * heartbeat (found by tests/fuzz/fuzz_canopen.c: a request and a stop
          * in one tick). */
@@ -46,7 +46,7 @@ static void nmt_command(agv_co_t *co, uint8_t k, uint8_t cs)
         co_nmt_enter(co, k, AGV_CO_NMT_INITIALISING);
         n->pending = 0;
         n->sdo.rsp_pending = false;
-        if (cs == NMT_RESET_NODE && co_is_drive(k)) {
+        if ((cs == NMT_RESET_NODE) && co_is_drive(k)) {
             /* The drive leaves operation enabled now, not when the reset
              * completes after this tick: the base is given up at once
              * (docs/canopen.md; found by tests/fuzz/fuzz_canopen.c). */

@@ -18,7 +18,7 @@ int agv_node_apply_params(agv_node_t *n)
          * second configuration on the deepest stack path (docs/board.md). */
         rc = agv_control_config_from_params(&n->control_cfg, &n->params);
     }
-    if (rc == 0 && n->period_us != 0u) {
+    if ((rc == 0) && (n->period_us != 0u)) {
         /* The tick runs at the period the application configured at boot: a
          * written control_period_us applies after save and reboot (like the
          * bit rate), never to the running loop. */
