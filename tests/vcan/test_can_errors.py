@@ -192,7 +192,7 @@ def warning_and_passive_are_reported_not_faulted(h, fw):
 
 
 def gaps(h, name, since):
-    ts = [t for t, _ in h.history_of(name, since)]
+    ts = h.kernel_times_of(name, since)
     return max(b - a for a, b in zip(ts, ts[1:])) if len(ts) > 1 else None
 
 

@@ -74,7 +74,9 @@ class Host:
             name, size = sizes[msg.arbitration_id]
             if len(msg.data) != size:
                 continue
-            entry = (time.monotonic(), bytes(msg.data))
+            # (when this thread took it, the data, when the kernel received it:
+            # behind a busy thread the first time compresses gaps, the last not)
+            entry = (time.monotonic(), bytes(msg.data), msg.timestamp)
             with self.lock:
                 self.latest[name] = entry
                 self.history.setdefault(name, []).append(entry)
@@ -89,7 +91,13 @@ class Host:
     def history_of(self, name, since=0.0):
         with self.lock:
             entries = [e for e in self.history.get(name, []) if e[0] >= since]
-        return [(t, self.decode(name, d)) for t, d in entries]
+        return [(e[0], self.decode(name, e[1])) for e in entries]
+
+    def kernel_times_of(self, name, since=0.0):
+        """The kernel's receive times of the `name` frames this thread took
+        after `since` (its own clock): for gaps and periods."""
+        with self.lock:
+            return [e[2] for e in self.history.get(name, []) if e[0] >= since]
 
     def close(self):
         self.running = False
@@ -220,8 +228,11 @@ def heartbeat_and_idle(h, fw):
     hb = h.get("HEARTBEAT")
     assert int(hb["protocol_version"]) == 2, hb
     t0 = time.monotonic()
-    time.sleep(1.0)
-    n = len(h.history_of("HEARTBEAT", t0))
+    time.sleep(1.6)
+    # counted on the kernel's receive times over one second: this thread may
+    # be behind the bus inside a busy User-Mode Linux
+    ts = h.kernel_times_of("HEARTBEAT", t0)
+    n = len([t for t in ts if t - ts[0] < 1.0]) if ts else 0
     assert 7 <= n <= 13, "heartbeats in 1 s: %d (want about 10)" % n
 
 
