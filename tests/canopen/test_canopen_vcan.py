@@ -29,6 +29,10 @@ import time
 
 import can
 
+# The process wrapper only (start, stop, its stderr); the master below is this file's own.
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "vcan"))
+from test_firmware_vcan import Firmware  # noqa: E402
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 BASE = 0x20                    # canopen_node_id
 VEHICLE = BASE
@@ -257,29 +261,6 @@ class Master:
             self.cycle(cw, targets, period)
             n += 1
         return n
-
-
-class Firmware:
-    """agv_sim on the bus, restartable with the same storage file."""
-
-    def __init__(self, binary, channel, nv_path):
-        self.cmd = ["nice", "-n", "-10", binary, "--can", channel, "--nv", nv_path]
-        self.proc = None
-
-    def start(self, *extra):
-        self.proc = subprocess.Popen(self.cmd + list(extra), stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.PIPE, text=True)
-
-    def stop(self):
-        if self.proc and self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-        out = self.proc.stderr.read() if self.proc else ""
-        self.proc = None
-        return out
 
 
 def restart(m, fw, *args):

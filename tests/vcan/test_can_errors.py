@@ -20,15 +20,14 @@ import argparse
 import os
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 
 import can
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from test_firmware_vcan import (Firmware, Host, STATE_ENABLED,  # noqa: E402
-                                inverse_kinematics)
+from test_firmware_vcan import (STATE_ENABLED, inverse_kinematics,  # noqa: E402
+                                run_suite)
 
 # linux/can/error.h: classes (in the id) and data[1] controller status bits
 ERR_TX_TIMEOUT, ERR_LOSTARB, ERR_CRTL, ERR_ACK = 0x001, 0x002, 0x004, 0x020
@@ -334,29 +333,8 @@ def main():
     ap.add_argument("--dbc", default="docs/agv_can.dbc")
     ap.add_argument("--channel", default="vcan0")
     args = ap.parse_args()
-    passed = failed = 0
-    with tempfile.TemporaryDirectory() as tmp:
-        fw = Firmware(args.sim, args.channel, os.path.join(tmp, "nv.bin"))
-        h = Host(args.dbc, args.channel)
-        fw.start()
-        try:
-            h.wait_for(lambda: h.state() is not None, 5.0, "a HEARTBEAT")
-            for fn in CHECKS:
-                t0 = time.monotonic()
-                try:
-                    fn(h, fw)
-                    passed += 1
-                    print("PASS %s (%.1f s)" % (fn.__name__, time.monotonic() - t0), flush=True)
-                except AssertionError as e:
-                    failed += 1
-                    print("FAIL %s: %s" % (fn.__name__, e), flush=True)
-        finally:
-            h.close()
-            log = fw.stop()
-            if failed:
-                print("agv_sim stderr:\n" + log[-4000:])
-    print("vcan error frames: %d passed, %d failed" % (passed, failed))
-    return 1 if failed else 0
+    return run_suite("vcan error frames", CHECKS, args,
+                     before=lambda h: h.wait_for(lambda: h.state() is not None, 5.0, "a HEARTBEAT"))
 
 
 if __name__ == "__main__":

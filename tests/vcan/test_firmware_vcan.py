@@ -457,19 +457,20 @@ def command_to_wheel_reference_latency(h, fw):
     assert latencies[len(latencies) // 2] < 50.0, latencies
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--sim", default="build/host/agv_sim")
-    ap.add_argument("--dbc", default="docs/agv_can.dbc")
-    ap.add_argument("--channel", default="vcan0")
-    args = ap.parse_args()
+def run_suite(suite, checks, args, before=None):
+    """Runs the checks against one agv_sim on the bus (with a fresh storage
+    file): PASS/FAIL per check, the firmware's stderr when one failed, the
+    summary line '<suite>: N passed, M failed'; exit status 1 on a failure.
+    `before(h)` runs first (a wait for the node, say)."""
     passed = failed = 0
     with tempfile.TemporaryDirectory() as tmp:
         fw = Firmware(args.sim, args.channel, os.path.join(tmp, "nv.bin"))
         h = Host(args.dbc, args.channel)
         fw.start()
         try:
-            for fn in CHECKS:
+            if before is not None:
+                before(h)
+            for fn in checks:
                 t0 = time.monotonic()
                 try:
                     fn(h, fw)
@@ -482,9 +483,18 @@ def main():
             h.close()
             log = fw.stop()
             if failed:
-                print("agv_sim stderr:\n" + log)
-    print("vcan firmware: %d passed, %d failed" % (passed, failed))
+                print("agv_sim stderr:\n" + log[-4000:])
+    print("%s: %d passed, %d failed" % (suite, passed, failed))
     return 1 if failed else 0
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sim", default="build/host/agv_sim")
+    ap.add_argument("--dbc", default="docs/agv_can.dbc")
+    ap.add_argument("--channel", default="vcan0")
+    args = ap.parse_args()
+    return run_suite("vcan firmware", CHECKS, args)
 
 
 if __name__ == "__main__":

@@ -44,7 +44,8 @@ import re
 import subprocess
 import sys
 
-TRACE = re.compile(r"^Trace \d+: \S+ \[[0-9a-f]+/([0-9a-f]+)/")
+from profile import TRACE, qemu_trace, symbols  # the same trace and symbol table
+
 DIS = re.compile(r"^\s*([0-9a-f]+):\s+((?:[0-9a-f]{4}\s?){1,2})\s+(\S+)\s*(.*)$")
 
 CLK_HZ = 168e6
@@ -78,12 +79,7 @@ def pcs(qemu, elf):
         if len(p) == 4:
             sym[p[3]] = (int(p[0], 16) & ~1, int(p[1], 16))
     (begin, begin_size), (end, _) = sym["bench_profile_begin"], sym["bench_profile_end"]
-    cmd = ["timeout", "300", qemu, "-M", "netduinoplus2",
-           "-semihosting-config", "enable=on,target=native",
-           "-nographic", "-monitor", "none", "-serial", "null",
-           "-singlestep", "-d", "exec,nochain", "-kernel", elf]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, errors="replace")
+    proc = qemu_trace(qemu, elf)
     seq, state = [], "before"
     for line in proc.stderr:
         m = TRACE.match(line)
@@ -108,22 +104,6 @@ def pcs(qemu, elf):
     if state != "done":
         sys.exit(f"cycles: markers not found in the trace of {elf}")
     return seq
-
-
-def symbols(elf):
-    out = subprocess.run(["arm-none-eabi-nm", "-n", "--defined-only", elf],
-                         stdout=subprocess.PIPE, text=True, check=True).stdout
-    addrs, names = [], []
-    for line in out.splitlines():
-        p = line.split()
-        if len(p) != 3 or p[1] not in "tTwW" or p[2].startswith("$"):
-            continue
-        a = int(p[0], 16) & ~1
-        if addrs and addrs[-1] == a:
-            continue
-        addrs.append(a)
-        names.append(p[2])
-    return addrs, names
 
 
 def n_regs(ops):

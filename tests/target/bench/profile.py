@@ -38,6 +38,17 @@ def symbols(elf):
     return addrs, names
 
 
+def qemu_trace(qemu, elf):
+    """QEMU running the image one instruction at a time, its execution trace
+    on stderr (one TRACE line per executed instruction)."""
+    cmd = ["timeout", "300", qemu, "-M", "netduinoplus2",
+           "-semihosting-config", "enable=on,target=native",
+           "-nographic", "-monitor", "none", "-serial", "null",
+           "-singlestep", "-d", "exec,nochain", "-kernel", elf]
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, errors="replace")
+
+
 def trace(qemu, elf, addrs, names):
     """Runs the image instruction by instruction and attributes each executed
     instruction between the two markers to its function and call stack."""
@@ -52,12 +63,7 @@ def trace(qemu, elf, addrs, names):
         i = bisect.bisect_right(addrs, pc) - 1
         return names[i] if i >= 0 else "?"
 
-    cmd = ["timeout", "300", qemu, "-M", "netduinoplus2",
-           "-semihosting-config", "enable=on,target=native",
-           "-nographic", "-monitor", "none", "-serial", "null",
-           "-singlestep", "-d", "exec,nochain", "-kernel", elf]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, errors="replace")
+    proc = qemu_trace(qemu, elf)
     state = "before"  # -> "in_begin" -> "inside" -> "done"
     prof = {"self": {}, "incl": {}, "calls": {}, "edge": {}, "total": 0}
     stack = []
