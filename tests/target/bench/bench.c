@@ -245,6 +245,7 @@ static __attribute__((noinline)) void part_control(bench_t *b)
     in->twist.vx_m_s = b->cmd.vx_m_s;
     in->twist.vy_m_s = b->cmd.vy_m_s;
     in->twist.wz_rad_s = b->cmd.wz_rad_s;
+    in->cmd_new = b->decode_rc == 0; /* a fresh sample on every decoded frame */
     in->outputs_enabled = true;
     in->stopping = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -299,8 +300,45 @@ static int bench_setup(bench_t *b)
 
 static uint32_t g_errors;
 
+/* FNV-1a over the bit patterns of every tick's outputs (printed after the
+ * run): an optimisation that keeps the behaviour keeps this number. */
+static uint32_t g_out_hash = 2166136261u;
+
+static void hash_floats(const float *x, size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        uint32_t u;
+        memcpy(&u, &x[i], sizeof u);
+        for (int k = 0; k < 4; k++) {
+            g_out_hash = (g_out_hash ^ ((u >> (8 * k)) & 0xFFu)) * 16777619u;
+        }
+    }
+}
+
+static void hash_outputs(const agv_control_output_t *o)
+{
+    hash_floats(o->voltage_v, AGV_WHEEL_COUNT);
+    hash_floats(o->duty, AGV_WHEEL_COUNT);
+    hash_floats(o->wheel_ref_rad_s, AGV_WHEEL_COUNT);
+    hash_floats(o->wheel_rad_s, AGV_WHEEL_COUNT);
+    const float v[] = {o->twist_ref.vx_m_s, o->twist_ref.vy_m_s, o->twist_ref.wz_rad_s,
+                       o->twist_meas.vx_m_s, o->twist_meas.vy_m_s, o->twist_meas.wz_rad_s,
+                       o->pose.x_m, o->pose.y_m, o->pose.theta_rad,
+                       o->force.fx_n, o->force.fy_n, o->force.mz_nm,
+                       o->slip_residual_rad_s, (float)o->limited_by,
+                       (float)o->torques.overdrive_mask, o->payload.mass_kg,
+                       o->payload.yaw_inertia_kg_m2, o->payload.rolling_force_n,
+                       o->payload.viscous_nm_s_rad};
+    hash_floats(v, sizeof v / sizeof v[0]);
+    hash_floats(o->torques.tau_c_nm, AGV_WHEEL_COUNT);
+    hash_floats(o->torques.tau_f_nm, AGV_WHEEL_COUNT);
+    hash_floats(o->torques.tau_d_nm, AGV_WHEEL_COUNT);
+    hash_floats(o->torques.traction_margin, AGV_WHEEL_COUNT);
+}
+
 static void after_tick(bench_t *b, uint32_t k)
 {
+    hash_outputs(&b->out);
     if (b->decode_rc != 0 || b->encode_rc < 0) {
         if (g_errors < 5u) {
             printf("bench-target: tick %lu: decode %d encode %d\n", (unsigned long)k,
@@ -429,6 +467,8 @@ static void run_core_bench(void)
            BENCH_OPT, (double)b->out.wheel_rad_s[0], (double)b->out.wheel_ref_rad_s[0],
            (double)b->out.pose.x_m, (double)b->out.pose.y_m, (double)b->out.pose.theta_rad,
            b->out.limited_by);
+    printf("bench-target [%s]: outputs of the %u ticks: hash 0x%08lx (FNV-1a of the bit patterns)\n",
+           BENCH_OPT, (unsigned)(WARMUP_TICKS + MEASURED_TICKS), (unsigned long)g_out_hash);
 }
 
 /* The whole CAN node: one TWIST_CMD per tick, telemetry on its schedule. */
