@@ -277,25 +277,26 @@ static void ref_in_kind(const agv_control_state_t *s, const agv_control_config_t
     v[3] = 0.0f;
 }
 
-/* Feeds this tick's command (a new sample or none) to the interpolator. */
+/* Feeds this tick's command (a new sample or none) to the interpolator; kind
+ * replaces in->kind (STOP while stopping). */
 static void interpolate(agv_control_state_t *s, const agv_control_config_t *cfg,
-                        const agv_control_input_t *in)
+                        const agv_control_input_t *in, agv_cmd_kind_t kind)
 {
-    if (!s->interp_valid || s->interp_kind != in->kind) {
+    if (!s->interp_valid || s->interp_kind != kind) {
         float start[AGV_REF_DIM];
-        ref_in_kind(s, cfg, in->kind, start);
+        ref_in_kind(s, cfg, kind, start);
         const float hint = s->interp_valid ? s->interp.period_ticks
                                            : CMD_PERIOD_HINT_S / cfg->dt_s;
-        agv_cmd_interp_reset(&s->interp, start, kind_dim(in->kind), hint);
-        s->interp_kind = in->kind;
+        agv_cmd_interp_reset(&s->interp, start, kind_dim(kind), hint);
+        s->interp_kind = kind;
         s->interp_valid = true;
     }
-    if (in->cmd_new && in->kind != AGV_CMD_STOP) {
+    if (in->cmd_new && kind != AGV_CMD_STOP) {
         const float sample[AGV_REF_DIM] = {
-            in->kind == AGV_CMD_WHEELS ? in->wheel_rad_s[0] : in->twist.vx_m_s,
-            in->kind == AGV_CMD_WHEELS ? in->wheel_rad_s[1] : in->twist.vy_m_s,
-            in->kind == AGV_CMD_WHEELS ? in->wheel_rad_s[2] : in->twist.wz_rad_s,
-            in->kind == AGV_CMD_WHEELS ? in->wheel_rad_s[3] : 0.0f,
+            kind == AGV_CMD_WHEELS ? in->wheel_rad_s[0] : in->twist.vx_m_s,
+            kind == AGV_CMD_WHEELS ? in->wheel_rad_s[1] : in->twist.vy_m_s,
+            kind == AGV_CMD_WHEELS ? in->wheel_rad_s[2] : in->twist.wz_rad_s,
+            kind == AGV_CMD_WHEELS ? in->wheel_rad_s[3] : 0.0f,
         };
         if (cfg->cmd_smoothing) {
             agv_cmd_interp_sample(&s->interp, sample);
@@ -461,9 +462,7 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
         return;
     }
     const agv_cmd_kind_t kind = in->stopping ? AGV_CMD_STOP : in->kind;
-    agv_control_input_t cmd = *in;
-    cmd.kind = kind;
-    interpolate(s, cfg, &cmd);
+    interpolate(s, cfg, in, kind); /* no copy of *in (a 100-byte memcpy) */
     agv_ref_limits_t own;
     const bool per_wheel_stop = in->stopping && wheel_stop_limits(cfg, &in->wheel_limits, &own);
     enter_ref_space(s, cfg, kind == AGV_CMD_WHEELS || per_wheel_stop ? AGV_REF_SPACE_WHEELS

@@ -165,13 +165,17 @@ AGV_ALWAYS_INLINE float rate_limit(const agv_ref_limits_t *lim, uint8_t k, float
     return l > 0.0f ? l : NO_LIMIT;
 }
 
-static bool all_finite(const float *x, uint8_t dim)
+/* isfinite of every element of the four arrays, with one comparison
+ * (agv_finite_probe). */
+static bool all_finite4(const float *y, const float *a, const float *r, const float *s,
+                        uint8_t dim)
 {
-    bool ok = true;
+    float probe = 0.0f;
     for (uint8_t k = 0; k < dim; k++) {
-        ok = ok && isfinite(x[k]);
+        probe += agv_finite_probe(y[k]) + agv_finite_probe(a[k]) + agv_finite_probe(r[k]) +
+                 agv_finite_probe(s[k]);
     }
-    return ok;
+    return probe == 0.0f;
 }
 
 /* Without jerk limits: the change r - y, scaled as a whole. */
@@ -198,44 +202,19 @@ static bool rate_limited_step(float *y, float *a, const float *r, uint8_t dim,
     return scale < 1.0f;
 }
 
-/* The closing gain along the error e = r - y: the rate that the binding
- * coordinate's acceleration limit allows, and the discrete braking curve
- * a = sqrt(2 J |e| + (J dt / 2)^2) - J dt / 2 of its jerk limit, both as a
- * fraction of e per second (unit-free, so the direction of e is kept). */
-static float closing_gain(const float *y, const float *e, uint8_t dim,
-                          const agv_ref_limits_t *lim, float dt)
+/* The largest factor f <= 1 (running in *f) with |f v| <= bound: one
+ * coordinate of a scaling "as a whole" (the minimum over k, in k's order). */
+AGV_ALWAYS_INLINE void fit_one(float *f, float v, float bound)
 {
-    float by_rate = 1.0f / dt; /* at most the whole error in one tick */
-    float mu = NO_LIMIT;
-    for (uint8_t k = 0; k < dim; k++) {
-        if (e[k] != 0.0f) {
-            by_rate = agv_fminf(by_rate, rate_limit(lim, k, y[k], e[k]) / fabsf(e[k]));
-            if (lim->jerk[k] > 0.0f) {
-                mu = agv_fminf(mu, lim->jerk[k] / fabsf(e[k]));
-            }
-        }
+    if (fabsf(v) > bound) {
+        *f = agv_fminf(*f, bound / fabsf(v));
     }
-    if (mu == NO_LIMIT) {
-        return by_rate;
-    }
-    const float half = 0.5f * mu * dt;
-    return agv_fminf(by_rate, sqrtf(half * half + 2.0f * mu) - half);
-}
-
-/* Scales v as a whole so that |v[k]| <= bound(k) for every k. */
-static float fit_factor(const float *v, const float *bound, uint8_t dim)
-{
-    float f = 1.0f;
-    for (uint8_t k = 0; k < dim; k++) {
-        if (fabsf(v[k]) > bound[k]) {
-            f = agv_fminf(f, bound[k] / fabsf(v[k]));
-        }
-    }
-    return f;
 }
 
 /* With jerk limits: the rate is brought towards s + gain e (capped by the
- * acceleration limits), by at most the jerk limit per tick. */
+ * acceleration limits), by at most the jerk limit per tick. Each loop runs
+ * over the coordinates once; the minima are taken in the coordinates'
+ * order. */
 static bool jerk_limited_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
                               const agv_ref_limits_t *lim, float dt)
 {
@@ -246,30 +225,46 @@ static bool jerk_limited_step(float *y, float *a, const float *r, const float *s
     /* The rate limits are hard: a rate above them (limits lowered live, or
      * a rate carried over from another command kind's limits) is scaled
      * back at once, as a whole. */
+    float over = 1.0f;
     for (uint8_t k = 0; k < dim; k++) {
-        bound[k] = rate_limit(lim, k, y[k], a[k]);
+        fit_one(&over, a[k], rate_limit(lim, k, y[k], a[k]));
     }
-    const float over = fit_factor(a, bound, dim);
+    /* The closing gain along the error eb: the rate that the binding
+     * coordinate's acceleration limit allows, and the discrete braking curve
+     * g = sqrt(2 mu + (mu dt / 2)^2) - mu dt / 2, mu = J / |e|, of its jerk
+     * limit, both as a fraction of e per second (unit-free, so the
+     * direction of e is kept). */
+    float by_rate = 1.0f / dt; /* at most the whole error in one tick */
+    float mu = NO_LIMIT;
     for (uint8_t k = 0; k < dim; k++) {
         a[k] *= over;
-    }
-    for (uint8_t k = 0; k < dim; k++) {
         e[k] = r[k] - y[k];
         /* The braking curve is for the error before the target's own move
          * in this tick: the step then closes exactly what it removes. */
         eb[k] = e[k] - s[k] * dt;
+        if (eb[k] != 0.0f) {
+            by_rate = agv_fminf(by_rate, rate_limit(lim, k, y[k], eb[k]) / fabsf(eb[k]));
+            if (lim->jerk[k] > 0.0f) {
+                mu = agv_fminf(mu, lim->jerk[k] / fabsf(eb[k]));
+            }
+        }
     }
-    const float gain = closing_gain(y, eb, dim, lim, dt);
+    float gain = by_rate;
+    if (mu != NO_LIMIT) {
+        const float half = 0.5f * mu * dt;
+        gain = agv_fminf(by_rate, sqrtf(half * half + 2.0f * mu) - half);
+    }
+    float cap = 1.0f;
     for (uint8_t k = 0; k < dim; k++) {
         want[k] = s[k] + eb[k] * gain;
-        bound[k] = rate_limit(lim, k, y[k], want[k]);
+        fit_one(&cap, want[k], rate_limit(lim, k, y[k], want[k]));
     }
-    const float cap = fit_factor(want, bound, dim);
+    float jerk_fit = 1.0f;
     for (uint8_t k = 0; k < dim; k++) {
         want[k] = (want[k] * cap) - a[k]; /* now the change of the rate */
         bound[k] = lim->jerk[k] > 0.0f ? lim->jerk[k] * dt : NO_LIMIT;
+        fit_one(&jerk_fit, want[k], bound[k]);
     }
-    const float jerk_fit = fit_factor(want, bound, dim);
     bool met = true;
     for (uint8_t k = 0; k < dim; k++) {
         const float a_prev = a[k];
@@ -297,14 +292,16 @@ static bool jerk_limited_step(float *y, float *a, const float *r, const float *s
 static bool follows_target(const float *y, const float *a, const float *r, const float *s,
                            uint8_t dim, const agv_ref_limits_t *lim, float dt)
 {
-    bool ok = true;
     for (uint8_t k = 0; k < dim; k++) {
         const float off_track = r[k] - y[k] - s[k] * dt;
         const float jerk_step = lim->jerk[k] > 0.0f ? lim->jerk[k] * dt : NO_LIMIT;
-        ok = ok && fabsf(off_track) <= TRACK_TOL(r[k]) &&
-             fabsf(s[k]) <= rate_limit(lim, k, y[k], s[k]) && fabsf(s[k] - a[k]) <= jerk_step;
+        if (!(fabsf(off_track) <= TRACK_TOL(r[k]) &&
+              fabsf(s[k]) <= rate_limit(lim, k, y[k], s[k]) &&
+              fabsf(s[k] - a[k]) <= jerk_step)) {
+            return false;
+        }
     }
-    return ok;
+    return true;
 }
 
 bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
@@ -320,8 +317,7 @@ bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint
         }
         return false;
     }
-    if (!all_finite(y, dim) || !all_finite(a, dim) || !all_finite(r, dim) ||
-        !all_finite(s, dim)) {
+    if (!all_finite4(y, a, r, s, dim)) {
         return true;
     }
     bool rate_limits = false;
