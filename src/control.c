@@ -6,6 +6,9 @@
 #include <string.h>
 
 #include "agv/inline_util.h"
+#include "speed_ff_inline.h"
+#include "speed_pid_inline.h"
+#include "wheel_encoder_inline.h"
 
 #define GRAVITY_M_S2 9.81f
 
@@ -206,8 +209,8 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
 {
     const float dt = cfg->dt_s;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        out->wheel_rad_s[i] = agv_encoder_update(&s->encoder[i], &cfg->encoder[i],
-                                                 in->encoder_counts[i], dt);
+        out->wheel_rad_s[i] = agv_encoder_update_inline(&s->encoder[i], &cfg->encoder[i],
+                                                        in->encoder_counts[i], dt);
         current_a[i] = cfg->motor_polarity[i] * in->current_a[i];
     }
     out->twist_meas = agv_kin_forward(&cfg->kin, out->wheel_rad_s);
@@ -557,9 +560,9 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
             agv_pid_activate(&s->pid[i], out->wheel_rad_s[i],
                              cfg->motor.back_emf_v_s_rad * out->wheel_rad_s[i] -
                                  feedforward_v(cfg, out->wheel_rad_s[i]));
-            agv_speed_ff_reset(&s->speed_ff[i], out->wheel_rad_s[i], current_a[i]);
+            agv_speed_ff_reset_inline(&s->speed_ff[i], out->wheel_rad_s[i], current_a[i]);
         } else if (!in->outputs_enabled && s->enabled) {
-            agv_pid_reset(&s->pid[i]);
+            agv_pid_reset_inline(&s->pid[i]);
         }
         float lo;
         float hi;
@@ -568,17 +571,18 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
         if (dynamic && in->outputs_enabled && s->pid[i].active) {
             /* 2-DOF: the reference model's voltage, and its speed as seen
              * through the observer for the feedback (agv/speed_ff.h). */
-            agv_speed_ff_follow(&s->speed_ff[i], &cfg->speed_ff, w_ref[i], out->wheel_rad_s[i],
-                                current_a[i]);
-            const agv_speed_ff_out_t f = agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff,
-                                                           w_ref[i], v_max, cfg->current_limit_a);
+            agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff, w_ref[i],
+                                       out->wheel_rad_s[i], current_a[i]);
+            const agv_speed_ff_out_t f = agv_speed_ff_step_inline(
+                &s->speed_ff[i], &cfg->speed_ff, w_ref[i], v_max, cfg->current_limit_a);
             ff_v = f.ff_v;
             pid_ref = f.ref_rad_s;
         } else {
             ff_v = in->outputs_enabled ? feedforward_v(cfg, w_ref[i]) : 0.0f;
         }
-        const agv_pid_result_t r = agv_pid_step(&s->pid[i], &cfg->pid, pid_ref,
-                                                out->wheel_rad_s[i], ff_v, lo, hi, cfg->dt_s);
+        const agv_pid_result_t r = agv_pid_step_inline(&s->pid[i], &cfg->pid, pid_ref,
+                                                       out->wheel_rad_s[i], ff_v, lo, hi,
+                                                       cfg->dt_s);
         const float v = in->outputs_enabled && supply_ok ? r.output_v : 0.0f;
         if (in->outputs_enabled && r.saturated) {
             const bool at_supply = fabsf(v) >= v_max * 0.999f;

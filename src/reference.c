@@ -167,10 +167,11 @@ AGV_ALWAYS_INLINE float rate_limit(const agv_ref_limits_t *lim, uint8_t k, float
 
 /* isfinite of every element of the four arrays, with one comparison
  * (agv_finite_probe). */
-static bool all_finite4(const float *y, const float *a, const float *r, const float *s,
+AGV_ALWAYS_INLINE bool all_finite4(const float *y, const float *a, const float *r, const float *s,
                         uint8_t dim)
 {
     float probe = 0.0f;
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         probe += agv_finite_probe(y[k]) + agv_finite_probe(a[k]) + agv_finite_probe(r[k]) +
                  agv_finite_probe(s[k]);
@@ -179,10 +180,11 @@ static bool all_finite4(const float *y, const float *a, const float *r, const fl
 }
 
 /* Without jerk limits: the change r - y, scaled as a whole. */
-static bool rate_limited_step(float *y, float *a, const float *r, uint8_t dim,
+AGV_ALWAYS_INLINE bool rate_limited_step(float *y, float *a, const float *r, uint8_t dim,
                               const agv_ref_limits_t *lim, float dt)
 {
     float scale = 1.0f;
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         const float d = r[k] - y[k];
         const float step = rate_limit(lim, k, y[k], d) * dt;
@@ -194,6 +196,7 @@ static bool rate_limited_step(float *y, float *a, const float *r, uint8_t dim,
             scale = agv_fminf(scale, step / fabsf(d));
         }
     }
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         const float next = scale < 1.0f ? y[k] + (r[k] - y[k]) * scale : r[k];
         a[k] = (next - y[k]) / dt;
@@ -215,17 +218,19 @@ AGV_ALWAYS_INLINE void fit_one(float *f, float v, float bound)
  * acceleration limits), by at most the jerk limit per tick. Each loop runs
  * over the coordinates once; the minima are taken in the coordinates'
  * order. */
-static bool jerk_limited_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
+AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
                               const agv_ref_limits_t *lim, float dt)
 {
-    float e[AGV_REF_DIM];
-    float eb[AGV_REF_DIM];
-    float want[AGV_REF_DIM];
-    float bound[AGV_REF_DIM];
+    /* (zeroed: GCC cannot see that the loops fill the first dim) */
+    float e[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float eb[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float want[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float bound[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
     /* The rate limits are hard: a rate above them (limits lowered live, or
      * a rate carried over from another command kind's limits) is scaled
      * back at once, as a whole. */
     float over = 1.0f;
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         fit_one(&over, a[k], rate_limit(lim, k, y[k], a[k]));
     }
@@ -236,6 +241,7 @@ static bool jerk_limited_step(float *y, float *a, const float *r, const float *s
      * direction of e is kept). */
     float by_rate = 1.0f / dt; /* at most the whole error in one tick */
     float mu = NO_LIMIT;
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         a[k] *= over;
         e[k] = r[k] - y[k];
@@ -255,17 +261,20 @@ static bool jerk_limited_step(float *y, float *a, const float *r, const float *s
         gain = agv_fminf(by_rate, sqrtf(half * half + 2.0f * mu) - half);
     }
     float cap = 1.0f;
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         want[k] = s[k] + eb[k] * gain;
         fit_one(&cap, want[k], rate_limit(lim, k, y[k], want[k]));
     }
     float jerk_fit = 1.0f;
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         want[k] = (want[k] * cap) - a[k]; /* now the change of the rate */
         bound[k] = lim->jerk[k] > 0.0f ? lim->jerk[k] * dt : NO_LIMIT;
         fit_one(&jerk_fit, want[k], bound[k]);
     }
     bool met = true;
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         const float a_prev = a[k];
         a[k] += want[k] * jerk_fit;
@@ -277,6 +286,7 @@ static bool jerk_limited_step(float *y, float *a, const float *r, const float *s
         y[k] = next;
     }
     if (met) {
+        #pragma GCC unroll 4
         for (uint8_t k = 0; k < dim; k++) {
             y[k] = r[k];
             a[k] = s[k];
@@ -289,9 +299,10 @@ static bool jerk_limited_step(float *y, float *a, const float *r, const float *s
  * own rate is within every limit: the step simply follows the target. The
  * common case while a command is tracked, so it is tried first; false for
  * any non-finite input. */
-static bool follows_target(const float *y, const float *a, const float *r, const float *s,
+AGV_ALWAYS_INLINE bool follows_target(const float *y, const float *a, const float *r, const float *s,
                            uint8_t dim, const agv_ref_limits_t *lim, float dt)
 {
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         const float off_track = r[k] - y[k] - s[k] * dt;
         const float jerk_step = lim->jerk[k] > 0.0f ? lim->jerk[k] * dt : NO_LIMIT;
@@ -304,13 +315,14 @@ static bool follows_target(const float *y, const float *a, const float *r, const
     return true;
 }
 
-bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
-                        const agv_ref_limits_t *lim, float dt_s)
+AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
+                                  const agv_ref_limits_t *lim, float dt_s)
 {
     if (dim > AGV_REF_DIM || !(dt_s > 0.0f)) {
         return true;
     }
     if (follows_target(y, a, r, s, dim, lim, dt_s)) {
+        #pragma GCC unroll 4
         for (uint8_t k = 0; k < dim; k++) {
             y[k] = r[k];
             a[k] = s[k];
@@ -322,6 +334,7 @@ bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint
     }
     bool rate_limits = false;
     bool jerk_limits = false;
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         rate_limits = rate_limits || lim->accel[k] > 0.0f || lim->decel[k] > 0.0f;
         jerk_limits = jerk_limits || lim->jerk[k] > 0.0f;
@@ -332,9 +345,21 @@ bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint
     if (rate_limits) {
         return rate_limited_step(y, a, r, dim, lim, dt_s);
     }
+    #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         y[k] = r[k];
         a[k] = s[k];
     }
     return false;
+}
+
+/* The control tick's dimension (AGV_REF_DIM) with its loops unrolled (a
+ * constant trip count), any other through the same code with the count. */
+bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
+                        const agv_ref_limits_t *lim, float dt_s)
+{
+    if (dim == AGV_REF_DIM) {
+        return limit_step(y, a, r, s, AGV_REF_DIM, lim, dt_s);
+    }
+    return limit_step(y, a, r, s, dim, lim, dt_s);
 }

@@ -9,26 +9,14 @@
 #include <stddef.h>
 
 #include "agv/inline_util.h"
-
-void agv_pid_reset(agv_pid_state_t *s)
-{
-    if (s == NULL) {
-        return;
-    }
-    s->integral_v = 0.0f;
-    s->prev_meas_rad_s = 0.0f;
-    s->prev_error_rad_s = 0.0f;
-    s->derivative_v = 0.0f;
-    s->output_v = 0.0f;
-    s->active = false;
-}
+#include "speed_pid_inline.h"
 
 void agv_pid_activate(agv_pid_state_t *s, float meas_rad_s, float output_v)
 {
     if (s == NULL) {
         return;
     }
-    agv_pid_reset(s);
+    agv_pid_reset_inline(s);
     if (!isfinite(meas_rad_s) || !isfinite(output_v)) {
         return; /* stays inactive: nothing sane to continue from */
     }
@@ -40,17 +28,6 @@ void agv_pid_activate(agv_pid_state_t *s, float meas_rad_s, float output_v)
     s->derivative_v = 0.0f;
     s->output_v = output_v;
     s->active = true;
-}
-
-/* Derivative filter coefficient: the first-order lag tau dD/dt + D = d_raw
- * discretised exactly for d_raw held over the step; tau <= 0 (or not
- * finite) is no filter. */
-static float pid_d_alpha(float tau_s, float dt_s)
-{
-    if (isfinite(tau_s) && tau_s > 0.0f) {
-        return 1.0f - expf(-dt_s / tau_s);
-    }
-    return 1.0f;
 }
 
 void agv_pid_config_prepare(agv_pid_config_t *c, float nominal_dt_s)
@@ -68,99 +45,14 @@ void agv_pid_config_prepare(agv_pid_config_t *c, float nominal_dt_s)
     }
 }
 
-static float clampf(float x, float lo, float hi)
+void agv_pid_reset(agv_pid_state_t *s)
 {
-    return (x > hi) ? hi : ((x < lo) ? lo : x);
-}
-
-/* The filtered derivative term for error e (or the measurement). */
-static float derivative_term(const agv_pid_state_t *s, const agv_pid_config_t *c, float e,
-                             float meas_rad_s, float dt_s)
-{
-    /* Raw derivative by backward difference. */
-    const float diff = c->derivative_on_error ? e - s->prev_error_rad_s
-                                              : meas_rad_s - s->prev_meas_rad_s;
-    if (c->kd_v_s2_rad == 0.0f && s->derivative_v == 0.0f && isfinite(diff)) {
-        /* No derivative action and no filtered D left to decay (Kd may be
-         * set to 0 live): D is exactly +0, what the general path gives
-         * here, without its division and filter. */
-        return 0.0f;
-    }
-    const float d_raw = c->derivative_on_error ? c->kd_v_s2_rad * diff / dt_s
-                                               : -c->kd_v_s2_rad * diff / dt_s;
-    /* First-order lag tau dD/dt + D = d_raw, discretised exactly for
-     * d_raw held over the step: alpha = 1 - exp(-dt / tau), from the
-     * configuration for the nominal tick. */
-    const float alpha = (dt_s == c->prepared_dt_s && c->derivative_tau_s == c->prepared_tau_s)
-                            ? c->d_alpha
-                            : pid_d_alpha(c->derivative_tau_s, dt_s);
-    return s->derivative_v + alpha * (d_raw - s->derivative_v);
+    agv_pid_reset_inline(s);
 }
 
 agv_pid_result_t agv_pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
                               float ref_rad_s, float meas_rad_s, float ff_v,
                               float out_min_v, float out_max_v, float dt_s)
 {
-    agv_pid_result_t res = {0.0f, false};
-    if (s == NULL) {
-        return res;
-    }
-    const bool inputs_finite = agv_finite_probe(ref_rad_s) + agv_finite_probe(meas_rad_s) +
-                                   agv_finite_probe(ff_v) + agv_finite_probe(out_min_v) +
-                                   agv_finite_probe(out_max_v) + agv_finite_probe(dt_s) ==
-                               0.0f;
-    if (c == NULL || !inputs_finite || !(out_min_v <= out_max_v) || !(dt_s > 0.0f)) {
-        agv_pid_reset(s); /* fault: 0 V and inactive until re-activated */
-        return res;
-    }
-    if (!s->active) {
-        /* Track so that the state never holds stale history. */
-        agv_pid_reset(s);
-        s->prev_meas_rad_s = meas_rad_s;
-        return res;
-    }
-
-    const float e = ref_rad_s - meas_rad_s;
-    const float d = derivative_term(s, c, e, meas_rad_s, dt_s);
-
-    const float p = c->kp_v_s_rad * e;
-    const float di = c->ki_v_rad * e * dt_s;
-    float integral = s->integral_v + di; /* backward Euler: used this step */
-    float u_unsat = ff_v + p + integral + d;
-
-    if (c->antiwindup == AGV_AW_CLAMP &&
-        ((u_unsat > out_max_v && di > 0.0f) || (u_unsat < out_min_v && di < 0.0f))) {
-        /* Integrating would push further into the limit: hold I. */
-        integral = s->integral_v;
-        u_unsat = ff_v + p + integral + d;
-    }
-
-    const float u = clampf(u_unsat, out_min_v, out_max_v);
-
-    if (c->antiwindup == AGV_AW_BACK_CALC) {
-        /* Bleed I towards the limit; the gain dt / Tt is capped at 1 (a
-         * larger gain over-corrects in one step) and used as 1 when Tt is
-         * not a positive number. */
-        float k_bc = 1.0f;
-        if (isfinite(c->backcalc_tt_s) && c->backcalc_tt_s > dt_s) {
-            k_bc = dt_s / c->backcalc_tt_s;
-        }
-        integral += (u - u_unsat) * k_bc;
-    }
-
-    if (!(agv_finite_probe(u_unsat) + agv_finite_probe(integral) + agv_finite_probe(d) ==
-          0.0f)) {
-        agv_pid_reset(s); /* overflow or corrupt state/config: fail safe */
-        return res;
-    }
-
-    s->integral_v = integral;
-    s->derivative_v = d;
-    s->prev_meas_rad_s = meas_rad_s;
-    s->prev_error_rad_s = e;
-    s->output_v = u;
-
-    res.output_v = u;
-    res.saturated = (u_unsat > out_max_v) || (u_unsat < out_min_v);
-    return res;
+    return agv_pid_step_inline(s, c, ref_rad_s, meas_rad_s, ff_v, out_min_v, out_max_v, dt_s);
 }

@@ -1,0 +1,134 @@
+/*
+ * The feed-forward's per-tick steps, inline (internal to the core):
+ * speed_ff.c's agv_speed_ff_follow(), agv_speed_ff_reset() and
+ * agv_speed_ff_step() are calls of these, and the control tick (control.c)
+ * inlines the same code for its four wheels.
+ */
+#ifndef AGV_SPEED_FF_INLINE_H
+#define AGV_SPEED_FF_INLINE_H
+
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "agv/inline_util.h"
+#include "agv/speed_ff.h"
+
+/* agv_speed_ff_follow() (agv/speed_ff.h), inline. */
+AGV_ALWAYS_INLINE void agv_speed_ff_follow_inline(agv_speed_ff_state_t *s,
+                                                  const agv_speed_ff_config_t *c,
+                                                  float target_rad_s, float w_observed_rad_s,
+                                                  float i_a)
+{
+    if (s == NULL || c == NULL ||
+        !(agv_finite_probe(target_rad_s) + agv_finite_probe(w_observed_rad_s) +
+              agv_finite_probe(i_a) ==
+          0.0f)) {
+        return;
+    }
+    const float off_plant = w_observed_rad_s - s->obs_speed_rad_s;
+    if (fabsf(target_rad_s - s->w_rad_s) > AGV_FF_FOLLOW_TRANSIENT_RAD_S) {
+        s->follow_ticks = AGV_FF_FOLLOW_HOLD_TICKS;
+    } else if (s->follow_ticks > 0u && fabsf(off_plant) < AGV_FF_FOLLOW_NEAR_RAD_S) {
+        s->follow_ticks--;
+    } else {
+        /* still off the model, or not following: the count stands */
+    }
+    if (s->follow_ticks > 0u) {
+        s->w_rad_s += c->follow_w * off_plant;
+        s->i_a += c->follow_i * (i_a - s->i_a);
+    }
+}
+
+/* agv_speed_ff_reset() (agv/speed_ff.h), inline. */
+AGV_ALWAYS_INLINE void agv_speed_ff_reset_inline(agv_speed_ff_state_t *s, float w_rad_s,
+                                                 float i_a)
+{
+    if (s == NULL) {
+        return;
+    }
+    s->w_rad_s = isfinite(w_rad_s) ? w_rad_s : 0.0f;
+    s->i_a = isfinite(i_a) ? i_a : 0.0f;
+    s->v_m = 0.0f;
+    s->tick = 0u;
+    s->obs_err_rad = 0.0f;
+    s->obs_speed_rad_s = s->w_rad_s;
+    s->follow_ticks = 0u;
+}
+
+/* agv_speed_ff_step() (agv/speed_ff.h), inline for the control tick. */
+AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state_t *s,
+                                                              const agv_speed_ff_config_t *c,
+                                                              float target_rad_s,
+                                                              float v_max_v, float i_limit_a)
+{
+    agv_speed_ff_out_t out = {0.0f, 0.0f};
+    if (s == NULL || c == NULL) {
+        return out;
+    }
+    /* isfinite of all three with one comparison (agv/inline_util.h) */
+    if (!(agv_finite_probe(target_rad_s) + agv_finite_probe(v_max_v) +
+              agv_finite_probe(i_limit_a) ==
+          0.0f)) {
+        agv_speed_ff_reset_inline(s, 0.0f, 0.0f);
+        return out;
+    }
+    /* The filtered model speed at t_k, like the observer's estimate. */
+    out.ref_rad_s = s->obs_speed_rad_s;
+
+    if (s->tick == 0u) {
+        float v = c->g_target * target_rad_s - c->g_w * s->w_rad_s - c->g_i * s->i_a;
+        /* The margin leaves the feedback headroom during transients, but
+         * never keeps the model from holding a target the supply can hold. */
+        const float v_hold = c->hold_v_per_w * target_rad_s;
+        float room = c->v_margin * v_max_v;
+        room = fabsf(v_hold) > room ? fabsf(v_hold) : room;
+        room = room > v_max_v ? v_max_v : room;
+        float hi = room;
+        float lo = -room;
+        if (i_limit_a > 0.0f) {
+            /* The current window of the output clamp, |V - Ke W| <= R I_max,
+             * centred where the clamp will see the speed: on the observer's
+             * view of the model (it lags the model in a fast transient). */
+            const float emf = c->back_emf_v_s_rad * s->obs_speed_rad_s;
+            const float head = c->v_margin * c->resistance_ohm * i_limit_a;
+            lo = emf - head > lo ? emf - head : lo;
+            hi = emf + head < hi ? emf + head : hi;
+            if (lo > hi) {
+                lo = hi;
+            }
+        }
+        v = v > hi ? hi : (v < lo ? lo : v);
+        s->v_m = v;
+    }
+    s->tick = (uint16_t)(s->tick + 1u >= c->model_ticks ? 0u : s->tick + 1u);
+    const float v = s->v_m;
+    out.ff_v = v;
+
+    /* Advance the model over [t_k, t_k+1) and its exact angle increment. */
+    const float dtheta = c->th_w_s * s->w_rad_s + c->th_i_s * s->i_a + c->th_v_s * v;
+    const float w = c->ad[0][0] * s->w_rad_s + c->ad[0][1] * s->i_a + c->bd[0] * v;
+    const float i = c->ad[1][0] * s->w_rad_s + c->ad[1][1] * s->i_a + c->bd[1] * v;
+    s->w_rad_s = w;
+    s->i_a = i;
+
+    /* Observer copy on the model angle, in error form (predict with the
+     * estimate, correct by alpha and beta), as wheel_encoder.c. */
+    if (c->obs_plain != 0u) {
+        s->obs_speed_rad_s = dtheta / c->dt_s;
+        s->obs_err_rad = 0.0f;
+    } else {
+        const float err = s->obs_err_rad + dtheta - s->obs_speed_rad_s * c->dt_s;
+        s->obs_speed_rad_s += c->obs_beta_per_s * err;
+        s->obs_err_rad = (1.0f - c->obs_alpha) * err;
+    }
+    if (!(agv_finite_probe(s->w_rad_s) + agv_finite_probe(s->i_a) +
+              agv_finite_probe(s->obs_speed_rad_s) ==
+          0.0f)) {
+        agv_speed_ff_reset_inline(s, 0.0f, 0.0f);
+        out.ff_v = 0.0f;
+    }
+    return out;
+}
+
+#endif /* AGV_SPEED_FF_INLINE_H */
