@@ -208,6 +208,7 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
                     float current_a[AGV_WHEEL_COUNT])
 {
     const float dt = cfg->dt_s;
+    #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         out->wheel_rad_s[i] = agv_encoder_update_inline(&s->encoder[i], &cfg->encoder[i],
                                                         in->encoder_counts[i], dt);
@@ -546,6 +547,7 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
 {
     const bool supply_ok = isfinite(in->supply_v) && in->supply_v > 1.0f;
     const float v_max = supply_ok ? cfg->max_duty * in->supply_v : 0.0f;
+    #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         out->wheel_ref_rad_s[i] = w_ref[i];
         float pid_ref = w_ref[i];
