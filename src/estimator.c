@@ -565,11 +565,14 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         s->block_ticks = dt_s == c->prepared_dt_s ? c->block_ticks : est_block_ticks(dt_s);
         s->block_count = 0u;
         s->faulted = 0u;
-        memset(s->acc_u, 0, sizeof s->acc_u);
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->acc_u[i] = 0.0f; /* stores, not a memset call */
+        }
     }
     /* Every tick: the current filter and the block's sum of motor torque.
      * A wheel whose speed or current is not finite reports zero at once and
      * is left out of the block (agv_estimate_torques' rule). */
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         const float w = wheel_rad_s[i];
         if (agv_finite_probe(w) + agv_finite_probe(current_a[i]) != 0.0f) {
@@ -590,7 +593,16 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
                   theta_rad);
         s->block_ticks = 0u;
     }
-    *out = s->held;
+    /* Field by field: the struct assignment is a memcpy call. */
+#pragma GCC unroll 4
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        out->tau_c_nm[i] = s->held.tau_c_nm[i];
+        out->tau_f_nm[i] = s->held.tau_f_nm[i];
+        out->tau_d_nm[i] = s->held.tau_d_nm[i];
+        out->traction_n[i] = s->held.traction_n[i];
+        out->traction_margin[i] = s->held.traction_margin[i];
+    }
+    out->overdrive_mask = s->held.overdrive_mask;
     *payload = s->estimate;
 }
 
