@@ -615,5 +615,9 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     agv_estimator_step(&s->est, &cfg->estimator, &cfg->kin, cfg->dt_s, out->wheel_rad_s,
                        current_a, out->voltage_v, in->outputs_enabled, angle_rad,
                        out->pose.theta_rad, &out->torques, &out->payload);
-    out->force = agv_body_force(&cfg->kin, out->pose.theta_rad, out->torques.tau_d_nm);
+    /* The heading's cos and sin from the odometry (computed there once). */
+    float cos_theta;
+    float sin_theta;
+    agv_odom_heading_trig(&s->odom, &cos_theta, &sin_theta);
+    out->force = agv_body_force_trig(&cfg->kin, cos_theta, sin_theta, out->torques.tau_d_nm);
 }

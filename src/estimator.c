@@ -606,8 +606,8 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     *payload = s->estimate;
 }
 
-agv_body_force_t agv_body_force(const agv_kinematics_t *kin, float theta_rad,
-                                const float tau_nm[AGV_WHEEL_COUNT])
+agv_body_force_t agv_body_force_trig(const agv_kinematics_t *kin, float cos_theta,
+                                     float sin_theta, const float tau_nm[AGV_WHEEL_COUNT])
 {
     agv_body_force_t f = {0.0f, 0.0f, 0.0f};
     if (kin == NULL || tau_nm == NULL) {
@@ -627,10 +627,16 @@ agv_body_force_t agv_body_force(const agv_kinematics_t *kin, float theta_rad,
     bx *= inv_r;
     by *= inv_r;
     bz *= inv_r;
-    const float c = cosf(theta_rad);
-    const float s = sinf(theta_rad);
+    const float c = cos_theta;
+    const float s = sin_theta;
     f.fx_n = c * bx - s * by;
     f.fy_n = s * bx + c * by;
     f.mz_nm = bz;
     return f;
+}
+
+agv_body_force_t agv_body_force(const agv_kinematics_t *kin, float theta_rad,
+                                const float tau_nm[AGV_WHEEL_COUNT])
+{
+    return agv_body_force_trig(kin, cosf(theta_rad), sinf(theta_rad), tau_nm);
 }

@@ -9,6 +9,8 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
+#include <string.h>
 
 #include "agv/inline_util.h"
 
@@ -42,6 +44,7 @@ void agv_odom_reset(agv_odometry_t *odom)
     odom->comp_y_m = 0.0f;
     odom->comp_theta_rad = 0.0f;
     odom->comp_distance_m = 0.0f;
+    odom->trig_valid = false;
 }
 
 void agv_odom_set(agv_odometry_t *odom, agv_pose_t pose)
@@ -83,8 +86,9 @@ void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
     const float dy_body = dt_s * (c_over_d * body.vx_m_s + s_over_d * body.vy_m_s);
 
     const float theta0 = odom->pose.theta_rad;
-    const float c0 = cosf(theta0);
-    const float s0 = sinf(theta0);
+    float c0;
+    float s0;
+    agv_odom_heading_trig(odom, &c0, &s0);
     add_compensated(&odom->pose.x_m, &odom->comp_x_m, c0 * dx_body - s0 * dy_body);
     add_compensated(&odom->pose.y_m, &odom->comp_y_m, s0 * dx_body + c0 * dy_body);
 
@@ -110,7 +114,34 @@ void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
     }
     odom->pose.theta_rad = theta;
     odom->comp_theta_rad = comp;
+    /* For the next update and this tick's body wrench. */
+    odom->trig_theta_rad = theta;
+    odom->cos_theta = cosf(theta);
+    odom->sin_theta = sinf(theta);
+    odom->trig_valid = true;
 
     add_compensated(&odom->distance_m, &odom->comp_distance_m,
                     hypotf(body.vx_m_s, body.vy_m_s) * dt_s);
+}
+
+/* The same bits: -0 and +0 (whose sines differ in sign) are told apart. */
+static bool same_bits(float a, float b)
+{
+    uint32_t ua;
+    uint32_t ub;
+    memcpy(&ua, &a, sizeof ua);
+    memcpy(&ub, &b, sizeof ub);
+    return ua == ub;
+}
+
+void agv_odom_heading_trig(const agv_odometry_t *odom, float *cos_theta, float *sin_theta)
+{
+    const float theta = odom->pose.theta_rad;
+    if (odom->trig_valid && same_bits(odom->trig_theta_rad, theta)) {
+        *cos_theta = odom->cos_theta;
+        *sin_theta = odom->sin_theta;
+        return;
+    }
+    *cos_theta = cosf(theta);
+    *sin_theta = sinf(theta);
 }

@@ -191,4 +191,9 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
 agv_body_force_t agv_body_force(const agv_kinematics_t *kin, float theta_rad,
                                 const float tau_nm[AGV_WHEEL_COUNT]);
 
+/* The same with cos(theta) and sin(theta) given (agv_body_force() is this
+ * with cosf and sinf of its theta). */
+agv_body_force_t agv_body_force_trig(const agv_kinematics_t *kin, float cos_theta,
+                                     float sin_theta, const float tau_nm[AGV_WHEEL_COUNT]);
+
 #endif /* AGV_ESTIMATOR_H */

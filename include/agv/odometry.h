@@ -5,6 +5,8 @@
 #ifndef AGV_ODOMETRY_H
 #define AGV_ODOMETRY_H
 
+#include <stdbool.h>
+
 #include "agv/kinematics.h"
 
 typedef struct {
@@ -18,6 +20,14 @@ typedef struct {
     float comp_y_m;
     float comp_theta_rad;
     float comp_distance_m;
+    /* Internal: cos and sin of the heading trig_theta_rad (bit pattern),
+     * valid when trig_valid; the update's next step and the body wrench of
+     * the same tick use them (one sinf/cosf pair per tick, not two). A
+     * heading written by hand does not match and is computed. */
+    float trig_theta_rad;
+    float cos_theta;
+    float sin_theta;
+    bool trig_valid;
 } agv_odometry_t;
 
 void agv_odom_reset(agv_odometry_t *odom);
@@ -32,5 +42,9 @@ void agv_odom_set(agv_odometry_t *odom, agv_pose_t pose);
  * A non-finite twist or dt_s <= 0 (or non-finite) leaves odom unchanged.
  */
 void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s);
+
+/* cosf and sinf of odom->pose.theta_rad (from the update's cache when it is
+ * for that heading, bit for bit the same values). */
+void agv_odom_heading_trig(const agv_odometry_t *odom, float *cos_theta, float *sin_theta);
 
 #endif /* AGV_ODOMETRY_H */
