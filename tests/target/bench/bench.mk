@@ -30,16 +30,21 @@ BENCH_QEMU   := timeout 120 $(TGT_QEMU) -M netduinoplus2 -icount shift=0 \
 # The bench images respect the chip's 128 KiB of SRAM (the linker default).
 BENCH_LDFLAGS:= $(TGT_LDFLAGS)
 BENCH_O2_CORE:= $(CORE_SRC:src/%.c=$(BENCH_OUT)/o2/core/%.o)
+# The -Os profiling image: the firmware's flags plus -g (the same code; the
+# line table lets profile.py --by-file count inlined code where it is written).
+BENCH_G_CORE := $(CORE_SRC:src/%.c=$(BENCH_OUT)/osg/core/%.o)
 
 .PHONY: bench-target test-bench-target
-DEPFILES     += $(patsubst %.o,%.d,$(BENCH_O2_CORE) $(foreach o,os o2,$(BENCH_OUT)/$(o)/bench.o \
+DEPFILES     += $(patsubst %.o,%.d,$(BENCH_O2_CORE) $(BENCH_G_CORE) $(foreach o,os o2,$(BENCH_OUT)/$(o)/bench.o \
                   $(BENCH_OUT)/$(o)/bench_prof.o))
 
 # -Os: the firmware's flags exactly (core objects shared with test-target-unit).
 $(BENCH_OUT)/os/bench.o: $(BENCH_DIR)/bench.c | $(BENCH_OUT)/os
 	$(ARM_CC) $(CFLAGS_ARM) -DBENCH_OPT='"-Os"' $(DEPFLAGS) -c $< -o $@
 $(BENCH_OUT)/os/bench_prof.o: $(BENCH_DIR)/bench.c | $(BENCH_OUT)/os
-	$(ARM_CC) $(CFLAGS_ARM) -DBENCH_OPT='"-Os"' -DBENCH_PROFILE $(DEPFLAGS) -c $< -o $@
+	$(ARM_CC) $(CFLAGS_ARM) -g -DBENCH_OPT='"-Os"' -DBENCH_PROFILE $(DEPFLAGS) -c $< -o $@
+$(BENCH_OUT)/osg/core/%.o: src/%.c | $(BENCH_OUT)/osg/core
+	$(ARM_CC) $(CFLAGS_ARM) -g $(DEPFLAGS) -c $< -o $@
 # -O2: the same flags with -O2 last (it overrides -Os), core rebuilt too.
 $(BENCH_OUT)/o2/core/%.o: src/%.c | $(BENCH_OUT)/o2/core
 	$(ARM_CC) $(CFLAGS_ARM) -O2 $(DEPFLAGS) -c $< -o $@
@@ -52,7 +57,7 @@ $(BENCH_OUT)/bench-os.elf: $(BENCH_OUT)/os/bench.o $(TGT)/rt/startup.o $(TGT_COR
                            $(TGT_DIR)/target_image.ld
 	$(ARM_CC) $(BENCH_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
 $(BENCH_OUT)/bench-prof-os.elf: $(BENCH_OUT)/os/bench_prof.o $(TGT)/rt/startup.o \
-                                $(TGT_CORE_OBJ) $(TGT_DIR)/target_image.ld
+                                $(BENCH_G_CORE) $(TGT_DIR)/target_image.ld
 	$(ARM_CC) $(BENCH_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
 $(BENCH_OUT)/bench-o2.elf: $(BENCH_OUT)/o2/bench.o $(TGT)/rt/startup.o $(BENCH_O2_CORE) \
                            $(TGT_DIR)/target_image.ld
@@ -61,7 +66,7 @@ $(BENCH_OUT)/bench-prof-o2.elf: $(BENCH_OUT)/o2/bench_prof.o $(TGT)/rt/startup.o
                                 $(BENCH_O2_CORE) $(TGT_DIR)/target_image.ld
 	$(ARM_CC) $(BENCH_LDFLAGS) $(filter %.o,$^) $(TGT_LDLIBS) -o $@
 
-.SECONDARY: $(BENCH_O2_CORE)
+.SECONDARY: $(BENCH_O2_CORE) $(BENCH_G_CORE)
 
 BENCH_ELF := $(BENCH_OUT)/bench-os.elf $(BENCH_OUT)/bench-o2.elf \
              $(BENCH_OUT)/bench-prof-os.elf $(BENCH_OUT)/bench-prof-o2.elf
@@ -69,7 +74,7 @@ BENCH_ELF := $(BENCH_OUT)/bench-os.elf $(BENCH_OUT)/bench-o2.elf \
 bench-target: $(BENCH_ELF)
 	@$(BENCH_QEMU) -kernel $(BENCH_OUT)/bench-os.elf 2>&1
 	@$(BENCH_QEMU) -kernel $(BENCH_OUT)/bench-o2.elf 2>&1
-	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-Os $(BENCH_OUT)/bench-prof-os.elf
+	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-Os --by-file $(BENCH_OUT)/bench-prof-os.elf
 	@$(PY) $(BENCH_DIR)/profile.py --qemu $(TGT_QEMU) --label=-O2 $(BENCH_OUT)/bench-prof-o2.elf
 	@$(PY) $(BENCH_DIR)/cycles.py --qemu $(TGT_QEMU) --label=-Os $(BENCH_OUT)/bench-prof-os.elf
 	@$(PY) $(BENCH_DIR)/cycles.py --qemu $(TGT_QEMU) --label=-O2 $(BENCH_OUT)/bench-prof-o2.elf
@@ -87,7 +92,7 @@ test-bench-target: $(BENCH_OUT)/bench-os.elf
 	    exit 1; fi; \
 	  echo "test-bench-target: median $$med <= budget $(BENCH_TICK_BUDGET) instructions: OK"
 
-$(BENCH_OUT)/os $(BENCH_OUT)/o2 $(BENCH_OUT)/o2/core:
+$(BENCH_OUT)/os $(BENCH_OUT)/o2 $(BENCH_OUT)/o2/core $(BENCH_OUT)/osg/core:
 	@mkdir -p $@
 
 TEST_SUITES += test-bench-target

@@ -15,6 +15,7 @@ usage: profile.py [--qemu QEMU] [--label L] [--top N] IMAGE.elf
 """
 import argparse
 import bisect
+import os
 import re
 import subprocess
 import sys
@@ -65,7 +66,7 @@ def trace(qemu, elf, addrs, names):
 
     proc = qemu_trace(qemu, elf)
     state = "before"  # -> "in_begin" -> "inside" -> "done"
-    prof = {"self": {}, "incl": {}, "calls": {}, "edge": {}, "total": 0}
+    prof = {"self": {}, "incl": {}, "calls": {}, "edge": {}, "pc": {}, "total": 0}
     stack = []
     for line in proc.stderr:
         m = TRACE.match(line)
@@ -95,6 +96,7 @@ def trace(qemu, elf, addrs, names):
             else:
                 stack.append(f)                    # entered mid-function
         prof["total"] += 1
+        prof["pc"][pc] = prof["pc"].get(pc, 0) + 1
         prof["self"][f] = prof["self"].get(f, 0) + 1
         for g in set(stack):
             prof["incl"][g] = prof["incl"].get(g, 0) + 1
@@ -142,16 +144,38 @@ def report(prof, label, top):
         print(f"bench-profile{label}: ({len(rows) - top} more functions: {rest})")
 
 
+def by_file(prof, elf, label):
+    """Instructions per source file (the image's line table, -g): code
+    inlined into a caller counts where it is written, so the encoder, PID and
+    feed-forward steps inlined into the control tick keep their own rows."""
+    pcs = sorted(prof["pc"])
+    out = subprocess.run(["arm-none-eabi-addr2line", "-e", elf] + [hex(p) for p in pcs],
+                         stdout=subprocess.PIPE, text=True, check=True).stdout.splitlines()
+    files = {}
+    for pc, where in zip(pcs, out):
+        f = where.split(":")[0]
+        f = "(library)" if f == "??" or "/newlib/" in f else os.path.relpath(f)
+        files[f] = files.get(f, 0) + prof["pc"][pc]
+    print(f"bench-profile{label}: by source file (inlined code where it is written)")
+    for f, n in sorted(files.items(), key=lambda kv: -kv[1]):
+        print(f"bench-profile{label}:   {f:<40} {n:6d}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--qemu", default="qemu-system-arm")
     ap.add_argument("--label", default="")
     ap.add_argument("--top", type=int, default=40)
+    ap.add_argument("--by-file", action="store_true",
+                    help="also instructions per source file (needs an image built with -g)")
     ap.add_argument("elf")
     args = ap.parse_args()
     addrs, names = symbols(args.elf)
     prof = trace(args.qemu, args.elf, addrs, names)
-    report(prof, f" [{args.label}]" if args.label else "", args.top)
+    label = f" [{args.label}]" if args.label else ""
+    report(prof, label, args.top)
+    if args.by_file:
+        by_file(prof, args.elf, label)
     return 0
 
 
