@@ -9,8 +9,6 @@
 
 #include <math.h>
 #include <stddef.h>
-#include <stdint.h>
-#include <string.h>
 
 #include "agv/inline_util.h"
 
@@ -124,14 +122,12 @@ void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
                     hypotf(body.vx_m_s, body.vy_m_s) * dt_s);
 }
 
-/* The same bits: -0 and +0 (whose sines differ in sign) are told apart. */
+/* The same bits: equal and not zero (-0 and +0 compare equal but their
+ * sines differ in sign, so a zero heading is computed); a NaN never
+ * matches. */
 static bool same_bits(float a, float b)
 {
-    uint32_t ua;
-    uint32_t ub;
-    memcpy(&ua, &a, sizeof ua);
-    memcpy(&ub, &b, sizeof ub);
-    return ua == ub;
+    return (a == b) && (a != 0.0f);
 }
 
 void agv_odom_heading_trig(const agv_odometry_t *odom, float *cos_theta, float *sin_theta)
@@ -140,8 +136,8 @@ void agv_odom_heading_trig(const agv_odometry_t *odom, float *cos_theta, float *
     if (odom->trig_valid && same_bits(odom->trig_theta_rad, theta)) {
         *cos_theta = odom->cos_theta;
         *sin_theta = odom->sin_theta;
-        return;
+    } else {
+        *cos_theta = cosf(theta);
+        *sin_theta = sinf(theta);
     }
-    *cos_theta = cosf(theta);
-    *sin_theta = sinf(theta);
 }

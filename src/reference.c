@@ -358,8 +358,6 @@ AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const floa
 bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
                         const agv_ref_limits_t *lim, float dt_s)
 {
-    if (dim == AGV_REF_DIM) {
-        return limit_step(y, a, r, s, AGV_REF_DIM, lim, dt_s);
-    }
-    return limit_step(y, a, r, s, dim, lim, dt_s);
+    return (dim == (uint8_t)AGV_REF_DIM) ? limit_step(y, a, r, s, AGV_REF_DIM, lim, dt_s)
+                                         : limit_step(y, a, r, s, dim, lim, dt_s);
 }
