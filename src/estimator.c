@@ -426,14 +426,16 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         dt_b == c->prepared_block_s ? c->gain : est_gains_for(c, dt_b, gain_tmp);
     const float inv_n = 1.0f / (float)s->block_ticks;
     agv_wheel_torques_t *out = &s->held;
-    float drive[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
-    float w_meas[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
-    float y_pl[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
-    float shape[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
-    float w_mov[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+    /* Every element is set by the loop below (both of its branches). */
+    float drive[AGV_WHEEL_COUNT];
+    float w_meas[AGV_WHEEL_COUNT];
+    float y_pl[AGV_WHEEL_COUNT];
+    float shape[AGV_WHEEL_COUNT];
+    float w_mov[AGV_WHEEL_COUNT];
     bool any_moving = false;
     bool usable = s->faulted == 0u;
     const float w_slow = EST_SLOW_STRIBECK * c->stribeck_speed_rad_s;
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         if (((s->faulted >> (unsigned)i) & 1u) != 0u) {
             /* A faulted wheel is "as predicted" (no innovation): its drive
@@ -481,6 +483,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
      * kappa u + (1 - kappa) d_hat, kappa = mu / (J + mu): what the base's
      * inertia takes of the drive now, and the disturbance the model misses. */
     float d_mode[AGV_EST_MODES];
+#pragma GCC unroll 4
     for (int m = 0; m < AGV_EST_MODES; m++) {
         const float *t = c->modal[m];
         const float um = t[0] * drive[0] + t[1] * drive[1] + t[2] * drive[2] + t[3] * drive[3];
@@ -499,6 +502,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
 
     /* Back to the wheels: traction torque, force and margin. */
     unsigned overdrive = 0u;
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         if (((s->faulted >> (unsigned)i) & 1u) != 0u) {
             est_zero_wheel(out, (unsigned)i);

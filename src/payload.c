@@ -181,9 +181,11 @@ static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float 
     float ph[AGV_PAYLOAD_NP];
     float innov = y;
     float sv = var;
+#pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
         innov -= h[j] * s->x[j];
         float acc = 0.0f;
+#pragma GCC unroll 4
         for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
             acc += s->p[j][k] * h[k];
         }
@@ -195,11 +197,14 @@ static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float 
     }
     const float inv = 1.0f / sv;
     float kg[AGV_PAYLOAD_NP];
+#pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
         kg[j] = ((consider >> (unsigned)j) & 1u) != 0u ? 0.0f : ph[j] * inv;
         s->x[j] += kg[j] * innov;
     }
+#pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+#pragma GCC unroll 4
         for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
             s->p[j][k] += -kg[j] * ph[k] - ph[j] * kg[k] + sv * kg[j] * kg[k];
         }
@@ -208,8 +213,12 @@ static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float 
 
 static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta)
 {
-    memset(s->s0, 0, sizeof s->s0);
-    memset(s->s1, 0, sizeof s->s1);
+    for (int q = 0; q < 3; q++) {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->s0[q][i] = 0.0f; /* stores, not memset calls */
+            s->s1[q][i] = 0.0f;
+        }
+    }
     memcpy(s->angle0, angle, sizeof s->angle0);
     s->theta0 = theta;
     s->ticks = 0u;

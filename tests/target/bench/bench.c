@@ -462,6 +462,12 @@ static void run_core_bench(void)
     const stats_t all = stats_of(g_all, MEASURED_TICKS);
     print_stats("full tick", all);
     printf("bench-target [%s]: full-tick-median=%lu\n", BENCH_OPT, (unsigned long)all.median);
+    uint32_t k_max = 0;
+    for (uint32_t j = 0; j < MEASURED_TICKS; j++) {
+        k_max = g_all[j] > g_all[k_max] ? j : k_max;
+    }
+    printf("bench-target [%s]: the max is tick %lu (the profile traces one tick: BENCH_PROFILE)\n",
+           BENCH_OPT, (unsigned long)(WARMUP_TICKS + k_max));
     printf("bench-target [%s]: state after the run: wheel 1 %.3f rad/s (ref %.3f), "
            "pose x %.3f m y %.3f m theta %.3f rad, limited_by 0x%02x\n",
            BENCH_OPT, (double)b->out.wheel_rad_s[0], (double)b->out.wheel_ref_rad_s[0],
