@@ -122,12 +122,11 @@ void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
                     hypotf(body.vx_m_s, body.vy_m_s) * dt_s);
 }
 
-/* The same bits: equal and not zero (-0 and +0 compare equal but their
- * sines differ in sign, so a zero heading is computed); a NaN never
- * matches. */
+/* The same bits: equal, and for zeros the same sign (-0 and +0 compare
+ * equal but their sines differ in sign); a NaN never matches. */
 static bool same_bits(float a, float b)
 {
-    return (a == b) && (a != 0.0f);
+    return (a == b) && ((a != 0.0f) || ((signbit(a) != 0) == (signbit(b) != 0)));
 }
 
 void agv_odom_heading_trig(const agv_odometry_t *odom, float *cos_theta, float *sin_theta)
