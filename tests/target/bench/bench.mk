@@ -22,7 +22,7 @@
 # Then the bench itself was fixed: the decoded command now reaches the
 # controller (cmd_new), so the wheels move and the limiter works: 5580 for
 # the same code. Encoder, PID and feed-forward inline in the control tick,
-# the limiter unrolled for its four coordinates, one sin/cos pair: 4387, +5 %.
+# the limiter unrolled for its four coordinates, one sin/cos pair: 4394, +5 %.
 # The project goal is <= 2000; lower this as the core gets faster.
 BENCH_TICK_BUDGET ?= 4600
 
