@@ -3,17 +3,18 @@
 
 #include <errno.h>
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 #include "agv/inline_util.h"
 
 #define GRAVITY_M_S2 9.81f
 
-static agv_pid_config_t pid_from_params(const agv_params_t *p, float dt_s)
+static agv_pid_config_t pid_from_params(const agv_params_t *p, int wheel, float dt_s)
 {
     agv_pid_config_t pid = {
-        .kp_v_s_rad = p->pid_kp,
-        .ki_v_rad = p->pid_ki,
+        .kp_v_s_rad = agv_param_wheel(p, AGV_WP_PID_KP, wheel),
+        .ki_v_rad = agv_param_wheel(p, AGV_WP_PID_KI, wheel),
         .kd_v_s2_rad = p->pid_kd,
         .derivative_tau_s = p->pid_d_tau_s,
         .derivative_on_error = p->pid_d_on_error != 0.0f,
@@ -50,9 +51,27 @@ static int wheels_from_params(agv_control_config_t *c, const agv_params_t *p, fl
     return 0;
 }
 
+/* The mean of one motor value over the wheels; the value itself when all
+ * four are equal (the common model stays bit-exact). */
+static float wheel_mean(const agv_motor_params_t m[AGV_WHEEL_COUNT], size_t offset)
+{
+    float v[AGV_WHEEL_COUNT];
+    bool equal = true;
+    float sum = 0.0f;
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        memcpy(&v[i], (const unsigned char *)&m[i] + offset, sizeof v[i]);
+        equal = equal && v[i] == v[0];
+        sum += v[i];
+    }
+    return equal ? v[0] : sum * (1.0f / (float)AGV_WHEEL_COUNT);
+}
+
 /* The estimator's configuration (prepared later, with the kinematics and
- * the tick). The wheel's inertia J_m + I_w as the reference model's. */
-static agv_estimator_config_t estimator_from_params(const agv_params_t *p)
+ * the tick). The wheel's inertia J_m + I_w as the reference model's. Kt and
+ * the current filter's R, L, Ke per wheel; J and b (one value in the modal
+ * observer and the payload estimate) and the scalars the wheels' mean. */
+static agv_estimator_config_t estimator_from_params(const agv_params_t *p,
+                                                    const agv_motor_params_t m[AGV_WHEEL_COUNT])
 {
     const float r = p->wheel_radius_m;
     const float lever2 = p->half_wheelbase_m * p->half_wheelbase_m +
@@ -65,17 +84,25 @@ static agv_estimator_config_t estimator_from_params(const agv_params_t *p)
         .traction_mu = p->traction_mu,
         .gravity_m_s2 = GRAVITY_M_S2,
         .wheel_radius_m = r,
-        .torque_const_nm_a = p->motor_kt_nm_a,
-        .viscous_nm_s_rad = p->motor_b_nm_s_rad,
+        .torque_const_nm_a = wheel_mean(m, offsetof(agv_motor_params_t, torque_const_nm_a)),
+        .viscous_nm_s_rad = wheel_mean(m, offsetof(agv_motor_params_t, viscous_nm_s_rad)),
         .sign_speed_rad_s = p->est_sign_speed_rad_s,
         .static_ratio = p->est_static_ratio,
         .stribeck_speed_rad_s = p->est_stribeck_speed_rad_s,
-        .wheel_inertia_kg_m2 = p->motor_j_kg_m2 + 0.5f * p->wheel_mass_kg * r * r,
+        .wheel_inertia_kg_m2 = wheel_mean(m, offsetof(agv_motor_params_t, inertia_kg_m2)) +
+                               0.5f * p->wheel_mass_kg * r * r,
         .observer_bw_rad_s = p->est_observer_bw_rad_s,
         .observer_bw_yaw_rad_s = p->est_observer_bw_yaw_rad_s,
-        .resistance_ohm = p->motor_r_ohm,
-        .inductance_h = p->motor_l_h,
-        .back_emf_v_s_rad = p->motor_ke_v_s_rad,
+        .resistance_ohm = wheel_mean(m, offsetof(agv_motor_params_t, resistance_ohm)),
+        .inductance_h = wheel_mean(m, offsetof(agv_motor_params_t, inductance_h)),
+        .back_emf_v_s_rad = wheel_mean(m, offsetof(agv_motor_params_t, back_emf_v_s_rad)),
+        .wheel_kt_nm_a = {m[0].torque_const_nm_a, m[1].torque_const_nm_a, m[2].torque_const_nm_a,
+                          m[3].torque_const_nm_a},
+        .wheel_r_ohm = {m[0].resistance_ohm, m[1].resistance_ohm, m[2].resistance_ohm,
+                        m[3].resistance_ohm},
+        .wheel_l_h = {m[0].inductance_h, m[1].inductance_h, m[2].inductance_h, m[3].inductance_h},
+        .wheel_ke_v_s_rad = {m[0].back_emf_v_s_rad, m[1].back_emf_v_s_rad, m[2].back_emf_v_s_rad,
+                             m[3].back_emf_v_s_rad},
         .current_bw_rad_s = p->est_current_bw_rad_s,
         .rigid_base = p->est_rigid_base != 0.0f,
         .adapt = p->est_adapt != 0.0f,
@@ -117,6 +144,39 @@ static void reference_limits_from_params(agv_control_config_t *c, const agv_para
     c->cmd_smoothing = p->cmd_smoothing != 0.0f;
 }
 
+/* The reference models, one per wheel on its own motor model and horizon.
+ * The wheel is on the shaft: the model's inertia is the motor's plus
+ * I_w = m_w r^2 / 2 (docs/model.md, "Parameters"). A wheel whose model and
+ * horizon equal an earlier wheel's takes a copy of its configuration (the
+ * exact discretisation is the costly part of the build). */
+static int speed_ff_from_params(agv_control_config_t *c, const agv_params_t *p, float dt_s)
+{
+    const float iw = 0.5f * p->wheel_mass_kg * p->wheel_radius_m * p->wheel_radius_m;
+    float horizon_s[AGV_WHEEL_COUNT];
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        horizon_s[i] = agv_param_wheel(p, AGV_WP_FF_HORIZON, i);
+        int same = -1;
+        for (int j = 0; j < i && same < 0; j++) {
+            if (horizon_s[j] == horizon_s[i] &&
+                memcmp(&c->wheel_motor[j], &c->wheel_motor[i], sizeof c->wheel_motor[i]) == 0) {
+                same = j;
+            }
+        }
+        if (same >= 0) {
+            c->speed_ff[i] = c->speed_ff[same];
+        } else if (agv_speed_ff_config_init(&c->speed_ff[i], &c->wheel_motor[i], iw,
+                                            p->enc_observer_bw_rad_s, p->ff_v_margin,
+                                            horizon_s[i], dt_s) != 0 ||
+                   agv_speed_ff_set_follow(&c->speed_ff[i], p->ff_follow_w, p->ff_follow_i) !=
+                       0) {
+            return -EINVAL;
+        } else {
+            /* built */
+        }
+    }
+    return 0;
+}
+
 int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t *p)
 {
     agv_control_config_t c;
@@ -133,13 +193,15 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     if (agv_kin_init(&c.kin, &geometry) != 0) {
         return -EINVAL;
     }
-    agv_motor_params_from(p, &c.motor);
-    c.pid = pid_from_params(p, dt_s);
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        agv_motor_params_of_wheel(p, i, &c.wheel_motor[i]);
+        c.pid[i] = pid_from_params(p, i, dt_s);
+    }
     c.feedforward = (agv_feedforward_t)(int)p->pid_feedforward;
     if (wheels_from_params(&c, p, dt_s) != 0) {
         return -EINVAL;
     }
-    c.estimator = estimator_from_params(p);
+    c.estimator = estimator_from_params(p, c.wheel_motor);
     if (agv_estimator_config_prepare(&c.estimator, &c.kin, dt_s) != 0) {
         return -EINVAL;
     }
@@ -149,13 +211,7 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     c.current_limit_a = p->current_limit_a;
     c.max_duty = p->max_duty;
     c.dt_s = dt_s;
-    /* The wheel is on the shaft: the reference model's inertia is the
-     * motor's plus I_w = m_w r^2 / 2 (docs/model.md, "Parameters"). */
-    if (agv_speed_ff_config_init(&c.speed_ff, &c.motor,
-                                 0.5f * p->wheel_mass_kg * p->wheel_radius_m * p->wheel_radius_m,
-                                 p->enc_observer_bw_rad_s, p->ff_v_margin, p->ff_horizon_s,
-                                 dt_s) != 0 ||
-        agv_speed_ff_set_follow(&c.speed_ff, p->ff_follow_w, p->ff_follow_i) != 0) {
+    if (speed_ff_from_params(&c, p, dt_s) != 0) {
         return -EINVAL;
     }
 
@@ -166,11 +222,11 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
 void agv_control_config_set_dt(agv_control_config_t *cfg, float dt_s)
 {
     cfg->dt_s = dt_s;
-    agv_pid_config_prepare(&cfg->pid, dt_s);
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        agv_pid_config_prepare(&cfg->pid[i], dt_s);
         (void)agv_encoder_config_prepare(&cfg->encoder[i], dt_s); /* checked when built */
+        (void)agv_speed_ff_config_set_dt(&cfg->speed_ff[i], &cfg->wheel_motor[i], dt_s);
     }
-    (void)agv_speed_ff_config_set_dt(&cfg->speed_ff, &cfg->motor, dt_s);
     (void)agv_estimator_config_set_dt(&cfg->estimator, dt_s);
 }
 
@@ -184,14 +240,14 @@ void agv_control_reset(agv_control_state_t *s)
     agv_odom_reset(&s->odom);
 }
 
-static float feedforward_v(const agv_control_config_t *cfg, float w_ref)
+static float feedforward_v(const agv_control_config_t *cfg, int i, float w_ref)
 {
     switch (cfg->feedforward) {
     case AGV_FF_EQ22:
-        return w_ref / cfg->motor.no_load_speed_rad_s * cfg->motor.supply_v;
+        return w_ref / cfg->wheel_motor[i].no_load_speed_rad_s * cfg->wheel_motor[i].supply_v;
     case AGV_FF_MODEL_STATIC:
     case AGV_FF_MODEL_DYNAMIC: /* static part: used for the bumpless start */
-        return agv_motor_steady_voltage(&cfg->motor, w_ref, 0.0f);
+        return agv_motor_steady_voltage(&cfg->wheel_motor[i], w_ref, 0.0f);
     case AGV_FF_NONE:
     default:
         return 0.0f;
@@ -510,15 +566,15 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
 /* The output window of wheel speed w: [-v_max, v_max], narrowed by the
  * current limit through the back-emf, |V - Ke W| <= R I_max. Returns true
  * when the current limit narrows it. */
-static bool output_window(const agv_control_config_t *cfg, float w, float v_max, float *lo_out,
-                          float *hi_out)
+static bool output_window(const agv_control_config_t *cfg, int i, float w, float v_max,
+                          float *lo_out, float *hi_out)
 {
     float lo = -v_max;
     float hi = v_max;
     bool current_clamp = false;
     if (cfg->current_limit_a > 0.0f) {
-        const float emf = cfg->motor.back_emf_v_s_rad * w;
-        const float headroom = cfg->motor.resistance_ohm * cfg->current_limit_a;
+        const float emf = cfg->wheel_motor[i].back_emf_v_s_rad * w;
+        const float headroom = cfg->wheel_motor[i].resistance_ohm * cfg->current_limit_a;
         /* A comparison that holds rules out NaN, and lo, hi are never
          * NaN: min/max need no NaN handling here. */
         if (emf - headroom > lo) {
@@ -556,29 +612,29 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
          * non-finite input. */
         if (in->outputs_enabled && !s->pid[i].active) {
             agv_pid_activate(&s->pid[i], out->wheel_rad_s[i],
-                             cfg->motor.back_emf_v_s_rad * out->wheel_rad_s[i] -
-                                 feedforward_v(cfg, out->wheel_rad_s[i]));
+                             cfg->wheel_motor[i].back_emf_v_s_rad * out->wheel_rad_s[i] -
+                                 feedforward_v(cfg, i, out->wheel_rad_s[i]));
             agv_speed_ff_reset(&s->speed_ff[i], out->wheel_rad_s[i], current_a[i]);
         } else if (!in->outputs_enabled && s->enabled) {
             agv_pid_reset(&s->pid[i]);
         }
         float lo;
         float hi;
-        const bool current_clamp = output_window(cfg, out->wheel_rad_s[i], v_max, &lo, &hi);
+        const bool current_clamp = output_window(cfg, i, out->wheel_rad_s[i], v_max, &lo, &hi);
         float ff_v;
         if (dynamic && in->outputs_enabled && s->pid[i].active) {
             /* 2-DOF: the reference model's voltage, and its speed as seen
              * through the observer for the feedback (agv/speed_ff.h). */
-            agv_speed_ff_follow(&s->speed_ff[i], &cfg->speed_ff, w_ref[i], out->wheel_rad_s[i],
+            agv_speed_ff_follow(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], out->wheel_rad_s[i],
                                 current_a[i]);
-            const agv_speed_ff_out_t f = agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff,
+            const agv_speed_ff_out_t f = agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff[i],
                                                            w_ref[i], v_max, cfg->current_limit_a);
             ff_v = f.ff_v;
             pid_ref = f.ref_rad_s;
         } else {
-            ff_v = in->outputs_enabled ? feedforward_v(cfg, w_ref[i]) : 0.0f;
+            ff_v = in->outputs_enabled ? feedforward_v(cfg, i, w_ref[i]) : 0.0f;
         }
-        const agv_pid_result_t r = agv_pid_step(&s->pid[i], &cfg->pid, pid_ref,
+        const agv_pid_result_t r = agv_pid_step(&s->pid[i], &cfg->pid[i], pid_ref,
                                                 out->wheel_rad_s[i], ff_v, lo, hi, cfg->dt_s);
         const float v = in->outputs_enabled && supply_ok ? r.output_v : 0.0f;
         if (in->outputs_enabled && r.saturated) {

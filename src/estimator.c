@@ -49,6 +49,15 @@ static bool est_positive_finite(float x)
     return isfinite(x) && x > 0.0f;
 }
 
+/* 0 (not set) or positive and finite. */
+static bool est_unset_or_positive(float x) { return x == 0.0f || est_positive_finite(x); }
+
+/* A per-wheel value where set (non-zero), else the common one. */
+static inline float est_wheel_or(float wheel, float common)
+{
+    return wheel != 0.0f ? wheel : common;
+}
+
 int agv_estimator_config_check(const agv_estimator_config_t *c)
 {
     if (c == NULL) {
@@ -83,6 +92,14 @@ int agv_estimator_config_check(const agv_estimator_config_t *c)
         }
         if (!(isfinite(c->static_ratio) && c->static_ratio >= 1.0f)) {
             return -EINVAL;
+        }
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            if (!est_unset_or_positive(c->wheel_kt_nm_a[i]) ||
+                !est_unset_or_positive(c->wheel_r_ohm[i]) ||
+                !est_unset_or_positive(c->wheel_l_h[i]) ||
+                !est_unset_or_positive(c->wheel_ke_v_s_rad[i])) {
+                return -EINVAL;
+            }
         }
     }
     /* The payload filter's settings (used by both variants: the paper's
@@ -125,23 +142,25 @@ static void est_mode_gains(float bw_rad_s, float dt_s, float g[3])
  * b = (1 - a) / R the effect of v_e on the next current (their product is
  * det = a, their sum the trace a + 1 - l2 b). Needs p > a: w_i below R / L;
  * else (or w_i = 0) the filter is off (gain 0) and the measurement is used. */
-static void est_current_constants(const agv_estimator_config_t *c, float dt_s,
+static void est_current_constants(const agv_estimator_config_t *c, int i, float dt_s,
                                   agv_current_filter_t *k)
 {
     *k = (agv_current_filter_t){0.0f, 0.0f, 0.0f, 0.0f};
+    const float rr = est_wheel_or(c->wheel_r_ohm[i], c->resistance_ohm);
+    const float ll = est_wheel_or(c->wheel_l_h[i], c->inductance_h);
     if (c->variant != AGV_EST_PHYSICAL || !(c->current_bw_rad_s > 0.0f) ||
-        !est_positive_finite(c->resistance_ohm) || !est_positive_finite(c->inductance_h)) {
+        !est_positive_finite(rr) || !est_positive_finite(ll)) {
         return;
     }
-    const float x = c->resistance_ohm * dt_s / c->inductance_h;
+    const float x = rr * dt_s / ll;
     const float a = expf(-x);
     const float p = expf(-c->current_bw_rad_s * dt_s);
     if (p > a) {
-        const float b = -expm1f(-x) / c->resistance_ohm;
+        const float b = -expm1f(-x) / rr;
         k->decay = a;
         k->mean = -expm1f(-x) / x;
         k->gain = (1.0f - p) * (p - a) / (p * b);
-        k->conductance = 1.0f / c->resistance_ohm;
+        k->conductance = 1.0f / rr;
     }
 }
 
@@ -212,7 +231,9 @@ int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
         }
     }
     c->inv_radius_m = 1.0f / c->wheel_radius_m;
-    est_current_constants(c, dt_s, &c->cur);
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        est_current_constants(c, i, dt_s, &c->cur[i]);
+    }
     c->prepared_dt_s = dt_s;
     return 0;
 }
@@ -336,7 +357,7 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
             tau_m = tau_c;
             grip_nm = grip_paper_nm;
         } else {
-            tau_c = c->torque_const_nm_a * current_a[i];
+            tau_c = est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * current_a[i];
             tau_f = agv_friction_eval(&fr, w, tau_c).torque_nm;
             tau_m = tau_c - tau_f;
             grip_nm = c->traction_mu * normal_n * c->grip_per_n[i];
@@ -396,7 +417,7 @@ static float est_current(agv_estimator_state_t *s, const agv_estimator_config_t 
     if (!(cur->gain > 0.0f)) {
         return i_meas;
     }
-    const float emf = c->back_emf_v_s_rad * w;
+    const float emf = est_wheel_or(c->wheel_ke_v_s_rad[i], c->back_emf_v_s_rad) * w;
     float i_now = i_meas;
     if (s->driving_prev) {
         const float i_inf = (s->v_prev[i] + s->v_err[i] - emf) * cur->conductance;
@@ -554,11 +575,13 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         s->held.overdrive_mask = 0u;
         s->ready = true;
     }
-    agv_current_filter_t cur_tmp;
-    const agv_current_filter_t *cur = &c->cur;
+    agv_current_filter_t cur_tmp[AGV_WHEEL_COUNT];
+    const agv_current_filter_t *cur = c->cur;
     if (dt_s != c->prepared_dt_s) {
-        est_current_constants(c, dt_s, &cur_tmp); /* slow path, as the gains */
-        cur = &cur_tmp;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            est_current_constants(c, i, dt_s, &cur_tmp[i]); /* slow path, as the gains */
+        }
+        cur = cur_tmp;
     }
     if (s->block_ticks == 0u) {
         /* A block starts: as many ticks as come closest to EST_BLOCK_S. */
@@ -581,8 +604,8 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         if (s->block_count == 0u) {
             s->w_first[i] = w;
         }
-        s->acc_u[i] += c->torque_const_nm_a *
-                       est_current(s, c, cur, i, w, current_a[i], voltage_v[i], driving);
+        s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) *
+                       est_current(s, c, &cur[i], i, w, current_a[i], voltage_v[i], driving);
     }
     s->driving_prev = driving;
     if (++s->block_count >= s->block_ticks) {

@@ -1378,3 +1378,88 @@ unsigned agv_ident_combine(const agv_ident_result_t r[AGV_WHEEL_COUNT], uint8_t 
     *out = acc;
     return n;
 }
+
+/* ---- the results into a parameter set ------------------------------------------------------ */
+
+/* The model of r (tuned when tune_bw_rad_s > 0) into p's common rows. */
+static int stage_model(agv_params_t *p, const agv_ident_result_t *r, float iw)
+{
+    if (p->tune_bw_rad_s > 0.0f) {
+        return agv_ident_tune(p, r, p->tune_bw_rad_s, iw);
+    }
+    agv_params_t q = *p;
+    q.motor_r_ohm = r->value[AGV_IDV_R];
+    q.motor_l_h = r->value[AGV_IDV_L];
+    q.motor_ke_v_s_rad = r->value[AGV_IDV_KE];
+    q.motor_kt_nm_a = r->value[AGV_IDV_KT];
+    q.motor_j_kg_m2 = r->value[AGV_IDV_J] - iw;
+    q.motor_b_nm_s_rad = r->value[AGV_IDV_B];
+    if (agv_params_validate(&q, NULL) != 0) {
+        return -EINVAL;
+    }
+    *p = q;
+    return 0;
+}
+
+/* Stage 0: the common rows from the mean, and the polarity bits. */
+static int stage_common(agv_params_t *p, const agv_ident_result_t r[AGV_WHEEL_COUNT],
+                        uint8_t motor_mask, float iw)
+{
+    agv_ident_result_t mean;
+    if (agv_ident_combine(r, motor_mask, &mean) == 0u) {
+        return -EINVAL;
+    }
+    const int rc = stage_model(p, &mean, iw);
+    uint32_t flip = 0u;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        if (r[k].valid && (r[k].flags & AGV_IDENT_F_REVERSED) != 0u) {
+            flip |= 1u << (unsigned)k;
+        }
+    }
+    const uint32_t mask = (uint32_t)p->motor_polarity_mask ^ flip;
+    p->motor_polarity_mask = (float)mask;
+    return rc;
+}
+
+/* Stage 1 + k: wheel k's rows from its own result (a wheel without one
+ * keeps its rows). The model is designed in a copy's common rows, then
+ * moved to the wheel's: the common rows keep the mean. */
+static int stage_wheel(agv_params_t *p, const agv_ident_result_t *r, bool in_mask, int k,
+                       float iw)
+{
+    if (!in_mask || !r->valid) {
+        return 0;
+    }
+    agv_params_t q = *p;
+    if (stage_model(&q, r, iw) != 0) {
+        return -EINVAL;
+    }
+    agv_params_t out = *p;
+    for (int w = 0; w < (int)AGV_WP_COUNT; w++) {
+        const agv_wheel_param_t which = (agv_wheel_param_t)w;
+        const bool gain = which == AGV_WP_PID_KP || which == AGV_WP_PID_KI ||
+                          which == AGV_WP_FF_HORIZON;
+        if (!gain || q.tune_bw_rad_s > 0.0f) {
+            *agv_param_wheel_row(&out, which, k) = *agv_param_wheel_row(&q, which, -1);
+        }
+    }
+    if (agv_params_validate(&out, NULL) != 0) {
+        return -EINVAL;
+    }
+    *p = out;
+    return 0;
+}
+
+int agv_ident_stage(agv_params_t *p, const agv_ident_result_t r[AGV_WHEEL_COUNT],
+                    uint8_t motor_mask, float wheel_inertia_kg_m2, unsigned stage)
+{
+    if (p == NULL || r == NULL || stage > (unsigned)AGV_WHEEL_COUNT) {
+        return -EINVAL;
+    }
+    if (stage == 0u) {
+        return stage_common(p, r, motor_mask, wheel_inertia_kg_m2);
+    }
+    const int k = (int)stage - 1;
+    const bool in_mask = (((unsigned)motor_mask >> (unsigned)k) & 1u) != 0u;
+    return stage_wheel(p, &r[k], in_mask, k, wheel_inertia_kg_m2);
+}

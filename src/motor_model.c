@@ -22,6 +22,17 @@ void agv_motor_params_from(const agv_params_t *params, agv_motor_params_t *p)
     };
 }
 
+void agv_motor_params_of_wheel(const agv_params_t *params, int wheel, agv_motor_params_t *p)
+{
+    agv_motor_params_from(params, p);
+    p->resistance_ohm = agv_param_wheel(params, AGV_WP_MOTOR_R, wheel);
+    p->inductance_h = agv_param_wheel(params, AGV_WP_MOTOR_L, wheel);
+    p->torque_const_nm_a = agv_param_wheel(params, AGV_WP_MOTOR_KT, wheel);
+    p->back_emf_v_s_rad = agv_param_wheel(params, AGV_WP_MOTOR_KE, wheel);
+    p->inertia_kg_m2 = agv_param_wheel(params, AGV_WP_MOTOR_J, wheel);
+    p->viscous_nm_s_rad = agv_param_wheel(params, AGV_WP_MOTOR_B, wheel);
+}
+
 /* The presets' motors are the parameter table's: one source for both. */
 static void motor_of_preset(agv_motor_params_t *p, agv_preset_t preset)
 {

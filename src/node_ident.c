@@ -54,44 +54,26 @@ void agv_node_ident_watchdog(agv_node_t *n)
     }
 }
 
-/* The results into the live parameters, in two ticks (the tuning and the
- * rebuild of the configuration each take a good part of a 1 ms tick on the
- * Cortex-M4F): first the mean model of the motors with results (the table
- * holds one), the speed loop tuned for it when tune_bw_rad_s > 0, and each
- * swapped motor's bit toggled in motor_polarity_mask; then the whole set,
- * all or nothing (a set that does not form a valid configuration is not
- * applied). Not stored until save. */
-static bool stage_results(agv_node_t *n)
+/* The results into the live parameters, over six ticks (the tuning of one
+ * model and the rebuild of the configuration each take a good part of a
+ * 1 ms tick on the Cortex-M4F): stage 1 the common rows, the mean model of
+ * the motors with results, with the speed loop tuned for it when
+ * tune_bw_rad_s > 0, and each swapped motor's bit toggled in
+ * motor_polarity_mask; stages 2..5 wheel 1..4's own rows (its model, and
+ * its gains and horizon tuned for it), for each wheel with a result; then
+ * the whole set, all or nothing (a set that does not form a valid
+ * configuration is not applied). Not stored until save. */
+#define IDENT_STAGE_COMMON 1u
+#define IDENT_STAGE_APPLY (IDENT_STAGE_COMMON + 1u + (uint8_t)AGV_WHEEL_COUNT)
+
+static bool stage_results(agv_node_t *n, uint8_t stage)
 {
     agv_node_ident_t *id = &n->ident;
-    agv_ident_result_t mean;
-    if (agv_ident_combine(id->run.result, id->cfg.motor_mask, &mean) == 0u) {
-        return false;
+    if (stage == IDENT_STAGE_COMMON) {
+        id->staged = n->params;
     }
-    agv_params_t *p = &id->staged;
-    *p = n->params;
-    const float iw = id->cfg.wheel_inertia_kg_m2;
-    int rc = 0;
-    if (p->tune_bw_rad_s > 0.0f) {
-        rc = agv_ident_tune(p, &mean, p->tune_bw_rad_s, iw);
-    } else {
-        p->motor_r_ohm = mean.value[AGV_IDV_R];
-        p->motor_l_h = mean.value[AGV_IDV_L];
-        p->motor_ke_v_s_rad = mean.value[AGV_IDV_KE];
-        p->motor_kt_nm_a = mean.value[AGV_IDV_KT];
-        p->motor_j_kg_m2 = mean.value[AGV_IDV_J] - iw;
-        p->motor_b_nm_s_rad = mean.value[AGV_IDV_B];
-        rc = agv_params_validate(p, NULL);
-    }
-    uint32_t flip = 0u;
-    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        if (id->run.result[k].valid && (id->run.result[k].flags & AGV_IDENT_F_REVERSED) != 0u) {
-            flip |= 1u << (unsigned)k;
-        }
-    }
-    const uint32_t mask = (uint32_t)p->motor_polarity_mask ^ flip;
-    p->motor_polarity_mask = (float)mask;
-    return rc == 0;
+    return agv_ident_stage(&id->staged, id->run.result, id->cfg.motor_mask,
+                           id->cfg.wheel_inertia_kg_m2, (unsigned)stage - IDENT_STAGE_COMMON) == 0;
 }
 
 static void apply_staged(agv_node_t *n)
@@ -165,11 +147,11 @@ static void reports(agv_node_t *n, agv_node_output_t *out)
 void agv_node_ident_step(agv_node_t *n, const agv_node_input_t *in, agv_node_output_t *out)
 {
     agv_node_ident_t *id = &n->ident;
-    if (id->apply_stage == 2u) {
+    if (id->apply_stage == IDENT_STAGE_APPLY) {
         id->apply_stage = 0u;
         apply_staged(n);
-    } else if (id->apply_stage == 1u) {
-        id->apply_stage = stage_results(n) ? 2u : 0u;
+    } else if (id->apply_stage != 0u) {
+        id->apply_stage = stage_results(n, id->apply_stage) ? (uint8_t)(id->apply_stage + 1u) : 0u;
     } else {
         /* nothing to apply */
     }
@@ -200,7 +182,7 @@ void agv_node_ident_step(agv_node_t *n, const agv_node_input_t *in, agv_node_out
             out->drive = any;
         }
         if (id->run.status == AGV_IDENT_DONE) {
-            id->apply_stage = 1u;
+            id->apply_stage = IDENT_STAGE_COMMON;
         }
     }
     id->abort_request = (uint8_t)AGV_IDENT_ABORT_NONE;

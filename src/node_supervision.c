@@ -123,11 +123,12 @@ static bool stalled(const agv_node_t *n, const agv_node_input_t *in)
     bool stall = false;
     if (n->state == AGV_CAN_STATE_ENABLED) {
         const agv_control_config_t *c = &n->control_cfg;
-        float window_v = c->max_duty * in->supply_v;
-        if (c->current_limit_a > 0.0f) {
-            window_v = agv_fminf(window_v, c->motor.resistance_ohm * c->current_limit_a);
-        }
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            float window_v = c->max_duty * in->supply_v;
+            if (c->current_limit_a > 0.0f) {
+                window_v = agv_fminf(window_v,
+                                     c->wheel_motor[i].resistance_ohm * c->current_limit_a);
+            }
             stall = stall || (fabsf(n->last.voltage_v[i]) > STALL_DUTY * window_v &&
                               fabsf(n->last.wheel_rad_s[i]) < STALL_SPEED_RAD_S);
         }

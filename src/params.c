@@ -73,7 +73,8 @@ static agv_param_status_t check_value(const agv_param_desc_t *d, float value)
     if (!isfinite(value)) {
         return AGV_PARAM_NOT_A_NUMBER;
     }
-    if (value < d->min || value > d->max) {
+    const bool unset = value == 0.0f && (d->flags & AGV_PF_UNSET0) != 0u;
+    if (!unset && (value < d->min || value > d->max)) {
         return AGV_PARAM_OUT_OF_RANGE;
     }
     if (d->type != AGV_PT_F32 && value != floorf(value)) {
@@ -121,4 +122,48 @@ int agv_params_validate(const agv_params_t *p, uint16_t *bad_id)
         }
     }
     return 0;
+}
+
+_Static_assert(AGV_WHEEL_COUNT == 4, "wheel_rows lists four wheels");
+
+/* Byte offsets of each per-wheel quantity: the common row, then wheels 1..4. */
+static const uint16_t wheel_rows[AGV_WP_COUNT][1 + 4] = {
+    {(uint16_t)offsetof(agv_params_t, motor_r_ohm), (uint16_t)offsetof(agv_params_t, w1_motor_r_ohm), (uint16_t)offsetof(agv_params_t, w2_motor_r_ohm), (uint16_t)offsetof(agv_params_t, w3_motor_r_ohm), (uint16_t)offsetof(agv_params_t, w4_motor_r_ohm)},
+    {(uint16_t)offsetof(agv_params_t, motor_l_h), (uint16_t)offsetof(agv_params_t, w1_motor_l_h), (uint16_t)offsetof(agv_params_t, w2_motor_l_h), (uint16_t)offsetof(agv_params_t, w3_motor_l_h), (uint16_t)offsetof(agv_params_t, w4_motor_l_h)},
+    {(uint16_t)offsetof(agv_params_t, motor_kt_nm_a), (uint16_t)offsetof(agv_params_t, w1_motor_kt_nm_a), (uint16_t)offsetof(agv_params_t, w2_motor_kt_nm_a), (uint16_t)offsetof(agv_params_t, w3_motor_kt_nm_a), (uint16_t)offsetof(agv_params_t, w4_motor_kt_nm_a)},
+    {(uint16_t)offsetof(agv_params_t, motor_ke_v_s_rad), (uint16_t)offsetof(agv_params_t, w1_motor_ke_v_s_rad), (uint16_t)offsetof(agv_params_t, w2_motor_ke_v_s_rad), (uint16_t)offsetof(agv_params_t, w3_motor_ke_v_s_rad), (uint16_t)offsetof(agv_params_t, w4_motor_ke_v_s_rad)},
+    {(uint16_t)offsetof(agv_params_t, motor_j_kg_m2), (uint16_t)offsetof(agv_params_t, w1_motor_j_kg_m2), (uint16_t)offsetof(agv_params_t, w2_motor_j_kg_m2), (uint16_t)offsetof(agv_params_t, w3_motor_j_kg_m2), (uint16_t)offsetof(agv_params_t, w4_motor_j_kg_m2)},
+    {(uint16_t)offsetof(agv_params_t, motor_b_nm_s_rad), (uint16_t)offsetof(agv_params_t, w1_motor_b_nm_s_rad), (uint16_t)offsetof(agv_params_t, w2_motor_b_nm_s_rad), (uint16_t)offsetof(agv_params_t, w3_motor_b_nm_s_rad), (uint16_t)offsetof(agv_params_t, w4_motor_b_nm_s_rad)},
+    {(uint16_t)offsetof(agv_params_t, pid_kp), (uint16_t)offsetof(agv_params_t, w1_pid_kp), (uint16_t)offsetof(agv_params_t, w2_pid_kp), (uint16_t)offsetof(agv_params_t, w3_pid_kp), (uint16_t)offsetof(agv_params_t, w4_pid_kp)},
+    {(uint16_t)offsetof(agv_params_t, pid_ki), (uint16_t)offsetof(agv_params_t, w1_pid_ki), (uint16_t)offsetof(agv_params_t, w2_pid_ki), (uint16_t)offsetof(agv_params_t, w3_pid_ki), (uint16_t)offsetof(agv_params_t, w4_pid_ki)},
+    {(uint16_t)offsetof(agv_params_t, ff_horizon_s), (uint16_t)offsetof(agv_params_t, w1_ff_horizon_s), (uint16_t)offsetof(agv_params_t, w2_ff_horizon_s), (uint16_t)offsetof(agv_params_t, w3_ff_horizon_s), (uint16_t)offsetof(agv_params_t, w4_ff_horizon_s)},
+};
+
+static bool wheel_row_valid(agv_wheel_param_t q, int wheel)
+{
+    return (unsigned)q < (unsigned)AGV_WP_COUNT && wheel >= -1 && wheel < AGV_WHEEL_COUNT;
+}
+
+float *agv_param_wheel_row(agv_params_t *p, agv_wheel_param_t q, int wheel)
+{
+    if (!wheel_row_valid(q, wheel)) {
+        return NULL;
+    }
+    return (float *)(void *)((unsigned char *)p + wheel_rows[q][wheel + 1]);
+}
+
+static float row_value(const agv_params_t *p, uint16_t offset)
+{
+    float v;
+    memcpy(&v, (const unsigned char *)p + offset, sizeof v);
+    return v;
+}
+
+float agv_param_wheel(const agv_params_t *p, agv_wheel_param_t q, int wheel)
+{
+    if (!wheel_row_valid(q, wheel)) {
+        return NAN;
+    }
+    const float own = row_value(p, wheel_rows[q][wheel + 1]);
+    return own != 0.0f ? own : row_value(p, wheel_rows[q][0]);
 }

@@ -65,10 +65,12 @@ typedef struct {
 
 typedef struct {
     agv_kinematics_t kin;
-    agv_motor_params_t motor;         /* the controller's own motor model */
-    agv_pid_config_t pid;
+    /* Per wheel (the table's per-wheel rows, else its common rows): the
+     * controller's motor model, the PI(D) and the reference model. */
+    agv_motor_params_t wheel_motor[AGV_WHEEL_COUNT];
+    agv_pid_config_t pid[AGV_WHEEL_COUNT];
     agv_feedforward_t feedforward;
-    agv_speed_ff_config_t speed_ff;   /* for AGV_FF_MODEL_DYNAMIC */
+    agv_speed_ff_config_t speed_ff[AGV_WHEEL_COUNT]; /* for AGV_FF_MODEL_DYNAMIC */
     agv_encoder_config_t encoder[AGV_WHEEL_COUNT];
     float motor_polarity[AGV_WHEEL_COUNT]; /* +1 or -1 (wiring) */
     agv_estimator_config_t estimator;

@@ -64,6 +64,14 @@ typedef struct {
     float inductance_h;
     float back_emf_v_s_rad;
     float current_bw_rad_s;      /* current filter bandwidth; 0 = the measured current */
+    /* Per wheel, 0 = the scalar above applies: Kt (the motor torque), and
+     * R, L, Ke of the wheel's current filter. J and b stay one value (the
+     * modal observer and the payload's viscous level assume equal wheels:
+     * the control configuration gives them the wheels' mean). */
+    float wheel_kt_nm_a[AGV_WHEEL_COUNT];
+    float wheel_r_ohm[AGV_WHEEL_COUNT];
+    float wheel_l_h[AGV_WHEEL_COUNT];
+    float wheel_ke_v_s_rad[AGV_WHEEL_COUNT];
     bool rigid_base;             /* the body modes' observers model the base's inertia */
     bool adapt;                  /* estimate the payload and friction online */
     float yaw_inertia_kg_m2;     /* prior I_z of the base (0: from the mass and lever) */
@@ -79,7 +87,7 @@ typedef struct {
     uint16_t block_ticks;        /* ticks per observer block for prepared_dt_s */
     float prepared_block_s;      /* that block's length */
     float gain[AGV_EST_MODES][3];/* observer gains l1, l2/J_m, l3/J_m of each mode, per block */
-    agv_current_filter_t cur;    /* the current filter for prepared_dt_s */
+    agv_current_filter_t cur[AGV_WHEEL_COUNT]; /* the current filters for prepared_dt_s */
     float inv_radius_m;          /* 1 / r */
 } agv_estimator_config_t;
 

@@ -315,4 +315,17 @@ int agv_ident_tune(agv_params_t *p, const agv_ident_result_t *r, float bandwidth
 unsigned agv_ident_combine(const agv_ident_result_t r[AGV_WHEEL_COUNT], uint8_t motor_mask,
                            agv_ident_result_t *out);
 
+/* The results of a run into parameter set p, in AGV_WHEEL_COUNT + 1 stages
+ * (one model's tuning per call: the node spreads them over ticks).
+ * Stage 0: the common rows 0x0201.. get the mean model of the valid results
+ * of motor_mask (agv_ident_combine), tuned when p->tune_bw_rad_s > 0
+ * (agv_ident_tune), and each reversed motor's bit is toggled in
+ * motor_polarity_mask. Stage 1 + k: wheel k's own rows (wK_motor_*, and with
+ * tune_bw_rad_s > 0 wK_pid_kp, wK_pid_ki, wK_ff_horizon_s) get its own
+ * model, tuned for it; a wheel without a result keeps its rows. Returns 0,
+ * or -EINVAL (p untouched by that stage) for no result or a value out of
+ * range. */
+int agv_ident_stage(agv_params_t *p, const agv_ident_result_t r[AGV_WHEEL_COUNT],
+                    uint8_t motor_mask, float wheel_inertia_kg_m2, unsigned stage);
+
 #endif /* AGV_MOTOR_IDENT_H */

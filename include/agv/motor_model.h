@@ -44,6 +44,10 @@ void agv_motor_params_default(agv_motor_params_t *p);
 
 /* The controller's motor model from a parameter set. */
 void agv_motor_params_from(const agv_params_t *params, agv_motor_params_t *p);
+/* Wheel `wheel` (0..3)'s motor model: each of R, L, Kt, Ke, J, b from the
+ * wheel's own row where set (non-zero), else the common row (supply and
+ * no-load speed are common). */
+void agv_motor_params_of_wheel(const agv_params_t *params, int wheel, agv_motor_params_t *p);
 
 /* 0 if all fields are finite, R, L, J, Kt, Ke > 0 and b >= 0; else -EINVAL.
  * The steady-state helpers below assume parameters that pass this check. */

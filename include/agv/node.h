@@ -143,7 +143,7 @@ typedef struct {
     uint8_t abort_request;            /* agv_ident_abort_t for the run this tick */
     uint8_t result_next;              /* IDENT_RESULT round robin over motor x value */
     bool started;                     /* a run has been started since boot */
-    uint8_t apply_stage;              /* done: 1 tune next tick, 2 apply the tick after */
+    uint8_t apply_stage;              /* done: 1 common rows, 2..5 wheel 1..4's, 6 apply */
     bool applied;                     /* the results are in the live parameters */
     agv_params_t staged;              /* the tuned parameters between the two */
 } agv_node_ident_t;

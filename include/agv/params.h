@@ -12,6 +12,8 @@
  *   type:  F32 (float), U32 (unsigned integer), BOOL (0/1), ENUM (integer
  *          code within [min, max]); all travel over CAN as float32.
  *   flags: AGV_PF_LIVE: may change while the motors are enabled.
+ *          AGV_PF_UNSET0: 0 is accepted besides [min, max] and means "not set"
+ *          (the per-wheel rows: the common row applies).
  */
 #ifndef AGV_PARAMS_H
 #define AGV_PARAMS_H
@@ -20,8 +22,11 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "agv/wheels.h"
+
 #define AGV_PF_NONE 0u
 #define AGV_PF_LIVE 1u /* writable while the motors are enabled */
+#define AGV_PF_UNSET0 2u /* 0 is valid too: "not set" (a per-wheel row: the common row applies) */
 
 /* The datasheet rows of the paper's Table 1 (24 V, 3000 rpm, 24:1 gearbox),
  * referred to the wheel shaft, and the motor constants they imply for the
@@ -64,6 +69,31 @@
     X(0x0206, motor_b_nm_s_rad,    F32, "N m s/rad", 0.0f, 100.0f, AGV_DS_B_NM_S_RAD, 0.1f, AGV_PF_NONE, "viscous friction b") \
     X(0x0207, supply_nominal_v,    F32, "V",       1.0f,  100.0f,  AGV_DS_SUPPLY_V, 24.0f, AGV_PF_NONE, "nominal supply Vs") \
     X(0x0208, wheel_no_load_rad_s, F32, "rad/s",   0.1f,  1000.0f, AGV_DS_NO_LOAD_SPEED_RAD_S, 13.09f, AGV_PF_NONE, "datasheet no-load speed Wmax (Eq 22)") \
+    /* per-wheel motor model (0 = the common row 0x0201..0x0206 applies; set by identification) */ \
+    X(0x0211, w1_motor_r_ohm, F32, "ohm", 1e-3f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 1: armature resistance R (0 = motor_r_ohm)") \
+    X(0x0212, w1_motor_l_h, F32, "H", 1e-6f, 10.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 1: armature inductance L (0 = motor_l_h)") \
+    X(0x0213, w1_motor_kt_nm_a, F32, "N m/A", 1e-4f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 1: torque constant Kt (0 = motor_kt_nm_a)") \
+    X(0x0214, w1_motor_ke_v_s_rad, F32, "V s/rad", 1e-4f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 1: back-emf constant Ke (0 = motor_ke_v_s_rad)") \
+    X(0x0215, w1_motor_j_kg_m2, F32, "kg m^2", 1e-6f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 1: inertia J (0 = motor_j_kg_m2)") \
+    X(0x0216, w1_motor_b_nm_s_rad, F32, "N m s/rad", 0.0f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 1: viscous friction b (0 = motor_b_nm_s_rad)") \
+    X(0x0221, w2_motor_r_ohm, F32, "ohm", 1e-3f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 2: armature resistance R (0 = motor_r_ohm)") \
+    X(0x0222, w2_motor_l_h, F32, "H", 1e-6f, 10.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 2: armature inductance L (0 = motor_l_h)") \
+    X(0x0223, w2_motor_kt_nm_a, F32, "N m/A", 1e-4f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 2: torque constant Kt (0 = motor_kt_nm_a)") \
+    X(0x0224, w2_motor_ke_v_s_rad, F32, "V s/rad", 1e-4f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 2: back-emf constant Ke (0 = motor_ke_v_s_rad)") \
+    X(0x0225, w2_motor_j_kg_m2, F32, "kg m^2", 1e-6f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 2: inertia J (0 = motor_j_kg_m2)") \
+    X(0x0226, w2_motor_b_nm_s_rad, F32, "N m s/rad", 0.0f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 2: viscous friction b (0 = motor_b_nm_s_rad)") \
+    X(0x0231, w3_motor_r_ohm, F32, "ohm", 1e-3f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 3: armature resistance R (0 = motor_r_ohm)") \
+    X(0x0232, w3_motor_l_h, F32, "H", 1e-6f, 10.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 3: armature inductance L (0 = motor_l_h)") \
+    X(0x0233, w3_motor_kt_nm_a, F32, "N m/A", 1e-4f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 3: torque constant Kt (0 = motor_kt_nm_a)") \
+    X(0x0234, w3_motor_ke_v_s_rad, F32, "V s/rad", 1e-4f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 3: back-emf constant Ke (0 = motor_ke_v_s_rad)") \
+    X(0x0235, w3_motor_j_kg_m2, F32, "kg m^2", 1e-6f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 3: inertia J (0 = motor_j_kg_m2)") \
+    X(0x0236, w3_motor_b_nm_s_rad, F32, "N m s/rad", 0.0f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 3: viscous friction b (0 = motor_b_nm_s_rad)") \
+    X(0x0241, w4_motor_r_ohm, F32, "ohm", 1e-3f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 4: armature resistance R (0 = motor_r_ohm)") \
+    X(0x0242, w4_motor_l_h, F32, "H", 1e-6f, 10.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 4: armature inductance L (0 = motor_l_h)") \
+    X(0x0243, w4_motor_kt_nm_a, F32, "N m/A", 1e-4f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 4: torque constant Kt (0 = motor_kt_nm_a)") \
+    X(0x0244, w4_motor_ke_v_s_rad, F32, "V s/rad", 1e-4f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 4: back-emf constant Ke (0 = motor_ke_v_s_rad)") \
+    X(0x0245, w4_motor_j_kg_m2, F32, "kg m^2", 1e-6f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 4: inertia J (0 = motor_j_kg_m2)") \
+    X(0x0246, w4_motor_b_nm_s_rad, F32, "N m s/rad", 0.0f, 100.0f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 4: viscous friction b (0 = motor_b_nm_s_rad)") \
     /* encoders */                                                                           \
     X(0x0301, enc_counts_per_rev,  U32, "counts",  4.0f,  1048576.0f, 4096.0f, 4096.0f, AGV_PF_NONE, "counts per motor revolution after x4 decoding") \
     X(0x0302, gear_ratio,          F32, "1",       1.0f,  1000.0f, 24.0f,   24.0f,   AGV_PF_NONE, "motor revolutions per wheel revolution") \
@@ -84,6 +114,19 @@
     X(0x040C, ff_follow_w,         F32, "1",       0.0f,  1.0f,    0.5f,    0.0f,    AGV_PF_NONE, "dynamic feed-forward: share of the wheel-speed difference the model takes per tick in a large transient (0 = off)") \
     X(0x040D, ff_follow_i,         F32, "1",       0.0f,  1.0f,    0.3f,    0.0f,    AGV_PF_NONE, "dynamic feed-forward: share of the current difference the model takes per tick in a large transient (0 = off)") \
     X(0x040E, tune_bw_rad_s,       F32, "rad/s",   0.0f,  2000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "self-tuning: speed-loop bandwidth the identified model's gains are designed for (0: identification writes the model only)") \
+    /* per-wheel speed-loop tuning (0 = the common row applies; set by self-tuning) */ \
+    X(0x0411, w1_pid_kp, F32, "V s/rad", 0.0f, 1000.0f, 0.0f, 0.0f, AGV_PF_LIVE | AGV_PF_UNSET0, "wheel 1: proportional gain Kp (0 = pid_kp)") \
+    X(0x0412, w1_pid_ki, F32, "V/rad", 0.0f, 10000.0f, 0.0f, 0.0f, AGV_PF_LIVE | AGV_PF_UNSET0, "wheel 1: integral gain Ki (0 = pid_ki)") \
+    X(0x0413, w1_ff_horizon_s, F32, "s", 1e-4f, 0.1f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 1: dynamic feed-forward deadbeat horizon (0 = ff_horizon_s)") \
+    X(0x0421, w2_pid_kp, F32, "V s/rad", 0.0f, 1000.0f, 0.0f, 0.0f, AGV_PF_LIVE | AGV_PF_UNSET0, "wheel 2: proportional gain Kp (0 = pid_kp)") \
+    X(0x0422, w2_pid_ki, F32, "V/rad", 0.0f, 10000.0f, 0.0f, 0.0f, AGV_PF_LIVE | AGV_PF_UNSET0, "wheel 2: integral gain Ki (0 = pid_ki)") \
+    X(0x0423, w2_ff_horizon_s, F32, "s", 1e-4f, 0.1f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 2: dynamic feed-forward deadbeat horizon (0 = ff_horizon_s)") \
+    X(0x0431, w3_pid_kp, F32, "V s/rad", 0.0f, 1000.0f, 0.0f, 0.0f, AGV_PF_LIVE | AGV_PF_UNSET0, "wheel 3: proportional gain Kp (0 = pid_kp)") \
+    X(0x0432, w3_pid_ki, F32, "V/rad", 0.0f, 10000.0f, 0.0f, 0.0f, AGV_PF_LIVE | AGV_PF_UNSET0, "wheel 3: integral gain Ki (0 = pid_ki)") \
+    X(0x0433, w3_ff_horizon_s, F32, "s", 1e-4f, 0.1f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 3: dynamic feed-forward deadbeat horizon (0 = ff_horizon_s)") \
+    X(0x0441, w4_pid_kp, F32, "V s/rad", 0.0f, 1000.0f, 0.0f, 0.0f, AGV_PF_LIVE | AGV_PF_UNSET0, "wheel 4: proportional gain Kp (0 = pid_kp)") \
+    X(0x0442, w4_pid_ki, F32, "V/rad", 0.0f, 10000.0f, 0.0f, 0.0f, AGV_PF_LIVE | AGV_PF_UNSET0, "wheel 4: integral gain Ki (0 = pid_ki)") \
+    X(0x0443, w4_ff_horizon_s, F32, "s", 1e-4f, 0.1f, 0.0f, 0.0f, AGV_PF_UNSET0, "wheel 4: dynamic feed-forward deadbeat horizon (0 = ff_horizon_s)") \
     /* limits */                                                                             \
     X(0x0501, wheel_limit_rad_s,   F32, "rad/s",   0.1f,  1000.0f, 12.5f,   2.3f,    AGV_PF_LIVE, "wheel speed limit for kinematic saturation") \
     X(0x0502, accel_x_m_s2,        F32, "m/s^2",   0.0f,  50.0f,   1.0f,    0.0f,    AGV_PF_LIVE, "acceleration limit on vx while |vx| grows (0 = none)") \
@@ -213,5 +256,27 @@ agv_param_status_t agv_param_set(agv_params_t *p, uint16_t id, float value,
  * and *bad_id (if non-NULL) names the first offender. Used on load from
  * storage so a corrupt image never becomes the running configuration. */
 int agv_params_validate(const agv_params_t *p, uint16_t *bad_id);
+
+/* The per-wheel rows (AGV_PF_UNSET0): wheel k's value of a quantity that has
+ * a common row and a row per wheel; 0 in the wheel's row = the common row. */
+typedef enum {
+    AGV_WP_MOTOR_R = 0,   /* motor_r_ohm,       wK_motor_r_ohm */
+    AGV_WP_MOTOR_L,       /* motor_l_h,         wK_motor_l_h */
+    AGV_WP_MOTOR_KT,      /* motor_kt_nm_a,     wK_motor_kt_nm_a */
+    AGV_WP_MOTOR_KE,      /* motor_ke_v_s_rad,  wK_motor_ke_v_s_rad */
+    AGV_WP_MOTOR_J,       /* motor_j_kg_m2,     wK_motor_j_kg_m2 */
+    AGV_WP_MOTOR_B,       /* motor_b_nm_s_rad,  wK_motor_b_nm_s_rad */
+    AGV_WP_PID_KP,        /* pid_kp,            wK_pid_kp */
+    AGV_WP_PID_KI,        /* pid_ki,            wK_pid_ki */
+    AGV_WP_FF_HORIZON,    /* ff_horizon_s,      wK_ff_horizon_s */
+    AGV_WP_COUNT
+} agv_wheel_param_t;
+
+/* Wheel `wheel` (0..3)'s value: its own row if set (non-zero), else the
+ * common row. */
+float agv_param_wheel(const agv_params_t *p, agv_wheel_param_t q, int wheel);
+/* The row itself: wheel 0..3's own, or the common row for wheel -1 (NULL
+ * for an index out of range). */
+float *agv_param_wheel_row(agv_params_t *p, agv_wheel_param_t q, int wheel);
 
 #endif /* AGV_PARAMS_H */

@@ -109,29 +109,28 @@ static void check_values(const sim_plant_t *pl, const ident_run_t *r, bool free_
     }
 }
 
-/* The jack-stand step of each wheel with the self-tuned loop, on the same
- * motors with an ideal source. */
+/* The jack-stand step of each wheel with the parameters the node applies
+ * after the run (stage_as_node: the common rows the mean, each wheel's rows
+ * its own model and tuning), all four wheels on one parameter set, on the
+ * same motors with an ideal source. */
 static void check_steps(plant_spec_t ps, const ident_run_t *r)
 {
     ps.supply_r_ohm = 0.0;
+    agv_params_t live;
+    default_params(&live);
+    agv_params_t p;
+    const bool staged = stage_as_node(&live, r, &p) == 0;
+    expect(staged, "the node's staging of the results succeeds", staged ? 1.0 : 0.0, "==", 1.0);
+    jack_step_overrides(&p);
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        agv_params_t p;
-        default_params(&p);
-        jack_step_overrides(&p);
-        const agv_ident_result_t *res = &r->st.result[k];
-        if ((res->flags & AGV_IDENT_F_REVERSED) != 0u) {
-            p.motor_polarity_mask = (float)(1u << k);
-        }
-        const float iw = 0.5f * p.wheel_mass_kg * p.wheel_radius_m * p.wheel_radius_m;
         step_result_t sr;
-        const bool ok = agv_ident_tune(&p, res, p.tune_bw_rad_s, iw) == 0 &&
-                        run_step_wheel(&ps, &p, k, 6.0, &sr) == 0;
-        char what[96];
-        snprintf(what, sizeof what, "W%d tuned step: 2 %% settling / exact bound %.3f ms", k + 1,
+        const bool ok = staged && run_step_wheel(&ps, &p, k, 6.0, &sr) == 0;
+        char what[112];
+        snprintf(what, sizeof what, "W%d applied step: 2 %% settling / exact bound %.3f ms", k + 1,
                  ok ? sr.bound_s * 1e3 : (double)NAN);
         const double ratio = ok ? sr.settle_s / sr.bound_s : (double)NAN;
         expect(ratio <= 1.5, what, ratio, "<=", 1.5);
-        snprintf(what, sizeof what, "W%d tuned step: overshoot [%%]", k + 1);
+        snprintf(what, sizeof what, "W%d applied step: overshoot [%%]", k + 1);
         expect(ok && sr.overshoot_pct <= 2.0, what, ok ? sr.overshoot_pct : (double)NAN, "<=", 2.0);
     }
 }

@@ -79,6 +79,11 @@ void jack_step_overrides(agv_params_t *p);
 int run_step_wheel(const plant_spec_t *ps, const agv_params_t *p, int k, double w_target,
                    step_result_t *r);
 
+/* The parameters the node applies after run r on live parameters p: every
+ * stage of agv_ident_stage in turn (src/node_ident.c's sequence), with the
+ * wheel inertia of the identification's configuration. 0 or -EINVAL. */
+int stage_as_node(const agv_params_t *p, const ident_run_t *r, agv_params_t *out);
+
 /* ---- check.c --------------------------------------------------------------------------- */
 int check_suite(void);
 

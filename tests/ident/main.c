@@ -50,30 +50,42 @@ static void print_results(const sim_plant_t *pl, const ident_run_t *r)
     }
 }
 
-/* The step of each wheel with the one model the parameter table holds (the
- * mean of the four, what the node applies). */
-static void print_common_steps(const plant_spec_t *ps, const ident_run_t *r, float bw)
+/* The step of each wheel with the parameters the node applies (every
+ * stage of agv_ident_stage: the common rows the mean model, each wheel's
+ * rows its own model and tuning), and for comparison with the common rows
+ * alone (the mean model on every wheel). */
+static void print_applied_steps(const plant_spec_t *ps, const ident_run_t *r, float bw)
 {
-    agv_ident_result_t mean;
+    agv_params_t live;
+    agv_params_load_preset(&live, AGV_PRESET_DEFAULT);
+    live.tune_bw_rad_s = bw;
     agv_params_t p;
-    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
-    jack_step_overrides(&p);
-    const float iw = 0.5f * p.wheel_mass_kg * p.wheel_radius_m * p.wheel_radius_m;
-    if (agv_ident_combine(r->st.result, 0x0Fu, &mean) == 0u || agv_ident_tune(&p, &mean, bw, iw) != 0) {
-        printf("mean model: no tuning\n");
+    if (stage_as_node(&live, r, &p) != 0) {
+        printf("applied: staging failed\n");
         return;
     }
-    uint32_t mask = 0u;
+    jack_step_overrides(&p);
+    agv_params_t common = p;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        mask |= (r->st.result[k].flags & AGV_IDENT_F_REVERSED) != 0u ? 1u << k : 0u;
+        for (int w = 0; w < (int)AGV_WP_COUNT; w++) {
+            *agv_param_wheel_row(&common, (agv_wheel_param_t)w, k) = 0.0f;
+        }
     }
-    p.motor_polarity_mask = (float)mask;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         step_result_t sr;
-        if (run_step_wheel(ps, &p, k, 6.0, &sr) == 0) {
-            printf("W%d step with the mean model: settle %.3f ms (%.2fx) overshoot %.2f %%\n",
-                   k + 1, sr.settle_s * 1e3, sr.settle_s / sr.bound_s, sr.overshoot_pct);
+        step_result_t sc;
+        if (run_step_wheel(ps, &p, k, 6.0, &sr) != 0 ||
+            run_step_wheel(ps, &common, k, 6.0, &sc) != 0) {
+            printf("W%d: step failed\n", k + 1);
+            continue;
         }
+        printf("W%d step as applied (Kp %.3f Ki %.1f horizon %.0f ms): settle %.3f ms / bound "
+               "%.3f ms = %.2fx, overshoot %.2f %% | mean model alone: %.2fx, overshoot %.2f %%\n",
+               k + 1, (double)agv_param_wheel(&p, AGV_WP_PID_KP, k),
+               (double)agv_param_wheel(&p, AGV_WP_PID_KI, k),
+               (double)agv_param_wheel(&p, AGV_WP_FF_HORIZON, k) * 1e3, sr.settle_s * 1e3,
+               sr.bound_s * 1e3, sr.settle_s / sr.bound_s, sr.overshoot_pct,
+               sc.settle_s / sc.bound_s, sc.overshoot_pct);
     }
 }
 
@@ -195,6 +207,6 @@ int main(int argc, char **argv)
     }
     print_results(&pl, &r);
     print_steps(&ps, &r, bw);
-    print_common_steps(&ps, &r, bw);
+    print_applied_steps(&ps, &r, bw);
     return 0;
 }

@@ -113,6 +113,22 @@ int run_identification(sim_plant_t *pl, const agv_params_t *p, uint8_t motor_mas
     return 0;
 }
 
+int stage_as_node(const agv_params_t *p, const ident_run_t *r, agv_params_t *out)
+{
+    agv_ident_config_t c;
+    if (agv_ident_config_from_params(&c, p, 0x0Fu) != 0) {
+        return -EINVAL;
+    }
+    agv_params_t q = *p;
+    for (unsigned stage = 0u; stage <= (unsigned)AGV_WHEEL_COUNT; stage++) {
+        if (agv_ident_stage(&q, r->st.result, c.motor_mask, c.wheel_inertia_kg_m2, stage) != 0) {
+            return -EINVAL;
+        }
+    }
+    *out = q;
+    return 0;
+}
+
 /* ---- the jack-stand step ------------------------------------------------------------------- */
 
 void jack_step_overrides(agv_params_t *p)
