@@ -17,6 +17,11 @@
 
 #define AGV_PARAM_STORE_MAGIC 0x50564741u /* "AGVP" */
 #define AGV_PARAM_STORE_VERSION 1u
+/* The board's image buffer (src/app/app.c): the whole parameter table
+ * (agv_param_store_size(), 1072 bytes for 132 parameters) and room for 58
+ * changed CANopen sub-objects of 8 bytes (docs/canopen.md, "Store and
+ * restore"; tests/unit/test_params.c checks the table fits with room). */
+#define AGV_PARAM_STORE_CAPACITY 1536u
 
 /* Bytes needed for the current table. */
 size_t agv_param_store_size(void);

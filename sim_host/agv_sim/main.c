@@ -109,7 +109,7 @@ static int board_config(const sim_options_t *o, sim_fault_schedule_t *faults,
     }
     /* The board's storage comes from the factory holding the chosen preset
      * and node id (as if saved), unless --nv names an existing image. */
-    static uint8_t image[1024];
+    static uint8_t image[AGV_PARAM_STORE_CAPACITY];
     agv_params_t params;
     agv_params_load_preset(&params, o->preset == SIM_PRESET_PAPER ? AGV_PRESET_PAPER
                                                                     : AGV_PRESET_DEFAULT);

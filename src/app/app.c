@@ -16,7 +16,7 @@
 #include "agv/param_store.h"
 #include "agv_hal.h"
 
-#define NV_IMAGE_CAPACITY 1024u
+#define NV_IMAGE_CAPACITY AGV_PARAM_STORE_CAPACITY
 
 /* One node per board; static so the stack stays small and the RAM budget
  * is visible in the map file. */

@@ -52,7 +52,7 @@ static struct {
 /* Complete writes, in order: what each slot may hold. */
 #define MAX_IMAGES 64
 static struct {
-    uint8_t bytes[1024];
+    uint8_t bytes[AGV_PARAM_STORE_CAPACITY];
     size_t len;
     agv_params_t params;
     unsigned order; /* which save */

@@ -1553,7 +1553,7 @@ int main(int argc, char **argv)
         S.last_fault_bit_s[b] = -1e9;
     }
 
-    static uint8_t image[1024];
+    static uint8_t image[AGV_PARAM_STORE_CAPACITY];
     agv_params_t params;
     agv_params_load_preset(&params, AGV_PRESET_DEFAULT);
     params.node_id = (float)NODE;

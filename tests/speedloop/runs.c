@@ -193,11 +193,11 @@ static void report_step(const opts_t *o, const agv_control_config_t *cfg,
     sum_add(s, "noise_a", o->noise_a);
     sum_add(s, "t_load_s", o->t_load_s);
     sum_add(s, "obs_bw", (double)cfg->encoder[0].observer_bandwidth_rad_s);
-    sum_add(s, "kp", (double)cfg->pid.kp_v_s_rad);
-    sum_add(s, "ki", (double)cfg->pid.ki_v_rad);
+    sum_add(s, "kp", (double)cfg->pid[0].kp_v_s_rad);
+    sum_add(s, "ki", (double)cfg->pid[0].ki_v_rad);
     sum_add(s, "ff_mode", (double)cfg->feedforward);
-    sum_add(s, "ff_v_margin", (double)cfg->speed_ff.v_margin);
-    sum_add(s, "ff_model_step_s", (double)cfg->speed_ff.model_ticks * dt);
+    sum_add(s, "ff_v_margin", (double)cfg->speed_ff[0].v_margin);
+    sum_add(s, "ff_model_step_s", (double)cfg->speed_ff[0].model_ticks * dt);
     sum_add(s, "rad_per_count", (double)agv_encoder_rad_per_count(&cfg->encoder[0]));
     sum_add(s, "w_target", w_target);
     sum_add(s, "rise_s", sm.rise_s);
@@ -317,13 +317,13 @@ int run_ideal(const opts_t *o, summary_t *s)
         }
         float ff = 0.0f;
         if (cfg.feedforward == AGV_FF_EQ22) {
-            ff = (float)w_target / cfg.motor.no_load_speed_rad_s * cfg.motor.supply_v;
+            ff = (float)w_target / cfg.wheel_motor[0].no_load_speed_rad_s * cfg.wheel_motor[0].supply_v;
         } else if (cfg.feedforward == AGV_FF_MODEL_STATIC) {
-            ff = agv_motor_steady_voltage(&cfg.motor, (float)w_target, 0.0f);
+            ff = agv_motor_steady_voltage(&cfg.wheel_motor[0], (float)w_target, 0.0f);
         }
         const float vmax = cfg.max_duty * (float)m.vmax;
         const agv_pid_result_t r =
-            agv_pid_step(&pid, &cfg.pid, (float)w_target, (float)x[0], ff, -vmax, vmax, cfg.dt_s);
+            agv_pid_step(&pid, &cfg.pid[0], (float)w_target, (float)x[0], ff, -vmax, vmax, cfg.dt_s);
         lin_step(&m, x, (double)r.output_v, k >= k_load ? o->load_nm : 0.0);
     }
     if (o->trace != NULL) {

@@ -41,7 +41,7 @@ typedef struct {
     unsigned log_n;
     unsigned v1_max, co_max;  /* most frames of each protocol in one tick */
     bool saved;
-    uint8_t image[1024];
+    uint8_t image[AGV_PARAM_STORE_CAPACITY];
     int image_len;
     const uint8_t *stored; /* offered when the node asks for the stored image */
     unsigned v1_count[0x20];
@@ -468,7 +468,7 @@ static void test_store_and_restore(void **state)
     assert_true(g.saved);
     assert_true(g.image_len > (int)agv_param_store_size());
     /* A new node from the image: the objects come back. */
-    uint8_t image[1024];
+    uint8_t image[AGV_PARAM_STORE_CAPACITY];
     memcpy(image, g.image, sizeof image);
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);

@@ -1155,7 +1155,7 @@ static void test_set_dt_matches_params(void **state)
     assert_int_equal(agv_control_config_from_params(&built, &p), 0);
     assert_true(built.dt_s == 0.002f && moved.dt_s == 0.002f);
     assert_true(moved.encoder[0].obs_alpha == built.encoder[0].obs_alpha);
-    assert_true(moved.pid.d_alpha == built.pid.d_alpha);
+    assert_true(moved.pid[0].d_alpha == built.pid[0].d_alpha);
 
     agv_control_state_t sa, sb, sc;
     agv_control_reset(&sa);
@@ -1244,6 +1244,83 @@ static void test_wheel_command_limits(void **state)
     assert_int_equal(ticks_until(&s, &cfg, &in, 0.0f, 2000), 250);
 }
 
+/* ---- per-wheel motor model ----------------------------------------------------- */
+
+/* Wheel 2 (index 1) gets its own R, Ke, b and Kt, wheel 4 (index 3) its own
+ * gains and horizon; every other value is the common row's. With pure
+ * static feed-forward (Kp = Ki = 0) each wheel's voltage is its own model's
+ * steady inverse, worked out by hand: V = (Ke + R b / Kt) W at no load. */
+static void test_wheel_model_reaches_its_loop_only(void **state)
+{
+    (void)state;
+    rig_t *r = &g_rig;
+    rig_load(r, AGV_PRESET_DEFAULT);
+    pin_static_feedforward(&r->p);
+    r->p.pid_kp = 0.0f;
+    r->p.pid_ki = 0.0f;
+    r->p.current_limit_a = 0.0f;
+    r->p.wheel_accel_rad_s2 = 0.0f; /* the command at once */
+    r->p.wheel_decel_rad_s2 = 0.0f;
+    r->p.wheel_jerk_rad_s3 = 0.0f;
+    r->p.w2_motor_r_ohm = 0.5f;
+    r->p.w2_motor_ke_v_s_rad = 2.0f;
+    r->p.w2_motor_b_nm_s_rad = 0.3f;
+    r->p.w2_motor_kt_nm_a = 1.5f;
+    r->p.w4_pid_kp = 0.75f;
+    r->p.w4_pid_ki = 33.0f;
+    r->p.w4_ff_horizon_s = 0.004f;
+    assert_int_equal(agv_params_validate(&r->p, NULL), 0);
+    rig_start(r);
+    /* The configuration: wheel 2's model, wheel 4's gains, the rest common. */
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        const agv_motor_params_t *m = &r->cfg.wheel_motor[k];
+        assert_true(m->resistance_ohm == (k == 1 ? 0.5f : r->p.motor_r_ohm));
+        assert_true(m->back_emf_v_s_rad == (k == 1 ? 2.0f : r->p.motor_ke_v_s_rad));
+        assert_true(m->viscous_nm_s_rad == (k == 1 ? 0.3f : r->p.motor_b_nm_s_rad));
+        assert_true(m->torque_const_nm_a == (k == 1 ? 1.5f : r->p.motor_kt_nm_a));
+        assert_true(m->inductance_h == r->p.motor_l_h);
+        assert_true(m->inertia_kg_m2 == r->p.motor_j_kg_m2);
+        assert_true(r->cfg.pid[k].kp_v_s_rad == (k == 3 ? 0.75f : 0.0f));
+        assert_true(r->cfg.pid[k].ki_v_rad == (k == 3 ? 33.0f : 0.0f));
+        assert_true(r->cfg.speed_ff[k].horizon_s == (k == 3 ? 0.004f : r->p.ff_horizon_s));
+        assert_true(r->cfg.estimator.wheel_kt_nm_a[k] == m->torque_const_nm_a);
+        assert_true(r->cfg.estimator.wheel_r_ohm[k] == m->resistance_ohm);
+    }
+    /* The ticks: wheels 1..3 at 4 rad/s (wheel 4 has a PI: left at rest). */
+    r->in.outputs_enabled = true;
+    r->in.kind = AGV_CMD_WHEELS;
+    const float w_cmd[AGV_WHEEL_COUNT] = {4.0f, 4.0f, 4.0f, 0.0f};
+    memcpy(r->in.wheel_rad_s, w_cmd, sizeof w_cmd);
+    for (int t = 0; t < 50; t++) {
+        rig_tick(r);
+    }
+    const double common = (double)r->p.motor_ke_v_s_rad +
+                          (double)r->p.motor_r_ohm * (double)r->p.motor_b_nm_s_rad /
+                              (double)r->p.motor_kt_nm_a;
+    const double own = 2.0 + 0.5 * 0.3 / 1.5; /* 2.1 V s/rad */
+    for (int k = 0; k < 3; k++) {
+        const double w_ref = (double)r->out.wheel_ref_rad_s[k];
+        assert_near(w_ref, 4.0, 1e-6);
+        const double v_hand = (k == 1 ? own : common) * w_ref;
+        assert_near((double)r->out.voltage_v[k], v_hand, 1e-4 * fabs(v_hand));
+    }
+    /* 0 in every per-wheel row: the common model on all four, bit for bit. */
+    agv_params_t q = r->p;
+    q.w2_motor_r_ohm = q.w2_motor_ke_v_s_rad = q.w2_motor_b_nm_s_rad = q.w2_motor_kt_nm_a = 0.0f;
+    q.w4_pid_kp = q.w4_pid_ki = q.w4_ff_horizon_s = 0.0f;
+    agv_control_config_t c;
+    assert_int_equal(agv_control_config_from_params(&c, &q), 0);
+    agv_motor_params_t m0;
+    agv_motor_params_from(&q, &m0);
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        assert_memory_equal(&c.wheel_motor[k], &m0, sizeof m0);
+        assert_memory_equal(&c.speed_ff[k], &c.speed_ff[0], sizeof c.speed_ff[0]);
+        assert_true(c.pid[k].kp_v_s_rad == 0.0f && c.pid[k].ki_v_rad == 0.0f);
+        assert_true(agv_motor_steady_voltage(&c.wheel_motor[k], 4.0f, 0.0f) ==
+                    agv_motor_steady_voltage(&m0, 4.0f, 0.0f));
+    }
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1272,6 +1349,7 @@ int main(void)
         cmocka_unit_test(test_nan_current_no_nan_output),
         cmocka_unit_test(test_output_fully_written),
         cmocka_unit_test(test_set_dt_matches_params),
+        cmocka_unit_test(test_wheel_model_reaches_its_loop_only),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

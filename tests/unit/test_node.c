@@ -985,7 +985,7 @@ static void test_param_write_statuses(void **state)
     agv_msg_param_t r = param_call(AGV_CAN_OP_WRITE, P_KP, 2.5f);
     assert_int_equal(r.status, AGV_CAN_PST_OK);
     assert_true(r.value == 2.5f);
-    assert_true(g.node.control_cfg.pid.kp_v_s_rad == 2.5f); /* applied */
+    assert_true(g.node.control_cfg.pid[0].kp_v_s_rad == 2.5f); /* applied */
     r = param_call(AGV_CAN_OP_READ, P_KP, 0.0f);
     assert_true(r.value == 2.5f);
 
@@ -1029,7 +1029,7 @@ static void test_param_write_statuses(void **state)
     assert_int_equal(r.status, AGV_CAN_PST_READ_ONLY_WHILE_ENABLED);
     r = param_call(AGV_CAN_OP_WRITE, P_KP, 3.0f);
     assert_int_equal(r.status, AGV_CAN_PST_OK);
-    assert_true(g.node.control_cfg.pid.kp_v_s_rad == 3.0f);
+    assert_true(g.node.control_cfg.pid[0].kp_v_s_rad == 3.0f);
     r = param_call(AGV_CAN_OP_SAVE, 0u, 0.0f);
     assert_int_equal(r.status, AGV_CAN_PST_READ_ONLY_WHILE_ENABLED);
     assert_false(g.out.save_params);
@@ -1081,7 +1081,7 @@ static void test_param_save_and_restore(void **state)
     assert_int_equal(r.status, AGV_CAN_PST_OK);
     r = param_call(AGV_CAN_OP_READ, P_KP, 0.0f);
     assert_true(r.value == 1.0f);
-    assert_true(g.node.control_cfg.pid.kp_v_s_rad == 1.0f);
+    assert_true(g.node.control_cfg.pid[0].kp_v_s_rad == 1.0f);
 }
 
 /* control_period_us is the tick the application configured at boot

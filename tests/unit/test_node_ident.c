@@ -196,6 +196,27 @@ static void test_full_run_applies(void **state)
     assert_near(p->pid_feedforward, 3.0, 0.0);
     assert_near(p->motor_polarity_mask, 2.0, 0.0);
     assert_near(g.node.control_cfg.motor_polarity[1], -1.0, 0.0);
+    /* Each wheel's own rows: its drive's model and the loop designed for it,
+     * in that wheel's control configuration only. */
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        const drive_t *d = &g.rig.d[k];
+        const double rk = (double)agv_param_wheel(p, AGV_WP_MOTOR_R, k);
+        const double jk = (double)agv_param_wheel(p, AGV_WP_MOTOR_J, k);
+        const double kek = (double)agv_param_wheel(p, AGV_WP_MOTOR_KE, k);
+        const double ktk = (double)agv_param_wheel(p, AGV_WP_MOTOR_KT, k);
+        const double bk = (double)agv_param_wheel(p, AGV_WP_MOTOR_B, k);
+        const double lk = (double)agv_param_wheel(p, AGV_WP_MOTOR_L, k);
+        assert_true(*agv_param_wheel_row((agv_params_t *)(uintptr_t)p, AGV_WP_MOTOR_R, k) != 0.0f);
+        assert_near(rk, d->r, 0.005 * d->r);
+        assert_near(jk, d->j - iw, 0.006 * d->j);
+        assert_near(kek, d->ke, 0.001 * d->ke);
+        const double a0k = kek + rk * bk / ktk;
+        const double a1k = ((jk + iw) * rk + bk * lk) / ktk;
+        assert_near(agv_param_wheel(p, AGV_WP_PID_KP, k), 100.0 * a1k, 1e-4 * 100.0 * a1k);
+        assert_near(agv_param_wheel(p, AGV_WP_PID_KI, k), 100.0 * a0k, 1e-4 * 100.0 * a0k);
+        assert_true(g.node.control_cfg.wheel_motor[k].resistance_ohm == (float)rk);
+        assert_true(g.node.control_cfg.pid[k].kp_v_s_rad == agv_param_wheel(p, AGV_WP_PID_KP, k));
+    }
     assert_false(g.save_asked);
     /* Disable: back to IDLE, bridges open. */
     queue_mode(AGV_CAN_MODE_DISABLE, 0u);

@@ -135,7 +135,7 @@ static void test_descriptors_well_formed(void **state)
         assert_true(strlen(d->description) > 0u);
         assert_true(d->type == AGV_PT_F32 || d->type == AGV_PT_U32 || d->type == AGV_PT_BOOL ||
                     d->type == AGV_PT_ENUM);
-        assert_true((d->flags & ~AGV_PF_LIVE) == 0u);
+        assert_true((d->flags & ~(AGV_PF_LIVE | AGV_PF_UNSET0)) == 0u);
         assert_int_equal(d->offset % sizeof(float), 0);
         assert_true(d->offset < sizeof(agv_params_t));
         assert_false(offset_seen[d->offset / sizeof(float)]);
@@ -143,8 +143,11 @@ static void test_descriptors_well_formed(void **state)
 
         assert_true(isfinite(d->min) && isfinite(d->max));
         assert_true(d->min < d->max);
-        assert_true(d->default_value >= d->min && d->default_value <= d->max);
-        assert_true(d->paper_value >= d->min && d->paper_value <= d->max);
+        /* a per-wheel row (AGV_PF_UNSET0) is 0, "not set", in both presets */
+        const bool unset = (d->flags & AGV_PF_UNSET0) != 0u;
+        assert_true(!unset || (d->default_value == 0.0f && d->paper_value == 0.0f));
+        assert_true(unset || (d->default_value >= d->min && d->default_value <= d->max));
+        assert_true(unset || (d->paper_value >= d->min && d->paper_value <= d->max));
         if (d->type != AGV_PT_F32) {
             assert_true(is_integral(d->default_value));
             assert_true(is_integral(d->paper_value));
@@ -500,7 +503,7 @@ static void test_store_layout(void **state)
     (void)state;
     const size_t n = agv_param_count();
     assert_int_equal(agv_param_store_size(), 12u + 8u * n + 4u);
-    uint8_t buf[1024];
+    uint8_t buf[AGV_PARAM_STORE_CAPACITY];
     assert_true(agv_param_store_size() <= sizeof buf);
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
@@ -526,7 +529,7 @@ static void test_store_layout(void **state)
 static void test_store_round_trip_bit_exact(void **state)
 {
     (void)state;
-    uint8_t buf[1024];
+    uint8_t buf[AGV_PARAM_STORE_CAPACITY];
     const size_t size = agv_param_store_size();
     for (int preset = 0; preset < 3; preset++) {
         agv_params_t p;
@@ -561,7 +564,7 @@ static void test_store_round_trip_bit_exact(void **state)
 static void test_store_detects_every_corruption(void **state)
 {
     (void)state;
-    uint8_t buf[1024];
+    uint8_t buf[AGV_PARAM_STORE_CAPACITY];
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_PAPER);
     const size_t size = (size_t)agv_param_store_encode(&p, 42u, buf, sizeof buf);
@@ -587,7 +590,7 @@ static void test_store_detects_every_corruption(void **state)
 static void test_store_truncated(void **state)
 {
     (void)state;
-    uint8_t buf[1024];
+    uint8_t buf[AGV_PARAM_STORE_CAPACITY];
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
     const size_t size = (size_t)agv_param_store_encode(&p, 1u, buf, sizeof buf);
@@ -686,6 +689,61 @@ static void test_store_out_of_range_keeps_base(void **state)
     assert_int_equal(agv_params_validate(&base, NULL), 0);
 }
 
+/* ---- per-wheel rows ---------------------------------------------------------------- */
+
+static void test_wheel_rows_zero_is_common(void **state)
+{
+    (void)state;
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    /* every per-wheel row is 0 in both presets: the common row applies */
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        assert_true(agv_param_wheel(&p, AGV_WP_MOTOR_R, k) == p.motor_r_ohm);
+        assert_true(agv_param_wheel(&p, AGV_WP_MOTOR_B, k) == p.motor_b_nm_s_rad);
+        assert_true(agv_param_wheel(&p, AGV_WP_PID_KP, k) == p.pid_kp);
+        assert_true(agv_param_wheel(&p, AGV_WP_FF_HORIZON, k) == p.ff_horizon_s);
+    }
+    /* 0x0231 is wheel 3's R: set, it applies to wheel 3 only */
+    assert_int_equal(agv_param_set(&p, 0x0231u, 0.25f, false), AGV_PARAM_OK);
+    assert_true(p.w3_motor_r_ohm == 0.25f);
+    assert_true(agv_param_wheel(&p, AGV_WP_MOTOR_R, 2) == 0.25f);
+    assert_true(agv_param_wheel(&p, AGV_WP_MOTOR_R, 1) == p.motor_r_ohm);
+    assert_true(agv_param_wheel_row(&p, AGV_WP_MOTOR_R, 2) == &p.w3_motor_r_ohm);
+    assert_true(agv_param_wheel_row(&p, AGV_WP_MOTOR_R, -1) == &p.motor_r_ohm);
+    assert_null(agv_param_wheel_row(&p, AGV_WP_MOTOR_R, 4));
+    assert_null(agv_param_wheel_row(&p, AGV_WP_COUNT, 0));
+    /* 0 is accepted (back to common), a value below the common row's min is not */
+    assert_int_equal(agv_param_set(&p, 0x0231u, 0.0f, false), AGV_PARAM_OK);
+    assert_int_equal(agv_param_set(&p, 0x0231u, 1e-4f, false), AGV_PARAM_OUT_OF_RANGE);
+    assert_int_equal(agv_param_set(&p, 0x0231u, -1.0f, false), AGV_PARAM_OUT_OF_RANGE);
+    assert_int_equal(agv_param_set(&p, 0x0201u, 0.0f, false), AGV_PARAM_OUT_OF_RANGE);
+    /* 0x0443 is wheel 4's horizon (not live), 0x0441 its Kp (live) */
+    assert_int_equal(agv_param_set(&p, 0x0443u, 0.004f, true), AGV_PARAM_NOT_LIVE);
+    assert_int_equal(agv_param_set(&p, 0x0441u, 2.0f, true), AGV_PARAM_OK);
+    assert_true(agv_param_wheel(&p, AGV_WP_PID_KP, 3) == 2.0f);
+    assert_true(agv_param_wheel(&p, AGV_WP_PID_KP, 0) == p.pid_kp);
+}
+
+/* The board's image buffer holds a save of every parameter with room for
+ * changed CANopen objects (docs/canopen.md, "Store and restore"). */
+static void test_store_capacity_holds_table(void **state)
+{
+    (void)state;
+    static uint8_t buf[AGV_PARAM_STORE_CAPACITY];
+    agv_params_t p;
+    agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
+    int len = agv_param_store_begin(&p, 1u, buf, sizeof buf);
+    assert_int_equal(len, (int)(12u + 8u * agv_param_count()));
+    int added = 0;
+    while (agv_param_store_add(buf, len, sizeof buf, 0x8000u, (uint16_t)added, 0u) > 0) {
+        len += 8;
+        added++;
+    }
+    assert_true(added >= 48); /* 58 with 132 parameters */
+    assert_int_equal(agv_param_store_end(buf, len, sizeof buf), len + 4);
+    assert_true((size_t)len + 4u <= sizeof buf);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -701,6 +759,8 @@ int main(void)
         cmocka_unit_test(test_validate_names_first_offender),
         cmocka_unit_test(test_crc32_check_value),
         cmocka_unit_test(test_store_layout),
+        cmocka_unit_test(test_store_capacity_holds_table),
+        cmocka_unit_test(test_wheel_rows_zero_is_common),
         cmocka_unit_test(test_store_round_trip_bit_exact),
         cmocka_unit_test(test_store_detects_every_corruption),
         cmocka_unit_test(test_store_truncated),
