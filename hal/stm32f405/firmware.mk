@@ -17,7 +17,7 @@ FW_BIN     := $(FW)/agv_fw.bin
 FW_HEX     := $(FW)/agv_fw.hex
 FW_MAP     := $(FW)/agv_fw.map
 FW_HAL_DIR := hal/stm32f405
-FW_STACK   := 6656  # worst case about 5.8 KiB (make firmware prints it): 0.7 KiB margin
+FW_STACK   := 8192  # worst case about 7.5 KiB (make firmware prints it; four reference models in the config): 0.5 KiB margin
 FW_VERSION  = $(shell git describe --always --dirty 2>/dev/null || echo dev)
 
 FW_SRC     := $(CORE_SRC) $(APP_SRC) $(wildcard $(FW_HAL_DIR)/*.c)
