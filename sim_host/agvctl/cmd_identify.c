@@ -5,7 +5,8 @@
  * done or aborted, collects the IDENT_RESULT frames, sends MODE disable,
  * reads the parameters again and prints the table: per value the old
  * parameter, each wheel's identified value with its quality, the new live
- * parameter.
+ * common parameter (the mean); then each wheel's own rows (wK_motor_*,
+ * wK_pid_kp, wK_pid_ki, wK_ff_horizon_s), what that wheel's loop runs on.
  */
 #include <math.h>
 #include <string.h>
@@ -102,10 +103,29 @@ static void print_flags(unsigned flags)
 
 /* The model rows of the parameter table, as the identification reports
  * them (J: motor plus the wheel's m_w r^2 / 2). */
+#define N_WHEEL_ROWS 9 /* R, L, Ke, Kt, J, b, Kp, Ki, horizon */
 typedef struct {
     float v[N_ITEMS];
     float kp, ki, obs, horizon, polarity;
+    float wheel[N_WHEELS][N_WHEEL_ROWS]; /* each wheel's own rows (0: the common row) */
 } model_t;
+
+static const char *const k_wheel_row[N_WHEEL_ROWS] = {
+    "motor_r_ohm", "motor_l_h", "motor_ke_v_s_rad", "motor_kt_nm_a", "motor_j_kg_m2",
+    "motor_b_nm_s_rad", "pid_kp", "pid_ki", "ff_horizon_s"};
+
+static int read_wheel_rows(bus_t *b, model_t *m)
+{
+    int e = EX_OK;
+    for (int k = 0; k < N_WHEELS && e == EX_OK; k++) {
+        for (int q = 0; q < N_WHEEL_ROWS && e == EX_OK; q++) {
+            char name[40];
+            snprintf(name, sizeof name, "w%d_%s", k + 1, k_wheel_row[q]);
+            e = param_read(b, name, &m->wheel[k][q]);
+        }
+    }
+    return e;
+}
 
 static int read_model(bus_t *b, model_t *m)
 {
@@ -130,7 +150,34 @@ static int read_model(bus_t *b, model_t *m)
         (e = param_read(b, "ff_horizon_s", &m->horizon)) == EX_OK) {
         e = param_read(b, "motor_polarity_mask", &m->polarity);
     }
+    if (e == EX_OK) {
+        e = read_wheel_rows(b, m);
+    }
     return e;
+}
+
+/* Each wheel's own rows after the run, what that wheel's loop uses
+ * ("common": 0, the common row applies). */
+static void print_wheel_rows(const model_t *now)
+{
+    printf("per-wheel rows (live):\n%-18s", "");
+    for (int k = 0; k < N_WHEELS; k++) {
+        printf(" W%d%-10s", k + 1, "");
+    }
+    printf("\n");
+    for (int q = 0; q < N_WHEEL_ROWS; q++) {
+        printf("wK_%-15s", k_wheel_row[q]);
+        for (int k = 0; k < N_WHEELS; k++) {
+            char buf[32];
+            if (now->wheel[k][q] != 0.0f) {
+                format_float(now->wheel[k][q], buf, sizeof buf);
+            } else {
+                snprintf(buf, sizeof buf, "common");
+            }
+            printf(" %-12s", buf);
+        }
+        printf("\n");
+    }
 }
 
 static void print_table(const ident_t *id, uint8_t mask, const model_t *old, const model_t *now)
@@ -288,6 +335,7 @@ int cmd_identify(const opts_t *o, const agvctl_cmd_t *c)
         printf("node %u: done in %.2f s; results in the live parameters (agvctl save stores "
                "them)\n", b.node, t_run);
         print_table(&id, mask, &old, &now);
+        print_wheel_rows(&now);
         print_findings(&id, mask, &old, &now);
         for (int k = 0; k < N_WHEELS; k++) {
             if (((mask >> k) & 1u) != 0u && (id.status.flags[k] & AGV_IDENT_F_FAULTS) != 0u) {

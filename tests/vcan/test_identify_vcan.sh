@@ -87,6 +87,21 @@ for item, lim in limit.items():
 ok = re.search(r"W3: REVERSED", text) and not re.search(r"W[124]: ", text)
 print("%s only W3 reported, as REVERSED" % ("PASS" if ok else "FAIL"))
 print("%s motor_polarity_mask 0 -> 4" % ("PASS" if "motor_polarity_mask 0 -> 4" in text else "FAIL"))
+# each wheel's own rows hold its own identified model, and a tuned Kp
+for row, item in (("wK_motor_r_ohm", "R"), ("wK_motor_ke_v_s_rad", "Ke")):
+    line = next((l for l in text.splitlines() if l.startswith(row + " ")), "")
+    cells = line.split()[1:5]
+    vals = rows.get(item, [])
+    for k in range(4):
+        try:
+            own = float(cells[k])
+            ok = len(vals) == 4 and abs(own - vals[k][0]) <= 1e-3 * abs(vals[k][0])
+        except (IndexError, ValueError):
+            own, ok = float("nan"), False
+        print("%s W%d %s = %.6g, its identified %s" % ("PASS" if ok else "FAIL", k + 1, row, own, item))
+line = next((l for l in text.splitlines() if l.startswith("wK_pid_kp ")), "")
+cells = line.split()[1:5]
+print("%s every wheel has its own Kp (%s)" % ("PASS" if len(cells) == 4 and "common" not in cells else "FAIL", " ".join(cells)))
 PY
 while read -r line; do
   case "$line" in
