@@ -160,13 +160,13 @@ static int read_model(bus_t *b, model_t *m)
  * ("common": 0, the common row applies). */
 static void print_wheel_rows(const model_t *now)
 {
-    printf("per-wheel rows (live):\n%-18s", "");
+    printf("per-wheel rows (live):\n%-20s", "");
     for (int k = 0; k < N_WHEELS; k++) {
         printf(" W%d%-10s", k + 1, "");
     }
     printf("\n");
     for (int q = 0; q < N_WHEEL_ROWS; q++) {
-        printf("wK_%-15s", k_wheel_row[q]);
+        printf("wK_%-17s", k_wheel_row[q]);
         for (int k = 0; k < N_WHEELS; k++) {
             char buf[32];
             if (now->wheel[k][q] != 0.0f) {
