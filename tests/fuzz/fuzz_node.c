@@ -188,7 +188,7 @@ typedef struct {
     uint64_t id_status_deadline_us;
     unsigned id_mask;
     float id_max_duty; /* the largest max_duty since the run began (it takes its own at start) */
-    float p[128];
+    float p[sizeof(agv_params_t) / sizeof(float)]; /* one per parameter */
 } model_t;
 
 static size_t g_nparam;
@@ -443,7 +443,9 @@ static uint8_t write_statuses(const model_t *m, const agv_param_desc_t *d, float
     if (!isfinite(v)) {
         s |= 1u << 6;
     }
-    bool range_ok = isfinite(v) && v >= d->min && v <= d->max;
+    /* docs: a per-wheel row (AGV_PF_UNSET0) takes 0 besides its range */
+    bool range_ok = isfinite(v) && ((v >= d->min && v <= d->max) ||
+                                    (v == 0.0f && (d->flags & AGV_PF_UNSET0) != 0u));
     if (range_ok && d->type != AGV_PT_F32 && !is_integral(v)) {
         range_ok = false;
     }
