@@ -144,6 +144,15 @@ static void reference_limits_from_params(agv_control_config_t *c, const agv_para
     c->cmd_smoothing = p->cmd_smoothing != 0.0f;
 }
 
+static bool motor_equal(const agv_motor_params_t *a, const agv_motor_params_t *b)
+{
+    return a->resistance_ohm == b->resistance_ohm && a->inductance_h == b->inductance_h &&
+           a->torque_const_nm_a == b->torque_const_nm_a &&
+           a->back_emf_v_s_rad == b->back_emf_v_s_rad && a->inertia_kg_m2 == b->inertia_kg_m2 &&
+           a->viscous_nm_s_rad == b->viscous_nm_s_rad && a->supply_v == b->supply_v &&
+           a->no_load_speed_rad_s == b->no_load_speed_rad_s;
+}
+
 /* The reference models, one per wheel on its own motor model and horizon.
  * The wheel is on the shaft: the model's inertia is the motor's plus
  * I_w = m_w r^2 / 2 (docs/model.md, "Parameters"). A wheel whose model and
@@ -157,8 +166,7 @@ static int speed_ff_from_params(agv_control_config_t *c, const agv_params_t *p, 
         horizon_s[i] = agv_param_wheel(p, AGV_WP_FF_HORIZON, i);
         int same = -1;
         for (int j = 0; j < i && same < 0; j++) {
-            if (horizon_s[j] == horizon_s[i] &&
-                memcmp(&c->wheel_motor[j], &c->wheel_motor[i], sizeof c->wheel_motor[i]) == 0) {
+            if (horizon_s[j] == horizon_s[i] && motor_equal(&c->wheel_motor[j], &c->wheel_motor[i])) {
                 same = j;
             }
         }
