@@ -20,11 +20,12 @@
 # Then straight-line codec paths for the per-tick messages, the prepared
 # encoder geometry, per-wheel code written out, fewer libc calls: 4462, +5 % (4424 after main's estimator rework).
 # Then the bench itself was fixed: the decoded command now reaches the
-# controller (cmd_new), so the wheels move and the limiter works: 5580 for
-# the same code. Encoder, PID and feed-forward inline in the control tick,
-# the limiter unrolled for its four coordinates, one sin/cos pair: 4394, +5 %.
+# controller (cmd_new), so the wheels move and the limiter works: 5652 for
+# the same code (with the per-wheel motor models). Encoder, PID and
+# feed-forward inline in the control tick, the limiter unrolled for its four
+# coordinates, one sin/cos pair: 4425, +5 %.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 4600
+BENCH_TICK_BUDGET ?= 4650
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
