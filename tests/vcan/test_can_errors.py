@@ -119,6 +119,23 @@ def monitor(seconds, *args):
     return p.returncode, p.stdout, p.stderr
 
 
+class RunningMonitor:
+    """agvctl monitor started in the background; start() returns once it
+    has printed its first decoded frame, so an event injected after that
+    falls inside its window even when the machine is slow to start it."""
+
+    def __init__(self, seconds, *args):
+        self.p = subprocess.Popen(["build/host/agvctl", "monitor", "--duration", str(seconds)]
+                                  + list(args), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True)
+        self.first = self.p.stdout.readline()
+
+    def result(self):
+        """(exit status, stdout, stderr) once it has ended."""
+        out, err = self.p.communicate(timeout=30)
+        return self.p.returncode, self.first + out, err
+
+
 def lines_of(out, name):
     return [ln for ln in out.splitlines() if (" %s " % name) in ln]
 
@@ -152,18 +169,14 @@ def warning_and_passive_are_reported_not_faulted(h, fw):
 
         # error-passive while agvctl watches: it reports the controller's
         # state change, and decodes the node's own report of it
-        mon = {}
-        th = threading.Thread(target=lambda: mon.update(r=monitor(1.0)))
-        th.start()
-        time.sleep(0.4)
+        mon = RunningMonitor(1.0)
         t = time.monotonic()
         error_frame(h, ERR_CRTL | ERR_CNT, CRTL_TX_PASSIVE, tec=130, rec=3)
         bus_status_is(h, t, ERROR_PASSIVE, 130, 3)
         settle()
         hb = no_fault_and_driving(h, time.monotonic() - 0.15)
         assert int(hb["warnings"]) & W_CAN_PASSIVE, "no CAN_PASSIVE at error-passive: %s" % hb
-        th.join()
-        rc, out, err = mon["r"]
+        rc, out, err = mon.result()
         assert rc == 0, (rc, err)
         assert "reports: error-passive, TEC=130 REC=3" in err, err
         assert any("bus_state=passive" in ln and "tec=130" in ln
@@ -264,13 +277,9 @@ def kernel_restart_ends_bus_off(h, fw):
 def host_tool_sees_the_shared_controller_go_bus_off(h, fw):
     """agvctl on the same interface shares the controller: it reports the
     bus-off and gives up with exit status 4 (bus failure)."""
-    mon = {}
-    th = threading.Thread(target=lambda: mon.update(r=monitor(2.0)))
-    th.start()
-    time.sleep(0.5)
+    mon = RunningMonitor(2.0)
     error_frame(h, ERR_BUSOFF)
-    th.join()
-    rc, _, err = mon["r"]
+    rc, _, err = mon.result()
     assert rc == 4, (rc, err)
     assert "reports: bus-off" in err and "is bus-off" in err, err
 
