@@ -447,12 +447,21 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         dt_b == c->prepared_block_s ? c->gain : est_gains_for(c, dt_b, gain_tmp);
     const float inv_n = 1.0f / (float)s->block_ticks;
     agv_wheel_torques_t *out = &s->held;
-    /* Every element is set by the loop below (both of its branches). */
     float drive[AGV_WHEEL_COUNT];
     float w_meas[AGV_WHEEL_COUNT];
     float y_pl[AGV_WHEEL_COUNT];
     float shape[AGV_WHEEL_COUNT];
     float w_mov[AGV_WHEEL_COUNT];
+    /* Zeroed with stores (an initialiser is a memset call at -Os); the loop
+     * below sets every element again. */
+#pragma GCC unroll 4
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        drive[i] = 0.0f;
+        w_meas[i] = 0.0f;
+        y_pl[i] = 0.0f;
+        shape[i] = 0.0f;
+        w_mov[i] = 0.0f;
+    }
     bool any_moving = false;
     bool usable = s->faulted == 0u;
     const float w_slow = EST_SLOW_STRIBECK * c->stribeck_speed_rad_s;
