@@ -653,28 +653,33 @@ def device_fault_and_fault_reset(m, fw, ctx):
     assert any(fr[2][:3] == b"\x00\x00\x00" for fr in m.frames(0x80 + VEHICLE, t))
 
 
-@check
-def protocol_v1_and_canopen_arbitration(m, fw, ctx):
-    # MODE_CMD from a new agvctl process: its alive counter restarts, which
-    # the node accepts after a silence of the command timeout (agvctl.h).
+def v1_mode(m, ctx, verb, state, label):
+    """agvctl VERB from a new process until 0x2005 sub1 reads state. Its
+    alive counter restarts, which the node accepts only after a silence of
+    the command timeout since the last command (agvctl.h): hence the pause
+    before each try."""
     for attempt in range(3):
         time.sleep(0.6)
-        rc = subprocess.run([ctx["agvctl"], "enable"], capture_output=True, text=True).returncode
+        rc = subprocess.run([ctx["agvctl"], verb], capture_output=True, text=True).returncode
         assert rc == 0
         try:
-            m.wait(lambda: m.read(VEHICLE, 0x2005, 1) == 2, 1.0, "v1 ENABLED")
-            break
+            m.wait(lambda: m.read(VEHICLE, 0x2005, 1) == state, 1.0, label)
+            return
         except AssertionError:
             if attempt == 2:
                 raise
+
+
+@check
+def protocol_v1_and_canopen_arbitration(m, fw, ctx):
+    v1_mode(m, ctx, "enable", 2, "v1 ENABLED")
     assert m.read(VEHICLE, 0x2005, 5) == 1                # owner: protocol v1
     for cw in (0x0006, 0x0007, 0x000F):
         m.controlword(1, cw)
     sw = m.statusword(1)
     assert state_of(sw) == "switched on" and sw & 0x0080, hex(sw)   # refused, warning
     assert m.abort_of(m.write, VEHICLE, 0x1010, 1, 0x65766173, 4) == 0x08000022
-    subprocess.run([ctx["agvctl"], "disable"], capture_output=True, text=True)
-    m.wait(lambda: m.read(VEHICLE, 0x2005, 1) == 1, 3.0, "IDLE")
+    v1_mode(m, ctx, "disable", 1, "IDLE")
     m.controlword(1, 0x0000)
 
 
