@@ -40,11 +40,16 @@ usage: cycles.py [--qemu QEMU] [--label L] IMAGE.elf
 import argparse
 import bisect
 import collections
+import os
 import re
 import subprocess
 import sys
 
-from profile import TRACE, qemu_trace, symbols  # the same trace and symbol table
+from profile import symbols, window  # the same trace window and symbol table
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                "../../../hal/stm32f405"))
+from stack_check import reg_count  # noqa: E402  the same register-list count
 
 DIS = re.compile(r"^\s*([0-9a-f]+):\s+((?:[0-9a-f]{4}\s?){1,2})\s+(\S+)\s*(.*)$")
 
@@ -68,56 +73,11 @@ def disassemble(elf):
     return insn
 
 
-def pcs(qemu, elf):
-    """The executed PCs between the return from bench_profile_begin and the
-    entry of bench_profile_end (as profile.py counts them)."""
-    nm = subprocess.run(["arm-none-eabi-nm", "-S", "--defined-only", elf],
-                        stdout=subprocess.PIPE, text=True, check=True).stdout
-    sym = {}
-    for line in nm.splitlines():
-        p = line.split()
-        if len(p) == 4:
-            sym[p[3]] = (int(p[0], 16) & ~1, int(p[1], 16))
-    (begin, begin_size), (end, _) = sym["bench_profile_begin"], sym["bench_profile_end"]
-    proc = qemu_trace(qemu, elf)
-    seq, state = [], "before"
-    for line in proc.stderr:
-        m = TRACE.match(line)
-        if not m:
-            continue
-        pc = int(m.group(1), 16)
-        if state == "before":
-            if pc == begin:
-                state = "in_begin"
-            continue
-        if state == "in_begin":
-            if begin <= pc < begin + begin_size:
-                continue
-            state = "inside"
-        if pc == end:
-            state = "done"
-            break
-        seq.append(pc)
-    for _ in proc.stderr:
-        pass
-    proc.wait()
-    if state != "done":
-        sys.exit(f"cycles: markers not found in the trace of {elf}")
-    return seq
-
-
 def n_regs(ops):
     m = re.search(r"\{([^}]*)\}", ops)
     if not m:
         return 1
-    n = 0
-    for part in m.group(1).split(","):
-        part = part.strip()
-        if "-" in part:
-            a, b = part.split("-")
-            n += int(b[1:]) - int(a[1:]) + 1
-        elif part:
-            n += 1
+    n = reg_count(m.group(1))
     if re.search(r"\bd\d", m.group(1)):
         n *= 2  # a double register is two words
     return n
@@ -226,7 +186,8 @@ def main():
     args = ap.parse_args()
     lab = f" [{args.label}]" if args.label else ""
     insn = disassemble(args.elf)
-    seq = pcs(args.qemu, args.elf)
+    addrs, names = symbols(args.elf)
+    seq = [pc for pc, _ in window(args.qemu, args.elf, addrs, names, "cycles")]
     print(f"bench-cycles{lab}: one full tick = {len(seq)} instructions "
           f"({len(set(p // LINE for p in seq))} distinct 16-byte code lines)")
     for name, passes in (("warm", 2), ("cold", 1)):
@@ -247,7 +208,6 @@ def main():
         if name == "warm":
             warm_pc = mid_pc
     # where the (warm, mid) cycles go, against the instructions
-    addrs, names = symbols(args.elf)
     cyc_f, ins_f = collections.Counter(), collections.Counter()
     for pc, c in warm_pc.items():
         cyc_f[names[bisect.bisect_right(addrs, pc) - 1]] += c

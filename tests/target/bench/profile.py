@@ -50,15 +50,16 @@ def qemu_trace(qemu, elf):
                             text=True, errors="replace")
 
 
-def trace(qemu, elf, addrs, names):
-    """Runs the image instruction by instruction and attributes each executed
-    instruction between the two markers to its function and call stack."""
+def window(qemu, elf, addrs, names, tool):
+    """Runs the image instruction by instruction and yields (pc, function)
+    for each instruction executed between the return from
+    bench_profile_begin and the entry of bench_profile_end (one full tick);
+    exits with a message if the trace does not show both markers."""
     entry = {n: a for a, n in zip(addrs, names)}
     for marker in ("bench_profile_begin", "bench_profile_end"):
         if marker not in entry:
-            sys.exit(f"profile: {marker} not in {elf}")
+            sys.exit(f"{tool}: {marker} not in {elf}")
     begin, end = entry["bench_profile_begin"], entry["bench_profile_end"]
-    starts = set(addrs)
 
     def func(pc):
         i = bisect.bisect_right(addrs, pc) - 1
@@ -66,8 +67,6 @@ def trace(qemu, elf, addrs, names):
 
     proc = qemu_trace(qemu, elf)
     state = "before"  # -> "in_begin" -> "inside" -> "done"
-    prof = {"self": {}, "incl": {}, "calls": {}, "edge": {}, "pc": {}, "total": 0}
-    stack = []
     for line in proc.stderr:
         m = TRACE.match(line)
         if not m:
@@ -82,11 +81,27 @@ def trace(qemu, elf, addrs, names):
             if f == "bench_profile_begin":
                 continue
             state = "inside"
-            stack = [f]
         if pc == end:
             state = "done"
             break
-        if f != stack[-1]:
+        yield pc, f
+    for _ in proc.stderr:
+        pass
+    proc.wait()
+    if state != "done":
+        sys.exit(f"{tool}: markers not found in the trace of {elf} (state {state})")
+
+
+def trace(qemu, elf, addrs, names):
+    """Attributes each instruction of the tick (window()) to its function
+    and call stack."""
+    starts = set(addrs)
+    prof = {"self": {}, "incl": {}, "calls": {}, "edge": {}, "pc": {}, "total": 0}
+    stack = []
+    for pc, f in window(qemu, elf, addrs, names, "profile"):
+        if not stack:
+            stack = [f]
+        elif f != stack[-1]:
             if pc in starts:
                 stack.append(f)                    # call or tail call
                 prof["calls"][f] = prof["calls"].get(f, 0) + 1
@@ -102,11 +117,6 @@ def trace(qemu, elf, addrs, names):
             prof["incl"][g] = prof["incl"].get(g, 0) + 1
         for pair in set(zip(stack, stack[1:])):
             prof["edge"][pair] = prof["edge"].get(pair, 0) + 1
-    for _ in proc.stderr:
-        pass
-    proc.wait()
-    if state != "done":
-        sys.exit(f"profile: markers not found in the trace of {elf} (state {state})")
     return prof
 
 
