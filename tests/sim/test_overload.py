@@ -18,6 +18,9 @@ import tempfile
 
 import numpy as np
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "support"))
+from runner import run_tests  # noqa: E402
+
 SIM = sys.argv[1] if len(sys.argv) > 1 else "build/host/agv_sim"
 STEP = "step:vx=0.3,t0=0.5,duration=6"
 VX = 0.3
@@ -290,14 +293,4 @@ def test_flood_through_our_filter_at_a_10_ms_tick():
 TESTS = [v for k, v in sorted(globals().items()) if k.startswith("test_")]
 
 if __name__ == "__main__":
-    passed = failed = 0
-    for t in TESTS:
-        try:
-            t()
-            passed += 1
-            print("PASS", t.__name__)
-        except AssertionError as e:
-            failed += 1
-            print("FAIL", t.__name__, e)
-    print("overload: %d passed, %d failed" % (passed, failed))
-    sys.exit(1 if failed else 0)
+    run_tests("overload", TESTS)
