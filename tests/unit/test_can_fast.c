@@ -68,6 +68,19 @@ static float random_value(float k)
     }
 }
 
+/* Signal i of a fast-path layout: a signed 16-bit value at bit 16 i into
+ * the float field at field_offset. */
+static void assert_signed16_float(const agv_can_signal_t *s, unsigned i, size_t field_offset)
+{
+    assert_int_equal(s->start_bit, 16u * i);
+    assert_int_equal(s->length_bit, 16);
+    assert_int_equal(s->encoding, AGV_SIG_SIGNED);
+    assert_int_equal(s->role, AGV_SIG_VALUE);
+    assert_int_equal(s->n_values, 0);
+    assert_int_equal(s->field_kind, AGV_FIELD_FLOAT);
+    assert_int_equal(s->field_offset, field_offset);
+}
+
 static const agv_msg_code_t k_wheel4[] = { AGV_MSG_WHEEL_REF, AGV_MSG_WHEEL_SPEED,
                                            AGV_MSG_WHEEL_TORQUE, AGV_MSG_MOTOR_VOLTAGE,
                                            AGV_MSG_MOTOR_CURRENT };
@@ -86,14 +99,8 @@ static void test_wheel4_layout(void **state)
         assert_int_equal(d->struct_size, 16);
         for (unsigned i = 0; i < 4u; i++) {
             const agv_can_signal_t *s = &d->signals[i];
-            assert_int_equal(s->start_bit, 16u * i);
-            assert_int_equal(s->length_bit, 16);
-            assert_int_equal(s->encoding, AGV_SIG_SIGNED);
-            assert_int_equal(s->role, AGV_SIG_VALUE);
-            assert_int_equal(s->n_values, 0);
-            assert_int_equal(s->field_kind, AGV_FIELD_FLOAT);
+            assert_signed16_float(s, i, 4u * i);
             assert_int_equal(s->field_size, 4);
-            assert_int_equal(s->field_offset, 4u * i);
             assert_true(s->raw_per_unit >= 1u);
         }
     }
@@ -121,14 +128,8 @@ static void test_twist_layout(void **state)
                                    offsetof(agv_msg_twist_cmd_t, wz_rad_s) };
     for (unsigned i = 0; i < 3u; i++) {
         const agv_can_signal_t *s = &d->signals[i];
-        assert_int_equal(s->start_bit, 16u * i);
-        assert_int_equal(s->length_bit, 16);
-        assert_int_equal(s->encoding, AGV_SIG_SIGNED);
-        assert_int_equal(s->role, AGV_SIG_VALUE);
+        assert_signed16_float(s, i, off[i]);
         assert_int_equal(s->raw_per_unit, 10000);
-        assert_int_equal(s->n_values, 0);
-        assert_int_equal(s->field_kind, AGV_FIELD_FLOAT);
-        assert_int_equal(s->field_offset, off[i]);
     }
     const agv_can_signal_t *c = &d->signals[3];
     assert_int_equal(c->role, AGV_SIG_COUNTER);
