@@ -111,16 +111,8 @@ def wait_driving(h):
     settle()
 
 
-def monitor(seconds, *args):
-    """agvctl monitor, as an integrator would run it: (exit status, stdout,
-    stderr)."""
-    p = subprocess.run(["build/host/agvctl", "monitor", "--duration", str(seconds)] + list(args),
-                       capture_output=True, text=True, timeout=30)
-    return p.returncode, p.stdout, p.stderr
-
-
 class RunningMonitor:
-    """agvctl monitor started in the background; start() returns once it
+    """agvctl monitor started in the background; the constructor returns once it
     has printed its first decoded frame, so an event injected after that
     falls inside its window even when the machine is slow to start it."""
 
@@ -134,6 +126,12 @@ class RunningMonitor:
         """(exit status, stdout, stderr) once it has ended."""
         out, err = self.p.communicate(timeout=30)
         return self.p.returncode, self.first + out, err
+
+
+def monitor(seconds, *args):
+    """agvctl monitor, as an integrator would run it: (exit status, stdout,
+    stderr)."""
+    return RunningMonitor(seconds, *args).result()
 
 
 def lines_of(out, name):
