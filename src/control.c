@@ -184,6 +184,11 @@ static int speed_ff_from_params(agv_control_config_t *c, const agv_params_t *p, 
         } else {
             /* built */
         }
+        /* Count matching on the wheel's own encoder geometry. */
+        if (agv_speed_ff_set_counts(&c->speed_ff[i],
+                                    1.0f / agv_encoder_rad_per_count(&c->encoder[i])) != 0) {
+            return -EINVAL;
+        }
     }
     return 0;
 }
@@ -634,11 +639,16 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
         float hi;
         const bool current_clamp = output_window(cfg, i, out->wheel_rad_s[i], v_max, &lo, &hi);
         float ff_v;
+        float w_fb = out->wheel_rad_s[i]; /* the feedback's measured speed */
         if (dynamic && in->outputs_enabled && s->pid[i].active) {
-            /* 2-DOF: the reference model's voltage, and its speed as seen
-             * through the observer for the feedback (agv/speed_ff.h). */
+            /* 2-DOF: the reference model's voltage, its speed as seen
+             * through the observer for the feedback, and the wheel's
+             * speed as the feedback measures it: the model's plus the
+             * deviation the counts prove (agv/speed_ff.h). */
             agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i],
                                        out->wheel_rad_s[i], current_a[i]);
+            w_fb = agv_speed_ff_measure_inline(&s->speed_ff[i], &cfg->speed_ff[i],
+                                               s->encoder[i].count_acc, out->wheel_rad_s[i]);
             const agv_speed_ff_out_t f = agv_speed_ff_step_inline(
                 &s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], v_max, cfg->current_limit_a);
             ff_v = f.ff_v;
@@ -647,7 +657,7 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
             ff_v = in->outputs_enabled ? feedforward_v(cfg, i, w_ref[i]) : 0.0f;
         }
         const agv_pid_result_t r = agv_pid_step_inline(&s->pid[i], &cfg->pid[i], pid_ref,
-                                                       out->wheel_rad_s[i], ff_v, lo, hi,
+                                                       w_fb, ff_v, lo, hi,
                                                        cfg->dt_s);
         const float v = in->outputs_enabled && supply_ok ? r.output_v : 0.0f;
         if (in->outputs_enabled && r.saturated) {

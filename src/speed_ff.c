@@ -143,11 +143,15 @@ int agv_speed_ff_config_set_dt(agv_speed_ff_config_t *c, const agv_motor_params_
     }
     const float follow_w = c->follow_w;
     const float follow_i = c->follow_i;
+    const float counts_per_rad = c->counts_per_rad;
+    const float rad_per_count = c->rad_per_count;
     const int rc = agv_speed_ff_config_init(c, motor, c->extra_inertia_kg_m2,
                                             c->observer_bw_rad_s, c->v_margin, c->horizon_s,
                                             dt_s);
     c->follow_w = follow_w; /* per tick, not per second: the same at any rate */
     c->follow_i = follow_i;
+    c->counts_per_rad = counts_per_rad;
+    c->rad_per_count = rad_per_count;
     return rc;
 }
 
@@ -160,6 +164,22 @@ int agv_speed_ff_set_follow(agv_speed_ff_config_t *c, float follow_w, float foll
     c->follow_w = follow_w;
     c->follow_i = follow_i;
     return 0;
+}
+
+int agv_speed_ff_set_counts(agv_speed_ff_config_t *c, float counts_per_rad)
+{
+    if (c == NULL || !isfinite(counts_per_rad) || !(counts_per_rad >= 0.0f)) {
+        return -EINVAL;
+    }
+    c->counts_per_rad = counts_per_rad;
+    c->rad_per_count = counts_per_rad > 0.0f ? 1.0f / counts_per_rad : 0.0f;
+    return 0;
+}
+
+float agv_speed_ff_measure(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
+                           int32_t count, float w_encoder_rad_s)
+{
+    return agv_speed_ff_measure_inline(s, c, count, w_encoder_rad_s);
 }
 
 void agv_speed_ff_follow(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,

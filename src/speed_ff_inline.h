@@ -8,6 +8,7 @@
 #define AGV_SPEED_FF_INLINE_H
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -54,6 +55,65 @@ AGV_ALWAYS_INLINE void agv_speed_ff_reset_inline(agv_speed_ff_state_t *s, float 
     s->obs_err_rad = 0.0f;
     s->obs_speed_rad_s = s->w_rad_s;
     s->follow_ticks = 0u;
+    s->dtheta_rad = 0.0f;
+    s->match_lo_counts = -0.5f;
+    s->match_hi_counts = 0.5f;
+    s->match_count = 0;
+    s->match_primed = false;
+    s->dev_err_rad = 0.0f;
+    s->dev_speed_rad_s = 0.0f;
+}
+
+/* agv_speed_ff_measure() (agv/speed_ff.h), inline. */
+AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
+                                                    const agv_speed_ff_config_t *c,
+                                                    int32_t count, float w_encoder_rad_s)
+{
+    if (s == NULL || c == NULL || !(c->counts_per_rad > 0.0f)) {
+        return w_encoder_rad_s;
+    }
+    /* Counted motion since the last tick, modulo 2^32 like the count. */
+    const uint32_t du = (uint32_t)count - (uint32_t)s->match_count;
+    const float counted = du <= (uint32_t)INT32_MAX ? (float)du : -(float)(0u - du);
+    s->match_count = count;
+    if (!s->match_primed) {
+        s->match_primed = true;
+        return s->obs_speed_rad_s + s->dev_speed_rad_s;
+    }
+    /* Where a wheel on the model would be within the count now read. */
+    const float shift = s->dtheta_rad * c->counts_per_rad - counted;
+    float lo = s->match_lo_counts + shift;
+    float hi = s->match_hi_counts + shift;
+    /* Off the count: the wheel has left the model by at least the gap. */
+    float gap = 0.0f;
+    if (lo > 0.5f) {
+        gap = 0.5f - lo;
+    } else if (hi < -0.5f) {
+        gap = -0.5f - hi;
+    } else {
+        /* a wheel on the model shows this count: no evidence of an error */
+    }
+    lo = agv_fmaxf(lo + gap, -0.5f);
+    hi = agv_fminf(hi + gap, 0.5f);
+    if (!(agv_finite_probe(lo) + agv_finite_probe(hi) + agv_finite_probe(gap) == 0.0f)) {
+        /* a non-finite model angle: start again from the whole count */
+        lo = -0.5f;
+        hi = 0.5f;
+        gap = 0.0f;
+    }
+    s->match_lo_counts = lo;
+    s->match_hi_counts = hi;
+    /* The observer copy on the proven deviation (error form, as the model's). */
+    const float dev_rad = gap * c->rad_per_count;
+    if (c->obs_plain != 0u) {
+        s->dev_speed_rad_s = dev_rad / c->dt_s;
+        s->dev_err_rad = 0.0f;
+    } else {
+        const float err = s->dev_err_rad + dev_rad - s->dev_speed_rad_s * c->dt_s;
+        s->dev_speed_rad_s += c->obs_beta_per_s * err;
+        s->dev_err_rad = (1.0f - c->obs_alpha) * err;
+    }
+    return s->obs_speed_rad_s + s->dev_speed_rad_s;
 }
 
 /* agv_speed_ff_step() (agv/speed_ff.h), inline for the control tick. */
@@ -111,6 +171,7 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state
     const float i = c->ad[1][0] * s->w_rad_s + c->ad[1][1] * s->i_a + c->bd[1] * v;
     s->w_rad_s = w;
     s->i_a = i;
+    s->dtheta_rad = dtheta;
 
     /* Observer copy on the model angle, in error form (predict with the
      * estimate, correct by alpha and beta), as wheel_encoder.c. */

@@ -27,6 +27,23 @@
  *      during a fast transient appears in both and cancels, and only a real
  *      tracking error (load, model error) reaches the feedback.
  *
+ *   3. Count matching (agv_speed_ff_measure): the feedback sees only the
+ *      tracking error the encoder counts prove. A count says no more than
+ *      that the wheel is somewhere within one count. Suppose the wheel had
+ *      moved exactly as the model since the counts last showed otherwise:
+ *      the positions within the current count at which it could then be
+ *      form an interval, which moves with the model's motion less the
+ *      counted motion and is cut down to the count read each tick. While
+ *      that interval is not empty, every count read is one a wheel on the
+ *      model would show, so there is no evidence of an error, and the
+ *      feedback's measured speed is the model's own (through the observer
+ *      copy). When it empties, the wheel is off the model by at least the
+ *      gap: that smallest deviation the counts allow is what the feedback
+ *      measures, and the interval moves by it. The counts of a wheel that
+ *      follows the model, however coarse, thus never reach the voltage
+ *      (docs/speed-loop.md, "Count matching"), while a load, a model error
+ *      or a slip does, within one count.
+ *
  * Timing: at t_k the returned reference is the filtered model speed at
  * t_k (to compare with the observer's estimate at t_k), and ff_v is the
  * model's input over [t_k, t_k + dt); the model then advances to t_k+1.
@@ -34,6 +51,7 @@
 #ifndef AGV_SPEED_FF_H
 #define AGV_SPEED_FF_H
 
+#include <stdbool.h>
 #include <stdint.h>
 
 #include "agv/motor_model.h"
@@ -63,6 +81,9 @@ typedef struct {
     /* Plant following in large transients (agv_speed_ff_follow); 0: off. */
     float follow_w;            /* share of the speed difference taken per tick */
     float follow_i;            /* share of the current difference taken per tick */
+    /* Count matching (agv_speed_ff_set_counts); 0: off. */
+    float counts_per_rad;      /* encoder counts per wheel radian */
+    float rad_per_count;
     float dt_s;
     /* Construction inputs, kept for agv_speed_ff_config_set_dt. */
     float extra_inertia_kg_m2;
@@ -78,6 +99,17 @@ typedef struct {
     float obs_err_rad;         /* observer copy: model angle minus its estimate */
     float obs_speed_rad_s;     /* observer copy: filtered model speed */
     uint16_t follow_ticks;     /* following the plant for this many more ticks */
+    float dtheta_rad;          /* model angle advanced over the last tick */
+    /* Count matching: the positions within the count [counts, in
+     * [-0.5, 0.5] about its centre] at which a wheel on the model could be,
+     * the count they are for, and the observer copy on the proven
+     * deviation (its angle minus its estimate, and its speed). */
+    float match_lo_counts;
+    float match_hi_counts;
+    int32_t match_count;
+    bool match_primed;         /* false: the next count starts the interval */
+    float dev_err_rad;
+    float dev_speed_rad_s;
 } agv_speed_ff_state_t;
 
 typedef struct {
@@ -105,6 +137,11 @@ int agv_speed_ff_config_set_dt(agv_speed_ff_config_t *c, const agv_motor_params_
  * leaves both 0). Returns 0 or -EINVAL (c untouched). */
 int agv_speed_ff_set_follow(agv_speed_ff_config_t *c, float follow_w, float follow_i);
 
+/* Turns count matching on for an encoder of counts_per_rad counts per
+ * wheel radian (0: off; init leaves it off). Returns 0 or -EINVAL (c
+ * untouched) for a negative or non-finite value. */
+int agv_speed_ff_set_counts(agv_speed_ff_config_t *c, float counts_per_rad);
+
 /*
  * Plant following, before agv_speed_ff_step: a model that is far from its
  * target (a step, not a ramp the model keeps up with) is pulled towards the
@@ -123,6 +160,19 @@ int agv_speed_ff_set_follow(agv_speed_ff_config_t *c, float follow_w, float foll
 #define AGV_FF_FOLLOW_HOLD_TICKS 5u        /* ... for this many ticks: done */
 void agv_speed_ff_follow(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
                          float target_rad_s, float w_observed_rad_s, float i_a);
+
+/*
+ * The feedback's measured speed at t_k, after agv_speed_ff_follow and
+ * before agv_speed_ff_step: the model's speed through the observer copy
+ * (the reference agv_speed_ff_step returns) plus the speed, through the
+ * same observer, of the deviation the counts prove (see 3. above).
+ * count: the encoder's accumulated count at t_k, in the wheel's direction
+ * (it may wrap). With count matching off, w_encoder_rad_s (the encoder
+ * observer's estimate) is returned unchanged. The first call after a reset
+ * starts the interval at the whole count and measures no deviation.
+ */
+float agv_speed_ff_measure(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
+                           int32_t count, float w_encoder_rad_s);
 
 /* Puts the model at speed w and current i (bumpless start from the
  * measured state); non-finite values count as 0. */
