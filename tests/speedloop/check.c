@@ -148,8 +148,8 @@ static int check_mismatch(double t_band)
 }
 
 /* 4. The same step with the default limits on (wheel acceleration and
- * jerk): the reference keeps them, and the wheel's true acceleration (over
- * 20 ms) too. */
+ * jerk): the reference keeps them, and the wheel's true acceleration and
+ * jerk (over 20 ms) too. */
 static int check_limits_on(void)
 {
     printf("speedloop check: jack stand 0 -> 6 rad/s with the default wheel limits\n");
@@ -174,8 +174,9 @@ static int check_limits_on(void)
     expect(sum_get(&s, "true_accel_max_20ms") <= a_lim,
            "wheel acceleration, 20 ms [rad/s^2] <= 1.02 x limit",
            sum_get(&s, "true_accel_max_20ms"), "<=", a_lim);
-    printf("  INFO %-52s %12.6g (limit %g; docs/speed-loop.md)\n", "wheel jerk, 20 ms [rad/s^3]",
-           sum_get(&s, "true_jerk_max_20ms"), j_lim);
+    expect(sum_get(&s, "true_jerk_max_20ms") <= j_lim,
+           "wheel jerk, 20 ms [rad/s^3] <= 1.02 x limit", sum_get(&s, "true_jerk_max_20ms"),
+           "<=", j_lim);
     expect(sum_get(&s, "overshoot_pct") <= 2.0, "overshoot [%] <= 2",
            sum_get(&s, "overshoot_pct"), "<=", 2.0);
     return 0;

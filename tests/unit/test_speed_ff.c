@@ -412,6 +412,182 @@ static void test_non_finite_inputs(void **state)
     assert_true(s.w_rad_s == 0.0f && s.i_a == 0.0f);
 }
 
+/* ---- count matching ---------------------------------------------------------------- */
+
+/* The count an encoder of counts_per_rad shows for a true angle th [rad]
+ * plus an offset b0 [counts] within the first count (floor, as a counter
+ * edge-triggered at whole counts). */
+static int32_t count_at(double th, double counts_per_rad, double b0)
+{
+    return (int32_t)(int64_t)floor(th * counts_per_rad + b0);
+}
+
+/*
+ * A wheel that moves exactly as the model (the RK4 drive under the model's
+ * own voltage), started anywhere within a count: the measured speed is the
+ * model's filtered speed, the reference, at every tick, so the feedback
+ * sees no error at all, through a step to 6 rad/s and a reversal to -3. The
+ * encoder observer on the same counts differs from the reference by its
+ * quantisation (checked to be far from zero, so that the check can fail).
+ * Both the default encoder (4096 x 24 counts per wheel rev) and a coarse
+ * one (400 per rev, many ticks per count at low speed).
+ */
+static void test_match_wheel_on_model(void **state)
+{
+    (void)state;
+    const agv_motor_params_t m = default_motor();
+    const drive_t dr = drive_of(&m, (double)WHEEL_J);
+    const uint32_t cpmr[2] = {4096u, 400u};
+    const float gear[2] = {24.0f, 1.0f};
+    const double b0s[3] = {0.02, 0.5, 0.97};
+    for (int e = 0; e < 2; e++) {
+        const double cpr_rad = (double)cpmr[e] * (double)gear[e] / (2.0 * M_PI);
+        agv_encoder_config_t ec = {.counts_per_motor_rev = cpmr[e],
+                                   .gear_ratio = gear[e],
+                                   .counter_bits = 32u,
+                                   .direction = 1,
+                                   .observer_bandwidth_rad_s = 1000.0f};
+        assert_int_equal(agv_encoder_config_prepare(&ec, DT_F), 0);
+        agv_speed_ff_config_t c = make_cfg(1000.0f, 0.9f, 2e-3f, DT_F);
+        assert_int_equal(agv_speed_ff_set_counts(&c, (float)cpr_rad), 0);
+        for (int n = 0; n < 3; n++) {
+            agv_encoder_state_t es;
+            agv_encoder_reset(&es);
+            agv_speed_ff_state_t s;
+            agv_speed_ff_reset(&s, 0.0f, 0.0f);
+            xs_t x = {0.0, 0.0, 0.0};
+            double worst = 0.0;
+            double worst_enc = 0.0;
+            for (int k = 0; k < 400; k++) {
+                const float target = k < 200 ? 6.0f : -3.0f;
+                const int32_t count = count_at(x.th, cpr_rad, b0s[n]);
+                const float w_enc = agv_encoder_update(&es, &ec, (uint32_t)count, DT_F);
+                const float w_fb = agv_speed_ff_measure(&s, &c, es.count_acc, w_enc);
+                const agv_speed_ff_out_t o = agv_speed_ff_step(&s, &c, target, 24.0f, 0.0f);
+                worst = fmax(worst, fabs((double)w_fb - (double)o.ref_rad_s));
+                worst_enc = fmax(worst_enc, fabs((double)w_enc - (double)o.ref_rad_s));
+                x = rk4(&dr, x, (double)o.ff_v, DT);
+            }
+            print_message("%u counts/rev, start %.2f count in: worst |measured - reference| "
+                          "%.2e rad/s (encoder observer alone: %.2e)\n",
+                          (unsigned)(cpmr[e] * (uint32_t)gear[e]), b0s[n], worst, worst_enc);
+            assert_true(worst < 1e-5);
+            assert_true(worst_enc > 1e-3);
+        }
+    }
+}
+
+/*
+ * A wheel that runs 0.05 rad/s faster than the model (from 0.2 s on, the
+ * model holding 3 rad/s): the integral of the measured deviation (measured
+ * speed less the reference) follows the true deviation to within 2 counts
+ * (one count of quantisation, one of the interval) plus the observer's lag
+ * on a ramp (the integral of a type-2 loop's speed trails a ramp of rate R
+ * by kp R / ki = 2 R / bw: 1.56 counts here), and its rate over the half
+ * second before 1.8 s is the true rate. Then a slip: the wheel jumps back
+ * by 7 counts at once, and 30 ms later the measured deviation is again
+ * within that bound of the true one.
+ */
+static void test_match_proven_deviation(void **state)
+{
+    (void)state;
+    const agv_motor_params_t m = default_motor();
+    const drive_t dr = drive_of(&m, (double)WHEEL_J);
+    const double cpr_rad = 4096.0 * 24.0 / (2.0 * M_PI);
+    agv_speed_ff_config_t c = make_cfg(1000.0f, 0.9f, 2e-3f, DT_F);
+    assert_int_equal(agv_speed_ff_set_counts(&c, (float)cpr_rad), 0);
+    agv_speed_ff_state_t s;
+    agv_speed_ff_reset(&s, 0.0f, 0.0f);
+    xs_t x = {0.0, 0.0, 0.0};
+    const double dev_rate = 0.05;
+    double dev_true = 0.0;     /* [rad] */
+    double dev_measured = 0.0; /* integral of (measured - reference) [rad] */
+    double worst = 0.0;
+    double at_1300 = 0.0;
+    double rate = 0.0;
+    double after_slip = 0.0;
+    for (int k = 0; k < 1831; k++) {
+        if (k == 1300) {
+            at_1300 = dev_measured;
+        } else if (k == 1800) {
+            rate = (dev_measured - at_1300) / 0.5;
+            dev_true -= 7.0 / cpr_rad;
+        } else {
+            /* no event */
+        }
+        const int32_t count = count_at(x.th + dev_true, cpr_rad, 0.3);
+        const float w_fb = agv_speed_ff_measure(&s, &c, count, 0.0f);
+        const agv_speed_ff_out_t o = agv_speed_ff_step(&s, &c, 3.0f, 24.0f, 0.0f);
+        if (k < 1800) {
+            worst = fmax(worst, fabs(dev_measured - dev_true));
+        } else if (k == 1830) {
+            after_slip = fabs(dev_measured - dev_true);
+        } else {
+            /* the slip settles */
+        }
+        dev_measured += ((double)w_fb - (double)o.ref_rad_s) * DT;
+        x = rk4(&dr, x, (double)o.ff_v, DT);
+        if (k >= 200) {
+            dev_true += dev_rate * DT;
+        }
+    }
+    print_message("deviation 0.05 rad/s: worst |measured - true| %.2f counts, rate %.5f rad/s; "
+                  "30 ms after a 7-count slip %.2f counts\n",
+                  worst * cpr_rad, rate, after_slip * cpr_rad);
+    const double bound_counts = 2.0 + 2.0 * dev_rate * cpr_rad / 1000.0;
+    assert_true(worst * cpr_rad <= bound_counts);
+    assert_true(fabs(rate - dev_rate) <= 4.0 / cpr_rad / 0.5);
+    assert_true(after_slip * cpr_rad <= bound_counts);
+}
+
+/* Off, non-finite, and a count that wraps: defined results, no false
+ * deviation. */
+static void test_match_edges(void **state)
+{
+    (void)state;
+    agv_speed_ff_config_t c = make_cfg(1000.0f, 0.9f, 2e-3f, DT_F);
+    assert_int_equal(agv_speed_ff_set_counts(&c, -1.0f), -EINVAL);
+    assert_int_equal(agv_speed_ff_set_counts(&c, NAN), -EINVAL);
+    assert_int_equal(agv_speed_ff_set_counts(NULL, 1.0f), -EINVAL);
+    agv_speed_ff_state_t s;
+    agv_speed_ff_reset(&s, 0.0f, 0.0f);
+    /* Off (init leaves it off): the encoder's speed, unchanged. */
+    assert_true(agv_speed_ff_measure(&s, &c, 12, 1.25f) == 1.25f);
+
+    const double cpr_rad = 4096.0 * 24.0 / (2.0 * M_PI);
+    assert_int_equal(agv_speed_ff_set_counts(&c, (float)cpr_rad), 0);
+    /* set_dt keeps it on. */
+    const agv_motor_params_t m = default_motor();
+    assert_int_equal(agv_speed_ff_config_set_dt(&c, &m, DT_F), 0);
+    assert_true(c.counts_per_rad == (float)cpr_rad);
+
+    /* A model angle that is not finite: the interval starts again, the
+     * measurement stays finite and shows no deviation. */
+    agv_speed_ff_reset(&s, 0.0f, 0.0f);
+    (void)agv_speed_ff_measure(&s, &c, 100, 0.0f);
+    s.dtheta_rad = NAN;
+    const float w = agv_speed_ff_measure(&s, &c, 101, 0.0f);
+    assert_true(isfinite(w) && w == s.obs_speed_rad_s);
+    assert_true(s.match_lo_counts == -0.5f && s.match_hi_counts == 0.5f);
+
+    /* A wheel on the model at 6 rad/s while the count wraps past
+     * INT32_MAX: no deviation is measured. */
+    agv_speed_ff_reset(&s, 0.0f, 0.0f);
+    const drive_t dr = drive_of(&m, (double)WHEEL_J);
+    xs_t x = {0.0, 0.0, 0.0};
+    double worst = 0.0;
+    for (int k = 0; k < 300; k++) {
+        const int64_t raw = (int64_t)INT32_MAX - 20000 + (int64_t)floor(x.th * cpr_rad + 0.5);
+        const int32_t count = (int32_t)(uint32_t)(uint64_t)raw;
+        const float w_fb = agv_speed_ff_measure(&s, &c, count, 0.0f);
+        const agv_speed_ff_out_t o = agv_speed_ff_step(&s, &c, 6.0f, 24.0f, 0.0f);
+        worst = fmax(worst, fabs((double)w_fb - (double)o.ref_rad_s));
+        x = rk4(&dr, x, (double)o.ff_v, DT);
+    }
+    assert_true(x.th * cpr_rad > 20000.0); /* it did wrap */
+    assert_true(worst < 1e-5);
+}
+
 /* ---- in the control tick ------------------------------------------------------------ */
 
 /*
@@ -572,6 +748,9 @@ int main(void)
         cmocka_unit_test(test_current_window),
         cmocka_unit_test(test_observer_copy_matches_encoder),
         cmocka_unit_test(test_non_finite_inputs),
+        cmocka_unit_test(test_match_wheel_on_model),
+        cmocka_unit_test(test_match_proven_deviation),
+        cmocka_unit_test(test_match_edges),
         cmocka_unit_test(test_control_first_output),
         cmocka_unit_test(test_control_bumpless_enable),
         cmocka_unit_test(test_follow_only_in_large_transients),
