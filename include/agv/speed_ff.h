@@ -41,7 +41,7 @@
  *      gap: that smallest deviation the counts allow is what the feedback
  *      measures, and the interval moves by it. The counts of a wheel that
  *      follows the model, however coarse, thus never reach the voltage
- *      (docs/speed-loop.md, "Count matching"), while a load, a model error
+ *      (docs/speed-loop.md, "The design", item 4), while a load, a model error
  *      or a slip does, within one count.
  *
  * Timing: at t_k the returned reference is the filtered model speed at
