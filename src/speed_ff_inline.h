@@ -15,6 +15,26 @@
 #include "agv/inline_util.h"
 #include "agv/speed_ff.h"
 
+/* Count matching: a tick's shift beyond this many counts (2^24, where a
+ * float stops resolving a count) is taken for a corrupted state. */
+#define FF_MATCH_SHIFT_MAX_COUNTS 16777216.0f
+
+/* One step of the encoder observer's copy on an angle advancing by
+ * dtheta_rad, in error form (predict with the estimate, correct by alpha
+ * and beta), as wheel_encoder.c; err: angle minus estimate. */
+AGV_ALWAYS_INLINE void ff_observer_step(const agv_speed_ff_config_t *c, float *err_rad,
+                                        float *speed_rad_s, float dtheta_rad)
+{
+    if (c->obs_plain != 0u) {
+        *speed_rad_s = dtheta_rad / c->dt_s;
+        *err_rad = 0.0f;
+    } else {
+        const float err = *err_rad + dtheta_rad - *speed_rad_s * c->dt_s;
+        *speed_rad_s += c->obs_beta_per_s * err;
+        *err_rad = (1.0f - c->obs_alpha) * err;
+    }
+}
+
 /* agv_speed_ff_follow() (agv/speed_ff.h), inline. */
 AGV_ALWAYS_INLINE void agv_speed_ff_follow_inline(agv_speed_ff_state_t *s,
                                                   const agv_speed_ff_config_t *c,
@@ -81,7 +101,14 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
         return s->obs_speed_rad_s + s->dev_speed_rad_s;
     }
     /* Where a wheel on the model would be within the count now read. */
-    const float shift = s->dtheta_rad * c->counts_per_rad - counted;
+    float shift = s->dtheta_rad * c->counts_per_rad - counted;
+    if (!(fabsf(shift) < FF_MATCH_SHIFT_MAX_COUNTS)) {
+        /* not finite, or far beyond any wheel's tick: start again from
+         * the whole count (no deviation measured) */
+        s->match_lo_counts = -0.5f;
+        s->match_hi_counts = 0.5f;
+        shift = 0.0f;
+    }
     float lo = s->match_lo_counts + shift;
     float hi = s->match_hi_counts + shift;
     /* Off the count: the wheel has left the model by at least the gap. */
@@ -93,26 +120,11 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
     } else {
         /* a wheel on the model shows this count: no evidence of an error */
     }
-    lo = agv_fmaxf(lo + gap, -0.5f);
-    hi = agv_fminf(hi + gap, 0.5f);
-    if (!(agv_finite_probe(lo) + agv_finite_probe(hi) + agv_finite_probe(gap) == 0.0f)) {
-        /* a non-finite model angle: start again from the whole count */
-        lo = -0.5f;
-        hi = 0.5f;
-        gap = 0.0f;
-    }
-    s->match_lo_counts = lo;
-    s->match_hi_counts = hi;
-    /* The observer copy on the proven deviation (error form, as the model's). */
-    const float dev_rad = gap * c->rad_per_count;
-    if (c->obs_plain != 0u) {
-        s->dev_speed_rad_s = dev_rad / c->dt_s;
-        s->dev_err_rad = 0.0f;
-    } else {
-        const float err = s->dev_err_rad + dev_rad - s->dev_speed_rad_s * c->dt_s;
-        s->dev_speed_rad_s += c->obs_beta_per_s * err;
-        s->dev_err_rad = (1.0f - c->obs_alpha) * err;
-    }
+    /* lo and hi are finite here (the shift is bounded above) */
+    s->match_lo_counts = agv_max_nn(lo + gap, -0.5f);
+    s->match_hi_counts = agv_min_nn(hi + gap, 0.5f);
+    /* The same observer copy on the proven deviation. */
+    ff_observer_step(c, &s->dev_err_rad, &s->dev_speed_rad_s, gap * c->rad_per_count);
     return s->obs_speed_rad_s + s->dev_speed_rad_s;
 }
 
@@ -173,16 +185,7 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state
     s->i_a = i;
     s->dtheta_rad = dtheta;
 
-    /* Observer copy on the model angle, in error form (predict with the
-     * estimate, correct by alpha and beta), as wheel_encoder.c. */
-    if (c->obs_plain != 0u) {
-        s->obs_speed_rad_s = dtheta / c->dt_s;
-        s->obs_err_rad = 0.0f;
-    } else {
-        const float err = s->obs_err_rad + dtheta - s->obs_speed_rad_s * c->dt_s;
-        s->obs_speed_rad_s += c->obs_beta_per_s * err;
-        s->obs_err_rad = (1.0f - c->obs_alpha) * err;
-    }
+    ff_observer_step(c, &s->obs_err_rad, &s->obs_speed_rad_s, dtheta);
     if (!(agv_finite_probe(s->w_rad_s) + agv_finite_probe(s->i_a) +
               agv_finite_probe(s->obs_speed_rad_s) ==
           0.0f)) {

@@ -24,8 +24,10 @@
 # the same code (with the per-wheel motor models). Encoder, PID and
 # feed-forward inline in the control tick, the limiter unrolled for its four
 # coordinates, one sin/cos pair: 4425, +5 %.
+# Then count matching in the speed loop (docs/speed-loop.md, design item 4;
+# a behaviour change: the wheel's jerk within its limit): 4724, +5 %.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 4650
+BENCH_TICK_BUDGET ?= 4950
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
