@@ -360,6 +360,7 @@ def values_criteria(R, bd):
     mis, lim = R["ours_mismatch"], R["ours_limits"]
     ok = lambda c: "pass" if c else "**FAIL**"  # noqa: E731
     a_lim, j_lim = 1.02 * lim["_wheel_accel"], 1.02 * lim["_wheel_jerk"]
+    d_lim = 1.02 * lim["_wheel_decel"]
     return {"crit.settle_limit": ms(1.5 * bd["t_band_s"]),
             "crit.settle": ok(ours["settle_s"] <= 1.5 * bd["t_band_s"]),
             "crit.overshoot": ok(ours["overshoot_pct"] <= 2),
@@ -372,10 +373,15 @@ def values_criteria(R, bd):
             "nofollow.settle": ms(R["ours_mismatch_nofollow"]["settle_s"]),
             "lim.accel": f"{lim['_wheel_accel']:g}", "lim.jerk": f"{lim['_wheel_jerk']:g}",
             "lim.ref_a": f"{lim['ref_accel_max']:.3f}", "lim.ref_j": f"{lim['ref_jerk_max']:.2f}",
+            "lim.decel": f"{lim['_wheel_decel']:g}",
+            "lim.ref_d": f"{lim['ref_decel_max']:.3f}",
             "lim.true_a": f"{lim['true_accel_max_20ms']:.3f}",
+            "lim.true_d": f"{lim['true_decel_max_20ms']:.3f}",
             "lim.true_j": f"{lim['true_jerk_max_20ms']:.1f}",
-            "crit.lim_ref": ok(lim["ref_accel_max"] <= a_lim and lim["ref_jerk_max"] <= j_lim),
-            "crit.lim_true_a": ok(lim["true_accel_max_20ms"] <= a_lim),
+            "crit.lim_ref": ok(lim["ref_accel_max"] <= a_lim and lim["ref_decel_max"] <= d_lim
+                               and lim["ref_jerk_max"] <= j_lim),
+            "crit.lim_true_a": ok(lim["true_accel_max_20ms"] <= a_lim and
+                                  lim["true_decel_max_20ms"] <= d_lim),
             "crit.lim_true_j": ok(lim["true_jerk_max_20ms"] <= j_lim),
             "crit.load": ok(np.isfinite(ours["load_recovery_s"])
                             and abs(ours["load_ss_err_pct"]) < 0.5),
@@ -540,11 +546,12 @@ def run_all(H):
     H.run("ours_mismatch", "step", OURS + JACK + mis)
     H.run("ours_mismatch_nofollow", "step", OURS + JACK + NO_FOLLOW + mis)
     lim = H.run("ours_limits", "step", OURS + ["--set", "current_limit_a=0", "--load", "0",
-                                               "--t-end", "1.0"])
+                                               "--t-end", "1.5", "--t-back", "0.75"])
     pdef = json.loads(subprocess.run([H.sim, "--dump-params", "--json"], check=True,
                                      stdout=subprocess.PIPE, text=True).stdout)
     lim["_wheel_accel"] = param_value(pdef, "wheel_accel_rad_s2")
     lim["_wheel_jerk"] = param_value(pdef, "wheel_jerk_rad_s3")
+    lim["_wheel_decel"] = param_value(pdef, "wheel_decel_rad_s2")
     H.run("ours_ffonly", "step", OURS + JACK + ["--set", "pid_kp=0", "--set", "pid_ki=0",
                                                 "--load", "0"])
     H.run("ours_margin1", "step", OURS + JACK + ["--set", "ff_v_margin=1"])

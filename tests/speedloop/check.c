@@ -147,9 +147,10 @@ static int check_mismatch(double t_band)
     return 0;
 }
 
-/* 4. The same step with the default limits on (wheel acceleration and
- * jerk): the reference keeps them, and the wheel's true acceleration and
- * jerk (over 20 ms) too. */
+/* 4. The same step with the default limits on (wheel acceleration,
+ * deceleration and jerk), and back to 0 at 0.75 s: the reference keeps
+ * them, and the wheel's true acceleration, deceleration and jerk (over
+ * 20 ms) too. */
 static int check_limits_on(void)
 {
     printf("speedloop check: jack stand 0 -> 6 rad/s with the default wheel limits\n");
@@ -157,7 +158,8 @@ static int check_limits_on(void)
     opts_default(&o, AGV_PRESET_DEFAULT);
     (void)add_override(&o, "current_limit_a", 0.0f);
     o.load_nm = 0.0;
-    o.t_end_s = 1.0;
+    o.t_end_s = 1.5;
+    o.t_back_s = 0.75;
     agv_params_t p;
     agv_params_load_preset(&p, AGV_PRESET_DEFAULT);
     summary_t s;
@@ -166,14 +168,21 @@ static int check_limits_on(void)
         return -1;
     }
     const double a_lim = 1.02 * (double)p.wheel_accel_rad_s2;
+    const double d_lim = 1.02 * (double)p.wheel_decel_rad_s2;
     const double j_lim = 1.02 * (double)p.wheel_jerk_rad_s3;
     expect(sum_get(&s, "ref_accel_max") <= a_lim, "reference acceleration [rad/s^2] <= 1.02 x limit",
            sum_get(&s, "ref_accel_max"), "<=", a_lim);
     expect(sum_get(&s, "ref_jerk_max") <= j_lim, "reference jerk [rad/s^3] <= 1.02 x limit",
            sum_get(&s, "ref_jerk_max"), "<=", j_lim);
+    expect(sum_get(&s, "ref_decel_max") <= d_lim, "reference deceleration [rad/s^2] <= 1.02 x limit",
+           sum_get(&s, "ref_decel_max"), "<=", d_lim);
     expect(sum_get(&s, "true_accel_max_20ms") <= a_lim,
            "wheel acceleration, 20 ms [rad/s^2] <= 1.02 x limit",
            sum_get(&s, "true_accel_max_20ms"), "<=", a_lim);
+    expect(sum_get(&s, "true_decel_max_20ms") <= d_lim &&
+               sum_get(&s, "true_decel_max_20ms") >= 0.9 * (double)p.wheel_decel_rad_s2,
+           "wheel deceleration, 20 ms [rad/s^2] <= 1.02 x limit (and reached)",
+           sum_get(&s, "true_decel_max_20ms"), "<=", d_lim);
     expect(sum_get(&s, "true_jerk_max_20ms") <= j_lim,
            "wheel jerk, 20 ms [rad/s^3] <= 1.02 x limit", sum_get(&s, "true_jerk_max_20ms"),
            "<=", j_lim);

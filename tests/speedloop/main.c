@@ -50,7 +50,7 @@ static void usage(void)
             "  --set NAME=VALUE         parameter override (repeatable)\n"
             "  --noise A                current-measurement noise sigma (default 0.05)\n"
             "  --step W                 speed step [rad/s]\n"
-            "  --load NM --t-load S     load-torque step and its time after the step\n"
+            "  --load NM --t-load S     load-torque step and its time after the step\n  --t-back S               the target back to 0 this long after the step\n"
             "  --t-end S                run length after the step\n"
             "  --wheels 1|4             stepped wheels\n"
             "  --fine N                 truth samples per tick (default 10)\n"
@@ -70,6 +70,7 @@ static const num_opt_t k_num_opts[] = {
     {"--rate", offsetof(opts_t, rate_hz)},         {"--noise", offsetof(opts_t, noise_a)},
     {"--step", offsetof(opts_t, step_rad_s)},      {"--load", offsetof(opts_t, load_nm)},
     {"--t-load", offsetof(opts_t, t_load_s)},      {"--t-end", offsetof(opts_t, t_end_s)},
+    {"--t-back", offsetof(opts_t, t_back_s)},
     {"--cmd-period", offsetof(opts_t, cmd_period_s)},
     {"--plant-j-scale", offsetof(opts_t, plant_j_scale)},
     {"--plant-r-scale", offsetof(opts_t, plant_r_scale)},

@@ -33,7 +33,8 @@ static void set_step_inputs(const opts_t *o, long k, sim_plant_t *plant, long k_
 {
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         const bool stepped = o->wheels == 4 || i == 0;
-        in->wheel_rad_s[i] = (k >= 0 && stepped) ? (float)o->step_rad_s : 0.0f;
+        const bool back = o->t_back_s > 0.0 && (double)k * (1.0 / o->rate_hz) >= o->t_back_s;
+        in->wheel_rad_s[i] = (k >= 0 && stepped && !back) ? (float)o->step_rad_s : 0.0f;
     }
     if (k == k_load && o->load_nm != 0.0) {
         for (unsigned i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -115,12 +116,21 @@ static int simulate_step(const opts_t *o, const agv_control_config_t *cfg, sim_p
 }
 
 /* Largest |first| and |second| difference quotient of x (spacing h). */
-static void max_rates(const double *x, size_t n, double h, double *d1, double *d2)
+/* Largest first difference while |x| grows (d1) and while it falls
+ * (d1_down: the deceleration limit's), and largest second difference. */
+static void max_rates(const double *x, size_t n, double h, double *d1, double *d1_down,
+                      double *d2)
 {
     *d1 = 0.0;
+    *d1_down = 0.0;
     *d2 = 0.0;
     for (size_t k = 1; k < n; k++) {
-        *d1 = fmax(*d1, fabs(x[k] - x[k - 1]) / h);
+        const double dx = x[k] - x[k - 1];
+        if (dx * x[k] >= 0.0) {
+            *d1 = fmax(*d1, fabs(dx) / h);
+        } else {
+            *d1_down = fmax(*d1_down, fabs(dx) / h);
+        }
         if (k >= 2) {
             *d2 = fmax(*d2, fabs(x[k] - 2.0 * x[k - 1] + x[k - 2]) / (h * h));
         }
@@ -147,12 +157,13 @@ static void box(const double *x, double *out, size_t n, size_t w)
  * loop (voltage held per tick, one encoder count) is not motion a payload
  * feels; the window says what is meant. */
 static void windowed_rates(const step_trace_t *r, double window_s, double *a_max,
-                           double *j_max)
+                           double *a_down_max, double *j_max)
 {
     const size_t w = (size_t)fmax(1.0, floor(window_s / r->h + 0.5));
     double *s = calloc(r->n, sizeof *s);
     double *a = calloc(r->n, sizeof *a);
     *a_max = NAN;
+    *a_down_max = NAN;
     *j_max = NAN;
     if (s != NULL && a != NULL && r->n > 4 * w) {
         box(r->y, s, r->n, w);
@@ -161,9 +172,15 @@ static void windowed_rates(const step_trace_t *r, double window_s, double *a_max
         }
         box(a, s, r->n, w);
         *a_max = 0.0;
+        *a_down_max = 0.0;
         *j_max = 0.0;
         for (size_t k = 2 * w; k + 2 * w < r->n; k++) {
-            *a_max = fmax(*a_max, fabs(s[k]));
+            /* acceleration while |W| grows, deceleration while it falls */
+            if (s[k] * r->y[k] >= 0.0) {
+                *a_max = fmax(*a_max, fabs(s[k]));
+            } else {
+                *a_down_max = fmax(*a_down_max, fabs(s[k]));
+            }
             *j_max = fmax(*j_max, fabs(s[k + 1] - s[k - 1]) / (2.0 * r->h));
         }
     }
@@ -209,13 +226,17 @@ static void report_step(const opts_t *o, const agv_control_config_t *cfg,
     sum_add(s, "ss_rms_pct", ss_rms / w_target * 100.0);
     double ref_a = 0.0;
     double ref_j = 0.0;
-    max_rates(r->ref, r->n_ticks, dt, &ref_a, &ref_j);
+    double ref_d = 0.0;
+    max_rates(r->ref, r->n_ticks, dt, &ref_a, &ref_d, &ref_j);
     double true_a = 0.0;
     double true_j = 0.0;
-    windowed_rates(r, 0.02, &true_a, &true_j);
+    double true_d = 0.0;
+    windowed_rates(r, 0.02, &true_a, &true_d, &true_j);
     sum_add(s, "ref_accel_max", ref_a);
     sum_add(s, "ref_jerk_max", ref_j);
+    sum_add(s, "ref_decel_max", ref_d);
     sum_add(s, "true_accel_max_20ms", true_a);
+    sum_add(s, "true_decel_max_20ms", true_d);
     sum_add(s, "true_jerk_max_20ms", true_j);
     sum_add(s, "v_max_abs", r->v_max_abs);
     sum_add(s, "v_ss_rms", r->v_ss_rms);

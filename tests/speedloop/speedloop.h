@@ -39,6 +39,7 @@ typedef struct {
     double load_nm;          /* load-torque step (0: none) */
     double t_load_s;         /* after the speed step */
     double t_end_s;          /* after the speed step */
+    double t_back_s;         /* the target back to 0 this long after the step (0: never) */
     double cmd_period_s;     /* turning: host command period (0: every tick) */
     double plant_j_scale;    /* robustness study: plant inertia x this */
     double plant_r_scale;
