@@ -168,11 +168,11 @@ int agv_speed_ff_set_follow(agv_speed_ff_config_t *c, float follow_w, float foll
 
 int agv_speed_ff_set_counts(agv_speed_ff_config_t *c, float counts_per_rad)
 {
-    if (c == NULL || !isfinite(counts_per_rad) || !(counts_per_rad >= 0.0f)) {
+    if ((c == NULL) || !isfinite(counts_per_rad) || !(counts_per_rad >= 0.0f)) {
         return -EINVAL;
     }
     c->counts_per_rad = counts_per_rad;
-    c->rad_per_count = counts_per_rad > 0.0f ? 1.0f / counts_per_rad : 0.0f;
+    c->rad_per_count = (counts_per_rad > 0.0f) ? (1.0f / counts_per_rad) : 0.0f;
     return 0;
 }
 

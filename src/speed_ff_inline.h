@@ -89,19 +89,20 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
                                                     const agv_speed_ff_config_t *c,
                                                     int32_t count, float w_encoder_rad_s)
 {
-    if (s == NULL || c == NULL || !(c->counts_per_rad > 0.0f)) {
+    if ((s == NULL) || (c == NULL) || !(c->counts_per_rad > 0.0f)) {
         return w_encoder_rad_s;
     }
     /* Counted motion since the last tick, modulo 2^32 like the count. */
     const uint32_t du = (uint32_t)count - (uint32_t)s->match_count;
-    const float counted = du <= (uint32_t)INT32_MAX ? (float)du : -(float)(0u - du);
+    const uint32_t du_neg = 0u - du;
+    const float counted = (du <= (uint32_t)INT32_MAX) ? (float)du : -(float)du_neg;
     s->match_count = count;
     if (!s->match_primed) {
         s->match_primed = true;
         return s->obs_speed_rad_s + s->dev_speed_rad_s;
     }
     /* Where a wheel on the model would be within the count now read. */
-    float shift = s->dtheta_rad * c->counts_per_rad - counted;
+    float shift = (s->dtheta_rad * c->counts_per_rad) - counted;
     if (!(fabsf(shift) < FF_MATCH_SHIFT_MAX_COUNTS)) {
         /* not finite, or far beyond any wheel's tick: start again from
          * the whole count (no deviation measured) */
