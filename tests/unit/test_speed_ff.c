@@ -62,10 +62,9 @@ static xs_t add(xs_t x, xs_t k, double h)
     return r;
 }
 
-/* Exact-enough trajectory over t with V held. */
-static xs_t rk4(const drive_t *d, xs_t x, double v, double t)
+/* Trajectory over t with V held, in n RK4 steps. */
+static xs_t rk4_n(const drive_t *d, xs_t x, double v, double t, int n)
 {
-    const int n = 1000;
     const double h = t / n;
     for (int s = 0; s < n; s++) {
         const xs_t k1 = f_of(d, x, v);
@@ -77,6 +76,21 @@ static xs_t rk4(const drive_t *d, xs_t x, double v, double t)
         x.i += h / 6 * (k1.i + 2 * k2.i + 2 * k3.i + k4.i);
     }
     return x;
+}
+
+/* Exact-enough trajectory over t with V held. */
+static xs_t rk4(const drive_t *d, xs_t x, double v, double t)
+{
+    return rk4_n(d, x, v, t, 1000);
+}
+
+/* The count-matching tests' wheel: RK4 at dt / 20 = 50 us against the
+ * drive's fastest mode of ~4 ms, a relative error near 1e-8: far below a
+ * count over their runs, and 50 times cheaper on the Cortex-M4F, which has
+ * no double-precision unit. */
+static xs_t wheel_step(const drive_t *d, xs_t x, double v)
+{
+    return rk4_n(d, x, v, DT, 20);
 }
 
 static agv_motor_params_t default_motor(void)
@@ -466,7 +480,7 @@ static void test_match_wheel_on_model(void **state)
                 const agv_speed_ff_out_t o = agv_speed_ff_step(&s, &c, target, 24.0f, 0.0f);
                 worst = fmax(worst, fabs((double)w_fb - (double)o.ref_rad_s));
                 worst_enc = fmax(worst_enc, fabs((double)w_enc - (double)o.ref_rad_s));
-                x = rk4(&dr, x, (double)o.ff_v, DT);
+                x = wheel_step(&dr, x, (double)o.ff_v);
             }
             print_message("%u counts/rev, start %.2f count in: worst |measured - reference| "
                           "%.2e rad/s (encoder observer alone: %.2e)\n",
@@ -478,13 +492,13 @@ static void test_match_wheel_on_model(void **state)
 }
 
 /*
- * A wheel that runs 0.05 rad/s faster than the model (from 0.2 s on, the
+ * A wheel that runs 0.05 rad/s faster than the model (from 0.1 s on, the
  * model holding 3 rad/s): the integral of the measured deviation (measured
  * speed less the reference) follows the true deviation to within 2 counts
  * (one count of quantisation, one of the interval) plus the observer's lag
  * on a ramp (the integral of a type-2 loop's speed trails a ramp of rate R
  * by kp R / ki = 2 R / bw: 1.56 counts here), and its rate over the half
- * second before 1.8 s is the true rate. Then a slip: the wheel jumps back
+ * second before 1.1 s is the true rate. Then a slip: the wheel jumps back
  * by 7 counts at once, and 30 ms later the measured deviation is again
  * within that bound of the true one.
  */
@@ -503,14 +517,14 @@ static void test_match_proven_deviation(void **state)
     double dev_true = 0.0;     /* [rad] */
     double dev_measured = 0.0; /* integral of (measured - reference) [rad] */
     double worst = 0.0;
-    double at_1300 = 0.0;
+    double at_600 = 0.0;
     double rate = 0.0;
     double after_slip = 0.0;
-    for (int k = 0; k < 1831; k++) {
-        if (k == 1300) {
-            at_1300 = dev_measured;
-        } else if (k == 1800) {
-            rate = (dev_measured - at_1300) / 0.5;
+    for (int k = 0; k < 1131; k++) {
+        if (k == 600) {
+            at_600 = dev_measured;
+        } else if (k == 1100) {
+            rate = (dev_measured - at_600) / 0.5;
             dev_true -= 7.0 / cpr_rad;
         } else {
             /* no event */
@@ -518,16 +532,16 @@ static void test_match_proven_deviation(void **state)
         const int32_t count = count_at(x.th + dev_true, cpr_rad, 0.3);
         const float w_fb = agv_speed_ff_measure(&s, &c, count, 0.0f);
         const agv_speed_ff_out_t o = agv_speed_ff_step(&s, &c, 3.0f, 24.0f, 0.0f);
-        if (k < 1800) {
+        if (k < 1100) {
             worst = fmax(worst, fabs(dev_measured - dev_true));
-        } else if (k == 1830) {
+        } else if (k == 1130) {
             after_slip = fabs(dev_measured - dev_true);
         } else {
             /* the slip settles */
         }
         dev_measured += ((double)w_fb - (double)o.ref_rad_s) * DT;
-        x = rk4(&dr, x, (double)o.ff_v, DT);
-        if (k >= 200) {
+        x = wheel_step(&dr, x, (double)o.ff_v);
+        if (k >= 100) {
             dev_true += dev_rate * DT;
         }
     }
@@ -582,7 +596,7 @@ static void test_match_edges(void **state)
         const float w_fb = agv_speed_ff_measure(&s, &c, count, 0.0f);
         const agv_speed_ff_out_t o = agv_speed_ff_step(&s, &c, 6.0f, 24.0f, 0.0f);
         worst = fmax(worst, fabs((double)w_fb - (double)o.ref_rad_s));
-        x = rk4(&dr, x, (double)o.ff_v, DT);
+        x = wheel_step(&dr, x, (double)o.ff_v);
     }
     assert_true(x.th * cpr_rad > 20000.0); /* it did wrap */
     assert_true(worst < 1e-5);
