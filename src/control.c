@@ -277,10 +277,27 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
                     float current_a[AGV_WHEEL_COUNT])
 {
     const float dt = cfg->dt_s;
+    /* The encoders' derived fields checked once for the four wheels: when
+     * they serve this tick, the update's own checks are settled (the same
+     * result, wheel_encoder_inline.h); else each wheel takes the checked
+     * update. */
+    bool prepared = dt > 0.0f && isfinite(dt);
+    for (int i = 0; i < AGV_WHEEL_COUNT && prepared; i++) {
+        prepared = enc_prepared_for(&cfg->encoder[i], dt);
+    }
+    if (prepared) {
 #pragma GCC unroll 4
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            out->wheel_rad_s[i] = enc_update(&s->encoder[i], &cfg->encoder[i],
+                                             in->encoder_counts[i], dt, true);
+        }
+    } else {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            out->wheel_rad_s[i] = agv_encoder_update(&s->encoder[i], &cfg->encoder[i],
+                                                     in->encoder_counts[i], dt);
+        }
+    }
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        out->wheel_rad_s[i] = agv_encoder_update_inline(&s->encoder[i], &cfg->encoder[i],
-                                                        in->encoder_counts[i], dt);
         current_a[i] = cfg->motor_polarity[i] * in->current_a[i];
     }
     out->twist_meas = agv_kin_forward(&cfg->kin, out->wheel_rad_s);

@@ -8,6 +8,7 @@
 #define AGV_WHEEL_ENCODER_INLINE_H
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -216,15 +217,44 @@ static inline void enc_observer_set(agv_encoder_state_t *s, float speed_counts_s
     s->speed_est_counts_s = speed_counts_s;
 }
 
-/* agv_encoder_update() (agv/wheel_encoder.h), inline for the control tick. */
-AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
-                                                  const agv_encoder_config_t *c,
-                                                  uint32_t raw_count, float dt_s)
+/*
+ * True when the derived fields of c serve an update with this dt_s: the
+ * count geometry and the observer gains were prepared for exactly these
+ * counts, ratio, tick and bandwidth. agv_encoder_config_prepare() sets
+ * those keys only after its checks (a valid geometry; a tick > 0 and
+ * finite, a bandwidth > 0 with bandwidth * tick below the deadbeat bound),
+ * so with a key match every check of the update takes its prepared branch
+ * (the same trust the gains' cache has always had). The caller checks once
+ * that dt_s is > 0 and finite (the control tick: once for four wheels).
+ */
+AGV_ALWAYS_INLINE bool enc_prepared_for(const agv_encoder_config_t *c, float dt_s)
 {
-    if (s == NULL || c == NULL) {
+    return (c->prepared_cpmr == c->counts_per_motor_rev) && (c->prepared_cpmr != 0u) &&
+           (c->prepared_gear_ratio == c->gear_ratio) && (c->prepared_dt_s == dt_s) &&
+           (c->prepared_bw_rad_s == c->observer_bandwidth_rad_s);
+}
+
+/*
+ * agv_encoder_update() (agv/wheel_encoder.h), inline. prepared: the caller
+ * has established s != NULL, c != NULL, dt_s > 0 and finite, and
+ * enc_prepared_for(c, dt_s); the checks that these settle are then left
+ * out (their outcome is known: the same result). agv_encoder_update()
+ * passes false.
+ */
+AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
+                                   uint32_t raw_count, float dt_s, bool prepared)
+{
+    if (!prepared && (s == NULL || c == NULL)) {
         return 0.0f;
     }
-    const enc_geometry_t g = enc_geometry(c);
+    enc_geometry_t g;
+    if (prepared) {
+        g.cpr = c->cpr;
+        g.rpc = c->rad_per_count;
+        g.n = c->cpr_exact;
+    } else {
+        g = enc_geometry(c);
+    }
     const float rpc = g.rpc;
     /* the upper bits of a 16-bit timer register are not counts */
     const uint32_t count = (c->counter_bits == 16u) ? (raw_count & 0xFFFFu) : raw_count;
@@ -234,7 +264,7 @@ AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
         s->primed = true;
         return 0.0f;
     }
-    if (!(dt_s > 0.0f) || !isfinite(dt_s)) {
+    if (!prepared && (!(dt_s > 0.0f) || !isfinite(dt_s))) {
         /* No usable time base: keep the sample for the next good tick. */
         return s->speed_est_counts_s * rpc;
     }
@@ -248,7 +278,7 @@ AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
 
     const float bw = c->observer_bandwidth_rad_s;
     const float u = bw * dt_s;
-    if (!(bw > 0.0f) || !(u < ENC_DEADBEAT_U)) {
+    if (!prepared && (!(bw > 0.0f) || !(u < ENC_DEADBEAT_U))) {
         enc_observer_set(s, (float)d / dt_s);
         return s->speed_est_counts_s * rpc;
     }
@@ -257,7 +287,7 @@ AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
      * nominal tick come precomputed with the configuration. */
     float alpha;
     float beta_per_s;
-    if (dt_s == c->prepared_dt_s && bw == c->prepared_bw_rad_s) {
+    if (prepared || (dt_s == c->prepared_dt_s && bw == c->prepared_bw_rad_s)) {
         alpha = c->obs_alpha;
         beta_per_s = c->obs_beta_per_s;
     } else {
@@ -288,6 +318,14 @@ AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
         enc_observer_set(s, 0.0f);
     }
     return s->speed_est_counts_s * rpc;
+}
+
+/* agv_encoder_update() (agv/wheel_encoder.h), inline. */
+AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
+                                                  const agv_encoder_config_t *c,
+                                                  uint32_t raw_count, float dt_s)
+{
+    return enc_update(s, c, raw_count, dt_s, false);
 }
 
 #endif /* AGV_WHEEL_ENCODER_INLINE_H */

@@ -64,15 +64,23 @@ typedef struct {
 } agv_wheel_limits_t;
 
 typedef struct {
-    agv_kinematics_t kin;
+    /* The tick's per-wheel data first: every field the four wheels read is
+     * within the first 1 KiB (one load each on the Cortex-M4: a VLDR
+     * offset reaches 1020 bytes). */
+    float dt_s;
+    float current_limit_a;            /* 0: off */
+    float max_duty;
+    float wheel_limit_rad_s;
+    agv_feedforward_t feedforward;
     /* Per wheel (the table's per-wheel rows, else its common rows): the
-     * controller's motor model, the PI(D) and the reference model. */
+     * controller's motor model, the PI(D), the encoder and the reference
+     * model. */
     agv_motor_params_t wheel_motor[AGV_WHEEL_COUNT];
     agv_pid_config_t pid[AGV_WHEEL_COUNT];
-    agv_feedforward_t feedforward;
-    agv_speed_ff_config_t speed_ff[AGV_WHEEL_COUNT]; /* for AGV_FF_MODEL_DYNAMIC */
     agv_encoder_config_t encoder[AGV_WHEEL_COUNT];
     float motor_polarity[AGV_WHEEL_COUNT]; /* +1 or -1 (wiring) */
+    agv_speed_ff_config_t speed_ff[AGV_WHEEL_COUNT]; /* for AGV_FF_MODEL_DYNAMIC */
+    agv_kinematics_t kin;
     agv_estimator_config_t estimator;
     /* Reference generator limits (agv/reference.h): twists in the
      * coordinates (vx, vy, wz, slip), wheel commands per wheel; the stop on
@@ -81,10 +89,6 @@ typedef struct {
     agv_ref_limits_t wheel_limits;
     agv_ref_limits_t stop_limits;
     bool cmd_smoothing;               /* interpolate samples (else take them at once) */
-    float wheel_limit_rad_s;
-    float current_limit_a;            /* 0: off */
-    float max_duty;
-    float dt_s;
 } agv_control_config_t;
 
 typedef struct {
