@@ -281,11 +281,13 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
      * they serve this tick, the update's own checks are settled (the same
      * result, wheel_encoder_inline.h); else each wheel takes the checked
      * update. */
-    bool prepared = dt > 0.0f && isfinite(dt);
-    for (int i = 0; i < AGV_WHEEL_COUNT && prepared; i++) {
-        prepared = enc_prepared_for(&cfg->encoder[i], dt);
+    const uint32_t dt_bits = agv_float_bits(dt);
+    uint32_t diff = 0u;
+#pragma GCC unroll 4
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        diff |= enc_prepared_diff(&cfg->encoder[i], dt_bits);
     }
-    if (prepared) {
+    if ((diff == 0u) && (dt > 0.0f) && isfinite(dt)) {
 #pragma GCC unroll 4
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             out->wheel_rad_s[i] = enc_update(&s->encoder[i], &cfg->encoder[i],
@@ -597,17 +599,20 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
 }
 
 /* The output window of wheel speed w: [-v_max, v_max], narrowed by the
- * current limit through the back-emf, |V - Ke W| <= R I_max. Returns true
- * when the current limit narrows it. */
+ * current limit i_limit (cfg->current_limit_a) through the back-emf,
+ * |V - Ke W| <= R I_max. Returns true when the current limit narrows it.
+ * For v_max finite and >= 0 both ends are finite and lo <= hi: lo is
+ * -v_max or min(x, v_max) with x > -v_max, hi is v_max or max(y, lo) with
+ * y < v_max (speed_loops relies on it). */
 static bool output_window(const agv_control_config_t *cfg, int i, float w, float v_max,
-                          float *lo_out, float *hi_out)
+                          float i_limit, float *lo_out, float *hi_out)
 {
     float lo = -v_max;
     float hi = v_max;
     bool current_clamp = false;
-    if (cfg->current_limit_a > 0.0f) {
+    if (i_limit > 0.0f) {
         const float emf = cfg->wheel_motor[i].back_emf_v_s_rad * w;
-        const float headroom = cfg->wheel_motor[i].resistance_ohm * cfg->current_limit_a;
+        const float headroom = cfg->wheel_motor[i].resistance_ohm * i_limit;
         /* A comparison that holds rules out NaN, and lo, hi are never
          * NaN: min/max need no NaN handling here. */
         if (emf - headroom > lo) {
@@ -631,61 +636,79 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
                         const float w_ref[AGV_WHEEL_COUNT],
                         const float current_a[AGV_WHEEL_COUNT])
 {
-    const bool supply_ok = isfinite(in->supply_v) && in->supply_v > 1.0f;
-    const float v_max = supply_ok ? cfg->max_duty * in->supply_v : 0.0f;
+    /* What is the same for the four wheels, read once (the wheels' stores
+     * would make the compiler read the fields again for every wheel). */
+    const bool enabled = in->outputs_enabled;
+    const bool was_enabled = s->enabled;
+    const bool model = enabled && cfg->feedforward == AGV_FF_MODEL_DYNAMIC;
+    const float supply_v = in->supply_v;
+    const bool supply_ok = isfinite(supply_v) && supply_v > 1.0f;
+    const bool drive = enabled && supply_ok;
+    const float v_max = supply_ok ? cfg->max_duty * supply_v : 0.0f;
+    const float i_limit = cfg->current_limit_a;
+    const float dt = cfg->dt_s;
+    /* The checks the PID and the reference model would make for every
+     * wheel, settled once: a usable tick, a finite window with lo <= hi
+     * (v_max finite and >= 0, see output_window) and a finite current
+     * limit. Otherwise every wheel takes the checked steps (the same
+     * results). */
+    const bool checked = dt > 0.0f && isfinite(dt) && v_max >= 0.0f && isfinite(v_max) &&
+                         isfinite(i_limit);
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        const float w = out->wheel_rad_s[i];
         out->wheel_ref_rad_s[i] = w_ref[i];
         float pid_ref = w_ref[i];
-        const bool dynamic = cfg->feedforward == AGV_FF_MODEL_DYNAMIC;
         /* Activation is bumpless: for a reference equal to the measured
          * speed W the first output is the back-emf Ke W, what a coasting
          * motor's terminals show (zero current), whatever the feed-forward
          * (0 V would brake a spinning wheel with -Ke W / R). From rest this
          * is integral 0. It also re-arms a PID that dropped out on a
          * non-finite input. */
-        if (in->outputs_enabled && !s->pid[i].active) {
-            agv_pid_activate(&s->pid[i], out->wheel_rad_s[i],
-                             cfg->wheel_motor[i].back_emf_v_s_rad * out->wheel_rad_s[i] -
-                                 feedforward_v(cfg, i, out->wheel_rad_s[i]));
-            agv_speed_ff_reset_inline(&s->speed_ff[i], out->wheel_rad_s[i], current_a[i]);
-        } else if (!in->outputs_enabled && s->enabled) {
+        if (enabled && !s->pid[i].active) {
+            agv_pid_activate(&s->pid[i], w,
+                             cfg->wheel_motor[i].back_emf_v_s_rad * w - feedforward_v(cfg, i, w));
+            agv_speed_ff_reset_inline(&s->speed_ff[i], w, current_a[i]);
+        } else if (!enabled && was_enabled) {
             agv_pid_reset_inline(&s->pid[i]);
         }
         float lo;
         float hi;
-        const bool current_clamp = output_window(cfg, i, out->wheel_rad_s[i], v_max, &lo, &hi);
+        const bool current_clamp = output_window(cfg, i, w, v_max, i_limit, &lo, &hi);
         float ff_v;
-        float w_fb = out->wheel_rad_s[i]; /* the feedback's measured speed */
-        if (dynamic && in->outputs_enabled && s->pid[i].active) {
+        float w_fb = w; /* the feedback's measured speed */
+        if (model && s->pid[i].active) {
             /* 2-DOF: the reference model's voltage, its speed as seen
              * through the observer for the feedback, and the wheel's
              * speed as the feedback measures it: the model's plus the
              * deviation the counts prove (agv/speed_ff.h). */
-            agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i],
-                                       out->wheel_rad_s[i], current_a[i]);
+            agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], w,
+                                       current_a[i]);
             w_fb = agv_speed_ff_measure_inline(&s->speed_ff[i], &cfg->speed_ff[i],
-                                               s->encoder[i].count_acc, out->wheel_rad_s[i]);
-            const agv_speed_ff_out_t f = agv_speed_ff_step_inline(
-                &s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], v_max, cfg->current_limit_a);
+                                               s->encoder[i].count_acc, w);
+            const agv_speed_ff_out_t f =
+                checked ? ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], v_max, i_limit,
+                                  true)
+                        : agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], v_max,
+                                            i_limit);
             ff_v = f.ff_v;
             pid_ref = f.ref_rad_s;
         } else {
-            ff_v = in->outputs_enabled ? feedforward_v(cfg, i, w_ref[i]) : 0.0f;
+            ff_v = enabled ? feedforward_v(cfg, i, w_ref[i]) : 0.0f;
         }
-        const agv_pid_result_t r = agv_pid_step_inline(&s->pid[i], &cfg->pid[i], pid_ref,
-                                                       w_fb, ff_v, lo, hi,
-                                                       cfg->dt_s);
-        const float v = in->outputs_enabled && supply_ok ? r.output_v : 0.0f;
-        if (in->outputs_enabled && r.saturated) {
+        const agv_pid_result_t r =
+            checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, dt, true)
+                    : agv_pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, dt);
+        const float v = drive ? r.output_v : 0.0f;
+        if (enabled && r.saturated) {
             const bool at_supply = fabsf(v) >= v_max * 0.999f;
             out->limited_by |= (current_clamp && !at_supply) ? AGV_LIMIT_CURRENT
                                                              : AGV_LIMIT_VOLTAGE;
         }
         out->voltage_v[i] = v;
-        out->duty[i] = supply_ok ? cfg->motor_polarity[i] * v / in->supply_v : 0.0f;
+        out->duty[i] = supply_ok ? cfg->motor_polarity[i] * v / supply_v : 0.0f;
     }
-    s->enabled = in->outputs_enabled;
+    s->enabled = enabled;
 }
 
 void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,

@@ -129,20 +129,28 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
     return s->obs_speed_rad_s + s->dev_speed_rad_s;
 }
 
-/* agv_speed_ff_step() (agv/speed_ff.h), inline for the control tick. */
-AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state_t *s,
-                                                              const agv_speed_ff_config_t *c,
-                                                              float target_rad_s,
-                                                              float v_max_v, float i_limit_a)
+/*
+ * agv_speed_ff_step() (agv/speed_ff.h), inline. checked: the caller has
+ * established s != NULL, c != NULL and v_max_v, i_limit_a finite (the
+ * control tick: once per tick); those checks are then left out (the same
+ * result). agv_speed_ff_step() passes false.
+ */
+AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
+                                             const agv_speed_ff_config_t *c,
+                                             float target_rad_s, float v_max_v,
+                                             float i_limit_a, bool checked)
 {
     agv_speed_ff_out_t out = {0.0f, 0.0f};
-    if (s == NULL || c == NULL) {
+    if (!checked && (s == NULL || c == NULL)) {
         return out;
     }
-    /* isfinite of all three with one comparison (agv/inline_util.h) */
-    if (!(agv_finite_probe(target_rad_s) + agv_finite_probe(v_max_v) +
-              agv_finite_probe(i_limit_a) ==
-          0.0f)) {
+    /* isfinite of all three with one comparison (agv/inline_util.h); the
+     * order of the terms does not change whether the sum is 0 */
+    float probe = agv_finite_probe(target_rad_s);
+    if (!checked) {
+        probe += agv_finite_probe(v_max_v) + agv_finite_probe(i_limit_a);
+    }
+    if (!(probe == 0.0f)) {
         agv_speed_ff_reset_inline(s, 0.0f, 0.0f);
         return out;
     }
@@ -194,6 +202,15 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state
         out.ff_v = 0.0f;
     }
     return out;
+}
+
+/* agv_speed_ff_step() (agv/speed_ff.h), inline. */
+AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state_t *s,
+                                                              const agv_speed_ff_config_t *c,
+                                                              float target_rad_s,
+                                                              float v_max_v, float i_limit_a)
+{
+    return ff_step(s, c, target_rad_s, v_max_v, i_limit_a, false);
 }
 
 #endif /* AGV_SPEED_FF_INLINE_H */

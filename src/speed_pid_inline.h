@@ -50,11 +50,14 @@ static inline float derivative_term(const agv_pid_state_t *s, const agv_pid_conf
     /* Raw derivative by backward difference. */
     const float diff = c->derivative_on_error ? e - s->prev_error_rad_s
                                               : meas_rad_s - s->prev_meas_rad_s;
-    if (c->kd_v_s2_rad == 0.0f && s->derivative_v == 0.0f && isfinite(diff)) {
+    if (c->kd_v_s2_rad == 0.0f && s->derivative_v == 0.0f) {
         /* No derivative action and no filtered D left to decay (Kd may be
-         * set to 0 live): D is exactly +0, what the general path gives
-         * here, without its division and filter. */
-        return 0.0f;
+         * set to 0 live): D is exactly +0 for a finite difference, what
+         * the general path gives here, without its division and filter.
+         * diff - diff is that +0, and NaN for a difference that is not
+         * finite, where the general path's D is NaN too (0 * inf): either
+         * NaN makes the step fail safe (the check after the clamp). */
+        return agv_finite_probe(diff);
     }
     const float d_raw = c->derivative_on_error ? c->kd_v_s2_rad * diff / dt_s
                                                : -c->kd_v_s2_rad * diff / dt_s;
@@ -67,22 +70,32 @@ static inline float derivative_term(const agv_pid_state_t *s, const agv_pid_conf
     return s->derivative_v + alpha * (d_raw - s->derivative_v);
 }
 
-/* agv_pid_step() (agv/speed_pid.h), inline for the control tick. */
-AGV_ALWAYS_INLINE agv_pid_result_t agv_pid_step_inline(agv_pid_state_t *s,
-                                                       const agv_pid_config_t *c,
-                                                       float ref_rad_s, float meas_rad_s,
-                                                       float ff_v, float out_min_v,
-                                                       float out_max_v, float dt_s)
+/*
+ * agv_pid_step() (agv/speed_pid.h), inline. checked: the caller has
+ * established s != NULL, c != NULL, dt_s > 0 and finite, and out_min_v,
+ * out_max_v finite with out_min_v <= out_max_v (the control tick: once per
+ * tick, see control.c); the checks these settle are left out (the same
+ * result). agv_pid_step() passes false.
+ */
+AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
+                                            float ref_rad_s, float meas_rad_s, float ff_v,
+                                            float out_min_v, float out_max_v, float dt_s,
+                                            bool checked)
 {
     agv_pid_result_t res = {0.0f, false};
-    if (s == NULL) {
+    if (!checked && (s == NULL)) {
         return res;
     }
-    const bool inputs_finite = agv_finite_probe(ref_rad_s) + agv_finite_probe(meas_rad_s) +
-                                   agv_finite_probe(ff_v) + agv_finite_probe(out_min_v) +
-                                   agv_finite_probe(out_max_v) + agv_finite_probe(dt_s) ==
-                               0.0f;
-    if (c == NULL || !inputs_finite || !(out_min_v <= out_max_v) || !(dt_s > 0.0f)) {
+    /* isfinite of the inputs with one comparison (agv/inline_util.h); the
+     * order of the terms does not change whether the sum is 0 */
+    float probe = agv_finite_probe(ref_rad_s) + agv_finite_probe(meas_rad_s) +
+                  agv_finite_probe(ff_v);
+    if (!checked) {
+        probe += agv_finite_probe(out_min_v) + agv_finite_probe(out_max_v) +
+                 agv_finite_probe(dt_s);
+    }
+    if ((!checked && (c == NULL)) || !(probe == 0.0f) ||
+        (!checked && (!(out_min_v <= out_max_v) || !(dt_s > 0.0f)))) {
         agv_pid_reset_inline(s); /* fault: 0 V and inactive until re-activated */
         return res;
     }
@@ -134,8 +147,21 @@ AGV_ALWAYS_INLINE agv_pid_result_t agv_pid_step_inline(agv_pid_state_t *s,
     s->output_v = u;
 
     res.output_v = u;
-    res.saturated = (u_unsat > out_max_v) || (u_unsat < out_min_v);
+    /* u_unsat is finite here and out_min_v <= out_max_v: the clamp moved
+     * it exactly when it was outside the window */
+    res.saturated = u != u_unsat;
     return res;
 }
+
+/* agv_pid_step() (agv/speed_pid.h), inline. */
+AGV_ALWAYS_INLINE agv_pid_result_t agv_pid_step_inline(agv_pid_state_t *s,
+                                                       const agv_pid_config_t *c,
+                                                       float ref_rad_s, float meas_rad_s,
+                                                       float ff_v, float out_min_v,
+                                                       float out_max_v, float dt_s)
+{
+    return pid_step(s, c, ref_rad_s, meas_rad_s, ff_v, out_min_v, out_max_v, dt_s, false);
+}
+
 
 #endif /* AGV_SPEED_PID_INLINE_H */

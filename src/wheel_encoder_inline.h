@@ -218,26 +218,31 @@ static inline void enc_observer_set(agv_encoder_state_t *s, float speed_counts_s
 }
 
 /*
- * True when the derived fields of c serve an update with this dt_s: the
- * count geometry and the observer gains were prepared for exactly these
- * counts, ratio, tick and bandwidth. agv_encoder_config_prepare() sets
- * those keys only after its checks (a valid geometry; a tick > 0 and
- * finite, a bandwidth > 0 with bandwidth * tick below the deadbeat bound),
- * so with a key match every check of the update takes its prepared branch
- * (the same trust the gains' cache has always had). The caller checks once
- * that dt_s is > 0 and finite (the control tick: once for four wheels).
+ * Zero when the derived fields of c serve an update with the tick whose
+ * bits are dt_bits (agv_float_bits of a dt > 0 and finite, checked by the
+ * caller: the control tick checks it once for four wheels): the count
+ * geometry and the observer gains were prepared for exactly these counts,
+ * ratio, tick and bandwidth. agv_encoder_config_prepare() sets the tick
+ * and bandwidth keys only after all its checks (a valid geometry, whose
+ * keys it sets too; a tick > 0 and finite; a bandwidth > 0 with bandwidth
+ * * tick below the deadbeat bound), so with every key matching, each check
+ * of the update takes its prepared branch: the trust the derived fields
+ * have always had (the update uses them when the keys match). The keys
+ * prepare writes are never NaN, so equal bits are == (a key equal but for
+ * the sign of a zero only takes the checked update: the same result).
  */
-AGV_ALWAYS_INLINE bool enc_prepared_for(const agv_encoder_config_t *c, float dt_s)
+AGV_ALWAYS_INLINE uint32_t enc_prepared_diff(const agv_encoder_config_t *c, uint32_t dt_bits)
 {
-    return (c->prepared_cpmr == c->counts_per_motor_rev) && (c->prepared_cpmr != 0u) &&
-           (c->prepared_gear_ratio == c->gear_ratio) && (c->prepared_dt_s == dt_s) &&
-           (c->prepared_bw_rad_s == c->observer_bandwidth_rad_s);
+    return (c->prepared_cpmr ^ c->counts_per_motor_rev) |
+           (agv_float_bits(c->prepared_gear_ratio) ^ agv_float_bits(c->gear_ratio)) |
+           (agv_float_bits(c->prepared_dt_s) ^ dt_bits) |
+           (agv_float_bits(c->prepared_bw_rad_s) ^ agv_float_bits(c->observer_bandwidth_rad_s));
 }
 
 /*
  * agv_encoder_update() (agv/wheel_encoder.h), inline. prepared: the caller
  * has established s != NULL, c != NULL, dt_s > 0 and finite, and
- * enc_prepared_for(c, dt_s); the checks that these settle are then left
+ * enc_prepared_diff(c, bits of dt_s) == 0; the checks these settle are left
  * out (their outcome is known: the same result). agv_encoder_update()
  * passes false.
  */

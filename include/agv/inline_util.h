@@ -17,6 +17,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 /* -Os does not inline small static functions called from several places;
  * the few helpers below are worth it on the tick path. */
@@ -84,6 +85,15 @@ AGV_ALWAYS_INLINE float agv_floorf(float x)
 AGV_ALWAYS_INLINE float agv_finite_probe(float x)
 {
     return x - x;
+}
+
+/* The bit pattern of x (for equality of values that are never NaN: then
+ * equal bits imply ==, and == implies equal bits except for +0 and -0). */
+AGV_ALWAYS_INLINE uint32_t agv_float_bits(float x)
+{
+    uint32_t u;
+    memcpy(&u, &x, sizeof u);
+    return u;
 }
 
 #endif /* AGV_INLINE_UTIL_H */
