@@ -147,6 +147,18 @@ static inline float enc_angle_update(float angle_rad, int32_t d, float cpr, floa
             kf = 0.0f; /* corrupted state: restart the angle */
         }
         const int32_t k = (int32_t)(kf + (kf >= 0.0f ? 0.5f : -0.5f));
+        /* The result is the representative of (k + d) mod n in
+         * (-n/2, n/2], which is unique: the usual tick (|d| < n, and k + d
+         * already in range) is that sum itself, with one unsigned compare
+         * for each range (modulo 2^32: -n < d < n is d + n - 1 < 2n - 1,
+         * -n < 2m <= n is 2m + n - 1 < 2n; |2m| < 4n <= 2^26). */
+        const uint32_t nu = (uint32_t)n;
+        if (((uint32_t)d + (nu - 1u)) < ((2u * nu) - 1u)) {
+            const int32_t m = k + d;
+            if (((uint32_t)(2 * m) + (nu - 1u)) < (2u * nu)) {
+                return (float)m * rpc;
+            }
+        }
         /* x % n is x for |x| < n: the divisions (2-12 cycles each) only
          * when a tick moved a revolution or the state is off. */
         const int32_t dr = ((d < n) && (d > -n)) ? d : (d % n);
@@ -184,17 +196,18 @@ AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac)
     const float x = *frac;
     if (fabsf(x) < 8388608.0f) {
         /* The usual case, |x| < 2^23: floorf(x) through one truncation,
-         * already an int32 for *pos. x itself stands for an integral x, so
-         * that a -0 gives x - whole = +0 exactly as with floorf. */
+         * already an int32 for *pos. */
         int32_t k = (int32_t)x;
-        const float t = (float)k;
-        float whole = t == x ? x : t;
-        if (t > x) {
+        float whole = (float)k;
+        if (whole > x) {
             k--;
-            whole = t - 1.0f;
+            whole -= 1.0f;
         }
         *pos = enc_add_i32(*pos, k);
-        *frac = x - whole;
+        /* x - whole is exact, and + 0 changes nothing but the -0 of an
+         * integral x = -0 (-0 - +0), which becomes +0 as with floorf
+         * (x - x). */
+        *frac = (x - whole) + 0.0f;
         return;
     }
     float whole = agv_floorf(x);

@@ -92,7 +92,7 @@ AGV_ALWAYS_INLINE float agv_finite_probe(float x)
 AGV_ALWAYS_INLINE uint32_t agv_float_bits(float x)
 {
     uint32_t u;
-    memcpy(&u, &x, sizeof u);
+    (void)memcpy(&u, &x, sizeof u);
     return u;
 }
 
