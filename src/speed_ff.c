@@ -122,6 +122,7 @@ int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t 
     const float one_minus_p = -expm1f(-u);
     k.obs_alpha = -expm1f(-2.0f * u);
     k.obs_beta_per_s = one_minus_p * one_minus_p / dt_s;
+    k.obs_keep = 1.0f - k.obs_alpha;
     k.dt_s = dt_s;
     k.extra_inertia_kg_m2 = extra_inertia_kg_m2;
     k.observer_bw_rad_s = observer_bw_rad_s;

@@ -31,7 +31,7 @@ AGV_ALWAYS_INLINE void ff_observer_step(const agv_speed_ff_config_t *c, float *e
     } else {
         const float err = *err_rad + dtheta_rad - *speed_rad_s * c->dt_s;
         *speed_rad_s += c->obs_beta_per_s * err;
-        *err_rad = (1.0f - c->obs_alpha) * err;
+        *err_rad = c->obs_keep * err; /* (1 - alpha) err */
     }
 }
 

@@ -69,6 +69,7 @@ typedef struct {
     float g_w;
     float g_i;
     uint16_t model_ticks;      /* n: control periods per model step */
+    uint8_t obs_plain;         /* observer copy: 1 = plain difference (bandwidth 0 or deadbeat) */
     float hold_i_per_w;        /* b / Kt: equilibrium current per rad/s */
     float hold_v_per_w;        /* Ke + R b / Kt: equilibrium voltage per rad/s */
     float back_emf_v_s_rad;    /* Ke */
@@ -77,7 +78,7 @@ typedef struct {
     /* Copy of the encoder observer (see wheel_encoder.h). */
     float obs_alpha;
     float obs_beta_per_s;
-    uint8_t obs_plain;         /* 1: plain difference (bandwidth 0 or deadbeat) */
+    float obs_keep;            /* 1 - obs_alpha (the error's share kept per tick) */
     /* Plant following in large transients (agv_speed_ff_follow); 0: off. */
     float follow_w;            /* share of the speed difference taken per tick */
     float follow_i;            /* share of the current difference taken per tick */
