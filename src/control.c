@@ -605,12 +605,12 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
  * -v_max or min(x, v_max) with x > -v_max, hi is v_max or max(y, lo) with
  * y < v_max (speed_loops relies on it). */
 static bool output_window(const agv_control_config_t *cfg, int i, float w, float v_max,
-                          float i_limit, float *lo_out, float *hi_out)
+                          float i_limit, bool i_on, float *lo_out, float *hi_out)
 {
     float lo = -v_max;
     float hi = v_max;
     bool current_clamp = false;
-    if (i_limit > 0.0f) {
+    if (i_on) { /* i_limit > 0 */
         const float emf = cfg->wheel_motor[i].back_emf_v_s_rad * w;
         const float headroom = cfg->wheel_motor[i].resistance_ohm * i_limit;
         /* A comparison that holds rules out NaN, and lo, hi are never
@@ -646,6 +646,7 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
     const bool drive = enabled && supply_ok;
     const float v_max = supply_ok ? cfg->max_duty * supply_v : 0.0f;
     const float i_limit = cfg->current_limit_a;
+    const bool i_on = i_limit > 0.0f;
     const float dt = cfg->dt_s;
     /* The checks the PID and the reference model would make for every
      * wheel, settled once: a usable tick, a finite window with lo <= hi
@@ -665,19 +666,22 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
          * (0 V would brake a spinning wheel with -Ke W / R). From rest this
          * is integral 0. It also re-arms a PID that dropped out on a
          * non-finite input. */
-        if (enabled && !s->pid[i].active) {
+        bool active = s->pid[i].active;
+        if (enabled && !active) {
             agv_pid_activate(&s->pid[i], w,
                              cfg->wheel_motor[i].back_emf_v_s_rad * w - feedforward_v(cfg, i, w));
             agv_speed_ff_reset_inline(&s->speed_ff[i], w, current_a[i]);
+            active = s->pid[i].active;
         } else if (!enabled && was_enabled) {
             agv_pid_reset_inline(&s->pid[i]);
+            active = false;
         }
         float lo;
         float hi;
-        const bool current_clamp = output_window(cfg, i, w, v_max, i_limit, &lo, &hi);
+        const bool current_clamp = output_window(cfg, i, w, v_max, i_limit, i_on, &lo, &hi);
         float ff_v;
         float w_fb = w; /* the feedback's measured speed */
-        if (model && s->pid[i].active) {
+        if (model && active) {
             /* 2-DOF: the reference model's voltage, its speed as seen
              * through the observer for the feedback, and the wheel's
              * speed as the feedback measures it: the model's plus the
@@ -688,7 +692,7 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
                                                s->encoder[i].count_acc, w);
             const agv_speed_ff_out_t f =
                 checked ? ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], v_max, i_limit,
-                                  true)
+                                  i_on, true)
                         : agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], v_max,
                                             i_limit);
             ff_v = f.ff_v;

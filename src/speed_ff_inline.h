@@ -133,12 +133,13 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
  * agv_speed_ff_step() (agv/speed_ff.h), inline. checked: the caller has
  * established s != NULL, c != NULL and v_max_v, i_limit_a finite (the
  * control tick: once per tick); those checks are then left out (the same
- * result). agv_speed_ff_step() passes false.
+ * result). agv_speed_ff_step() passes false. i_on is i_limit_a > 0.0f
+ * (the tick compares once for four wheels).
  */
 AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
                                              const agv_speed_ff_config_t *c,
                                              float target_rad_s, float v_max_v,
-                                             float i_limit_a, bool checked)
+                                             float i_limit_a, bool i_on, bool checked)
 {
     agv_speed_ff_out_t out = {0.0f, 0.0f};
     if (!checked && (s == NULL || c == NULL)) {
@@ -167,7 +168,7 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
         room = room > v_max_v ? v_max_v : room;
         float hi = room;
         float lo = -room;
-        if (i_limit_a > 0.0f) {
+        if (i_on) {
             /* The current window of the output clamp, |V - Ke W| <= R I_max,
              * centred where the clamp will see the speed: on the observer's
              * view of the model (it lags the model in a fast transient). */
@@ -210,7 +211,7 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state
                                                               float target_rad_s,
                                                               float v_max_v, float i_limit_a)
 {
-    return ff_step(s, c, target_rad_s, v_max_v, i_limit_a, false);
+    return ff_step(s, c, target_rad_s, v_max_v, i_limit_a, i_limit_a > 0.0f, false);
 }
 
 #endif /* AGV_SPEED_FF_INLINE_H */
