@@ -123,6 +123,11 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
 
     const float u = clampf(u_unsat, out_min_v, out_max_v);
 
+    /* u_unsat = ((ff + p) + integral) + d: a finite float sum has finite
+     * terms (an infinite or NaN term makes it infinite or NaN), so a
+     * finite u_unsat proves integral and d finite; back-calculation then
+     * changes the integral, which is probed itself. */
+    float fin = agv_finite_probe(u_unsat);
     if (c->antiwindup == AGV_AW_BACK_CALC) {
         /* Bleed I towards the limit; the gain dt / Tt is capped at 1 (a
          * larger gain over-corrects in one step) and used as 1 when Tt is
@@ -132,10 +137,10 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
             k_bc = dt_s / c->backcalc_tt_s;
         }
         integral += (u - u_unsat) * k_bc;
+        fin += agv_finite_probe(integral);
     }
 
-    if (!(agv_finite_probe(u_unsat) + agv_finite_probe(integral) + agv_finite_probe(d) ==
-          0.0f)) {
+    if (!(fin == 0.0f)) {
         agv_pid_reset_inline(s); /* overflow or corrupt state/config: fail safe */
         return res;
     }
