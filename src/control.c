@@ -629,6 +629,89 @@ static bool output_window(const agv_control_config_t *cfg, int i, float w, float
     return current_clamp;
 }
 
+/* What the speed loops of one tick share (speed_loops). */
+typedef struct {
+    bool enabled;     /* in->outputs_enabled */
+    bool was_enabled; /* s->enabled: last tick's */
+    bool model;       /* enabled, with the dynamic feed-forward */
+    bool supply_ok;   /* supply finite and > 1 V */
+    bool drive;       /* enabled and supply_ok */
+    bool checked;     /* see speed_loops */
+    bool i_on;        /* current limit > 0 */
+    float supply_v;
+    float v_max;      /* the clamp: max duty x supply, 0 without a supply */
+    float i_limit;    /* cfg->current_limit_a */
+    float dt;         /* cfg->dt_s */
+} loop_tick_t;
+
+/* One wheel's speed loop. busy: the caller has found enabled, model,
+ * supply_ok and checked all true (the usual tick), so their tests drop
+ * out of this copy; false: every flag is tested. */
+AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_control_config_t *cfg,
+                                        agv_control_output_t *out, loop_tick_t t,
+                                        int i, float w_ref, float current_a, bool busy)
+{
+    const bool enabled = busy || t.enabled;
+    const bool model = busy || t.model;
+    const bool drive = busy || t.drive;
+    const bool supply_ok = busy || t.supply_ok;
+    const bool checked = busy || t.checked;
+    const float w = out->wheel_rad_s[i];
+    out->wheel_ref_rad_s[i] = w_ref;
+    float pid_ref = w_ref;
+    /* Activation is bumpless: for a reference equal to the measured
+     * speed W the first output is the back-emf Ke W, what a coasting
+     * motor's terminals show (zero current), whatever the feed-forward
+     * (0 V would brake a spinning wheel with -Ke W / R). From rest this
+     * is integral 0. It also re-arms a PID that dropped out on a
+     * non-finite input. */
+    bool active = s->pid[i].active;
+    if (enabled && !active) {
+        agv_pid_activate(&s->pid[i], w,
+                         cfg->wheel_motor[i].back_emf_v_s_rad * w - feedforward_v(cfg, i, w));
+        agv_speed_ff_reset_inline(&s->speed_ff[i], w, current_a);
+        active = s->pid[i].active;
+    } else if (!enabled && t.was_enabled) {
+        agv_pid_reset_inline(&s->pid[i]);
+        active = false;
+    } else {
+        /* running, or staying off */
+    }
+    float lo;
+    float hi;
+    const bool current_clamp = output_window(cfg, i, w, t.v_max, t.i_limit, t.i_on, &lo, &hi);
+    float ff_v;
+    float w_fb = w; /* the feedback's measured speed */
+    if (model && active) {
+        /* 2-DOF: the reference model's voltage, its speed as seen
+         * through the observer for the feedback, and the wheel's
+         * speed as the feedback measures it: the model's plus the
+         * deviation the counts prove (agv/speed_ff.h). */
+        agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, w, current_a);
+        w_fb = agv_speed_ff_measure_inline(&s->speed_ff[i], &cfg->speed_ff[i],
+                                           s->encoder[i].count_acc, w);
+        const agv_speed_ff_out_t f =
+            checked ? ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max, t.i_limit,
+                              t.i_on, true)
+                    : agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max,
+                                        t.i_limit);
+        ff_v = f.ff_v;
+        pid_ref = f.ref_rad_s;
+    } else {
+        ff_v = enabled ? feedforward_v(cfg, i, w_ref) : 0.0f;
+    }
+    const agv_pid_result_t r =
+        checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt, true)
+                : agv_pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt);
+    const float v = drive ? r.output_v : 0.0f;
+    if (enabled && r.saturated) {
+        const bool at_supply = fabsf(v) >= t.v_max * 0.999f;
+        out->limited_by |= (current_clamp && !at_supply) ? AGV_LIMIT_CURRENT : AGV_LIMIT_VOLTAGE;
+    }
+    out->voltage_v[i] = v;
+    out->duty[i] = supply_ok ? cfg->motor_polarity[i] * v / t.supply_v : 0.0f;
+}
+
 /* Speed loops. The clamp is the supply (times max duty), narrowed by the
  * current limit (output_window). */
 static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
@@ -638,81 +721,36 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
 {
     /* What is the same for the four wheels, read once (the wheels' stores
      * would make the compiler read the fields again for every wheel). */
-    const bool enabled = in->outputs_enabled;
-    const bool was_enabled = s->enabled;
-    const bool model = enabled && cfg->feedforward == AGV_FF_MODEL_DYNAMIC;
-    const float supply_v = in->supply_v;
-    const bool supply_ok = isfinite(supply_v) && supply_v > 1.0f;
-    const bool drive = enabled && supply_ok;
-    const float v_max = supply_ok ? cfg->max_duty * supply_v : 0.0f;
-    const float i_limit = cfg->current_limit_a;
-    const bool i_on = i_limit > 0.0f;
-    const float dt = cfg->dt_s;
+    loop_tick_t t;
+    t.enabled = in->outputs_enabled;
+    t.was_enabled = s->enabled;
+    t.model = t.enabled && (cfg->feedforward == AGV_FF_MODEL_DYNAMIC);
+    t.supply_v = in->supply_v;
+    t.supply_ok = isfinite(t.supply_v) && (t.supply_v > 1.0f);
+    t.drive = t.enabled && t.supply_ok;
+    t.v_max = t.supply_ok ? (cfg->max_duty * t.supply_v) : 0.0f;
+    t.i_limit = cfg->current_limit_a;
+    t.i_on = t.i_limit > 0.0f;
+    t.dt = cfg->dt_s;
     /* The checks the PID and the reference model would make for every
      * wheel, settled once: a usable tick, a finite window with lo <= hi
      * (v_max finite and >= 0, see output_window) and a finite current
      * limit. Otherwise every wheel takes the checked steps (the same
      * results). */
-    const bool checked = dt > 0.0f && isfinite(dt) && v_max >= 0.0f && isfinite(v_max) &&
-                         isfinite(i_limit);
+    t.checked = (t.dt > 0.0f) && isfinite(t.dt) && (t.v_max >= 0.0f) && isfinite(t.v_max) &&
+                isfinite(t.i_limit);
+    if (t.model && t.supply_ok && t.checked) {
+        /* the busy tick: driving on the dynamic feed-forward */
 #pragma GCC unroll 4
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        const float w = out->wheel_rad_s[i];
-        out->wheel_ref_rad_s[i] = w_ref[i];
-        float pid_ref = w_ref[i];
-        /* Activation is bumpless: for a reference equal to the measured
-         * speed W the first output is the back-emf Ke W, what a coasting
-         * motor's terminals show (zero current), whatever the feed-forward
-         * (0 V would brake a spinning wheel with -Ke W / R). From rest this
-         * is integral 0. It also re-arms a PID that dropped out on a
-         * non-finite input. */
-        bool active = s->pid[i].active;
-        if (enabled && !active) {
-            agv_pid_activate(&s->pid[i], w,
-                             cfg->wheel_motor[i].back_emf_v_s_rad * w - feedforward_v(cfg, i, w));
-            agv_speed_ff_reset_inline(&s->speed_ff[i], w, current_a[i]);
-            active = s->pid[i].active;
-        } else if (!enabled && was_enabled) {
-            agv_pid_reset_inline(&s->pid[i]);
-            active = false;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            speed_loop_wheel(s, cfg, out, t, i, w_ref[i], current_a[i], true);
         }
-        float lo;
-        float hi;
-        const bool current_clamp = output_window(cfg, i, w, v_max, i_limit, i_on, &lo, &hi);
-        float ff_v;
-        float w_fb = w; /* the feedback's measured speed */
-        if (model && active) {
-            /* 2-DOF: the reference model's voltage, its speed as seen
-             * through the observer for the feedback, and the wheel's
-             * speed as the feedback measures it: the model's plus the
-             * deviation the counts prove (agv/speed_ff.h). */
-            agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], w,
-                                       current_a[i]);
-            w_fb = agv_speed_ff_measure_inline(&s->speed_ff[i], &cfg->speed_ff[i],
-                                               s->encoder[i].count_acc, w);
-            const agv_speed_ff_out_t f =
-                checked ? ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], v_max, i_limit,
-                                  i_on, true)
-                        : agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref[i], v_max,
-                                            i_limit);
-            ff_v = f.ff_v;
-            pid_ref = f.ref_rad_s;
-        } else {
-            ff_v = enabled ? feedforward_v(cfg, i, w_ref[i]) : 0.0f;
+    } else {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            speed_loop_wheel(s, cfg, out, t, i, w_ref[i], current_a[i], false);
         }
-        const agv_pid_result_t r =
-            checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, dt, true)
-                    : agv_pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, dt);
-        const float v = drive ? r.output_v : 0.0f;
-        if (enabled && r.saturated) {
-            const bool at_supply = fabsf(v) >= v_max * 0.999f;
-            out->limited_by |= (current_clamp && !at_supply) ? AGV_LIMIT_CURRENT
-                                                             : AGV_LIMIT_VOLTAGE;
-        }
-        out->voltage_v[i] = v;
-        out->duty[i] = supply_ok ? cfg->motor_polarity[i] * v / supply_v : 0.0f;
     }
-    s->enabled = enabled;
+    s->enabled = t.enabled;
 }
 
 void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
