@@ -299,6 +299,7 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
                                                      in->encoder_counts[i], dt);
         }
     }
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         current_a[i] = cfg->motor_polarity[i] * in->current_a[i];
     }

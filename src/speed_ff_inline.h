@@ -94,8 +94,12 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
     }
     /* Counted motion since the last tick, modulo 2^32 like the count. */
     const uint32_t du = (uint32_t)count - (uint32_t)s->match_count;
-    const uint32_t du_neg = 0u - du;
-    const float counted = (du <= (uint32_t)INT32_MAX) ? (float)du : -(float)du_neg;
+    /* du as a two's-complement int32 (no implementation-defined cast):
+     * one signed conversion, the value of (float)du or -(float)(0 - du)
+     * (rounding to nearest is symmetric) */
+    const int32_t di = (du <= (uint32_t)INT32_MAX) ? (int32_t)du
+                                                   : ((int32_t)(du - 2147483648u) - INT32_MAX - 1);
+    const float counted = (float)di;
     s->match_count = count;
     if (!s->match_primed) {
         s->match_primed = true;
