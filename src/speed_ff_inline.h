@@ -97,8 +97,9 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
     /* du as a two's-complement int32 (no implementation-defined cast):
      * one signed conversion, the value of (float)du or -(float)(0 - du)
      * (rounding to nearest is symmetric) */
+    const uint32_t du_low = du - 2147483648u; /* du - 2^31 when du > INT32_MAX */
     const int32_t di = (du <= (uint32_t)INT32_MAX) ? (int32_t)du
-                                                   : ((int32_t)(du - 2147483648u) - INT32_MAX - 1);
+                                                   : (((int32_t)du_low - INT32_MAX) - 1);
     const float counted = (float)di;
     s->match_count = count;
     if (!s->match_primed) {

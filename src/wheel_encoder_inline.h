@@ -151,27 +151,29 @@ static inline float enc_angle_update(float angle_rad, int32_t d, float cpr, floa
          * (-n/2, n/2], which is unique: the usual tick (|d| < n, and k + d
          * already in range) is that sum itself, with one unsigned compare
          * for each range (modulo 2^32: -n < d < n is d + n - 1 < 2n - 1,
-         * -n < 2m <= n is 2m + n - 1 < 2n; |2m| < 4n <= 2^26). */
+         * then m = k + d and -n < 2m <= n is 2m + n - 1 < 2n; |2m| < 4n
+         * <= 2^26). */
         const uint32_t nu = (uint32_t)n;
-        if (((uint32_t)d + (nu - 1u)) < ((2u * nu) - 1u)) {
-            const int32_t m = k + d;
-            if (((uint32_t)(2 * m) + (nu - 1u)) < (2u * nu)) {
-                return (float)m * rpc;
-            }
-        }
-        /* x % n is x for |x| < n: the divisions (2-12 cycles each) only
-         * when a tick moved a revolution or the state is off. */
-        const int32_t dr = ((d < n) && (d > -n)) ? d : (d % n);
-        int32_t m = k + dr; /* |m| < 2 n <= 2^25: no overflow */
-        if ((m >= n) || (m <= -n)) {
-            m %= n;
-        }
-        if (2 * m > n) {
-            m -= n;
-        } else if (2 * m <= -n) {
-            m += n;
+        const uint32_t sum = (uint32_t)k + (uint32_t)d; /* k + d modulo 2^32 */
+        int32_t m;
+        if ((((uint32_t)d + (nu - 1u)) < ((2u * nu) - 1u)) &&
+            (((2u * sum) + (nu - 1u)) < (2u * nu))) {
+            m = k + d;
         } else {
-            /* already in (-n/2, n/2] */
+            /* x % n is x for |x| < n: the divisions (2-12 cycles each) only
+             * when a tick moved a revolution or the state is off. */
+            const int32_t dr = ((d < n) && (d > -n)) ? d : (d % n);
+            m = k + dr; /* |m| < 2 n <= 2^25: no overflow */
+            if ((m >= n) || (m <= -n)) {
+                m %= n;
+            }
+            if (2 * m > n) {
+                m -= n;
+            } else if (2 * m <= -n) {
+                m += n;
+            } else {
+                /* already in (-n/2, n/2] */
+            }
         }
         return (float)m * rpc;
     }

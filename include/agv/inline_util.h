@@ -17,7 +17,6 @@
 
 #include <math.h>
 #include <stdint.h>
-#include <string.h>
 
 /* -Os does not inline small static functions called from several places;
  * the few helpers below are worth it on the tick path. */
@@ -91,9 +90,12 @@ AGV_ALWAYS_INLINE float agv_finite_probe(float x)
  * equal bits imply ==, and == implies equal bits except for +0 and -0). */
 AGV_ALWAYS_INLINE uint32_t agv_float_bits(float x)
 {
-    uint32_t u;
-    (void)memcpy(&u, &x, sizeof u);
-    return u;
+    union agv_float_u32 {
+        float f;
+        uint32_t u;
+    } v;
+    v.f = x;
+    return v.u; /* C11 6.5.2.3: the bytes of f read as uint32_t */
 }
 
 #endif /* AGV_INLINE_UTIL_H */
