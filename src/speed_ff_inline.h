@@ -31,7 +31,7 @@ AGV_ALWAYS_INLINE void ff_observer_step(const agv_speed_ff_config_t *c, float *e
     } else {
         const float err = *err_rad + dtheta_rad - *speed_rad_s * c->dt_s;
         *speed_rad_s += c->obs_beta_per_s * err;
-        *err_rad = (1.0f - c->obs_alpha) * err;
+        *err_rad = c->obs_keep * err; /* (1 - alpha) err */
     }
 }
 
@@ -94,8 +94,13 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
     }
     /* Counted motion since the last tick, modulo 2^32 like the count. */
     const uint32_t du = (uint32_t)count - (uint32_t)s->match_count;
-    const uint32_t du_neg = 0u - du;
-    const float counted = (du <= (uint32_t)INT32_MAX) ? (float)du : -(float)du_neg;
+    /* du as a two's-complement int32 (no implementation-defined cast):
+     * one signed conversion, the value of (float)du or -(float)(0 - du)
+     * (rounding to nearest is symmetric) */
+    const uint32_t du_low = du - 2147483648u; /* du - 2^31 when du > INT32_MAX */
+    const int32_t di = (du <= (uint32_t)INT32_MAX) ? (int32_t)du
+                                                   : (((int32_t)du_low - INT32_MAX) - 1);
+    const float counted = (float)di;
     s->match_count = count;
     if (!s->match_primed) {
         s->match_primed = true;
@@ -129,20 +134,29 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
     return s->obs_speed_rad_s + s->dev_speed_rad_s;
 }
 
-/* agv_speed_ff_step() (agv/speed_ff.h), inline for the control tick. */
-AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state_t *s,
-                                                              const agv_speed_ff_config_t *c,
-                                                              float target_rad_s,
-                                                              float v_max_v, float i_limit_a)
+/*
+ * agv_speed_ff_step() (agv/speed_ff.h), inline. checked: the caller has
+ * established s != NULL, c != NULL and v_max_v, i_limit_a finite (the
+ * control tick: once per tick); those checks are then left out (the same
+ * result). agv_speed_ff_step() passes false. i_on is i_limit_a > 0.0f
+ * (the tick compares once for four wheels).
+ */
+AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
+                                             const agv_speed_ff_config_t *c,
+                                             float target_rad_s, float v_max_v,
+                                             float i_limit_a, bool i_on, bool checked)
 {
     agv_speed_ff_out_t out = {0.0f, 0.0f};
-    if (s == NULL || c == NULL) {
+    if (!checked && (s == NULL || c == NULL)) {
         return out;
     }
-    /* isfinite of all three with one comparison (agv/inline_util.h) */
-    if (!(agv_finite_probe(target_rad_s) + agv_finite_probe(v_max_v) +
-              agv_finite_probe(i_limit_a) ==
-          0.0f)) {
+    /* isfinite of all three with one comparison (agv/inline_util.h); the
+     * order of the terms does not change whether the sum is 0 */
+    float probe = agv_finite_probe(target_rad_s);
+    if (!checked) {
+        probe += agv_finite_probe(v_max_v) + agv_finite_probe(i_limit_a);
+    }
+    if (!(probe == 0.0f)) {
         agv_speed_ff_reset_inline(s, 0.0f, 0.0f);
         return out;
     }
@@ -159,7 +173,7 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state
         room = room > v_max_v ? v_max_v : room;
         float hi = room;
         float lo = -room;
-        if (i_limit_a > 0.0f) {
+        if (i_on) {
             /* The current window of the output clamp, |V - Ke W| <= R I_max,
              * centred where the clamp will see the speed: on the observer's
              * view of the model (it lags the model in a fast transient). */
@@ -194,6 +208,15 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state
         out.ff_v = 0.0f;
     }
     return out;
+}
+
+/* agv_speed_ff_step() (agv/speed_ff.h), inline. */
+AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state_t *s,
+                                                              const agv_speed_ff_config_t *c,
+                                                              float target_rad_s,
+                                                              float v_max_v, float i_limit_a)
+{
+    return ff_step(s, c, target_rad_s, v_max_v, i_limit_a, i_limit_a > 0.0f, false);
 }
 
 #endif /* AGV_SPEED_FF_INLINE_H */

@@ -8,6 +8,7 @@
 #define AGV_WHEEL_ENCODER_INLINE_H
 
 #include <math.h>
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -146,19 +147,33 @@ static inline float enc_angle_update(float angle_rad, int32_t d, float cpr, floa
             kf = 0.0f; /* corrupted state: restart the angle */
         }
         const int32_t k = (int32_t)(kf + (kf >= 0.0f ? 0.5f : -0.5f));
-        /* x % n is x for |x| < n: the divisions (2-12 cycles each) only
-         * when a tick moved a revolution or the state is off. */
-        const int32_t dr = ((d < n) && (d > -n)) ? d : (d % n);
-        int32_t m = k + dr; /* |m| < 2 n <= 2^25: no overflow */
-        if ((m >= n) || (m <= -n)) {
-            m %= n;
-        }
-        if (2 * m > n) {
-            m -= n;
-        } else if (2 * m <= -n) {
-            m += n;
+        /* The result is the representative of (k + d) mod n in
+         * (-n/2, n/2], which is unique: the usual tick (|d| < n, and k + d
+         * already in range) is that sum itself, with one unsigned compare
+         * for each range (modulo 2^32: -n < d < n is d + n - 1 < 2n - 1,
+         * then m = k + d and -n < 2m <= n is 2m + n - 1 < 2n; |2m| < 4n
+         * <= 2^26). */
+        const uint32_t nu = (uint32_t)n;
+        const uint32_t sum = (uint32_t)k + (uint32_t)d; /* k + d modulo 2^32 */
+        int32_t m;
+        if ((((uint32_t)d + (nu - 1u)) < ((2u * nu) - 1u)) &&
+            (((2u * sum) + (nu - 1u)) < (2u * nu))) {
+            m = k + d;
         } else {
-            /* already in (-n/2, n/2] */
+            /* x % n is x for |x| < n: the divisions (2-12 cycles each) only
+             * when a tick moved a revolution or the state is off. */
+            const int32_t dr = ((d < n) && (d > -n)) ? d : (d % n);
+            m = k + dr; /* |m| < 2 n <= 2^25: no overflow */
+            if ((m >= n) || (m <= -n)) {
+                m %= n;
+            }
+            if (2 * m > n) {
+                m -= n;
+            } else if (2 * m <= -n) {
+                m += n;
+            } else {
+                /* already in (-n/2, n/2] */
+            }
         }
         return (float)m * rpc;
     }
@@ -183,17 +198,18 @@ AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac)
     const float x = *frac;
     if (fabsf(x) < 8388608.0f) {
         /* The usual case, |x| < 2^23: floorf(x) through one truncation,
-         * already an int32 for *pos. x itself stands for an integral x, so
-         * that a -0 gives x - whole = +0 exactly as with floorf. */
+         * already an int32 for *pos. */
         int32_t k = (int32_t)x;
-        const float t = (float)k;
-        float whole = t == x ? x : t;
-        if (t > x) {
+        float whole = (float)k;
+        if (whole > x) {
             k--;
-            whole = t - 1.0f;
+            whole -= 1.0f;
         }
         *pos = enc_add_i32(*pos, k);
-        *frac = x - whole;
+        /* x - whole is exact, and + 0 changes nothing but the -0 of an
+         * integral x = -0 (-0 - +0), which becomes +0 as with floorf
+         * (x - x). */
+        *frac = (x - whole) + 0.0f;
         return;
     }
     float whole = agv_floorf(x);
@@ -216,15 +232,49 @@ static inline void enc_observer_set(agv_encoder_state_t *s, float speed_counts_s
     s->speed_est_counts_s = speed_counts_s;
 }
 
-/* agv_encoder_update() (agv/wheel_encoder.h), inline for the control tick. */
-AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
-                                                  const agv_encoder_config_t *c,
-                                                  uint32_t raw_count, float dt_s)
+/*
+ * Zero when the derived fields of c serve an update with the tick whose
+ * bits are dt_bits (agv_float_bits of a dt > 0 and finite, checked by the
+ * caller: the control tick checks it once for four wheels): the count
+ * geometry and the observer gains were prepared for exactly these counts,
+ * ratio, tick and bandwidth. agv_encoder_config_prepare() sets the tick
+ * and bandwidth keys only after all its checks (a valid geometry, whose
+ * keys it sets too; a tick > 0 and finite; a bandwidth > 0 with bandwidth
+ * * tick below the deadbeat bound), so with every key matching, each check
+ * of the update takes its prepared branch: the trust the derived fields
+ * have always had (the update uses them when the keys match). The keys
+ * prepare writes are never NaN, so equal bits are == (a key equal but for
+ * the sign of a zero only takes the checked update: the same result).
+ */
+AGV_ALWAYS_INLINE uint32_t enc_prepared_diff(const agv_encoder_config_t *c, uint32_t dt_bits)
 {
-    if (s == NULL || c == NULL) {
+    return (c->prepared_cpmr ^ c->counts_per_motor_rev) |
+           (agv_float_bits(c->prepared_gear_ratio) ^ agv_float_bits(c->gear_ratio)) |
+           (agv_float_bits(c->prepared_dt_s) ^ dt_bits) |
+           (agv_float_bits(c->prepared_bw_rad_s) ^ agv_float_bits(c->observer_bandwidth_rad_s));
+}
+
+/*
+ * agv_encoder_update() (agv/wheel_encoder.h), inline. prepared: the caller
+ * has established s != NULL, c != NULL, dt_s > 0 and finite, and
+ * enc_prepared_diff(c, bits of dt_s) == 0; the checks these settle are left
+ * out (their outcome is known: the same result). agv_encoder_update()
+ * passes false.
+ */
+AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
+                                   uint32_t raw_count, float dt_s, bool prepared)
+{
+    if (!prepared && (s == NULL || c == NULL)) {
         return 0.0f;
     }
-    const enc_geometry_t g = enc_geometry(c);
+    enc_geometry_t g;
+    if (prepared) {
+        g.cpr = c->cpr;
+        g.rpc = c->rad_per_count;
+        g.n = c->cpr_exact;
+    } else {
+        g = enc_geometry(c);
+    }
     const float rpc = g.rpc;
     /* the upper bits of a 16-bit timer register are not counts */
     const uint32_t count = (c->counter_bits == 16u) ? (raw_count & 0xFFFFu) : raw_count;
@@ -234,7 +284,7 @@ AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
         s->primed = true;
         return 0.0f;
     }
-    if (!(dt_s > 0.0f) || !isfinite(dt_s)) {
+    if (!prepared && (!(dt_s > 0.0f) || !isfinite(dt_s))) {
         /* No usable time base: keep the sample for the next good tick. */
         return s->speed_est_counts_s * rpc;
     }
@@ -248,7 +298,7 @@ AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
 
     const float bw = c->observer_bandwidth_rad_s;
     const float u = bw * dt_s;
-    if (!(bw > 0.0f) || !(u < ENC_DEADBEAT_U)) {
+    if (!prepared && (!(bw > 0.0f) || !(u < ENC_DEADBEAT_U))) {
         enc_observer_set(s, (float)d / dt_s);
         return s->speed_est_counts_s * rpc;
     }
@@ -257,7 +307,7 @@ AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
      * nominal tick come precomputed with the configuration. */
     float alpha;
     float beta_per_s;
-    if (dt_s == c->prepared_dt_s && bw == c->prepared_bw_rad_s) {
+    if (prepared || (dt_s == c->prepared_dt_s && bw == c->prepared_bw_rad_s)) {
         alpha = c->obs_alpha;
         beta_per_s = c->obs_beta_per_s;
     } else {
@@ -288,6 +338,14 @@ AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
         enc_observer_set(s, 0.0f);
     }
     return s->speed_est_counts_s * rpc;
+}
+
+/* agv_encoder_update() (agv/wheel_encoder.h), inline. */
+AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
+                                                  const agv_encoder_config_t *c,
+                                                  uint32_t raw_count, float dt_s)
+{
+    return enc_update(s, c, raw_count, dt_s, false);
 }
 
 #endif /* AGV_WHEEL_ENCODER_INLINE_H */

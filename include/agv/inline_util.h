@@ -86,4 +86,16 @@ AGV_ALWAYS_INLINE float agv_finite_probe(float x)
     return x - x;
 }
 
+/* The bit pattern of x (for equality of values that are never NaN: then
+ * equal bits imply ==, and == implies equal bits except for +0 and -0). */
+AGV_ALWAYS_INLINE uint32_t agv_float_bits(float x)
+{
+    union agv_float_u32 {
+        float f;
+        uint32_t u;
+    } v;
+    v.f = x;
+    return v.u; /* C11 6.5.2.3: the bytes of f read as uint32_t */
+}
+
 #endif /* AGV_INLINE_UTIL_H */
