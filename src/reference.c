@@ -156,13 +156,46 @@ void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
 
 /* ---- limiter ------------------------------------------------------------------- */
 
-/* The limit on a rate of the given sign at value v: acceleration while |v|
- * grows (or from rest), deceleration while it falls. */
+/* A limit of the table, 0 (or less, or NaN) = off. */
+AGV_ALWAYS_INLINE float limit_or_none(float l)
+{
+    return l > 0.0f ? l : NO_LIMIT;
+}
+
+/* The limits on a rate at value v of coordinate k, for both signs of the
+ * rate: acceleration while |v| grows (or from rest), deceleration while it
+ * falls. "Grows" is v == 0 || (v > 0) == (rate > 0); for rate > 0 that is
+ * v >= 0, for any other rate (0, or NaN) it is !(v > 0). Chosen once per
+ * coordinate, then each rate takes its own with one comparison (pick). */
+typedef struct {
+    float up;   /* for a rate > 0 */
+    float down; /* for a rate <= 0 (or NaN) */
+} rate_pair_t;
+
+AGV_ALWAYS_INLINE rate_pair_t rate_limits_at(const agv_ref_limits_t *lim, uint8_t k, float v)
+{
+    const float acc = limit_or_none(lim->accel[k]);
+    const float dec = limit_or_none(lim->decel[k]);
+    const rate_pair_t p = {(v >= 0.0f) ? acc : dec, (v > 0.0f) ? dec : acc};
+    return p;
+}
+
+AGV_ALWAYS_INLINE float pick(rate_pair_t p, float rate)
+{
+    return (rate > 0.0f) ? p.up : p.down;
+}
+
+/* The limit on a rate of the given sign at value v. */
 AGV_ALWAYS_INLINE float rate_limit(const agv_ref_limits_t *lim, uint8_t k, float v, float rate)
 {
-    const bool grows = v == 0.0f || (v > 0.0f) == (rate > 0.0f);
-    const float l = grows ? lim->accel[k] : lim->decel[k];
-    return l > 0.0f ? l : NO_LIMIT;
+    return pick(rate_limits_at(lim, k, v), rate);
+}
+
+/* fminf(x, y) for an x that is never NaN (each use says why): a NaN y
+ * gives x, as fminf does, and equal operands give y, as agv_fminf does. */
+AGV_ALWAYS_INLINE float min_keep(float x, float y)
+{
+    return (y <= x) ? y : x;
 }
 
 /* isfinite of every element of the four arrays, with one comparison
@@ -193,7 +226,7 @@ AGV_ALWAYS_INLINE bool rate_limited_step(float *y, float *a, const float *r, uin
          * not followed by an ulp-sized extra one. */
         const float noise = agv_fmaxf(1e-4f * step, 64.0f * FLT_EPSILON * fabsf(r[k]));
         if (fabsf(d) > step + noise) {
-            scale = agv_fminf(scale, step / fabsf(d));
+            scale = min_keep(scale, step / fabsf(d)); /* scale is never NaN */
         }
     }
     #pragma GCC unroll 4
@@ -206,11 +239,12 @@ AGV_ALWAYS_INLINE bool rate_limited_step(float *y, float *a, const float *r, uin
 }
 
 /* The largest factor f <= 1 (running in *f) with |f v| <= bound: one
- * coordinate of a scaling "as a whole" (the minimum over k, in k's order). */
+ * coordinate of a scaling "as a whole" (the minimum over k, in k's order).
+ * *f starts at 1 and is never NaN (min_keep). */
 AGV_ALWAYS_INLINE void fit_one(float *f, float v, float bound)
 {
     if (fabsf(v) > bound) {
-        *f = agv_fminf(*f, bound / fabsf(v));
+        *f = min_keep(*f, bound / fabsf(v));
     }
 }
 
@@ -230,9 +264,13 @@ AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, con
      * a rate carried over from another command kind's limits) is scaled
      * back at once, as a whole. */
     float over = 1.0f;
+    /* y does not change before the last loop: each coordinate's pair of
+     * rate limits serves the three rates below. */
+    rate_pair_t at[AGV_REF_DIM] = {{0.0f, 0.0f}, {0.0f, 0.0f}, {0.0f, 0.0f}, {0.0f, 0.0f}};
     #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
-        fit_one(&over, a[k], rate_limit(lim, k, y[k], a[k]));
+        at[k] = rate_limits_at(lim, k, y[k]);
+        fit_one(&over, a[k], pick(at[k], a[k]));
     }
     /* The closing gain along the error eb: the rate that the binding
      * coordinate's acceleration limit allows, and the discrete braking curve
@@ -249,22 +287,24 @@ AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, con
          * in this tick: the step then closes exactly what it removes. */
         eb[k] = e[k] - s[k] * dt;
         if (eb[k] != 0.0f) {
-            by_rate = agv_fminf(by_rate, rate_limit(lim, k, y[k], eb[k]) / fabsf(eb[k]));
+            /* by_rate and mu are never NaN: 1 / dt with dt > 0, FLT_MAX,
+             * and min_keep's results */
+            by_rate = min_keep(by_rate, pick(at[k], eb[k]) / fabsf(eb[k]));
             if (lim->jerk[k] > 0.0f) {
-                mu = agv_fminf(mu, lim->jerk[k] / fabsf(eb[k]));
+                mu = min_keep(mu, lim->jerk[k] / fabsf(eb[k]));
             }
         }
     }
     float gain = by_rate;
     if (mu != NO_LIMIT) {
         const float half = 0.5f * mu * dt;
-        gain = agv_fminf(by_rate, sqrtf(half * half + 2.0f * mu) - half);
+        gain = min_keep(by_rate, sqrtf(half * half + 2.0f * mu) - half);
     }
     float cap = 1.0f;
     #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         want[k] = s[k] + eb[k] * gain;
-        fit_one(&cap, want[k], rate_limit(lim, k, y[k], want[k]));
+        fit_one(&cap, want[k], pick(at[k], want[k]));
     }
     float jerk_fit = 1.0f;
     #pragma GCC unroll 4
