@@ -93,20 +93,17 @@ static void write_uint_field(unsigned char *base, const agv_can_signal_t *s, uin
     }
 }
 
-/* roundf(x) (nearest, ties away from zero) for |x| <= 2^24, as an integer:
- * t = trunc(x) is exact there, and so is x - t (|x - t| < 1, same sign). */
+/* roundf(x) (nearest, ties away from zero) for |x| <= 2^24, as an integer.
+ * u = trunc(2 x) is exact there (2 x is), and for x >= 0
+ * round(x) = floor((2 x + 1) / 2) = floor((u + 1) / 2) = (u + 1) / 2: the
+ * floor of (y + 1) / 2 changes only where y is an odd integer, where
+ * floor(y) = y. For x < 0 the same by symmetry (u = -trunc(-2 x)), so
+ * round(x) = (u + 1) / 2 or (u - 1) / 2 with C's division towards zero. */
 AGV_ALWAYS_INLINE int32_t round_to_int(float x)
 {
-    int32_t t = (int32_t)x;
-    const float frac = x - (float)t;
-    if (frac >= 0.5f) {
-        t++;
-    } else if (frac <= -0.5f) {
-        t--;
-    } else {
-        /* within half a step of t: t */
-    }
-    return t;
+    const int32_t u = (int32_t)(x + x);
+    const int32_t neg = (int32_t)((uint32_t)u >> 31); /* u < 0 */
+    return (u + 1 - 2 * neg) / 2;
 }
 
 /* Physical float -> raw: round to nearest, saturate. Returns 1 when the
@@ -347,10 +344,10 @@ static bool is_wheel4_i16(const agv_can_msg_desc_t *d)
 
 /* scaled_to_raw for a signed 16-bit telemetry signal (not a command):
  * NaN gives 0, beyond the range the limit, both flagged as saturated. */
-AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, uint16_t raw_per_unit, unsigned bit,
+AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
                                       unsigned *saturated)
 {
-    const float x = v * (float)raw_per_unit;
+    const float x = v * raw_per_unit;
     uint32_t raw;
     if ((x >= -32768.0f) && (x <= 32767.0f)) {
         raw = (uint32_t)round_to_int(x) & 0xFFFFu;
@@ -371,16 +368,16 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, uint16_t raw_per_unit, unsigned b
 static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const float *v, uint8_t node,
                              agv_can_frame_t *out)
 {
-    const uint16_t id = agv_can_id(node, d->code);
+    const uint16_t id = can_id_of(node, d->code);
     int rc = -EINVAL;
     if (id != 0u) {
         const agv_can_signal_t *const sig = d->signals;
         unsigned saturated = 0u;
         /* Written out: -Os keeps a loop of four. */
-        const uint32_t r0 = i16_to_raw(v[0], sig[0].raw_per_unit, 1u, &saturated);
-        const uint32_t r1 = i16_to_raw(v[1], sig[1].raw_per_unit, 2u, &saturated);
-        const uint32_t r2 = i16_to_raw(v[2], sig[2].raw_per_unit, 4u, &saturated);
-        const uint32_t r3 = i16_to_raw(v[3], sig[3].raw_per_unit, 8u, &saturated);
+        const uint32_t r0 = i16_to_raw(v[0], (float)sig[0].raw_per_unit, 1u, &saturated);
+        const uint32_t r1 = i16_to_raw(v[1], (float)sig[1].raw_per_unit, 2u, &saturated);
+        const uint32_t r2 = i16_to_raw(v[2], (float)sig[2].raw_per_unit, 4u, &saturated);
+        const uint32_t r3 = i16_to_raw(v[3], (float)sig[3].raw_per_unit, 8u, &saturated);
         agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
         const frame_word_t w = { r0 | (r1 << 16), r2 | (r3 << 16) };
         store_word(f.data, w);
@@ -399,25 +396,33 @@ static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const float *v, uint8_
 
 static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
 {
-    agv_msg_code_t code;
     const frame_word_t w = load_word(in->data);
     int rc = 0;
-    if ((agv_can_parse_id(in->id, NULL, &code) != 0) || (code != AGV_MSG_TWIST_CMD)) {
+    /* agv_can_parse_id(id) gives TWIST_CMD exactly for these ids: any
+     * other id is not a protocol id (above 11 bits, bits 4..6 not set, a
+     * reserved code) or has another code. */
+    if ((in->id & ~CAN_ID_NODE_MASK) != CAN_ID_BASE(AGV_MSG_TWIST_CMD)) {
         rc = -ENOMSG;
     } else if (in->dlc != 8u) {
         rc = -EBADMSG;
     } else if ((w.hi & TWIST_UNUSED_HI) != 0u) {
         rc = -EINVAL;
     } else {
-        /* Staged as the table path does, so that padding bytes come out 0. */
-        float staging[4] = { 0.0f, 0.0f, 0.0f, 0.0f }; /* all bits 0 */
-        staging[0] = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
-        staging[1] = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
-        staging[2] = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
-        unsigned char *const tail = (unsigned char *)&staging[3]; /* bytes 12..15 */
-        tail[0] = (uint8_t)((w.hi >> 16) & 0x0Fu); /* counter */
-        tail[1] = (uint8_t)((w.hi >> 20) & 0x01u); /* world_frame */
-        (void)memcpy(msg, staging, sizeof(agv_msg_twist_cmd_t));
+        /* All 16 bytes written, as the table path's staging does: the
+         * padding bytes come out 0. */
+        unsigned char *const out = msg;
+        const float vx = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
+        const float vy = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
+        const float wz = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
+        const uint8_t tail[4] = {
+            (uint8_t)((w.hi >> 16) & 0x0Fu), /* counter */
+            (uint8_t)((w.hi >> 20) & 0x01u), /* world_frame */
+            0u, 0u,
+        };
+        (void)memcpy(out, &vx, sizeof vx);
+        (void)memcpy(out + 4, &vy, sizeof vy);
+        (void)memcpy(out + 8, &wz, sizeof wz);
+        (void)memcpy(out + 12, tail, sizeof tail);
     }
     return rc;
 }

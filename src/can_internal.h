@@ -8,6 +8,7 @@
 
 #include <stdbool.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "agv/can_protocol.h"
 #include "agv/inline_util.h"
@@ -24,6 +25,32 @@ enum {
 /* The message descriptors (src/can_messages.c), AGV_MSG_INDEX_COUNT of them,
  * indexed by AGV_MSG_INDEX_*. */
 extern const agv_can_msg_desc_t agv_can_message_table[AGV_MSG_INDEX_COUNT];
+
+/* ---- identifiers ------------------------------------------------------------
+ * id = ((code & 0x0F) << 7) | 0x70 | ((code >> 4) << 3) | node
+ * (agv/can_protocol.h). agv_can_id() is this; the per-tick codec paths
+ * inline it. */
+#define CAN_ID_LOW_BITS   0x70u /* bits 4..6 of every protocol id */
+#define CAN_ID_NODE_MASK  0x07u /* bits 0..2 */
+#define CAN_ID_PAGE_SHIFT 3     /* bit 3: the code's bit 4 */
+#define CAN_ID_CODE_SHIFT 7     /* bits 7..10: the code's low nibble */
+#define CAN_CODE_NIBBLE   0x0Fu
+#define CAN_CODE_RESERVED 0x0Fu /* low nibble 0x0F: the CANopen-restricted 0x7F0..0x7FF */
+#define CAN_CODE_MAX      0x1Eu
+
+/* The id of node 0 for a valid code (the node's id is this | node). */
+#define CAN_ID_BASE(code)                                                            \
+    ((uint16_t)((((unsigned)(code) & CAN_CODE_NIBBLE) << CAN_ID_CODE_SHIFT) |        \
+                CAN_ID_LOW_BITS | (((unsigned)(code) >> 4) << CAN_ID_PAGE_SHIFT)))
+
+AGV_ALWAYS_INLINE uint16_t can_id_of(uint8_t node, agv_msg_code_t code)
+{
+    const unsigned c = (unsigned)code;
+    if (node > AGV_CAN_NODE_MAX || c > CAN_CODE_MAX || (c & CAN_CODE_NIBBLE) == CAN_CODE_RESERVED) {
+        return 0u;
+    }
+    return (uint16_t)(CAN_ID_BASE(c) | node);
+}
 
 /* ---- bit packer -----------------------------------------------------------
  * The frame as one 64-bit little-endian word (Intel bit n is word bit n),
@@ -45,10 +72,17 @@ AGV_ALWAYS_INLINE uint32_t load_le32(const uint8_t *p)
 
 AGV_ALWAYS_INLINE void store_le32(uint8_t *p, uint32_t v)
 {
+#if defined(__BYTE_ORDER__) && defined(__ORDER_LITTLE_ENDIAN__) && \
+    (__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__)
+    /* The same bytes as below; GCC keeps the four byte stores of those
+     * (the frame's data is not word aligned), but makes this one store. */
+    (void)memcpy(p, &v, sizeof v);
+#else
     p[0] = (uint8_t)v;
     p[1] = (uint8_t)(v >> 8);
     p[2] = (uint8_t)(v >> 16);
     p[3] = (uint8_t)(v >> 24);
+#endif
 }
 
 AGV_ALWAYS_INLINE frame_word_t load_word(const uint8_t data[8])
