@@ -72,7 +72,10 @@ uint8_t agv_crc8_j1850(const uint8_t *data, size_t len)
     return (uint8_t)(crc ^ CRC8_XOROUT);
 }
 
-uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t crc_byte_index)
+/* agv_e2e_crc, inlined into agv_e2e_check (the receiver of every command
+ * frame). */
+AGV_ALWAYS_INLINE uint8_t e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc,
+                                  uint8_t crc_byte_index)
 {
     const unsigned n = (dlc < 8u) ? (unsigned)dlc : 8u; /* (this form: cppcheck 2.10 misreads "dlc > 8u ? 8u : dlc") */
     const unsigned skip = crc_byte_index < n ? crc_byte_index : n;
@@ -98,6 +101,11 @@ uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t cr
         }
     }
     return (uint8_t)(crc ^ CRC8_XOROUT);
+}
+
+uint8_t agv_e2e_crc(uint16_t id, const uint8_t *payload, uint8_t dlc, uint8_t crc_byte_index)
+{
+    return e2e_crc(id, payload, dlc, crc_byte_index);
 }
 
 int agv_can_e2e_fields_table(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
@@ -188,7 +196,7 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
         return AGV_E2E_OK;
     }
     if (frame->dlc > 8u || crc_byte_index >= frame->dlc ||
-        agv_e2e_crc(frame->id, frame->data, frame->dlc, crc_byte_index) !=
+        e2e_crc(frame->id, frame->data, frame->dlc, crc_byte_index) !=
             frame->data[crc_byte_index]) {
         return AGV_E2E_BAD_CRC;
     }

@@ -238,8 +238,8 @@ AGV_ALWAYS_INLINE float inv_rows_dot(const agv_kinematics_t *kin, int i, agv_twi
                     (kin->a_rows[i][2] * body.wz_rad_s));
 }
 
-void agv_kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
-                     float wheel_rad_s[AGV_WHEEL_COUNT])
+AGV_ALWAYS_INLINE void kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
+                                   float wheel_rad_s[AGV_WHEEL_COUNT])
 {
     const float inv_r = 1.0f / kin->wheel_radius_m;
     /* Written out per wheel: -Os keeps the loop, and its counter and
@@ -248,6 +248,12 @@ void agv_kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
     wheel_rad_s[1] = inv_rows_dot(kin, 1, body, inv_r);
     wheel_rad_s[2] = inv_rows_dot(kin, 2, body, inv_r);
     wheel_rad_s[3] = inv_rows_dot(kin, 3, body, inv_r);
+}
+
+void agv_kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
+                     float wheel_rad_s[AGV_WHEEL_COUNT])
+{
+    kin_inverse(kin, body, wheel_rad_s);
 }
 
 AGV_ALWAYS_INLINE float fk_row_dot(const agv_kinematics_t *kin, int p,
@@ -311,7 +317,7 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
                        bool *limited)
 {
     float w[AGV_WHEEL_COUNT];
-    agv_kin_inverse(kin, *body, w);
+    kin_inverse(kin, *body, w);
     float w_max = 0.0f;
     float w_probe = 0.0f; /* a finite twist can still overflow a wheel speed */
     /* Written out per wheel for -Os (the loop's overhead was half of it). */
