@@ -55,6 +55,26 @@ void agv_odom_set(agv_odometry_t *odom, agv_pose_t pose)
     odom->comp_theta_rad = 0.0f;
 }
 
+/* The same bits: equal, and for zeros the same sign (-0 and +0 compare
+ * equal but their sines differ in sign); a NaN never matches. */
+AGV_ALWAYS_INLINE bool same_bits(float a, float b)
+{
+    return (a == b) && ((a != 0.0f) || ((signbit(a) != 0) == (signbit(b) != 0)));
+}
+
+/* agv_odom_heading_trig, inlined into agv_odom_update. */
+AGV_ALWAYS_INLINE void heading_trig(const agv_odometry_t *odom, float *cos_theta, float *sin_theta)
+{
+    const float theta = odom->pose.theta_rad;
+    if (odom->trig_valid && same_bits(odom->trig_theta_rad, theta)) {
+        *cos_theta = odom->cos_theta;
+        *sin_theta = odom->sin_theta;
+    } else {
+        *cos_theta = cosf(theta);
+        *sin_theta = sinf(theta);
+    }
+}
+
 void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
 {
     /* isfinite of all four with one comparison (agv/inline_util.h) */
@@ -86,7 +106,7 @@ void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
     const float theta0 = odom->pose.theta_rad;
     float c0;
     float s0;
-    agv_odom_heading_trig(odom, &c0, &s0);
+    heading_trig(odom, &c0, &s0);
     add_compensated(&odom->pose.x_m, &odom->comp_x_m, c0 * dx_body - s0 * dy_body);
     add_compensated(&odom->pose.y_m, &odom->comp_y_m, s0 * dx_body + c0 * dy_body);
 
@@ -95,7 +115,10 @@ void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
      * part of 2 pi that the float constant misses goes into the remainder. */
     float theta = theta0;
     float comp = odom->comp_theta_rad;
-    add_compensated(&theta, &comp, agv_wrap_angle(d));
+    /* agv_wrap_angle returns an angle in (-pi, pi] as it is (ODOM_PI_F is
+     * the same float as its KIN_PI_F): the call only for the rest. */
+    const float d_wrapped = ((d > -ODOM_PI_F) && (d <= ODOM_PI_F)) ? d : agv_wrap_angle(d);
+    add_compensated(&theta, &comp, d_wrapped);
     if (theta > ODOM_PI_F) {
         theta -= ODOM_TWO_PI_F; /* exact (Sterbenz) */
         comp += ODOM_TWO_PI_LO_F;
@@ -122,21 +145,7 @@ void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
                     hypotf(body.vx_m_s, body.vy_m_s) * dt_s);
 }
 
-/* The same bits: equal, and for zeros the same sign (-0 and +0 compare
- * equal but their sines differ in sign); a NaN never matches. */
-static bool same_bits(float a, float b)
-{
-    return (a == b) && ((a != 0.0f) || ((signbit(a) != 0) == (signbit(b) != 0)));
-}
-
 void agv_odom_heading_trig(const agv_odometry_t *odom, float *cos_theta, float *sin_theta)
 {
-    const float theta = odom->pose.theta_rad;
-    if (odom->trig_valid && same_bits(odom->trig_theta_rad, theta)) {
-        *cos_theta = odom->cos_theta;
-        *sin_theta = odom->sin_theta;
-    } else {
-        *cos_theta = cosf(theta);
-        *sin_theta = sinf(theta);
-    }
+    heading_trig(odom, cos_theta, sin_theta);
 }
