@@ -279,10 +279,12 @@ agv_twist_t agv_kin_forward(const agv_kinematics_t *kin,
 float agv_kin_slip_residual(const agv_kinematics_t *kin,
                             const float wheel_rad_s[AGV_WHEEL_COUNT])
 {
+    /* The loop's sums in its order, written out (-Os keeps the loop). */
     float s = 0.0f;
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        s += kin->slip_dir[i] * wheel_rad_s[i];
-    }
+    s += kin->slip_dir[0] * wheel_rad_s[0];
+    s += kin->slip_dir[1] * wheel_rad_s[1];
+    s += kin->slip_dir[2] * wheel_rad_s[2];
+    s += kin->slip_dir[3] * wheel_rad_s[3];
     return s * kin->slip_norm;
 }
 
@@ -296,20 +298,31 @@ AGV_ALWAYS_INLINE void sat_scan(float wi, float *w_probe, float *w_max)
     *w_max = (a > *w_max) ? a : *w_max;
 }
 
-/* One wheel of agv_kin_saturate's output. */
-AGV_ALWAYS_INLINE float sat_wheel(float wi, float factor, float wheel_limit_rad_s)
+/* agv_kin_saturate's output, w scaled by factor: 0 gives zeros (the limit
+ * may be invalid then: no clamp), below 1 the scaled speeds clamped to the
+ * limit (rounding of limit / w_max can leave one ulp above it), else w as
+ * it is. One test of factor for the four wheels. */
+AGV_ALWAYS_INLINE void sat_wheels(const float w[AGV_WHEEL_COUNT], float factor,
+                                  float wheel_limit_rad_s, float out[AGV_WHEEL_COUNT])
 {
-    float w = wi;
     if (factor == 0.0f) {
-        w = 0.0f; /* the limit may be invalid here: no clamp */
+        out[0] = 0.0f;
+        out[1] = 0.0f;
+        out[2] = 0.0f;
+        out[3] = 0.0f;
     } else if (factor < 1.0f) {
-        /* Rounding of limit / w_max can leave one ulp above the limit. */
         /* all finite here (factor in (0, 1) needs finite inputs) */
-        w = agv_min_nn(agv_max_nn(wi * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+        out[0] = agv_min_nn(agv_max_nn(w[0] * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+        out[1] = agv_min_nn(agv_max_nn(w[1] * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+        out[2] = agv_min_nn(agv_max_nn(w[2] * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
+        out[3] = agv_min_nn(agv_max_nn(w[3] * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
     } else {
         /* not limited */
+        out[0] = w[0];
+        out[1] = w[1];
+        out[2] = w[2];
+        out[3] = w[3];
     }
-    return w;
 }
 
 float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
@@ -352,10 +365,7 @@ float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
         }
     }
     if (wheel_rad_s != NULL) {
-        wheel_rad_s[0] = sat_wheel(w[0], factor, wheel_limit_rad_s);
-        wheel_rad_s[1] = sat_wheel(w[1], factor, wheel_limit_rad_s);
-        wheel_rad_s[2] = sat_wheel(w[2], factor, wheel_limit_rad_s);
-        wheel_rad_s[3] = sat_wheel(w[3], factor, wheel_limit_rad_s);
+        sat_wheels(w, factor, wheel_limit_rad_s, wheel_rad_s);
     }
     if (limited != NULL) {
         *limited = factor < 1.0f;
