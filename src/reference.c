@@ -35,7 +35,7 @@ void agv_cmd_interp_reset(agv_cmd_interp_t *ip, const float *value, uint8_t dim,
 
 /* The running mean of the arrival interval; a gap of about n periods is n
  * intervals of which n - 1 frames were lost. */
-static void update_period(agv_cmd_interp_t *ip)
+AGV_ALWAYS_INLINE void update_period(agv_cmd_interp_t *ip)
 {
     float interval = (float)ip->since_sample;
     if (!ip->has_sample || !(interval >= 1.0f)) {
@@ -61,12 +61,12 @@ static void update_period(agv_cmd_interp_t *ip)
     ip->period_ticks = agv_fminf(agv_fmaxf(ip->period_ticks, 1.0f), PERIOD_MAX_TICKS);
 }
 
-void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
+/* The segments of a new sample, for dim coordinates. */
+AGV_ALWAYS_INLINE void start_segments(agv_cmd_interp_t *ip, const float *sample, uint8_t dim,
+                                      uint16_t ticks)
 {
-    update_period(ip);
-    const float n = agv_floorf(ip->period_ticks + 0.5f);
-    const uint16_t ticks = (uint16_t)agv_fmaxf(1.0f, n);
-    for (uint8_t k = 0; k < ip->dim; k++) {
+    #pragma GCC unroll 4
+    for (uint8_t k = 0; k < dim; k++) {
         /* The segment catches up from the present value; a late next
          * sample continues the samples' own trend, not the catch-up (which
          * would overshoot a constant command by what it caught up, and
@@ -75,6 +75,22 @@ void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
         ip->trend[k] = (sample[k] - ip->target[k]) / (float)ticks;
         ip->target[k] = sample[k];
         ip->slope[k] = (sample[k] - ip->value[k]) / (float)ticks;
+    }
+}
+
+void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
+{
+    update_period(ip);
+    const float n = agv_floorf(ip->period_ticks + 0.5f);
+    const uint16_t ticks = (uint16_t)agv_fmaxf(1.0f, n);
+    /* The control tick's dimensions (a twist: 3, wheels: 4) with the loop
+     * unrolled, any other through the same code with the count. */
+    if (ip->dim == 3u) {
+        start_segments(ip, sample, 3u, ticks);
+    } else if (ip->dim == (uint8_t)AGV_REF_DIM) {
+        start_segments(ip, sample, AGV_REF_DIM, ticks);
+    } else {
+        start_segments(ip, sample, ip->dim, ticks);
     }
     ip->ticks_left = ticks;
     const uint32_t extra = EXTRAPOLATION_PERIODS * (uint32_t)ticks;
@@ -133,6 +149,15 @@ static void extrapolate(agv_cmd_interp_t *ip)
     }
 }
 
+/* One tick along the segments, for dim coordinates. */
+AGV_ALWAYS_INLINE void advance_segments(agv_cmd_interp_t *ip, uint8_t dim)
+{
+    #pragma GCC unroll 4
+    for (uint8_t k = 0; k < dim; k++) {
+        ip->value[k] = ip->value[k] + ip->slope[k];
+    }
+}
+
 void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
 {
     if (ip->since_sample < UINT32_MAX) {
@@ -140,9 +165,17 @@ void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
     }
     if (ip->ticks_left > 0u) {
         ip->ticks_left--;
-        for (uint8_t k = 0; k < ip->dim; k++) {
-            /* The segment ends exactly on the sample, whatever the rounding. */
-            ip->value[k] = (ip->ticks_left == 0u) ? ip->target[k] : (ip->value[k] + ip->slope[k]);
+        /* The segment ends exactly on the sample, whatever the rounding. */
+        if (ip->ticks_left == 0u) {
+            for (uint8_t k = 0; k < ip->dim; k++) {
+                ip->value[k] = ip->target[k];
+            }
+        } else if (ip->dim == 3u) {
+            advance_segments(ip, 3u);
+        } else if (ip->dim == (uint8_t)AGV_REF_DIM) {
+            advance_segments(ip, AGV_REF_DIM);
+        } else {
+            advance_segments(ip, ip->dim);
         }
     } else if (ip->extra_left > 0u) {
         ip->extra_left--;
