@@ -349,7 +349,10 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
 {
     const float x = v * raw_per_unit;
     uint32_t raw;
-    if ((x >= -32768.0f) && (x <= 32767.0f)) {
+    /* x in [-32768, 32767], with one comparison: x + 0.5 is exact near
+     * both ends (a multiple of x's ulp there), elsewhere its rounding does
+     * not cross 32767.5; NaN fails. */
+    if (fabsf(x + 0.5f) <= 32767.5f) {
         raw = (uint32_t)round_to_int(x) & 0xFFFFu;
     } else {
         *saturated |= bit;
