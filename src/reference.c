@@ -149,12 +149,20 @@ static void extrapolate(agv_cmd_interp_t *ip)
     }
 }
 
-/* One tick along the segments, for dim coordinates. */
-AGV_ALWAYS_INLINE void advance_segments(agv_cmd_interp_t *ip, uint8_t dim)
+/* One tick along the segments, for dim coordinates; at the end exactly on
+ * the sample, whatever the rounding. */
+AGV_ALWAYS_INLINE void advance_segments(agv_cmd_interp_t *ip, uint8_t dim, bool end)
 {
-    #pragma GCC unroll 4
-    for (uint8_t k = 0; k < dim; k++) {
-        ip->value[k] = ip->value[k] + ip->slope[k];
+    if (end) {
+        #pragma GCC unroll 4
+        for (uint8_t k = 0; k < dim; k++) {
+            ip->value[k] = ip->target[k];
+        }
+    } else {
+        #pragma GCC unroll 4
+        for (uint8_t k = 0; k < dim; k++) {
+            ip->value[k] = ip->value[k] + ip->slope[k];
+        }
     }
 }
 
@@ -165,17 +173,13 @@ void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
     }
     if (ip->ticks_left > 0u) {
         ip->ticks_left--;
-        /* The segment ends exactly on the sample, whatever the rounding. */
-        if (ip->ticks_left == 0u) {
-            for (uint8_t k = 0; k < ip->dim; k++) {
-                ip->value[k] = ip->target[k];
-            }
-        } else if (ip->dim == 3u) {
-            advance_segments(ip, 3u);
+        const bool end = ip->ticks_left == 0u;
+        if (ip->dim == 3u) {
+            advance_segments(ip, 3u, end);
         } else if (ip->dim == (uint8_t)AGV_REF_DIM) {
-            advance_segments(ip, AGV_REF_DIM);
+            advance_segments(ip, AGV_REF_DIM, end);
         } else {
-            advance_segments(ip, ip->dim);
+            advance_segments(ip, ip->dim, end);
         }
     } else if (ip->extra_left > 0u) {
         ip->extra_left--;
