@@ -417,11 +417,9 @@ static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
         const float vx = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
         const float vy = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
         const float wz = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
-        const uint8_t tail[4] = {
-            (uint8_t)((w.hi >> 16) & 0x0Fu), /* counter */
-            (uint8_t)((w.hi >> 20) & 0x01u), /* world_frame */
-            0u, 0u,
-        };
+        /* bytes 12..15: counter, world_frame, two padding bytes */
+        uint8_t tail[4];
+        store_le32(tail, ((w.hi >> 16) & 0x0Fu) | (((w.hi >> 20) & 0x01u) << 8));
         (void)memcpy(out, &vx, sizeof vx);
         (void)memcpy(out + 4, &vy, sizeof vy);
         (void)memcpy(out + 8, &wz, sizeof wz);
