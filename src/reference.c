@@ -314,11 +314,17 @@ AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, con
      * g = sqrt(2 mu + (mu dt / 2)^2) - mu dt / 2, mu = J / |e|, of its jerk
      * limit, both as a fraction of e per second (unit-free, so the
      * direction of e is kept). */
+    if (over < 1.0f) {
+        /* (a * 1 is a for the finite a here: the common case skips it) */
+        #pragma GCC unroll 4
+        for (uint8_t k = 0; k < dim; k++) {
+            a[k] *= over;
+        }
+    }
     float by_rate = 1.0f / dt; /* at most the whole error in one tick */
     float mu = NO_LIMIT;
     #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
-        a[k] *= over;
         e[k] = r[k] - y[k];
         /* The braking curve is for the error before the target's own move
          * in this tick: the step then closes exactly what it removes. */

@@ -95,7 +95,7 @@ typedef struct {
  * coordinate: ros2_controllers' rate limiter). With jerk limits, the rate
  * follows a jerk-limited approach to the target's rate. Returns true when a
  * limit shaped this step. Non-finite inputs leave y and a unchanged and
- * return true.
+ * return true. y, a, r and s are four distinct arrays.
  */
 bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
                         const agv_ref_limits_t *lim, float dt_s);
