@@ -101,9 +101,10 @@ static void write_uint_field(unsigned char *base, const agv_can_signal_t *s, uin
  * round(x) = (u + 1) / 2 or (u - 1) / 2 with C's division towards zero. */
 AGV_ALWAYS_INLINE int32_t round_to_int(float x)
 {
-    const int32_t u = (int32_t)(x + x);
+    const float twice = x + x;
+    const int32_t u = (int32_t)twice;
     const int32_t neg = (int32_t)((uint32_t)u >> 31); /* u < 0 */
-    return (u + 1 - 2 * neg) / 2;
+    return ((u + 1) - (2 * neg)) / 2;
 }
 
 /* Physical float -> raw: round to nearest, saturate. Returns 1 when the
@@ -411,19 +412,20 @@ static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
     } else if ((w.hi & TWIST_UNUSED_HI) != 0u) {
         rc = -EINVAL;
     } else {
-        /* All 16 bytes written, as the table path's staging does: the
-         * padding bytes come out 0. */
+        /* Staged as the table path does, so that padding bytes come out 0,
+         * and copied as that path does (one word store each). */
+        float staging[4] = { 0.0f, 0.0f, 0.0f, 0.0f }; /* all bits 0 */
+        staging[0] = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
+        staging[1] = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
+        staging[2] = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
+        unsigned char *const tail = (unsigned char *)&staging[3]; /* bytes 12..15 */
+        tail[0] = (uint8_t)((w.hi >> 16) & 0x0Fu); /* counter */
+        tail[1] = (uint8_t)((w.hi >> 20) & 0x01u); /* world_frame */
         unsigned char *const out = msg;
-        const float vx = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
-        const float vy = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
-        const float wz = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
-        /* bytes 12..15: counter, world_frame, two padding bytes */
-        uint8_t tail[4];
-        store_le32(tail, ((w.hi >> 16) & 0x0Fu) | (((w.hi >> 20) & 0x01u) << 8));
-        (void)memcpy(out, &vx, sizeof vx);
-        (void)memcpy(out + 4, &vy, sizeof vy);
-        (void)memcpy(out + 8, &wz, sizeof wz);
-        (void)memcpy(out + 12, tail, sizeof tail);
+        #pragma GCC unroll 4
+        for (size_t k = 0; k < 4u; k++) {
+            (void)memcpy(out + (4u * k), &staging[k], 4u);
+        }
     }
     return rc;
 }

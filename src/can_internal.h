@@ -8,7 +8,6 @@
 
 #include <stdbool.h>
 #include <stdint.h>
-#include <string.h>
 
 #include "agv/can_protocol.h"
 #include "agv/inline_util.h"
@@ -46,10 +45,12 @@ extern const agv_can_msg_desc_t agv_can_message_table[AGV_MSG_INDEX_COUNT];
 AGV_ALWAYS_INLINE uint16_t can_id_of(uint8_t node, agv_msg_code_t code)
 {
     const unsigned c = (unsigned)code;
-    if (node > AGV_CAN_NODE_MAX || c > CAN_CODE_MAX || (c & CAN_CODE_NIBBLE) == CAN_CODE_RESERVED) {
-        return 0u;
+    uint16_t id = 0u;
+    if ((node <= AGV_CAN_NODE_MAX) && (c <= CAN_CODE_MAX) &&
+        ((c & CAN_CODE_NIBBLE) != CAN_CODE_RESERVED)) {
+        id = (uint16_t)(CAN_ID_BASE(c) | node);
     }
-    return (uint16_t)(CAN_ID_BASE(c) | node);
+    return id;
 }
 
 /* ---- bit packer -----------------------------------------------------------
@@ -72,17 +73,10 @@ AGV_ALWAYS_INLINE uint32_t load_le32(const uint8_t *p)
 
 AGV_ALWAYS_INLINE void store_le32(uint8_t *p, uint32_t v)
 {
-#if defined(__BYTE_ORDER__) && defined(__ORDER_LITTLE_ENDIAN__) && \
-    (__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__)
-    /* The same bytes as below; GCC keeps the four byte stores of those
-     * (the frame's data is not word aligned), but makes this one store. */
-    (void)memcpy(p, &v, sizeof v);
-#else
     p[0] = (uint8_t)v;
     p[1] = (uint8_t)(v >> 8);
     p[2] = (uint8_t)(v >> 16);
     p[3] = (uint8_t)(v >> 24);
-#endif
 }
 
 AGV_ALWAYS_INLINE frame_word_t load_word(const uint8_t data[8])
