@@ -25,6 +25,34 @@ enum {
  * indexed by AGV_MSG_INDEX_*. */
 extern const agv_can_msg_desc_t agv_can_message_table[AGV_MSG_INDEX_COUNT];
 
+/* ---- identifiers ------------------------------------------------------------
+ * id = ((code & 0x0F) << 7) | 0x70 | ((code >> 4) << 3) | node
+ * (agv/can_protocol.h). agv_can_id() is this; the per-tick codec paths
+ * inline it. */
+#define CAN_ID_LOW_BITS   0x70u /* bits 4..6 of every protocol id */
+#define CAN_ID_NODE_MASK  0x07u /* bits 0..2 */
+#define CAN_ID_PAGE_SHIFT 3     /* bit 3: the code's bit 4 */
+#define CAN_ID_CODE_SHIFT 7     /* bits 7..10: the code's low nibble */
+#define CAN_CODE_NIBBLE   0x0Fu
+#define CAN_CODE_RESERVED 0x0Fu /* low nibble 0x0F: the CANopen-restricted 0x7F0..0x7FF */
+#define CAN_CODE_MAX      0x1Eu
+
+/* The id of node 0 for a valid code (the node's id is this | node). */
+#define CAN_ID_BASE(code)                                                            \
+    ((uint16_t)((((unsigned)(code) & CAN_CODE_NIBBLE) << CAN_ID_CODE_SHIFT) |        \
+                CAN_ID_LOW_BITS | (((unsigned)(code) >> 4) << CAN_ID_PAGE_SHIFT)))
+
+AGV_ALWAYS_INLINE uint16_t can_id_of(uint8_t node, agv_msg_code_t code)
+{
+    const unsigned c = (unsigned)code;
+    uint16_t id = 0u;
+    if ((node <= AGV_CAN_NODE_MAX) && (c <= CAN_CODE_MAX) &&
+        ((c & CAN_CODE_NIBBLE) != CAN_CODE_RESERVED)) {
+        id = (uint16_t)(CAN_ID_BASE(c) | node);
+    }
+    return id;
+}
+
 /* ---- bit packer -----------------------------------------------------------
  * The frame as one 64-bit little-endian word (Intel bit n is word bit n),
  * kept as two 32-bit halves: lo = bytes 0..3, hi = bytes 4..7. The
