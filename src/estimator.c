@@ -601,6 +601,11 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         s->block_ticks = dt_s == c->prepared_dt_s ? c->block_ticks : est_block_ticks(dt_s);
         s->block_count = 0u;
         s->faulted = 0u;
+        /* The tick after a window's close (a block's first) finishes it
+         * (agv_payload_settle()), so that the close's tick does not. */
+        if (s->payload.settle_pending) {
+            agv_payload_settle(&s->payload);
+        }
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             s->acc_u[i] = 0.0f; /* stores, not a memset call */
         }

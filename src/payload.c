@@ -129,13 +129,15 @@ void agv_payload_reset(agv_payload_state_t *s, const agv_payload_config_t *c)
 
 /* Process noise; the standstill noise of M and rho is fully correlated (a
  * load changes both by the same share). Capped at PL_P_CAP times the prior
- * variance (but at least the variance the noise itself would give). */
-static void pl_add_noise(agv_payload_state_t *s, const agv_payload_config_t *c, bool standstill,
-                         float t_s)
+ * variance (but at least the variance the noise itself would give). rs: the
+ * prior's scaled sigmas (pl_rel_sigma()). */
+static void pl_add_noise(agv_payload_state_t *s, const agv_payload_config_t *c,
+                         const float rs[AGV_PAYLOAD_NP], bool standstill, float t_s)
 {
     const float *q = standstill ? c->q_stand : c->q_move;
+#pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
-        const float sj = pl_rel_sigma(c, j);
+        const float sj = rs[j];
         const float qj = q[j] * t_s;
         const float cap = agv_max_nn(PL_P_CAP * sj * sj, qj);
         s->p[j][j] = agv_min_nn(s->p[j][j] + qj, cap);
@@ -148,16 +150,24 @@ static void pl_add_noise(agv_payload_state_t *s, const agv_payload_config_t *c, 
 }
 
 /* Keeps P a covariance in float: symmetric, diagonal within [floor, cap],
- * every correlation below 1 in magnitude. */
-static void pl_condition(agv_payload_state_t *s, const agv_payload_config_t *c)
+ * every correlation below 1 in magnitude. In two parts: the diagonal (what
+ * the estimate reports) when the window closes, the off-diagonal terms
+ * (pl_condition_cross(), read only by the next window's update) by
+ * agv_payload_settle(). */
+static void pl_condition_diag(agv_payload_state_t *s, const float rs[AGV_PAYLOAD_NP])
 {
+#pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
-        const float sj = pl_rel_sigma(c, j);
+        const float sj = rs[j];
         const float cap = agv_max_nn(PL_P_CAP * sj * sj, PL_P_FLOOR);
         const float pj = s->p[j][j];
         s->p[j][j] = !(pj > PL_P_FLOOR) ? (sj > 0.0f ? PL_P_FLOOR : 0.0f)
                                         : agv_min_nn(pj, cap);
     }
+}
+
+static void pl_condition_cross(agv_payload_state_t *s)
+{
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
         for (int k = j + 1; k < AGV_PAYLOAD_NP; k++) {
             const float lim = 0.999f * sqrtf(s->p[j][j] * s->p[k][k]);
@@ -211,13 +221,26 @@ static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float 
     }
 }
 
-static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta)
+/* The open window's sums back to zero. */
+static void pl_zero_sums(agv_payload_state_t *s)
 {
+#pragma GCC unroll 4
     for (int q = 0; q < 3; q++) {
+#pragma GCC unroll 4
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             s->s0[q][i] = 0.0f; /* stores, not memset calls */
             s->s1[q][i] = 0.0f;
         }
+    }
+}
+
+/* Opens a window at these angles and heading. Its sums are zeroed now, or
+ * (zero_now false, a window that has just closed) by agv_payload_settle(). */
+static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta,
+                    bool zero_now)
+{
+    if (zero_now) {
+        pl_zero_sums(s);
     }
     memcpy(s->angle0, angle, sizeof s->angle0);
     s->theta0 = theta;
@@ -227,27 +250,36 @@ static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], 
     s->window_open = true;
 }
 
+void agv_payload_settle(agv_payload_state_t *s)
+{
+    if (!s->settle_pending) {
+        return;
+    }
+    s->settle_pending = false;
+    if (s->settle_cross) {
+        pl_condition_cross(s);
+    }
+    pl_zero_sums(s);
+}
+
 /* Closes a window: its mean wheel speeds and velocity; with the previous
- * window, the three rows of the momentum balance between the two means. */
+ * window, the three rows of the momentum balance between the two means.
+ * Leaves the rest to agv_payload_settle() (settle_pending). */
 static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
                      const agv_kinematics_t *kin, float dt_s,
                      const float angle[AGV_WHEEL_COUNT], float theta)
 {
     /* The window's sums times dt: plain (s0) and weighted by the tick's
-     * place, sum_j ((j - 1/2) / n) v_j dt = ((n + 1/2) s0 - s1) dt / n. */
+     * place, sum_j ((j - 1/2) / n) v_j dt = ((n + 1/2) s0 - s1) dt / n; the
+     * weighted ones become the previous window's (prev_s1) once the rows
+     * below have used the old ones. */
     const float n = (float)s->ticks;
     const float nh = n + 0.5f;
     const float wdt = dt_s / n;
     const float t_win = n * dt_s;
-    for (int q = 0; q < 3; q++) {
-        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            const float plain = s->s0[q][i];
-            s->s1[q][i] = (nh * plain - s->s1[q][i]) * wdt;
-            s->s0[q][i] = plain * dt_s;
-        }
-    }
     const float inv_t = 1.0f / t_win;
     float wbar[AGV_WHEEL_COUNT];
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         wbar[i] = agv_wrap_angle(angle[i] - s->angle0[i]) * inv_t;
     }
@@ -257,81 +289,112 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
     const float sm = sinf(mid);
     const float v[3] = {cm * tb.vx_m_s - sm * tb.vy_m_s, sm * tb.vx_m_s + cm * tb.vy_m_s,
                         tb.wz_rad_s};
-    bool updated = false;
-    if (s->have_prev) {
-        /* Forces between the two window means: the previous window's
-         * weighted sum and the complement of this one's. */
-        const float inv_r = 1.0f / c->wheel_radius_m;
-        float yb[3] = {0.0f, 0.0f, 0.0f};
-        float fr[3] = {0.0f, 0.0f, 0.0f};
-        float fb[3] = {0.0f, 0.0f, 0.0f};
-        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            const float yi = (s->prev_s1[0][i] + s->s0[0][i] - s->s1[0][i] -
-                              c->wheel_inertia_kg_m2 * (wbar[i] - s->prev_wbar[i])) * inv_r;
-            const float ri = 0.25f * (s->prev_s1[1][i] + s->s0[1][i] - s->s1[1][i]);
-            const float bi = (s->prev_s1[2][i] + s->s0[2][i] - s->s1[2][i]) * inv_r;
-            for (int m = 0; m < 3; m++) {
-                yb[m] += kin->a_rows[i][m] * yi;
-                fr[m] += kin->a_rows[i][m] * ri;
-                fb[m] += kin->a_rows[i][m] * bi;
+    s->settle_pending = true;
+    s->settle_cross = false;
+    if (!s->have_prev) {
+#pragma GCC unroll 4
+        for (int q = 0; q < 3; q++) {
+#pragma GCC unroll 4
+            for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+                s->prev_s1[q][i] = (nh * s->s0[q][i] - s->s1[q][i]) * wdt;
             }
         }
-        /* Body to world by the heading between the two means. */
-        const float cb = cosf(s->theta0);
-        const float sb = sinf(s->theta0);
-        const float yw[2] = {cb * yb[0] - sb * yb[1], sb * yb[0] + cb * yb[1]};
-        const float rw[2] = {cb * fr[0] - sb * fr[1], sb * fr[0] + cb * fr[1]};
-        const float bw[2] = {cb * fb[0] - sb * fb[1], sb * fb[0] + cb * fb[1]};
-        const float dv[2] = {v[0] - s->prev_v[0], v[1] - s->prev_v[1]};
-        const float dw = v[2] - s->prev_v[2];
-        if (!s->moving && !s->prev_moving) {
-            pl_add_noise(s, c, true, t_win);
-            s->flags = AGV_PAYLOAD_STANDSTILL | AGV_PAYLOAD_ADAPTING;
-        } else {
-            pl_add_noise(s, c, false, t_win);
-            const float dv_min = c->accel_min_m_s2 * t_win;
-            const bool mass_exc = dv[0] * dv[0] + dv[1] * dv[1] >= dv_min * dv_min;
-            const bool yaw_exc = fabsf(dw) >= c->alpha_min_rad_s2 * t_win;
-            const float var_xy = n * dt_s * dt_s * c->force_var_xy;
-            const float var_yaw = n * dt_s * dt_s * c->force_var_yaw;
-            unsigned consider = 0u;
-            if (!mass_exc) {
-                consider |= 1u << (unsigned)AGV_PL_MASS;
-            }
-            if (!yaw_exc) {
-                consider |= 1u << (unsigned)AGV_PL_YAW;
-            }
-            const float *pr = c->prior;
-            /* Row noise: the currents, the two window means' velocity
-             * noise times the present mass (inertia), the model error. */
-            const float mv = s->x[AGV_PL_MASS] * pr[AGV_PL_MASS] * c->vel_sigma_m_s;
-            for (int a = 0; a < 2; a++) {
-                const float h[AGV_PAYLOAD_NP] = {dv[a] * pr[AGV_PL_MASS], rw[a] * pr[AGV_PL_ROLL],
-                                                 bw[a] * pr[AGV_PL_VISC], 0.0f};
-                const float e = c->model_rel * yw[a];
-                pl_row(s, h, yw[a], var_xy + 2.0f * mv * mv + e * e, consider);
-            }
-            const float hy[AGV_PAYLOAD_NP] = {0.0f, fr[2] * pr[AGV_PL_ROLL],
-                                              fb[2] * pr[AGV_PL_VISC], dw * pr[AGV_PL_YAW]};
-            const float iw = s->x[AGV_PL_YAW] * pr[AGV_PL_YAW] * c->yaw_rate_sigma_rad_s;
-            const float ey = c->model_rel * yb[2];
-            pl_row(s, hy, yb[2], var_yaw + 2.0f * iw * iw + ey * ey, consider);
-            s->x[AGV_PL_MASS] = agv_fmaxf(s->x[AGV_PL_MASS], PL_X_MIN_MASS);
-            s->x[AGV_PL_YAW] = agv_fmaxf(s->x[AGV_PL_YAW], PL_X_MIN_MASS);
-            s->x[AGV_PL_ROLL] = agv_fmaxf(s->x[AGV_PL_ROLL], 0.0f);
-            s->x[AGV_PL_VISC] = agv_fmaxf(s->x[AGV_PL_VISC], 0.0f);
-            s->flags = (uint8_t)(AGV_PAYLOAD_ADAPTING | (mass_exc ? AGV_PAYLOAD_MASS_EXCITED : 0u) |
-                                 (yaw_exc ? AGV_PAYLOAD_YAW_EXCITED : 0u));
-        }
-        pl_condition(s, c);
-        updated = true;
+        memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
+        memcpy(s->prev_v, v, sizeof s->prev_v);
+        s->prev_moving = s->moving;
+        s->have_prev = true;
+        return false;
     }
-    memcpy(s->prev_s1, s->s1, sizeof s->prev_s1);
-    memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
+    /* Forces between the two window means: the previous window's weighted
+     * sum and the complement of this one's. */
+    const float inv_r = 1.0f / c->wheel_radius_m;
+    const float jw = c->wheel_inertia_kg_m2;
+    float yb[3] = {0.0f, 0.0f, 0.0f};
+    float fr[3] = {0.0f, 0.0f, 0.0f};
+    float fb[3] = {0.0f, 0.0f, 0.0f};
+#pragma GCC unroll 4
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        float s0c[3];
+        float s1c[3];
+#pragma GCC unroll 3
+        for (int q = 0; q < 3; q++) {
+            const float plain = s->s0[q][i];
+            s1c[q] = (nh * plain - s->s1[q][i]) * wdt;
+            s0c[q] = plain * dt_s;
+        }
+        const float yi = (s->prev_s1[0][i] + s0c[0] - s1c[0] -
+                          jw * (wbar[i] - s->prev_wbar[i])) * inv_r;
+        const float ri = 0.25f * (s->prev_s1[1][i] + s0c[1] - s1c[1]);
+        const float bi = (s->prev_s1[2][i] + s0c[2] - s1c[2]) * inv_r;
+        s->prev_s1[0][i] = s1c[0];
+        s->prev_s1[1][i] = s1c[1];
+        s->prev_s1[2][i] = s1c[2];
+        s->prev_wbar[i] = wbar[i];
+        const float *a = kin->a_rows[i];
+#pragma GCC unroll 3
+        for (int m = 0; m < 3; m++) {
+            yb[m] += a[m] * yi;
+            fr[m] += a[m] * ri;
+            fb[m] += a[m] * bi;
+        }
+    }
+    /* Body to world by the heading between the two means. */
+    const float cb = cosf(s->theta0);
+    const float sb = sinf(s->theta0);
+    const float yw[2] = {cb * yb[0] - sb * yb[1], sb * yb[0] + cb * yb[1]};
+    const float rw[2] = {cb * fr[0] - sb * fr[1], sb * fr[0] + cb * fr[1]};
+    const float bw[2] = {cb * fb[0] - sb * fb[1], sb * fb[0] + cb * fb[1]};
+    const float dv[2] = {v[0] - s->prev_v[0], v[1] - s->prev_v[1]};
+    const float dw = v[2] - s->prev_v[2];
+    float rs[AGV_PAYLOAD_NP];
+#pragma GCC unroll 4
+    for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+        rs[j] = pl_rel_sigma(c, j);
+    }
+    if (!s->moving && !s->prev_moving) {
+        pl_add_noise(s, c, rs, true, t_win);
+        s->flags = AGV_PAYLOAD_STANDSTILL | AGV_PAYLOAD_ADAPTING;
+    } else {
+        pl_add_noise(s, c, rs, false, t_win);
+        const float dv_min = c->accel_min_m_s2 * t_win;
+        const bool mass_exc = dv[0] * dv[0] + dv[1] * dv[1] >= dv_min * dv_min;
+        const bool yaw_exc = fabsf(dw) >= c->alpha_min_rad_s2 * t_win;
+        const float var_xy = n * dt_s * dt_s * c->force_var_xy;
+        const float var_yaw = n * dt_s * dt_s * c->force_var_yaw;
+        unsigned consider = 0u;
+        if (!mass_exc) {
+            consider |= 1u << (unsigned)AGV_PL_MASS;
+        }
+        if (!yaw_exc) {
+            consider |= 1u << (unsigned)AGV_PL_YAW;
+        }
+        const float *pr = c->prior;
+        /* Row noise: the currents, the two window means' velocity
+         * noise times the present mass (inertia), the model error. */
+        const float mv = s->x[AGV_PL_MASS] * pr[AGV_PL_MASS] * c->vel_sigma_m_s;
+        for (int a = 0; a < 2; a++) {
+            const float h[AGV_PAYLOAD_NP] = {dv[a] * pr[AGV_PL_MASS], rw[a] * pr[AGV_PL_ROLL],
+                                             bw[a] * pr[AGV_PL_VISC], 0.0f};
+            const float e = c->model_rel * yw[a];
+            pl_row(s, h, yw[a], var_xy + 2.0f * mv * mv + e * e, consider);
+        }
+        const float hy[AGV_PAYLOAD_NP] = {0.0f, fr[2] * pr[AGV_PL_ROLL],
+                                          fb[2] * pr[AGV_PL_VISC], dw * pr[AGV_PL_YAW]};
+        const float iw = s->x[AGV_PL_YAW] * pr[AGV_PL_YAW] * c->yaw_rate_sigma_rad_s;
+        const float ey = c->model_rel * yb[2];
+        pl_row(s, hy, yb[2], var_yaw + 2.0f * iw * iw + ey * ey, consider);
+        s->x[AGV_PL_MASS] = agv_fmaxf(s->x[AGV_PL_MASS], PL_X_MIN_MASS);
+        s->x[AGV_PL_YAW] = agv_fmaxf(s->x[AGV_PL_YAW], PL_X_MIN_MASS);
+        s->x[AGV_PL_ROLL] = agv_fmaxf(s->x[AGV_PL_ROLL], 0.0f);
+        s->x[AGV_PL_VISC] = agv_fmaxf(s->x[AGV_PL_VISC], 0.0f);
+        s->flags = (uint8_t)(AGV_PAYLOAD_ADAPTING | (mass_exc ? AGV_PAYLOAD_MASS_EXCITED : 0u) |
+                             (yaw_exc ? AGV_PAYLOAD_YAW_EXCITED : 0u));
+    }
+    pl_condition_diag(s, rs);
+    s->settle_cross = true;
     memcpy(s->prev_v, v, sizeof s->prev_v);
     s->prev_moving = s->moving;
-    s->have_prev = true;
-    return updated;
+    return true;
 }
 
 bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
@@ -344,6 +407,7 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
     if (!s->ready) {
         agv_payload_reset(s, c);
     }
+    agv_payload_settle(s);
     if (!c->adapt) {
         return false;
     }
@@ -360,7 +424,7 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
         return false;
     }
     if (!s->window_open) {
-        pl_open(s, wheel_angle_rad, theta_rad);
+        pl_open(s, wheel_angle_rad, theta_rad, true);
         return false;
     }
     /* Plain sums s0 and sums of the running sums s1: at the window's end
@@ -382,7 +446,7 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
         return false;
     }
     const bool updated = pl_close(s, c, kin, dt_s, wheel_angle_rad, theta_rad);
-    pl_open(s, wheel_angle_rad, theta_rad);
+    pl_open(s, wheel_angle_rad, theta_rad, false);
     return updated;
 }
 

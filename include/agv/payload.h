@@ -101,6 +101,8 @@ typedef struct {
     bool have_prev;                   /* the previous window is usable */
     bool ready;                       /* initialised from the prior */
     uint8_t flags;                    /* AGV_PAYLOAD_* of the last update */
+    bool settle_pending;              /* a window closed: agv_payload_settle() has work */
+    bool settle_cross;                /* ... and P's off-diagonal terms need conditioning */
 } agv_payload_state_t;
 
 /* What the estimate says. */
@@ -142,6 +144,14 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
                       const float w_moving[AGV_WHEEL_COUNT],
                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
                       bool any_moving, bool usable);
+
+/* The rest of the last window's close: conditioning P's off-diagonal terms
+ * (the estimate reads only x and the diagonal, conditioned at the close) and
+ * zeroing the new window's sums. agv_payload_tick() does it first thing, so
+ * calling this is optional; a caller that ticks the filter less often than
+ * it runs (the estimator: once per observer block) calls it on a tick in
+ * between, to spread the work. Nothing to do: returns at once. */
+void agv_payload_settle(agv_payload_state_t *s);
 
 /* The estimate in SI units. */
 agv_payload_estimate_t agv_payload_estimate(const agv_payload_state_t *s,
