@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "agv/inline_util.h"
+#include "friction_inline.h"
 
 /* The paper's friction coefficients are well below 1; 2 is a generous cap
  * that still rejects unit mistakes (e.g. a percentage). */
@@ -496,7 +497,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
                 s->inv_hist_s;
         }
         const float u = s->acc_u[i] * inv_n;
-        const agv_friction_out_t f = agv_friction_eval(&s->friction, w, u);
+        const agv_friction_out_t f = fr_eval(&s->friction, w, u);
         drive[i] = u - f.torque_nm;
         w_meas[i] = s->w_first[i];
         out->tau_c_nm[i] = u;
@@ -504,8 +505,9 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         y_pl[i] = f.at_rest ? drive[i] : u;
         shape[i] = f.coulomb_shape;
         w_mov[i] = f.at_rest ? 0.0f : w;
-        any_moving = any_moving || !f.at_rest;
-        usable = usable && (f.at_rest || fabsf(w) >= w_slow);
+        /* Bitwise, not short-circuit: no branches (the same truth values). */
+        any_moving = any_moving | !f.at_rest;
+        usable = usable & (f.at_rest | (fabsf(w) >= w_slow));
     }
 
     /* The observer, one mode at a time. A mode with the rigid-base model

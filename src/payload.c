@@ -296,7 +296,7 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
         for (int q = 0; q < 3; q++) {
 #pragma GCC unroll 4
             for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-                s->prev_s1[q][i] = (nh * s->s0[q][i] - s->s1[q][i]) * wdt;
+                s->prev_s1[q][i] = ((nh * s->s0[q][i]) - s->s1[q][i]) * wdt;
             }
         }
         memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
@@ -319,7 +319,7 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
 #pragma GCC unroll 3
         for (int q = 0; q < 3; q++) {
             const float plain = s->s0[q][i];
-            s1c[q] = (nh * plain - s->s1[q][i]) * wdt;
+            s1c[q] = ((nh * plain) - s->s1[q][i]) * wdt;
             s0c[q] = plain * dt_s;
         }
         const float yi = (s->prev_s1[0][i] + s0c[0] - s1c[0] -
