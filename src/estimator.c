@@ -232,8 +232,10 @@ int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
         }
     }
     c->inv_radius_m = 1.0f / c->wheel_radius_m;
+    c->cur_any = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         est_current_constants(c, i, dt_s, &c->cur[i]);
+        c->cur_any = c->cur_any || c->cur[i].gain > 0.0f;
     }
     c->prepared_dt_s = dt_s;
     return 0;
@@ -592,11 +594,14 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     }
     agv_current_filter_t cur_tmp[AGV_WHEEL_COUNT];
     const agv_current_filter_t *cur = c->cur;
+    /* false: every wheel's filter is off (est_current() is the measurement). */
+    bool cur_any = c->cur_any;
     if (dt_s != c->prepared_dt_s) {
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             est_current_constants(c, i, dt_s, &cur_tmp[i]); /* slow path, as the gains */
         }
         cur = cur_tmp;
+        cur_any = true; /* est_current() checks each */
     }
     if (s->block_ticks == 0u) {
         /* A block starts: as many ticks as come closest to EST_BLOCK_S. */
@@ -615,20 +620,36 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     /* Every tick: the current filter and the block's sum of motor torque.
      * A wheel whose speed or current is not finite reports zero at once and
      * is left out of the block (agv_estimate_torques' rule). */
+    unsigned bad = 0u; /* the wheels with a non-finite input on this tick */
+    if (agv_finite_probe(wheel_rad_s[0]) + agv_finite_probe(current_a[0]) +
+        agv_finite_probe(wheel_rad_s[1]) + agv_finite_probe(current_a[1]) +
+        agv_finite_probe(wheel_rad_s[2]) + agv_finite_probe(current_a[2]) +
+        agv_finite_probe(wheel_rad_s[3]) + agv_finite_probe(current_a[3]) != 0.0f) {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            if (agv_finite_probe(wheel_rad_s[i]) + agv_finite_probe(current_a[i]) != 0.0f) {
+                bad |= 1u << (unsigned)i;
+                est_zero_wheel(&s->held, (unsigned)i);
+            }
+        }
+        s->faulted |= (uint8_t)bad;
+        s->held.overdrive_mask &= (uint8_t)~bad;
+    }
+    /* The speeds at the block's first tick (a faulted wheel's is not read). */
+    if (s->block_count == 0u) {
+#pragma GCC unroll 4
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->w_first[i] = wheel_rad_s[i];
+        }
+    }
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        const float w = wheel_rad_s[i];
-        if (agv_finite_probe(w) + agv_finite_probe(current_a[i]) != 0.0f) {
-            s->faulted |= (uint8_t)(1u << (unsigned)i);
-            est_zero_wheel(&s->held, (unsigned)i);
-            s->held.overdrive_mask &= (uint8_t)~(1u << (unsigned)i);
+        if (((bad >> (unsigned)i) & 1u) != 0u) {
             continue;
         }
-        if (s->block_count == 0u) {
-            s->w_first[i] = w;
-        }
-        s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) *
-                       est_current(s, c, &cur[i], i, w, current_a[i], voltage_v[i], driving);
+        const float i_a = cur_any ? est_current(s, c, &cur[i], i, wheel_rad_s[i], current_a[i],
+                                                voltage_v[i], driving)
+                                  : current_a[i];
+        s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * i_a;
     }
     s->driving_prev = driving;
     if (++s->block_count >= s->block_ticks) {

@@ -252,15 +252,18 @@ static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], 
 
 void agv_payload_settle(agv_payload_state_t *s)
 {
-    if (!s->settle_pending) {
-        return;
+    if (s->settle_pending) {
+        s->settle_pending = false;
+        if (s->settle_cross) {
+            pl_condition_cross(s);
+        }
+        pl_zero_sums(s);
     }
-    s->settle_pending = false;
-    if (s->settle_cross) {
-        pl_condition_cross(s);
-    }
-    pl_zero_sums(s);
 }
+
+static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
+                    const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
+                    const float v[3]);
 
 /* Closes a window: its mean wheel speeds and velocity; with the previous
  * window, the three rows of the momentum balance between the two means.
@@ -303,8 +306,21 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
         memcpy(s->prev_v, v, sizeof s->prev_v);
         s->prev_moving = s->moving;
         s->have_prev = true;
-        return false;
+    } else {
+        pl_rows(s, c, kin, dt_s, wbar, v);
     }
+    return s->settle_cross;
+}
+
+/* The rows of a window that has a previous one (pl_close()). */
+static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
+                    const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
+                    const float v[3])
+{
+    const float n = (float)s->ticks;
+    const float nh = n + 0.5f;
+    const float wdt = dt_s / n;
+    const float t_win = n * dt_s;
     /* Forces between the two window means: the previous window's weighted
      * sum and the complement of this one's. */
     const float inv_r = 1.0f / c->wheel_radius_m;
@@ -394,7 +410,6 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
     s->settle_cross = true;
     memcpy(s->prev_v, v, sizeof s->prev_v);
     s->prev_moving = s->moving;
-    return true;
 }
 
 bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,

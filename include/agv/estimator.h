@@ -74,6 +74,7 @@ typedef struct {
     float wheel_ke_v_s_rad[AGV_WHEEL_COUNT];
     bool rigid_base;             /* the body modes' observers model the base's inertia */
     bool adapt;                  /* estimate the payload and friction online */
+    bool cur_any;                /* derived: some wheel's cur[] filters (gain > 0) */
     float yaw_inertia_kg_m2;     /* prior I_z of the base (0: from the mass and lever) */
     float accel_min_m_s2;        /* payload: excitation threshold */
     float current_sigma_a;       /* payload: current noise the rows assume */
