@@ -564,10 +564,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     if (s->hist_pos == 0u) {
         s->hist_full = true;
     }
-    if (dt_b != s->hist_block_s) {
-        s->hist_block_s = dt_b;
-        s->inv_hist_s = 1.0f / ((float)EST_SLOW_HIST * dt_b);
-    }
+    s->inv_hist_s = 1.0f / ((float)EST_SLOW_HIST * dt_b);
 }
 
 void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
@@ -610,7 +607,7 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         s->faulted = 0u;
         /* The tick after a window's close (a block's first) finishes it
          * (agv_payload_settle()), so that the close's tick does not. */
-        if (s->payload.settle_pending) {
+        if (s->payload.settle != 0u) {
             agv_payload_settle(&s->payload);
         }
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {

@@ -43,6 +43,11 @@
 #define PL_P_CAP 4.0f
 #define PL_P_FLOOR 1e-8f
 
+/* agv_payload_state_t.settle: the work agv_payload_settle() has left. */
+#define PL_SETTLE_CROSS 0x01u /* condition P's off-diagonal terms */
+#define PL_SETTLE_SUMS  0x02u /* zero the open window's sums */
+#define PL_SETTLE_TRIG  0x04u /* cos and sin of the open window's theta0 */
+
 /* Lower bounds of the scaled estimates: a mass or inertia of 5 % of the
  * prior at least, friction never negative. */
 #define PL_X_MIN_MASS 0.05f
@@ -235,13 +240,18 @@ static void pl_zero_sums(agv_payload_state_t *s)
 }
 
 /* Opens a window at these angles and heading. Its sums are zeroed now, or
- * (zero_now false, a window that has just closed) by agv_payload_settle(). */
+ * (zero_now false, a window that has just closed) by agv_payload_settle();
+ * the heading's cosine and sine by agv_payload_settle() (before the next
+ * tick's sums at the latest). */
 static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta,
                     bool zero_now)
 {
     if (zero_now) {
         pl_zero_sums(s);
+    } else {
+        s->settle |= PL_SETTLE_SUMS;
     }
+    s->settle |= PL_SETTLE_TRIG;
     memcpy(s->angle0, angle, sizeof s->angle0);
     s->theta0 = theta;
     s->ticks = 0u;
@@ -252,12 +262,17 @@ static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], 
 
 void agv_payload_settle(agv_payload_state_t *s)
 {
-    if (s->settle_pending) {
-        s->settle_pending = false;
-        if (s->settle_cross) {
-            pl_condition_cross(s);
-        }
+    const unsigned todo = s->settle;
+    s->settle = 0u;
+    if ((todo & PL_SETTLE_CROSS) != 0u) {
+        pl_condition_cross(s);
+    }
+    if ((todo & PL_SETTLE_SUMS) != 0u) {
         pl_zero_sums(s);
+    }
+    if ((todo & PL_SETTLE_TRIG) != 0u) {
+        s->cos_theta0 = cosf(s->theta0);
+        s->sin_theta0 = sinf(s->theta0);
     }
 }
 
@@ -267,7 +282,7 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
 
 /* Closes a window: its mean wheel speeds and velocity; with the previous
  * window, the three rows of the momentum balance between the two means.
- * Leaves the rest to agv_payload_settle() (settle_pending). */
+ * Leaves the rest to agv_payload_settle() (the settle bits). */
 static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
                      const agv_kinematics_t *kin, float dt_s,
                      const float angle[AGV_WHEEL_COUNT], float theta)
@@ -292,8 +307,7 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
     const float sm = sinf(mid);
     const float v[3] = {cm * tb.vx_m_s - sm * tb.vy_m_s, sm * tb.vx_m_s + cm * tb.vy_m_s,
                         tb.wz_rad_s};
-    s->settle_pending = true;
-    s->settle_cross = false;
+    bool updated = false;
     if (!s->have_prev) {
 #pragma GCC unroll 4
         for (int q = 0; q < 3; q++) {
@@ -308,8 +322,10 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
         s->have_prev = true;
     } else {
         pl_rows(s, c, kin, dt_s, wbar, v);
+        s->settle |= PL_SETTLE_CROSS;
+        updated = true;
     }
-    return s->settle_cross;
+    return updated;
 }
 
 /* The rows of a window that has a previous one (pl_close()). */
@@ -355,8 +371,8 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
         }
     }
     /* Body to world by the heading between the two means. */
-    const float cb = cosf(s->theta0);
-    const float sb = sinf(s->theta0);
+    const float cb = s->cos_theta0;
+    const float sb = s->sin_theta0;
     const float yw[2] = {cb * yb[0] - sb * yb[1], sb * yb[0] + cb * yb[1]};
     const float rw[2] = {cb * fr[0] - sb * fr[1], sb * fr[0] + cb * fr[1]};
     const float bw[2] = {cb * fb[0] - sb * fb[1], sb * fb[0] + cb * fb[1]};
@@ -407,7 +423,6 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
                              (yaw_exc ? AGV_PAYLOAD_YAW_EXCITED : 0u));
     }
     pl_condition_diag(s, rs);
-    s->settle_cross = true;
     memcpy(s->prev_v, v, sizeof s->prev_v);
     s->prev_moving = s->moving;
 }

@@ -117,16 +117,15 @@ typedef struct {
     float acc_u[AGV_WHEEL_COUNT];    /* the block's sum of motor torque [N m] */
     float w_first[AGV_WHEEL_COUNT];  /* wheel speeds at the block's first tick */
     float angle_hist[5][AGV_WHEEL_COUNT]; /* wheel angles at the last blocks' ends */
-    uint8_t hist_pos;                /* the oldest entry */
-    bool hist_full;
-    float hist_block_s;              /* block length of inv_hist_s */
-    float inv_hist_s;                /* 1 / (history length) */
-    uint16_t block_ticks;            /* ticks of the open block (0: none open) */
-    uint16_t block_count;            /* ticks in it so far */
-    uint8_t faulted;                 /* wheels with a non-finite input in the block */
+    float inv_hist_s;                /* 1 / (history length) of the last block */
     float i_hat[AGV_WHEEL_COUNT];    /* filtered current [A] */
     float v_err[AGV_WHEEL_COUNT];    /* the voltage the model misses [V] */
     float v_prev[AGV_WHEEL_COUNT];   /* voltage applied over the last tick */
+    uint16_t block_ticks;            /* ticks of the open block (0: none open) */
+    uint16_t block_count;            /* ticks in it so far */
+    uint8_t hist_pos;                /* the oldest entry of angle_hist */
+    bool hist_full;
+    uint8_t faulted;                 /* wheels with a non-finite input in the block */
     bool driving_prev;               /* the bridges drove over the last tick */
     bool ready;                  /* friction and grip set from the payload estimate */
 } agv_estimator_state_t;

@@ -93,6 +93,8 @@ typedef struct {
     float prev_wbar[AGV_WHEEL_COUNT]; /* previous window's mean wheel speeds */
     float prev_v[3];                  /* its mean velocity: world X, Y, yaw rate */
     float theta0;                     /* heading at the window's start */
+    float cos_theta0;                 /* its cosine and sine (agv_payload_settle()) */
+    float sin_theta0;
     uint16_t ticks;                   /* ticks in the window so far */
     float elapsed_s;                  /* their time */
     bool moving;                      /* a wheel moved in this window */
@@ -101,8 +103,7 @@ typedef struct {
     bool have_prev;                   /* the previous window is usable */
     bool ready;                       /* initialised from the prior */
     uint8_t flags;                    /* AGV_PAYLOAD_* of the last update */
-    bool settle_pending;              /* a window closed: agv_payload_settle() has work */
-    bool settle_cross;                /* ... and P's off-diagonal terms need conditioning */
+    uint8_t settle;                   /* agv_payload_settle()'s work to do (bits) */
 } agv_payload_state_t;
 
 /* What the estimate says. */
@@ -145,9 +146,11 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
                       bool any_moving, bool usable);
 
-/* The rest of the last window's close: conditioning P's off-diagonal terms
- * (the estimate reads only x and the diagonal, conditioned at the close) and
- * zeroing the new window's sums. agv_payload_tick() does it first thing, so
+/* The rest of the last window's close and the next one's preparation:
+ * conditioning P's off-diagonal terms (the estimate reads only x and the
+ * diagonal, conditioned at the close), zeroing the new window's sums, the
+ * cosine and sine of its start heading. agv_payload_tick() does it first
+ * thing, so
  * calling this is optional; a caller that ticks the filter less often than
  * it runs (the estimator: once per observer block) calls it on a tick in
  * between, to spread the work. Nothing to do: returns at once. */
