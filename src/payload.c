@@ -47,6 +47,7 @@
 #define PL_SETTLE_CROSS 0x01u /* condition P's off-diagonal terms */
 #define PL_SETTLE_SUMS  0x02u /* zero the open window's sums */
 #define PL_SETTLE_TRIG  0x04u /* cos and sin of the open window's theta0 */
+#define PL_SETTLE_ROW   0x08u /* the last row's off-diagonal update (pl_row(), defer) */
 
 /* Lower bounds of the scaled estimates: a mass or inertia of 5 % of the
  * prior at least, friction never negative. */
@@ -187,11 +188,37 @@ static void pl_condition_cross(agv_payload_state_t *s)
     }
 }
 
+/* One term of the Joseph-form covariance update of a row (pl_row()):
+ * P_jk - K_j (Ph)_k - (Ph)_j K_k + s K_j K_k. */
+AGV_ALWAYS_INLINE float pl_cov_term(float p_jk, float kg_j, float ph_j, float kg_k, float ph_k,
+                                    float sv)
+{
+    return p_jk + ((((-kg_j) * ph_k) - (ph_j * kg_k)) + ((sv * kg_j) * kg_k));
+}
+
+/* The off-diagonal terms of a row's covariance update (pl_row(), defer). */
+static void pl_cov_cross(agv_payload_state_t *s, const float kg[AGV_PAYLOAD_NP],
+                         const float ph[AGV_PAYLOAD_NP], float sv)
+{
+#pragma GCC unroll 4
+    for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+#pragma GCC unroll 4
+        for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
+            if (k != j) {
+                s->p[j][k] = pl_cov_term(s->p[j][k], kg[j], ph[j], kg[k], ph[k], sv);
+            }
+        }
+    }
+}
+
 /* One scalar row y = h . x + noise (scaled h). Parameters with their bit
  * set in `consider` keep their value (zero gain); the covariance update is
- * the Joseph form, right for any gain. */
+ * the Joseph form, right for any gain. With defer (the window's last row):
+ * x and P's diagonal (what the estimate reports) now, the off-diagonal
+ * terms by agv_payload_settle(), the gains, P h and its variance kept in
+ * the spent window's s1 until then. */
 static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float y, float var,
-                   unsigned consider)
+                   unsigned consider, bool defer)
 {
     float ph[AGV_PAYLOAD_NP];
     float innov = y;
@@ -217,11 +244,22 @@ static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float 
         kg[j] = ((consider >> (unsigned)j) & 1u) != 0u ? 0.0f : ph[j] * inv;
         s->x[j] += kg[j] * innov;
     }
+    if (defer) {
 #pragma GCC unroll 4
-    for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+        for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+            s->p[j][j] = pl_cov_term(s->p[j][j], kg[j], ph[j], kg[j], ph[j], sv);
+            s->s1[0][j] = kg[j];
+            s->s1[1][j] = ph[j];
+        }
+        s->s1[2][0] = sv;
+        s->settle |= PL_SETTLE_ROW;
+    } else {
 #pragma GCC unroll 4
-        for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
-            s->p[j][k] += -kg[j] * ph[k] - ph[j] * kg[k] + sv * kg[j] * kg[k];
+        for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+#pragma GCC unroll 4
+            for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
+                s->p[j][k] = pl_cov_term(s->p[j][k], kg[j], ph[j], kg[k], ph[k], sv);
+            }
         }
     }
 }
@@ -264,6 +302,9 @@ void agv_payload_settle(agv_payload_state_t *s)
 {
     const unsigned todo = s->settle;
     s->settle = 0u;
+    if ((todo & PL_SETTLE_ROW) != 0u) {
+        pl_cov_cross(s, s->s1[0], s->s1[1], s->s1[2][0]);
+    }
     if ((todo & PL_SETTLE_CROSS) != 0u) {
         pl_condition_cross(s);
     }
@@ -408,13 +449,13 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
             const float h[AGV_PAYLOAD_NP] = {dv[a] * pr[AGV_PL_MASS], rw[a] * pr[AGV_PL_ROLL],
                                              bw[a] * pr[AGV_PL_VISC], 0.0f};
             const float e = c->model_rel * yw[a];
-            pl_row(s, h, yw[a], var_xy + 2.0f * mv * mv + e * e, consider);
+            pl_row(s, h, yw[a], var_xy + 2.0f * mv * mv + e * e, consider, false);
         }
         const float hy[AGV_PAYLOAD_NP] = {0.0f, fr[2] * pr[AGV_PL_ROLL],
                                           fb[2] * pr[AGV_PL_VISC], dw * pr[AGV_PL_YAW]};
         const float iw = s->x[AGV_PL_YAW] * pr[AGV_PL_YAW] * c->yaw_rate_sigma_rad_s;
         const float ey = c->model_rel * yb[2];
-        pl_row(s, hy, yb[2], var_yaw + 2.0f * iw * iw + ey * ey, consider);
+        pl_row(s, hy, yb[2], var_yaw + 2.0f * iw * iw + ey * ey, consider, true);
         s->x[AGV_PL_MASS] = agv_fmaxf(s->x[AGV_PL_MASS], PL_X_MIN_MASS);
         s->x[AGV_PL_YAW] = agv_fmaxf(s->x[AGV_PL_YAW], PL_X_MIN_MASS);
         s->x[AGV_PL_ROLL] = agv_fmaxf(s->x[AGV_PL_ROLL], 0.0f);
