@@ -398,12 +398,14 @@ static void est_apply_payload(agv_estimator_state_t *s, const agv_estimator_conf
         c->rigid_base ? e.mass_kg * r2 * c->inv_col2[0] : 0.0f,
         c->rigid_base ? e.mass_kg * r2 * c->inv_col2[1] : 0.0f,
         c->rigid_base ? e.yaw_inertia_kg_m2 * r2 * c->inv_col2[2] : 0.0f, 0.0f};
+#pragma GCC unroll 4
     for (int m = 0; m < AGV_EST_MODES; m++) {
         s->mode_inertia[m] = c->wheel_inertia_kg_m2 + mu[m];
         s->mode_inv_inertia[m] = 1.0f / s->mode_inertia[m];
         s->mode_share[m] = mu[m] * s->mode_inv_inertia[m];
     }
     const float grip_n = c->traction_mu * 0.25f * e.mass_kg * c->gravity_m_s2;
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         s->inv_grip_nm[i] = 1.0f / (grip_n * c->grip_per_n[i]);
     }

@@ -445,6 +445,7 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
         /* Row noise: the currents, the two window means' velocity
          * noise times the present mass (inertia), the model error. */
         const float mv = s->x[AGV_PL_MASS] * pr[AGV_PL_MASS] * c->vel_sigma_m_s;
+#pragma GCC unroll 2
         for (int a = 0; a < 2; a++) {
             const float h[AGV_PAYLOAD_NP] = {dv[a] * pr[AGV_PL_MASS], rw[a] * pr[AGV_PL_ROLL],
                                              bw[a] * pr[AGV_PL_VISC], 0.0f};
@@ -478,7 +479,9 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
     if (!s->ready) {
         agv_payload_reset(s, c);
     }
-    agv_payload_settle(s);
+    if (s->settle != 0u) {
+        agv_payload_settle(s);
+    }
     if (!c->adapt) {
         return false;
     }
@@ -502,6 +505,7 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
      * sum_j (j - 1/2) v_j = (n + 1/2) s0 - s1 (tick j stands for the
      * interval ((j-1) dt, j dt], weighted by its centre's place in the
      * window); dt and 1/n are applied then. Additions only on the tick. */
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         s->s0[0][i] += y_nm[i];
         s->s1[0][i] += s->s0[0][i];
