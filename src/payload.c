@@ -200,9 +200,7 @@ AGV_ALWAYS_INLINE float pl_cov_term(float p_jk, float kg_j, float ph_j, float kg
 static void pl_cov_cross(agv_payload_state_t *s, const float kg[AGV_PAYLOAD_NP],
                          const float ph[AGV_PAYLOAD_NP], float sv)
 {
-#pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
-#pragma GCC unroll 4
         for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
             if (k != j) {
                 s->p[j][k] = pl_cov_term(s->p[j][k], kg[j], ph[j], kg[k], ph[k], sv);
@@ -350,9 +348,7 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
                         tb.wz_rad_s};
     bool updated = false;
     if (!s->have_prev) {
-#pragma GCC unroll 4
         for (int q = 0; q < 3; q++) {
-#pragma GCC unroll 4
             for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
                 s->prev_s1[q][i] = ((nh * s->s0[q][i]) - s->s1[q][i]) * wdt;
             }
