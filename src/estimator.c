@@ -640,15 +640,23 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
             s->w_first[i] = wheel_rad_s[i];
         }
     }
+    if ((bad == 0u) && !cur_any) {
+        /* The common case: every input finite, no current filter. */
 #pragma GCC unroll 4
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        if (((bad >> (unsigned)i) & 1u) != 0u) {
-            continue;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * current_a[i];
         }
-        const float i_a = cur_any ? est_current(s, c, &cur[i], i, wheel_rad_s[i], current_a[i],
-                                                voltage_v[i], driving)
-                                  : current_a[i];
-        s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * i_a;
+    } else {
+#pragma GCC unroll 4
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            if (((bad >> (unsigned)i) & 1u) != 0u) {
+                continue;
+            }
+            const float i_a = cur_any ? est_current(s, c, &cur[i], i, wheel_rad_s[i],
+                                                    current_a[i], voltage_v[i], driving)
+                                      : current_a[i];
+            s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * i_a;
+        }
     }
     s->driving_prev = driving;
     if (++s->block_count >= s->block_ticks) {
@@ -681,6 +689,7 @@ agv_body_force_t agv_body_force_trig(const agv_kinematics_t *kin, float cos_thet
     float bx = 0.0f;
     float by = 0.0f;
     float bz = 0.0f;
+#pragma GCC unroll 4
     for (unsigned i = 0u; i < AGV_WHEEL_COUNT; ++i) {
         bx += kin->a_rows[i][0] * tau_nm[i];
         by += kin->a_rows[i][1] * tau_nm[i];
