@@ -509,9 +509,10 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         y_pl[i] = f.at_rest ? drive[i] : u;
         shape[i] = f.coulomb_shape;
         w_mov[i] = f.at_rest ? 0.0f : w;
-        /* Bitwise, not short-circuit: no branches (the same truth values). */
-        any_moving = any_moving | !f.at_rest;
-        usable = usable & (f.at_rest | (fabsf(w) >= w_slow));
+        any_moving = any_moving || !f.at_rest;
+        if (!f.at_rest && !(fabsf(w) >= w_slow)) {
+            usable = false;
+        }
     }
 
     /* The observer, one mode at a time. A mode with the rigid-base model
