@@ -235,7 +235,7 @@ int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
     c->cur_any = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         est_current_constants(c, i, dt_s, &c->cur[i]);
-        c->cur_any = c->cur_any || c->cur[i].gain > 0.0f;
+        c->cur_any = c->cur_any || (c->cur[i].gain > 0.0f);
     }
     c->prepared_dt_s = dt_s;
     return 0;
