@@ -11,6 +11,7 @@
 #include <string.h>
 
 #include "agv/inline_util.h"
+#include "friction_inline.h"
 
 /* The paper's friction coefficients are well below 1; 2 is a generous cap
  * that still rejects unit mistakes (e.g. a percentage). */
@@ -231,8 +232,10 @@ int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
         }
     }
     c->inv_radius_m = 1.0f / c->wheel_radius_m;
+    c->cur_any = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         est_current_constants(c, i, dt_s, &c->cur[i]);
+        c->cur_any = c->cur_any || (c->cur[i].gain > 0.0f);
     }
     c->prepared_dt_s = dt_s;
     return 0;
@@ -395,12 +398,14 @@ static void est_apply_payload(agv_estimator_state_t *s, const agv_estimator_conf
         c->rigid_base ? e.mass_kg * r2 * c->inv_col2[0] : 0.0f,
         c->rigid_base ? e.mass_kg * r2 * c->inv_col2[1] : 0.0f,
         c->rigid_base ? e.yaw_inertia_kg_m2 * r2 * c->inv_col2[2] : 0.0f, 0.0f};
+#pragma GCC unroll 4
     for (int m = 0; m < AGV_EST_MODES; m++) {
         s->mode_inertia[m] = c->wheel_inertia_kg_m2 + mu[m];
         s->mode_inv_inertia[m] = 1.0f / s->mode_inertia[m];
         s->mode_share[m] = mu[m] * s->mode_inv_inertia[m];
     }
     const float grip_n = c->traction_mu * 0.25f * e.mass_kg * c->gravity_m_s2;
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         s->inv_grip_nm[i] = 1.0f / (grip_n * c->grip_per_n[i]);
     }
@@ -496,7 +501,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
                 s->inv_hist_s;
         }
         const float u = s->acc_u[i] * inv_n;
-        const agv_friction_out_t f = agv_friction_eval(&s->friction, w, u);
+        const agv_friction_out_t f = fr_eval(&s->friction, w, u);
         drive[i] = u - f.torque_nm;
         w_meas[i] = s->w_first[i];
         out->tau_c_nm[i] = u;
@@ -505,7 +510,9 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         shape[i] = f.coulomb_shape;
         w_mov[i] = f.at_rest ? 0.0f : w;
         any_moving = any_moving || !f.at_rest;
-        usable = usable && (f.at_rest || fabsf(w) >= w_slow);
+        if (!f.at_rest && !(fabsf(w) >= w_slow)) {
+            usable = false;
+        }
     }
 
     /* The observer, one mode at a time. A mode with the rigid-base model
@@ -560,10 +567,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     if (s->hist_pos == 0u) {
         s->hist_full = true;
     }
-    if (dt_b != s->hist_block_s) {
-        s->hist_block_s = dt_b;
-        s->inv_hist_s = 1.0f / ((float)EST_SLOW_HIST * dt_b);
-    }
+    s->inv_hist_s = 1.0f / ((float)EST_SLOW_HIST * dt_b);
 }
 
 void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
@@ -590,17 +594,25 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     }
     agv_current_filter_t cur_tmp[AGV_WHEEL_COUNT];
     const agv_current_filter_t *cur = c->cur;
+    /* false: every wheel's filter is off (est_current() is the measurement). */
+    bool cur_any = c->cur_any;
     if (dt_s != c->prepared_dt_s) {
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             est_current_constants(c, i, dt_s, &cur_tmp[i]); /* slow path, as the gains */
         }
         cur = cur_tmp;
+        cur_any = true; /* est_current() checks each */
     }
     if (s->block_ticks == 0u) {
         /* A block starts: as many ticks as come closest to EST_BLOCK_S. */
         s->block_ticks = dt_s == c->prepared_dt_s ? c->block_ticks : est_block_ticks(dt_s);
         s->block_count = 0u;
         s->faulted = 0u;
+        /* The tick after a window's close (a block's first) finishes it
+         * (agv_payload_settle()), so that the close's tick does not. */
+        if (s->payload.settle != 0u) {
+            agv_payload_settle(&s->payload);
+        }
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             s->acc_u[i] = 0.0f; /* stores, not a memset call */
         }
@@ -608,20 +620,44 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     /* Every tick: the current filter and the block's sum of motor torque.
      * A wheel whose speed or current is not finite reports zero at once and
      * is left out of the block (agv_estimate_torques' rule). */
+    unsigned bad = 0u; /* the wheels with a non-finite input on this tick */
+    if (agv_finite_probe(wheel_rad_s[0]) + agv_finite_probe(current_a[0]) +
+        agv_finite_probe(wheel_rad_s[1]) + agv_finite_probe(current_a[1]) +
+        agv_finite_probe(wheel_rad_s[2]) + agv_finite_probe(current_a[2]) +
+        agv_finite_probe(wheel_rad_s[3]) + agv_finite_probe(current_a[3]) != 0.0f) {
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            if (agv_finite_probe(wheel_rad_s[i]) + agv_finite_probe(current_a[i]) != 0.0f) {
+                bad |= 1u << (unsigned)i;
+                est_zero_wheel(&s->held, (unsigned)i);
+            }
+        }
+        s->faulted |= (uint8_t)bad;
+        s->held.overdrive_mask &= (uint8_t)~bad;
+    }
+    /* The speeds at the block's first tick (a faulted wheel's is not read). */
+    if (s->block_count == 0u) {
 #pragma GCC unroll 4
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        const float w = wheel_rad_s[i];
-        if (agv_finite_probe(w) + agv_finite_probe(current_a[i]) != 0.0f) {
-            s->faulted |= (uint8_t)(1u << (unsigned)i);
-            est_zero_wheel(&s->held, (unsigned)i);
-            s->held.overdrive_mask &= (uint8_t)~(1u << (unsigned)i);
-            continue;
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->w_first[i] = wheel_rad_s[i];
         }
-        if (s->block_count == 0u) {
-            s->w_first[i] = w;
+    }
+    if ((bad == 0u) && !cur_any) {
+        /* The common case: every input finite, no current filter. */
+#pragma GCC unroll 4
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * current_a[i];
         }
-        s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) *
-                       est_current(s, c, &cur[i], i, w, current_a[i], voltage_v[i], driving);
+    } else {
+#pragma GCC unroll 4
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            if (((bad >> (unsigned)i) & 1u) != 0u) {
+                continue;
+            }
+            const float i_a = cur_any ? est_current(s, c, &cur[i], i, wheel_rad_s[i],
+                                                    current_a[i], voltage_v[i], driving)
+                                      : current_a[i];
+            s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * i_a;
+        }
     }
     s->driving_prev = driving;
     if (++s->block_count >= s->block_ticks) {
@@ -654,6 +690,7 @@ agv_body_force_t agv_body_force_trig(const agv_kinematics_t *kin, float cos_thet
     float bx = 0.0f;
     float by = 0.0f;
     float bz = 0.0f;
+#pragma GCC unroll 4
     for (unsigned i = 0u; i < AGV_WHEEL_COUNT; ++i) {
         bx += kin->a_rows[i][0] * tau_nm[i];
         by += kin->a_rows[i][1] * tau_nm[i];

@@ -74,6 +74,7 @@ typedef struct {
     float wheel_ke_v_s_rad[AGV_WHEEL_COUNT];
     bool rigid_base;             /* the body modes' observers model the base's inertia */
     bool adapt;                  /* estimate the payload and friction online */
+    bool cur_any;                /* derived: some wheel's cur[] filters (gain > 0) */
     float yaw_inertia_kg_m2;     /* prior I_z of the base (0: from the mass and lever) */
     float accel_min_m_s2;        /* payload: excitation threshold */
     float current_sigma_a;       /* payload: current noise the rows assume */
@@ -116,16 +117,15 @@ typedef struct {
     float acc_u[AGV_WHEEL_COUNT];    /* the block's sum of motor torque [N m] */
     float w_first[AGV_WHEEL_COUNT];  /* wheel speeds at the block's first tick */
     float angle_hist[5][AGV_WHEEL_COUNT]; /* wheel angles at the last blocks' ends */
-    uint8_t hist_pos;                /* the oldest entry */
-    bool hist_full;
-    float hist_block_s;              /* block length of inv_hist_s */
-    float inv_hist_s;                /* 1 / (history length) */
-    uint16_t block_ticks;            /* ticks of the open block (0: none open) */
-    uint16_t block_count;            /* ticks in it so far */
-    uint8_t faulted;                 /* wheels with a non-finite input in the block */
+    float inv_hist_s;                /* 1 / (history length) of the last block */
     float i_hat[AGV_WHEEL_COUNT];    /* filtered current [A] */
     float v_err[AGV_WHEEL_COUNT];    /* the voltage the model misses [V] */
     float v_prev[AGV_WHEEL_COUNT];   /* voltage applied over the last tick */
+    uint16_t block_ticks;            /* ticks of the open block (0: none open) */
+    uint16_t block_count;            /* ticks in it so far */
+    uint8_t hist_pos;                /* the oldest entry of angle_hist */
+    bool hist_full;
+    uint8_t faulted;                 /* wheels with a non-finite input in the block */
     bool driving_prev;               /* the bridges drove over the last tick */
     bool ready;                  /* friction and grip set from the payload estimate */
 } agv_estimator_state_t;
