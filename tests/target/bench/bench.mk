@@ -25,9 +25,12 @@
 # feed-forward inline in the control tick, the limiter unrolled for its four
 # coordinates, one sin/cos pair: 4425, +5 %.
 # Then count matching in the speed loop (docs/speed-loop.md, design item 4;
-# a behaviour change: the wheel's jerk within its limit): 4724, +5 %.
+# a behaviour change: the wheel's jerk within its limit): 4724. Then the
+# second round (per-tick checks once per tick, the busy tick's specialised
+# wheel loop, limiter, interpolator, kinematics, codec, the payload close
+# split), bit-identical: 3955, +5 %.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 4950
+BENCH_TICK_BUDGET ?= 4150
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
