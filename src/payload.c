@@ -298,18 +298,18 @@ static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], 
 
 void agv_payload_settle(agv_payload_state_t *s)
 {
-    const unsigned todo = s->settle;
+    const unsigned pending = s->settle;
     s->settle = 0u;
-    if ((todo & PL_SETTLE_ROW) != 0u) {
+    if ((pending & PL_SETTLE_ROW) != 0u) {
         pl_cov_cross(s, s->s1[0], s->s1[1], s->s1[2][0]);
     }
-    if ((todo & PL_SETTLE_CROSS) != 0u) {
+    if ((pending & PL_SETTLE_CROSS) != 0u) {
         pl_condition_cross(s);
     }
-    if ((todo & PL_SETTLE_SUMS) != 0u) {
+    if ((pending & PL_SETTLE_SUMS) != 0u) {
         pl_zero_sums(s);
     }
-    if ((todo & PL_SETTLE_TRIG) != 0u) {
+    if ((pending & PL_SETTLE_TRIG) != 0u) {
         s->cos_theta0 = cosf(s->theta0);
         s->sin_theta0 = sinf(s->theta0);
     }
@@ -318,6 +318,14 @@ void agv_payload_settle(agv_payload_state_t *s)
 static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
                     const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
                     const float v[3]);
+
+/* A window's sum weighted by each tick's place, sum_j ((j - 1/2) / n) v_j dt,
+ * from its plain sum s0 and its tick-indexed sum s1: ((n + 1/2) s0 - s1)
+ * dt / n, with nh = n + 1/2 and wdt = dt / n. */
+AGV_ALWAYS_INLINE float pl_weighted_sum(float s0, float s1, float nh, float wdt)
+{
+    return ((nh * s0) - s1) * wdt;
+}
 
 /* Closes a window: its mean wheel speeds and velocity; with the previous
  * window, the three rows of the momentum balance between the two means.
@@ -350,7 +358,7 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
     if (!s->have_prev) {
         for (int q = 0; q < 3; q++) {
             for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-                s->prev_s1[q][i] = ((nh * s->s0[q][i]) - s->s1[q][i]) * wdt;
+                s->prev_s1[q][i] = pl_weighted_sum(s->s0[q][i], s->s1[q][i], nh, wdt);
             }
         }
         memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
@@ -388,7 +396,7 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
 #pragma GCC unroll 3
         for (int q = 0; q < 3; q++) {
             const float plain = s->s0[q][i];
-            s1c[q] = ((nh * plain) - s->s1[q][i]) * wdt;
+            s1c[q] = pl_weighted_sum(plain, s->s1[q][i], nh, wdt);
             s0c[q] = plain * dt_s;
         }
         const float yi = (s->prev_s1[0][i] + s0c[0] - s1c[0] -

@@ -197,5 +197,5 @@ void agv_speed_ff_reset(agv_speed_ff_state_t *s, float w_rad_s, float i_a)
 agv_speed_ff_out_t agv_speed_ff_step(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
                                      float target_rad_s, float v_max_v, float i_limit_a)
 {
-    return agv_speed_ff_step_inline(s, c, target_rad_s, v_max_v, i_limit_a);
+    return ff_step(s, c, target_rad_s, v_max_v, i_limit_a, i_limit_a > 0.0f, false);
 }

@@ -210,13 +210,4 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
     return out;
 }
 
-/* agv_speed_ff_step() (agv/speed_ff.h), inline. */
-AGV_ALWAYS_INLINE agv_speed_ff_out_t agv_speed_ff_step_inline(agv_speed_ff_state_t *s,
-                                                              const agv_speed_ff_config_t *c,
-                                                              float target_rad_s,
-                                                              float v_max_v, float i_limit_a)
-{
-    return ff_step(s, c, target_rad_s, v_max_v, i_limit_a, i_limit_a > 0.0f, false);
-}
-
 #endif /* AGV_SPEED_FF_INLINE_H */

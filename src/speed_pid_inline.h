@@ -160,15 +160,4 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
     return res;
 }
 
-/* agv_pid_step() (agv/speed_pid.h), inline. */
-AGV_ALWAYS_INLINE agv_pid_result_t agv_pid_step_inline(agv_pid_state_t *s,
-                                                       const agv_pid_config_t *c,
-                                                       float ref_rad_s, float meas_rad_s,
-                                                       float ff_v, float out_min_v,
-                                                       float out_max_v, float dt_s)
-{
-    return pid_step(s, c, ref_rad_s, meas_rad_s, ff_v, out_min_v, out_max_v, dt_s, false);
-}
-
-
 #endif /* AGV_SPEED_PID_INLINE_H */

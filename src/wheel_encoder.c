@@ -92,5 +92,5 @@ void agv_encoder_reset(agv_encoder_state_t *s)
 float agv_encoder_update(agv_encoder_state_t *s, const agv_encoder_config_t *c,
                          uint32_t raw_count, float dt_s)
 {
-    return agv_encoder_update_inline(s, c, raw_count, dt_s);
+    return enc_update(s, c, raw_count, dt_s, false);
 }

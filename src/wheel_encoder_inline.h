@@ -1,6 +1,6 @@
 /*
  * The encoder update, inline (internal to the core): wheel_encoder.c's
- * agv_encoder_update() is a call of agv_encoder_update_inline(), and the
+ * agv_encoder_update() is a call of enc_update(), and the
  * control tick (control.c) inlines the same code for its four wheels. The
  * helpers are the configuration functions' too.
  */
@@ -85,6 +85,17 @@ static inline enc_geometry_t enc_geometry_compute(const agv_encoder_config_t *c)
     return g;
 }
 
+/* The geometry the configuration holds (valid when prepared for its
+ * counts and ratio). */
+AGV_ALWAYS_INLINE enc_geometry_t enc_geometry_cached(const agv_encoder_config_t *c)
+{
+    enc_geometry_t g;
+    g.cpr = c->cpr;
+    g.rpc = c->rad_per_count;
+    g.n = c->cpr_exact;
+    return g;
+}
+
 /* From the configuration when prepared for these inputs (two compares
  * instead of a conversion, a product, a division and the whole-number
  * test on every update), else computed. */
@@ -93,9 +104,7 @@ AGV_ALWAYS_INLINE enc_geometry_t enc_geometry(const agv_encoder_config_t *c)
     enc_geometry_t g;
     if ((c->prepared_cpmr == c->counts_per_motor_rev) &&
         (c->prepared_gear_ratio == c->gear_ratio) && (c->prepared_cpmr != 0u)) {
-        g.cpr = c->cpr;
-        g.rpc = c->rad_per_count;
-        g.n = c->cpr_exact;
+        g = enc_geometry_cached(c);
     } else {
         g = enc_geometry_compute(c);
     }
@@ -267,14 +276,7 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
     if (!prepared && (s == NULL || c == NULL)) {
         return 0.0f;
     }
-    enc_geometry_t g;
-    if (prepared) {
-        g.cpr = c->cpr;
-        g.rpc = c->rad_per_count;
-        g.n = c->cpr_exact;
-    } else {
-        g = enc_geometry(c);
-    }
+    const enc_geometry_t g = prepared ? enc_geometry_cached(c) : enc_geometry(c);
     const float rpc = g.rpc;
     /* the upper bits of a 16-bit timer register are not counts */
     const uint32_t count = (c->counter_bits == 16u) ? (raw_count & 0xFFFFu) : raw_count;
@@ -338,14 +340,6 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
         enc_observer_set(s, 0.0f);
     }
     return s->speed_est_counts_s * rpc;
-}
-
-/* agv_encoder_update() (agv/wheel_encoder.h), inline. */
-AGV_ALWAYS_INLINE float agv_encoder_update_inline(agv_encoder_state_t *s,
-                                                  const agv_encoder_config_t *c,
-                                                  uint32_t raw_count, float dt_s)
-{
-    return enc_update(s, c, raw_count, dt_s, false);
 }
 
 #endif /* AGV_WHEEL_ENCODER_INLINE_H */
