@@ -171,6 +171,24 @@ def by_file(prof, elf, label):
         print(f"bench-profile{label}:   {f:<40} {n:6d}")
 
 
+def by_line(prof, elf, label, top):
+    """Instructions per source line (the image's line table, -g), the
+    top lines first: where inlined code spends the tick."""
+    pcs = sorted(prof["pc"])
+    out = subprocess.run(["arm-none-eabi-addr2line", "-e", elf] + [hex(p) for p in pcs],
+                         stdout=subprocess.PIPE, text=True, check=True).stdout.splitlines()
+    lines = {}
+    for pc, where in zip(pcs, out):
+        where = where.split(" ")[0]
+        f, _, n = where.partition(":")
+        f = "(library)" if f == "??" or "/newlib/" in f else os.path.relpath(f)
+        key = f"{f}:{n}"
+        lines[key] = lines.get(key, 0) + prof["pc"][pc]
+    print(f"bench-profile{label}: by source line (the top {top})")
+    for k, n in sorted(lines.items(), key=lambda kv: -kv[1])[:top]:
+        print(f"bench-profile{label}:   {k:<48} {n:6d}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--qemu", default="qemu-system-arm")
@@ -178,6 +196,8 @@ def main():
     ap.add_argument("--top", type=int, default=40)
     ap.add_argument("--by-file", action="store_true",
                     help="also instructions per source file (needs an image built with -g)")
+    ap.add_argument("--by-line", type=int, default=0, metavar="N",
+                    help="also the N source lines with most instructions (needs -g)")
     ap.add_argument("elf")
     args = ap.parse_args()
     addrs, names = symbols(args.elf)
@@ -186,6 +206,8 @@ def main():
     report(prof, label, args.top)
     if args.by_file:
         by_file(prof, args.elf, label)
+    if args.by_line:
+        by_line(prof, args.elf, label, args.by_line)
     return 0
 
 
