@@ -177,6 +177,32 @@ def model(seq, insn, level, passes):
     return result
 
 
+def insn_class(mn):
+    """The kind of an instruction, for the tick's mix (what the arithmetic
+    costs against the loads, compares and branches around it)."""
+    base = mn.split(".")[0]
+    if base.startswith(("vldr", "vldm", "vpop")):
+        return "FP load"
+    if base.startswith(("vstr", "vstm", "vpush")):
+        return "FP store"
+    if base.startswith("vcmp"):
+        return "FP compare"
+    if base == "vmrs":
+        return "FP flags to core"
+    if base.startswith(("vadd", "vsub", "vmul", "vnmul", "vmla", "vmls", "vfma", "vfms",
+                        "vfnm", "vnml", "vdiv", "vsqrt", "vabs", "vneg")):
+        return "FP arithmetic"
+    if base.startswith(("vmov", "vcvt", "vsel", "vrint")):
+        return "FP move, convert"
+    if base.startswith(("ldr", "ldm", "pop")):
+        return "integer load"
+    if base.startswith(("str", "stm", "push")):
+        return "integer store"
+    if base.startswith(("b", "cb", "it", "tb")):
+        return "branch, IT"
+    return "integer ALU, other"
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--qemu", default="qemu-system-arm")
@@ -190,6 +216,9 @@ def main():
     seq = [pc for pc, _ in window(args.qemu, args.elf, addrs, names, "cycles")]
     print(f"bench-cycles{lab}: one full tick = {len(seq)} instructions "
           f"({len(set(p // LINE for p in seq))} distinct 16-byte code lines)")
+    kinds = collections.Counter(insn_class(insn.get(pc, (2, "?", ""))[1]) for pc in seq)
+    print(f"bench-cycles{lab}: instruction mix: " +
+          ", ".join(f"{k} {v}" for k, v in kinds.most_common()))
     for name, passes in (("warm", 2), ("cold", 1)):
         row = []
         for level, lname in enumerate(("low", "mid", "high")):
