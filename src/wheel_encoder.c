@@ -86,6 +86,7 @@ void agv_encoder_reset(agv_encoder_state_t *s)
     s->pos_est_frac = 0.0f;
     s->speed_est_counts_s = 0.0f;
     s->angle_rad = 0.0f;
+    s->angle_count = 0;
     s->primed = false;
 }
 

@@ -144,18 +144,25 @@ static inline int32_t enc_raw_delta(uint32_t raw, uint32_t last, uint8_t bits)
 /*
  * Wheel angle in (-pi, pi]. When a revolution is a whole number of counts
  * (the usual case: 4096 x 24 = 98304) the angle is kept as an exact count
- * within the revolution, recovered from angle_rad by rounding, so it never
- * drifts however long the wheel turns. Otherwise (non-integer gear ratio)
- * the count within the revolution is a float and rounding accumulates.
+ * within the revolution, *count, so it never drifts however long the wheel
+ * turns. *count is used while angle_rad is exactly its angle (one
+ * conversion, product and compare); else (an angle written by hand, a
+ * change of geometry) the count is recovered from angle_rad by rounding.
+ * Otherwise (non-integer gear ratio) the count within the revolution is a
+ * float and rounding accumulates.
  */
-static inline float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc, int32_t n)
+AGV_ALWAYS_INLINE float enc_angle_update(float angle_rad, int32_t *count, int32_t d, float cpr,
+                                         float rpc, int32_t n)
 {
     if (n != 0) {
-        float kf = angle_rad / rpc; /* within 0.01 of an integer */
-        if (!(fabsf(kf) <= cpr)) {
-            kf = 0.0f; /* corrupted state: restart the angle */
+        int32_t k = *count;
+        if (!((float)k * rpc == angle_rad)) {
+            float kf = angle_rad / rpc; /* within 0.01 of an integer */
+            if (!(fabsf(kf) <= cpr)) {
+                kf = 0.0f; /* corrupted state: restart the angle */
+            }
+            k = (int32_t)(kf + (kf >= 0.0f ? 0.5f : -0.5f));
         }
-        const int32_t k = (int32_t)(kf + (kf >= 0.0f ? 0.5f : -0.5f));
         /* The result is the representative of (k + d) mod n in
          * (-n/2, n/2], which is unique: the usual tick (|d| < n, and k + d
          * already in range) is that sum itself, with one unsigned compare
@@ -184,6 +191,7 @@ static inline float enc_angle_update(float angle_rad, int32_t d, float cpr, floa
                 /* already in (-n/2, n/2] */
             }
         }
+        *count = m;
         return (float)m * rpc;
     }
     float m = angle_rad / rpc;
@@ -296,7 +304,7 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
     /* Direction applied modulo 2^32 (negating INT32_MIN must not overflow). */
     const int32_t d = (c->direction < 0) ? enc_sub_i32(0, raw_d) : raw_d;
     s->count_acc = enc_add_i32(s->count_acc, d);
-    s->angle_rad = enc_angle_update(s->angle_rad, d, g.cpr, rpc, g.n);
+    s->angle_rad = enc_angle_update(s->angle_rad, &s->angle_count, d, g.cpr, rpc, g.n);
 
     const float bw = c->observer_bandwidth_rad_s;
     const float u = bw * dt_s;

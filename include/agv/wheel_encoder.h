@@ -45,6 +45,10 @@ typedef struct {
     float pos_est_frac;      /* observer position, fractional part [counts] */
     float speed_est_counts_s;/* observer speed [counts/s] */
     float angle_rad;         /* wheel angle since reset, wrapped to (-pi, pi] */
+    /* The angle as a whole count within the revolution (a revolution of a
+     * whole number of counts): used while angle_rad is exactly that count's
+     * angle, so an angle written by hand is read from angle_rad again. */
+    int32_t angle_count;
     bool primed;             /* first sample taken */
 } agv_encoder_state_t;
 
