@@ -646,8 +646,9 @@ typedef struct {
 } loop_tick_t;
 
 /* One wheel's speed loop. busy: the caller has found enabled, model,
- * supply_ok and checked all true (the usual tick), so their tests drop
- * out of this copy; false: every flag is tested. */
+ * supply_ok, checked and i_on true and every wheel's PID active (the usual
+ * tick), so their tests and the activation drop out of this copy; false:
+ * every flag is tested. */
 AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_control_config_t *cfg,
                                         agv_control_output_t *out, loop_tick_t t,
                                         int i, float w_ref, float current_a, bool busy)
@@ -657,6 +658,7 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
     const bool drive = busy || t.drive;
     const bool supply_ok = busy || t.supply_ok;
     const bool checked = busy || t.checked;
+    const bool i_on = busy || t.i_on;
     const float w = out->wheel_rad_s[i];
     out->wheel_ref_rad_s[i] = w_ref;
     float pid_ref = w_ref;
@@ -665,9 +667,11 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
      * motor's terminals show (zero current), whatever the feed-forward
      * (0 V would brake a spinning wheel with -Ke W / R). From rest this
      * is integral 0. It also re-arms a PID that dropped out on a
-     * non-finite input. */
-    bool active = s->pid[i].active;
-    if (enabled && !active) {
+     * non-finite input. (busy: active already, enabled.) */
+    bool active = busy || s->pid[i].active;
+    if (busy) {
+        /* running */
+    } else if (enabled && !active) {
         agv_pid_activate(&s->pid[i], w,
                          cfg->wheel_motor[i].back_emf_v_s_rad * w - feedforward_v(cfg, i, w));
         agv_speed_ff_reset_inline(&s->speed_ff[i], w, current_a);
@@ -680,7 +684,7 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
     }
     float lo;
     float hi;
-    const bool current_clamp = output_window(cfg, i, w, t.v_max, t.i_limit, t.i_on, &lo, &hi);
+    const bool current_clamp = output_window(cfg, i, w, t.v_max, t.i_limit, i_on, &lo, &hi);
     float ff_v;
     float w_fb = w; /* the feedback's measured speed */
     if (model && active) {
@@ -693,7 +697,7 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
                                            s->encoder[i].count_acc, w);
         const agv_speed_ff_out_t f =
             checked ? ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max, t.i_limit,
-                              t.i_on, true)
+                              i_on, true)
                     : agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max,
                                         t.i_limit);
         ff_v = f.ff_v;
@@ -702,7 +706,7 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
         ff_v = enabled ? feedforward_v(cfg, i, w_ref) : 0.0f;
     }
     const agv_pid_result_t r =
-        checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt, true)
+        checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt, true, busy)
                 : agv_pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt);
     const float v = drive ? r.output_v : 0.0f;
     if (enabled && r.saturated) {
@@ -740,8 +744,10 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
      * results). */
     t.checked = (t.dt > 0.0f) && isfinite(t.dt) && (t.v_max >= 0.0f) && isfinite(t.v_max) &&
                 isfinite(t.i_limit);
-    if (t.model && t.supply_ok && t.checked) {
-        /* the busy tick: driving on the dynamic feed-forward */
+    if (t.model && t.supply_ok && t.checked && t.i_on && s->pid[0].active && s->pid[1].active &&
+        s->pid[2].active && s->pid[3].active) {
+        /* the busy tick: driving on the dynamic feed-forward, under a
+         * current limit, every wheel running */
 #pragma GCC unroll 4
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             speed_loop_wheel(s, cfg, out, t, i, w_ref[i], current_a[i], true);

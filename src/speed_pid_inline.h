@@ -77,12 +77,13 @@ AGV_ALWAYS_INLINE float derivative_term(const agv_pid_state_t *s, const agv_pid_
  * established s != NULL, c != NULL, dt_s > 0 and finite, and out_min_v,
  * out_max_v finite with out_min_v <= out_max_v (the control tick: once per
  * tick, see control.c); the checks these settle are left out (the same
- * result). agv_pid_step() passes false.
+ * result). active: the caller has also found s->active true. agv_pid_step()
+ * passes false for both.
  */
 AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
                                             float ref_rad_s, float meas_rad_s, float ff_v,
                                             float out_min_v, float out_max_v, float dt_s,
-                                            bool checked)
+                                            bool checked, bool active)
 {
     agv_pid_result_t res = {0.0f, false};
     if (!checked && (s == NULL)) {
@@ -101,7 +102,7 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
         agv_pid_reset_inline(s); /* fault: 0 V and inactive until re-activated */
         return res;
     }
-    if (!s->active) {
+    if (!active && !s->active) {
         /* Track so that the state never holds stale history. */
         agv_pid_reset_inline(s);
         s->prev_meas_rad_s = meas_rad_s;
