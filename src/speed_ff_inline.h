@@ -21,18 +21,23 @@
 
 /* One step of the encoder observer's copy on an angle advancing by
  * dtheta_rad, in error form (predict with the estimate, correct by alpha
- * and beta), as wheel_encoder.c; err: angle minus estimate. */
-AGV_ALWAYS_INLINE void ff_observer_step(const agv_speed_ff_config_t *c, float *err_rad,
-                                        float *speed_rad_s, float dtheta_rad)
+ * and beta), as wheel_encoder.c; err: angle minus estimate. Returns the
+ * new speed, also stored in *speed_rad_s (the caller uses the value, not a
+ * load after the stores). */
+AGV_ALWAYS_INLINE float ff_observer_step(const agv_speed_ff_config_t *c, float *err_rad,
+                                         float *speed_rad_s, float dtheta_rad)
 {
+    float speed;
     if (c->obs_plain != 0u) {
-        *speed_rad_s = dtheta_rad / c->dt_s;
+        speed = dtheta_rad / c->dt_s;
         *err_rad = 0.0f;
     } else {
         const float err = *err_rad + dtheta_rad - *speed_rad_s * c->dt_s;
-        *speed_rad_s += c->obs_beta_per_s * err;
+        speed = *speed_rad_s + c->obs_beta_per_s * err;
         *err_rad = c->obs_keep * err; /* (1 - alpha) err */
     }
+    *speed_rad_s = speed;
+    return speed;
 }
 
 /* agv_speed_ff_follow() (agv/speed_ff.h), inline. */
@@ -130,8 +135,9 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
     s->match_lo_counts = agv_max_nn(lo + gap, -0.5f);
     s->match_hi_counts = agv_min_nn(hi + gap, 0.5f);
     /* The same observer copy on the proven deviation. */
-    ff_observer_step(c, &s->dev_err_rad, &s->dev_speed_rad_s, gap * c->rad_per_count);
-    return s->obs_speed_rad_s + s->dev_speed_rad_s;
+    const float dev_speed =
+        ff_observer_step(c, &s->dev_err_rad, &s->dev_speed_rad_s, gap * c->rad_per_count);
+    return s->obs_speed_rad_s + dev_speed;
 }
 
 /*
@@ -200,10 +206,8 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
     s->i_a = i;
     s->dtheta_rad = dtheta;
 
-    ff_observer_step(c, &s->obs_err_rad, &s->obs_speed_rad_s, dtheta);
-    if (!(agv_finite_probe(s->w_rad_s) + agv_finite_probe(s->i_a) +
-              agv_finite_probe(s->obs_speed_rad_s) ==
-          0.0f)) {
+    const float obs_speed = ff_observer_step(c, &s->obs_err_rad, &s->obs_speed_rad_s, dtheta);
+    if (!(agv_finite_probe(w) + agv_finite_probe(i) + agv_finite_probe(obs_speed) == 0.0f)) {
         agv_speed_ff_reset_inline(s, 0.0f, 0.0f);
         out.ff_v = 0.0f;
     }

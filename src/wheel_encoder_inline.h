@@ -209,8 +209,12 @@ AGV_ALWAYS_INLINE float enc_angle_update(float angle_rad, int32_t *count, int32_
     return m * rpc;
 }
 
-/* Moves whole counts of *frac into *pos so that *frac stays in [0, 1). */
-AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac)
+/* Moves whole counts of *frac into *pos so that *frac stays in [0, 1).
+ * plus_zero: an integral x = -0 leaves +0, as floorf would (false: -0,
+ * for a frac that only enters err and the correction below, where -0 and
+ * +0 give the same results: D - -0 = D - +0, and -0 + y = +0 + y unless
+ * y = -0, which alpha * err with err = D - frac, D an integer, is not). */
+AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac, bool plus_zero)
 {
     const float x = *frac;
     if (fabsf(x) < 8388608.0f) {
@@ -226,7 +230,7 @@ AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac)
         /* x - whole is exact, and + 0 changes nothing but the -0 of an
          * integral x = -0 (-0 - +0), which becomes +0 as with floorf
          * (x - x). */
-        *frac = (x - whole) + 0.0f;
+        *frac = plus_zero ? (x - whole) + 0.0f : x - whole;
         return;
     }
     float whole = agv_floorf(x);
@@ -326,12 +330,12 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
 
     int32_t pos = s->pos_est_count;
     float frac = s->pos_est_frac + s->speed_est_counts_s * dt_s; /* predict */
-    enc_normalize(&pos, &frac);
+    enc_normalize(&pos, &frac, false);
     /* Integer parts differenced in int32 first: exact at any count_acc. */
     const float err = (float)enc_sub_i32(s->count_acc, pos) - frac;
     frac += alpha * err;
     const float speed = s->speed_est_counts_s + beta_per_s * err;
-    enc_normalize(&pos, &frac);
+    enc_normalize(&pos, &frac, true);
 
     if (!(agv_finite_probe(speed) + agv_finite_probe(frac) == 0.0f)) {
         /* Only reachable with absurd inputs; restart on the counter. */
@@ -342,12 +346,14 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
     s->pos_est_frac = frac;
     s->speed_est_counts_s = speed;
 
+    float speed_out = speed; /* in a local: not read back after the stores */
     if (d == 0 && fabsf(err) <= ENC_SNAP_ERR_COUNTS &&
         fabsf(speed * dt_s) <= ENC_SNAP_STEP_COUNTS) {
         /* At rest the decaying estimate would only approach zero: make it 0. */
         enc_observer_set(s, 0.0f);
+        speed_out = 0.0f;
     }
-    return s->speed_est_counts_s * rpc;
+    return speed_out * rpc;
 }
 
 #endif /* AGV_WHEEL_ENCODER_INLINE_H */
