@@ -117,14 +117,27 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
     float integral = s->integral_v + di; /* backward Euler: used this step */
     float u_unsat = ff_v + p + integral + d;
 
-    if (c->antiwindup == AGV_AW_CLAMP &&
-        ((u_unsat > out_max_v && di > 0.0f) || (u_unsat < out_min_v && di < 0.0f))) {
-        /* Integrating would push further into the limit: hold I. */
-        integral = s->integral_v;
-        u_unsat = ff_v + p + integral + d;
+    /* The window [out_min_v, out_max_v] (finite, out_min_v <= out_max_v):
+     * above or below it, the clamp anti-windup may hold I; within it (the
+     * usual step) the clamp leaves u_unsat as it is. NaN takes neither
+     * branch, and the clamp would return it unchanged too. */
+    float u = u_unsat;
+    if (u_unsat > out_max_v) {
+        if ((c->antiwindup == AGV_AW_CLAMP) && (di > 0.0f)) {
+            /* Integrating would push further into the limit: hold I. */
+            integral = s->integral_v;
+            u_unsat = ff_v + p + integral + d;
+        }
+        u = clampf(u_unsat, out_min_v, out_max_v);
+    } else if (u_unsat < out_min_v) {
+        if ((c->antiwindup == AGV_AW_CLAMP) && (di < 0.0f)) {
+            integral = s->integral_v;
+            u_unsat = ff_v + p + integral + d;
+        }
+        u = clampf(u_unsat, out_min_v, out_max_v);
+    } else {
+        /* within the window, or NaN: clampf would return u_unsat */
     }
-
-    const float u = clampf(u_unsat, out_min_v, out_max_v);
 
     /* u_unsat = ((ff + p) + integral) + d: a finite float sum has finite
      * terms (an infinite or NaN term makes it infinite or NaN), so a
