@@ -52,7 +52,7 @@ AGV_ALWAYS_INLINE float derivative_term(const agv_pid_state_t *s, const agv_pid_
                                               : meas_rad_s - s->prev_meas_rad_s;
     /* Kd == 0 and D == 0 with one test: both are +0 or -0, all bits but
      * the sign clear (a NaN has other bits set, like a number != 0) */
-    if (((agv_float_bits(c->kd_v_s2_rad) | agv_float_bits(s->derivative_v)) << 1u) == 0u) {
+    if (((agv_float_bits_at(&c->kd_v_s2_rad) | agv_float_bits_at(&s->derivative_v)) << 1u) == 0u) {
         /* No derivative action and no filtered D left to decay (Kd may be
          * set to 0 live): D is exactly +0 for a finite difference, what
          * the general path gives here, without its division and filter.

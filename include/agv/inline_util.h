@@ -17,6 +17,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 /* -Os does not inline small static functions called from several places;
  * the few helpers below are worth it on the tick path. */
@@ -96,6 +97,16 @@ AGV_ALWAYS_INLINE uint32_t agv_float_bits(float x)
     } v;
     v.f = x;
     return v.u; /* C11 6.5.2.3: the bytes of f read as uint32_t */
+}
+
+/* The bit pattern of the float stored at p, read as an integer (one
+ * integer load, where agv_float_bits(*p) loads into a float register and
+ * moves it over). */
+AGV_ALWAYS_INLINE uint32_t agv_float_bits_at(const float *p)
+{
+    uint32_t u;
+    memcpy(&u, p, sizeof u);
+    return u;
 }
 
 #endif /* AGV_INLINE_UTIL_H */
