@@ -210,13 +210,21 @@ AGV_ALWAYS_INLINE float enc_angle_update(float angle_rad, int32_t *count, int32_
 }
 
 /* Moves whole counts of *frac into *pos so that *frac stays in [0, 1).
- * plus_zero: an integral x = -0 leaves +0, as floorf would (false: -0,
- * for a frac that only enters err and the correction below, where -0 and
- * +0 give the same results: D - -0 = D - +0, and -0 + y = +0 + y unless
- * y = -0, which alpha * err with err = D - frac, D an integer, is not). */
+ * plus_zero (the normalisation after the correction, whose frac is kept,
+ * and usually is in [0, 1) already): an integral x = -0 leaves +0, as
+ * floorf would. false (after the prediction): -0 stays, for a frac that
+ * only enters err and the correction, where -0 and +0 give the same
+ * results: D - -0 = D - +0, and -0 + y = +0 + y unless y = -0, which
+ * alpha * err with err = D - frac, D an integer, is not. */
 AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac, bool plus_zero)
 {
     const float x = *frac;
+    if (plus_zero && (x >= 0.0f) && (x < 1.0f)) {
+        /* Already in [0, 1) (the usual case after the correction): floorf
+         * is 0, x - 0 is x, and + 0 makes a -0 +0, as below. */
+        *frac = x + 0.0f;
+        return;
+    }
     if (fabsf(x) < 8388608.0f) {
         /* The usual case, |x| < 2^23: floorf(x) through one truncation,
          * already an int32 for *pos. */
