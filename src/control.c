@@ -728,11 +728,11 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
      * would make the compiler read the fields again for every wheel). */
     loop_tick_t t;
     t.enabled = in->outputs_enabled;
-    t.was_enabled = s->enabled;
+    t.was_enabled = false; /* both set below where they are read */
+    t.drive = false;
     t.model = t.enabled && (cfg->feedforward == AGV_FF_MODEL_DYNAMIC);
     t.supply_v = in->supply_v;
     t.supply_ok = isfinite(t.supply_v) && (t.supply_v > 1.0f);
-    t.drive = t.enabled && t.supply_ok;
     t.v_max = t.supply_ok ? (cfg->max_duty * t.supply_v) : 0.0f;
     t.i_limit = cfg->current_limit_a;
     t.i_on = t.i_limit > 0.0f;
@@ -753,6 +753,8 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
             speed_loop_wheel(s, cfg, out, t, i, w_ref[i], current_a[i], true);
         }
     } else {
+        t.was_enabled = s->enabled;
+        t.drive = t.enabled && t.supply_ok;
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             speed_loop_wheel(s, cfg, out, t, i, w_ref[i], current_a[i], false);
         }
