@@ -210,21 +210,15 @@ AGV_ALWAYS_INLINE float enc_angle_update(float angle_rad, int32_t *count, int32_
 }
 
 /* Moves whole counts of *frac into *pos so that *frac stays in [0, 1).
- * plus_zero (the normalisation after the correction, whose frac is kept,
- * and usually is in [0, 1) already): an integral x = -0 leaves +0, as
- * floorf would. false (after the prediction): -0 stays, for a frac that
+ * plus_zero (the normalisation after the correction, whose frac is kept):
+ * an integral x = -0 leaves +0, as floorf would. false (after the
+ * prediction): -0 stays, for a frac that
  * only enters err and the correction, where -0 and +0 give the same
  * results: D - -0 = D - +0, and -0 + y = +0 + y unless y = -0, which
  * alpha * err with err = D - frac, D an integer, is not. */
 AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac, bool plus_zero)
 {
     const float x = *frac;
-    if (plus_zero && (x >= 0.0f) && (x < 1.0f)) {
-        /* Already in [0, 1) (the usual case after the correction): floorf
-         * is 0, x - 0 is x, and + 0 makes a -0 +0, as below. */
-        *frac = x + 0.0f;
-        return;
-    }
     if (fabsf(x) < 8388608.0f) {
         /* The usual case, |x| < 2^23: floorf(x) through one truncation,
          * already an int32 for *pos. */
@@ -343,9 +337,16 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
     const float err = (float)enc_sub_i32(s->count_acc, pos) - frac;
     frac += alpha * err;
     const float speed = s->speed_est_counts_s + beta_per_s * err;
-    enc_normalize(&pos, &frac, true);
-
-    if (!(agv_finite_probe(speed) + agv_finite_probe(frac) == 0.0f)) {
+    float probe = agv_finite_probe(speed);
+    if ((frac >= 0.0f) && (frac < 1.0f)) {
+        /* Already in [0, 1) (the usual case), and so finite: floorf is 0,
+         * frac - 0 is frac, and + 0 makes a -0 +0, as enc_normalize. */
+        frac += 0.0f;
+    } else {
+        enc_normalize(&pos, &frac, true);
+        probe += agv_finite_probe(frac);
+    }
+    if (!(probe == 0.0f)) {
         /* Only reachable with absurd inputs; restart on the counter. */
         enc_observer_set(s, (float)d / dt_s);
         return s->speed_est_counts_s * rpc;
