@@ -122,6 +122,7 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
      * usual step) the clamp leaves u_unsat as it is. NaN takes neither
      * branch, and the clamp would return it unchanged too. */
     float u = u_unsat;
+    bool in_window = false; /* then finite: out_min_v and out_max_v are */
     if (u_unsat > out_max_v) {
         if ((c->antiwindup == AGV_AW_CLAMP) && (di > 0.0f)) {
             /* Integrating would push further into the limit: hold I. */
@@ -135,15 +136,17 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
             u_unsat = ff_v + p + integral + d;
         }
         u = clampf(u_unsat, out_min_v, out_max_v);
+    } else if (u_unsat >= out_min_v) {
+        in_window = true; /* clampf would return u_unsat */
     } else {
-        /* within the window, or NaN: clampf would return u_unsat */
+        /* NaN: clampf would return it */
     }
 
     /* u_unsat = ((ff + p) + integral) + d: a finite float sum has finite
      * terms (an infinite or NaN term makes it infinite or NaN), so a
      * finite u_unsat proves integral and d finite; back-calculation then
      * changes the integral, which is probed itself. */
-    float fin = agv_finite_probe(u_unsat);
+    float fin = in_window ? 0.0f : agv_finite_probe(u_unsat);
     if (c->antiwindup == AGV_AW_BACK_CALC) {
         /* Bleed I towards the limit; the gain dt / Tt is capped at 1 (a
          * larger gain over-corrects in one step) and used as 1 when Tt is
