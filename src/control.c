@@ -646,9 +646,9 @@ typedef struct {
 } loop_tick_t;
 
 /* One wheel's speed loop. busy: the caller has found enabled, model,
- * supply_ok, checked and i_on true and every wheel's PID active (the usual
- * tick), so their tests and the activation drop out of this copy; false:
- * every flag is tested. */
+ * supply_ok, checked and i_on true, every wheel's PID active and count
+ * matching on (the usual tick), so their tests and the activation drop out
+ * of this copy; false: every flag is tested. */
 AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_control_config_t *cfg,
                                         agv_control_output_t *out, loop_tick_t t,
                                         int i, float w_ref, float current_a, bool busy)
@@ -694,7 +694,7 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
          * deviation the counts prove (agv/speed_ff.h). */
         agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, w, current_a);
         w_fb = agv_speed_ff_measure_inline(&s->speed_ff[i], &cfg->speed_ff[i],
-                                           s->encoder[i].count_acc, w);
+                                           s->encoder[i].count_acc, w, busy);
         const agv_speed_ff_out_t f =
             checked ? ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max, t.i_limit,
                               i_on, true)
@@ -706,7 +706,8 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
         ff_v = enabled ? feedforward_v(cfg, i, w_ref) : 0.0f;
     }
     const agv_pid_result_t r =
-        checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt, true, busy)
+        checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt, true, busy,
+                           busy)
                 : agv_pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt);
     const float v = drive ? r.output_v : 0.0f;
     if (enabled && r.saturated) {
@@ -745,9 +746,13 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
     t.checked = (t.dt > 0.0f) && isfinite(t.dt) && (t.v_max >= 0.0f) && isfinite(t.v_max) &&
                 isfinite(t.i_limit);
     if (t.model && t.supply_ok && t.checked && t.i_on && s->pid[0].active && s->pid[1].active &&
-        s->pid[2].active && s->pid[3].active) {
-        /* the busy tick: driving on the dynamic feed-forward, under a
-         * current limit, every wheel running */
+        s->pid[2].active && s->pid[3].active && (cfg->speed_ff[0].counts_per_rad > 0.0f) &&
+        (cfg->speed_ff[1].counts_per_rad > 0.0f) && (cfg->speed_ff[2].counts_per_rad > 0.0f) &&
+        (cfg->speed_ff[3].counts_per_rad > 0.0f)) {
+        /* the busy tick: driving on the dynamic feed-forward with count
+         * matching, under a current limit, every wheel running (the PID's
+         * reference, the reference model's filtered speed, is then a term
+         * of the count-matched speed it is compared with) */
 #pragma GCC unroll 4
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             speed_loop_wheel(s, cfg, out, t, i, w_ref[i], current_a[i], true);

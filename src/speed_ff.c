@@ -180,7 +180,7 @@ int agv_speed_ff_set_counts(agv_speed_ff_config_t *c, float counts_per_rad)
 float agv_speed_ff_measure(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
                            int32_t count, float w_encoder_rad_s)
 {
-    return agv_speed_ff_measure_inline(s, c, count, w_encoder_rad_s);
+    return agv_speed_ff_measure_inline(s, c, count, w_encoder_rad_s, false);
 }
 
 void agv_speed_ff_follow(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,

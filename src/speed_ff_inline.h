@@ -89,12 +89,17 @@ AGV_ALWAYS_INLINE void agv_speed_ff_reset_inline(agv_speed_ff_state_t *s, float 
     s->dev_speed_rad_s = 0.0f;
 }
 
-/* agv_speed_ff_measure() (agv/speed_ff.h), inline. */
+/* agv_speed_ff_measure() (agv/speed_ff.h), inline. counts_on: the caller
+ * has established s, c != NULL and c->counts_per_rad > 0 (the control
+ * tick, once per tick); the result is then always the sum
+ * s->obs_speed_rad_s + the deviation's speed. agv_speed_ff_measure()
+ * passes false. */
 AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
                                                     const agv_speed_ff_config_t *c,
-                                                    int32_t count, float w_encoder_rad_s)
+                                                    int32_t count, float w_encoder_rad_s,
+                                                    bool counts_on)
 {
-    if ((s == NULL) || (c == NULL) || !(c->counts_per_rad > 0.0f)) {
+    if (!counts_on && ((s == NULL) || (c == NULL) || !(c->counts_per_rad > 0.0f))) {
         return w_encoder_rad_s;
     }
     /* Counted motion since the last tick, modulo 2^32 like the count. */

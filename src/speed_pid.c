@@ -54,5 +54,5 @@ agv_pid_result_t agv_pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
                               float ref_rad_s, float meas_rad_s, float ff_v,
                               float out_min_v, float out_max_v, float dt_s)
 {
-    return pid_step(s, c, ref_rad_s, meas_rad_s, ff_v, out_min_v, out_max_v, dt_s, false, false);
+    return pid_step(s, c, ref_rad_s, meas_rad_s, ff_v, out_min_v, out_max_v, dt_s, false, false, false);
 }
