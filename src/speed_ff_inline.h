@@ -146,11 +146,14 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
 }
 
 /*
- * agv_speed_ff_step() (agv/speed_ff.h), inline. checked: the caller has
- * established s != NULL, c != NULL and v_max_v, i_limit_a finite (the
- * control tick: once per tick); those checks are then left out (the same
- * result). agv_speed_ff_step() passes false. i_on is i_limit_a > 0.0f
- * (the tick compares once for four wheels).
+ * agv_speed_ff_step() (agv/speed_ff.h), inline. The ff_v it returns is
+ * always finite: 0 on a reset, else the model input v, and the new model
+ * speed checked finite below is a float sum with the term bd[0] * v, which
+ * is not finite for an infinite or NaN v (0 * inf is NaN). checked: the
+ * caller has established s != NULL, c != NULL and v_max_v, i_limit_a
+ * finite (the control tick: once per tick); those checks are then left out
+ * (the same result). agv_speed_ff_step() passes false. i_on is
+ * i_limit_a > 0.0f (the tick compares once for four wheels).
  */
 AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
                                              const agv_speed_ff_config_t *c,

@@ -77,15 +77,17 @@ AGV_ALWAYS_INLINE float derivative_term(const agv_pid_state_t *s, const agv_pid_
  * established s != NULL, c != NULL, dt_s > 0 and finite, and out_min_v,
  * out_max_v finite with out_min_v <= out_max_v (the control tick: once per
  * tick, see control.c); the checks these settle are left out (the same
- * result). active: the caller has also found s->active true. ref_in_meas:
- * ref_rad_s is a term of the float sum meas_rad_s (the control tick's
- * count-matched speed, agv/speed_ff.h), whose finiteness then proves its
- * own. agv_pid_step() passes false for all three.
+ * result). active: the caller has also found s->active true. model: ff_v
+ * and ref_rad_s come from the reference model's step (ff_step: its ff_v
+ * is always finite) and ref_rad_s is a term of the float sum meas_rad_s
+ * (the control tick's count-matched speed, agv/speed_ff.h), whose
+ * finiteness then proves its own: only meas_rad_s is probed.
+ * agv_pid_step() passes false for all three.
  */
 AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
                                             float ref_rad_s, float meas_rad_s, float ff_v,
                                             float out_min_v, float out_max_v, float dt_s,
-                                            bool checked, bool active, bool ref_in_meas)
+                                            bool checked, bool active, bool model)
 {
     agv_pid_result_t res = {0.0f, false};
     if (!checked && (s == NULL)) {
@@ -93,9 +95,9 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
     }
     /* isfinite of the inputs with one comparison (agv/inline_util.h); the
      * order of the terms does not change whether the sum is 0 */
-    float probe = agv_finite_probe(meas_rad_s) + agv_finite_probe(ff_v);
-    if (!ref_in_meas) {
-        probe += agv_finite_probe(ref_rad_s);
+    float probe = agv_finite_probe(meas_rad_s);
+    if (!model) {
+        probe += agv_finite_probe(ff_v) + agv_finite_probe(ref_rad_s);
     }
     if (!checked) {
         probe += agv_finite_probe(out_min_v) + agv_finite_probe(out_max_v) +
