@@ -185,21 +185,26 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
         float room = c->v_margin * v_max_v;
         room = fabsf(v_hold) > room ? fabsf(v_hold) : room;
         room = room > v_max_v ? v_max_v : room;
-        float hi = room;
-        float lo = -room;
-        if (i_on) {
-            /* The current window of the output clamp, |V - Ke W| <= R I_max,
-             * centred where the clamp will see the speed: on the observer's
-             * view of the model (it lags the model in a fast transient). */
-            const float emf = c->back_emf_v_s_rad * s->obs_speed_rad_s;
-            const float head = c->v_margin * c->resistance_ohm * i_limit_a;
-            lo = emf - head > lo ? emf - head : lo;
-            hi = emf + head < hi ? emf + head : hi;
-            if (lo > hi) {
-                lo = hi;
+        /* The current window of the output clamp, |V - Ke W| <= R I_max,
+         * centred where the clamp will see the speed: on the observer's
+         * view of the model (it lags the model in a fast transient). */
+        const float emf = c->back_emf_v_s_rad * s->obs_speed_rad_s;
+        const float head = c->v_margin * c->resistance_ohm * i_limit_a;
+        if (i_on && (v <= room) && (v >= -room) && (v <= emf + head) && (v >= emf - head)) {
+            /* Within both windows (the usual step): then lo <= v <= hi
+             * below, and the clamp leaves v as it is. */
+        } else {
+            float hi = room;
+            float lo = -room;
+            if (i_on) {
+                lo = emf - head > lo ? emf - head : lo;
+                hi = emf + head < hi ? emf + head : hi;
+                if (lo > hi) {
+                    lo = hi;
+                }
             }
+            v = v > hi ? hi : (v < lo ? lo : v);
         }
-        v = v > hi ? hi : (v < lo ? lo : v);
         s->v_m = v;
     }
     s->tick = (uint16_t)(s->tick + 1u >= c->model_ticks ? 0u : s->tick + 1u);
