@@ -604,7 +604,8 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
  * |V - Ke W| <= R I_max. Returns true when the current limit narrows it.
  * For v_max finite and >= 0 both ends are finite and lo <= hi: lo is
  * -v_max or min(x, v_max) with x > -v_max, hi is v_max or max(y, lo) with
- * y < v_max (speed_loops relies on it). */
+ * y < v_max, or -v_max < lo = x < hi = y < v_max (speed_loops relies on
+ * it). */
 static bool output_window(const agv_control_config_t *cfg, int i, float w, float v_max,
                           float i_limit, bool i_on, float *lo_out, float *hi_out)
 {
@@ -614,15 +615,26 @@ static bool output_window(const agv_control_config_t *cfg, int i, float w, float
     if (i_on) { /* i_limit > 0 */
         const float emf = cfg->wheel_motor[i].back_emf_v_s_rad * w;
         const float headroom = cfg->wheel_motor[i].resistance_ohm * i_limit;
-        /* A comparison that holds rules out NaN, and lo, hi are never
-         * NaN: min/max need no NaN handling here. */
-        if (emf - headroom > lo) {
-            lo = agv_min_nn(emf - headroom, hi);
+        const float a = emf - headroom;
+        const float b = emf + headroom;
+        if ((a > lo) && (b < hi) && (a < b)) {
+            /* The current window inside the supply's (the usual case):
+             * it is the window (below: a < b < hi, so min(a, hi) = a and
+             * max(b, a) = b). */
+            lo = a;
+            hi = b;
             current_clamp = true;
-        }
-        if (emf + headroom < hi) {
-            hi = agv_max_nn(emf + headroom, lo);
-            current_clamp = true;
+        } else {
+            /* A comparison that holds rules out NaN, and lo, hi are never
+             * NaN: min/max need no NaN handling here. */
+            if (a > lo) {
+                lo = agv_min_nn(a, hi);
+                current_clamp = true;
+            }
+            if (b < hi) {
+                hi = agv_max_nn(b, lo);
+                current_clamp = true;
+            }
         }
     }
     *lo_out = lo;
