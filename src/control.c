@@ -704,12 +704,13 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
          * through the observer for the feedback, and the wheel's
          * speed as the feedback measures it: the model's plus the
          * deviation the counts prove (agv/speed_ff.h). */
+        const ff_obs_t obs = ff_obs_of(&cfg->speed_ff[i]); /* for both observer copies */
         agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, w, current_a);
         w_fb = agv_speed_ff_measure_inline(&s->speed_ff[i], &cfg->speed_ff[i],
-                                           s->encoder[i].count_acc, w, busy);
+                                           s->encoder[i].count_acc, w, busy, &obs);
         const agv_speed_ff_out_t f =
             checked ? ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max, t.i_limit,
-                              i_on, true)
+                              i_on, true, &obs)
                     : agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max,
                                         t.i_limit);
         ff_v = f.ff_v;

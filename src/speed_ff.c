@@ -180,7 +180,7 @@ int agv_speed_ff_set_counts(agv_speed_ff_config_t *c, float counts_per_rad)
 float agv_speed_ff_measure(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
                            int32_t count, float w_encoder_rad_s)
 {
-    return agv_speed_ff_measure_inline(s, c, count, w_encoder_rad_s, false);
+    return agv_speed_ff_measure_inline(s, c, count, w_encoder_rad_s, false, NULL);
 }
 
 void agv_speed_ff_follow(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
@@ -197,5 +197,5 @@ void agv_speed_ff_reset(agv_speed_ff_state_t *s, float w_rad_s, float i_a)
 agv_speed_ff_out_t agv_speed_ff_step(agv_speed_ff_state_t *s, const agv_speed_ff_config_t *c,
                                      float target_rad_s, float v_max_v, float i_limit_a)
 {
-    return ff_step(s, c, target_rad_s, v_max_v, i_limit_a, i_limit_a > 0.0f, false);
+    return ff_step(s, c, target_rad_s, v_max_v, i_limit_a, i_limit_a > 0.0f, false, NULL);
 }

@@ -19,22 +19,38 @@
  * float stops resolving a count) is taken for a corrupted state. */
 #define FF_MATCH_SHIFT_MAX_COUNTS 16777216.0f
 
+/* The observer copy's constants (agv_speed_ff_config_t), read once for
+ * its two uses per tick (the stores between them would make the compiler
+ * read them again). */
+typedef struct {
+    uint8_t plain;
+    float dt_s;
+    float beta_per_s;
+    float keep;
+} ff_obs_t;
+
+AGV_ALWAYS_INLINE ff_obs_t ff_obs_of(const agv_speed_ff_config_t *c)
+{
+    const ff_obs_t o = {c->obs_plain, c->dt_s, c->obs_beta_per_s, c->obs_keep};
+    return o;
+}
+
 /* One step of the encoder observer's copy on an angle advancing by
  * dtheta_rad, in error form (predict with the estimate, correct by alpha
  * and beta), as wheel_encoder.c; err: angle minus estimate. Returns the
  * new speed, also stored in *speed_rad_s (the caller uses the value, not a
  * load after the stores). */
-AGV_ALWAYS_INLINE float ff_observer_step(const agv_speed_ff_config_t *c, float *err_rad,
-                                         float *speed_rad_s, float dtheta_rad)
+AGV_ALWAYS_INLINE float ff_observer_step(const ff_obs_t *o, float *err_rad, float *speed_rad_s,
+                                         float dtheta_rad)
 {
     float speed;
-    if (c->obs_plain != 0u) {
-        speed = dtheta_rad / c->dt_s;
+    if (o->plain != 0u) {
+        speed = dtheta_rad / o->dt_s;
         *err_rad = 0.0f;
     } else {
-        const float err = *err_rad + dtheta_rad - *speed_rad_s * c->dt_s;
-        speed = *speed_rad_s + c->obs_beta_per_s * err;
-        *err_rad = c->obs_keep * err; /* (1 - alpha) err */
+        const float err = *err_rad + dtheta_rad - *speed_rad_s * o->dt_s;
+        speed = *speed_rad_s + o->beta_per_s * err;
+        *err_rad = o->keep * err; /* (1 - alpha) err */
     }
     *speed_rad_s = speed;
     return speed;
@@ -92,12 +108,13 @@ AGV_ALWAYS_INLINE void agv_speed_ff_reset_inline(agv_speed_ff_state_t *s, float 
 /* agv_speed_ff_measure() (agv/speed_ff.h), inline. counts_on: the caller
  * has established s, c != NULL and c->counts_per_rad > 0 (the control
  * tick, once per tick); the result is then always the sum
- * s->obs_speed_rad_s + the deviation's speed. agv_speed_ff_measure()
- * passes false. */
+ * s->obs_speed_rad_s + the deviation's speed. obs: c's observer constants
+ * (ff_obs_of), or NULL to read them here. agv_speed_ff_measure() passes
+ * false and NULL. */
 AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
                                                     const agv_speed_ff_config_t *c,
                                                     int32_t count, float w_encoder_rad_s,
-                                                    bool counts_on)
+                                                    bool counts_on, const ff_obs_t *obs)
 {
     if (!counts_on && ((s == NULL) || (c == NULL) || !(c->counts_per_rad > 0.0f))) {
         return w_encoder_rad_s;
@@ -140,8 +157,9 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
     s->match_lo_counts = agv_max_nn(lo + gap, -0.5f);
     s->match_hi_counts = agv_min_nn(hi + gap, 0.5f);
     /* The same observer copy on the proven deviation. */
+    const ff_obs_t o = (obs != NULL) ? *obs : ff_obs_of(c);
     const float dev_speed =
-        ff_observer_step(c, &s->dev_err_rad, &s->dev_speed_rad_s, gap * c->rad_per_count);
+        ff_observer_step(&o, &s->dev_err_rad, &s->dev_speed_rad_s, gap * c->rad_per_count);
     return s->obs_speed_rad_s + dev_speed;
 }
 
@@ -153,12 +171,14 @@ AGV_ALWAYS_INLINE float agv_speed_ff_measure_inline(agv_speed_ff_state_t *s,
  * caller has established s != NULL, c != NULL and v_max_v, i_limit_a
  * finite (the control tick: once per tick); those checks are then left out
  * (the same result). agv_speed_ff_step() passes false. i_on is
- * i_limit_a > 0.0f (the tick compares once for four wheels).
+ * i_limit_a > 0.0f (the tick compares once for four wheels). obs: c's
+ * observer constants (ff_obs_of), or NULL to read them here.
  */
 AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
                                              const agv_speed_ff_config_t *c,
                                              float target_rad_s, float v_max_v,
-                                             float i_limit_a, bool i_on, bool checked)
+                                             float i_limit_a, bool i_on, bool checked,
+                                             const ff_obs_t *obs)
 {
     agv_speed_ff_out_t out = {0.0f, 0.0f};
     if (!checked && (s == NULL || c == NULL)) {
@@ -219,7 +239,8 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
     s->i_a = i;
     s->dtheta_rad = dtheta;
 
-    const float obs_speed = ff_observer_step(c, &s->obs_err_rad, &s->obs_speed_rad_s, dtheta);
+    const ff_obs_t o = (obs != NULL) ? *obs : ff_obs_of(c);
+    const float obs_speed = ff_observer_step(&o, &s->obs_err_rad, &s->obs_speed_rad_s, dtheta);
     if (!(agv_finite_probe(w) + agv_finite_probe(i) + agv_finite_probe(obs_speed) == 0.0f)) {
         agv_speed_ff_reset_inline(s, 0.0f, 0.0f);
         out.ff_v = 0.0f;
