@@ -197,6 +197,7 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
     /* The filtered model speed at t_k, like the observer's estimate. */
     out.ref_rad_s = s->obs_speed_rad_s;
 
+    float v_model; /* the new input, or the held one (in a local: not read back) */
     if (s->tick == 0u) {
         float v = c->g_target * target_rad_s - c->g_w * s->w_rad_s - c->g_i * s->i_a;
         /* The margin leaves the feedback headroom during transients, but
@@ -226,9 +227,12 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
             v = v > hi ? hi : (v < lo ? lo : v);
         }
         s->v_m = v;
+        v_model = v;
+    } else {
+        v_model = s->v_m;
     }
     s->tick = (uint16_t)(s->tick + 1u >= c->model_ticks ? 0u : s->tick + 1u);
-    const float v = s->v_m;
+    const float v = v_model;
     out.ff_v = v;
 
     /* Advance the model over [t_k, t_k+1) and its exact angle increment. */
