@@ -48,8 +48,8 @@ AGV_ALWAYS_INLINE float ff_observer_step(const ff_obs_t *o, float *err_rad, floa
         speed = dtheta_rad / o->dt_s;
         *err_rad = 0.0f;
     } else {
-        const float err = *err_rad + dtheta_rad - *speed_rad_s * o->dt_s;
-        speed = *speed_rad_s + o->beta_per_s * err;
+        const float err = (*err_rad + dtheta_rad) - (*speed_rad_s * o->dt_s);
+        speed = *speed_rad_s + (o->beta_per_s * err);
         *err_rad = o->keep * err; /* (1 - alpha) err */
     }
     *speed_rad_s = speed;

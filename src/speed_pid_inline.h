@@ -142,6 +142,7 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
             u_unsat = ff_v + p + integral + d;
         }
         u = clampf(u_unsat, out_min_v, out_max_v);
+        /* cppcheck-suppress knownConditionTrueFalse ; false for NaN (not modelled) */
     } else if (u_unsat >= out_min_v) {
         in_window = true; /* clampf would return u_unsat */
     } else {

@@ -156,7 +156,7 @@ AGV_ALWAYS_INLINE float enc_angle_update(float angle_rad, int32_t *count, int32_
 {
     if (n != 0) {
         int32_t k = *count;
-        if (!((float)k * rpc == angle_rad)) {
+        if (!(((float)k * rpc) == angle_rad)) {
             float kf = angle_rad / rpc; /* within 0.01 of an integer */
             if (!(fabsf(kf) <= cpr)) {
                 kf = 0.0f; /* corrupted state: restart the angle */
@@ -232,7 +232,7 @@ AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac, bool plus_zero)
         /* x - whole is exact, and + 0 changes nothing but the -0 of an
          * integral x = -0 (-0 - +0), which becomes +0 as with floorf
          * (x - x). */
-        *frac = plus_zero ? (x - whole) + 0.0f : x - whole;
+        *frac = plus_zero ? ((x - whole) + 0.0f) : (x - whole);
         return;
     }
     float whole = agv_floorf(x);

@@ -105,7 +105,7 @@ AGV_ALWAYS_INLINE uint32_t agv_float_bits(float x)
 AGV_ALWAYS_INLINE uint32_t agv_float_bits_at(const float *p)
 {
     uint32_t u;
-    memcpy(&u, p, sizeof u);
+    (void)memcpy((void *)&u, (const void *)p, sizeof u); /* the float's bytes */
     return u;
 }
 
