@@ -658,9 +658,10 @@ typedef struct {
 } loop_tick_t;
 
 /* One wheel's speed loop. busy: the caller has found enabled, model,
- * supply_ok, checked and i_on true, every wheel's PID active and count
- * matching on (the usual tick), so their tests and the activation drop out
- * of this copy; false: every flag is tested. */
+ * supply_ok, checked and i_on true, every wheel's PID active, count
+ * matching on and the observer copies not plain (the usual tick), so
+ * their tests and the activation drop out of this copy; false: every flag
+ * is tested. */
 AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_control_config_t *cfg,
                                         agv_control_output_t *out, loop_tick_t t,
                                         int i, float w_ref, float current_a, bool busy)
@@ -704,7 +705,10 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
          * through the observer for the feedback, and the wheel's
          * speed as the feedback measures it: the model's plus the
          * deviation the counts prove (agv/speed_ff.h). */
-        const ff_obs_t obs = ff_obs_of(&cfg->speed_ff[i]); /* for both observer copies */
+        ff_obs_t obs = ff_obs_of(&cfg->speed_ff[i]); /* for both observer copies */
+        if (busy) {
+            obs.plain = 0u; /* found 0 for the four wheels by the caller */
+        }
         agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, w, current_a);
         w_fb = agv_speed_ff_measure_inline(&s->speed_ff[i], &cfg->speed_ff[i],
                                            s->encoder[i].count_acc, w, busy, &obs);
@@ -761,7 +765,9 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
     if (t.model && t.supply_ok && t.checked && t.i_on && s->pid[0].active && s->pid[1].active &&
         s->pid[2].active && s->pid[3].active && (cfg->speed_ff[0].counts_per_rad > 0.0f) &&
         (cfg->speed_ff[1].counts_per_rad > 0.0f) && (cfg->speed_ff[2].counts_per_rad > 0.0f) &&
-        (cfg->speed_ff[3].counts_per_rad > 0.0f)) {
+        (cfg->speed_ff[3].counts_per_rad > 0.0f) && (cfg->speed_ff[0].obs_plain == 0u) &&
+        (cfg->speed_ff[1].obs_plain == 0u) && (cfg->speed_ff[2].obs_plain == 0u) &&
+        (cfg->speed_ff[3].obs_plain == 0u)) {
         /* the busy tick: driving on the dynamic feed-forward with count
          * matching, under a current limit, every wheel running (the PID's
          * reference, the reference model's filtered speed, is then a term
