@@ -604,7 +604,8 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
  * |V - Ke W| <= R I_max. Returns true when the current limit narrows it.
  * For v_max finite and >= 0 both ends are finite and lo <= hi: lo is
  * -v_max or min(x, v_max) with x > -v_max, hi is v_max or max(y, lo) with
- * y < v_max (speed_loops relies on it). */
+ * y < v_max, or -v_max < lo = x < hi = y < v_max (speed_loops relies on
+ * it). */
 static bool output_window(const agv_control_config_t *cfg, int i, float w, float v_max,
                           float i_limit, bool i_on, float *lo_out, float *hi_out)
 {
@@ -614,15 +615,26 @@ static bool output_window(const agv_control_config_t *cfg, int i, float w, float
     if (i_on) { /* i_limit > 0 */
         const float emf = cfg->wheel_motor[i].back_emf_v_s_rad * w;
         const float headroom = cfg->wheel_motor[i].resistance_ohm * i_limit;
-        /* A comparison that holds rules out NaN, and lo, hi are never
-         * NaN: min/max need no NaN handling here. */
-        if (emf - headroom > lo) {
-            lo = agv_min_nn(emf - headroom, hi);
+        const float a = emf - headroom;
+        const float b = emf + headroom;
+        if ((a > lo) && (b < hi) && (a < b)) {
+            /* The current window inside the supply's (the usual case):
+             * it is the window (below: a < b < hi, so min(a, hi) = a and
+             * max(b, a) = b). */
+            lo = a;
+            hi = b;
             current_clamp = true;
-        }
-        if (emf + headroom < hi) {
-            hi = agv_max_nn(emf + headroom, lo);
-            current_clamp = true;
+        } else {
+            /* A comparison that holds rules out NaN, and lo, hi are never
+             * NaN: min/max need no NaN handling here. */
+            if (a > lo) {
+                lo = agv_min_nn(a, hi);
+                current_clamp = true;
+            }
+            if (b < hi) {
+                hi = agv_max_nn(b, lo);
+                current_clamp = true;
+            }
         }
     }
     *lo_out = lo;
@@ -646,8 +658,10 @@ typedef struct {
 } loop_tick_t;
 
 /* One wheel's speed loop. busy: the caller has found enabled, model,
- * supply_ok and checked all true (the usual tick), so their tests drop
- * out of this copy; false: every flag is tested. */
+ * supply_ok, checked and i_on true, every wheel's PID active, count
+ * matching on and the observer copies not plain (the usual tick), so
+ * their tests and the activation drop out of this copy; false: every flag
+ * is tested. */
 AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_control_config_t *cfg,
                                         agv_control_output_t *out, loop_tick_t t,
                                         int i, float w_ref, float current_a, bool busy)
@@ -657,6 +671,7 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
     const bool drive = busy || t.drive;
     const bool supply_ok = busy || t.supply_ok;
     const bool checked = busy || t.checked;
+    const bool i_on = busy || t.i_on;
     const float w = out->wheel_rad_s[i];
     out->wheel_ref_rad_s[i] = w_ref;
     float pid_ref = w_ref;
@@ -665,9 +680,11 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
      * motor's terminals show (zero current), whatever the feed-forward
      * (0 V would brake a spinning wheel with -Ke W / R). From rest this
      * is integral 0. It also re-arms a PID that dropped out on a
-     * non-finite input. */
-    bool active = s->pid[i].active;
-    if (enabled && !active) {
+     * non-finite input. (busy: active already, enabled.) */
+    bool active = busy || s->pid[i].active;
+    if (busy) {
+        /* running */
+    } else if (enabled && !active) {
         agv_pid_activate(&s->pid[i], w,
                          cfg->wheel_motor[i].back_emf_v_s_rad * w - feedforward_v(cfg, i, w));
         agv_speed_ff_reset_inline(&s->speed_ff[i], w, current_a);
@@ -680,7 +697,7 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
     }
     float lo;
     float hi;
-    const bool current_clamp = output_window(cfg, i, w, t.v_max, t.i_limit, t.i_on, &lo, &hi);
+    const bool current_clamp = output_window(cfg, i, w, t.v_max, t.i_limit, i_on, &lo, &hi);
     float ff_v;
     float w_fb = w; /* the feedback's measured speed */
     if (model && active) {
@@ -688,12 +705,16 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
          * through the observer for the feedback, and the wheel's
          * speed as the feedback measures it: the model's plus the
          * deviation the counts prove (agv/speed_ff.h). */
+        ff_obs_t obs = ff_obs_of(&cfg->speed_ff[i]); /* for both observer copies */
+        if (busy) {
+            obs.plain = 0u; /* found 0 for the four wheels by the caller */
+        }
         agv_speed_ff_follow_inline(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, w, current_a);
         w_fb = agv_speed_ff_measure_inline(&s->speed_ff[i], &cfg->speed_ff[i],
-                                           s->encoder[i].count_acc, w);
+                                           s->encoder[i].count_acc, w, busy, &obs);
         const agv_speed_ff_out_t f =
             checked ? ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max, t.i_limit,
-                              t.i_on, true)
+                              i_on, true, &obs)
                     : agv_speed_ff_step(&s->speed_ff[i], &cfg->speed_ff[i], w_ref, t.v_max,
                                         t.i_limit);
         ff_v = f.ff_v;
@@ -702,7 +723,8 @@ AGV_ALWAYS_INLINE void speed_loop_wheel(agv_control_state_t *s, const agv_contro
         ff_v = enabled ? feedforward_v(cfg, i, w_ref) : 0.0f;
     }
     const agv_pid_result_t r =
-        checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt, true)
+        checked ? pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt, true, busy,
+                           busy)
                 : agv_pid_step(&s->pid[i], &cfg->pid[i], pid_ref, w_fb, ff_v, lo, hi, t.dt);
     const float v = drive ? r.output_v : 0.0f;
     if (enabled && r.saturated) {
@@ -724,11 +746,11 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
      * would make the compiler read the fields again for every wheel). */
     loop_tick_t t;
     t.enabled = in->outputs_enabled;
-    t.was_enabled = s->enabled;
+    t.was_enabled = false; /* both set below where they are read */
+    t.drive = false;
     t.model = t.enabled && (cfg->feedforward == AGV_FF_MODEL_DYNAMIC);
     t.supply_v = in->supply_v;
     t.supply_ok = isfinite(t.supply_v) && (t.supply_v > 1.0f);
-    t.drive = t.enabled && t.supply_ok;
     t.v_max = t.supply_ok ? (cfg->max_duty * t.supply_v) : 0.0f;
     t.i_limit = cfg->current_limit_a;
     t.i_on = t.i_limit > 0.0f;
@@ -740,13 +762,23 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
      * results). */
     t.checked = (t.dt > 0.0f) && isfinite(t.dt) && (t.v_max >= 0.0f) && isfinite(t.v_max) &&
                 isfinite(t.i_limit);
-    if (t.model && t.supply_ok && t.checked) {
-        /* the busy tick: driving on the dynamic feed-forward */
+    if (t.model && t.supply_ok && t.checked && t.i_on && s->pid[0].active && s->pid[1].active &&
+        s->pid[2].active && s->pid[3].active && (cfg->speed_ff[0].counts_per_rad > 0.0f) &&
+        (cfg->speed_ff[1].counts_per_rad > 0.0f) && (cfg->speed_ff[2].counts_per_rad > 0.0f) &&
+        (cfg->speed_ff[3].counts_per_rad > 0.0f) && (cfg->speed_ff[0].obs_plain == 0u) &&
+        (cfg->speed_ff[1].obs_plain == 0u) && (cfg->speed_ff[2].obs_plain == 0u) &&
+        (cfg->speed_ff[3].obs_plain == 0u)) {
+        /* the busy tick: driving on the dynamic feed-forward with count
+         * matching, under a current limit, every wheel running (the PID's
+         * reference, the reference model's filtered speed, is then a term
+         * of the count-matched speed it is compared with) */
 #pragma GCC unroll 4
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             speed_loop_wheel(s, cfg, out, t, i, w_ref[i], current_a[i], true);
         }
     } else {
+        t.was_enabled = s->enabled;
+        t.drive = t.enabled && t.supply_ok;
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             speed_loop_wheel(s, cfg, out, t, i, w_ref[i], current_a[i], false);
         }

@@ -52,7 +52,7 @@ AGV_ALWAYS_INLINE float derivative_term(const agv_pid_state_t *s, const agv_pid_
                                               : meas_rad_s - s->prev_meas_rad_s;
     /* Kd == 0 and D == 0 with one test: both are +0 or -0, all bits but
      * the sign clear (a NaN has other bits set, like a number != 0) */
-    if (((agv_float_bits(c->kd_v_s2_rad) | agv_float_bits(s->derivative_v)) << 1u) == 0u) {
+    if (((agv_float_bits_at(&c->kd_v_s2_rad) | agv_float_bits_at(&s->derivative_v)) << 1u) == 0u) {
         /* No derivative action and no filtered D left to decay (Kd may be
          * set to 0 live): D is exactly +0 for a finite difference, what
          * the general path gives here, without its division and filter.
@@ -77,12 +77,17 @@ AGV_ALWAYS_INLINE float derivative_term(const agv_pid_state_t *s, const agv_pid_
  * established s != NULL, c != NULL, dt_s > 0 and finite, and out_min_v,
  * out_max_v finite with out_min_v <= out_max_v (the control tick: once per
  * tick, see control.c); the checks these settle are left out (the same
- * result). agv_pid_step() passes false.
+ * result). active: the caller has also found s->active true. model: ff_v
+ * and ref_rad_s come from the reference model's step (ff_step: its ff_v
+ * is always finite) and ref_rad_s is a term of the float sum meas_rad_s
+ * (the control tick's count-matched speed, agv/speed_ff.h), whose
+ * finiteness then proves its own: only meas_rad_s is probed.
+ * agv_pid_step() passes false for all three.
  */
 AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_config_t *c,
                                             float ref_rad_s, float meas_rad_s, float ff_v,
                                             float out_min_v, float out_max_v, float dt_s,
-                                            bool checked)
+                                            bool checked, bool active, bool model)
 {
     agv_pid_result_t res = {0.0f, false};
     if (!checked && (s == NULL)) {
@@ -90,8 +95,10 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
     }
     /* isfinite of the inputs with one comparison (agv/inline_util.h); the
      * order of the terms does not change whether the sum is 0 */
-    float probe = agv_finite_probe(ref_rad_s) + agv_finite_probe(meas_rad_s) +
-                  agv_finite_probe(ff_v);
+    float probe = agv_finite_probe(meas_rad_s);
+    if (!model) {
+        probe += agv_finite_probe(ff_v) + agv_finite_probe(ref_rad_s);
+    }
     if (!checked) {
         probe += agv_finite_probe(out_min_v) + agv_finite_probe(out_max_v) +
                  agv_finite_probe(dt_s);
@@ -101,7 +108,7 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
         agv_pid_reset_inline(s); /* fault: 0 V and inactive until re-activated */
         return res;
     }
-    if (!s->active) {
+    if (!active && !s->active) {
         /* Track so that the state never holds stale history. */
         agv_pid_reset_inline(s);
         s->prev_meas_rad_s = meas_rad_s;
@@ -116,20 +123,37 @@ AGV_ALWAYS_INLINE agv_pid_result_t pid_step(agv_pid_state_t *s, const agv_pid_co
     float integral = s->integral_v + di; /* backward Euler: used this step */
     float u_unsat = ff_v + p + integral + d;
 
-    if (c->antiwindup == AGV_AW_CLAMP &&
-        ((u_unsat > out_max_v && di > 0.0f) || (u_unsat < out_min_v && di < 0.0f))) {
-        /* Integrating would push further into the limit: hold I. */
-        integral = s->integral_v;
-        u_unsat = ff_v + p + integral + d;
+    /* The window [out_min_v, out_max_v] (finite, out_min_v <= out_max_v):
+     * above or below it, the clamp anti-windup may hold I; within it (the
+     * usual step) the clamp leaves u_unsat as it is. NaN takes neither
+     * branch, and the clamp would return it unchanged too. */
+    float u = u_unsat;
+    bool in_window = false; /* then finite: out_min_v and out_max_v are */
+    if (u_unsat > out_max_v) {
+        if ((c->antiwindup == AGV_AW_CLAMP) && (di > 0.0f)) {
+            /* Integrating would push further into the limit: hold I. */
+            integral = s->integral_v;
+            u_unsat = ff_v + p + integral + d;
+        }
+        u = clampf(u_unsat, out_min_v, out_max_v);
+    } else if (u_unsat < out_min_v) {
+        if ((c->antiwindup == AGV_AW_CLAMP) && (di < 0.0f)) {
+            integral = s->integral_v;
+            u_unsat = ff_v + p + integral + d;
+        }
+        u = clampf(u_unsat, out_min_v, out_max_v);
+        /* cppcheck-suppress knownConditionTrueFalse ; false for NaN (not modelled) */
+    } else if (u_unsat >= out_min_v) {
+        in_window = true; /* clampf would return u_unsat */
+    } else {
+        /* NaN: clampf would return it */
     }
-
-    const float u = clampf(u_unsat, out_min_v, out_max_v);
 
     /* u_unsat = ((ff + p) + integral) + d: a finite float sum has finite
      * terms (an infinite or NaN term makes it infinite or NaN), so a
      * finite u_unsat proves integral and d finite; back-calculation then
      * changes the integral, which is probed itself. */
-    float fin = agv_finite_probe(u_unsat);
+    float fin = in_window ? 0.0f : agv_finite_probe(u_unsat);
     if (c->antiwindup == AGV_AW_BACK_CALC) {
         /* Bleed I towards the limit; the gain dt / Tt is capped at 1 (a
          * larger gain over-corrects in one step) and used as 1 when Tt is

@@ -144,18 +144,25 @@ static inline int32_t enc_raw_delta(uint32_t raw, uint32_t last, uint8_t bits)
 /*
  * Wheel angle in (-pi, pi]. When a revolution is a whole number of counts
  * (the usual case: 4096 x 24 = 98304) the angle is kept as an exact count
- * within the revolution, recovered from angle_rad by rounding, so it never
- * drifts however long the wheel turns. Otherwise (non-integer gear ratio)
- * the count within the revolution is a float and rounding accumulates.
+ * within the revolution, *count, so it never drifts however long the wheel
+ * turns. *count is used while angle_rad is exactly its angle (one
+ * conversion, product and compare); else (an angle written by hand, a
+ * change of geometry) the count is recovered from angle_rad by rounding.
+ * Otherwise (non-integer gear ratio) the count within the revolution is a
+ * float and rounding accumulates.
  */
-static inline float enc_angle_update(float angle_rad, int32_t d, float cpr, float rpc, int32_t n)
+AGV_ALWAYS_INLINE float enc_angle_update(float angle_rad, int32_t *count, int32_t d, float cpr,
+                                         float rpc, int32_t n)
 {
     if (n != 0) {
-        float kf = angle_rad / rpc; /* within 0.01 of an integer */
-        if (!(fabsf(kf) <= cpr)) {
-            kf = 0.0f; /* corrupted state: restart the angle */
+        int32_t k = *count;
+        if (!(((float)k * rpc) == angle_rad)) {
+            float kf = angle_rad / rpc; /* within 0.01 of an integer */
+            if (!(fabsf(kf) <= cpr)) {
+                kf = 0.0f; /* corrupted state: restart the angle */
+            }
+            k = (int32_t)(kf + (kf >= 0.0f ? 0.5f : -0.5f));
         }
-        const int32_t k = (int32_t)(kf + (kf >= 0.0f ? 0.5f : -0.5f));
         /* The result is the representative of (k + d) mod n in
          * (-n/2, n/2], which is unique: the usual tick (|d| < n, and k + d
          * already in range) is that sum itself, with one unsigned compare
@@ -184,6 +191,7 @@ static inline float enc_angle_update(float angle_rad, int32_t d, float cpr, floa
                 /* already in (-n/2, n/2] */
             }
         }
+        *count = m;
         return (float)m * rpc;
     }
     float m = angle_rad / rpc;
@@ -201,8 +209,14 @@ static inline float enc_angle_update(float angle_rad, int32_t d, float cpr, floa
     return m * rpc;
 }
 
-/* Moves whole counts of *frac into *pos so that *frac stays in [0, 1). */
-AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac)
+/* Moves whole counts of *frac into *pos so that *frac stays in [0, 1).
+ * plus_zero (the normalisation after the correction, whose frac is kept):
+ * an integral x = -0 leaves +0, as floorf would. false (after the
+ * prediction): -0 stays, for a frac that
+ * only enters err and the correction, where -0 and +0 give the same
+ * results: D - -0 = D - +0, and -0 + y = +0 + y unless y = -0, which
+ * alpha * err with err = D - frac, D an integer, is not. */
+AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac, bool plus_zero)
 {
     const float x = *frac;
     if (fabsf(x) < 8388608.0f) {
@@ -218,7 +232,7 @@ AGV_ALWAYS_INLINE void enc_normalize(int32_t *pos, float *frac)
         /* x - whole is exact, and + 0 changes nothing but the -0 of an
          * integral x = -0 (-0 - +0), which becomes +0 as with floorf
          * (x - x). */
-        *frac = (x - whole) + 0.0f;
+        *frac = plus_zero ? ((x - whole) + 0.0f) : (x - whole);
         return;
     }
     float whole = agv_floorf(x);
@@ -296,7 +310,7 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
     /* Direction applied modulo 2^32 (negating INT32_MIN must not overflow). */
     const int32_t d = (c->direction < 0) ? enc_sub_i32(0, raw_d) : raw_d;
     s->count_acc = enc_add_i32(s->count_acc, d);
-    s->angle_rad = enc_angle_update(s->angle_rad, d, g.cpr, rpc, g.n);
+    s->angle_rad = enc_angle_update(s->angle_rad, &s->angle_count, d, g.cpr, rpc, g.n);
 
     const float bw = c->observer_bandwidth_rad_s;
     const float u = bw * dt_s;
@@ -318,14 +332,21 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
 
     int32_t pos = s->pos_est_count;
     float frac = s->pos_est_frac + s->speed_est_counts_s * dt_s; /* predict */
-    enc_normalize(&pos, &frac);
+    enc_normalize(&pos, &frac, false);
     /* Integer parts differenced in int32 first: exact at any count_acc. */
     const float err = (float)enc_sub_i32(s->count_acc, pos) - frac;
     frac += alpha * err;
     const float speed = s->speed_est_counts_s + beta_per_s * err;
-    enc_normalize(&pos, &frac);
-
-    if (!(agv_finite_probe(speed) + agv_finite_probe(frac) == 0.0f)) {
+    float probe = agv_finite_probe(speed);
+    if ((frac >= 0.0f) && (frac < 1.0f)) {
+        /* Already in [0, 1) (the usual case), and so finite: floorf is 0,
+         * frac - 0 is frac, and + 0 makes a -0 +0, as enc_normalize. */
+        frac += 0.0f;
+    } else {
+        enc_normalize(&pos, &frac, true);
+        probe += agv_finite_probe(frac);
+    }
+    if (!(probe == 0.0f)) {
         /* Only reachable with absurd inputs; restart on the counter. */
         enc_observer_set(s, (float)d / dt_s);
         return s->speed_est_counts_s * rpc;
@@ -334,12 +355,14 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
     s->pos_est_frac = frac;
     s->speed_est_counts_s = speed;
 
+    float speed_out = speed; /* in a local: not read back after the stores */
     if (d == 0 && fabsf(err) <= ENC_SNAP_ERR_COUNTS &&
         fabsf(speed * dt_s) <= ENC_SNAP_STEP_COUNTS) {
         /* At rest the decaying estimate would only approach zero: make it 0. */
         enc_observer_set(s, 0.0f);
+        speed_out = 0.0f;
     }
-    return s->speed_est_counts_s * rpc;
+    return speed_out * rpc;
 }
 
 #endif /* AGV_WHEEL_ENCODER_INLINE_H */
