@@ -6,6 +6,7 @@
 #define AGV_ODOMETRY_H
 
 #include <stdbool.h>
+#include <stdint.h>
 
 #include "agv/kinematics.h"
 
@@ -22,12 +23,15 @@ typedef struct {
     float comp_distance_m;
     /* Internal: cos and sin of the heading trig_theta_rad (bit pattern),
      * valid when trig_valid; the update's next step and the body wrench of
-     * the same tick use them (one sinf/cosf pair per tick, not two). A
-     * heading written by hand does not match and is computed. */
+     * the same tick use them. The update carries them by the rotation of
+     * its step (to some 1e-6) and computes them afresh with cosf and sinf
+     * every 16 steps (trig_age counts the steps since). A heading written
+     * by hand does not match and is computed. */
     float trig_theta_rad;
     float cos_theta;
     float sin_theta;
     bool trig_valid;
+    uint8_t trig_age;
 } agv_odometry_t;
 
 void agv_odom_reset(agv_odometry_t *odom);
@@ -43,8 +47,8 @@ void agv_odom_set(agv_odometry_t *odom, agv_pose_t pose);
  */
 void agv_odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s);
 
-/* cosf and sinf of odom->pose.theta_rad (from the update's cache when it is
- * for that heading, bit for bit the same values). */
+/* cos and sin of odom->pose.theta_rad: from the update's cache when it is
+ * for that heading (to some 1e-6: see trig_age), else cosf and sinf. */
 void agv_odom_heading_trig(const agv_odometry_t *odom, float *cos_theta, float *sin_theta);
 
 #endif /* AGV_ODOMETRY_H */
