@@ -127,23 +127,28 @@ static agv_estimator_config_t estimator_from_params(const agv_params_t *p,
 static void reference_limits_from_params(agv_control_config_t *c, const agv_params_t *p)
 {
     const float r = p->wheel_radius_m;
-    c->twist_limits = (agv_ref_limits_t){
+    const agv_ref_limits_t twist = {
         .accel = {p->accel_x_m_s2, p->accel_y_m_s2, p->accel_wz_rad_s2, p->wheel_accel_rad_s2},
         .decel = {p->decel_x_m_s2, p->decel_y_m_s2, p->decel_wz_rad_s2, p->wheel_decel_rad_s2},
         .jerk = {p->jerk_x_m_s3, p->jerk_y_m_s3, p->jerk_wz_rad_s3, p->wheel_jerk_rad_s3},
     };
+    agv_ref_limits_t wheel;
+    agv_ref_limits_t stop;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        c->wheel_limits.accel[i] = p->wheel_accel_rad_s2;
-        c->wheel_limits.decel[i] = p->wheel_decel_rad_s2;
-        c->wheel_limits.jerk[i] = p->wheel_jerk_rad_s3;
+        wheel.accel[i] = p->wheel_accel_rad_s2;
+        wheel.decel[i] = p->wheel_decel_rad_s2;
+        wheel.jerk[i] = p->wheel_jerk_rad_s3;
     }
-    const float stop[AGV_REF_DIM] = {p->stop_decel_m_s2, p->stop_decel_m_s2,
-                                     p->stop_decel_rad_s2, p->stop_decel_m_s2 / r};
+    const float stop_decel[AGV_REF_DIM] = {p->stop_decel_m_s2, p->stop_decel_m_s2,
+                                           p->stop_decel_rad_s2, p->stop_decel_m_s2 / r};
     for (int k = 0; k < AGV_REF_DIM; k++) {
-        c->stop_limits.accel[k] = stop[k];
-        c->stop_limits.decel[k] = stop[k];
-        c->stop_limits.jerk[k] = c->twist_limits.jerk[k];
+        stop.accel[k] = stop_decel[k];
+        stop.decel[k] = stop_decel[k];
+        stop.jerk[k] = twist.jerk[k];
     }
+    agv_ref_limits_prepare(&c->twist_limits, &twist, AGV_REF_DIM);
+    agv_ref_limits_prepare(&c->wheel_limits, &wheel, AGV_REF_DIM);
+    agv_ref_limits_prepare(&c->stop_limits, &stop, AGV_REF_DIM);
     c->cmd_smoothing = p->cmd_smoothing != 0.0f;
 }
 
@@ -447,18 +452,21 @@ static uint8_t limiter_target(const agv_control_state_t *s, const agv_control_co
 }
 
 /* A wheel command's limits: the table's per-wheel limits, each replaced by
- * the command's own (CANopen 0x6083 / 0x6084) where it carries one. */
-static const agv_ref_limits_t *wheel_cmd_limits(const agv_control_config_t *cfg,
-                                                const agv_wheel_limits_t *cmd,
-                                                agv_ref_limits_t *own)
+ * the command's own (CANopen 0x6083 / 0x6084) where it carries one (the
+ * set prepared as agv_ref_limits_prepare would: an own limit is > 0). */
+static const agv_ref_limits_prep_t *wheel_cmd_limits(const agv_control_config_t *cfg,
+                                                     const agv_wheel_limits_t *cmd,
+                                                     agv_ref_limits_prep_t *own)
 {
     *own = cfg->wheel_limits;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         if (cmd->accel_rad_s2[i] > 0.0f) {
-            own->accel[i] = cmd->accel_rad_s2[i];
+            own->lim.accel[i] = cmd->accel_rad_s2[i];
+            own->rate_on = true;
         }
         if (cmd->decel_rad_s2[i] > 0.0f) {
-            own->decel[i] = cmd->decel_rad_s2[i];
+            own->lim.decel[i] = cmd->decel_rad_s2[i];
+            own->rate_on = true;
         }
     }
     return own;
@@ -468,9 +476,10 @@ static const agv_ref_limits_t *wheel_cmd_limits(const agv_control_config_t *cfg,
  * quick-stop codes): each wheel brakes at its own, the slip coordinate's
  * stop deceleration where none is set, under the wheel jerk limit. False
  * (own untouched) when the command carries none: the stop is then the twist
- * path's. */
+ * path's. (Prepared as agv_ref_limits_prepare would: the stop limits are
+ * prepared, a wheel's own is > 0, so some rate limit is on.) */
 static bool wheel_stop_limits(const agv_control_config_t *cfg, const agv_wheel_limits_t *cmd,
-                              agv_ref_limits_t *own)
+                              agv_ref_limits_prep_t *own)
 {
     bool any = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -481,11 +490,13 @@ static bool wheel_stop_limits(const agv_control_config_t *cfg, const agv_wheel_l
     }
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         const float d = cmd->stop_decel_rad_s2[i] > 0.0f ? cmd->stop_decel_rad_s2[i]
-                                                          : cfg->stop_limits.decel[3];
-        own->accel[i] = d;
-        own->decel[i] = d;
-        own->jerk[i] = cfg->wheel_limits.jerk[i];
+                                                          : cfg->stop_limits.lim.decel[3];
+        own->lim.accel[i] = d;
+        own->lim.decel[i] = d;
+        own->lim.jerk[i] = cfg->wheel_limits.lim.jerk[i];
     }
+    own->rate_on = true;
+    own->jerk_on = cfg->wheel_limits.jerk_on;
     return true;
 }
 
@@ -556,7 +567,7 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     }
     const agv_cmd_kind_t kind = in->stopping ? AGV_CMD_STOP : in->kind;
     interpolate(s, cfg, in, kind); /* no copy of *in (a 100-byte memcpy) */
-    agv_ref_limits_t own;
+    agv_ref_limits_prep_t own;
     const bool per_wheel_stop = in->stopping && wheel_stop_limits(cfg, &in->wheel_limits, &own);
     enter_ref_space(s, cfg, kind == AGV_CMD_WHEELS || per_wheel_stop ? AGV_REF_SPACE_WHEELS
                                                                      : AGV_REF_SPACE_TWIST);
@@ -573,7 +584,7 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     memcpy(s->target_y, target, sizeof s->target_y);
     s->target_valid = true;
 
-    const agv_ref_limits_t *lim = &cfg->twist_limits;
+    const agv_ref_limits_prep_t *lim = &cfg->twist_limits;
     if (per_wheel_stop) {
         lim = &own;
     } else if (in->stopping) {
@@ -583,7 +594,15 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     } else {
         /* a twist command: the twist path's limits */
     }
-    if (agv_ref_limit_step(s->ref_y, s->ref_rate_y, target, rate, AGV_REF_DIM, lim, cfg->dt_s)) {
+    /* A twist with no slip (the slip coordinate, its rate and their
+     * targets +0, the usual case) runs in the three twist coordinates: the
+     * same step (agv_ref_limit_step_prepared). */
+    const uint32_t slip_bits = agv_float_bits(s->ref_y[3]) | agv_float_bits(s->ref_rate_y[3]) |
+                               agv_float_bits(target[3]) | agv_float_bits(rate[3]);
+    const uint8_t dim =
+        (s->ref_space == AGV_REF_SPACE_TWIST) && (slip_bits == 0u) ? 3u : (uint8_t)AGV_REF_DIM;
+    if (agv_ref_limit_step_prepared(s->ref_y, s->ref_rate_y, target, rate, dim, lim,
+                                    cfg->dt_s)) {
         out->limited_by |= AGV_LIMIT_ACCEL;
     }
     if (s->ref_space == AGV_REF_SPACE_TWIST) {

@@ -199,11 +199,34 @@ AGV_ALWAYS_INLINE float limit_or_none(float l)
     return l > 0.0f ? l : NO_LIMIT;
 }
 
+void agv_ref_limits_prepare(agv_ref_limits_prep_t *p, const agv_ref_limits_t *lim, uint8_t dim)
+{
+    bool rate_on = false;
+    bool jerk_on = false;
+    for (uint8_t k = 0; k < AGV_REF_DIM; k++) {
+        if (k < dim) {
+            rate_on = rate_on || lim->accel[k] > 0.0f || lim->decel[k] > 0.0f;
+            jerk_on = jerk_on || lim->jerk[k] > 0.0f;
+            p->lim.accel[k] = limit_or_none(lim->accel[k]);
+            p->lim.decel[k] = limit_or_none(lim->decel[k]);
+            p->lim.jerk[k] = lim->jerk[k];
+        } else {
+            /* a coordinate not in use: no limit of its own */
+            p->lim.accel[k] = NO_LIMIT;
+            p->lim.decel[k] = NO_LIMIT;
+            p->lim.jerk[k] = 0.0f;
+        }
+    }
+    p->rate_on = rate_on;
+    p->jerk_on = jerk_on;
+}
+
 /* The limits on a rate at value v of coordinate k, for both signs of the
  * rate: acceleration while |v| grows (or from rest), deceleration while it
  * falls. "Grows" is v == 0 || (v > 0) == (rate > 0); for rate > 0 that is
  * v >= 0, for any other rate (0, or NaN) it is !(v > 0). Chosen once per
- * coordinate, then each rate takes its own with one comparison (pick). */
+ * coordinate, then each rate takes its own with one comparison (pick).
+ * lim is a prepared set: accel and decel > 0 (NO_LIMIT for off). */
 typedef struct {
     float up;   /* for a rate > 0 */
     float down; /* for a rate <= 0 (or NaN) */
@@ -211,8 +234,8 @@ typedef struct {
 
 AGV_ALWAYS_INLINE rate_pair_t rate_limits_at(const agv_ref_limits_t *lim, uint8_t k, float v)
 {
-    const float acc = limit_or_none(lim->accel[k]);
-    const float dec = limit_or_none(lim->decel[k]);
+    const float acc = lim->accel[k];
+    const float dec = lim->decel[k];
     const rate_pair_t p = {(v >= 0.0f) ? acc : dec, (v > 0.0f) ? dec : acc};
     return p;
 }
@@ -399,8 +422,9 @@ AGV_ALWAYS_INLINE bool follows_target(const float *y, const float *a, const floa
 }
 
 AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
-                                  const agv_ref_limits_t *lim, float dt_s)
+                                  const agv_ref_limits_prep_t *p, float dt_s)
 {
+    const agv_ref_limits_t *lim = &p->lim;
     if (dim > AGV_REF_DIM || !(dt_s > 0.0f)) {
         return true;
     }
@@ -415,17 +439,10 @@ AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const floa
     if (!all_finite4(y, a, r, s, dim)) {
         return true;
     }
-    bool rate_limits = false;
-    bool jerk_limits = false;
-    #pragma GCC unroll 4
-    for (uint8_t k = 0; k < dim; k++) {
-        rate_limits = rate_limits || lim->accel[k] > 0.0f || lim->decel[k] > 0.0f;
-        jerk_limits = jerk_limits || lim->jerk[k] > 0.0f;
-    }
-    if (jerk_limits) {
+    if (p->jerk_on) {
         return jerk_limited_step(y, a, r, s, dim, lim, dt_s);
     }
-    if (rate_limits) {
+    if (p->rate_on) {
         return rate_limited_step(y, a, r, dim, lim, dt_s);
     }
     #pragma GCC unroll 4
@@ -436,11 +453,44 @@ AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const floa
     return false;
 }
 
-/* The control tick's dimension (AGV_REF_DIM) with its loops unrolled (a
- * constant trip count), any other through the same code with the count. */
+/* The loops unrolled for the two dimensions (a constant trip count). A
+ * coordinate at rest at a target at rest (all four +0) takes no part in
+ * any minimum or test of the step and stays there: dimension 3 is
+ * dimension 4 with such a fourth coordinate, and any smaller dimension is
+ * run as 3 with zeros in the coordinates not in use (their limits are off:
+ * agv_ref_limits_prepare). */
+bool agv_ref_limit_step_prepared(float *y, float *a, const float *r, const float *s, uint8_t dim,
+                                 const agv_ref_limits_prep_t *p, float dt_s)
+{
+    return (dim == (uint8_t)AGV_REF_DIM) ? limit_step(y, a, r, s, AGV_REF_DIM, p, dt_s)
+                                         : limit_step(y, a, r, s, 3u, p, dt_s);
+}
+
 bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
                         const agv_ref_limits_t *lim, float dt_s)
 {
-    return (dim == (uint8_t)AGV_REF_DIM) ? limit_step(y, a, r, s, AGV_REF_DIM, lim, dt_s)
-                                         : limit_step(y, a, r, s, dim, lim, dt_s);
+    if (dim > AGV_REF_DIM) {
+        return true;
+    }
+    agv_ref_limits_prep_t p;
+    agv_ref_limits_prepare(&p, lim, dim);
+    if (dim == (uint8_t)AGV_REF_DIM) {
+        return agv_ref_limit_step_prepared(y, a, r, s, AGV_REF_DIM, &p, dt_s);
+    }
+    float y3[3] = {0.0f, 0.0f, 0.0f};
+    float a3[3] = {0.0f, 0.0f, 0.0f};
+    float r3[3] = {0.0f, 0.0f, 0.0f};
+    float s3[3] = {0.0f, 0.0f, 0.0f};
+    for (uint8_t k = 0; k < dim; k++) {
+        y3[k] = y[k];
+        a3[k] = a[k];
+        r3[k] = r[k];
+        s3[k] = s[k];
+    }
+    const bool limited = agv_ref_limit_step_prepared(y3, a3, r3, s3, 3u, &p, dt_s);
+    for (uint8_t k = 0; k < dim; k++) {
+        y[k] = y3[k];
+        a[k] = a3[k];
+    }
+    return limited;
 }

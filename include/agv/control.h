@@ -84,10 +84,11 @@ typedef struct {
     agv_estimator_config_t estimator;
     /* Reference generator limits (agv/reference.h): twists in the
      * coordinates (vx, vy, wz, slip), wheel commands per wheel; the stop on
-     * a command timeout in the twist coordinates. */
-    agv_ref_limits_t twist_limits;
-    agv_ref_limits_t wheel_limits;
-    agv_ref_limits_t stop_limits;
+     * a command timeout in the twist coordinates; prepared for the four
+     * coordinates (agv_ref_limits_prepare). */
+    agv_ref_limits_prep_t twist_limits;
+    agv_ref_limits_prep_t wheel_limits;
+    agv_ref_limits_prep_t stop_limits;
     bool cmd_smoothing;               /* interpolate samples (else take them at once) */
 } agv_control_config_t;
 

@@ -100,4 +100,24 @@ typedef struct {
 bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
                         const agv_ref_limits_t *lim, float dt_s);
 
+/* A limit set prepared once (the control configuration) for the tick: the
+ * "off" of acceleration and deceleration resolved (to FLT_MAX), and which
+ * kinds of limits are on in the first dim coordinates (the others: off). */
+typedef struct {
+    agv_ref_limits_t lim; /* accel, decel > 0 (FLT_MAX: off); jerk as given */
+    bool rate_on;         /* an acceleration or deceleration limit > 0 */
+    bool jerk_on;         /* a jerk limit > 0 */
+} agv_ref_limits_prep_t;
+
+void agv_ref_limits_prepare(agv_ref_limits_prep_t *p, const agv_ref_limits_t *lim, uint8_t dim);
+
+/*
+ * agv_ref_limit_step on a prepared set, for dim 3 or 4 (any other dim is
+ * run as 3). The step of agv_ref_limit_step with p prepared for dim; with
+ * dim 3 it is also the step in four coordinates, with p prepared for 4,
+ * whose fourth coordinate is +0 in y, a, r and s (it stays so).
+ */
+bool agv_ref_limit_step_prepared(float *y, float *a, const float *r, const float *s, uint8_t dim,
+                                 const agv_ref_limits_prep_t *p, float dt_s);
+
 #endif /* AGV_REFERENCE_H */
