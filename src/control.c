@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "agv/inline_util.h"
+#include "kinematics_inline.h"
 #include "speed_ff_inline.h"
 #include "speed_pid_inline.h"
 #include "wheel_encoder_inline.h"
@@ -308,8 +309,8 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         current_a[i] = cfg->motor_polarity[i] * in->current_a[i];
     }
-    out->twist_meas = agv_kin_forward(&cfg->kin, out->wheel_rad_s);
-    out->slip_residual_rad_s = agv_kin_slip_residual(&cfg->kin, out->wheel_rad_s);
+    out->twist_meas = kin_forward(&cfg->kin, out->wheel_rad_s);
+    out->slip_residual_rad_s = kin_slip_residual(&cfg->kin, out->wheel_rad_s);
     agv_odom_update(&s->odom, out->twist_meas, dt);
     out->pose = s->odom.pose;
 }
@@ -341,10 +342,11 @@ static void wheels_to_twist_coords(const agv_kinematics_t *kin, const float w[AG
 static void twist_coords_to_wheels(const agv_kinematics_t *kin, const float y[AGV_REF_DIM],
                                    float w[AGV_WHEEL_COUNT])
 {
-    agv_kin_inverse(kin, (agv_twist_t){y[0], y[1], y[2]}, w);
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        w[i] += kin->slip_dir[i] * y[3];
-    }
+    kin_inverse(kin, (agv_twist_t){y[0], y[1], y[2]}, w);
+    w[0] += kin->slip_dir[0] * y[3];
+    w[1] += kin->slip_dir[1] * y[3];
+    w[2] += kin->slip_dir[2] * y[3];
+    w[3] += kin->slip_dir[3] * y[3];
 }
 
 /* The body twist of the limited reference. */
@@ -573,15 +575,19 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
                                                                      : AGV_REF_SPACE_TWIST);
 
     float target[AGV_REF_DIM];
-    float rate[AGV_REF_DIM];
-    for (int k = 0; k < AGV_REF_DIM; k++) {
-        rate[k] = 0.0f;
-    }
+    float rate[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
     out->limited_by |= limiter_target(s, cfg, kind, target);
-    for (int k = 0; k < AGV_REF_DIM && s->target_valid; k++) {
-        rate[k] = (target[k] - s->target_y[k]) / cfg->dt_s;
+    const float dt = cfg->dt_s;
+    if (s->target_valid) {
+#pragma GCC unroll 4
+        for (int k = 0; k < AGV_REF_DIM; k++) {
+            rate[k] = (target[k] - s->target_y[k]) / dt;
+        }
     }
-    memcpy(s->target_y, target, sizeof s->target_y);
+#pragma GCC unroll 4
+    for (int k = 0; k < AGV_REF_DIM; k++) {
+        s->target_y[k] = target[k]; /* stores, not a memcpy call */
+    }
     s->target_valid = true;
 
     const agv_ref_limits_prep_t *lim = &cfg->twist_limits;
@@ -614,7 +620,10 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     if (in->stopping) {
         out->limited_by |= AGV_LIMIT_STOPPING;
     }
-    memcpy(w_ref, s->ref_w, sizeof s->ref_w);
+#pragma GCC unroll 4
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        w_ref[i] = s->ref_w[i]; /* stores, not a memcpy call */
+    }
     out->twist_ref = ref_twist(s, cfg);
 }
 

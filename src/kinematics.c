@@ -10,6 +10,7 @@
 #include <stddef.h>
 
 #include "agv/inline_util.h"
+#include "kinematics_inline.h"
 
 #define KIN_PI_F     3.14159265358979f
 #define KIN_TWO_PI_F 6.28318530717959f
@@ -229,63 +230,22 @@ agv_twist_t agv_twist_body_to_world(agv_twist_t body, float theta_rad)
     return world;
 }
 
-_Static_assert(AGV_WHEEL_COUNT == 4, "agv_kin_inverse and agv_kin_forward are written for 4 wheels");
-
-AGV_ALWAYS_INLINE float inv_rows_dot(const agv_kinematics_t *kin, int i, agv_twist_t body,
-                                     float inv_r)
-{
-    return inv_r * ((kin->a_rows[i][0] * body.vx_m_s) + (kin->a_rows[i][1] * body.vy_m_s) +
-                    (kin->a_rows[i][2] * body.wz_rad_s));
-}
-
-AGV_ALWAYS_INLINE void kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
-                                   float wheel_rad_s[AGV_WHEEL_COUNT])
-{
-    const float inv_r = 1.0f / kin->wheel_radius_m;
-    /* Written out per wheel: -Os keeps the loop, and its counter and
-     * address arithmetic cost as much as the sums. */
-    wheel_rad_s[0] = inv_rows_dot(kin, 0, body, inv_r);
-    wheel_rad_s[1] = inv_rows_dot(kin, 1, body, inv_r);
-    wheel_rad_s[2] = inv_rows_dot(kin, 2, body, inv_r);
-    wheel_rad_s[3] = inv_rows_dot(kin, 3, body, inv_r);
-}
-
 void agv_kin_inverse(const agv_kinematics_t *kin, agv_twist_t body,
                      float wheel_rad_s[AGV_WHEEL_COUNT])
 {
     kin_inverse(kin, body, wheel_rad_s);
 }
 
-AGV_ALWAYS_INLINE float fk_row_dot(const agv_kinematics_t *kin, int p,
-                                   const float wheel_rad_s[AGV_WHEEL_COUNT])
-{
-    const float *const f = kin->fk_rows[p];
-    return (((0.0f + (f[0] * wheel_rad_s[0])) + (f[1] * wheel_rad_s[1])) +
-            (f[2] * wheel_rad_s[2])) +
-           (f[3] * wheel_rad_s[3]);
-}
-
 agv_twist_t agv_kin_forward(const agv_kinematics_t *kin,
                             const float wheel_rad_s[AGV_WHEEL_COUNT])
 {
-    /* The sums of the loop it replaced, in its order (from +0, so that a
-     * -0 product still sums to +0); written out for -Os, as above. */
-    agv_twist_t body = {.vx_m_s = fk_row_dot(kin, 0, wheel_rad_s),
-                        .vy_m_s = fk_row_dot(kin, 1, wheel_rad_s),
-                        .wz_rad_s = fk_row_dot(kin, 2, wheel_rad_s)};
-    return body;
+    return kin_forward(kin, wheel_rad_s);
 }
 
 float agv_kin_slip_residual(const agv_kinematics_t *kin,
                             const float wheel_rad_s[AGV_WHEEL_COUNT])
 {
-    /* The loop's sums in its order, written out (-Os keeps the loop). */
-    float s = 0.0f;
-    s += kin->slip_dir[0] * wheel_rad_s[0];
-    s += kin->slip_dir[1] * wheel_rad_s[1];
-    s += kin->slip_dir[2] * wheel_rad_s[2];
-    s += kin->slip_dir[3] * wheel_rad_s[3];
-    return s * kin->slip_norm;
+    return kin_slip_residual(kin, wheel_rad_s);
 }
 
 /* One wheel of agv_kin_saturate's scan: finiteness probe and largest |w|. */
