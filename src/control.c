@@ -128,28 +128,30 @@ static agv_estimator_config_t estimator_from_params(const agv_params_t *p,
 static void reference_limits_from_params(agv_control_config_t *c, const agv_params_t *p)
 {
     const float r = p->wheel_radius_m;
-    const agv_ref_limits_t twist = {
+    /* the table's limits, then each set prepared in place */
+    agv_ref_limits_t *const twist = &c->twist_limits.lim;
+    agv_ref_limits_t *const wheel = &c->wheel_limits.lim;
+    agv_ref_limits_t *const stop = &c->stop_limits.lim;
+    *twist = (agv_ref_limits_t){
         .accel = {p->accel_x_m_s2, p->accel_y_m_s2, p->accel_wz_rad_s2, p->wheel_accel_rad_s2},
         .decel = {p->decel_x_m_s2, p->decel_y_m_s2, p->decel_wz_rad_s2, p->wheel_decel_rad_s2},
         .jerk = {p->jerk_x_m_s3, p->jerk_y_m_s3, p->jerk_wz_rad_s3, p->wheel_jerk_rad_s3},
     };
-    agv_ref_limits_t wheel;
-    agv_ref_limits_t stop;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        wheel.accel[i] = p->wheel_accel_rad_s2;
-        wheel.decel[i] = p->wheel_decel_rad_s2;
-        wheel.jerk[i] = p->wheel_jerk_rad_s3;
+        wheel->accel[i] = p->wheel_accel_rad_s2;
+        wheel->decel[i] = p->wheel_decel_rad_s2;
+        wheel->jerk[i] = p->wheel_jerk_rad_s3;
     }
     const float stop_decel[AGV_REF_DIM] = {p->stop_decel_m_s2, p->stop_decel_m_s2,
                                            p->stop_decel_rad_s2, p->stop_decel_m_s2 / r};
     for (int k = 0; k < AGV_REF_DIM; k++) {
-        stop.accel[k] = stop_decel[k];
-        stop.decel[k] = stop_decel[k];
-        stop.jerk[k] = twist.jerk[k];
+        stop->accel[k] = stop_decel[k];
+        stop->decel[k] = stop_decel[k];
+        stop->jerk[k] = twist->jerk[k];
     }
-    agv_ref_limits_prepare(&c->twist_limits, &twist, AGV_REF_DIM);
-    agv_ref_limits_prepare(&c->wheel_limits, &wheel, AGV_REF_DIM);
-    agv_ref_limits_prepare(&c->stop_limits, &stop, AGV_REF_DIM);
+    agv_ref_limits_prepare(&c->twist_limits, twist, AGV_REF_DIM);
+    agv_ref_limits_prepare(&c->wheel_limits, wheel, AGV_REF_DIM);
+    agv_ref_limits_prepare(&c->stop_limits, stop, AGV_REF_DIM);
     c->cmd_smoothing = p->cmd_smoothing != 0.0f;
 }
 

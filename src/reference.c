@@ -199,22 +199,27 @@ AGV_ALWAYS_INLINE float limit_or_none(float l)
     return l > 0.0f ? l : NO_LIMIT;
 }
 
+/* (in place too: p->lim may be *lim) */
 void agv_ref_limits_prepare(agv_ref_limits_prep_t *p, const agv_ref_limits_t *lim, uint8_t dim)
 {
     bool rate_on = false;
     bool jerk_on = false;
     for (uint8_t k = 0; k < AGV_REF_DIM; k++) {
+        const float accel = lim->accel[k];
+        const float decel = lim->decel[k];
+        const float jerk = lim->jerk[k];
         if (k < dim) {
-            rate_on = rate_on || lim->accel[k] > 0.0f || lim->decel[k] > 0.0f;
-            jerk_on = jerk_on || lim->jerk[k] > 0.0f;
-            p->lim.accel[k] = limit_or_none(lim->accel[k]);
-            p->lim.decel[k] = limit_or_none(lim->decel[k]);
-            p->lim.jerk[k] = lim->jerk[k];
+            rate_on = rate_on || accel > 0.0f || decel > 0.0f;
+            jerk_on = jerk_on || jerk > 0.0f;
+            p->lim.accel[k] = limit_or_none(accel);
+            p->lim.decel[k] = limit_or_none(decel);
+            /* NaN for off: a minimum with it (min_keep) keeps the other */
+            p->lim.jerk[k] = jerk > 0.0f ? jerk : NAN;
         } else {
             /* a coordinate not in use: no limit of its own */
             p->lim.accel[k] = NO_LIMIT;
             p->lim.decel[k] = NO_LIMIT;
-            p->lim.jerk[k] = 0.0f;
+            p->lim.jerk[k] = NAN;
         }
     }
     p->rate_on = rate_on;
@@ -313,8 +318,9 @@ AGV_ALWAYS_INLINE void fit_one(float *f, float v, float bound)
  * over the coordinates once; the minima are taken in the coordinates'
  * order. */
 AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
-                              const agv_ref_limits_t *lim, float dt)
+                              const agv_ref_limits_prep_t *p, float dt)
 {
+    const agv_ref_limits_t *lim = &p->lim;
     /* (zeroed: GCC cannot see that the loops fill the first dim) */
     float e[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
     float eb[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
@@ -356,9 +362,8 @@ AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, con
             /* by_rate and mu are never NaN: 1 / dt with dt > 0, FLT_MAX,
              * and min_keep's results */
             by_rate = min_keep(by_rate, pick(at[k], eb[k]) / fabsf(eb[k]));
-            if (lim->jerk[k] > 0.0f) {
-                mu = min_keep(mu, lim->jerk[k] / fabsf(eb[k]));
-            }
+            /* (a jerk limit that is off is NaN: min_keep keeps mu) */
+            mu = min_keep(mu, lim->jerk[k] / fabsf(eb[k]));
         }
     }
     float gain = by_rate;
@@ -406,8 +411,9 @@ AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, con
  * common case while a command is tracked, so it is tried first; false for
  * any non-finite input. */
 AGV_ALWAYS_INLINE bool follows_target(const float *y, const float *a, const float *r, const float *s,
-                           uint8_t dim, const agv_ref_limits_t *lim, float dt)
+                           uint8_t dim, const agv_ref_limits_prep_t *p, float dt)
 {
+    const agv_ref_limits_t *lim = &p->lim;
     #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         const float off_track = r[k] - y[k] - s[k] * dt;
@@ -428,7 +434,7 @@ AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const floa
     if (dim > AGV_REF_DIM || !(dt_s > 0.0f)) {
         return true;
     }
-    if (follows_target(y, a, r, s, dim, lim, dt_s)) {
+    if (follows_target(y, a, r, s, dim, p, dt_s)) {
         #pragma GCC unroll 4
         for (uint8_t k = 0; k < dim; k++) {
             y[k] = r[k];
@@ -440,7 +446,7 @@ AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const floa
         return true;
     }
     if (p->jerk_on) {
-        return jerk_limited_step(y, a, r, s, dim, lim, dt_s);
+        return jerk_limited_step(y, a, r, s, dim, p, dt_s);
     }
     if (p->rate_on) {
         return rate_limited_step(y, a, r, dim, lim, dt_s);

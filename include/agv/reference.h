@@ -101,14 +101,15 @@ bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint
                         const agv_ref_limits_t *lim, float dt_s);
 
 /* A limit set prepared once (the control configuration) for the tick: the
- * "off" of acceleration and deceleration resolved (to FLT_MAX), and which
- * kinds of limits are on in the first dim coordinates (the others: off). */
+ * "off" of each limit resolved, and which kinds of limits are on in the
+ * first dim coordinates (the others: off). */
 typedef struct {
-    agv_ref_limits_t lim; /* accel, decel > 0 (FLT_MAX: off); jerk as given */
+    agv_ref_limits_t lim; /* accel, decel > 0 (FLT_MAX: off); jerk > 0 (NaN: off) */
     bool rate_on;         /* an acceleration or deceleration limit > 0 */
     bool jerk_on;         /* a jerk limit > 0 */
 } agv_ref_limits_prep_t;
 
+/* p from lim (p->lim may be lim itself) for the first dim coordinates. */
 void agv_ref_limits_prepare(agv_ref_limits_prep_t *p, const agv_ref_limits_t *lim, uint8_t dim);
 
 /*
