@@ -446,8 +446,8 @@ static uint8_t limiter_target(const agv_control_state_t *s, const agv_control_co
     if (!twist_is_finite(t)) {
         t = (agv_twist_t){0.0f, 0.0f, 0.0f};
     }
-    float w[AGV_WHEEL_COUNT];
-    (void)agv_kin_saturate(&cfg->kin, &t, cfg->wheel_limit_rad_s, w, &limited);
+    /* agv_kin_saturate for the finite t, no wheel speeds wanted */
+    (void)kin_saturate(&cfg->kin, &t, cfg->wheel_limit_rad_s, NULL, &limited, true);
     y[0] = t.vx_m_s;
     y[1] = t.vy_m_s;
     y[2] = t.wz_rad_s;

@@ -248,89 +248,11 @@ float agv_kin_slip_residual(const agv_kinematics_t *kin,
     return kin_slip_residual(kin, wheel_rad_s);
 }
 
-/* One wheel of agv_kin_saturate's scan: finiteness probe and largest |w|. */
-AGV_ALWAYS_INLINE void sat_scan(float wi, float *w_probe, float *w_max)
-{
-    *w_probe += agv_finite_probe(wi);
-    /* w_max is never NaN; a NaN |w| (then the probe is NaN and w_max
-     * unused) leaves it, as fmaxf would. */
-    const float a = fabsf(wi);
-    *w_max = (a > *w_max) ? a : *w_max;
-}
-
-/* agv_kin_saturate's output, w scaled by factor: 0 gives zeros (the limit
- * may be invalid then: no clamp), below 1 the scaled speeds clamped to the
- * limit (rounding of limit / w_max can leave one ulp above it), else w as
- * it is. One test of factor for the four wheels. */
-AGV_ALWAYS_INLINE void sat_wheels(const float w[AGV_WHEEL_COUNT], float factor,
-                                  float wheel_limit_rad_s, float out[AGV_WHEEL_COUNT])
-{
-    if (factor == 0.0f) {
-        out[0] = 0.0f;
-        out[1] = 0.0f;
-        out[2] = 0.0f;
-        out[3] = 0.0f;
-    } else if (factor < 1.0f) {
-        /* all finite here (factor in (0, 1) needs finite inputs) */
-        out[0] = agv_min_nn(agv_max_nn(w[0] * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
-        out[1] = agv_min_nn(agv_max_nn(w[1] * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
-        out[2] = agv_min_nn(agv_max_nn(w[2] * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
-        out[3] = agv_min_nn(agv_max_nn(w[3] * factor, -wheel_limit_rad_s), wheel_limit_rad_s);
-    } else {
-        /* not limited */
-        out[0] = w[0];
-        out[1] = w[1];
-        out[2] = w[2];
-        out[3] = w[3];
-    }
-}
-
 float agv_kin_saturate(const agv_kinematics_t *kin, agv_twist_t *body,
                        float wheel_limit_rad_s, float wheel_rad_s[AGV_WHEEL_COUNT],
                        bool *limited)
 {
-    float w[AGV_WHEEL_COUNT];
-    kin_inverse(kin, *body, w);
-    float w_max = 0.0f;
-    float w_probe = 0.0f; /* a finite twist can still overflow a wheel speed */
-    /* Written out per wheel for -Os (the loop's overhead was half of it). */
-    sat_scan(w[0], &w_probe, &w_max);
-    sat_scan(w[1], &w_probe, &w_max);
-    sat_scan(w[2], &w_probe, &w_max);
-    sat_scan(w[3], &w_probe, &w_max);
-
-    float factor;
-    const bool all_finite = w_probe + agv_finite_probe(wheel_limit_rad_s) +
-                                agv_finite_probe(body->vx_m_s) + agv_finite_probe(body->vy_m_s) +
-                                agv_finite_probe(body->wz_rad_s) ==
-                            0.0f;
-    if (!all_finite || !(wheel_limit_rad_s > 0.0f)) {
-        /* Fail safe: a bad limit or a bad command stops the base. */
-        factor = 0.0f;
-    } else if (w_max <= wheel_limit_rad_s) {
-        factor = 1.0f;
-    } else {
-        factor = wheel_limit_rad_s / w_max;
-    }
-
-    if (factor < 1.0f) {
-        body->vx_m_s *= factor;
-        body->vy_m_s *= factor;
-        body->wz_rad_s *= factor;
-        if (factor == 0.0f) {
-            /* Exactly zero, also for a non-finite input (NaN * 0 = NaN). */
-            body->vx_m_s = 0.0f;
-            body->vy_m_s = 0.0f;
-            body->wz_rad_s = 0.0f;
-        }
-    }
-    if (wheel_rad_s != NULL) {
-        sat_wheels(w, factor, wheel_limit_rad_s, wheel_rad_s);
-    }
-    if (limited != NULL) {
-        *limited = factor < 1.0f;
-    }
-    return factor;
+    return kin_saturate(kin, body, wheel_limit_rad_s, wheel_rad_s, limited, false);
 }
 
 bool agv_twist_ramp(agv_twist_t *current, agv_twist_t target,
