@@ -8,6 +8,7 @@
 
 #include "agv/inline_util.h"
 #include "kinematics_inline.h"
+#include "odometry_inline.h"
 #include "speed_ff_inline.h"
 #include "speed_pid_inline.h"
 #include "wheel_encoder_inline.h"
@@ -313,7 +314,7 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
     }
     out->twist_meas = kin_forward(&cfg->kin, out->wheel_rad_s);
     out->slip_residual_rad_s = kin_slip_residual(&cfg->kin, out->wheel_rad_s);
-    agv_odom_update(&s->odom, out->twist_meas, dt);
+    odom_update(&s->odom, out->twist_meas, dt);
     out->pose = s->odom.pose;
 }
 
@@ -805,6 +806,6 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     /* The heading's cos and sin from the odometry (computed there once). */
     float cos_theta;
     float sin_theta;
-    agv_odom_heading_trig(&s->odom, &cos_theta, &sin_theta);
+    (void)odom_heading_trig(&s->odom, &cos_theta, &sin_theta);
     out->force = agv_body_force_trig(&cfg->kin, cos_theta, sin_theta, out->torques.tau_d_nm);
 }
