@@ -58,7 +58,11 @@ AGV_ALWAYS_INLINE void update_period(agv_cmd_interp_t *ip)
     /* The first interval replaces the hint; later ones are averaged. */
     ip->period_ticks += (replace ? 1.0f : PERIOD_EMA_WEIGHT) * (interval - ip->period_ticks);
     ip->period_known = true;
-    ip->period_ticks = agv_fminf(agv_fmaxf(ip->period_ticks, 1.0f), PERIOD_MAX_TICKS);
+    /* agv_fminf(agv_fmaxf(p, 1), PERIOD_MAX_TICKS), one comparison each: a
+     * NaN p gives 1, and the max is never NaN */
+    const float p = ip->period_ticks;
+    const float at_least_1 = (p >= 1.0f) ? p : 1.0f;
+    ip->period_ticks = (at_least_1 < PERIOD_MAX_TICKS) ? at_least_1 : PERIOD_MAX_TICKS;
 }
 
 /* The segments of a new sample, for dim coordinates. */
@@ -71,10 +75,11 @@ AGV_ALWAYS_INLINE void start_segments(agv_cmd_interp_t *ip, const float *sample,
          * sample continues the samples' own trend, not the catch-up (which
          * would overshoot a constant command by what it caught up, and
          * again the other way at the next sample: a limit cycle). */
+        const float x = sample[k]; /* read once (ip's stores may alias it) */
         ip->trend_before[k] = ip->trend[k];
-        ip->trend[k] = (sample[k] - ip->target[k]) / (float)ticks;
-        ip->target[k] = sample[k];
-        ip->slope[k] = (sample[k] - ip->value[k]) / (float)ticks;
+        ip->trend[k] = (x - ip->target[k]) / (float)ticks;
+        ip->target[k] = x;
+        ip->slope[k] = (x - ip->value[k]) / (float)ticks;
     }
 }
 
@@ -82,7 +87,8 @@ void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
 {
     update_period(ip);
     const float n = agv_floorf(ip->period_ticks + 0.5f);
-    const uint16_t ticks = (uint16_t)agv_fmaxf(1.0f, n);
+    /* agv_fmaxf(1, n) with one comparison (a NaN n gives 1) */
+    const uint16_t ticks = (uint16_t)((n >= 1.0f) ? n : 1.0f);
     /* The control tick's dimensions (a twist: 3, wheels: 4) with the loop
      * unrolled, any other through the same code with the count. */
     if (ip->dim == 3u) {
