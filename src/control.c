@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "agv/inline_util.h"
+#include "cmd_interp_inline.h"
 #include "kinematics_inline.h"
 #include "odometry_inline.h"
 #include "speed_ff_inline.h"
@@ -342,8 +343,9 @@ static void wheels_to_twist_coords(const agv_kinematics_t *kin, const float w[AG
     y[3] = agv_kin_slip_residual(kin, w);
 }
 
-static void twist_coords_to_wheels(const agv_kinematics_t *kin, const float y[AGV_REF_DIM],
-                                   float w[AGV_WHEEL_COUNT])
+AGV_ALWAYS_INLINE void twist_coords_to_wheels(const agv_kinematics_t *kin,
+                                              const float y[AGV_REF_DIM],
+                                              float w[AGV_WHEEL_COUNT])
 {
     kin_inverse(kin, (agv_twist_t){y[0], y[1], y[2]}, w);
     w[0] += kin->slip_dir[0] * y[3];
@@ -402,12 +404,12 @@ static void interpolate(agv_control_state_t *s, const agv_control_config_t *cfg,
             kind == AGV_CMD_WHEELS ? in->wheel_rad_s[3] : 0.0f,
         };
         if (cfg->cmd_smoothing) {
-            agv_cmd_interp_sample(&s->interp, sample);
+            cmd_interp_sample(&s->interp, sample);
         } else {
             agv_cmd_interp_hold(&s->interp, sample);
         }
     }
-    agv_cmd_interp_tick(&s->interp);
+    cmd_interp_tick(&s->interp);
 }
 
 /* The target of the interpolated command in the limiter's coordinates:

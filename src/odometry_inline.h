@@ -112,19 +112,21 @@ AGV_ALWAYS_INLINE void odom_update(agv_odometry_t *odom, agv_twist_t body, float
     const bool d_in_range = (d > -ODOM_PI_F) && (d <= ODOM_PI_F);
     const float d_wrapped = d_in_range ? d : agv_wrap_angle(d);
     add_compensated(&theta, &comp, d_wrapped);
-    if (theta > ODOM_PI_F) {
-        theta -= ODOM_TWO_PI_F; /* exact (Sterbenz) */
-        comp += ODOM_TWO_PI_LO_F;
-    } else if (theta <= -ODOM_PI_F) {
-        theta += ODOM_TWO_PI_F;
-        comp -= ODOM_TWO_PI_LO_F;
-    } else {
-        /* already in (-pi, pi] */
-    }
-    if (!(theta > -ODOM_PI_F && theta <= ODOM_PI_F)) {
-        /* theta0 was written out of range by hand: plain wrap */
-        theta = agv_wrap_angle(theta);
-        comp = 0.0f;
+    if (!(theta > -ODOM_PI_F && theta <= ODOM_PI_F)) { /* (the common case tested once) */
+        if (theta > ODOM_PI_F) {
+            theta -= ODOM_TWO_PI_F; /* exact (Sterbenz) */
+            comp += ODOM_TWO_PI_LO_F;
+        } else if (theta <= -ODOM_PI_F) {
+            theta += ODOM_TWO_PI_F;
+            comp -= ODOM_TWO_PI_LO_F;
+        } else {
+            /* NaN */
+        }
+        if (!(theta > -ODOM_PI_F && theta <= ODOM_PI_F)) {
+            /* theta0 was written out of range by hand: plain wrap */
+            theta = agv_wrap_angle(theta);
+            comp = 0.0f;
+        }
     }
     odom->pose.theta_rad = theta;
     odom->comp_theta_rad = comp;
