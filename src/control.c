@@ -536,8 +536,12 @@ static void enter_ref_space(agv_control_state_t *s, const agv_control_config_t *
 static void guard_wheel_limit(agv_control_state_t *s, const agv_control_config_t *cfg)
 {
     float largest = 0.0f;
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        largest = agv_fmaxf(largest, fabsf(s->ref_w[i]));
+        /* agv_fmaxf(largest, |w|) for the largest that is never NaN: a
+         * NaN |w| leaves it */
+        const float a = fabsf(s->ref_w[i]);
+        largest = (a > largest) ? a : largest;
     }
     if (largest > cfg->wheel_limit_rad_s) {
         const float scale = cfg->wheel_limit_rad_s / largest;
@@ -580,14 +584,14 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
                                                                      : AGV_REF_SPACE_TWIST);
 
     float target[AGV_REF_DIM];
-    float rate[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float rate[AGV_REF_DIM];
     out->limited_by |= limiter_target(s, cfg, kind, target);
     const float dt = cfg->dt_s;
-    if (s->target_valid) {
+    const bool target_valid = s->target_valid;
 #pragma GCC unroll 4
-        for (int k = 0; k < AGV_REF_DIM; k++) {
-            rate[k] = (target[k] - s->target_y[k]) / dt;
-        }
+    for (int k = 0; k < AGV_REF_DIM; k++) {
+        /* (stores, not the memset call of an initialiser) */
+        rate[k] = target_valid ? (target[k] - s->target_y[k]) / dt : 0.0f;
     }
 #pragma GCC unroll 4
     for (int k = 0; k < AGV_REF_DIM; k++) {
