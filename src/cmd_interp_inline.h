@@ -91,7 +91,7 @@ AGV_ALWAYS_INLINE void cmd_interp_sample(agv_cmd_interp_t *ip, const float *samp
     }
     ip->ticks_left = ticks;
     const uint32_t extra = EXTRAPOLATION_PERIODS * (uint32_t)ticks;
-    ip->extra_left = (uint16_t)(extra < UINT16_MAX ? extra : UINT16_MAX);
+    ip->extra_left = (uint16_t)((extra < UINT16_MAX) ? extra : UINT16_MAX);
     ip->since_sample = 0;
     ip->has_sample = true;
 }

@@ -127,7 +127,7 @@ AGV_ALWAYS_INLINE float kin_saturate(const agv_kinematics_t *kin, agv_twist_t *b
                                          : agv_finite_probe(body->vx_m_s) +
                                                agv_finite_probe(body->vy_m_s) +
                                                agv_finite_probe(body->wz_rad_s);
-    const bool all_finite = w_probe + agv_finite_probe(wheel_limit_rad_s) + body_probe == 0.0f;
+    const bool all_finite = (w_probe + agv_finite_probe(wheel_limit_rad_s) + body_probe) == 0.0f;
     if (!all_finite || !(wheel_limit_rad_s > 0.0f)) {
         /* Fail safe: a bad limit or a bad command stops the base. */
         factor = 0.0f;

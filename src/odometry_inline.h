@@ -80,8 +80,8 @@ AGV_ALWAYS_INLINE void odom_update(agv_odometry_t *odom, agv_twist_t body, float
     float one_minus_cos_d; /* 1 - cos d */
     if (fabsf(d) < ODOM_SERIES_MAX_RAD) {
         const float d2 = d * d;
-        s_over_d = 1.0f - d2 / 6.0f;
-        c_over_d = d * (0.5f - d2 / 24.0f);
+        s_over_d = 1.0f - (d2 / 6.0f);
+        c_over_d = d * (0.5f - (d2 / 24.0f));
         sin_d = d * s_over_d;
         one_minus_cos_d = d * c_over_d;
     } else {
@@ -92,15 +92,15 @@ AGV_ALWAYS_INLINE void odom_update(agv_odometry_t *odom, agv_twist_t body, float
         s_over_d = sin_d / d;
         c_over_d = one_minus_cos_d / d;
     }
-    const float dx_body = dt_s * (s_over_d * body.vx_m_s - c_over_d * body.vy_m_s);
-    const float dy_body = dt_s * (c_over_d * body.vx_m_s + s_over_d * body.vy_m_s);
+    const float dx_body = dt_s * ((s_over_d * body.vx_m_s) - (c_over_d * body.vy_m_s));
+    const float dy_body = dt_s * ((c_over_d * body.vx_m_s) + (s_over_d * body.vy_m_s));
 
     const float theta0 = odom->pose.theta_rad;
     float c0;
     float s0;
     const bool cached = odom_heading_trig(odom, &c0, &s0);
-    add_compensated(&odom->pose.x_m, &odom->comp_x_m, c0 * dx_body - s0 * dy_body);
-    add_compensated(&odom->pose.y_m, &odom->comp_y_m, s0 * dx_body + c0 * dy_body);
+    add_compensated(&odom->pose.x_m, &odom->comp_x_m, (c0 * dx_body) - (s0 * dy_body));
+    add_compensated(&odom->pose.y_m, &odom->comp_y_m, (s0 * dx_body) + (c0 * dy_body));
 
     /* Heading: whole turns of a long step first (rare), then the compensated
      * sum stays within (-2 pi, 2 pi] and one exact correction wraps it; the
@@ -112,7 +112,7 @@ AGV_ALWAYS_INLINE void odom_update(agv_odometry_t *odom, agv_twist_t body, float
     const bool d_in_range = (d > -ODOM_PI_F) && (d <= ODOM_PI_F);
     const float d_wrapped = d_in_range ? d : agv_wrap_angle(d);
     add_compensated(&theta, &comp, d_wrapped);
-    if (!(theta > -ODOM_PI_F && theta <= ODOM_PI_F)) { /* (the common case tested once) */
+    if (!((theta > -ODOM_PI_F) && (theta <= ODOM_PI_F))) { /* (the common case tested once) */
         if (theta > ODOM_PI_F) {
             theta -= ODOM_TWO_PI_F; /* exact (Sterbenz) */
             comp += ODOM_TWO_PI_LO_F;
@@ -122,7 +122,7 @@ AGV_ALWAYS_INLINE void odom_update(agv_odometry_t *odom, agv_twist_t body, float
         } else {
             /* NaN */
         }
-        if (!(theta > -ODOM_PI_F && theta <= ODOM_PI_F)) {
+        if (!((theta > -ODOM_PI_F) && (theta <= ODOM_PI_F))) {
             /* theta0 was written out of range by hand: plain wrap */
             theta = agv_wrap_angle(theta);
             comp = 0.0f;

@@ -65,7 +65,7 @@ void agv_ref_limits_prepare(agv_ref_limits_prep_t *p, const agv_ref_limits_t *li
 {
     bool rate_on = false;
     bool jerk_on = false;
-    for (uint8_t k = 0; k < AGV_REF_DIM; k++) {
+    for (uint8_t k = 0; k < (uint8_t)AGV_REF_DIM; k++) {
         const float accel = lim->accel[k];
         const float decel = lim->decel[k];
         const float jerk = lim->jerk[k];
@@ -336,28 +336,30 @@ bool agv_ref_limit_step_prepared(float *y, float *a, const float *r, const float
 bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
                         const agv_ref_limits_t *lim, float dt_s)
 {
-    if (dim > AGV_REF_DIM) {
-        return true;
-    }
+    bool limited = true; /* a dim beyond AGV_REF_DIM: nothing done */
     agv_ref_limits_prep_t p;
-    agv_ref_limits_prepare(&p, lim, dim);
     if (dim == (uint8_t)AGV_REF_DIM) {
-        return agv_ref_limit_step_prepared(y, a, r, s, AGV_REF_DIM, &p, dt_s);
-    }
-    float y3[3] = {0.0f, 0.0f, 0.0f};
-    float a3[3] = {0.0f, 0.0f, 0.0f};
-    float r3[3] = {0.0f, 0.0f, 0.0f};
-    float s3[3] = {0.0f, 0.0f, 0.0f};
-    for (uint8_t k = 0; k < dim; k++) {
-        y3[k] = y[k];
-        a3[k] = a[k];
-        r3[k] = r[k];
-        s3[k] = s[k];
-    }
-    const bool limited = agv_ref_limit_step_prepared(y3, a3, r3, s3, 3u, &p, dt_s);
-    for (uint8_t k = 0; k < dim; k++) {
-        y[k] = y3[k];
-        a[k] = a3[k];
+        agv_ref_limits_prepare(&p, lim, dim);
+        limited = agv_ref_limit_step_prepared(y, a, r, s, AGV_REF_DIM, &p, dt_s);
+    } else if (dim < (uint8_t)AGV_REF_DIM) {
+        agv_ref_limits_prepare(&p, lim, dim);
+        float y3[3] = {0.0f, 0.0f, 0.0f};
+        float a3[3] = {0.0f, 0.0f, 0.0f};
+        float r3[3] = {0.0f, 0.0f, 0.0f};
+        float s3[3] = {0.0f, 0.0f, 0.0f};
+        for (uint8_t k = 0; k < dim; k++) {
+            y3[k] = y[k];
+            a3[k] = a[k];
+            r3[k] = r[k];
+            s3[k] = s[k];
+        }
+        limited = agv_ref_limit_step_prepared(y3, a3, r3, s3, 3u, &p, dt_s);
+        for (uint8_t k = 0; k < dim; k++) {
+            y[k] = y3[k];
+            a[k] = a3[k];
+        }
+    } else {
+        /* out of range */
     }
     return limited;
 }
