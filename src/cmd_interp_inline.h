@@ -25,12 +25,9 @@
 
 /* The running mean of the arrival interval; a gap of about n periods is n
  * intervals of which n - 1 frames were lost. */
-AGV_ALWAYS_INLINE void update_period(agv_cmd_interp_t *ip)
+AGV_ALWAYS_INLINE void interp_period_step(agv_cmd_interp_t *ip, float interval_ticks)
 {
-    float interval = (float)ip->since_sample;
-    if (!ip->has_sample || !(interval >= 1.0f)) {
-        return; /* first sample, or a second one in the same tick */
-    }
+    float interval = interval_ticks;
     const float periods = interval / ip->period_ticks;
     bool replace = !ip->period_known;
     if (ip->period_known && (periods > LOST_FRAME_RATIO)) {
@@ -53,6 +50,15 @@ AGV_ALWAYS_INLINE void update_period(agv_cmd_interp_t *ip)
     const float p = ip->period_ticks;
     const float at_least_1 = (p >= 1.0f) ? p : 1.0f;
     ip->period_ticks = (at_least_1 < PERIOD_MAX_TICKS) ? at_least_1 : PERIOD_MAX_TICKS;
+}
+
+AGV_ALWAYS_INLINE void update_period(agv_cmd_interp_t *ip)
+{
+    const float interval = (float)ip->since_sample;
+    /* not for the first sample, nor a second one in the same tick */
+    if (ip->has_sample && (interval >= 1.0f)) {
+        interp_period_step(ip, interval);
+    }
 }
 
 /* The segments of a new sample, for dim coordinates. */

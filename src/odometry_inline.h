@@ -50,26 +50,21 @@ AGV_ALWAYS_INLINE void add_compensated(float *sum, float *comp, float inc)
 AGV_ALWAYS_INLINE bool odom_heading_trig(const agv_odometry_t *odom, float *cos_theta, float *sin_theta)
 {
     const float theta = odom->pose.theta_rad;
-    if (odom->trig_valid && (agv_float_bits(odom->trig_theta_rad) == agv_float_bits(theta))) {
+    const bool hit =
+        odom->trig_valid && (agv_float_bits(odom->trig_theta_rad) == agv_float_bits(theta));
+    if (hit) {
         *cos_theta = odom->cos_theta;
         *sin_theta = odom->sin_theta;
-        return true;
+    } else {
+        *cos_theta = cosf(theta);
+        *sin_theta = sinf(theta);
     }
-    *cos_theta = cosf(theta);
-    *sin_theta = sinf(theta);
-    return false;
+    return hit;
 }
 
-/* agv_odom_update */
-AGV_ALWAYS_INLINE void odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
+/* odom_update for a finite twist and a finite dt_s > 0. */
+AGV_ALWAYS_INLINE void odom_step(agv_odometry_t *odom, agv_twist_t body, float dt_s)
 {
-    /* isfinite of all four with one comparison (agv/inline_util.h) */
-    if (!(agv_finite_probe(dt_s) + agv_finite_probe(body.vx_m_s) + agv_finite_probe(body.vy_m_s) +
-              agv_finite_probe(body.wz_rad_s) ==
-          0.0f) ||
-        !(dt_s > 0.0f)) {
-        return; /* never poison the pose with a bad sample */
-    }
     const float d = body.wz_rad_s * dt_s; /* heading change over the step */
 
     /* The start-frame velocity is R(wz t)[vx, vy]; integrated over dt it is
@@ -148,6 +143,18 @@ AGV_ALWAYS_INLINE void odom_update(agv_odometry_t *odom, agv_twist_t body, float
     const float speed2 = (body.vx_m_s * body.vx_m_s) + (body.vy_m_s * body.vy_m_s);
     const float speed = (speed2 <= FLT_MAX) ? sqrtf(speed2) : hypotf(body.vx_m_s, body.vy_m_s);
     add_compensated(&odom->distance_m, &odom->comp_distance_m, speed * dt_s);
+}
+
+/* agv_odom_update */
+AGV_ALWAYS_INLINE void odom_update(agv_odometry_t *odom, agv_twist_t body, float dt_s)
+{
+    /* isfinite of all four with one comparison (agv/inline_util.h); a bad
+     * sample never poisons the pose */
+    if (((agv_finite_probe(dt_s) + agv_finite_probe(body.vx_m_s) + agv_finite_probe(body.vy_m_s) +
+          agv_finite_probe(body.wz_rad_s)) == 0.0f) &&
+        (dt_s > 0.0f)) {
+        odom_step(odom, body, dt_s);
+    }
 }
 
 #endif /* AGV_ODOMETRY_INLINE_H */
