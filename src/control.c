@@ -7,6 +7,9 @@
 #include <string.h>
 
 #include "agv/inline_util.h"
+#include "cmd_interp_inline.h"
+#include "kinematics_inline.h"
+#include "odometry_inline.h"
 #include "speed_ff_inline.h"
 #include "speed_pid_inline.h"
 #include "wheel_encoder_inline.h"
@@ -127,23 +130,30 @@ static agv_estimator_config_t estimator_from_params(const agv_params_t *p,
 static void reference_limits_from_params(agv_control_config_t *c, const agv_params_t *p)
 {
     const float r = p->wheel_radius_m;
-    c->twist_limits = (agv_ref_limits_t){
+    /* the table's limits, then each set prepared in place */
+    agv_ref_limits_t *const twist = &c->twist_limits.lim;
+    agv_ref_limits_t *const wheel = &c->wheel_limits.lim;
+    agv_ref_limits_t *const stop = &c->stop_limits.lim;
+    *twist = (agv_ref_limits_t){
         .accel = {p->accel_x_m_s2, p->accel_y_m_s2, p->accel_wz_rad_s2, p->wheel_accel_rad_s2},
         .decel = {p->decel_x_m_s2, p->decel_y_m_s2, p->decel_wz_rad_s2, p->wheel_decel_rad_s2},
         .jerk = {p->jerk_x_m_s3, p->jerk_y_m_s3, p->jerk_wz_rad_s3, p->wheel_jerk_rad_s3},
     };
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        c->wheel_limits.accel[i] = p->wheel_accel_rad_s2;
-        c->wheel_limits.decel[i] = p->wheel_decel_rad_s2;
-        c->wheel_limits.jerk[i] = p->wheel_jerk_rad_s3;
+        wheel->accel[i] = p->wheel_accel_rad_s2;
+        wheel->decel[i] = p->wheel_decel_rad_s2;
+        wheel->jerk[i] = p->wheel_jerk_rad_s3;
     }
-    const float stop[AGV_REF_DIM] = {p->stop_decel_m_s2, p->stop_decel_m_s2,
-                                     p->stop_decel_rad_s2, p->stop_decel_m_s2 / r};
+    const float stop_decel[AGV_REF_DIM] = {p->stop_decel_m_s2, p->stop_decel_m_s2,
+                                           p->stop_decel_rad_s2, p->stop_decel_m_s2 / r};
     for (int k = 0; k < AGV_REF_DIM; k++) {
-        c->stop_limits.accel[k] = stop[k];
-        c->stop_limits.decel[k] = stop[k];
-        c->stop_limits.jerk[k] = c->twist_limits.jerk[k];
+        stop->accel[k] = stop_decel[k];
+        stop->decel[k] = stop_decel[k];
+        stop->jerk[k] = twist->jerk[k];
     }
+    agv_ref_limits_prepare(&c->twist_limits, twist, AGV_REF_DIM);
+    agv_ref_limits_prepare(&c->wheel_limits, wheel, AGV_REF_DIM);
+    agv_ref_limits_prepare(&c->stop_limits, stop, AGV_REF_DIM);
     c->cmd_smoothing = p->cmd_smoothing != 0.0f;
 }
 
@@ -303,9 +313,9 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         current_a[i] = cfg->motor_polarity[i] * in->current_a[i];
     }
-    out->twist_meas = agv_kin_forward(&cfg->kin, out->wheel_rad_s);
-    out->slip_residual_rad_s = agv_kin_slip_residual(&cfg->kin, out->wheel_rad_s);
-    agv_odom_update(&s->odom, out->twist_meas, dt);
+    out->twist_meas = kin_forward(&cfg->kin, out->wheel_rad_s);
+    out->slip_residual_rad_s = kin_slip_residual(&cfg->kin, out->wheel_rad_s);
+    odom_update(&s->odom, out->twist_meas, dt);
     out->pose = s->odom.pose;
 }
 
@@ -333,13 +343,15 @@ static void wheels_to_twist_coords(const agv_kinematics_t *kin, const float w[AG
     y[3] = agv_kin_slip_residual(kin, w);
 }
 
-static void twist_coords_to_wheels(const agv_kinematics_t *kin, const float y[AGV_REF_DIM],
-                                   float w[AGV_WHEEL_COUNT])
+AGV_ALWAYS_INLINE void twist_coords_to_wheels(const agv_kinematics_t *kin,
+                                              const float y[AGV_REF_DIM],
+                                              float w[AGV_WHEEL_COUNT])
 {
-    agv_kin_inverse(kin, (agv_twist_t){y[0], y[1], y[2]}, w);
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        w[i] += kin->slip_dir[i] * y[3];
-    }
+    kin_inverse(kin, (agv_twist_t){y[0], y[1], y[2]}, w);
+    w[0] += kin->slip_dir[0] * y[3];
+    w[1] += kin->slip_dir[1] * y[3];
+    w[2] += kin->slip_dir[2] * y[3];
+    w[3] += kin->slip_dir[3] * y[3];
 }
 
 /* The body twist of the limited reference. */
@@ -392,12 +404,12 @@ static void interpolate(agv_control_state_t *s, const agv_control_config_t *cfg,
             kind == AGV_CMD_WHEELS ? in->wheel_rad_s[3] : 0.0f,
         };
         if (cfg->cmd_smoothing) {
-            agv_cmd_interp_sample(&s->interp, sample);
+            cmd_interp_sample(&s->interp, sample);
         } else {
             agv_cmd_interp_hold(&s->interp, sample);
         }
     }
-    agv_cmd_interp_tick(&s->interp);
+    cmd_interp_tick(&s->interp);
 }
 
 /* The target of the interpolated command in the limiter's coordinates:
@@ -437,8 +449,8 @@ static uint8_t limiter_target(const agv_control_state_t *s, const agv_control_co
     if (!twist_is_finite(t)) {
         t = (agv_twist_t){0.0f, 0.0f, 0.0f};
     }
-    float w[AGV_WHEEL_COUNT];
-    (void)agv_kin_saturate(&cfg->kin, &t, cfg->wheel_limit_rad_s, w, &limited);
+    /* agv_kin_saturate for the finite t, no wheel speeds wanted */
+    (void)kin_saturate(&cfg->kin, &t, cfg->wheel_limit_rad_s, NULL, &limited, true);
     y[0] = t.vx_m_s;
     y[1] = t.vy_m_s;
     y[2] = t.wz_rad_s;
@@ -447,18 +459,21 @@ static uint8_t limiter_target(const agv_control_state_t *s, const agv_control_co
 }
 
 /* A wheel command's limits: the table's per-wheel limits, each replaced by
- * the command's own (CANopen 0x6083 / 0x6084) where it carries one. */
-static const agv_ref_limits_t *wheel_cmd_limits(const agv_control_config_t *cfg,
-                                                const agv_wheel_limits_t *cmd,
-                                                agv_ref_limits_t *own)
+ * the command's own (CANopen 0x6083 / 0x6084) where it carries one (the
+ * set prepared as agv_ref_limits_prepare would: an own limit is > 0). */
+static const agv_ref_limits_prep_t *wheel_cmd_limits(const agv_control_config_t *cfg,
+                                                     const agv_wheel_limits_t *cmd,
+                                                     agv_ref_limits_prep_t *own)
 {
     *own = cfg->wheel_limits;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         if (cmd->accel_rad_s2[i] > 0.0f) {
-            own->accel[i] = cmd->accel_rad_s2[i];
+            own->lim.accel[i] = cmd->accel_rad_s2[i];
+            own->rate_on = true;
         }
         if (cmd->decel_rad_s2[i] > 0.0f) {
-            own->decel[i] = cmd->decel_rad_s2[i];
+            own->lim.decel[i] = cmd->decel_rad_s2[i];
+            own->rate_on = true;
         }
     }
     return own;
@@ -468,9 +483,10 @@ static const agv_ref_limits_t *wheel_cmd_limits(const agv_control_config_t *cfg,
  * quick-stop codes): each wheel brakes at its own, the slip coordinate's
  * stop deceleration where none is set, under the wheel jerk limit. False
  * (own untouched) when the command carries none: the stop is then the twist
- * path's. */
+ * path's. (Prepared as agv_ref_limits_prepare would: the stop limits are
+ * prepared, a wheel's own is > 0, so some rate limit is on.) */
 static bool wheel_stop_limits(const agv_control_config_t *cfg, const agv_wheel_limits_t *cmd,
-                              agv_ref_limits_t *own)
+                              agv_ref_limits_prep_t *own)
 {
     bool any = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -481,11 +497,13 @@ static bool wheel_stop_limits(const agv_control_config_t *cfg, const agv_wheel_l
     }
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         const float d = cmd->stop_decel_rad_s2[i] > 0.0f ? cmd->stop_decel_rad_s2[i]
-                                                          : cfg->stop_limits.decel[3];
-        own->accel[i] = d;
-        own->decel[i] = d;
-        own->jerk[i] = cfg->wheel_limits.jerk[i];
+                                                          : cfg->stop_limits.lim.decel[3];
+        own->lim.accel[i] = d;
+        own->lim.decel[i] = d;
+        own->lim.jerk[i] = cfg->wheel_limits.lim.jerk[i];
     }
+    own->rate_on = true;
+    own->jerk_on = cfg->wheel_limits.jerk_on;
     return true;
 }
 
@@ -518,8 +536,12 @@ static void enter_ref_space(agv_control_state_t *s, const agv_control_config_t *
 static void guard_wheel_limit(agv_control_state_t *s, const agv_control_config_t *cfg)
 {
     float largest = 0.0f;
+#pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        largest = agv_fmaxf(largest, fabsf(s->ref_w[i]));
+        /* agv_fmaxf(largest, |w|) for the largest that is never NaN: a
+         * NaN |w| leaves it */
+        const float a = fabsf(s->ref_w[i]);
+        largest = (a > largest) ? a : largest;
     }
     if (largest > cfg->wheel_limit_rad_s) {
         const float scale = cfg->wheel_limit_rad_s / largest;
@@ -556,24 +578,28 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     }
     const agv_cmd_kind_t kind = in->stopping ? AGV_CMD_STOP : in->kind;
     interpolate(s, cfg, in, kind); /* no copy of *in (a 100-byte memcpy) */
-    agv_ref_limits_t own;
+    agv_ref_limits_prep_t own;
     const bool per_wheel_stop = in->stopping && wheel_stop_limits(cfg, &in->wheel_limits, &own);
     enter_ref_space(s, cfg, kind == AGV_CMD_WHEELS || per_wheel_stop ? AGV_REF_SPACE_WHEELS
                                                                      : AGV_REF_SPACE_TWIST);
 
     float target[AGV_REF_DIM];
     float rate[AGV_REF_DIM];
-    for (int k = 0; k < AGV_REF_DIM; k++) {
-        rate[k] = 0.0f;
-    }
     out->limited_by |= limiter_target(s, cfg, kind, target);
-    for (int k = 0; k < AGV_REF_DIM && s->target_valid; k++) {
-        rate[k] = (target[k] - s->target_y[k]) / cfg->dt_s;
+    const float dt = cfg->dt_s;
+    const bool target_valid = s->target_valid;
+#pragma GCC unroll 4
+    for (int k = 0; k < AGV_REF_DIM; k++) {
+        /* (stores, not the memset call of an initialiser) */
+        rate[k] = target_valid ? (target[k] - s->target_y[k]) / dt : 0.0f;
     }
-    memcpy(s->target_y, target, sizeof s->target_y);
+#pragma GCC unroll 4
+    for (int k = 0; k < AGV_REF_DIM; k++) {
+        s->target_y[k] = target[k]; /* stores, not a memcpy call */
+    }
     s->target_valid = true;
 
-    const agv_ref_limits_t *lim = &cfg->twist_limits;
+    const agv_ref_limits_prep_t *lim = &cfg->twist_limits;
     if (per_wheel_stop) {
         lim = &own;
     } else if (in->stopping) {
@@ -583,7 +609,15 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     } else {
         /* a twist command: the twist path's limits */
     }
-    if (agv_ref_limit_step(s->ref_y, s->ref_rate_y, target, rate, AGV_REF_DIM, lim, cfg->dt_s)) {
+    /* A twist with no slip (the slip coordinate, its rate and their
+     * targets +0, the usual case) runs in the three twist coordinates: the
+     * same step (agv_ref_limit_step_prepared). */
+    const uint32_t slip_bits = agv_float_bits(s->ref_y[3]) | agv_float_bits(s->ref_rate_y[3]) |
+                               agv_float_bits(target[3]) | agv_float_bits(rate[3]);
+    const uint8_t dim =
+        (s->ref_space == AGV_REF_SPACE_TWIST) && (slip_bits == 0u) ? 3u : (uint8_t)AGV_REF_DIM;
+    if (agv_ref_limit_step_prepared(s->ref_y, s->ref_rate_y, target, rate, dim, lim,
+                                    cfg->dt_s)) {
         out->limited_by |= AGV_LIMIT_ACCEL;
     }
     if (s->ref_space == AGV_REF_SPACE_TWIST) {
@@ -595,7 +629,10 @@ static void reference(agv_control_state_t *s, const agv_control_config_t *cfg,
     if (in->stopping) {
         out->limited_by |= AGV_LIMIT_STOPPING;
     }
-    memcpy(w_ref, s->ref_w, sizeof s->ref_w);
+#pragma GCC unroll 4
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        w_ref[i] = s->ref_w[i]; /* stores, not a memcpy call */
+    }
     out->twist_ref = ref_twist(s, cfg);
 }
 
@@ -807,6 +844,6 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     /* The heading's cos and sin from the odometry (computed there once). */
     float cos_theta;
     float sin_theta;
-    agv_odom_heading_trig(&s->odom, &cos_theta, &sin_theta);
+    (void)odom_heading_trig(&s->odom, &cos_theta, &sin_theta);
     out->force = agv_body_force_trig(&cfg->kin, cos_theta, sin_theta, out->torques.tau_d_nm);
 }

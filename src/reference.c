@@ -6,15 +6,8 @@
 #include <string.h>
 
 #include "agv/inline_util.h"
+#include "cmd_interp_inline.h"
 
-#define PERIOD_EMA_WEIGHT 0.125f  /* the mean of about the last 8 intervals */
-#define LOST_FRAME_RATIO 1.6f     /* an interval this much longer: lost frames */
-#define LOST_RUN_RATE_CHANGE 4u   /* that many in a row: the sender got slower */
-#define PERIOD_MAX_TICKS 60000.0f /* longer silences are the watchdog's business */
-/* How long a late or lost sample's trend goes on: two periods bridge one lost
- * frame with its jitter without a hold (a hold, then the catch-up, is a torque
- * dip and a bump on every lost frame). */
-#define EXTRAPOLATION_PERIODS 2u
 #define NO_LIMIT FLT_MAX
 /* "On the target" to rounding: an absolute floor plus 10 ppm of the value. */
 #define TRACK_TOL(v) (1e-6f + 1e-5f * fabsf(v))
@@ -33,70 +26,9 @@ void agv_cmd_interp_reset(agv_cmd_interp_t *ip, const float *value, uint8_t dim,
     ip->period_ticks = agv_fmaxf(1.0f, period_hint_ticks);
 }
 
-/* The running mean of the arrival interval; a gap of about n periods is n
- * intervals of which n - 1 frames were lost. */
-AGV_ALWAYS_INLINE void update_period(agv_cmd_interp_t *ip)
-{
-    float interval = (float)ip->since_sample;
-    if (!ip->has_sample || !(interval >= 1.0f)) {
-        return; /* first sample, or a second one in the same tick */
-    }
-    const float periods = interval / ip->period_ticks;
-    bool replace = !ip->period_known;
-    if (ip->period_known && (periods > LOST_FRAME_RATIO)) {
-        /* Lost frames are random; a gap every time is a slower sender (the
-         * rate fell from 50 to 20 Hz, say), whose interval is the period. */
-        if (++ip->lost_run >= LOST_RUN_RATE_CHANGE) {
-            replace = true;
-            ip->lost_run = 0u;
-        } else {
-            interval /= agv_floorf(periods + 0.5f);
-        }
-    } else {
-        ip->lost_run = 0u;
-    }
-    /* The first interval replaces the hint; later ones are averaged. */
-    ip->period_ticks += (replace ? 1.0f : PERIOD_EMA_WEIGHT) * (interval - ip->period_ticks);
-    ip->period_known = true;
-    ip->period_ticks = agv_fminf(agv_fmaxf(ip->period_ticks, 1.0f), PERIOD_MAX_TICKS);
-}
-
-/* The segments of a new sample, for dim coordinates. */
-AGV_ALWAYS_INLINE void start_segments(agv_cmd_interp_t *ip, const float *sample, uint8_t dim,
-                                      uint16_t ticks)
-{
-    #pragma GCC unroll 4
-    for (uint8_t k = 0; k < dim; k++) {
-        /* The segment catches up from the present value; a late next
-         * sample continues the samples' own trend, not the catch-up (which
-         * would overshoot a constant command by what it caught up, and
-         * again the other way at the next sample: a limit cycle). */
-        ip->trend_before[k] = ip->trend[k];
-        ip->trend[k] = (sample[k] - ip->target[k]) / (float)ticks;
-        ip->target[k] = sample[k];
-        ip->slope[k] = (sample[k] - ip->value[k]) / (float)ticks;
-    }
-}
-
 void agv_cmd_interp_sample(agv_cmd_interp_t *ip, const float *sample)
 {
-    update_period(ip);
-    const float n = agv_floorf(ip->period_ticks + 0.5f);
-    const uint16_t ticks = (uint16_t)agv_fmaxf(1.0f, n);
-    /* The control tick's dimensions (a twist: 3, wheels: 4) with the loop
-     * unrolled, any other through the same code with the count. */
-    if (ip->dim == 3u) {
-        start_segments(ip, sample, 3u, ticks);
-    } else if (ip->dim == (uint8_t)AGV_REF_DIM) {
-        start_segments(ip, sample, AGV_REF_DIM, ticks);
-    } else {
-        start_segments(ip, sample, ip->dim, ticks);
-    }
-    ip->ticks_left = ticks;
-    const uint32_t extra = EXTRAPOLATION_PERIODS * (uint32_t)ticks;
-    ip->extra_left = (uint16_t)(extra < UINT16_MAX ? extra : UINT16_MAX);
-    ip->since_sample = 0;
-    ip->has_sample = true;
+    cmd_interp_sample(ip, sample);
 }
 
 void agv_cmd_interp_hold(agv_cmd_interp_t *ip, const float *sample)
@@ -115,80 +47,9 @@ void agv_cmd_interp_hold(agv_cmd_interp_t *ip, const float *sample)
     ip->has_sample = true;
 }
 
-/* The change per tick past the end of a segment: the segment's slope, but
- * only along a trend the last two intervals agree on (a ramp: a step is one
- * interval's trend, and continuing it would overshoot the step by its own
- * size) and never faster than either (a constant command is held:
- * continuing the catch-up would overshoot it). */
-static float extrapolation_step(float slope, float trend, float trend_before)
-{
-    float step = 0.0f;
-    if (((slope * trend) > 0.0f) && ((trend * trend_before) > 0.0f)) {
-        step = (fabsf(slope) <= fabsf(trend)) ? slope : trend;
-        step = (fabsf(step) <= fabsf(trend_before)) ? step : trend_before;
-    }
-    return step;
-}
-
-/* Past the end of the segment: the motion goes on for a while (a late or
- * lost sample), but a coordinate never passes through zero: stopping is
- * never extrapolated into a reversal. */
-static void extrapolate(agv_cmd_interp_t *ip)
-{
-    for (uint8_t k = 0; k < ip->dim; k++) {
-        const float next = ip->value[k] + extrapolation_step(ip->slope[k], ip->trend[k],
-                                                                  ip->trend_before[k]);
-        if ((ip->target[k] == 0.0f) || ((next * ip->target[k]) < 0.0f)) {
-            ip->value[k] = (ip->target[k] == 0.0f) ? ip->value[k] : 0.0f;
-            ip->slope[k] = 0.0f;
-            ip->trend[k] = 0.0f;
-            ip->trend_before[k] = 0.0f;
-        } else {
-            ip->value[k] = next;
-        }
-    }
-}
-
-/* One tick along the segments, for dim coordinates; at the end exactly on
- * the sample, whatever the rounding. */
-AGV_ALWAYS_INLINE void advance_segments(agv_cmd_interp_t *ip, uint8_t dim, bool end)
-{
-    if (end) {
-        #pragma GCC unroll 4
-        for (uint8_t k = 0; k < dim; k++) {
-            ip->value[k] = ip->target[k];
-        }
-    } else {
-        #pragma GCC unroll 4
-        for (uint8_t k = 0; k < dim; k++) {
-            ip->value[k] = ip->value[k] + ip->slope[k];
-        }
-    }
-}
-
 void agv_cmd_interp_tick(agv_cmd_interp_t *ip)
 {
-    if (ip->since_sample < UINT32_MAX) {
-        ip->since_sample++;
-    }
-    if (ip->ticks_left > 0u) {
-        ip->ticks_left--;
-        const bool end = ip->ticks_left == 0u;
-        if (ip->dim == 3u) {
-            advance_segments(ip, 3u, end);
-        } else if (ip->dim == (uint8_t)AGV_REF_DIM) {
-            advance_segments(ip, AGV_REF_DIM, end);
-        } else {
-            advance_segments(ip, ip->dim, end);
-        }
-    } else if (ip->extra_left > 0u) {
-        ip->extra_left--;
-        extrapolate(ip);
-    } else {
-        for (int k = 0; k < AGV_REF_DIM; k++) {
-            ip->slope[k] = 0.0f; /* stores, not a memset call (37 instructions) */
-        }
-    }
+    cmd_interp_tick(ip);
 }
 
 /* ---- limiter ------------------------------------------------------------------- */
@@ -199,11 +60,39 @@ AGV_ALWAYS_INLINE float limit_or_none(float l)
     return l > 0.0f ? l : NO_LIMIT;
 }
 
+/* (in place too: p->lim may be *lim) */
+void agv_ref_limits_prepare(agv_ref_limits_prep_t *p, const agv_ref_limits_t *lim, uint8_t dim)
+{
+    bool rate_on = false;
+    bool jerk_on = false;
+    for (uint8_t k = 0; k < (uint8_t)AGV_REF_DIM; k++) {
+        const float accel = lim->accel[k];
+        const float decel = lim->decel[k];
+        const float jerk = lim->jerk[k];
+        if (k < dim) {
+            rate_on = rate_on || accel > 0.0f || decel > 0.0f;
+            jerk_on = jerk_on || jerk > 0.0f;
+            p->lim.accel[k] = limit_or_none(accel);
+            p->lim.decel[k] = limit_or_none(decel);
+            /* NaN for off: a minimum with it (min_keep) keeps the other */
+            p->lim.jerk[k] = jerk > 0.0f ? jerk : NAN;
+        } else {
+            /* a coordinate not in use: no limit of its own */
+            p->lim.accel[k] = NO_LIMIT;
+            p->lim.decel[k] = NO_LIMIT;
+            p->lim.jerk[k] = NAN;
+        }
+    }
+    p->rate_on = rate_on;
+    p->jerk_on = jerk_on;
+}
+
 /* The limits on a rate at value v of coordinate k, for both signs of the
  * rate: acceleration while |v| grows (or from rest), deceleration while it
  * falls. "Grows" is v == 0 || (v > 0) == (rate > 0); for rate > 0 that is
  * v >= 0, for any other rate (0, or NaN) it is !(v > 0). Chosen once per
- * coordinate, then each rate takes its own with one comparison (pick). */
+ * coordinate, then each rate takes its own with one comparison (pick).
+ * lim is a prepared set: accel and decel > 0 (NO_LIMIT for off). */
 typedef struct {
     float up;   /* for a rate > 0 */
     float down; /* for a rate <= 0 (or NaN) */
@@ -211,8 +100,8 @@ typedef struct {
 
 AGV_ALWAYS_INLINE rate_pair_t rate_limits_at(const agv_ref_limits_t *lim, uint8_t k, float v)
 {
-    const float acc = limit_or_none(lim->accel[k]);
-    const float dec = limit_or_none(lim->decel[k]);
+    const float acc = lim->accel[k];
+    const float dec = lim->decel[k];
     const rate_pair_t p = {(v >= 0.0f) ? acc : dec, (v > 0.0f) ? dec : acc};
     return p;
 }
@@ -290,8 +179,9 @@ AGV_ALWAYS_INLINE void fit_one(float *f, float v, float bound)
  * over the coordinates once; the minima are taken in the coordinates'
  * order. */
 AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
-                              const agv_ref_limits_t *lim, float dt)
+                              const agv_ref_limits_prep_t *p, float dt)
 {
+    const agv_ref_limits_t *lim = &p->lim;
     /* (zeroed: GCC cannot see that the loops fill the first dim) */
     float e[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
     float eb[AGV_REF_DIM] = {0.0f, 0.0f, 0.0f, 0.0f};
@@ -333,9 +223,8 @@ AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, con
             /* by_rate and mu are never NaN: 1 / dt with dt > 0, FLT_MAX,
              * and min_keep's results */
             by_rate = min_keep(by_rate, pick(at[k], eb[k]) / fabsf(eb[k]));
-            if (lim->jerk[k] > 0.0f) {
-                mu = min_keep(mu, lim->jerk[k] / fabsf(eb[k]));
-            }
+            /* (a jerk limit that is off is NaN: min_keep keeps mu) */
+            mu = min_keep(mu, lim->jerk[k] / fabsf(eb[k]));
         }
     }
     float gain = by_rate;
@@ -383,8 +272,9 @@ AGV_ALWAYS_INLINE bool jerk_limited_step(float *y, float *a, const float *r, con
  * common case while a command is tracked, so it is tried first; false for
  * any non-finite input. */
 AGV_ALWAYS_INLINE bool follows_target(const float *y, const float *a, const float *r, const float *s,
-                           uint8_t dim, const agv_ref_limits_t *lim, float dt)
+                           uint8_t dim, const agv_ref_limits_prep_t *p, float dt)
 {
+    const agv_ref_limits_t *lim = &p->lim;
     #pragma GCC unroll 4
     for (uint8_t k = 0; k < dim; k++) {
         const float off_track = r[k] - y[k] - s[k] * dt;
@@ -399,12 +289,13 @@ AGV_ALWAYS_INLINE bool follows_target(const float *y, const float *a, const floa
 }
 
 AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
-                                  const agv_ref_limits_t *lim, float dt_s)
+                                  const agv_ref_limits_prep_t *p, float dt_s)
 {
+    const agv_ref_limits_t *lim = &p->lim;
     if (dim > AGV_REF_DIM || !(dt_s > 0.0f)) {
         return true;
     }
-    if (follows_target(y, a, r, s, dim, lim, dt_s)) {
+    if (follows_target(y, a, r, s, dim, p, dt_s)) {
         #pragma GCC unroll 4
         for (uint8_t k = 0; k < dim; k++) {
             y[k] = r[k];
@@ -415,17 +306,10 @@ AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const floa
     if (!all_finite4(y, a, r, s, dim)) {
         return true;
     }
-    bool rate_limits = false;
-    bool jerk_limits = false;
-    #pragma GCC unroll 4
-    for (uint8_t k = 0; k < dim; k++) {
-        rate_limits = rate_limits || lim->accel[k] > 0.0f || lim->decel[k] > 0.0f;
-        jerk_limits = jerk_limits || lim->jerk[k] > 0.0f;
+    if (p->jerk_on) {
+        return jerk_limited_step(y, a, r, s, dim, p, dt_s);
     }
-    if (jerk_limits) {
-        return jerk_limited_step(y, a, r, s, dim, lim, dt_s);
-    }
-    if (rate_limits) {
+    if (p->rate_on) {
         return rate_limited_step(y, a, r, dim, lim, dt_s);
     }
     #pragma GCC unroll 4
@@ -436,11 +320,46 @@ AGV_ALWAYS_INLINE bool limit_step(float *y, float *a, const float *r, const floa
     return false;
 }
 
-/* The control tick's dimension (AGV_REF_DIM) with its loops unrolled (a
- * constant trip count), any other through the same code with the count. */
+/* The loops unrolled for the two dimensions (a constant trip count). A
+ * coordinate at rest at a target at rest (all four +0) takes no part in
+ * any minimum or test of the step and stays there: dimension 3 is
+ * dimension 4 with such a fourth coordinate, and any smaller dimension is
+ * run as 3 with zeros in the coordinates not in use (their limits are off:
+ * agv_ref_limits_prepare). */
+bool agv_ref_limit_step_prepared(float *y, float *a, const float *r, const float *s, uint8_t dim,
+                                 const agv_ref_limits_prep_t *p, float dt_s)
+{
+    return (dim == (uint8_t)AGV_REF_DIM) ? limit_step(y, a, r, s, AGV_REF_DIM, p, dt_s)
+                                         : limit_step(y, a, r, s, 3u, p, dt_s);
+}
+
 bool agv_ref_limit_step(float *y, float *a, const float *r, const float *s, uint8_t dim,
                         const agv_ref_limits_t *lim, float dt_s)
 {
-    return (dim == (uint8_t)AGV_REF_DIM) ? limit_step(y, a, r, s, AGV_REF_DIM, lim, dt_s)
-                                         : limit_step(y, a, r, s, dim, lim, dt_s);
+    bool limited = true; /* a dim beyond AGV_REF_DIM: nothing done */
+    agv_ref_limits_prep_t p;
+    if (dim == (uint8_t)AGV_REF_DIM) {
+        agv_ref_limits_prepare(&p, lim, dim);
+        limited = agv_ref_limit_step_prepared(y, a, r, s, AGV_REF_DIM, &p, dt_s);
+    } else if (dim < (uint8_t)AGV_REF_DIM) {
+        agv_ref_limits_prepare(&p, lim, dim);
+        float y3[3] = {0.0f, 0.0f, 0.0f};
+        float a3[3] = {0.0f, 0.0f, 0.0f};
+        float r3[3] = {0.0f, 0.0f, 0.0f};
+        float s3[3] = {0.0f, 0.0f, 0.0f};
+        for (uint8_t k = 0; k < dim; k++) {
+            y3[k] = y[k];
+            a3[k] = a[k];
+            r3[k] = r[k];
+            s3[k] = s[k];
+        }
+        limited = agv_ref_limit_step_prepared(y3, a3, r3, s3, 3u, &p, dt_s);
+        for (uint8_t k = 0; k < dim; k++) {
+            y[k] = y3[k];
+            a[k] = a3[k];
+        }
+    } else {
+        /* out of range */
+    }
+    return limited;
 }
