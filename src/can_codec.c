@@ -334,13 +334,20 @@ int agv_can_decode_table(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
 /* The telemetry messages of four signed 16-bit signals at bits 0/16/32/48,
  * one float field each at offsets 0/4/8/12, no E2E (SIG_WHEEL4_I16 in
  * can_messages.c). */
+_Static_assert((AGV_MSG_INDEX_WHEEL_SPEED == AGV_MSG_INDEX_WHEEL_REF + 1) &&
+                   (AGV_MSG_INDEX_WHEEL_TORQUE == AGV_MSG_INDEX_WHEEL_REF + 2) &&
+                   (AGV_MSG_INDEX_MOTOR_VOLTAGE == AGV_MSG_INDEX_WHEEL_REF + 3) &&
+                   (AGV_MSG_INDEX_MOTOR_CURRENT == AGV_MSG_INDEX_WHEEL_REF + 4),
+               "the wheel4 messages are five neighbours in the table");
+/* d is one of the five neighbours WHEEL_REF .. MOTOR_CURRENT: its address
+ * is one of the five descriptors' (a byte offset from the first that is a
+ * multiple of the descriptor size, at most four of them). */
 static bool is_wheel4_i16(const agv_can_msg_desc_t *d)
 {
-    return (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_SPEED]) ||
-           (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_REF]) ||
-           (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_TORQUE]) ||
-           (d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_VOLTAGE]) ||
-           (d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_CURRENT]);
+    const uintptr_t first = (uintptr_t)&agv_can_message_table[AGV_MSG_INDEX_WHEEL_REF];
+    const uintptr_t off = (uintptr_t)d - first; /* wraps for d below the first */
+    return ((off % sizeof(agv_can_msg_desc_t)) == 0u) &&
+           (off <= (4u * sizeof(agv_can_msg_desc_t)));
 }
 
 /* scaled_to_raw for a signed 16-bit telemetry signal (not a command):
@@ -354,7 +361,13 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
      * both ends (a multiple of x's ulp there), elsewhere its rounding does
      * not cross 32767.5; NaN fails. */
     if (fabsf(x + 0.5f) <= 32767.5f) {
-        raw = (uint32_t)round_to_int(x) & 0xFFFFu;
+        /* round_to_int(x) & 0xFFFF: with u = trunc(2 x) and neg = (u < 0),
+         * round_to_int(x) = floor((u + 1 - neg) / 2) (for u >= 0 that is
+         * (u + 1) / 2; for u < 0, (u - 1) / 2 towards zero is floor(u / 2)),
+         * and the low 16 bits of floor(v / 2) are bits 1..16 of v in two's
+         * complement. */
+        const uint32_t u = (uint32_t)(int32_t)(x + x);
+        raw = ((u + 1u - (u >> 31)) >> 1) & 0xFFFFu;
     } else {
         *saturated |= bit;
         if (x > 0.0f) {
@@ -375,17 +388,19 @@ static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const float *v, uint8_
     const uint16_t id = can_id_of(node, d->code);
     int rc = -EINVAL;
     if (id != 0u) {
-        const agv_can_signal_t *const sig = d->signals;
+        /* The four signals share one factor (SIG_WHEEL4_I16). */
+        const float k = (float)d->signals[0].raw_per_unit;
         unsigned saturated = 0u;
         /* Written out: -Os keeps a loop of four. */
-        const uint32_t r0 = i16_to_raw(v[0], (float)sig[0].raw_per_unit, 1u, &saturated);
-        const uint32_t r1 = i16_to_raw(v[1], (float)sig[1].raw_per_unit, 2u, &saturated);
-        const uint32_t r2 = i16_to_raw(v[2], (float)sig[2].raw_per_unit, 4u, &saturated);
-        const uint32_t r3 = i16_to_raw(v[3], (float)sig[3].raw_per_unit, 8u, &saturated);
-        agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
+        const uint32_t r0 = i16_to_raw(v[0], k, 1u, &saturated);
+        const uint32_t r1 = i16_to_raw(v[1], k, 2u, &saturated);
+        const uint32_t r2 = i16_to_raw(v[2], k, 4u, &saturated);
+        const uint32_t r3 = i16_to_raw(v[3], k, 8u, &saturated);
         const frame_word_t w = { r0 | (r1 << 16), r2 | (r3 << 16) };
-        store_word(f.data, w);
-        *out = f;
+        /* The frame field by field (v is read above: out may alias it). */
+        out->id = id;
+        out->dlc = d->dlc;
+        store_word(out->data, w);
         rc = (int)saturated;
     }
     return rc;
@@ -412,20 +427,20 @@ static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
     } else if ((w.hi & TWIST_UNUSED_HI) != 0u) {
         rc = -EINVAL;
     } else {
-        /* Staged as the table path does, so that padding bytes come out 0,
-         * and copied as that path does (one word store each). */
-        float staging[4] = { 0.0f, 0.0f, 0.0f, 0.0f }; /* all bits 0 */
-        staging[0] = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
-        staging[1] = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
-        staging[2] = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
-        unsigned char *const tail = (unsigned char *)&staging[3]; /* bytes 12..15 */
-        tail[0] = (uint8_t)((w.hi >> 16) & 0x0Fu); /* counter */
-        tail[1] = (uint8_t)((w.hi >> 20) & 0x01u); /* world_frame */
+        /* The struct as the table path leaves it (padding bytes 0), each
+         * word with one store: the three floats, then counter, frame and
+         * padding as one word. */
+        const float vx = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
+        const float vy = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
+        const float wz = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
+        const uint8_t tail[4] = { (uint8_t)((w.hi >> 16) & 0x0Fu), /* counter */
+                                  (uint8_t)((w.hi >> 20) & 0x01u), /* world_frame */
+                                  0u, 0u };
         unsigned char *const out = msg;
-        #pragma GCC unroll 4
-        for (size_t k = 0; k < 4u; k++) {
-            (void)memcpy(out + (4u * k), &staging[k], 4u);
-        }
+        (void)memcpy(out, &vx, sizeof vx);
+        (void)memcpy(out + 4u, &vy, sizeof vy);
+        (void)memcpy(out + 8u, &wz, sizeof wz);
+        (void)memcpy(out + 12u, tail, sizeof tail);
     }
     return rc;
 }

@@ -195,9 +195,17 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
         s->guard_last = false;
         return AGV_E2E_OK;
     }
-    if (frame->dlc > 8u || crc_byte_index >= frame->dlc ||
-        e2e_crc(frame->id, frame->data, frame->dlc, crc_byte_index) !=
-            frame->data[crc_byte_index]) {
+    const uint8_t dlc = frame->dlc;
+    bool crc_bad;
+    if ((dlc == 8u) && (crc_byte_index == 7u)) {
+        /* the per-tick commands: e2e_crc specialised for this case */
+        crc_bad = e2e_crc(frame->id, frame->data, 8u, 7u) != frame->data[7];
+    } else {
+        crc_bad = (dlc > 8u) || (crc_byte_index >= dlc) ||
+                  (e2e_crc(frame->id, frame->data, dlc, crc_byte_index) !=
+                   frame->data[crc_byte_index]);
+    }
+    if (crc_bad) {
         return AGV_E2E_BAD_CRC;
     }
     const uint8_t w = window < 1u ? 1u : (window > AGV_E2E_WINDOW_MAX ? AGV_E2E_WINDOW_MAX : window);

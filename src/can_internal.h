@@ -8,6 +8,7 @@
 
 #include <stdbool.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "agv/can_protocol.h"
 #include "agv/inline_util.h"
@@ -79,6 +80,21 @@ AGV_ALWAYS_INLINE void store_le32(uint8_t *p, uint32_t v)
     p[3] = (uint8_t)(v >> 24);
 }
 
+/* The frame word's eight bytes in data order. On a little-endian target
+ * the two halves are the bytes as they are in memory, and the copy is two
+ * word stores (the Cortex-M4 stores unaligned words; GCC does not merge
+ * the byte-wise form into them, for the data field at offset 3 of the
+ * frame). */
+#if defined(__BYTE_ORDER__) && (__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__)
+#define CAN_WORD_STORE_LE 1
+typedef union {
+    uint32_t half[2];
+    uint8_t byte[8];
+} frame_bytes_t;
+#else
+#define CAN_WORD_STORE_LE 0
+#endif
+
 AGV_ALWAYS_INLINE frame_word_t load_word(const uint8_t data[8])
 {
     const frame_word_t w = { load_le32(data), load_le32(data + 4) };
@@ -87,8 +103,15 @@ AGV_ALWAYS_INLINE frame_word_t load_word(const uint8_t data[8])
 
 AGV_ALWAYS_INLINE void store_word(uint8_t data[8], frame_word_t w)
 {
+#if CAN_WORD_STORE_LE
+    frame_bytes_t b;
+    b.half[0] = w.lo;
+    b.half[1] = w.hi;
+    (void)memcpy(data, b.byte, sizeof b.byte);
+#else
     store_le32(data, w.lo);
     store_le32(data + 4, w.hi);
+#endif
 }
 
 

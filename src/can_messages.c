@@ -238,6 +238,13 @@ const agv_can_msg_desc_t *agv_can_msg_at(size_t index)
 
 const agv_can_msg_desc_t *agv_can_msg_find(agv_msg_code_t code)
 {
+    /* The codes 0x00..0x0E are the first fifteen entries (the table is in
+     * code order, without gaps there): the commands and the per-tick
+     * telemetry are found at their index without the search. */
+    const size_t at = (size_t)code;
+    if ((at < N_MESSAGES) && (agv_can_message_table[at].code == code)) {
+        return &agv_can_message_table[at];
+    }
     for (size_t i = 0; i < N_MESSAGES; i++) {
         if (agv_can_message_table[i].code == code) {
             return &agv_can_message_table[i];
