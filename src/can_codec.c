@@ -406,17 +406,10 @@ static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const float *v, uint8_
     return rc;
 }
 
-/* TWIST_CMD: vx, vy, wz signed 16 bit at 0/16/32 (0.1 mm/s, 0.1 mrad/s),
- * counter 4 bits at 48, frame 1 bit at 52, bits 53..55 unused, CRC at 56. */
-#define TWIST_RAW_PER_UNIT 10000.0f
-#define TWIST_UNUSED_HI 0x00E00000u /* bits 53..55 of the frame, in hi */
-/* The staging below relies on the struct layout vx 0, vy 4, wz 8, counter
- * 12, world_frame 13, size 16: checked by test_can_fast.c (test_twist_layout). */
-
+/* TWIST_CMD (layout: can_internal.h). */
 static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
 {
-    const frame_word_t w = load_word(in->data);
-    int rc = 0;
+    int rc;
     /* agv_can_parse_id(id) gives TWIST_CMD exactly for these ids: any
      * other id is not a protocol id (above 11 bits, bits 4..6 not set, a
      * reserved code) or has another code. */
@@ -424,23 +417,8 @@ static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
         rc = -ENOMSG;
     } else if (in->dlc != 8u) {
         rc = -EBADMSG;
-    } else if ((w.hi & TWIST_UNUSED_HI) != 0u) {
-        rc = -EINVAL;
     } else {
-        /* The struct as the table path leaves it (padding bytes 0), each
-         * word with one store: the three floats, then counter, frame and
-         * padding as one word. */
-        const float vx = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
-        const float vy = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
-        const float wz = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
-        const uint8_t tail[4] = { (uint8_t)((w.hi >> 16) & 0x0Fu), /* counter */
-                                  (uint8_t)((w.hi >> 20) & 0x01u), /* world_frame */
-                                  0u, 0u };
-        unsigned char *const out = msg;
-        (void)memcpy(out, &vx, sizeof vx);
-        (void)memcpy(out + 4u, &vy, sizeof vy);
-        (void)memcpy(out + 8u, &wz, sizeof wz);
-        (void)memcpy(out + 12u, tail, sizeof tail);
+        rc = twist_cmd_from_word(load_word(in->data), msg);
     }
     return rc;
 }

@@ -175,21 +175,28 @@ void agv_e2e_reset(agv_e2e_rx_state_t *s)
     }
 }
 
-void agv_e2e_resync(agv_e2e_rx_state_t *s)
+/* agv_e2e_resync for a state that is not NULL. */
+AGV_ALWAYS_INLINE void e2e_resync(agv_e2e_rx_state_t *s)
 {
-    if (s != NULL && s->synced) {
+    if (s->synced) {
         s->synced = false;
         s->guard_last = true;
     }
 }
 
-agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *frame,
-                               uint8_t crc_byte_index, uint8_t counter, uint8_t window,
-                               bool enabled)
+void agv_e2e_resync(agv_e2e_rx_state_t *s)
 {
-    if (s == NULL || frame == NULL) {
-        return AGV_E2E_BAD_CRC;
+    if (s != NULL) {
+        e2e_resync(s);
     }
+}
+
+/* agv_e2e_check for s and frame not NULL; inlined into agv_e2e_check and
+ * into the TWIST_CMD receiver below. */
+AGV_ALWAYS_INLINE agv_e2e_result_t e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *frame,
+                                             uint8_t crc_byte_index, uint8_t counter,
+                                             uint8_t window, bool enabled)
+{
     if (!enabled) {
         s->synced = false;
         s->guard_last = false;
@@ -208,13 +215,14 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
     if (crc_bad) {
         return AGV_E2E_BAD_CRC;
     }
-    const uint8_t w = window < 1u ? 1u : (window > AGV_E2E_WINDOW_MAX ? AGV_E2E_WINDOW_MAX : window);
     const uint8_t c = counter & 0x0Fu;
     if (s->synced) {
         const uint8_t delta = (uint8_t)((c - s->last_counter) & 0x0Fu);
         if (delta == 0u) {
             return AGV_E2E_REPEATED;
         }
+        const uint8_t w =
+            window < 1u ? 1u : (window > AGV_E2E_WINDOW_MAX ? AGV_E2E_WINDOW_MAX : window);
         if (delta > w) {
             /* A forward jump (up to half the counter range) means frames
              * were lost; the CRC is good, so this one is genuine: reject it
@@ -235,4 +243,46 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
     s->synced = true;
     s->guard_last = false;
     return AGV_E2E_OK;
+}
+
+agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *frame,
+                               uint8_t crc_byte_index, uint8_t counter, uint8_t window,
+                               bool enabled)
+{
+    if (s == NULL || frame == NULL) {
+        return AGV_E2E_BAD_CRC;
+    }
+    return e2e_check(s, frame, crc_byte_index, counter, window, enabled);
+}
+
+/* ---- the TWIST_CMD receiver -------------------------------------------------
+ * agv_can_e2e_fields' fast path (counter at bits 48..51, CRC in byte 7),
+ * e2e_check and the decoder's word conversion, for the one id. */
+agv_twist_rx_result_t agv_can_rx_twist_cmd(const agv_can_frame_t *f, agv_e2e_rx_state_t *s,
+                                           agv_twist_rx_opts_t opts, agv_msg_twist_cmd_t *msg)
+{
+    agv_twist_rx_result_t r = AGV_TWIST_RX_OTHER;
+    if ((f != NULL) && (s != NULL) && (msg != NULL) && (opts.node <= CAN_ID_NODE_MASK) &&
+        (f->id == CAN_TWIST_ID(opts.node))) {
+        if (f->dlc != 8u) {
+            r = AGV_TWIST_RX_BAD_LENGTH;
+        } else {
+            if (opts.resync) {
+                e2e_resync(s);
+            }
+            const agv_e2e_result_t e2e = e2e_check(s, f, 7u, (uint8_t)(f->data[6] & 0x0Fu),
+                                                   opts.window, opts.e2e_enabled);
+            if (e2e == AGV_E2E_OK) {
+                r = (twist_cmd_from_word(load_word(f->data), msg) == 0) ? AGV_TWIST_RX_TAKEN
+                                                                        : AGV_TWIST_RX_RANGE;
+            } else if (e2e == AGV_E2E_BAD_CRC) {
+                r = AGV_TWIST_RX_BAD_CRC;
+            } else if (e2e == AGV_E2E_REPEATED) {
+                r = AGV_TWIST_RX_REPEATED;
+            } else {
+                r = AGV_TWIST_RX_JUMP;
+            }
+        }
+    }
+    return r;
 }

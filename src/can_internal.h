@@ -6,6 +6,7 @@
 #ifndef AGV_CAN_INTERNAL_H
 #define AGV_CAN_INTERNAL_H
 
+#include <errno.h>
 #include <stdbool.h>
 #include <stdint.h>
 #include <string.h>
@@ -165,6 +166,46 @@ AGV_ALWAYS_INLINE int32_t sign_extend(uint32_t u, unsigned length)
         return (int32_t)(x - sign);
     }
     return -(int32_t)(sign - 1u - x) - 1; /* sign - 1 - x in [0, sign - 1] */
+}
+
+/* ---- TWIST_CMD ------------------------------------------------------------
+ * vx, vy, wz signed 16 bit at 0/16/32 (0.1 mm/s, 0.1 mrad/s), counter 4
+ * bits at 48, frame 1 bit at 52, bits 53..55 unused, CRC at 56 (checked
+ * against the table by tests/unit/test_can_fast.c). */
+#define CAN_TWIST_RAW_PER_UNIT 10000.0f
+#define CAN_TWIST_UNUSED_HI    0x00E00000u /* bits 53..55 of the frame, in hi */
+#define CAN_TWIST_ID(node)     ((uint16_t)(CAN_ID_BASE(AGV_MSG_TWIST_CMD) | (node)))
+
+/* The signals of a TWIST_CMD frame of the right id and length (word w) into
+ * msg, an agv_msg_twist_cmd_t: 0, or -EINVAL (msg untouched) when one of the
+ * unused bits is set. The struct comes out as the table decoder leaves it
+ * (padding bytes 0), each word with one store: the three floats, then
+ * counter, frame and padding as one word. The layout vx 0, vy 4, wz 8,
+ * counter 12, world_frame 13, size 16 is checked by test_can_fast.c
+ * (test_twist_layout). */
+AGV_ALWAYS_INLINE int twist_cmd_from_word(frame_word_t w, void *msg)
+{
+    int rc = -EINVAL;
+    if ((w.hi & CAN_TWIST_UNUSED_HI) == 0u) {
+        const float vx = (float)sign_extend(w.lo, 16u) / CAN_TWIST_RAW_PER_UNIT;
+        const float vy = (float)sign_extend(w.lo >> 16, 16u) / CAN_TWIST_RAW_PER_UNIT;
+        const float wz = (float)sign_extend(w.hi, 16u) / CAN_TWIST_RAW_PER_UNIT;
+#if CAN_WORD_STORE_LE
+        /* counter (byte 12), world_frame (byte 13), padding: one register */
+        const uint32_t tail = ((w.hi >> 16) & 0x0Fu) | ((w.hi >> 12) & 0x100u);
+#else
+        const uint8_t tail[4] = { (uint8_t)((w.hi >> 16) & 0x0Fu), /* counter */
+                                  (uint8_t)((w.hi >> 20) & 0x01u), /* world_frame */
+                                  0u, 0u };
+#endif
+        unsigned char *const out = msg;
+        (void)memcpy(out, &vx, sizeof vx);
+        (void)memcpy(out + 4u, &vy, sizeof vy);
+        (void)memcpy(out + 8u, &wz, sizeof wz);
+        (void)memcpy(out + 12u, &tail, sizeof tail);
+        rc = 0;
+    }
+    return rc;
 }
 
 /* Largest raw value of a signal (length 1..32). */

@@ -152,22 +152,17 @@ static bool v1_may_command(const agv_node_t *n)
     return n->state == AGV_CAN_STATE_ENABLED && n->enabled_by == AGV_CO_OWNER_V1;
 }
 
-/* Each returns true when taken. */
-static bool take_twist(agv_node_t *n, const agv_can_frame_t *f)
+/* Each returns true when taken. take_twist: a decoded TWIST_CMD. */
+static bool take_twist(agv_node_t *n, const agv_msg_twist_cmd_t *m)
 {
     agv_node_intake_t *in = &n->intake;
-    agv_msg_twist_cmd_t m;
-    if (agv_decode_twist_cmd(f, &m) != 0) {
-        agv_node_note_reject(n, &in->rejects.range);
-        return false;
-    }
     if (!v1_may_command(n)) {
         agv_node_note_reject(n, &in->rejects.state);
         return false;
     }
-    in->kind = m.world_frame ? AGV_CMD_TWIST_WORLD : AGV_CMD_TWIST_BODY;
-    in->twist = (agv_twist_t){m.vx_m_s, m.vy_m_s, m.wz_rad_s};
-    note_if_clamped(n, m.world_frame
+    in->kind = m->world_frame ? AGV_CMD_TWIST_WORLD : AGV_CMD_TWIST_BODY;
+    in->twist = (agv_twist_t){m->vx_m_s, m->vy_m_s, m->wz_rad_s};
+    note_if_clamped(n, m->world_frame
                            ? agv_twist_world_to_body(in->twist, n->control.odom.pose.theta_rad)
                            : in->twist);
     return true;
@@ -211,15 +206,66 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
         handle_mode(n, &m);
         return;
     }
-    const bool taken = code == AGV_MSG_TWIST_CMD ? take_twist(n, f) : take_wheels(n, f);
-    if (taken) {
+    if (take_wheels(n, f)) { /* WHEEL_CMD (TWIST_CMD: handle_twist) */
         feed_watchdog(n);
         n->intake.fresh = true; /* a sample for the reference generator */
     }
 }
 
-static void handle_frame(agv_node_t *n, const agv_node_input_t *in, const agv_can_frame_t *f)
+/* TWIST_CMD, the command of every control tick, through the codec's
+ * one-call receiver: the steps of e2e_accept and take_twist's decode, with
+ * the same rejects. False when f is not a TWIST_CMD for this node. */
+static bool handle_twist(agv_node_t *n, const agv_can_frame_t *f)
 {
+    agv_node_intake_t *in = &n->intake;
+    /* A sender silent for longer than the command timeout may have
+     * restarted with any counter (applied once the length is right). */
+    const agv_twist_rx_opts_t opts = {
+        .node = n->node_id,
+        .window = (uint8_t)n->params.e2e_counter_window,
+        .e2e_enabled = n->params.e2e_enable != 0.0f,
+        .resync = n->now_us - in->e2e_last_us[AGV_NODE_E2E_TWIST] > agv_node_cmd_timeout_us(n),
+    };
+    agv_msg_twist_cmd_t m;
+    bool handled = true;
+    switch (agv_can_rx_twist_cmd(f, &in->e2e[AGV_NODE_E2E_TWIST], opts, &m)) {
+    case AGV_TWIST_RX_TAKEN:
+        in->e2e_last_us[AGV_NODE_E2E_TWIST] = n->now_us;
+        if (take_twist(n, &m)) {
+            feed_watchdog(n);
+            in->fresh = true; /* a sample for the reference generator */
+        }
+        break;
+    case AGV_TWIST_RX_RANGE:
+        in->e2e_last_us[AGV_NODE_E2E_TWIST] = n->now_us; /* E2E passed */
+        agv_node_note_reject(n, &in->rejects.range);
+        break;
+    case AGV_TWIST_RX_BAD_LENGTH:
+        agv_node_note_reject(n, &in->rejects.dlc);
+        break;
+    case AGV_TWIST_RX_BAD_CRC:
+        agv_node_note_reject(n, &in->rejects.crc);
+        break;
+    case AGV_TWIST_RX_REPEATED:
+    case AGV_TWIST_RX_JUMP:
+        agv_node_note_reject(n, &in->rejects.counter);
+        break;
+    case AGV_TWIST_RX_OTHER:
+    default:
+        handled = false;
+        break;
+    }
+    return handled;
+}
+
+/* twist_id: agv_can_id(n->node_id, AGV_MSG_TWIST_CMD), once per tick (the
+ * other frames then cost one comparison on the way past handle_twist). */
+static void handle_frame(agv_node_t *n, const agv_node_input_t *in, const agv_can_frame_t *f,
+                         uint16_t twist_id)
+{
+    if ((f->id == twist_id) && handle_twist(n, f)) {
+        return;
+    }
     uint8_t node_id = 0;
     agv_msg_code_t code = AGV_MSG_MODE_CMD;
     if (agv_can_parse_id(f->id, &node_id, &code) != 0) {
@@ -231,8 +277,7 @@ static void handle_frame(agv_node_t *n, const agv_node_input_t *in, const agv_ca
     }
     switch (code) {
     case AGV_MSG_MODE_CMD:
-    case AGV_MSG_TWIST_CMD:
-    case AGV_MSG_WHEEL_CMD:
+    case AGV_MSG_WHEEL_CMD: /* TWIST_CMD: handle_twist */
         handle_command(n, f, code);
         break;
     case AGV_MSG_PARAM_REQ:
@@ -248,7 +293,8 @@ void agv_node_take_frames(agv_node_t *n, const agv_node_input_t *in)
 {
     n->intake.fresh = false;
     const uint8_t rx_count = in->rx_count < AGV_NODE_RX_MAX ? in->rx_count : AGV_NODE_RX_MAX;
+    const uint16_t twist_id = agv_can_id(n->node_id, AGV_MSG_TWIST_CMD);
     for (uint8_t k = 0; k < rx_count; k++) {
-        handle_frame(n, in, &in->rx[k]);
+        handle_frame(n, in, &in->rx[k], twist_id);
     }
 }

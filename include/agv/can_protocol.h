@@ -429,4 +429,31 @@ agv_e2e_result_t agv_e2e_check(agv_e2e_rx_state_t *s, const agv_can_frame_t *fra
                                uint8_t crc_byte_index, uint8_t counter, uint8_t window,
                                bool enabled);
 
+/* ---- the per-tick command receiver -----------------------------------------
+ * A TWIST_CMD frame for one node through the receive path in one call: what
+ * agv_can_parse_id (id and node), agv_can_e2e_fields, agv_e2e_resync,
+ * agv_e2e_check and agv_decode_twist_cmd do in turn, with the same results
+ * and the same state changes. */
+typedef struct {
+    uint8_t node;     /* the receiving node: the frame's id must be TWIST_CMD's for it */
+    uint8_t window;   /* agv_e2e_check's window */
+    bool e2e_enabled; /* agv_e2e_check's enabled */
+    bool resync;      /* agv_e2e_resync the state first (once the length is right) */
+} agv_twist_rx_opts_t;
+
+typedef enum {
+    AGV_TWIST_RX_TAKEN = 0,      /* E2E OK (the state advanced) and *msg decoded */
+    AGV_TWIST_RX_OTHER = 1,      /* not TWIST_CMD for opts.node, or a NULL: nothing done */
+    AGV_TWIST_RX_BAD_LENGTH = 2, /* dlc not 8 (agv_can_e2e_fields: -EBADMSG): nothing done */
+    AGV_TWIST_RX_BAD_CRC = 3,    /* agv_e2e_check: AGV_E2E_BAD_CRC */
+    AGV_TWIST_RX_REPEATED = 4,   /* agv_e2e_check: AGV_E2E_REPEATED */
+    AGV_TWIST_RX_JUMP = 5,       /* agv_e2e_check: AGV_E2E_JUMP (the state as there) */
+    AGV_TWIST_RX_RANGE = 6       /* E2E OK (the state advanced), but agv_decode_twist_cmd
+                                  * refuses the frame (-EINVAL): *msg untouched */
+} agv_twist_rx_result_t;
+
+/* *msg is written only on AGV_TWIST_RX_TAKEN. */
+agv_twist_rx_result_t agv_can_rx_twist_cmd(const agv_can_frame_t *f, agv_e2e_rx_state_t *s,
+                                           agv_twist_rx_opts_t opts, agv_msg_twist_cmd_t *msg);
+
 #endif /* AGV_CAN_PROTOCOL_H */

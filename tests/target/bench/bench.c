@@ -210,32 +210,18 @@ typedef struct {
 
 static bench_t g_b;
 
+/* The node's receive path of a TWIST_CMD (src/node_commands.c, handle_twist):
+ * id, length, E2E and decode in agv_can_rx_twist_cmd. */
 static __attribute__((noinline)) void part_decode(bench_t *b)
 {
-    const agv_can_frame_t *f = &b->rx;
-    uint8_t node = 0;
-    agv_msg_code_t code = AGV_MSG_MODE_CMD;
-    uint8_t crc_index = 0;
-    uint8_t counter = 0;
-    if (agv_can_parse_id(f->id, &node, &code) != 0 || node != NODE_ID) {
-        b->decode_rc = -1;
-        return;
-    }
-    const agv_can_msg_desc_t *d = agv_can_msg_find(code);
-    if (d == NULL || code != AGV_MSG_TWIST_CMD) {
-        b->decode_rc = -2;
-        return;
-    }
-    if (agv_can_e2e_fields(d, f, &crc_index, &counter) != 0) {
-        b->decode_rc = -3;
-        return;
-    }
-    if (agv_e2e_check(&b->e2e, f, crc_index, counter, AGV_E2E_WINDOW_DEFAULT, true) !=
-        AGV_E2E_OK) {
-        b->decode_rc = -4;
-        return;
-    }
-    b->decode_rc = agv_decode_twist_cmd(f, &b->cmd);
+    const agv_twist_rx_opts_t opts = {
+        .node = (uint8_t)NODE_ID,
+        .window = AGV_E2E_WINDOW_DEFAULT,
+        .e2e_enabled = true,
+        .resync = false,
+    };
+    const agv_twist_rx_result_t r = agv_can_rx_twist_cmd(&b->rx, &b->e2e, opts, &b->cmd);
+    b->decode_rc = r == AGV_TWIST_RX_TAKEN ? 0 : -(int)r;
 }
 
 static __attribute__((noinline)) void part_control(bench_t *b)
