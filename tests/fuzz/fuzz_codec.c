@@ -115,6 +115,72 @@ static bool bit_covered(const dbc_msg_t *m, unsigned bit)
 
 /* ---- decode ------------------------------------------------------------------------ */
 
+/* The one-call TWIST_CMD receiver (agv_can_rx_twist_cmd) against the steps
+ * it replaces, called in the node's order: agv_can_parse_id and the node,
+ * agv_can_e2e_fields, agv_e2e_resync, agv_e2e_check, agv_decode_twist_cmd.
+ * The same result, the same receiver state, the same struct bytes. */
+static void twist_rx_case(const agv_can_msg_desc_t *d, agv_can_frame_t f, fz_in_t *in)
+{
+    const uint8_t how = fz_u8(in);
+    const agv_twist_rx_opts_t opts = {
+        .node = (how & 1u) != 0u ? fz_u8(in) : (uint8_t)(f.id & 7u),
+        .window = (how & 2u) != 0u ? fz_u8(in) : (uint8_t)AGV_E2E_WINDOW_DEFAULT,
+        .e2e_enabled = (how & 4u) == 0u,
+        .resync = (how & 8u) != 0u,
+    };
+    if ((how & 16u) == 0u) { /* mostly a good CRC */
+        f.data[7] = fz_e2e_crc(f.id, f.data, f.dlc, 7u);
+    }
+    agv_e2e_rx_state_t s0;
+    s0.last_counter = fz_u8(in) & 0x0Fu;
+    s0.synced = (how & 32u) != 0u;
+    s0.guard_last = (how & 64u) != 0u;
+    agv_e2e_rx_state_t sa = s0;
+    agv_e2e_rx_state_t sb = s0;
+    agv_msg_twist_cmd_t ma;
+    agv_msg_twist_cmd_t mb;
+    memset(&ma, 0x5A, sizeof ma);
+    memset(&mb, 0x5A, sizeof mb);
+    const agv_twist_rx_result_t got = agv_can_rx_twist_cmd(&f, &sa, opts, &ma);
+    agv_twist_rx_result_t want = AGV_TWIST_RX_OTHER;
+    uint8_t node = 0;
+    agv_msg_code_t code = AGV_MSG_MODE_CMD;
+    uint8_t crc_at = 0;
+    uint8_t counter = 0;
+    if (agv_can_parse_id(f.id, &node, &code) != 0 || code != AGV_MSG_TWIST_CMD ||
+        node != opts.node) {
+        want = AGV_TWIST_RX_OTHER;
+    } else if (agv_can_e2e_fields(d, &f, &crc_at, &counter) != 0) {
+        want = AGV_TWIST_RX_BAD_LENGTH;
+    } else {
+        if (opts.resync) {
+            agv_e2e_resync(&sb);
+        }
+        switch (agv_e2e_check(&sb, &f, crc_at, counter, opts.window, opts.e2e_enabled)) {
+        case AGV_E2E_OK:
+            want = agv_decode_twist_cmd(&f, &mb) == 0 ? AGV_TWIST_RX_TAKEN : AGV_TWIST_RX_RANGE;
+            break;
+        case AGV_E2E_BAD_CRC:
+            want = AGV_TWIST_RX_BAD_CRC;
+            break;
+        case AGV_E2E_REPEATED:
+            want = AGV_TWIST_RX_REPEATED;
+            break;
+        default:
+            want = AGV_TWIST_RX_JUMP;
+            break;
+        }
+    }
+    if (got != want || sa.last_counter != sb.last_counter || sa.synced != sb.synced ||
+        sa.guard_last != sb.guard_last || memcmp(&ma, &mb, sizeof ma) != 0) {
+        fz_fail(0, "agv_can_rx_twist_cmd(%03X#%u, node %u, window %u, e2e %d, resync %d): %d, "
+                "the separate steps give %d (state %u/%d/%d, they %u/%d/%d; struct %s)",
+                f.id, f.dlc, opts.node, opts.window, opts.e2e_enabled, opts.resync, (int)got,
+                (int)want, sa.last_counter, sa.synced, sa.guard_last, sb.last_counter, sb.synced,
+                sb.guard_last, memcmp(&ma, &mb, sizeof ma) == 0 ? "alike" : "differs");
+    }
+}
+
 static void decode_case(const dbc_msg_t *m, const agv_can_msg_desc_t *d, fz_in_t *in)
 {
     const uint8_t how = fz_u8(in);
@@ -161,6 +227,9 @@ static void decode_case(const dbc_msg_t *m, const agv_can_msg_desc_t *d, fz_in_t
     _Alignas(8) uint8_t st[128];
     memset(st, 0xA5, sizeof st);
     const int rc = agv_can_decode(d, &f, st);
+    if (d->code == AGV_MSG_TWIST_CMD) {
+        twist_rx_case(d, f, in);
+    }
     if (rc != want) {
         fz_fail(0, "decode %s from %03X#%u [%02X %02X %02X %02X %02X %02X %02X %02X]: %d, the "
                 "DBC says %d", m->name, f.id, f.dlc, f.data[0], f.data[1], f.data[2], f.data[3],
