@@ -357,10 +357,14 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
 {
     const float x = v * raw_per_unit;
     uint32_t raw;
-    /* x in [-32768, 32767], with one comparison: x + 0.5 is exact near
+    /* |x| <= 32767 (the common case) on x's bits with one integer
+     * comparison: the magnitude's bits shifted out of the sign order as
+     * the magnitude does, NaN above every finite value. The ends of the
+     * range (up to 32767.5 and from -32768.5 on) take the general test:
+     * x in [-32768, 32767] with one comparison: x + 0.5 is exact near
      * both ends (a multiple of x's ulp there), elsewhere its rounding does
      * not cross 32767.5; NaN fails. */
-    if (fabsf(x + 0.5f) <= 32767.5f) {
+    if (((agv_float_bits(x) << 1) <= (0x46FFFE00u << 1)) || (fabsf(x + 0.5f) <= 32767.5f)) {
         /* round_to_int(x) & 0xFFFF: with u = trunc(2 x) and neg = (u < 0),
          * round_to_int(x) = floor((u + 1 - neg) / 2) (for u >= 0 that is
          * (u + 1) / 2; for u < 0, (u - 1) / 2 towards zero is floor(u / 2)),
