@@ -339,15 +339,27 @@ _Static_assert((AGV_MSG_INDEX_WHEEL_SPEED == AGV_MSG_INDEX_WHEEL_REF + 1) &&
                    (AGV_MSG_INDEX_MOTOR_VOLTAGE == AGV_MSG_INDEX_WHEEL_REF + 3) &&
                    (AGV_MSG_INDEX_MOTOR_CURRENT == AGV_MSG_INDEX_WHEEL_REF + 4),
                "the wheel4 messages are five neighbours in the table");
-/* d is one of the five neighbours WHEEL_REF .. MOTOR_CURRENT: its address
- * is one of the five descriptors' (a byte offset from the first that is a
- * multiple of the descriptor size, at most four of them). */
-static bool is_wheel4_i16(const agv_can_msg_desc_t *d)
+/* ... with neighbouring codes (the table's entry at AGV_MSG_INDEX_X has the
+ * code AGV_MSG_X), all below 0x0F: code i of them has the id
+ * CAN_ID_BASE(WHEEL_REF) + (i << 7) | node. */
+_Static_assert((AGV_MSG_WHEEL_SPEED == AGV_MSG_WHEEL_REF + 1) &&
+                   (AGV_MSG_WHEEL_TORQUE == AGV_MSG_WHEEL_REF + 2) &&
+                   (AGV_MSG_MOTOR_VOLTAGE == AGV_MSG_WHEEL_REF + 3) &&
+                   (AGV_MSG_MOTOR_CURRENT == AGV_MSG_WHEEL_REF + 4) &&
+                   (AGV_MSG_MOTOR_CURRENT < CAN_CODE_RESERVED),
+               "the wheel4 messages have neighbouring codes of the first page");
+#define WHEEL4_COUNT 5u
+
+/* Which of the five neighbours WHEEL_REF .. MOTOR_CURRENT d is (0..4): its
+ * address is one of the five descriptors' (a byte offset from the first
+ * that is a multiple of the descriptor size, at most four of them);
+ * WHEEL4_COUNT or more when d is none of them. */
+static uintptr_t wheel4_index(const agv_can_msg_desc_t *d)
 {
     const uintptr_t first = (uintptr_t)&agv_can_message_table[AGV_MSG_INDEX_WHEEL_REF];
     const uintptr_t off = (uintptr_t)d - first; /* wraps for d below the first */
-    return ((off % sizeof(agv_can_msg_desc_t)) == 0u) &&
-           (off <= (4u * sizeof(agv_can_msg_desc_t)));
+    return ((off % sizeof(agv_can_msg_desc_t)) == 0u) ? (off / sizeof(agv_can_msg_desc_t))
+                                                       : WHEEL4_COUNT;
 }
 
 /* scaled_to_raw for a signed 16-bit telemetry signal (not a command):
@@ -386,12 +398,15 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
 }
 
 /* v: the message struct, four floats at 0/4/8/12 (checked by the tests). */
-static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const float *v, uint8_t node,
-                             agv_can_frame_t *out)
+/* d: the neighbour i (wheel4_index). */
+static int encode_wheel4_i16(const agv_can_msg_desc_t *d, uintptr_t i, const float *v,
+                             uint8_t node, agv_can_frame_t *out)
 {
-    const uint16_t id = can_id_of(node, d->code);
     int rc = -EINVAL;
-    if (id != 0u) {
+    if (node <= AGV_CAN_NODE_MAX) { /* can_id_of(node, d->code) != 0 */
+        const uint16_t id =
+            (uint16_t)((CAN_ID_BASE(AGV_MSG_WHEEL_REF) + ((unsigned)i << CAN_ID_CODE_SHIFT)) |
+                       node);
         /* The four signals share one factor (SIG_WHEEL4_I16). */
         const float k = (float)d->signals[0].raw_per_unit;
         unsigned saturated = 0u;
@@ -431,8 +446,9 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
                    agv_can_frame_t *out)
 {
     int rc;
-    if ((d != NULL) && (msg != NULL) && (out != NULL) && is_wheel4_i16(d)) {
-        rc = encode_wheel4_i16(d, msg, node, out);
+    const uintptr_t i = wheel4_index(d);
+    if ((d != NULL) && (msg != NULL) && (out != NULL) && (i < WHEEL4_COUNT)) {
+        rc = encode_wheel4_i16(d, i, msg, node, out);
     } else {
         rc = agv_can_encode_table(d, msg, node, out);
     }
