@@ -180,7 +180,8 @@ AGV_ALWAYS_INLINE int32_t sign_extend(uint32_t u, unsigned length)
  * msg, an agv_msg_twist_cmd_t: 0, or -EINVAL (msg untouched) when one of the
  * unused bits is set. The struct comes out as the table decoder leaves it
  * (padding bytes 0), each word with one store: the three floats, then
- * counter, frame and padding as one word. The layout vx 0, vy 4, wz 8,
+ * counter, frame and padding as one word (so no byte of it is left as it
+ * was). The layout vx 0, vy 4, wz 8,
  * counter 12, world_frame 13, size 16 is checked by test_can_fast.c
  * (test_twist_layout). */
 AGV_ALWAYS_INLINE int twist_cmd_from_word(frame_word_t w, void *msg)
@@ -192,16 +193,17 @@ AGV_ALWAYS_INLINE int twist_cmd_from_word(frame_word_t w, void *msg)
         const float wz = (float)sign_extend(w.hi, 16u) / CAN_TWIST_RAW_PER_UNIT;
 #if CAN_WORD_STORE_LE
         /* counter (byte 12), world_frame (byte 13), padding: one register */
-        const uint32_t tail = ((w.hi >> 16) & 0x0Fu) | ((w.hi >> 12) & 0x100u);
+        const uint32_t tail = ((w.hi >> 16) & 0x0Fu) | (((w.hi >> 20) & 0x01u) << 8);
 #else
         const uint8_t tail[4] = { (uint8_t)((w.hi >> 16) & 0x0Fu), /* counter */
                                   (uint8_t)((w.hi >> 20) & 0x01u), /* world_frame */
                                   0u, 0u };
 #endif
+        agv_msg_twist_cmd_t *const m = msg;
+        m->vx_m_s = vx; /* each a store from the FPU register */
+        m->vy_m_s = vy;
+        m->wz_rad_s = wz;
         unsigned char *const out = msg;
-        (void)memcpy(out, &vx, sizeof vx);
-        (void)memcpy(out + 4u, &vy, sizeof vy);
-        (void)memcpy(out + 8u, &wz, sizeof wz);
         (void)memcpy(out + 12u, &tail, sizeof tail);
         rc = 0;
     }
