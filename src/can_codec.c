@@ -334,32 +334,31 @@ int agv_can_decode_table(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
 /* The telemetry messages of four signed 16-bit signals at bits 0/16/32/48,
  * one float field each at offsets 0/4/8/12, no E2E (SIG_WHEEL4_I16 in
  * can_messages.c). */
-_Static_assert((AGV_MSG_INDEX_WHEEL_SPEED == AGV_MSG_INDEX_WHEEL_REF + 1) &&
-                   (AGV_MSG_INDEX_WHEEL_TORQUE == AGV_MSG_INDEX_WHEEL_REF + 2) &&
-                   (AGV_MSG_INDEX_MOTOR_VOLTAGE == AGV_MSG_INDEX_WHEEL_REF + 3) &&
-                   (AGV_MSG_INDEX_MOTOR_CURRENT == AGV_MSG_INDEX_WHEEL_REF + 4),
-               "the wheel4 messages are five neighbours in the table");
-/* ... with neighbouring codes (the table's entry at AGV_MSG_INDEX_X has the
- * code AGV_MSG_X), all below 0x0F: code i of them has the id
+/* The five wheel4 messages WHEEL_REF .. MOTOR_CURRENT: neighbours in the
+ * table with neighbouring codes (the table's entry at AGV_MSG_INDEX_X has
+ * the code AGV_MSG_X), all below 0x0F, so that code i of them has the id
  * CAN_ID_BASE(WHEEL_REF) + (i << 7) | node. */
-_Static_assert((AGV_MSG_WHEEL_SPEED == AGV_MSG_WHEEL_REF + 1) &&
-                   (AGV_MSG_WHEEL_TORQUE == AGV_MSG_WHEEL_REF + 2) &&
-                   (AGV_MSG_MOTOR_VOLTAGE == AGV_MSG_WHEEL_REF + 3) &&
-                   (AGV_MSG_MOTOR_CURRENT == AGV_MSG_WHEEL_REF + 4) &&
-                   (AGV_MSG_MOTOR_CURRENT < CAN_CODE_RESERVED),
-               "the wheel4 messages have neighbouring codes of the first page");
 #define WHEEL4_COUNT 5u
+_Static_assert(((unsigned)AGV_MSG_INDEX_MOTOR_CURRENT - (unsigned)AGV_MSG_INDEX_WHEEL_REF) ==
+                   (WHEEL4_COUNT - 1u),
+               "the wheel4 messages are five neighbours in the table");
+_Static_assert((((unsigned)AGV_MSG_WHEEL_SPEED - (unsigned)AGV_MSG_WHEEL_REF) == 1u) &&
+                   (((unsigned)AGV_MSG_WHEEL_TORQUE - (unsigned)AGV_MSG_WHEEL_REF) == 2u) &&
+                   (((unsigned)AGV_MSG_MOTOR_VOLTAGE - (unsigned)AGV_MSG_WHEEL_REF) == 3u) &&
+                   (((unsigned)AGV_MSG_MOTOR_CURRENT - (unsigned)AGV_MSG_WHEEL_REF) == 4u) &&
+                   ((unsigned)AGV_MSG_MOTOR_CURRENT < CAN_CODE_RESERVED),
+               "the wheel4 messages have neighbouring codes of the first page");
 
-/* Which of the five neighbours WHEEL_REF .. MOTOR_CURRENT d is (0..4): its
- * address is one of the five descriptors' (a byte offset from the first
- * that is a multiple of the descriptor size, at most four of them);
- * WHEEL4_COUNT or more when d is none of them. */
-static uintptr_t wheel4_index(const agv_can_msg_desc_t *d)
+/* Which of the five d is (0..4), or WHEEL4_COUNT when none: the
+ * descriptor its code would have among them must be d itself. */
+static unsigned wheel4_index(const agv_can_msg_desc_t *d)
 {
-    const uintptr_t first = (uintptr_t)&agv_can_message_table[AGV_MSG_INDEX_WHEEL_REF];
-    const uintptr_t off = (uintptr_t)d - first; /* wraps for d below the first */
-    return ((off % sizeof(agv_can_msg_desc_t)) == 0u) ? (off / sizeof(agv_can_msg_desc_t))
-                                                       : WHEEL4_COUNT;
+    const unsigned i = (unsigned)d->code - (unsigned)AGV_MSG_WHEEL_REF; /* wraps below */
+    unsigned r = WHEEL4_COUNT;
+    if ((i < WHEEL4_COUNT) && (d == &agv_can_message_table[(unsigned)AGV_MSG_INDEX_WHEEL_REF + i])) {
+        r = i;
+    }
+    return r;
 }
 
 /* scaled_to_raw for a signed 16-bit telemetry signal (not a command):
@@ -382,7 +381,9 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
          * (u + 1) / 2; for u < 0, (u - 1) / 2 towards zero is floor(u / 2)),
          * and the low 16 bits of floor(v / 2) are bits 1..16 of v in two's
          * complement. */
-        const uint32_t u = (uint32_t)(int32_t)(x + x);
+        const float twice = x + x;
+        const int32_t t = (int32_t)twice;
+        const uint32_t u = (uint32_t)t;
         raw = ((u + 1u - (u >> 31)) >> 1) & 0xFFFFu;
     } else {
         *saturated |= bit;
@@ -399,13 +400,13 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
 
 /* v: the message struct, four floats at 0/4/8/12 (checked by the tests). */
 /* d: the neighbour i (wheel4_index). */
-static int encode_wheel4_i16(const agv_can_msg_desc_t *d, uintptr_t i, const float *v,
-                             uint8_t node, agv_can_frame_t *out)
+AGV_ALWAYS_INLINE int encode_wheel4_i16(const agv_can_msg_desc_t *d, unsigned i, const float *v,
+                                         uint8_t node, agv_can_frame_t *out)
 {
     int rc = -EINVAL;
     if (node <= AGV_CAN_NODE_MAX) { /* can_id_of(node, d->code) != 0 */
         const uint16_t id =
-            (uint16_t)((CAN_ID_BASE(AGV_MSG_WHEEL_REF) + ((unsigned)i << CAN_ID_CODE_SHIFT)) |
+            (uint16_t)((CAN_ID_BASE(AGV_MSG_WHEEL_REF) + (i << CAN_ID_CODE_SHIFT)) |
                        node);
         /* The four signals share one factor (SIG_WHEEL4_I16). */
         const float k = (float)d->signals[0].raw_per_unit;
@@ -437,7 +438,8 @@ static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
     } else if (in->dlc != 8u) {
         rc = -EBADMSG;
     } else {
-        rc = twist_cmd_from_word(load_word(in->data), msg);
+        agv_msg_twist_cmd_t *const m = msg;
+        rc = twist_cmd_from_word(load_word(in->data), m);
     }
     return rc;
 }
@@ -446,8 +448,9 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
                    agv_can_frame_t *out)
 {
     int rc;
-    const uintptr_t i = wheel4_index(d);
-    if ((d != NULL) && (msg != NULL) && (out != NULL) && (i < WHEEL4_COUNT)) {
+    const unsigned i =
+        ((d != NULL) && (msg != NULL) && (out != NULL)) ? wheel4_index(d) : WHEEL4_COUNT;
+    if (i < WHEEL4_COUNT) {
         rc = encode_wheel4_i16(d, i, msg, node, out);
     } else {
         rc = agv_can_encode_table(d, msg, node, out);

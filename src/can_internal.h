@@ -8,6 +8,7 @@
 
 #include <errno.h>
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -177,14 +178,14 @@ AGV_ALWAYS_INLINE int32_t sign_extend(uint32_t u, unsigned length)
 #define CAN_TWIST_ID(node)     ((uint16_t)(CAN_ID_BASE(AGV_MSG_TWIST_CMD) | (node)))
 
 /* The signals of a TWIST_CMD frame of the right id and length (word w) into
- * msg, an agv_msg_twist_cmd_t: 0, or -EINVAL (msg untouched) when one of the
- * unused bits is set. The struct comes out as the table decoder leaves it
+ * m: 0, or -EINVAL when one of the
+ * unused bits is set (m untouched). The struct comes out as the table decoder leaves it
  * (padding bytes 0), each word with one store: the three floats, then
  * counter, frame and padding as one word (so no byte of it is left as it
  * was). The layout vx 0, vy 4, wz 8,
  * counter 12, world_frame 13, size 16 is checked by test_can_fast.c
  * (test_twist_layout). */
-AGV_ALWAYS_INLINE int twist_cmd_from_word(frame_word_t w, void *msg)
+AGV_ALWAYS_INLINE int twist_cmd_from_word(frame_word_t w, agv_msg_twist_cmd_t *m)
 {
     int rc = -EINVAL;
     if ((w.hi & CAN_TWIST_UNUSED_HI) == 0u) {
@@ -199,12 +200,11 @@ AGV_ALWAYS_INLINE int twist_cmd_from_word(frame_word_t w, void *msg)
                                   (uint8_t)((w.hi >> 20) & 0x01u), /* world_frame */
                                   0u, 0u };
 #endif
-        agv_msg_twist_cmd_t *const m = msg;
         m->vx_m_s = vx; /* each a store from the FPU register */
         m->vy_m_s = vy;
         m->wz_rad_s = wz;
-        unsigned char *const out = msg;
-        (void)memcpy(out + 12u, &tail, sizeof tail);
+        unsigned char *const bytes = (unsigned char *)m;
+        (void)memcpy(&bytes[offsetof(agv_msg_twist_cmd_t, counter)], &tail, sizeof tail);
         rc = 0;
     }
     return rc;

@@ -241,16 +241,19 @@ const agv_can_msg_desc_t *agv_can_msg_find(agv_msg_code_t code)
     /* The codes 0x00..0x0E are the first fifteen entries (the table is in
      * code order, without gaps there): the commands and the per-tick
      * telemetry are found at their index without the search. */
+    const agv_can_msg_desc_t *found = NULL;
     const size_t at = (size_t)code;
     if ((at < N_MESSAGES) && (agv_can_message_table[at].code == code)) {
-        return &agv_can_message_table[at];
+        found = &agv_can_message_table[at];
     }
-    for (size_t i = 0; i < N_MESSAGES; i++) {
+    bool searching = found == NULL;
+    for (size_t i = 0; searching && (i < N_MESSAGES); i++) {
         if (agv_can_message_table[i].code == code) {
-            return &agv_can_message_table[i];
+            found = &agv_can_message_table[i];
+            searching = false;
         }
     }
-    return NULL;
+    return found;
 }
 
 const agv_can_signal_t *agv_can_signal_find(const agv_can_msg_desc_t *d, const char *name)
