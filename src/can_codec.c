@@ -334,13 +334,31 @@ int agv_can_decode_table(const agv_can_msg_desc_t *d, const agv_can_frame_t *in,
 /* The telemetry messages of four signed 16-bit signals at bits 0/16/32/48,
  * one float field each at offsets 0/4/8/12, no E2E (SIG_WHEEL4_I16 in
  * can_messages.c). */
-static bool is_wheel4_i16(const agv_can_msg_desc_t *d)
+/* The five wheel4 messages WHEEL_REF .. MOTOR_CURRENT: neighbours in the
+ * table with neighbouring codes (the table's entry at AGV_MSG_INDEX_X has
+ * the code AGV_MSG_X), all below 0x0F, so that code i of them has the id
+ * CAN_ID_BASE(WHEEL_REF) + (i << 7) | node. */
+#define WHEEL4_COUNT 5u
+_Static_assert(((unsigned)AGV_MSG_INDEX_MOTOR_CURRENT - (unsigned)AGV_MSG_INDEX_WHEEL_REF) ==
+                   (WHEEL4_COUNT - 1u),
+               "the wheel4 messages are five neighbours in the table");
+_Static_assert((((unsigned)AGV_MSG_WHEEL_SPEED - (unsigned)AGV_MSG_WHEEL_REF) == 1u) &&
+                   (((unsigned)AGV_MSG_WHEEL_TORQUE - (unsigned)AGV_MSG_WHEEL_REF) == 2u) &&
+                   (((unsigned)AGV_MSG_MOTOR_VOLTAGE - (unsigned)AGV_MSG_WHEEL_REF) == 3u) &&
+                   (((unsigned)AGV_MSG_MOTOR_CURRENT - (unsigned)AGV_MSG_WHEEL_REF) == 4u) &&
+                   ((unsigned)AGV_MSG_MOTOR_CURRENT < CAN_CODE_RESERVED),
+               "the wheel4 messages have neighbouring codes of the first page");
+
+/* Which of the five d is (0..4), or WHEEL4_COUNT when none: the
+ * descriptor its code would have among them must be d itself. */
+static unsigned wheel4_index(const agv_can_msg_desc_t *d)
 {
-    return (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_SPEED]) ||
-           (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_REF]) ||
-           (d == &agv_can_message_table[AGV_MSG_INDEX_WHEEL_TORQUE]) ||
-           (d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_VOLTAGE]) ||
-           (d == &agv_can_message_table[AGV_MSG_INDEX_MOTOR_CURRENT]);
+    const unsigned i = (unsigned)d->code - (unsigned)AGV_MSG_WHEEL_REF; /* wraps below */
+    unsigned r = WHEEL4_COUNT;
+    if ((i < WHEEL4_COUNT) && (d == &agv_can_message_table[(unsigned)AGV_MSG_INDEX_WHEEL_REF + i])) {
+        r = i;
+    }
+    return r;
 }
 
 /* scaled_to_raw for a signed 16-bit telemetry signal (not a command):
@@ -350,11 +368,23 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
 {
     const float x = v * raw_per_unit;
     uint32_t raw;
-    /* x in [-32768, 32767], with one comparison: x + 0.5 is exact near
+    /* |x| <= 32767 (the common case) on x's bits with one integer
+     * comparison: the magnitude's bits shifted out of the sign order as
+     * the magnitude does, NaN above every finite value. The ends of the
+     * range (up to 32767.5 and from -32768.5 on) take the general test:
+     * x in [-32768, 32767] with one comparison: x + 0.5 is exact near
      * both ends (a multiple of x's ulp there), elsewhere its rounding does
      * not cross 32767.5; NaN fails. */
-    if (fabsf(x + 0.5f) <= 32767.5f) {
-        raw = (uint32_t)round_to_int(x) & 0xFFFFu;
+    if (((agv_float_bits(x) << 1) <= (0x46FFFE00u << 1)) || (fabsf(x + 0.5f) <= 32767.5f)) {
+        /* round_to_int(x) & 0xFFFF: with u = trunc(2 x) and neg = (u < 0),
+         * round_to_int(x) = floor((u + 1 - neg) / 2) (for u >= 0 that is
+         * (u + 1) / 2; for u < 0, (u - 1) / 2 towards zero is floor(u / 2)),
+         * and the low 16 bits of floor(v / 2) are bits 1..16 of v in two's
+         * complement. */
+        const float twice = x + x;
+        const int32_t t = (int32_t)twice;
+        const uint32_t u = (uint32_t)t;
+        raw = ((u + 1u - (u >> 31)) >> 1) & 0xFFFFu;
     } else {
         *saturated |= bit;
         if (x > 0.0f) {
@@ -369,39 +399,37 @@ AGV_ALWAYS_INLINE uint32_t i16_to_raw(float v, float raw_per_unit, unsigned bit,
 }
 
 /* v: the message struct, four floats at 0/4/8/12 (checked by the tests). */
-static int encode_wheel4_i16(const agv_can_msg_desc_t *d, const float *v, uint8_t node,
-                             agv_can_frame_t *out)
+/* d: the neighbour i (wheel4_index). */
+AGV_ALWAYS_INLINE int encode_wheel4_i16(const agv_can_msg_desc_t *d, unsigned i, const float *v,
+                                         uint8_t node, agv_can_frame_t *out)
 {
-    const uint16_t id = can_id_of(node, d->code);
     int rc = -EINVAL;
-    if (id != 0u) {
-        const agv_can_signal_t *const sig = d->signals;
+    if (node <= AGV_CAN_NODE_MAX) { /* can_id_of(node, d->code) != 0 */
+        const uint16_t id =
+            (uint16_t)((CAN_ID_BASE(AGV_MSG_WHEEL_REF) + (i << CAN_ID_CODE_SHIFT)) |
+                       node);
+        /* The four signals share one factor (SIG_WHEEL4_I16). */
+        const float k = (float)d->signals[0].raw_per_unit;
         unsigned saturated = 0u;
         /* Written out: -Os keeps a loop of four. */
-        const uint32_t r0 = i16_to_raw(v[0], (float)sig[0].raw_per_unit, 1u, &saturated);
-        const uint32_t r1 = i16_to_raw(v[1], (float)sig[1].raw_per_unit, 2u, &saturated);
-        const uint32_t r2 = i16_to_raw(v[2], (float)sig[2].raw_per_unit, 4u, &saturated);
-        const uint32_t r3 = i16_to_raw(v[3], (float)sig[3].raw_per_unit, 8u, &saturated);
-        agv_can_frame_t f = { .id = id, .dlc = d->dlc, .data = { 0 } };
+        const uint32_t r0 = i16_to_raw(v[0], k, 1u, &saturated);
+        const uint32_t r1 = i16_to_raw(v[1], k, 2u, &saturated);
+        const uint32_t r2 = i16_to_raw(v[2], k, 4u, &saturated);
+        const uint32_t r3 = i16_to_raw(v[3], k, 8u, &saturated);
         const frame_word_t w = { r0 | (r1 << 16), r2 | (r3 << 16) };
-        store_word(f.data, w);
-        *out = f;
+        /* The frame field by field (v is read above: out may alias it). */
+        out->id = id;
+        out->dlc = d->dlc;
+        store_word(out->data, w);
         rc = (int)saturated;
     }
     return rc;
 }
 
-/* TWIST_CMD: vx, vy, wz signed 16 bit at 0/16/32 (0.1 mm/s, 0.1 mrad/s),
- * counter 4 bits at 48, frame 1 bit at 52, bits 53..55 unused, CRC at 56. */
-#define TWIST_RAW_PER_UNIT 10000.0f
-#define TWIST_UNUSED_HI 0x00E00000u /* bits 53..55 of the frame, in hi */
-/* The staging below relies on the struct layout vx 0, vy 4, wz 8, counter
- * 12, world_frame 13, size 16: checked by test_can_fast.c (test_twist_layout). */
-
+/* TWIST_CMD (layout: can_internal.h). */
 static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
 {
-    const frame_word_t w = load_word(in->data);
-    int rc = 0;
+    int rc;
     /* agv_can_parse_id(id) gives TWIST_CMD exactly for these ids: any
      * other id is not a protocol id (above 11 bits, bits 4..6 not set, a
      * reserved code) or has another code. */
@@ -409,23 +437,9 @@ static int decode_twist_cmd_fast(const agv_can_frame_t *in, void *msg)
         rc = -ENOMSG;
     } else if (in->dlc != 8u) {
         rc = -EBADMSG;
-    } else if ((w.hi & TWIST_UNUSED_HI) != 0u) {
-        rc = -EINVAL;
     } else {
-        /* Staged as the table path does, so that padding bytes come out 0,
-         * and copied as that path does (one word store each). */
-        float staging[4] = { 0.0f, 0.0f, 0.0f, 0.0f }; /* all bits 0 */
-        staging[0] = (float)sign_extend(w.lo, 16u) / TWIST_RAW_PER_UNIT;
-        staging[1] = (float)sign_extend(w.lo >> 16, 16u) / TWIST_RAW_PER_UNIT;
-        staging[2] = (float)sign_extend(w.hi, 16u) / TWIST_RAW_PER_UNIT;
-        unsigned char *const tail = (unsigned char *)&staging[3]; /* bytes 12..15 */
-        tail[0] = (uint8_t)((w.hi >> 16) & 0x0Fu); /* counter */
-        tail[1] = (uint8_t)((w.hi >> 20) & 0x01u); /* world_frame */
-        unsigned char *const out = msg;
-        #pragma GCC unroll 4
-        for (size_t k = 0; k < 4u; k++) {
-            (void)memcpy(out + (4u * k), &staging[k], 4u);
-        }
+        agv_msg_twist_cmd_t *const m = msg;
+        rc = twist_cmd_from_word(load_word(in->data), m);
     }
     return rc;
 }
@@ -434,8 +448,10 @@ int agv_can_encode(const agv_can_msg_desc_t *d, const void *msg, uint8_t node,
                    agv_can_frame_t *out)
 {
     int rc;
-    if ((d != NULL) && (msg != NULL) && (out != NULL) && is_wheel4_i16(d)) {
-        rc = encode_wheel4_i16(d, msg, node, out);
+    const unsigned i =
+        ((d != NULL) && (msg != NULL) && (out != NULL)) ? wheel4_index(d) : WHEEL4_COUNT;
+    if (i < WHEEL4_COUNT) {
+        rc = encode_wheel4_i16(d, i, msg, node, out);
     } else {
         rc = agv_can_encode_table(d, msg, node, out);
     }

@@ -6,8 +6,11 @@
 #ifndef AGV_CAN_INTERNAL_H
 #define AGV_CAN_INTERNAL_H
 
+#include <errno.h>
 #include <stdbool.h>
+#include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "agv/can_protocol.h"
 #include "agv/inline_util.h"
@@ -79,6 +82,21 @@ AGV_ALWAYS_INLINE void store_le32(uint8_t *p, uint32_t v)
     p[3] = (uint8_t)(v >> 24);
 }
 
+/* The frame word's eight bytes in data order. On a little-endian target
+ * the two halves are the bytes as they are in memory, and the copy is two
+ * word stores (the Cortex-M4 stores unaligned words; GCC does not merge
+ * the byte-wise form into them, for the data field at offset 3 of the
+ * frame). */
+#if defined(__BYTE_ORDER__) && (__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__)
+#define CAN_WORD_STORE_LE 1
+typedef union {
+    uint32_t half[2];
+    uint8_t byte[8];
+} frame_bytes_t;
+#else
+#define CAN_WORD_STORE_LE 0
+#endif
+
 AGV_ALWAYS_INLINE frame_word_t load_word(const uint8_t data[8])
 {
     const frame_word_t w = { load_le32(data), load_le32(data + 4) };
@@ -87,8 +105,15 @@ AGV_ALWAYS_INLINE frame_word_t load_word(const uint8_t data[8])
 
 AGV_ALWAYS_INLINE void store_word(uint8_t data[8], frame_word_t w)
 {
+#if CAN_WORD_STORE_LE
+    frame_bytes_t b;
+    b.half[0] = w.lo;
+    b.half[1] = w.hi;
+    (void)memcpy(data, b.byte, sizeof b.byte);
+#else
     store_le32(data, w.lo);
     store_le32(data + 4, w.hi);
+#endif
 }
 
 
@@ -142,6 +167,47 @@ AGV_ALWAYS_INLINE int32_t sign_extend(uint32_t u, unsigned length)
         return (int32_t)(x - sign);
     }
     return -(int32_t)(sign - 1u - x) - 1; /* sign - 1 - x in [0, sign - 1] */
+}
+
+/* ---- TWIST_CMD ------------------------------------------------------------
+ * vx, vy, wz signed 16 bit at 0/16/32 (0.1 mm/s, 0.1 mrad/s), counter 4
+ * bits at 48, frame 1 bit at 52, bits 53..55 unused, CRC at 56 (checked
+ * against the table by tests/unit/test_can_fast.c). */
+#define CAN_TWIST_RAW_PER_UNIT 10000.0f
+#define CAN_TWIST_UNUSED_HI    0x00E00000u /* bits 53..55 of the frame, in hi */
+#define CAN_TWIST_ID(node)     ((uint16_t)(CAN_ID_BASE(AGV_MSG_TWIST_CMD) | (node)))
+
+/* The signals of a TWIST_CMD frame of the right id and length (word w) into
+ * m: 0, or -EINVAL when one of the
+ * unused bits is set (m untouched). The struct comes out as the table decoder leaves it
+ * (padding bytes 0), each word with one store: the three floats, then
+ * counter, frame and padding as one word (so no byte of it is left as it
+ * was). The layout vx 0, vy 4, wz 8,
+ * counter 12, world_frame 13, size 16 is checked by test_can_fast.c
+ * (test_twist_layout). */
+AGV_ALWAYS_INLINE int twist_cmd_from_word(frame_word_t w, agv_msg_twist_cmd_t *m)
+{
+    int rc = -EINVAL;
+    if ((w.hi & CAN_TWIST_UNUSED_HI) == 0u) {
+        const float vx = (float)sign_extend(w.lo, 16u) / CAN_TWIST_RAW_PER_UNIT;
+        const float vy = (float)sign_extend(w.lo >> 16, 16u) / CAN_TWIST_RAW_PER_UNIT;
+        const float wz = (float)sign_extend(w.hi, 16u) / CAN_TWIST_RAW_PER_UNIT;
+#if CAN_WORD_STORE_LE
+        /* counter (byte 12), world_frame (byte 13), padding: one register */
+        const uint32_t tail = ((w.hi >> 16) & 0x0Fu) | (((w.hi >> 20) & 0x01u) << 8);
+#else
+        const uint8_t tail[4] = { (uint8_t)((w.hi >> 16) & 0x0Fu), /* counter */
+                                  (uint8_t)((w.hi >> 20) & 0x01u), /* world_frame */
+                                  0u, 0u };
+#endif
+        m->vx_m_s = vx; /* each a store from the FPU register */
+        m->vy_m_s = vy;
+        m->wz_rad_s = wz;
+        unsigned char *const bytes = (unsigned char *)m;
+        (void)memcpy(&bytes[offsetof(agv_msg_twist_cmd_t, counter)], &tail, sizeof tail);
+        rc = 0;
+    }
+    return rc;
 }
 
 /* Largest raw value of a signal (length 1..32). */
