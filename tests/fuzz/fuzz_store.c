@@ -341,10 +341,13 @@ static void script_case(const uint8_t *data, size_t size)
                 g_tear.power_lost = (tear & 3u) != 3u;
             }
             g_save_no++;
-            g_saving = &p;
             /* The application saves its node: the parameters and the CANopen
-             * objects that differ from their defaults (none here). */
+             * objects that differ from their defaults (none here). A set that
+             * forms no valid configuration leaves the node on the factory
+             * preset (FAULT CONFIG), and that is what it saves: the model
+             * takes the node's parameters, not the script's. */
             agv_node_init(&app_node, &p, true, AGV_PRESET_DEFAULT, 0u, 0);
+            g_saving = agv_node_params(&app_node);
             (void)save_params(&app_node);
             g_saving = NULL;
             if (g_tear.dead) {
