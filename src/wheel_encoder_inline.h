@@ -28,6 +28,10 @@
  * part in one step (keeps the float-to-int conversion in range). */
 #define ENC_MAX_STEP_COUNTS 1073741824.0f /* 2^30 */
 
+/* The bit pattern of 1.0f: a float is in [+0, 1) exactly when its bits,
+ * read as unsigned, are below it. */
+#define ENC_ONE_BITS 0x3F800000u
+
 /* Beyond this bandwidth * dt the discrete pole e^{-u} is below 2e-9: the
  * observer is then exactly the plain difference, so use that directly. */
 #define ENC_DEADBEAT_U 20.0f
@@ -338,10 +342,11 @@ AGV_ALWAYS_INLINE float enc_update(agv_encoder_state_t *s, const agv_encoder_con
     frac += alpha * err;
     const float speed = s->speed_est_counts_s + beta_per_s * err;
     float probe = agv_finite_probe(speed);
-    if ((frac >= 0.0f) && (frac < 1.0f)) {
-        /* Already in [0, 1) (the usual case), and so finite: floorf is 0,
-         * frac - 0 is frac, and + 0 makes a -0 +0, as enc_normalize. */
-        frac += 0.0f;
+    if (agv_float_bits(frac) < ENC_ONE_BITS) {
+        /* Already in [+0, 1) (the usual case; the bits of a float in it
+         * are below those of 1.0f, and of every other float, -0 and NaN
+         * included, not), and so finite: floorf is 0, frac - 0 is frac
+         * (frac + 0 would be too). */
     } else {
         enc_normalize(&pos, &frac, true);
         probe += agv_finite_probe(frac);
