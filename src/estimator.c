@@ -12,6 +12,7 @@
 
 #include "agv/inline_util.h"
 #include "friction_inline.h"
+#include "payload_inline.h"
 
 /* The paper's friction coefficients are well below 1; 2 is a generous cap
  * that still rejects unit mistakes (e.g. a percentage). */
@@ -441,8 +442,7 @@ static float est_current(agv_estimator_state_t *s, const agv_estimator_config_t 
 /* One block of the observer (EST_BLOCK_S): friction of the block's mean
  * torque at the present speed, the modal observer over the block, the
  * traction per wheel into s->held, and the payload windows. */
-static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
-                      const agv_kinematics_t *kin, float dt_b,
+static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c, float dt_b,
                       const float wheel_rad_s[AGV_WHEEL_COUNT],
                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad)
 {
@@ -454,21 +454,9 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     agv_wheel_torques_t *out = &s->held;
     float drive[AGV_WHEEL_COUNT];
     float w_meas[AGV_WHEEL_COUNT];
-    float y_pl[AGV_WHEEL_COUNT];
-    float shape[AGV_WHEEL_COUNT];
-    float w_mov[AGV_WHEEL_COUNT];
-    /* Zeroed with stores (an initialiser is a memset call at -Os); the loop
-     * below sets every element again. */
-#pragma GCC unroll 4
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        drive[i] = 0.0f;
-        w_meas[i] = 0.0f;
-        y_pl[i] = 0.0f;
-        shape[i] = 0.0f;
-        w_mov[i] = 0.0f;
-    }
     bool any_moving = false;
     bool usable = s->faulted == 0u;
+    const bool adapt = c->payload.adapt;
     const float w_slow = EST_SLOW_STRIBECK * c->stribeck_speed_rad_s;
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -483,10 +471,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
             }
             drive[i] = d_prev;
             w_meas[i] = w_pred;
-            y_pl[i] = 0.0f;
-            shape[i] = 0.0f;
-            w_mov[i] = 0.0f;
-            continue;
+            continue; /* adds nothing: the block is not usable */
         }
         /* The block's torque drove the wheel from its speed at the block's
          * first tick (the observer's measurement) over the block; friction
@@ -506,9 +491,10 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         w_meas[i] = s->w_first[i];
         out->tau_c_nm[i] = u;
         out->tau_f_nm[i] = f.torque_nm;
-        y_pl[i] = f.at_rest ? drive[i] : u;
-        shape[i] = f.coulomb_shape;
-        w_mov[i] = f.at_rest ? 0.0f : w;
+        if (adapt) {
+            agv_payload_add(&s->payload, i, f.at_rest ? drive[i] : u, f.coulomb_shape,
+                            f.at_rest ? 0.0f : w);
+        }
         any_moving = any_moving || !f.at_rest;
         if (!f.at_rest && !(fabsf(w) >= w_slow)) {
             usable = false;
@@ -557,10 +543,12 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     }
     out->overdrive_mask = (uint8_t)overdrive;
 
-    if (agv_payload_tick(&s->payload, &c->payload, kin, dt_b, y_pl, shape, w_mov,
-                         wheel_angle_rad, theta_rad, any_moving, usable)) {
-        est_apply_payload(s, c);
-    }
+    /* The rest of the payload tick on a tick without a block (est_payload_work()). */
+    s->pl_due = true;
+    s->pl_theta_rad = theta_rad;
+    s->pl_dt_s = dt_b;
+    s->pl_moving = any_moving;
+    s->pl_usable = usable;
     /* The angle history of the slow-wheel speed. */
     memcpy(s->angle_hist[s->hist_pos], wheel_angle_rad, sizeof s->angle_hist[0]);
     s->hist_pos = (uint8_t)((s->hist_pos + 1u) % EST_SLOW_HIST);
@@ -568,6 +556,37 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         s->hist_full = true;
     }
     s->inv_hist_s = 1.0f / ((float)EST_SLOW_HIST * dt_b);
+}
+
+/* The angles of the last block's end (est_block() keeps them in angle_hist). */
+static const float *est_last_angles(const agv_estimator_state_t *s)
+{
+    return s->angle_hist[(s->hist_pos + (EST_SLOW_HIST - 1u)) % EST_SLOW_HIST];
+}
+
+/* On a block's first tick (the tick after a block), the payload filter's
+ * work: the rest of the last block's payload tick and one stage of a
+ * window's close (agv_payload_work()); the estimate is applied when the
+ * rows are done (six blocks after the window's end). The other ticks do
+ * none of it. */
+static void est_payload_work(agv_estimator_state_t *s, const agv_estimator_config_t *c,
+                             const agv_kinematics_t *kin)
+{
+    bool updated = false;
+    /* A close's first stage waits for the next call. */
+    const bool staged = s->payload.stage != AGV_PL_STAGE_NONE;
+    if (s->pl_due) {
+        s->pl_due = false;
+        updated = agv_payload_tick_added(&s->payload, &c->payload, kin, s->pl_dt_s,
+                                         est_last_angles(s), s->pl_theta_rad, s->pl_moving,
+                                         s->pl_usable);
+    }
+    if (staged && s->payload.stage != AGV_PL_STAGE_NONE) {
+        updated = agv_payload_work(&s->payload, &c->payload, kin) || updated;
+    }
+    if (updated) {
+        est_apply_payload(s, c);
+    }
 }
 
 void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
@@ -608,11 +627,6 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         s->block_ticks = dt_s == c->prepared_dt_s ? c->block_ticks : est_block_ticks(dt_s);
         s->block_count = 0u;
         s->faulted = 0u;
-        /* The tick after a window's close (a block's first) finishes it
-         * (agv_payload_settle()), so that the close's tick does not. */
-        if (s->payload.settle != 0u) {
-            agv_payload_settle(&s->payload);
-        }
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             s->acc_u[i] = 0.0f; /* stores, not a memset call */
         }
@@ -661,9 +675,15 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     }
     s->driving_prev = driving;
     if (++s->block_count >= s->block_ticks) {
-        est_block(s, c, kin, (float)s->block_ticks * dt_s, wheel_rad_s, wheel_angle_rad,
-                  theta_rad);
+        /* A block of one tick: the last block's payload work before this
+         * one's sums. */
+        if (s->pl_due) {
+            est_payload_work(s, c, kin);
+        }
+        est_block(s, c, (float)s->block_ticks * dt_s, wheel_rad_s, wheel_angle_rad, theta_rad);
         s->block_ticks = 0u;
+    } else if (s->block_count == 1u) {
+        est_payload_work(s, c, kin);
     }
     /* Field by field: the struct assignment is a memcpy call. */
 #pragma GCC unroll 4

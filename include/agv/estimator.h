@@ -118,6 +118,8 @@ typedef struct {
     float w_first[AGV_WHEEL_COUNT];  /* wheel speeds at the block's first tick */
     float angle_hist[5][AGV_WHEEL_COUNT]; /* wheel angles at the last blocks' ends */
     float inv_hist_s;                /* 1 / (history length) of the last block */
+    float pl_theta_rad;              /* the last block's heading and length, for */
+    float pl_dt_s;                   /* the rest of its payload tick (pl_due) */
     float i_hat[AGV_WHEEL_COUNT];    /* filtered current [A] */
     float v_err[AGV_WHEEL_COUNT];    /* the voltage the model misses [V] */
     float v_prev[AGV_WHEEL_COUNT];   /* voltage applied over the last tick */
@@ -128,6 +130,9 @@ typedef struct {
     uint8_t faulted;                 /* wheels with a non-finite input in the block */
     bool driving_prev;               /* the bridges drove over the last tick */
     bool ready;                  /* friction and grip set from the payload estimate */
+    bool pl_due;                 /* the last block's payload tick is to be finished */
+    bool pl_moving;              /* its any_moving and usable */
+    bool pl_usable;
 } agv_estimator_state_t;
 
 
