@@ -564,28 +564,25 @@ static const float *est_last_angles(const agv_estimator_state_t *s)
     return s->angle_hist[(s->hist_pos + (EST_SLOW_HIST - 1u)) % EST_SLOW_HIST];
 }
 
-/* On a block's first tick (the tick after a block), the payload filter's
- * work: the rest of the last block's payload tick and one stage of a
- * window's close (agv_payload_work()); the estimate is applied when the
- * rows are done (six blocks after the window's end). The other ticks do
- * none of it. */
+/* On a block's first tick (the tick after a block): the rest of the last
+ * block's payload tick; a window that closes there updates the estimate,
+ * which the next block works with; otherwise one piece of the last close's
+ * remaining work (agv_payload_settle_step()). The other ticks do none of
+ * it. */
 static void est_payload_work(agv_estimator_state_t *s, const agv_estimator_config_t *c,
                              const agv_kinematics_t *kin)
 {
     bool updated = false;
-    /* A close's first stage waits for the next call. */
-    const bool staged = s->payload.stage != AGV_PL_STAGE_NONE;
     if (s->pl_due) {
         s->pl_due = false;
         updated = agv_payload_tick_added(&s->payload, &c->payload, kin, s->pl_dt_s,
                                          est_last_angles(s), s->pl_theta_rad, s->pl_moving,
                                          s->pl_usable);
     }
-    if (staged && s->payload.stage != AGV_PL_STAGE_NONE) {
-        updated = agv_payload_work(&s->payload, &c->payload, kin) || updated;
-    }
     if (updated) {
         est_apply_payload(s, c);
+    } else if (s->payload.settle != 0u) {
+        (void)agv_payload_settle_step(&s->payload);
     }
 }
 

@@ -44,6 +44,10 @@
 #define PL_P_CAP 4.0f
 #define PL_P_FLOOR 1e-8f
 
+/* agv_payload_state_t.settle: the work agv_payload_settle() has left. */
+#define PL_SETTLE_CROSS 0x01u /* condition P's off-diagonal terms */
+#define PL_SETTLE_TRIG  0x04u /* cos and sin of the open window's theta0 */
+#define PL_SETTLE_ROW   0x08u /* the last row's off-diagonal update (pl_row(), defer) */
 
 /* Lower bounds of the scaled estimates: a mass or inertia of 5 % of the
  * prior at least, friction never negative. */
@@ -168,8 +172,6 @@ static void pl_condition_diag(agv_payload_state_t *s, const float rs[AGV_PAYLOAD
     }
 }
 
-/* The off-diagonal terms of P (pl_condition_diag() has done the diagonal):
- * symmetric, every correlation below 1 in magnitude. */
 static void pl_condition_cross(agv_payload_state_t *s)
 {
 #pragma GCC unroll 4
@@ -188,82 +190,79 @@ static void pl_condition_cross(agv_payload_state_t *s)
     }
 }
 
-/*
- * A row's covariance update, P - K (Ph)^T - (Ph) K^T + s K K^T (the Joseph
- * form, right for any gain K, here K_j = (Ph)_j / s or 0 for a "consider"
- * parameter), written as P - K w^T - w K^T with w = Ph - (s / 2) K: w_j is
- * (Ph)_j / 2 for an updated parameter and (Ph)_j for a considered one.
- * Two products per term; P stays symmetric. A term of two considered
- * parameters keeps its value exactly (K = 0 there).
- */
-AGV_ALWAYS_INLINE float pl_cov_term(float p_jk, float kg_j, float w_j, float kg_k, float w_k)
+/* One term of the Joseph-form covariance update of a row (pl_row()):
+ * P_jk - K_j (Ph)_k - (Ph)_j K_k + s K_j K_k. */
+AGV_ALWAYS_INLINE float pl_cov_term(float p_jk, float kg_j, float ph_j, float kg_k, float ph_k,
+                                    float sv)
 {
-    return (p_jk - (kg_j * w_k)) - (w_j * kg_k);
+    return p_jk + ((((-kg_j) * ph_k) - (ph_j * kg_k)) + ((sv * kg_j) * kg_k));
 }
 
-/* The off-diagonal terms of a row's update (pl_row() with defer). */
+/* The off-diagonal terms of a row's covariance update (pl_row(), defer). */
 static void pl_cov_cross(agv_payload_state_t *s, const float kg[AGV_PAYLOAD_NP],
-                         const float w[AGV_PAYLOAD_NP])
+                         const float ph[AGV_PAYLOAD_NP], float sv)
 {
 #pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
 #pragma GCC unroll 4
-        for (int k = j + 1; k < AGV_PAYLOAD_NP; k++) {
-            const float v = pl_cov_term(s->p[j][k], kg[j], w[j], kg[k], w[k]);
-            s->p[j][k] = v;
-            s->p[k][j] = v;
+        for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
+            if (k != j) {
+                s->p[j][k] = pl_cov_term(s->p[j][k], kg[j], ph[j], kg[k], ph[k], sv);
+            }
         }
     }
 }
 
-/* One scalar row y = h . x + noise (scaled h; h[zero] is 0 and is left
- * out). Parameters with their bit set in `consider` keep their value (zero
- * gain). With defer (the close's last row): x and P's diagonal (what the
- * estimate reports) now, the gains and w for the off-diagonal terms into
- * s->work (pl_cov_cross() in the CROSS stage). */
-AGV_ALWAYS_INLINE void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], int zero,
-                              float y, float var, unsigned consider, bool defer)
+/* One scalar row y = h . x + noise (scaled h). Parameters with their bit
+ * set in `consider` keep their value (zero gain); the covariance update is
+ * the Joseph form, right for any gain. With defer (the window's last row):
+ * x and P's diagonal (what the estimate reports) now, the off-diagonal
+ * terms by agv_payload_settle(), the gains, P h and its variance kept in
+ * row_kg, row_ph and row_sv until then. */
+static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float y, float var,
+                   unsigned consider, bool defer)
 {
     float ph[AGV_PAYLOAD_NP];
     float innov = y;
     float sv = var;
 #pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+        innov -= h[j] * s->x[j];
         float acc = 0.0f;
 #pragma GCC unroll 4
         for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
-            if (k != zero) {
-                acc += s->p[j][k] * h[k];
-            }
+            acc += s->p[j][k] * h[k];
         }
         ph[j] = acc;
-        if (j != zero) {
-            innov -= h[j] * s->x[j];
-            sv += h[j] * acc;
-        }
+        sv += h[j] * acc;
     }
     if (!(sv > 0.0f) || !isfinite(innov)) {
         return;
     }
     const float inv = 1.0f / sv;
     float kg[AGV_PAYLOAD_NP];
-    float w[AGV_PAYLOAD_NP];
 #pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
-        const bool held = ((consider >> (unsigned)j) & 1u) != 0u;
-        kg[j] = held ? 0.0f : ph[j] * inv;
-        w[j] = held ? ph[j] : 0.5f * ph[j];
+        kg[j] = ((consider >> (unsigned)j) & 1u) != 0u ? 0.0f : ph[j] * inv;
         s->x[j] += kg[j] * innov;
-        s->p[j][j] = pl_cov_term(s->p[j][j], kg[j], w[j], kg[j], w[j]);
     }
     if (defer) {
 #pragma GCC unroll 4
         for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
-            s->work[j] = kg[j];
-            s->work[AGV_PAYLOAD_NP + j] = w[j];
+            s->p[j][j] = pl_cov_term(s->p[j][j], kg[j], ph[j], kg[j], ph[j], sv);
+            s->row_kg[j] = kg[j];
+            s->row_ph[j] = ph[j];
         }
+        s->row_sv = sv;
+        s->settle |= PL_SETTLE_ROW;
     } else {
-        pl_cov_cross(s, kg, w);
+#pragma GCC unroll 4
+        for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+#pragma GCC unroll 4
+            for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
+                s->p[j][k] = pl_cov_term(s->p[j][k], kg[j], ph[j], kg[k], ph[k], sv);
+            }
+        }
     }
 }
 
@@ -280,15 +279,13 @@ static void pl_zero_sums(agv_payload_state_t *s)
     }
 }
 
-/* Opens a window at these angles and heading; its sums are zeroed now, or
- * (zero_now false, a window that has just closed) by the close's stages;
- * the heading's cosine and sine by the TRIG stage. */
-static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta,
-                    bool zero_now)
+/* Opens a window at these angles and heading, its sums zeroed; the
+ * heading's cosine and sine by agv_payload_settle() (before the window's
+ * close at the latest). */
+static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta)
 {
-    if (zero_now) {
-        pl_zero_sums(s);
-    }
+    pl_zero_sums(s);
+    s->settle |= PL_SETTLE_TRIG;
     memcpy(s->angle0, angle, sizeof s->angle0);
     s->theta0 = theta;
     s->ticks = 0u;
@@ -296,6 +293,38 @@ static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], 
     s->moving = false;
     s->window_open = true;
 }
+
+bool agv_payload_settle_step(agv_payload_state_t *s)
+{
+    const unsigned pending = s->settle;
+    if ((pending & (PL_SETTLE_ROW | PL_SETTLE_CROSS)) != 0u) {
+        s->settle = (uint8_t)(pending & ~(PL_SETTLE_ROW | PL_SETTLE_CROSS));
+        if ((pending & PL_SETTLE_ROW) != 0u) {
+            pl_cov_cross(s, s->row_kg, s->row_ph, s->row_sv);
+        }
+        if ((pending & PL_SETTLE_CROSS) != 0u) {
+            pl_condition_cross(s);
+        }
+    } else if ((pending & PL_SETTLE_TRIG) != 0u) {
+        s->settle = (uint8_t)(pending & ~PL_SETTLE_TRIG);
+        s->cos_theta0 = cosf(s->theta0);
+        s->sin_theta0 = sinf(s->theta0);
+    } else {
+        s->settle = 0u;
+    }
+    return s->settle != 0u;
+}
+
+void agv_payload_settle(agv_payload_state_t *s)
+{
+    if (agv_payload_settle_step(s)) {
+        (void)agv_payload_settle_step(s);
+    }
+}
+
+static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
+                    const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
+                    const float v[3]);
 
 /* A window's sum weighted by each tick's place, sum_j ((j - 1/2) / n) v_j dt,
  * from its plain sum s0 and its tick-indexed sum s1: ((n + 1/2) s0 - s1)
@@ -305,181 +334,93 @@ AGV_ALWAYS_INLINE float pl_weighted_sum(float s0, float s1, float nh, float wdt)
     return ((nh * s0) - s1) * wdt;
 }
 
-/* The rows' "consider" bits from the excitation flags (ROWS_A sets them). */
-static unsigned pl_consider(const agv_payload_state_t *s)
-{
-    unsigned consider = 0u;
-    if ((s->flags & AGV_PAYLOAD_MASS_EXCITED) == 0u) {
-        consider |= 1u << (unsigned)AGV_PL_MASS;
-    }
-    if ((s->flags & AGV_PAYLOAD_YAW_EXCITED) == 0u) {
-        consider |= 1u << (unsigned)AGV_PL_YAW;
-    }
-    return consider;
-}
-
-/* Places in s->work between the stages. After the close: the forces
- * between the two window means in the body frame from the sums (y, rho and
- * b parts; y without the wheels' spin momentum), the wheels' angle change
- * over the window, its heading change and start, the tick. After ROWS_A:
- * the complete forces and the velocity change; after ROWS_B the X, Y and
- * yaw rows (h of their three parameters, y, variance; the yaw row's
- * variance without the terms of the present I_z). After the yaw row: its
- * gains and w. */
-#define PL_W_YB 0
-#define PL_W_FR 3
-#define PL_W_FB 6
-#define PL_W_DANG 9
-#define PL_W_DV 9
-#define PL_W_DTH 13
-#define PL_W_TH0 14
-#define PL_W_DT 15
-#define PL_W_ROW_X 0
-#define PL_W_ROW_Y 5
-#define PL_W_ROW_YAW 10
-
-/* Closes a window (the tick that ends it): with the previous window, the
- * forces between the two means from the sums (then zeroed for the next
- * window, which opens here); the rest is left to the stages
- * (agv_payload_work()). */
-static void pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
+/* Closes a window: its mean wheel speeds and velocity; with the previous
+ * window, the three rows of the momentum balance between the two means.
+ * Leaves the rest to agv_payload_settle() (the settle bits). */
+static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
                      const agv_kinematics_t *kin, float dt_s,
                      const float angle[AGV_WHEEL_COUNT], float theta)
 {
-    if (s->stage != AGV_PL_STAGE_NONE) {
-        (void)agv_payload_settle(s, c, kin); /* the last close's (a very short window) */
-    }
+    /* The window's sums times dt: plain (s0) and weighted by the tick's
+     * place, sum_j ((j - 1/2) / n) v_j dt = ((n + 1/2) s0 - s1) dt / n; the
+     * weighted ones become the previous window's (prev_s1) once the rows
+     * below have used the old ones. */
     const float n = (float)s->ticks;
     const float nh = n + 0.5f;
     const float wdt = dt_s / n;
+    const float t_win = n * dt_s;
+    const float inv_t = 1.0f / t_win;
+    float wbar[AGV_WHEEL_COUNT];
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        s->work[PL_W_DANG + i] = angle[i] - s->angle0[i];
+        wbar[i] = agv_wrap_angle(angle[i] - s->angle0[i]) * inv_t;
     }
-    s->work[PL_W_DTH] = theta - s->theta0;
-    s->work[PL_W_TH0] = s->theta0;
-    s->work[PL_W_DT] = dt_s;
-    s->close_ticks = s->ticks;
+    const agv_twist_t tb = agv_kin_forward(kin, wbar);
+    const float mid = s->theta0 + 0.5f * agv_wrap_angle(theta - s->theta0);
+    const float cm = cosf(mid);
+    const float sm = sinf(mid);
+    const float v[3] = {cm * tb.vx_m_s - sm * tb.vy_m_s, sm * tb.vx_m_s + cm * tb.vy_m_s,
+                        tb.wz_rad_s};
+    bool updated = false;
     if (!s->have_prev) {
         for (int q = 0; q < 3; q++) {
             for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
                 s->prev_s1[q][i] = pl_weighted_sum(s->s0[q][i], s->s1[q][i], nh, wdt);
             }
         }
+        memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
+        memcpy(s->prev_v, v, sizeof s->prev_v);
+        s->prev_moving = s->moving;
         s->have_prev = true;
-        s->stage = AGV_PL_STAGE_FIRST;
     } else {
-        /* Forces between the two window means: the previous window's
-         * weighted sum and the complement of this one's. */
-        const float inv_r = 1.0f / c->wheel_radius_m;
-        float yb[3] = {0.0f, 0.0f, 0.0f};
-        float fr[3] = {0.0f, 0.0f, 0.0f};
-        float fb[3] = {0.0f, 0.0f, 0.0f};
-#pragma GCC unroll 4
-        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            float s0c[3];
-            float s1c[3];
-#pragma GCC unroll 3
-            for (int q = 0; q < 3; q++) {
-                const float plain = s->s0[q][i];
-                s1c[q] = pl_weighted_sum(plain, s->s1[q][i], nh, wdt);
-                s0c[q] = plain * dt_s;
-            }
-            const float yi = (s->prev_s1[0][i] + s0c[0] - s1c[0]) * inv_r;
-            const float ri = 0.25f * (s->prev_s1[1][i] + s0c[1] - s1c[1]);
-            const float bi = (s->prev_s1[2][i] + s0c[2] - s1c[2]) * inv_r;
-            s->prev_s1[0][i] = s1c[0];
-            s->prev_s1[1][i] = s1c[1];
-            s->prev_s1[2][i] = s1c[2];
-            const float *a = kin->a_rows[i];
-#pragma GCC unroll 3
-            for (int m = 0; m < 3; m++) {
-                yb[m] += a[m] * yi;
-                fr[m] += a[m] * ri;
-                fb[m] += a[m] * bi;
-            }
-        }
-#pragma GCC unroll 3
-        for (int m = 0; m < 3; m++) {
-            s->work[PL_W_YB + m] = yb[m];
-            s->work[PL_W_FR + m] = fr[m];
-            s->work[PL_W_FB + m] = fb[m];
-        }
-        s->stage = (!s->moving && !s->prev_moving) ? AGV_PL_STAGE_STAND : AGV_PL_STAGE_ROWS_A;
+        pl_rows(s, c, kin, dt_s, wbar, v);
+        s->settle |= PL_SETTLE_CROSS;
+        updated = true;
     }
-    s->prev_moving = s->moving;
-    pl_open(s, angle, theta, true);
+    return updated;
 }
 
-/* The closed window's mean wheel speeds (kept as prev_wbar; with spin,
- * the wheels' spin momentum taken out of the y forces) and mean velocity
- * (world X, Y, yaw rate, by its mid heading): its change against the
- * previous window's into s->work (PL_W_DV), kept as prev_v. */
-static void pl_velocity(agv_payload_state_t *s, const agv_payload_config_t *c,
-                        const agv_kinematics_t *kin, bool spin)
+/* The rows of a window that has a previous one (pl_close()). */
+static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
+                    const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
+                    const float v[3])
 {
-    const float n = (float)s->close_ticks;
-    const float inv_t = 1.0f / (n * s->work[PL_W_DT]);
-    const float k_spin = c->wheel_inertia_kg_m2 / c->wheel_radius_m;
-    float wbar[AGV_WHEEL_COUNT];
-    float sp[3] = {0.0f, 0.0f, 0.0f};
+    const float n = (float)s->ticks;
+    const float nh = n + 0.5f;
+    const float wdt = dt_s / n;
+    const float t_win = n * dt_s;
+    /* Forces between the two window means: the previous window's weighted
+     * sum and the complement of this one's. */
+    const float inv_r = 1.0f / c->wheel_radius_m;
+    const float jw = c->wheel_inertia_kg_m2;
+    float yb[3] = {0.0f, 0.0f, 0.0f};
+    float fr[3] = {0.0f, 0.0f, 0.0f};
+    float fb[3] = {0.0f, 0.0f, 0.0f};
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        wbar[i] = agv_wrap_angle(s->work[PL_W_DANG + i]) * inv_t;
-        const float ji = k_spin * (wbar[i] - s->prev_wbar[i]);
+        float s0c[3];
+        float s1c[3];
+#pragma GCC unroll 3
+        for (int q = 0; q < 3; q++) {
+            const float plain = s->s0[q][i];
+            s1c[q] = pl_weighted_sum(plain, s->s1[q][i], nh, wdt);
+            s0c[q] = plain * dt_s;
+        }
+        const float yi = (s->prev_s1[0][i] + s0c[0] - s1c[0] -
+                          jw * (wbar[i] - s->prev_wbar[i])) * inv_r;
+        const float ri = 0.25f * (s->prev_s1[1][i] + s0c[1] - s1c[1]);
+        const float bi = (s->prev_s1[2][i] + s0c[2] - s1c[2]) * inv_r;
+        s->prev_s1[0][i] = s1c[0];
+        s->prev_s1[1][i] = s1c[1];
+        s->prev_s1[2][i] = s1c[2];
+        s->prev_wbar[i] = wbar[i];
         const float *a = kin->a_rows[i];
 #pragma GCC unroll 3
         for (int m = 0; m < 3; m++) {
-            sp[m] += a[m] * ji;
+            yb[m] += a[m] * yi;
+            fr[m] += a[m] * ri;
+            fb[m] += a[m] * bi;
         }
-        s->prev_wbar[i] = wbar[i];
-    }
-    if (spin) {
-#pragma GCC unroll 3
-        for (int m = 0; m < 3; m++) {
-            s->work[PL_W_YB + m] -= sp[m];
-        }
-    }
-    const agv_twist_t tb = agv_kin_forward(kin, wbar);
-    const float mid = s->work[PL_W_TH0] + 0.5f * agv_wrap_angle(s->work[PL_W_DTH]);
-    const float cm = cosf(mid);
-    const float sm = sinf(mid);
-    const float v[3] = {cm * tb.vx_m_s - sm * tb.vy_m_s, sm * tb.vx_m_s + cm * tb.vy_m_s,
-                        tb.wz_rad_s};
-#pragma GCC unroll 3
-    for (int m = 0; m < 3; m++) {
-        s->work[PL_W_DV + m] = v[m] - s->prev_v[m];
-        s->prev_v[m] = v[m];
-    }
-}
-
-/* ROWS_B (STAND_B: standstill): the process noise, the excitation and the
- * rows' regressors and noises. */
-static void pl_rows_b(agv_payload_state_t *s, const agv_payload_config_t *c, bool standstill)
-{
-    const float n = (float)s->close_ticks;
-    const float dt_s = s->work[PL_W_DT];
-    const float t_win = n * dt_s;
-    float rs[AGV_PAYLOAD_NP];
-#pragma GCC unroll 4
-    for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
-        rs[j] = pl_rel_sigma(c, j);
-    }
-    pl_add_noise(s, c, rs, standstill, t_win);
-    if (standstill) {
-        s->flags = AGV_PAYLOAD_STANDSTILL | AGV_PAYLOAD_ADAPTING;
-        return;
-    }
-    float yb[3];
-    float fr[3];
-    float fb[3];
-    float dv[3];
-#pragma GCC unroll 3
-    for (int m = 0; m < 3; m++) {
-        yb[m] = s->work[PL_W_YB + m];
-        fr[m] = s->work[PL_W_FR + m];
-        fb[m] = s->work[PL_W_FB + m];
-        dv[m] = s->work[PL_W_DV + m];
     }
     /* Body to world by the heading between the two means. */
     const float cb = s->cos_theta0;
@@ -487,147 +428,56 @@ static void pl_rows_b(agv_payload_state_t *s, const agv_payload_config_t *c, boo
     const float yw[2] = {cb * yb[0] - sb * yb[1], sb * yb[0] + cb * yb[1]};
     const float rw[2] = {cb * fr[0] - sb * fr[1], sb * fr[0] + cb * fr[1]};
     const float bw[2] = {cb * fb[0] - sb * fb[1], sb * fb[0] + cb * fb[1]};
-    const float dw = dv[2];
-    const float dv_min = c->accel_min_m_s2 * t_win;
-    const bool mass_exc = dv[0] * dv[0] + dv[1] * dv[1] >= dv_min * dv_min;
-    const bool yaw_exc = fabsf(dw) >= c->alpha_min_rad_s2 * t_win;
-    const float var_xy = n * dt_s * dt_s * c->force_var_xy;
-    const float var_yaw = n * dt_s * dt_s * c->force_var_yaw;
-    s->flags = (uint8_t)(AGV_PAYLOAD_ADAPTING | (mass_exc ? AGV_PAYLOAD_MASS_EXCITED : 0u) |
-                         (yaw_exc ? AGV_PAYLOAD_YAW_EXCITED : 0u));
-    const float *pr = c->prior;
-    /* Row noise: the currents, the two window means' velocity noise times
-     * the present mass (inertia), the model error. */
-    const float mv = s->x[AGV_PL_MASS] * pr[AGV_PL_MASS] * c->vel_sigma_m_s;
-#pragma GCC unroll 2
-    for (int a = 0; a < 2; a++) {
-        float *row = &s->work[a == 0 ? PL_W_ROW_X : PL_W_ROW_Y];
-        const float e = c->model_rel * yw[a];
-        row[0] = dv[a] * pr[AGV_PL_MASS];
-        row[1] = rw[a] * pr[AGV_PL_ROLL];
-        row[2] = bw[a] * pr[AGV_PL_VISC];
-        row[3] = yw[a];
-        row[4] = var_xy + 2.0f * mv * mv + e * e;
-    }
-    float *row = &s->work[PL_W_ROW_YAW];
-    row[0] = fr[2] * pr[AGV_PL_ROLL];
-    row[1] = fb[2] * pr[AGV_PL_VISC];
-    row[2] = dw * pr[AGV_PL_YAW];
-    row[3] = yb[2];
-    row[4] = var_yaw; /* the yaw row adds the terms of the present I_z */
-}
-
-/* ROWS_XY: the X and Y rows. */
-static void pl_rows_xy(agv_payload_state_t *s)
-{
-    const unsigned consider = pl_consider(s);
-#pragma GCC unroll 2
-    for (int a = 0; a < 2; a++) {
-        const float *row = &s->work[a == 0 ? PL_W_ROW_X : PL_W_ROW_Y];
-        const float h[AGV_PAYLOAD_NP] = {row[0], row[1], row[2], 0.0f};
-        pl_row(s, h, AGV_PL_YAW, row[3], row[4], consider, false);
-    }
-}
-
-/* ROWS_YAW: the yaw row (its off-diagonal terms wait in s->work: zero, nothing
- * to add, if the row is skipped) and the bounds of x. */
-static void pl_rows_yaw(agv_payload_state_t *s, const agv_payload_config_t *c)
-{
-    const float *pr = c->prior;
-    const float *row = &s->work[PL_W_ROW_YAW];
-    const float h[AGV_PAYLOAD_NP] = {0.0f, row[0], row[1], row[2]};
-    const float y = row[3];
-    const float iw = s->x[AGV_PL_YAW] * pr[AGV_PL_YAW] * c->yaw_rate_sigma_rad_s;
-    const float ey = c->model_rel * y;
-    const float var = row[4] + 2.0f * iw * iw + ey * ey;
-#pragma GCC unroll 8
-    for (int j = 0; j < 2 * AGV_PAYLOAD_NP; j++) {
-        s->work[j] = 0.0f;
-    }
-    pl_row(s, h, AGV_PL_MASS, y, var, pl_consider(s), true);
-    s->x[AGV_PL_MASS] = agv_fmaxf(s->x[AGV_PL_MASS], PL_X_MIN_MASS);
-    s->x[AGV_PL_YAW] = agv_fmaxf(s->x[AGV_PL_YAW], PL_X_MIN_MASS);
-    s->x[AGV_PL_ROLL] = agv_fmaxf(s->x[AGV_PL_ROLL], 0.0f);
-    s->x[AGV_PL_VISC] = agv_fmaxf(s->x[AGV_PL_VISC], 0.0f);
-}
-
-/* The heading's cosine and sine at the open window's start. */
-static void pl_trig(agv_payload_state_t *s)
-{
-    s->cos_theta0 = cosf(s->theta0);
-    s->sin_theta0 = sinf(s->theta0);
-}
-
-bool agv_payload_work(agv_payload_state_t *s, const agv_payload_config_t *c,
-                      const agv_kinematics_t *kin)
-{
-    const unsigned stage = s->stage;
-    bool updated = false;
+    const float dv[2] = {v[0] - s->prev_v[0], v[1] - s->prev_v[1]};
+    const float dw = v[2] - s->prev_v[2];
     float rs[AGV_PAYLOAD_NP];
-    switch (stage) {
-    case AGV_PL_STAGE_FIRST:
-        pl_velocity(s, c, kin, false);
-        pl_trig(s);
-        s->stage = AGV_PL_STAGE_NONE;
-        break;
-    case AGV_PL_STAGE_STAND:
-    case AGV_PL_STAGE_ROWS_A:
-        pl_velocity(s, c, kin, stage == AGV_PL_STAGE_ROWS_A);
-        s->stage = stage == AGV_PL_STAGE_STAND ? AGV_PL_STAGE_STAND_B : AGV_PL_STAGE_ROWS_B;
-        break;
-    case AGV_PL_STAGE_STAND_B:
-    case AGV_PL_STAGE_ROWS_B:
-        pl_rows_b(s, c, stage == AGV_PL_STAGE_STAND_B);
-        s->stage = stage == AGV_PL_STAGE_STAND_B ? AGV_PL_STAGE_DIAG : AGV_PL_STAGE_ROWS_XY;
-        break;
-    case AGV_PL_STAGE_ROWS_XY:
-        pl_rows_xy(s);
-        s->stage = AGV_PL_STAGE_ROWS_YAW;
-        break;
-    case AGV_PL_STAGE_ROWS_YAW:
-    case AGV_PL_STAGE_DIAG:
-        if (stage == AGV_PL_STAGE_ROWS_YAW) {
-            pl_rows_yaw(s, c);
-        } else {
-#pragma GCC unroll 8
-            for (int j = 0; j < 2 * AGV_PAYLOAD_NP; j++) {
-                s->work[j] = 0.0f;
-            }
-        }
 #pragma GCC unroll 4
-        for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
-            rs[j] = pl_rel_sigma(c, j);
+    for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+        rs[j] = pl_rel_sigma(c, j);
+    }
+    if (!s->moving && !s->prev_moving) {
+        pl_add_noise(s, c, rs, true, t_win);
+        s->flags = AGV_PAYLOAD_STANDSTILL | AGV_PAYLOAD_ADAPTING;
+    } else {
+        pl_add_noise(s, c, rs, false, t_win);
+        const float dv_min = c->accel_min_m_s2 * t_win;
+        const bool mass_exc = dv[0] * dv[0] + dv[1] * dv[1] >= dv_min * dv_min;
+        const bool yaw_exc = fabsf(dw) >= c->alpha_min_rad_s2 * t_win;
+        const float var_xy = n * dt_s * dt_s * c->force_var_xy;
+        const float var_yaw = n * dt_s * dt_s * c->force_var_yaw;
+        unsigned consider = 0u;
+        if (!mass_exc) {
+            consider |= 1u << (unsigned)AGV_PL_MASS;
         }
-        pl_condition_diag(s, rs);
-        s->stage = AGV_PL_STAGE_CROSS;
-        updated = true;
-        break;
-    case AGV_PL_STAGE_CROSS:
-        pl_cov_cross(s, s->work, &s->work[AGV_PAYLOAD_NP]);
-        pl_condition_cross(s);
-        pl_trig(s);
-        s->stage = AGV_PL_STAGE_NONE;
-        break;
-    case AGV_PL_STAGE_TRIG:
-        pl_trig(s);
-        s->stage = AGV_PL_STAGE_NONE;
-        break;
-    default:
-        s->stage = AGV_PL_STAGE_NONE;
-        break;
+        if (!yaw_exc) {
+            consider |= 1u << (unsigned)AGV_PL_YAW;
+        }
+        const float *pr = c->prior;
+        /* Row noise: the currents, the two window means' velocity
+         * noise times the present mass (inertia), the model error. */
+        const float mv = s->x[AGV_PL_MASS] * pr[AGV_PL_MASS] * c->vel_sigma_m_s;
+#pragma GCC unroll 2
+        for (int a = 0; a < 2; a++) {
+            const float h[AGV_PAYLOAD_NP] = {dv[a] * pr[AGV_PL_MASS], rw[a] * pr[AGV_PL_ROLL],
+                                             bw[a] * pr[AGV_PL_VISC], 0.0f};
+            const float e = c->model_rel * yw[a];
+            pl_row(s, h, yw[a], var_xy + 2.0f * mv * mv + e * e, consider, false);
+        }
+        const float hy[AGV_PAYLOAD_NP] = {0.0f, fr[2] * pr[AGV_PL_ROLL],
+                                          fb[2] * pr[AGV_PL_VISC], dw * pr[AGV_PL_YAW]};
+        const float iw = s->x[AGV_PL_YAW] * pr[AGV_PL_YAW] * c->yaw_rate_sigma_rad_s;
+        const float ey = c->model_rel * yb[2];
+        pl_row(s, hy, yb[2], var_yaw + 2.0f * iw * iw + ey * ey, consider, true);
+        s->x[AGV_PL_MASS] = agv_fmaxf(s->x[AGV_PL_MASS], PL_X_MIN_MASS);
+        s->x[AGV_PL_YAW] = agv_fmaxf(s->x[AGV_PL_YAW], PL_X_MIN_MASS);
+        s->x[AGV_PL_ROLL] = agv_fmaxf(s->x[AGV_PL_ROLL], 0.0f);
+        s->x[AGV_PL_VISC] = agv_fmaxf(s->x[AGV_PL_VISC], 0.0f);
+        s->flags = (uint8_t)(AGV_PAYLOAD_ADAPTING | (mass_exc ? AGV_PAYLOAD_MASS_EXCITED : 0u) |
+                             (yaw_exc ? AGV_PAYLOAD_YAW_EXCITED : 0u));
     }
-    return updated;
-}
-
-bool agv_payload_settle(agv_payload_state_t *s, const agv_payload_config_t *c,
-                        const agv_kinematics_t *kin)
-{
-    bool updated = false;
-    /* Each stage moves to a later one: at most seven calls. */
-    for (int k = 0; k < 7 && s->stage != AGV_PL_STAGE_NONE; k++) {
-        updated = agv_payload_work(s, c, kin) || updated;
-    }
-    return updated;
+    pl_condition_diag(s, rs);
+    memcpy(s->prev_v, v, sizeof s->prev_v);
+    s->prev_moving = s->moving;
 }
 
 bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *c,
@@ -654,16 +504,15 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
         return false;
     }
     if (!s->window_open) {
-        pl_open(s, wheel_angle_rad, theta_rad, true);
-        if (s->stage == AGV_PL_STAGE_NONE) {
-            s->stage = AGV_PL_STAGE_TRIG; /* (a pending close's stages end with it) */
-        }
+        pl_open(s, wheel_angle_rad, theta_rad);
         return false;
     }
-    /* The sums of the running sums s1 (the plain ones s0 are made): at the
-     * window's end sum_j (j - 1/2) v_j = (n + 1/2) s0 - s1 (tick j stands
-     * for the interval ((j-1) dt, j dt], weighted by its centre's place in
-     * the window); dt and 1/n are applied then. */
+    /* The sums of the running sums s1 (agv_payload_add() has made the plain
+     * ones s0): at the window's end sum_j (j - 1/2) v_j = (n + 1/2) s0 - s1
+     * (tick j stands for the interval ((j-1) dt, j dt], weighted by its
+     * centre's place in the window); dt and 1/n are applied then. Made
+     * before the checks above, the plain sums of a tick that discards the
+     * window or opens one are zeroed with it. */
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         s->s1[0][i] += s->s0[0][i];
@@ -676,8 +525,12 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
     if (s->elapsed_s < c->window_s - 0.5f * dt_s) {
         return false;
     }
-    pl_close(s, c, kin, dt_s, wheel_angle_rad, theta_rad);
-    return false;
+    if (s->settle != 0u) {
+        agv_payload_settle(s); /* the last close's, if the caller left it */
+    }
+    const bool updated = pl_close(s, c, kin, dt_s, wheel_angle_rad, theta_rad);
+    pl_open(s, wheel_angle_rad, theta_rad);
+    return updated;
 }
 
 bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
@@ -687,18 +540,17 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
                       bool any_moving, bool usable)
 {
-    bool updated = false;
-    if (s->stage != AGV_PL_STAGE_NONE) {
-        updated = agv_payload_settle(s, c, kin);
+    if (s->settle != 0u) {
+        agv_payload_settle(s);
     }
     if (c->adapt) {
+#pragma GCC unroll 4
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             agv_payload_add(s, i, y_nm[i], shape[i], w_moving[i]);
         }
     }
-    updated = agv_payload_tick_added(s, c, kin, dt_s, wheel_angle_rad, theta_rad, any_moving,
-                                     usable) || updated;
-    return agv_payload_settle(s, c, kin) || updated;
+    return agv_payload_tick_added(s, c, kin, dt_s, wheel_angle_rad, theta_rad, any_moving,
+                                  usable);
 }
 
 agv_payload_estimate_t agv_payload_estimate(const agv_payload_state_t *s,

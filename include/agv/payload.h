@@ -93,15 +93,14 @@ typedef struct {
     float prev_wbar[AGV_WHEEL_COUNT]; /* previous window's mean wheel speeds */
     float prev_v[3];                  /* its mean velocity: world X, Y, yaw rate */
     float theta0;                     /* heading at the window's start */
-    float cos_theta0;                 /* its cosine and sine (the close's last stage) */
+    float cos_theta0;                 /* its cosine and sine (agv_payload_settle()) */
     float sin_theta0;
-    /* The staged close's values between two stages (agv_payload_work()):
-     * the forces between the two window means, the mid heading and tick;
-     * then the rows; then the yaw row's gains and w for its off-diagonal
-     * terms. */
-    float work[16];
+    /* The close's last row for agv_payload_settle(): its gains, P h and
+     * their variance (the off-diagonal terms of its covariance update). */
+    float row_kg[AGV_PAYLOAD_NP];
+    float row_ph[AGV_PAYLOAD_NP];
+    float row_sv;
     uint16_t ticks;                   /* ticks in the window so far */
-    uint16_t close_ticks;             /* ticks of the window being closed */
     float elapsed_s;                  /* their time */
     bool moving;                      /* a wheel moved in this window */
     bool prev_moving;
@@ -109,7 +108,7 @@ typedef struct {
     bool have_prev;                   /* the previous window is usable */
     bool ready;                       /* initialised from the prior */
     uint8_t flags;                    /* AGV_PAYLOAD_* of the last update */
-    uint8_t stage;                    /* AGV_PL_STAGE_*: the close's work left */
+    uint8_t settle;                   /* agv_payload_settle()'s work to do (bits) */
 } agv_payload_state_t;
 
 /* What the estimate says. */
@@ -135,20 +134,6 @@ int agv_payload_config_init(agv_payload_config_t *c, const agv_kinematics_t *kin
 /* Back to the prior. */
 void agv_payload_reset(agv_payload_state_t *s, const agv_payload_config_t *c);
 
-/* The work a window's close leaves (agv_payload_state_t.stage), in the
- * order agv_payload_work() does it, one stage a call. */
-#define AGV_PL_STAGE_NONE     0u
-#define AGV_PL_STAGE_FIRST    1u /* the first window's means (kept as the previous ones) */
-#define AGV_PL_STAGE_STAND    2u /* a standstill window: its means */
-#define AGV_PL_STAGE_STAND_B  3u /* ... process noise */
-#define AGV_PL_STAGE_DIAG     4u /* ... the estimate's values */
-#define AGV_PL_STAGE_ROWS_A   5u /* a moving window: its means, the spin momentum */
-#define AGV_PL_STAGE_ROWS_B   6u /* ... noise, excitation, the rows' regressors */
-#define AGV_PL_STAGE_ROWS_XY  7u /* ... the X and Y rows */
-#define AGV_PL_STAGE_ROWS_YAW 8u /* ... the yaw row; the estimate's values (x, P's diagonal) */
-#define AGV_PL_STAGE_CROSS    9u /* the yaw row's off-diagonal terms, P conditioned, TRIG */
-#define AGV_PL_STAGE_TRIG    10u /* cos and sin of the open window's start heading */
-
 /*
  * One tick: per wheel y (u, or u - f for a wheel at rest), the Coulomb
  * shape and W of the moving wheels (0 for resting ones), the wheel angles
@@ -157,9 +142,7 @@ void agv_payload_reset(agv_payload_state_t *s, const agv_payload_config_t *c);
  * changed. A tick that is not `usable` (a faulted sensor: the torques need
  * not be finite then; a wheel where the friction model is least certain,
  * just above rest), or a non-finite angle or heading, discards the windows
- * so far. Does the whole close at once: it is agv_payload_settle(), the
- * plain sums (agv_payload_add() in src/payload_inline.h),
- * agv_payload_tick_added() and agv_payload_settle() again.
+ * so far.
  */
 bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
                       const agv_kinematics_t *kin, float dt_s,
@@ -168,29 +151,29 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
                       bool any_moving, bool usable);
 
-/* The rest of a tick whose plain sums agv_payload_add() has made (a caller
- * that spreads the work: the estimator adds on its observer block's tick
- * and calls this on the next one). A window that closes leaves its stages
- * to agv_payload_work() (a close with stages still pending does them
- * first). Returns true when the estimate changed (never: the stages
- * change it). */
+/* The rest of a tick whose plain sums agv_payload_add() (src/payload_inline.h)
+ * has made: agv_payload_tick() is agv_payload_settle(), these sums and this.
+ * A caller that spreads the work (the estimator: the sums on its observer
+ * block's tick, this on the next tick) calls it before the next sums.
+ * Returns true when the estimate changed. */
 bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *c,
-                            const agv_kinematics_t *kin,
-                            float dt_s, const float wheel_angle_rad[AGV_WHEEL_COUNT],
-                            float theta_rad, bool any_moving, bool usable);
+                            const agv_kinematics_t *kin, float dt_s,
+                            const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                            bool any_moving, bool usable);
 
-/* One stage of a close's work (agv_payload_state_t.stage); nothing to do:
- * returns at once. Returns true when the estimate changed (the stage that
- * finishes the rows). The stages read and write only the filter (x, P),
- * the previous window's values and the close's scratch (work), not the
- * open window: they may run while it sums. */
-bool agv_payload_work(agv_payload_state_t *s, const agv_payload_config_t *c,
-                      const agv_kinematics_t *kin);
+/* The rest of the last window's close and the next one's preparation:
+ * the last row's off-diagonal covariance terms and conditioning P's
+ * off-diagonal terms (the estimate reads only x and the diagonal,
+ * conditioned at the close), the cosine and sine of the new window's start
+ * heading. agv_payload_tick() does it first thing, so calling this is
+ * optional; a caller that ticks the filter less often than it runs (the
+ * estimator: once per observer block) calls it on ticks in between, to
+ * spread the work. Nothing to do: returns at once. */
+void agv_payload_settle(agv_payload_state_t *s);
 
-/* All the work left (at most every stage once). True when the estimate
- * changed. */
-bool agv_payload_settle(agv_payload_state_t *s, const agv_payload_config_t *c,
-                        const agv_kinematics_t *kin);
+/* One piece of agv_payload_settle()'s work (the covariance terms, or the
+ * cosine and sine); true when more is left. */
+bool agv_payload_settle_step(agv_payload_state_t *s);
 
 /* The estimate in SI units. */
 agv_payload_estimate_t agv_payload_estimate(const agv_payload_state_t *s,
