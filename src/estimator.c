@@ -235,6 +235,7 @@ int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
     c->inv_radius_m = 1.0f / c->wheel_radius_m;
     c->cur_any = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        c->kt_nm_a[i] = est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a);
         est_current_constants(c, i, dt_s, &c->cur[i]);
         c->cur_any = c->cur_any || (c->cur[i].gain > 0.0f);
     }
@@ -442,7 +443,8 @@ static float est_current(agv_estimator_state_t *s, const agv_estimator_config_t 
 /* One block of the observer (EST_BLOCK_S): friction of the block's mean
  * torque at the present speed, the modal observer over the block, the
  * traction per wheel into s->held, and the payload windows. */
-static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c, float dt_b,
+static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
+                      const agv_kinematics_t *kin, float dt_b,
                       const float wheel_rad_s[AGV_WHEEL_COUNT],
                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad)
 {
@@ -549,6 +551,12 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     s->pl_dt_s = dt_b;
     s->pl_moving = any_moving;
     s->pl_usable = usable;
+    if (adapt) {
+        /* A window that closes then: its means and forces now (this tick's
+         * angles and heading), its rows then. */
+        agv_payload_prepare_close(&s->payload, &c->payload, kin, dt_b, wheel_angle_rad,
+                                  theta_rad, usable);
+    }
     /* The angle history of the slow-wheel speed. */
     memcpy(s->angle_hist[s->hist_pos], wheel_angle_rad, sizeof s->angle_hist[0]);
     s->hist_pos = (uint8_t)((s->hist_pos + 1u) % EST_SLOW_HIST);
@@ -627,6 +635,8 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             s->acc_u[i] = 0.0f; /* stores, not a memset call */
         }
+        /* The last block's payload work (before this block's sums). */
+        est_payload_work(s, c, kin);
     }
     /* Every tick: the current filter and the block's sum of motor torque.
      * A wheel whose speed or current is not finite reports zero at once and
@@ -656,7 +666,7 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         /* The common case: every input finite, no current filter. */
 #pragma GCC unroll 4
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * current_a[i];
+            s->acc_u[i] += c->kt_nm_a[i] * current_a[i];
         }
     } else {
 #pragma GCC unroll 4
@@ -672,15 +682,8 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     }
     s->driving_prev = driving;
     if (++s->block_count >= s->block_ticks) {
-        /* A block of one tick: the last block's payload work before this
-         * one's sums. */
-        if (s->pl_due) {
-            est_payload_work(s, c, kin);
-        }
-        est_block(s, c, (float)s->block_ticks * dt_s, wheel_rad_s, wheel_angle_rad, theta_rad);
+        est_block(s, c, kin, (float)s->block_ticks * dt_s, wheel_rad_s, wheel_angle_rad, theta_rad);
         s->block_ticks = 0u;
-    } else if (s->block_count == 1u) {
-        est_payload_work(s, c, kin);
     }
     /* Field by field: the struct assignment is a memcpy call. */
 #pragma GCC unroll 4

@@ -218,7 +218,7 @@ static void pl_cov_cross(agv_payload_state_t *s, const float kg[AGV_PAYLOAD_NP],
  * the Joseph form, right for any gain. With defer (the window's last row):
  * x and P's diagonal (what the estimate reports) now, the off-diagonal
  * terms by agv_payload_settle(), the gains, P h and its variance kept in
- * row_kg, row_ph and row_sv until then. */
+ * s->work until then. */
 static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float y, float var,
                    unsigned consider, bool defer)
 {
@@ -250,10 +250,10 @@ static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float 
 #pragma GCC unroll 4
         for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
             s->p[j][j] = pl_cov_term(s->p[j][j], kg[j], ph[j], kg[j], ph[j], sv);
-            s->row_kg[j] = kg[j];
-            s->row_ph[j] = ph[j];
+            s->work[j] = kg[j];
+            s->work[AGV_PAYLOAD_NP + j] = ph[j];
         }
-        s->row_sv = sv;
+        s->work[2 * AGV_PAYLOAD_NP] = sv;
         s->settle |= PL_SETTLE_ROW;
     } else {
 #pragma GCC unroll 4
@@ -285,6 +285,7 @@ static void pl_zero_sums(agv_payload_state_t *s)
 static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta)
 {
     pl_zero_sums(s);
+    s->close_ready = false;
     s->settle |= PL_SETTLE_TRIG;
     memcpy(s->angle0, angle, sizeof s->angle0);
     s->theta0 = theta;
@@ -300,7 +301,7 @@ bool agv_payload_settle_step(agv_payload_state_t *s)
     if ((pending & (PL_SETTLE_ROW | PL_SETTLE_CROSS)) != 0u) {
         s->settle = (uint8_t)(pending & ~(PL_SETTLE_ROW | PL_SETTLE_CROSS));
         if ((pending & PL_SETTLE_ROW) != 0u) {
-            pl_cov_cross(s, s->row_kg, s->row_ph, s->row_sv);
+            pl_cov_cross(s, s->work, &s->work[AGV_PAYLOAD_NP], s->work[2 * AGV_PAYLOAD_NP]);
         }
         if ((pending & PL_SETTLE_CROSS) != 0u) {
             pl_condition_cross(s);
@@ -322,9 +323,6 @@ void agv_payload_settle(agv_payload_state_t *s)
     }
 }
 
-static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
-                    const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
-                    const float v[3]);
 
 /* A window's sum weighted by each tick's place, sum_j ((j - 1/2) / n) v_j dt,
  * from its plain sum s0 and its tick-indexed sum s1: ((n + 1/2) s0 - s1)
@@ -334,23 +332,14 @@ AGV_ALWAYS_INLINE float pl_weighted_sum(float s0, float s1, float nh, float wdt)
     return ((nh * s0) - s1) * wdt;
 }
 
-/* Closes a window: its mean wheel speeds and velocity; with the previous
- * window, the three rows of the momentum balance between the two means.
- * Leaves the rest to agv_payload_settle() (the settle bits). */
-static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
-                     const agv_kinematics_t *kin, float dt_s,
-                     const float angle[AGV_WHEEL_COUNT], float theta)
+/* A closing window's mean wheel speeds and velocity (world X, Y, yaw rate)
+ * over its n ticks. */
+static void pl_means(const agv_payload_state_t *s, const agv_kinematics_t *kin, float n,
+                     float dt_s, const float angle[AGV_WHEEL_COUNT], float theta,
+                     float wbar[AGV_WHEEL_COUNT], float v[3])
 {
-    /* The window's sums times dt: plain (s0) and weighted by the tick's
-     * place, sum_j ((j - 1/2) / n) v_j dt = ((n + 1/2) s0 - s1) dt / n; the
-     * weighted ones become the previous window's (prev_s1) once the rows
-     * below have used the old ones. */
-    const float n = (float)s->ticks;
-    const float nh = n + 0.5f;
-    const float wdt = dt_s / n;
     const float t_win = n * dt_s;
     const float inv_t = 1.0f / t_win;
-    float wbar[AGV_WHEEL_COUNT];
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         wbar[i] = agv_wrap_angle(angle[i] - s->angle0[i]) * inv_t;
@@ -359,43 +348,31 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
     const float mid = s->theta0 + 0.5f * agv_wrap_angle(theta - s->theta0);
     const float cm = cosf(mid);
     const float sm = sinf(mid);
-    const float v[3] = {cm * tb.vx_m_s - sm * tb.vy_m_s, sm * tb.vx_m_s + cm * tb.vy_m_s,
-                        tb.wz_rad_s};
-    bool updated = false;
-    if (!s->have_prev) {
-        for (int q = 0; q < 3; q++) {
-            for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-                s->prev_s1[q][i] = pl_weighted_sum(s->s0[q][i], s->s1[q][i], nh, wdt);
-            }
-        }
-        memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
-        memcpy(s->prev_v, v, sizeof s->prev_v);
-        s->prev_moving = s->moving;
-        s->have_prev = true;
-    } else {
-        pl_rows(s, c, kin, dt_s, wbar, v);
-        s->settle |= PL_SETTLE_CROSS;
-        updated = true;
-    }
-    return updated;
+    v[0] = cm * tb.vx_m_s - sm * tb.vy_m_s;
+    v[1] = sm * tb.vx_m_s + cm * tb.vy_m_s;
+    v[2] = tb.wz_rad_s;
 }
 
-/* The rows of a window that has a previous one (pl_close()). */
-static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
-                    const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
-                    const float v[3])
+/* The forces between the two window means (a window that has a previous
+ * one), body frame: the previous window's weighted sum and the complement
+ * of this one's; this one's weighted sums and means become the previous
+ * ones. `last` is the tick's plain sums when its running sums are not made
+ * yet (agv_payload_prepare_close()): s1 + s0 then, as the tick makes it. */
+static void pl_forces(agv_payload_state_t *s, const agv_payload_config_t *c,
+                      const agv_kinematics_t *kin, float n, float dt_s,
+                      const float wbar[AGV_WHEEL_COUNT], bool last, float yb[3], float fr[3],
+                      float fb[3])
 {
-    const float n = (float)s->ticks;
     const float nh = n + 0.5f;
     const float wdt = dt_s / n;
-    const float t_win = n * dt_s;
-    /* Forces between the two window means: the previous window's weighted
-     * sum and the complement of this one's. */
     const float inv_r = 1.0f / c->wheel_radius_m;
     const float jw = c->wheel_inertia_kg_m2;
-    float yb[3] = {0.0f, 0.0f, 0.0f};
-    float fr[3] = {0.0f, 0.0f, 0.0f};
-    float fb[3] = {0.0f, 0.0f, 0.0f};
+#pragma GCC unroll 3
+    for (int m = 0; m < 3; m++) {
+        yb[m] = 0.0f;
+        fr[m] = 0.0f;
+        fb[m] = 0.0f;
+    }
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         float s0c[3];
@@ -403,7 +380,8 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
 #pragma GCC unroll 3
         for (int q = 0; q < 3; q++) {
             const float plain = s->s0[q][i];
-            s1c[q] = pl_weighted_sum(plain, s->s1[q][i], nh, wdt);
+            const float run = last ? s->s1[q][i] + plain : s->s1[q][i];
+            s1c[q] = pl_weighted_sum(plain, run, nh, wdt);
             s0c[q] = plain * dt_s;
         }
         const float yi = (s->prev_s1[0][i] + s0c[0] - s1c[0] -
@@ -422,6 +400,65 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
             fb[m] += a[m] * bi;
         }
     }
+}
+
+static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c, float n, float dt_s,
+                    const float v[3], const float yb[3], const float fr[3], const float fb[3]);
+
+/* Closes a window: its mean wheel speeds and velocity; with the previous
+ * window, the three rows of the momentum balance between the two means
+ * (their first part from agv_payload_prepare_close(), if it ran). Leaves
+ * the rest to agv_payload_settle() (the settle bits). */
+static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
+                     const agv_kinematics_t *kin, float dt_s,
+                     const float angle[AGV_WHEEL_COUNT], float theta)
+{
+    const float n = (float)s->ticks;
+    float v[3];
+    float yb[3];
+    float fr[3];
+    float fb[3];
+    if (s->close_ready && s->have_prev) {
+#pragma GCC unroll 3
+        for (int m = 0; m < 3; m++) {
+            v[m] = s->work[m];
+            yb[m] = s->work[3 + m];
+            fr[m] = s->work[6 + m];
+            fb[m] = s->work[9 + m];
+        }
+        s->close_ready = false;
+        pl_rows(s, c, n, dt_s, v, yb, fr, fb);
+        s->settle |= PL_SETTLE_CROSS;
+        return true;
+    }
+    s->close_ready = false;
+    float wbar[AGV_WHEEL_COUNT];
+    pl_means(s, kin, n, dt_s, angle, theta, wbar, v);
+    if (!s->have_prev) {
+        const float nh = n + 0.5f;
+        const float wdt = dt_s / n;
+        for (int q = 0; q < 3; q++) {
+            for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+                s->prev_s1[q][i] = pl_weighted_sum(s->s0[q][i], s->s1[q][i], nh, wdt);
+            }
+        }
+        memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
+        memcpy(s->prev_v, v, sizeof s->prev_v);
+        s->prev_moving = s->moving;
+        s->have_prev = true;
+        return false;
+    }
+    pl_forces(s, c, kin, n, dt_s, wbar, false, yb, fr, fb);
+    pl_rows(s, c, n, dt_s, v, yb, fr, fb);
+    s->settle |= PL_SETTLE_CROSS;
+    return true;
+}
+
+/* The rows of a window that has a previous one (pl_close()). */
+static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c, float n, float dt_s,
+                    const float v[3], const float yb[3], const float fr[3], const float fb[3])
+{
+    const float t_win = n * dt_s;
     /* Body to world by the heading between the two means. */
     const float cb = s->cos_theta0;
     const float sb = s->sin_theta0;
@@ -501,6 +538,7 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
         /* A faulted sensor, an unmodelled speed: start again. */
         s->window_open = false;
         s->have_prev = false;
+        s->close_ready = false;
         return false;
     }
     if (!s->window_open) {
@@ -531,6 +569,41 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
     const bool updated = pl_close(s, c, kin, dt_s, wheel_angle_rad, theta_rad);
     pl_open(s, wheel_angle_rad, theta_rad);
     return updated;
+}
+
+void agv_payload_prepare_close(agv_payload_state_t *s, const agv_payload_config_t *c,
+                               const agv_kinematics_t *kin, float dt_s,
+                               const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                               bool usable)
+{
+    /* agv_payload_tick_added()'s checks (the window's end first: the
+     * others are rarely needed). */
+    if (s->elapsed_s + dt_s < c->window_s - 0.5f * dt_s || !s->window_open || !s->ready ||
+        !c->adapt || !usable || !s->have_prev ||
+        agv_finite_probe(theta_rad) + agv_finite_probe(wheel_angle_rad[0]) +
+                agv_finite_probe(wheel_angle_rad[1]) + agv_finite_probe(wheel_angle_rad[2]) +
+                agv_finite_probe(wheel_angle_rad[3]) != 0.0f) {
+        return;
+    }
+    if (s->settle != 0u) {
+        agv_payload_settle(s); /* s->work is free again */
+    }
+    const float n = (float)(uint16_t)(s->ticks + 1u);
+    float wbar[AGV_WHEEL_COUNT];
+    float v[3];
+    float yb[3];
+    float fr[3];
+    float fb[3];
+    pl_means(s, kin, n, dt_s, wheel_angle_rad, theta_rad, wbar, v);
+    pl_forces(s, c, kin, n, dt_s, wbar, true, yb, fr, fb);
+#pragma GCC unroll 3
+    for (int m = 0; m < 3; m++) {
+        s->work[m] = v[m];
+        s->work[3 + m] = yb[m];
+        s->work[6 + m] = fr[m];
+        s->work[9 + m] = fb[m];
+    }
+    s->close_ready = true;
 }
 
 bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,

@@ -95,11 +95,11 @@ typedef struct {
     float theta0;                     /* heading at the window's start */
     float cos_theta0;                 /* its cosine and sine (agv_payload_settle()) */
     float sin_theta0;
-    /* The close's last row for agv_payload_settle(): its gains, P h and
-     * their variance (the off-diagonal terms of its covariance update). */
-    float row_kg[AGV_PAYLOAD_NP];
-    float row_ph[AGV_PAYLOAD_NP];
-    float row_sv;
+    /* Between agv_payload_prepare_close() and the close: the window's mean
+     * velocity and its forces (y, rho and b parts, body frame); after the
+     * close, for agv_payload_settle(): the last row's gains, P h and their
+     * variance (the off-diagonal terms of its covariance update). */
+    float work[12];
     uint16_t ticks;                   /* ticks in the window so far */
     float elapsed_s;                  /* their time */
     bool moving;                      /* a wheel moved in this window */
@@ -109,6 +109,7 @@ typedef struct {
     bool ready;                       /* initialised from the prior */
     uint8_t flags;                    /* AGV_PAYLOAD_* of the last update */
     uint8_t settle;                   /* agv_payload_settle()'s work to do (bits) */
+    bool close_ready;                 /* agv_payload_prepare_close() has done its part */
 } agv_payload_state_t;
 
 /* What the estimate says. */
@@ -160,6 +161,16 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
                             const agv_kinematics_t *kin, float dt_s,
                             const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
                             bool any_moving, bool usable);
+
+/* Before agv_payload_tick_added() of a tick whose plain sums are made: if
+ * that call will close the window (the same checks), the first part of the
+ * close now (the window's means and forces; the rest of the close then
+ * uses them), so that a caller can spread the close over two ticks. The
+ * same arithmetic as a close in one call. */
+void agv_payload_prepare_close(agv_payload_state_t *s, const agv_payload_config_t *c,
+                               const agv_kinematics_t *kin, float dt_s,
+                               const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                               bool usable);
 
 /* The rest of the last window's close and the next one's preparation:
  * the last row's off-diagonal covariance terms and conditioning P's
