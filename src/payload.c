@@ -56,6 +56,12 @@
 static bool pl_positive(float x) { return isfinite(x) && x > 0.0f; }
 static bool pl_nonneg(float x) { return isfinite(x) && x >= 0.0f; }
 
+/* The prior's scaled standard deviation of parameter j. */
+static float pl_rel_sigma(const agv_payload_config_t *c, int j)
+{
+    return c->prior[j] > 0.0f ? c->prior_sigma[j] / c->prior[j] : 0.0f;
+}
+
 int agv_payload_config_init(agv_payload_config_t *c, const agv_kinematics_t *kin,
                             float accel_min_m_s2, float current_sigma_a,
                             float torque_const_nm_a, float standstill_mass_rate_kg)
@@ -109,12 +115,6 @@ int agv_payload_config_init(agv_payload_config_t *c, const agv_kinematics_t *kin
     c->q_move[AGV_PL_VISC] = q_drift;
     c->q_move[AGV_PL_YAW] = 0.0f;
     return 0;
-}
-
-/* The prior's scaled standard deviation of parameter j. */
-static float pl_rel_sigma(const agv_payload_config_t *c, int j)
-{
-    return c->prior[j] > 0.0f ? c->prior_sigma[j] / c->prior[j] : 0.0f;
 }
 
 void agv_payload_reset(agv_payload_state_t *s, const agv_payload_config_t *c)
@@ -526,6 +526,14 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
         agv_payload_reset(s, c);
     }
     if (!c->adapt) {
+        if (s->close_ready) {
+            /* Estimation turned off since agv_payload_prepare_close() (a
+             * configuration change between the two calls): its part has
+             * moved the previous window's values, so start again. */
+            s->close_ready = false;
+            s->window_open = false;
+            s->have_prev = false;
+        }
         return false;
     }
     /* The caller passes finite torques for usable ticks; the angles and
@@ -551,11 +559,13 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
      * centre's place in the window); dt and 1/n are applied then. Made
      * before the checks above, the plain sums of a tick that discards the
      * window or opens one are zeroed with it. */
+    if (!s->close_ready) { /* else the window closes now, from the prepared sums */
 #pragma GCC unroll 4
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        s->s1[0][i] += s->s0[0][i];
-        s->s1[1][i] += s->s0[1][i];
-        s->s1[2][i] += s->s0[2][i];
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->s1[0][i] += s->s0[0][i];
+            s->s1[1][i] += s->s0[1][i];
+            s->s1[2][i] += s->s0[2][i];
+        }
     }
     s->ticks++;
     s->elapsed_s += dt_s;
