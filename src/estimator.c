@@ -589,8 +589,10 @@ static void est_payload_work(agv_estimator_state_t *s, const agv_estimator_confi
     }
     if (updated) {
         est_apply_payload(s, c);
-    } else if (s->payload.settle != 0u) {
-        (void)agv_payload_settle_step(&s->payload);
+    } else {
+        if (s->payload.settle != 0u) {
+            (void)agv_payload_settle_step(&s->payload);
+        }
     }
 }
 

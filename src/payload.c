@@ -348,8 +348,8 @@ static void pl_means(const agv_payload_state_t *s, const agv_kinematics_t *kin, 
     const float mid = s->theta0 + 0.5f * agv_wrap_angle(theta - s->theta0);
     const float cm = cosf(mid);
     const float sm = sinf(mid);
-    v[0] = cm * tb.vx_m_s - sm * tb.vy_m_s;
-    v[1] = sm * tb.vx_m_s + cm * tb.vy_m_s;
+    v[0] = (cm * tb.vx_m_s) - (sm * tb.vy_m_s);
+    v[1] = (sm * tb.vx_m_s) + (cm * tb.vy_m_s);
     v[2] = tb.wz_rad_s;
 }
 
@@ -380,7 +380,7 @@ static void pl_forces(agv_payload_state_t *s, const agv_payload_config_t *c,
 #pragma GCC unroll 3
         for (int q = 0; q < 3; q++) {
             const float plain = s->s0[q][i];
-            const float run = last ? s->s1[q][i] + plain : s->s1[q][i];
+            const float run = last ? (s->s1[q][i] + plain) : s->s1[q][i];
             s1c[q] = pl_weighted_sum(plain, run, nh, wdt);
             s0c[q] = plain * dt_s;
         }
@@ -418,7 +418,11 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
     float yb[3];
     float fr[3];
     float fb[3];
-    if (s->close_ready && s->have_prev) {
+    const bool prepared = s->close_ready && s->have_prev;
+    const bool updated = s->have_prev;
+    s->close_ready = false;
+    float wbar[AGV_WHEEL_COUNT];
+    if (prepared) {
 #pragma GCC unroll 3
         for (int m = 0; m < 3; m++) {
             v[m] = s->work[m];
@@ -426,14 +430,9 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
             fr[m] = s->work[6 + m];
             fb[m] = s->work[9 + m];
         }
-        s->close_ready = false;
-        pl_rows(s, c, n, dt_s, v, yb, fr, fb);
-        s->settle |= PL_SETTLE_CROSS;
-        return true;
+    } else {
+        pl_means(s, kin, n, dt_s, angle, theta, wbar, v);
     }
-    s->close_ready = false;
-    float wbar[AGV_WHEEL_COUNT];
-    pl_means(s, kin, n, dt_s, angle, theta, wbar, v);
     if (!s->have_prev) {
         const float nh = n + 0.5f;
         const float wdt = dt_s / n;
@@ -446,12 +445,14 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
         memcpy(s->prev_v, v, sizeof s->prev_v);
         s->prev_moving = s->moving;
         s->have_prev = true;
-        return false;
+    } else {
+        if (!prepared) {
+            pl_forces(s, c, kin, n, dt_s, wbar, false, yb, fr, fb);
+        }
+        pl_rows(s, c, n, dt_s, v, yb, fr, fb);
+        s->settle |= PL_SETTLE_CROSS;
     }
-    pl_forces(s, c, kin, n, dt_s, wbar, false, yb, fr, fb);
-    pl_rows(s, c, n, dt_s, v, yb, fr, fb);
-    s->settle |= PL_SETTLE_CROSS;
-    return true;
+    return updated;
 }
 
 /* The rows of a window that has a previous one (pl_close()). */
@@ -581,6 +582,10 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
     return updated;
 }
 
+static void pl_prepare(agv_payload_state_t *s, const agv_payload_config_t *c,
+                       const agv_kinematics_t *kin, float dt_s,
+                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad);
+
 void agv_payload_prepare_close(agv_payload_state_t *s, const agv_payload_config_t *c,
                                const agv_kinematics_t *kin, float dt_s,
                                const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
@@ -588,13 +593,22 @@ void agv_payload_prepare_close(agv_payload_state_t *s, const agv_payload_config_
 {
     /* agv_payload_tick_added()'s checks (the window's end first: the
      * others are rarely needed). */
-    if (s->elapsed_s + dt_s < c->window_s - 0.5f * dt_s || !s->window_open || !s->ready ||
-        !c->adapt || !usable || !s->have_prev ||
-        agv_finite_probe(theta_rad) + agv_finite_probe(wheel_angle_rad[0]) +
-                agv_finite_probe(wheel_angle_rad[1]) + agv_finite_probe(wheel_angle_rad[2]) +
-                agv_finite_probe(wheel_angle_rad[3]) != 0.0f) {
-        return;
+    const bool closes =
+        !((s->elapsed_s + dt_s) < (c->window_s - (0.5f * dt_s))) && s->window_open &&
+        s->ready && c->adapt && usable && s->have_prev &&
+        ((agv_finite_probe(theta_rad) + agv_finite_probe(wheel_angle_rad[0]) +
+          agv_finite_probe(wheel_angle_rad[1]) + agv_finite_probe(wheel_angle_rad[2]) +
+          agv_finite_probe(wheel_angle_rad[3])) == 0.0f);
+    if (closes) {
+        pl_prepare(s, c, kin, dt_s, wheel_angle_rad, theta_rad);
     }
+}
+
+/* agv_payload_prepare_close()'s part of a close. */
+static void pl_prepare(agv_payload_state_t *s, const agv_payload_config_t *c,
+                       const agv_kinematics_t *kin, float dt_s,
+                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad)
+{
     if (s->settle != 0u) {
         agv_payload_settle(s); /* s->work is free again */
     }
