@@ -456,6 +456,13 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     agv_wheel_torques_t *out = &s->held;
     float drive[AGV_WHEEL_COUNT];
     float w_meas[AGV_WHEEL_COUNT];
+    /* Zeroed with stores (an initialiser is a memset call at -Os); the loop
+     * below sets every element again. */
+#pragma GCC unroll 4
+    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        drive[i] = 0.0f;
+        w_meas[i] = 0.0f;
+    }
     bool any_moving = false;
     bool usable = s->faulted == 0u;
     const bool adapt = c->payload.adapt;
