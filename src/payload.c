@@ -414,14 +414,14 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
                      const float angle[AGV_WHEEL_COUNT], float theta)
 {
     const float n = (float)s->ticks;
-    float v[3];
-    float yb[3];
-    float fr[3];
-    float fb[3];
+    float v[3] = {0.0f, 0.0f, 0.0f};
+    float yb[3] = {0.0f, 0.0f, 0.0f};
+    float fr[3] = {0.0f, 0.0f, 0.0f};
+    float fb[3] = {0.0f, 0.0f, 0.0f};
     const bool prepared = s->close_ready && s->have_prev;
     const bool updated = s->have_prev;
     s->close_ready = false;
-    float wbar[AGV_WHEEL_COUNT];
+    float wbar[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
     if (prepared) {
 #pragma GCC unroll 3
         for (int m = 0; m < 3; m++) {
