@@ -12,6 +12,7 @@
 
 #include "agv/inline_util.h"
 #include "friction_inline.h"
+#include "payload_inline.h"
 
 /* The paper's friction coefficients are well below 1; 2 is a generous cap
  * that still rejects unit mistakes (e.g. a percentage). */
@@ -234,6 +235,7 @@ int agv_estimator_config_set_dt(agv_estimator_config_t *c, float dt_s)
     c->inv_radius_m = 1.0f / c->wheel_radius_m;
     c->cur_any = false;
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+        c->kt_nm_a[i] = est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a);
         est_current_constants(c, i, dt_s, &c->cur[i]);
         c->cur_any = c->cur_any || (c->cur[i].gain > 0.0f);
     }
@@ -454,21 +456,16 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     agv_wheel_torques_t *out = &s->held;
     float drive[AGV_WHEEL_COUNT];
     float w_meas[AGV_WHEEL_COUNT];
-    float y_pl[AGV_WHEEL_COUNT];
-    float shape[AGV_WHEEL_COUNT];
-    float w_mov[AGV_WHEEL_COUNT];
     /* Zeroed with stores (an initialiser is a memset call at -Os); the loop
      * below sets every element again. */
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         drive[i] = 0.0f;
         w_meas[i] = 0.0f;
-        y_pl[i] = 0.0f;
-        shape[i] = 0.0f;
-        w_mov[i] = 0.0f;
     }
     bool any_moving = false;
     bool usable = s->faulted == 0u;
+    const bool adapt = c->payload.adapt;
     const float w_slow = EST_SLOW_STRIBECK * c->stribeck_speed_rad_s;
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
@@ -483,10 +480,7 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
             }
             drive[i] = d_prev;
             w_meas[i] = w_pred;
-            y_pl[i] = 0.0f;
-            shape[i] = 0.0f;
-            w_mov[i] = 0.0f;
-            continue;
+            continue; /* adds nothing: the block is not usable */
         }
         /* The block's torque drove the wheel from its speed at the block's
          * first tick (the observer's measurement) over the block; friction
@@ -506,9 +500,10 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         w_meas[i] = s->w_first[i];
         out->tau_c_nm[i] = u;
         out->tau_f_nm[i] = f.torque_nm;
-        y_pl[i] = f.at_rest ? drive[i] : u;
-        shape[i] = f.coulomb_shape;
-        w_mov[i] = f.at_rest ? 0.0f : w;
+        if (adapt) {
+            agv_payload_add(&s->payload, i, f.at_rest ? drive[i] : u, f.coulomb_shape,
+                            f.at_rest ? 0.0f : w);
+        }
         any_moving = any_moving || !f.at_rest;
         if (!f.at_rest && !(fabsf(w) >= w_slow)) {
             usable = false;
@@ -557,9 +552,17 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
     }
     out->overdrive_mask = (uint8_t)overdrive;
 
-    if (agv_payload_tick(&s->payload, &c->payload, kin, dt_b, y_pl, shape, w_mov,
-                         wheel_angle_rad, theta_rad, any_moving, usable)) {
-        est_apply_payload(s, c);
+    /* The rest of the payload tick on a tick without a block (est_payload_work()). */
+    s->pl_due = true;
+    s->pl_theta_rad = theta_rad;
+    s->pl_dt_s = dt_b;
+    s->pl_moving = any_moving;
+    s->pl_usable = usable;
+    if (adapt) {
+        /* A window that closes then: its means and forces now (this tick's
+         * angles and heading), its rows then. */
+        agv_payload_prepare_close(&s->payload, &c->payload, kin, dt_b, wheel_angle_rad,
+                                  theta_rad, usable);
     }
     /* The angle history of the slow-wheel speed. */
     memcpy(s->angle_hist[s->hist_pos], wheel_angle_rad, sizeof s->angle_hist[0]);
@@ -568,6 +571,36 @@ static void est_block(agv_estimator_state_t *s, const agv_estimator_config_t *c,
         s->hist_full = true;
     }
     s->inv_hist_s = 1.0f / ((float)EST_SLOW_HIST * dt_b);
+}
+
+/* The angles of the last block's end (est_block() keeps them in angle_hist). */
+static const float *est_last_angles(const agv_estimator_state_t *s)
+{
+    return s->angle_hist[(s->hist_pos + (EST_SLOW_HIST - 1u)) % EST_SLOW_HIST];
+}
+
+/* On a block's first tick (the tick after a block): the rest of the last
+ * block's payload tick; a window that closes there updates the estimate,
+ * which the next block works with; otherwise one piece of the last close's
+ * remaining work (agv_payload_settle_step()). The other ticks do none of
+ * it. */
+static void est_payload_work(agv_estimator_state_t *s, const agv_estimator_config_t *c,
+                             const agv_kinematics_t *kin)
+{
+    bool updated = false;
+    if (s->pl_due) {
+        s->pl_due = false;
+        updated = agv_payload_tick_added(&s->payload, &c->payload, kin, s->pl_dt_s,
+                                         est_last_angles(s), s->pl_theta_rad, s->pl_moving,
+                                         s->pl_usable);
+    }
+    if (updated) {
+        est_apply_payload(s, c);
+    } else {
+        if (s->payload.settle != 0u) {
+            (void)agv_payload_settle_step(&s->payload);
+        }
+    }
 }
 
 void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
@@ -608,14 +641,11 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         s->block_ticks = dt_s == c->prepared_dt_s ? c->block_ticks : est_block_ticks(dt_s);
         s->block_count = 0u;
         s->faulted = 0u;
-        /* The tick after a window's close (a block's first) finishes it
-         * (agv_payload_settle()), so that the close's tick does not. */
-        if (s->payload.settle != 0u) {
-            agv_payload_settle(&s->payload);
-        }
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
             s->acc_u[i] = 0.0f; /* stores, not a memset call */
         }
+        /* The last block's payload work (before this block's sums). */
+        est_payload_work(s, c, kin);
     }
     /* Every tick: the current filter and the block's sum of motor torque.
      * A wheel whose speed or current is not finite reports zero at once and
@@ -645,7 +675,7 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
         /* The common case: every input finite, no current filter. */
 #pragma GCC unroll 4
         for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-            s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * current_a[i];
+            s->acc_u[i] += c->kt_nm_a[i] * current_a[i];
         }
     } else {
 #pragma GCC unroll 4
@@ -661,8 +691,7 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
     }
     s->driving_prev = driving;
     if (++s->block_count >= s->block_ticks) {
-        est_block(s, c, kin, (float)s->block_ticks * dt_s, wheel_rad_s, wheel_angle_rad,
-                  theta_rad);
+        est_block(s, c, kin, (float)s->block_ticks * dt_s, wheel_rad_s, wheel_angle_rad, theta_rad);
         s->block_ticks = 0u;
     }
     /* Field by field: the struct assignment is a memcpy call. */

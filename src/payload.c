@@ -16,6 +16,7 @@
 #include <string.h>
 
 #include "agv/inline_util.h"
+#include "payload_inline.h"
 
 /* Window length (as many ticks as come closest): long enough that the current noise of one window is far
  * below the momentum change of a normal acceleration, short enough that
@@ -45,7 +46,6 @@
 
 /* agv_payload_state_t.settle: the work agv_payload_settle() has left. */
 #define PL_SETTLE_CROSS 0x01u /* condition P's off-diagonal terms */
-#define PL_SETTLE_SUMS  0x02u /* zero the open window's sums */
 #define PL_SETTLE_TRIG  0x04u /* cos and sin of the open window's theta0 */
 #define PL_SETTLE_ROW   0x08u /* the last row's off-diagonal update (pl_row(), defer) */
 
@@ -55,6 +55,12 @@
 
 static bool pl_positive(float x) { return isfinite(x) && x > 0.0f; }
 static bool pl_nonneg(float x) { return isfinite(x) && x >= 0.0f; }
+
+/* The prior's scaled standard deviation of parameter j. */
+static float pl_rel_sigma(const agv_payload_config_t *c, int j)
+{
+    return c->prior[j] > 0.0f ? c->prior_sigma[j] / c->prior[j] : 0.0f;
+}
 
 int agv_payload_config_init(agv_payload_config_t *c, const agv_kinematics_t *kin,
                             float accel_min_m_s2, float current_sigma_a,
@@ -109,12 +115,6 @@ int agv_payload_config_init(agv_payload_config_t *c, const agv_kinematics_t *kin
     c->q_move[AGV_PL_VISC] = q_drift;
     c->q_move[AGV_PL_YAW] = 0.0f;
     return 0;
-}
-
-/* The prior's scaled standard deviation of parameter j. */
-static float pl_rel_sigma(const agv_payload_config_t *c, int j)
-{
-    return c->prior[j] > 0.0f ? c->prior_sigma[j] / c->prior[j] : 0.0f;
 }
 
 void agv_payload_reset(agv_payload_state_t *s, const agv_payload_config_t *c)
@@ -174,7 +174,9 @@ static void pl_condition_diag(agv_payload_state_t *s, const float rs[AGV_PAYLOAD
 
 static void pl_condition_cross(agv_payload_state_t *s)
 {
+#pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+#pragma GCC unroll 4
         for (int k = j + 1; k < AGV_PAYLOAD_NP; k++) {
             const float lim = 0.999f * sqrtf(s->p[j][j] * s->p[k][k]);
             float v = 0.5f * (s->p[j][k] + s->p[k][j]);
@@ -200,7 +202,9 @@ AGV_ALWAYS_INLINE float pl_cov_term(float p_jk, float kg_j, float ph_j, float kg
 static void pl_cov_cross(agv_payload_state_t *s, const float kg[AGV_PAYLOAD_NP],
                          const float ph[AGV_PAYLOAD_NP], float sv)
 {
+#pragma GCC unroll 4
     for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
+#pragma GCC unroll 4
         for (int k = 0; k < AGV_PAYLOAD_NP; k++) {
             if (k != j) {
                 s->p[j][k] = pl_cov_term(s->p[j][k], kg[j], ph[j], kg[k], ph[k], sv);
@@ -214,7 +218,7 @@ static void pl_cov_cross(agv_payload_state_t *s, const float kg[AGV_PAYLOAD_NP],
  * the Joseph form, right for any gain. With defer (the window's last row):
  * x and P's diagonal (what the estimate reports) now, the off-diagonal
  * terms by agv_payload_settle(), the gains, P h and its variance kept in
- * the spent window's s1 until then. */
+ * s->work until then. */
 static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float y, float var,
                    unsigned consider, bool defer)
 {
@@ -246,10 +250,10 @@ static void pl_row(agv_payload_state_t *s, const float h[AGV_PAYLOAD_NP], float 
 #pragma GCC unroll 4
         for (int j = 0; j < AGV_PAYLOAD_NP; j++) {
             s->p[j][j] = pl_cov_term(s->p[j][j], kg[j], ph[j], kg[j], ph[j], sv);
-            s->s1[0][j] = kg[j];
-            s->s1[1][j] = ph[j];
+            s->work[j] = kg[j];
+            s->work[AGV_PAYLOAD_NP + j] = ph[j];
         }
-        s->s1[2][0] = sv;
+        s->work[2 * AGV_PAYLOAD_NP] = sv;
         s->settle |= PL_SETTLE_ROW;
     } else {
 #pragma GCC unroll 4
@@ -275,18 +279,13 @@ static void pl_zero_sums(agv_payload_state_t *s)
     }
 }
 
-/* Opens a window at these angles and heading. Its sums are zeroed now, or
- * (zero_now false, a window that has just closed) by agv_payload_settle();
- * the heading's cosine and sine by agv_payload_settle() (before the next
- * tick's sums at the latest). */
-static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta,
-                    bool zero_now)
+/* Opens a window at these angles and heading, its sums zeroed; the
+ * heading's cosine and sine by agv_payload_settle() (before the window's
+ * close at the latest). */
+static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], float theta)
 {
-    if (zero_now) {
-        pl_zero_sums(s);
-    } else {
-        s->settle |= PL_SETTLE_SUMS;
-    }
+    pl_zero_sums(s);
+    s->close_ready = false;
     s->settle |= PL_SETTLE_TRIG;
     memcpy(s->angle0, angle, sizeof s->angle0);
     s->theta0 = theta;
@@ -296,28 +295,34 @@ static void pl_open(agv_payload_state_t *s, const float angle[AGV_WHEEL_COUNT], 
     s->window_open = true;
 }
 
-void agv_payload_settle(agv_payload_state_t *s)
+bool agv_payload_settle_step(agv_payload_state_t *s)
 {
     const unsigned pending = s->settle;
-    s->settle = 0u;
-    if ((pending & PL_SETTLE_ROW) != 0u) {
-        pl_cov_cross(s, s->s1[0], s->s1[1], s->s1[2][0]);
-    }
-    if ((pending & PL_SETTLE_CROSS) != 0u) {
-        pl_condition_cross(s);
-    }
-    if ((pending & PL_SETTLE_SUMS) != 0u) {
-        pl_zero_sums(s);
-    }
-    if ((pending & PL_SETTLE_TRIG) != 0u) {
+    if ((pending & (PL_SETTLE_ROW | PL_SETTLE_CROSS)) != 0u) {
+        s->settle = (uint8_t)(pending & ~(PL_SETTLE_ROW | PL_SETTLE_CROSS));
+        if ((pending & PL_SETTLE_ROW) != 0u) {
+            pl_cov_cross(s, s->work, &s->work[AGV_PAYLOAD_NP], s->work[2 * AGV_PAYLOAD_NP]);
+        }
+        if ((pending & PL_SETTLE_CROSS) != 0u) {
+            pl_condition_cross(s);
+        }
+    } else if ((pending & PL_SETTLE_TRIG) != 0u) {
+        s->settle = (uint8_t)(pending & ~PL_SETTLE_TRIG);
         s->cos_theta0 = cosf(s->theta0);
         s->sin_theta0 = sinf(s->theta0);
+    } else {
+        s->settle = 0u;
+    }
+    return s->settle != 0u;
+}
+
+void agv_payload_settle(agv_payload_state_t *s)
+{
+    if (agv_payload_settle_step(s)) {
+        (void)agv_payload_settle_step(s);
     }
 }
 
-static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
-                    const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
-                    const float v[3]);
 
 /* A window's sum weighted by each tick's place, sum_j ((j - 1/2) / n) v_j dt,
  * from its plain sum s0 and its tick-indexed sum s1: ((n + 1/2) s0 - s1)
@@ -327,23 +332,14 @@ AGV_ALWAYS_INLINE float pl_weighted_sum(float s0, float s1, float nh, float wdt)
     return ((nh * s0) - s1) * wdt;
 }
 
-/* Closes a window: its mean wheel speeds and velocity; with the previous
- * window, the three rows of the momentum balance between the two means.
- * Leaves the rest to agv_payload_settle() (the settle bits). */
-static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
-                     const agv_kinematics_t *kin, float dt_s,
-                     const float angle[AGV_WHEEL_COUNT], float theta)
+/* A closing window's mean wheel speeds and velocity (world X, Y, yaw rate)
+ * over its n ticks. */
+static void pl_means(const agv_payload_state_t *s, const agv_kinematics_t *kin, float n,
+                     float dt_s, const float angle[AGV_WHEEL_COUNT], float theta,
+                     float wbar[AGV_WHEEL_COUNT], float v[3])
 {
-    /* The window's sums times dt: plain (s0) and weighted by the tick's
-     * place, sum_j ((j - 1/2) / n) v_j dt = ((n + 1/2) s0 - s1) dt / n; the
-     * weighted ones become the previous window's (prev_s1) once the rows
-     * below have used the old ones. */
-    const float n = (float)s->ticks;
-    const float nh = n + 0.5f;
-    const float wdt = dt_s / n;
     const float t_win = n * dt_s;
     const float inv_t = 1.0f / t_win;
-    float wbar[AGV_WHEEL_COUNT];
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         wbar[i] = agv_wrap_angle(angle[i] - s->angle0[i]) * inv_t;
@@ -352,43 +348,31 @@ static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
     const float mid = s->theta0 + 0.5f * agv_wrap_angle(theta - s->theta0);
     const float cm = cosf(mid);
     const float sm = sinf(mid);
-    const float v[3] = {cm * tb.vx_m_s - sm * tb.vy_m_s, sm * tb.vx_m_s + cm * tb.vy_m_s,
-                        tb.wz_rad_s};
-    bool updated = false;
-    if (!s->have_prev) {
-        for (int q = 0; q < 3; q++) {
-            for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-                s->prev_s1[q][i] = pl_weighted_sum(s->s0[q][i], s->s1[q][i], nh, wdt);
-            }
-        }
-        memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
-        memcpy(s->prev_v, v, sizeof s->prev_v);
-        s->prev_moving = s->moving;
-        s->have_prev = true;
-    } else {
-        pl_rows(s, c, kin, dt_s, wbar, v);
-        s->settle |= PL_SETTLE_CROSS;
-        updated = true;
-    }
-    return updated;
+    v[0] = (cm * tb.vx_m_s) - (sm * tb.vy_m_s);
+    v[1] = (sm * tb.vx_m_s) + (cm * tb.vy_m_s);
+    v[2] = tb.wz_rad_s;
 }
 
-/* The rows of a window that has a previous one (pl_close()). */
-static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
-                    const agv_kinematics_t *kin, float dt_s, const float wbar[AGV_WHEEL_COUNT],
-                    const float v[3])
+/* The forces between the two window means (a window that has a previous
+ * one), body frame: the previous window's weighted sum and the complement
+ * of this one's; this one's weighted sums and means become the previous
+ * ones. `last` is the tick's plain sums when its running sums are not made
+ * yet (agv_payload_prepare_close()): s1 + s0 then, as the tick makes it. */
+static void pl_forces(agv_payload_state_t *s, const agv_payload_config_t *c,
+                      const agv_kinematics_t *kin, float n, float dt_s,
+                      const float wbar[AGV_WHEEL_COUNT], bool last, float yb[3], float fr[3],
+                      float fb[3])
 {
-    const float n = (float)s->ticks;
     const float nh = n + 0.5f;
     const float wdt = dt_s / n;
-    const float t_win = n * dt_s;
-    /* Forces between the two window means: the previous window's weighted
-     * sum and the complement of this one's. */
     const float inv_r = 1.0f / c->wheel_radius_m;
     const float jw = c->wheel_inertia_kg_m2;
-    float yb[3] = {0.0f, 0.0f, 0.0f};
-    float fr[3] = {0.0f, 0.0f, 0.0f};
-    float fb[3] = {0.0f, 0.0f, 0.0f};
+#pragma GCC unroll 3
+    for (int m = 0; m < 3; m++) {
+        yb[m] = 0.0f;
+        fr[m] = 0.0f;
+        fb[m] = 0.0f;
+    }
 #pragma GCC unroll 4
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         float s0c[3];
@@ -396,7 +380,8 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
 #pragma GCC unroll 3
         for (int q = 0; q < 3; q++) {
             const float plain = s->s0[q][i];
-            s1c[q] = pl_weighted_sum(plain, s->s1[q][i], nh, wdt);
+            const float run = last ? (s->s1[q][i] + plain) : s->s1[q][i];
+            s1c[q] = pl_weighted_sum(plain, run, nh, wdt);
             s0c[q] = plain * dt_s;
         }
         const float yi = (s->prev_s1[0][i] + s0c[0] - s1c[0] -
@@ -415,6 +400,66 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
             fb[m] += a[m] * bi;
         }
     }
+}
+
+static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c, float n, float dt_s,
+                    const float v[3], const float yb[3], const float fr[3], const float fb[3]);
+
+/* Closes a window: its mean wheel speeds and velocity; with the previous
+ * window, the three rows of the momentum balance between the two means
+ * (their first part from agv_payload_prepare_close(), if it ran). Leaves
+ * the rest to agv_payload_settle() (the settle bits). */
+static bool pl_close(agv_payload_state_t *s, const agv_payload_config_t *c,
+                     const agv_kinematics_t *kin, float dt_s,
+                     const float angle[AGV_WHEEL_COUNT], float theta)
+{
+    const float n = (float)s->ticks;
+    float v[3] = {0.0f, 0.0f, 0.0f};
+    float yb[3] = {0.0f, 0.0f, 0.0f};
+    float fr[3] = {0.0f, 0.0f, 0.0f};
+    float fb[3] = {0.0f, 0.0f, 0.0f};
+    const bool prepared = s->close_ready && s->have_prev;
+    const bool updated = s->have_prev;
+    s->close_ready = false;
+    float wbar[AGV_WHEEL_COUNT] = {0.0f, 0.0f, 0.0f, 0.0f};
+    if (prepared) {
+#pragma GCC unroll 3
+        for (int m = 0; m < 3; m++) {
+            v[m] = s->work[m];
+            yb[m] = s->work[3 + m];
+            fr[m] = s->work[6 + m];
+            fb[m] = s->work[9 + m];
+        }
+    } else {
+        pl_means(s, kin, n, dt_s, angle, theta, wbar, v);
+    }
+    if (!s->have_prev) {
+        const float nh = n + 0.5f;
+        const float wdt = dt_s / n;
+        for (int q = 0; q < 3; q++) {
+            for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+                s->prev_s1[q][i] = pl_weighted_sum(s->s0[q][i], s->s1[q][i], nh, wdt);
+            }
+        }
+        memcpy(s->prev_wbar, wbar, sizeof s->prev_wbar);
+        memcpy(s->prev_v, v, sizeof s->prev_v);
+        s->prev_moving = s->moving;
+        s->have_prev = true;
+    } else {
+        if (!prepared) {
+            pl_forces(s, c, kin, n, dt_s, wbar, false, yb, fr, fb);
+        }
+        pl_rows(s, c, n, dt_s, v, yb, fr, fb);
+        s->settle |= PL_SETTLE_CROSS;
+    }
+    return updated;
+}
+
+/* The rows of a window that has a previous one (pl_close()). */
+static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c, float n, float dt_s,
+                    const float v[3], const float yb[3], const float fr[3], const float fb[3])
+{
+    const float t_win = n * dt_s;
     /* Body to world by the heading between the two means. */
     const float cb = s->cos_theta0;
     const float sb = s->sin_theta0;
@@ -473,20 +518,23 @@ static void pl_rows(agv_payload_state_t *s, const agv_payload_config_t *c,
     s->prev_moving = s->moving;
 }
 
-bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
-                      const agv_kinematics_t *kin, float dt_s,
-                      const float y_nm[AGV_WHEEL_COUNT], const float shape[AGV_WHEEL_COUNT],
-                      const float w_moving[AGV_WHEEL_COUNT],
-                      const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
-                      bool any_moving, bool usable)
+bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *c,
+                            const agv_kinematics_t *kin, float dt_s,
+                            const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                            bool any_moving, bool usable)
 {
     if (!s->ready) {
         agv_payload_reset(s, c);
     }
-    if (s->settle != 0u) {
-        agv_payload_settle(s);
-    }
     if (!c->adapt) {
+        if (s->close_ready) {
+            /* Estimation turned off since agv_payload_prepare_close() (a
+             * configuration change between the two calls): its part has
+             * moved the previous window's values, so start again. */
+            s->close_ready = false;
+            s->window_open = false;
+            s->have_prev = false;
+        }
         return false;
     }
     /* The caller passes finite torques for usable ticks; the angles and
@@ -499,24 +547,26 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
         /* A faulted sensor, an unmodelled speed: start again. */
         s->window_open = false;
         s->have_prev = false;
+        s->close_ready = false;
         return false;
     }
     if (!s->window_open) {
-        pl_open(s, wheel_angle_rad, theta_rad, true);
+        pl_open(s, wheel_angle_rad, theta_rad);
         return false;
     }
-    /* Plain sums s0 and sums of the running sums s1: at the window's end
-     * sum_j (j - 1/2) v_j = (n + 1/2) s0 - s1 (tick j stands for the
-     * interval ((j-1) dt, j dt], weighted by its centre's place in the
-     * window); dt and 1/n are applied then. Additions only on the tick. */
+    /* The sums of the running sums s1 (agv_payload_add() has made the plain
+     * ones s0): at the window's end sum_j (j - 1/2) v_j = (n + 1/2) s0 - s1
+     * (tick j stands for the interval ((j-1) dt, j dt], weighted by its
+     * centre's place in the window); dt and 1/n are applied then. Made
+     * before the checks above, the plain sums of a tick that discards the
+     * window or opens one are zeroed with it. */
+    if (!s->close_ready) { /* else the window closes now, from the prepared sums */
 #pragma GCC unroll 4
-    for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
-        s->s0[0][i] += y_nm[i];
-        s->s1[0][i] += s->s0[0][i];
-        s->s0[1][i] += shape[i];
-        s->s1[1][i] += s->s0[1][i];
-        s->s0[2][i] += w_moving[i];
-        s->s1[2][i] += s->s0[2][i];
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            s->s1[0][i] += s->s0[0][i];
+            s->s1[1][i] += s->s0[1][i];
+            s->s1[2][i] += s->s0[2][i];
+        }
     }
     s->ticks++;
     s->elapsed_s += dt_s;
@@ -524,9 +574,80 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
     if (s->elapsed_s < c->window_s - 0.5f * dt_s) {
         return false;
     }
+    if (s->settle != 0u) {
+        agv_payload_settle(s); /* the last close's, if the caller left it */
+    }
     const bool updated = pl_close(s, c, kin, dt_s, wheel_angle_rad, theta_rad);
-    pl_open(s, wheel_angle_rad, theta_rad, false);
+    pl_open(s, wheel_angle_rad, theta_rad);
     return updated;
+}
+
+static void pl_prepare(agv_payload_state_t *s, const agv_payload_config_t *c,
+                       const agv_kinematics_t *kin, float dt_s,
+                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad);
+
+void agv_payload_prepare_close(agv_payload_state_t *s, const agv_payload_config_t *c,
+                               const agv_kinematics_t *kin, float dt_s,
+                               const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                               bool usable)
+{
+    /* agv_payload_tick_added()'s checks (the window's end first: the
+     * others are rarely needed). */
+    const bool closes =
+        !((s->elapsed_s + dt_s) < (c->window_s - (0.5f * dt_s))) && s->window_open &&
+        s->ready && c->adapt && usable && s->have_prev &&
+        ((agv_finite_probe(theta_rad) + agv_finite_probe(wheel_angle_rad[0]) +
+          agv_finite_probe(wheel_angle_rad[1]) + agv_finite_probe(wheel_angle_rad[2]) +
+          agv_finite_probe(wheel_angle_rad[3])) == 0.0f);
+    if (closes) {
+        pl_prepare(s, c, kin, dt_s, wheel_angle_rad, theta_rad);
+    }
+}
+
+/* agv_payload_prepare_close()'s part of a close. */
+static void pl_prepare(agv_payload_state_t *s, const agv_payload_config_t *c,
+                       const agv_kinematics_t *kin, float dt_s,
+                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad)
+{
+    if (s->settle != 0u) {
+        agv_payload_settle(s); /* s->work is free again */
+    }
+    const float n = (float)(uint16_t)(s->ticks + 1u);
+    float wbar[AGV_WHEEL_COUNT];
+    float v[3];
+    float yb[3];
+    float fr[3];
+    float fb[3];
+    pl_means(s, kin, n, dt_s, wheel_angle_rad, theta_rad, wbar, v);
+    pl_forces(s, c, kin, n, dt_s, wbar, true, yb, fr, fb);
+#pragma GCC unroll 3
+    for (int m = 0; m < 3; m++) {
+        s->work[m] = v[m];
+        s->work[3 + m] = yb[m];
+        s->work[6 + m] = fr[m];
+        s->work[9 + m] = fb[m];
+    }
+    s->close_ready = true;
+}
+
+bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
+                      const agv_kinematics_t *kin, float dt_s,
+                      const float y_nm[AGV_WHEEL_COUNT], const float shape[AGV_WHEEL_COUNT],
+                      const float w_moving[AGV_WHEEL_COUNT],
+                      const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                      bool any_moving, bool usable)
+{
+    if (s->settle != 0u) {
+        agv_payload_settle(s);
+    }
+    if (c->adapt) {
+#pragma GCC unroll 4
+        for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
+            agv_payload_add(s, i, y_nm[i], shape[i], w_moving[i]);
+        }
+    }
+    return agv_payload_tick_added(s, c, kin, dt_s, wheel_angle_rad, theta_rad, any_moving,
+                                  usable);
 }
 
 agv_payload_estimate_t agv_payload_estimate(const agv_payload_state_t *s,

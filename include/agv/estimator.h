@@ -90,6 +90,7 @@ typedef struct {
     float gain[AGV_EST_MODES][3];/* observer gains l1, l2/J_m, l3/J_m of each mode, per block */
     agv_current_filter_t cur[AGV_WHEEL_COUNT]; /* the current filters for prepared_dt_s */
     float inv_radius_m;          /* 1 / r */
+    float kt_nm_a[AGV_WHEEL_COUNT]; /* each wheel's Kt (wheel_kt_nm_a, or the scalar) */
 } agv_estimator_config_t;
 
 typedef struct {
@@ -118,6 +119,8 @@ typedef struct {
     float w_first[AGV_WHEEL_COUNT];  /* wheel speeds at the block's first tick */
     float angle_hist[5][AGV_WHEEL_COUNT]; /* wheel angles at the last blocks' ends */
     float inv_hist_s;                /* 1 / (history length) of the last block */
+    float pl_theta_rad;              /* the last block's heading and length, for */
+    float pl_dt_s;                   /* the rest of its payload tick (pl_due) */
     float i_hat[AGV_WHEEL_COUNT];    /* filtered current [A] */
     float v_err[AGV_WHEEL_COUNT];    /* the voltage the model misses [V] */
     float v_prev[AGV_WHEEL_COUNT];   /* voltage applied over the last tick */
@@ -128,6 +131,9 @@ typedef struct {
     uint8_t faulted;                 /* wheels with a non-finite input in the block */
     bool driving_prev;               /* the bridges drove over the last tick */
     bool ready;                  /* friction and grip set from the payload estimate */
+    bool pl_due;                 /* the last block's payload tick is to be finished */
+    bool pl_moving;              /* its any_moving and usable */
+    bool pl_usable;
 } agv_estimator_state_t;
 
 
@@ -180,7 +186,8 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
  * payload estimate is the configured prior. Physical variant: friction,
  * the modal disturbance observer, the traction force and its margin to the
  * grip of the estimated load, and the payload estimate (updated once per
- * window). voltage_v is the voltage this tick has just set for the next one
+ * window, on the tick after the window's last observer block: that block's
+ * tick and the next share the close's work). voltage_v is the voltage this tick has just set for the next one
  * (driving: the bridges apply it), wheel_angle_rad are the encoders' angles
  * (agv_encoder_state_t), theta the odometry heading. A
  * non-finite speed or current of a wheel makes that wheel report zero (as

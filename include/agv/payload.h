@@ -95,6 +95,11 @@ typedef struct {
     float theta0;                     /* heading at the window's start */
     float cos_theta0;                 /* its cosine and sine (agv_payload_settle()) */
     float sin_theta0;
+    /* Between agv_payload_prepare_close() and the close: the window's mean
+     * velocity and its forces (y, rho and b parts, body frame); after the
+     * close, for agv_payload_settle(): the last row's gains, P h and their
+     * variance (the off-diagonal terms of its covariance update). */
+    float work[12];
     uint16_t ticks;                   /* ticks in the window so far */
     float elapsed_s;                  /* their time */
     bool moving;                      /* a wheel moved in this window */
@@ -104,6 +109,7 @@ typedef struct {
     bool ready;                       /* initialised from the prior */
     uint8_t flags;                    /* AGV_PAYLOAD_* of the last update */
     uint8_t settle;                   /* agv_payload_settle()'s work to do (bits) */
+    bool close_ready;                 /* agv_payload_prepare_close() has done its part */
 } agv_payload_state_t;
 
 /* What the estimate says. */
@@ -146,15 +152,39 @@ bool agv_payload_tick(agv_payload_state_t *s, const agv_payload_config_t *c,
                       const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
                       bool any_moving, bool usable);
 
+/* The rest of a tick whose plain sums agv_payload_add() (src/payload_inline.h)
+ * has made: agv_payload_tick() is agv_payload_settle(), these sums and this.
+ * A caller that spreads the work (the estimator: the sums on its observer
+ * block's tick, this on the next tick) calls it before the next sums.
+ * Returns true when the estimate changed. */
+bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *c,
+                            const agv_kinematics_t *kin, float dt_s,
+                            const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                            bool any_moving, bool usable);
+
+/* Before agv_payload_tick_added() of a tick whose plain sums are made: if
+ * that call will close the window (the same checks), the first part of the
+ * close now (the window's means and forces; the rest of the close then
+ * uses them), so that a caller can spread the close over two ticks. The
+ * same arithmetic as a close in one call. */
+void agv_payload_prepare_close(agv_payload_state_t *s, const agv_payload_config_t *c,
+                               const agv_kinematics_t *kin, float dt_s,
+                               const float wheel_angle_rad[AGV_WHEEL_COUNT], float theta_rad,
+                               bool usable);
+
 /* The rest of the last window's close and the next one's preparation:
- * conditioning P's off-diagonal terms (the estimate reads only x and the
- * diagonal, conditioned at the close), zeroing the new window's sums, the
- * cosine and sine of its start heading. agv_payload_tick() does it first
- * thing, so
- * calling this is optional; a caller that ticks the filter less often than
- * it runs (the estimator: once per observer block) calls it on a tick in
- * between, to spread the work. Nothing to do: returns at once. */
+ * the last row's off-diagonal covariance terms and conditioning P's
+ * off-diagonal terms (the estimate reads only x and the diagonal,
+ * conditioned at the close), the cosine and sine of the new window's start
+ * heading. agv_payload_tick() does it first thing, so calling this is
+ * optional; a caller that ticks the filter less often than it runs (the
+ * estimator: once per observer block) calls it on ticks in between, to
+ * spread the work. Nothing to do: returns at once. */
 void agv_payload_settle(agv_payload_state_t *s);
+
+/* One piece of agv_payload_settle()'s work (the covariance terms, or the
+ * cosine and sine); true when more is left. */
+bool agv_payload_settle_step(agv_payload_state_t *s);
 
 /* The estimate in SI units. */
 agv_payload_estimate_t agv_payload_estimate(const agv_payload_state_t *s,
