@@ -686,7 +686,7 @@ void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *
             const float i_a = cur_any ? est_current(s, c, &cur[i], i, wheel_rad_s[i],
                                                     current_a[i], voltage_v[i], driving)
                                       : current_a[i];
-            s->acc_u[i] += est_wheel_or(c->wheel_kt_nm_a[i], c->torque_const_nm_a) * i_a;
+            s->acc_u[i] += c->kt_nm_a[i] * i_a;
         }
     }
     s->driving_prev = driving;

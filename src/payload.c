@@ -527,14 +527,14 @@ bool agv_payload_tick_added(agv_payload_state_t *s, const agv_payload_config_t *
         agv_payload_reset(s, c);
     }
     if (!c->adapt) {
-        if (s->close_ready) {
-            /* Estimation turned off since agv_payload_prepare_close() (a
-             * configuration change between the two calls): its part has
-             * moved the previous window's values, so start again. */
-            s->close_ready = false;
-            s->window_open = false;
-            s->have_prev = false;
-        }
+        /* Estimation off (a live parameter): the windows start again when
+         * it comes back. The open window may hold a block's sums without
+         * their tick (turned off between the block and this call), or
+         * agv_payload_prepare_close()'s part of a close; and a window
+         * spanning the time off would not be the mean it stands for. */
+        s->close_ready = false;
+        s->window_open = false;
+        s->have_prev = false;
         return false;
     }
     /* The caller passes finite torques for usable ticks; the angles and

@@ -159,8 +159,14 @@ AGV_ALWAYS_INLINE float enc_angle_update(float angle_rad, int32_t *count, int32_
                                          float rpc, int32_t n)
 {
     if (n != 0) {
+        const uint32_t nu = (uint32_t)n;
         int32_t k = *count;
-        if (!(((float)k * rpc) == angle_rad)) {
+        /* The stored count is used only within a revolution, -n <= k < n
+         * (modulo 2^32 that is k + n < 2n: no wrap for n <= 2^25): a
+         * corrupted pair of count and angle far beyond it is recovered
+         * from the angle like one written by hand, and k + d cannot
+         * overflow below. */
+        if ((((uint32_t)k + nu) >= (2u * nu)) || !(((float)k * rpc) == angle_rad)) {
             float kf = angle_rad / rpc; /* within 0.01 of an integer */
             if (!(fabsf(kf) <= cpr)) {
                 kf = 0.0f; /* corrupted state: restart the angle */
@@ -173,7 +179,6 @@ AGV_ALWAYS_INLINE float enc_angle_update(float angle_rad, int32_t *count, int32_
          * for each range (modulo 2^32: -n < d < n is d + n - 1 < 2n - 1,
          * then m = k + d and -n < 2m <= n is 2m + n - 1 < 2n; |2m| < 4n
          * <= 2^26). */
-        const uint32_t nu = (uint32_t)n;
         const uint32_t sum = (uint32_t)k + (uint32_t)d; /* k + d modulo 2^32 */
         int32_t m;
         if ((((uint32_t)d + (nu - 1u)) < ((2u * nu) - 1u)) &&

@@ -90,7 +90,9 @@ typedef struct {
     float gain[AGV_EST_MODES][3];/* observer gains l1, l2/J_m, l3/J_m of each mode, per block */
     agv_current_filter_t cur[AGV_WHEEL_COUNT]; /* the current filters for prepared_dt_s */
     float inv_radius_m;          /* 1 / r */
-    float kt_nm_a[AGV_WHEEL_COUNT]; /* each wheel's Kt (wheel_kt_nm_a, or the scalar) */
+    float kt_nm_a[AGV_WHEEL_COUNT]; /* each wheel's Kt (wheel_kt_nm_a, or the scalar), for
+                                     * the block's torque sums: prepared like the fields
+                                     * above, so a Kt changed by hand needs set_dt again */
 } agv_estimator_config_t;
 
 typedef struct {

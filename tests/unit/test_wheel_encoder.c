@@ -367,6 +367,29 @@ static void test_angle_one_revolution(void **st)
     assert_near(s.angle_rad, -PI_D / 2.0, 1e-6);
 }
 
+/* A corrupted state whose angle and stored count agree but lie far beyond a
+ * revolution (a count of INT32_MAX or 10^6 with its angle): the angle
+ * restarts from the tick's own counts, as for any angle out of range, and
+ * no arithmetic overflows on the next count (the UBSan build checks it). */
+static void test_angle_corrupted_count(void **st)
+{
+    (void)st;
+    const agv_encoder_config_t c = cfg(32, 1, 0.0f);
+    const int32_t bad[] = {INT32_MAX, INT32_MIN + 1, 1000000, -1000000};
+    for (size_t j = 0; j < sizeof bad / sizeof bad[0]; j++) {
+        agv_encoder_state_t s;
+        agv_encoder_reset(&s);
+        (void)agv_encoder_update(&s, &c, 1000u, DT_S);
+        s.angle_count = bad[j];
+        s.angle_rad = (float)((double)bad[j] * RPC_D);
+        (void)agv_encoder_update(&s, &c, 1003u, DT_S); /* 3 counts */
+        assert_near(s.angle_rad, 3.0 * RPC_D, 1e-9);
+        assert_int_equal(s.angle_count, 3);
+        (void)agv_encoder_update(&s, &c, 1004u, DT_S);
+        assert_near(s.angle_rad, 4.0 * RPC_D, 1e-9);
+    }
+}
+
 static void test_angle_non_integer_ratio(void **st)
 {
     (void)st;
@@ -563,6 +586,7 @@ int main(void)
         cmocka_unit_test(test_zero_speed_exact),
         cmocka_unit_test(test_low_speed),
         cmocka_unit_test(test_angle_one_revolution),
+        cmocka_unit_test(test_angle_corrupted_count),
         cmocka_unit_test(test_angle_non_integer_ratio),
         cmocka_unit_test(test_long_run_wraps),
         cmocka_unit_test(test_dt_jitter_and_late_tick),
