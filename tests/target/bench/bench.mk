@@ -28,9 +28,12 @@
 # a behaviour change: the wheel's jerk within its limit): 4724. Then the
 # second round (per-tick checks once per tick, the busy tick's specialised
 # wheel loop, limiter, interpolator, kinematics, codec, the payload close
-# split), bit-identical: 3955, +5 %.
+# split), bit-identical: 3955. Then the third round (docs/performance.md:
+# the busy tick's preconditions, the encoder's angle count, prepared
+# limits, the interpolator, kinematics and odometry inline, the node's
+# one-call TWIST_CMD receive, the payload close over two ticks): 3161, +5 %.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 4150
+BENCH_TICK_BUDGET ?= 3320
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
