@@ -154,38 +154,34 @@ def report(prof, label, top):
         print(f"bench-profile{label}: ({len(rows) - top} more functions: {rest})")
 
 
-def by_file(prof, elf, label):
-    """Instructions per source file (the image's line table, -g): code
-    inlined into a caller counts where it is written, so the encoder, PID and
-    feed-forward steps inlined into the control tick keep their own rows."""
+def source_counts(prof, elf, with_line):
+    """Instructions per source file, or per file:line, from the image's line
+    table (-g): code inlined into a caller counts where it is written."""
     pcs = sorted(prof["pc"])
     out = subprocess.run(["arm-none-eabi-addr2line", "-e", elf] + [hex(p) for p in pcs],
                          stdout=subprocess.PIPE, text=True, check=True).stdout.splitlines()
-    files = {}
+    counts = {}
     for pc, where in zip(pcs, out):
-        f = where.split(":")[0]
+        f, _, n = where.split(" ")[0].partition(":")
         f = "(library)" if f == "??" or "/newlib/" in f else os.path.relpath(f)
-        files[f] = files.get(f, 0) + prof["pc"][pc]
+        key = f"{f}:{n}" if with_line else f
+        counts[key] = counts.get(key, 0) + prof["pc"][pc]
+    return sorted(counts.items(), key=lambda kv: -kv[1])
+
+
+def by_file(prof, elf, label):
+    """Instructions per source file: the encoder, PID and feed-forward steps
+    inlined into the control tick keep their own rows."""
     print(f"bench-profile{label}: by source file (inlined code where it is written)")
-    for f, n in sorted(files.items(), key=lambda kv: -kv[1]):
+    for f, n in source_counts(prof, elf, False):
         print(f"bench-profile{label}:   {f:<40} {n:6d}")
 
 
 def by_line(prof, elf, label, top):
-    """Instructions per source line (the image's line table, -g), the
-    top lines first: where inlined code spends the tick."""
-    pcs = sorted(prof["pc"])
-    out = subprocess.run(["arm-none-eabi-addr2line", "-e", elf] + [hex(p) for p in pcs],
-                         stdout=subprocess.PIPE, text=True, check=True).stdout.splitlines()
-    lines = {}
-    for pc, where in zip(pcs, out):
-        where = where.split(" ")[0]
-        f, _, n = where.partition(":")
-        f = "(library)" if f == "??" or "/newlib/" in f else os.path.relpath(f)
-        key = f"{f}:{n}"
-        lines[key] = lines.get(key, 0) + prof["pc"][pc]
+    """Instructions per source line, the top lines first: where inlined code
+    spends the tick."""
     print(f"bench-profile{label}: by source line (the top {top})")
-    for k, n in sorted(lines.items(), key=lambda kv: -kv[1])[:top]:
+    for k, n in source_counts(prof, elf, True)[:top]:
         print(f"bench-profile{label}:   {k:<48} {n:6d}")
 
 
