@@ -211,10 +211,12 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
          * view of the model (it lags the model in a fast transient). */
         const float emf = c->back_emf_v_s_rad * s->obs_speed_rad_s;
         const float head = c->v_margin * c->resistance_ohm * i_limit_a;
-        if (i_on && (fabsf(v) <= room) && (v <= emf + head) && (v >= emf - head)) {
+        if (i_on && (fabsf(v) <= room) && (fabsf(v - emf) <= head)) {
             /* Within both windows (the usual step; |v| <= room is
-             * -room <= v <= room, both false for a room < 0 or NaN): then
-             * lo <= v <= hi below, and the clamp leaves v as it is. */
+             * -room <= v <= room, both false for a room < 0 or NaN, and
+             * |v - emf| <= head the current window up to rounding, false
+             * for a head < 0 or NaN): then the clamp below would leave v
+             * as it is, or move it by the rounding of emf +- head. */
         } else {
             float hi = room;
             float lo = -room;
