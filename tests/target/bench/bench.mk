@@ -31,9 +31,9 @@
 # split), bit-identical: 3955. Then the third round (docs/performance.md:
 # the busy tick's preconditions, the encoder's angle count, prepared
 # limits, the interpolator, kinematics and odometry inline, the node's
-# one-call TWIST_CMD receive, the payload close over two ticks): 3161, +5 %.
+# one-call TWIST_CMD receive, the payload close over two ticks): 3149, +5 %.
 # The project goal is <= 2000; lower this as the core gets faster.
-BENCH_TICK_BUDGET ?= 3320
+BENCH_TICK_BUDGET ?= 3310
 
 BENCH_DIR    := tests/target/bench
 BENCH_OUT    := $(TGT)/bench
