@@ -110,6 +110,21 @@ static agv_node_e2e_slot_t e2e_slot(agv_msg_code_t code)
 
 /* Length, CRC and alive counter of a command; true when it passes (the
  * reject is counted otherwise). */
+/* A sender silent for longer than the command timeout may have restarted
+ * with any counter: its E2E state is resynchronised on its next frame. */
+static bool e2e_sender_silent(const agv_node_t *n, agv_node_e2e_slot_t slot)
+{
+    return n->now_us - n->intake.e2e_last_us[slot] > agv_node_cmd_timeout_us(n);
+}
+
+/* A motion command taken: the watchdog fed, and a sample for the
+ * reference generator. */
+static void command_taken(agv_node_t *n)
+{
+    feed_watchdog(n);
+    n->intake.fresh = true;
+}
+
 static bool e2e_accept(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code_t code)
 {
     agv_node_intake_t *in = &n->intake;
@@ -121,9 +136,7 @@ static bool e2e_accept(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code_t c
         agv_node_note_reject(n, &in->rejects.dlc);
         return false;
     }
-    /* A sender silent for longer than the command timeout may have
-     * restarted with any counter. */
-    if (n->now_us - in->e2e_last_us[slot] > agv_node_cmd_timeout_us(n)) {
+    if (e2e_sender_silent(n, slot)) {
         agv_e2e_resync(&in->e2e[slot]);
     }
     const agv_e2e_result_t e2e =
@@ -207,8 +220,7 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
         return;
     }
     if (take_wheels(n, f)) { /* WHEEL_CMD (TWIST_CMD: handle_twist) */
-        feed_watchdog(n);
-        n->intake.fresh = true; /* a sample for the reference generator */
+        command_taken(n);
     }
 }
 
@@ -218,13 +230,12 @@ static void handle_command(agv_node_t *n, const agv_can_frame_t *f, agv_msg_code
 static bool handle_twist(agv_node_t *n, const agv_can_frame_t *f)
 {
     agv_node_intake_t *in = &n->intake;
-    /* A sender silent for longer than the command timeout may have
-     * restarted with any counter (applied once the length is right). */
+    /* (the resync applies once the length is right, as in e2e_accept) */
     const agv_twist_rx_opts_t opts = {
         .node = n->node_id,
         .window = (uint8_t)n->params.e2e_counter_window,
         .e2e_enabled = n->params.e2e_enable != 0.0f,
-        .resync = n->now_us - in->e2e_last_us[AGV_NODE_E2E_TWIST] > agv_node_cmd_timeout_us(n),
+        .resync = e2e_sender_silent(n, AGV_NODE_E2E_TWIST),
     };
     agv_msg_twist_cmd_t m;
     bool handled = true;
@@ -232,8 +243,7 @@ static bool handle_twist(agv_node_t *n, const agv_can_frame_t *f)
     case AGV_TWIST_RX_TAKEN:
         in->e2e_last_us[AGV_NODE_E2E_TWIST] = n->now_us;
         if (take_twist(n, &m)) {
-            feed_watchdog(n);
-            in->fresh = true; /* a sample for the reference generator */
+            command_taken(n);
         }
         break;
     case AGV_TWIST_RX_RANGE:

@@ -189,11 +189,11 @@ void agv_estimate_torques(const agv_estimator_config_t *c,
  * the modal disturbance observer, the traction force and its margin to the
  * grip of the estimated load, and the payload estimate (updated once per
  * window, on the tick after the window's last observer block: that block's
- * tick and the next share the close's work). voltage_v is the voltage this tick has just set for the next one
- * (driving: the bridges apply it), wheel_angle_rad are the encoders' angles
- * (agv_encoder_state_t), theta the odometry heading. A
- * non-finite speed or current of a wheel makes that wheel report zero (as
- * above) and leaves the observer's state finite.
+ * tick and the next share the close's work). voltage_v is the voltage this
+ * tick has just set for the next one (driving: the bridges apply it),
+ * wheel_angle_rad are the encoders' angles (agv_encoder_state_t), theta the
+ * odometry heading. A non-finite speed or current of a wheel makes that
+ * wheel report zero (as above) and leaves the observer's state finite.
  */
 void agv_estimator_step(agv_estimator_state_t *s, const agv_estimator_config_t *c,
                         const agv_kinematics_t *kin, float dt_s,
