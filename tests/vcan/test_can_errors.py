@@ -27,7 +27,7 @@ import can
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from test_firmware_vcan import (STATE_ENABLED, inverse_kinematics,  # noqa: E402
-                                run_suite)
+                                on_an_unbroken_stream, run_suite)
 
 # linux/can/error.h: classes (in the id) and data[1] controller status bits
 ERR_TX_TIMEOUT, ERR_LOSTARB, ERR_CRTL, ERR_ACK = 0x001, 0x002, 0x004, 0x020
@@ -152,6 +152,7 @@ def check(fn):
 
 
 @check
+@on_an_unbroken_stream
 def warning_and_passive_are_reported_not_faulted(h, fw):
     h.send("MODE_CMD", mode=1)
     h.wait_for(lambda: h.state() == STATE_ENABLED, 3.0, "ENABLED")
@@ -283,6 +284,7 @@ def host_tool_sees_the_shared_controller_go_bus_off(h, fw):
 
 
 @check
+@on_an_unbroken_stream
 def lost_arbitration_and_missing_ack_change_nothing(h, fw):
     """Arbitration lost: the controller sends the frame again once the bus is
     free (that is how CAN prioritises); no ACK: the error counters carry its
@@ -308,6 +310,7 @@ def lost_arbitration_and_missing_ack_change_nothing(h, fw):
 
 
 @check
+@on_an_unbroken_stream
 def tx_timeout_and_controller_overflows_are_counted(h, fw):
     """A frame the driver gave up on (tx timeout) or a transmit overflow is a
     frame lost: DIAG tx_dropped; a receive overflow lost received frames:

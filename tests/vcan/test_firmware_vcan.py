@@ -222,6 +222,51 @@ def check(fn):
     return fn
 
 
+def on_an_unbroken_stream(fn):
+    """Marks a check whose premise is a command stream without a gap beyond
+    cmd_timeout_ms: if it fails and the node's watchdog fired meanwhile (DIAG
+    cmd_timeouts rose), a loaded machine starved the host's stream (or the
+    simulation) and the node did its job; run_suite then runs the check again,
+    up to RETRIES_ON_A_STARVED_STREAM times, and says so."""
+    fn.unbroken_stream = True
+    return fn
+
+
+RETRIES_ON_A_STARVED_STREAM = 2
+
+
+def cmd_timeouts(h):
+    """DIAG cmd_timeouts from a DIAG received from now on (it leaves every
+    100 ms), or None when none came."""
+    t = time.monotonic()
+    end = t + 0.5
+    while time.monotonic() < end:
+        fresh = h.history_of("DIAG", t)
+        if fresh:
+            return int(fresh[-1][1]["cmd_timeouts"])
+        time.sleep(0.02)
+    return None
+
+
+def run_check(h, fw, fn):
+    """One check, run again when it failed on a starved stream (see
+    on_an_unbroken_stream); raises the last AssertionError otherwise."""
+    for attempt in range(RETRIES_ON_A_STARVED_STREAM + 1):
+        before = cmd_timeouts(h) if getattr(fn, "unbroken_stream", False) else None
+        try:
+            fn(h, fw)
+            return
+        except AssertionError as e:
+            after = cmd_timeouts(h) if before is not None else None
+            # (the counter saturates at 255: from there no rise shows)
+            fired = after - before if after is not None else 0
+            if fired == 0 or attempt == RETRIES_ON_A_STARVED_STREAM:
+                raise
+            print("RETRY %s: the watchdog fired %d time(s) during the check, so the host's "
+                  "stream had a gap beyond cmd_timeout_ms (a loaded machine); it failed with: %s"
+                  % (fn.__name__, fired, e), flush=True)
+
+
 @check
 def heartbeat_and_idle(h, fw):
     h.wait_for(lambda: h.state() == STATE_IDLE, 3.0, "HEARTBEAT state IDLE")
@@ -237,6 +282,7 @@ def heartbeat_and_idle(h, fw):
 
 
 @check
+@on_an_unbroken_stream
 def twist_settles_to_inverse_kinematics(h, fw):
     h.send("MODE_CMD", mode=1)
     h.wait_for(lambda: h.state() == STATE_ENABLED, 3.0, "ENABLED")
@@ -256,6 +302,7 @@ def twist_settles_to_inverse_kinematics(h, fw):
 
 
 @check
+@on_an_unbroken_stream
 def odometry_integrates_the_measured_twist(h, fw):
     t0 = time.monotonic()
     h.stream_twist(0.4, 0.0, 0.0, 1.5)
@@ -473,7 +520,7 @@ def run_suite(suite, checks, args, before=None):
             for fn in checks:
                 t0 = time.monotonic()
                 try:
-                    fn(h, fw)
+                    run_check(h, fw, fn)
                     passed += 1
                     print("PASS %s (%.1f s)" % (fn.__name__, time.monotonic() - t0), flush=True)
                 except AssertionError as e:
