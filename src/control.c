@@ -237,8 +237,6 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
     c.current_limit_a = p->current_limit_a;
     c.max_duty = p->max_duty;
     c.dt_s = dt_s;
-    c.supply_tau_s = p->supply_filter_ms * 1e-3f;
-    c.supply_keep = agv_supply_filter_keep(c.supply_tau_s, dt_s);
     if (speed_ff_from_params(&c, p, dt_s) != 0) {
         return -EINVAL;
     }
@@ -256,29 +254,6 @@ void agv_control_config_set_dt(agv_control_config_t *cfg, float dt_s)
         (void)agv_speed_ff_config_set_dt(&cfg->speed_ff[i], &cfg->wheel_motor[i], dt_s);
     }
     (void)agv_estimator_config_set_dt(&cfg->estimator, dt_s);
-    cfg->supply_keep = agv_supply_filter_keep(cfg->supply_tau_s, dt_s);
-}
-
-float agv_supply_filter_keep(float tau_s, float dt_s)
-{
-    if (!(tau_s > 0.0f) || !isfinite(tau_s) || !(dt_s > 0.0f) || !isfinite(dt_s)) {
-        return 0.0f;
-    }
-    return expf(-dt_s / tau_s);
-}
-
-float agv_supply_filter_step(agv_supply_filter_t *f, float keep, float sample_v)
-{
-    if (!((sample_v > 1.0f) && isfinite(sample_v))) {
-        f->seeded = false;
-        return sample_v;
-    }
-    /* x + keep (y - x) lies between x and y (both usable), and is x
-     * exactly for keep = 0. */
-    const float y = f->seeded ? sample_v + keep * (f->supply_v - sample_v) : sample_v;
-    f->supply_v = y;
-    f->seeded = true;
-    return y;
 }
 
 void agv_control_reset(agv_control_state_t *s)
@@ -811,9 +786,7 @@ static void speed_loops(agv_control_state_t *s, const agv_control_config_t *cfg,
     t.was_enabled = false; /* both set below where they are read */
     t.drive = false;
     t.model = t.enabled && (cfg->feedforward == AGV_FF_MODEL_DYNAMIC);
-    /* The duty's and the clamp's supply: the sample through its low-pass
-     * (an unusable sample passes as it is and fails supply_ok). */
-    t.supply_v = agv_supply_filter_step(&s->supply, cfg->supply_keep, in->supply_v);
+    t.supply_v = in->supply_v;
     t.supply_ok = isfinite(t.supply_v) && (t.supply_v > 1.0f);
     t.v_max = t.supply_ok ? (cfg->max_duty * t.supply_v) : 0.0f;
     t.i_limit = cfg->current_limit_a;

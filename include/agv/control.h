@@ -90,19 +90,7 @@ typedef struct {
     agv_ref_limits_prep_t wheel_limits;
     agv_ref_limits_prep_t stop_limits;
     bool cmd_smoothing;               /* interpolate samples (else take them at once) */
-    /* The supply sample's low-pass for the duty and the clamp
-     * (agv_supply_filter_step): tau = supply_filter_ms, and the share of
-     * the old value a tick keeps, exp(-dt / tau) (0: off, the raw sample). */
-    float supply_tau_s;
-    float supply_keep;
 } agv_control_config_t;
-
-/* The supply low-pass's state: the filtered supply, valid once seeded by a
- * usable sample (finite, > 1 V). */
-typedef struct {
-    float supply_v;
-    bool seeded;
-} agv_supply_filter_t;
 
 typedef struct {
     agv_encoder_state_t encoder[AGV_WHEEL_COUNT];
@@ -123,7 +111,6 @@ typedef struct {
     agv_odometry_t odom;
     agv_estimator_state_t est;             /* traction observer, payload estimate */
     bool enabled;                          /* outputs were enabled last tick */
-    agv_supply_filter_t supply;            /* the supply sample's low-pass */
 } agv_control_state_t;
 
 typedef struct {
@@ -136,7 +123,7 @@ typedef struct {
     bool stopping;                         /* ramp to zero at the stop limits */
     uint32_t encoder_counts[AGV_WHEEL_COUNT];
     float current_a[AGV_WHEEL_COUNT];
-    float supply_v;                        /* the raw sample (filtered here) */
+    float supply_v;
 } agv_control_input_t;
 
 typedef struct {
@@ -162,20 +149,6 @@ int agv_control_config_from_params(agv_control_config_t *cfg, const agv_params_t
  * (observer and derivative-filter gains). A cfg->dt_s changed by hand
  * still works: the tick then computes those gains itself (slower). */
 void agv_control_config_set_dt(agv_control_config_t *cfg, float dt_s);
-
-/* The share of the old value a first-order low-pass of time constant
- * tau_s keeps per tick of dt_s, exp(-dt / tau) (the exact discretisation
- * of a constant input over the tick); 0 for tau_s <= 0 (off) or a
- * non-finite argument. Config time. */
-float agv_supply_filter_keep(float tau_s, float dt_s);
-
-/* One tick of the supply low-pass: y = x + keep (y_prev - x), the first
- * usable sample seeds y. A sample that is not usable (non-finite or
- * <= 1 V) is returned as it is, so that the speed loops react to it as to
- * a raw one (no drive), and it never enters the state: the filter is
- * unseeded and restarts from the next usable sample. keep = 0 returns
- * the sample exactly. */
-float agv_supply_filter_step(agv_supply_filter_t *f, float keep, float sample_v);
 
 /* Resets every state; the pose becomes the origin. */
 void agv_control_reset(agv_control_state_t *s);

@@ -172,7 +172,6 @@
     X(0x0801, undervoltage_v,      F32, "V",       0.0f,  100.0f,  18.0f,   18.0f,   AGV_PF_LIVE, "supply below this: FAULT") \
     X(0x0802, overvoltage_v,       F32, "V",       1.0f,  120.0f,  30.0f,   30.0f,   AGV_PF_LIVE, "supply above this: FAULT") \
     X(0x0803, overcurrent_a,       F32, "A",       1.0f,  1000.0f, 120.0f,  60.0f,   AGV_PF_LIVE, "measured current above this: FAULT") \
-    X(0x0804, supply_filter_ms,    F32, "ms",      0.0f,  50.0f,   0.0f,    0.0f,    AGV_PF_LIVE, "time constant of the supply sample's low-pass for the duty and the clamp (0 = off; protection sees the raw sample)") \
     /* telemetry periods (0 = off) */                                                        \
     X(0x0901, period_heartbeat_ms, U32, "ms",      10.0f, 1000.0f, 100.0f,  100.0f,  AGV_PF_LIVE, "HEARTBEAT period") \
     X(0x0902, period_wheel_ref_ms, U32, "ms",      0.0f,  1000.0f, 10.0f,   10.0f,   AGV_PF_LIVE, "WHEEL_REF period") \
