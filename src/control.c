@@ -10,12 +10,6 @@
 #include "cmd_interp_inline.h"
 #include "kinematics_inline.h"
 #include "odometry_inline.h"
-/* Knockout trial (reverted in the next commit; docs/performance.md "What
- * remains"): KO's bits skip parts of the tick to bound what they cost.
- * 1: the reference frozen 900 ticks after the first (limiter, interpolator,
- * inverse kinematics), 2: odometry, 4: estimator and body force, 8: forward
- * kinematics and slip residual. */
-#define KO 0
 #include "speed_ff_inline.h"
 #include "speed_pid_inline.h"
 #include "wheel_encoder_inline.h"
@@ -319,13 +313,9 @@ static void measure(agv_control_state_t *s, const agv_control_config_t *cfg,
     for (int i = 0; i < AGV_WHEEL_COUNT; i++) {
         current_a[i] = cfg->motor_polarity[i] * in->current_a[i];
     }
-    if (!(KO & 8)) {
     out->twist_meas = kin_forward(&cfg->kin, out->wheel_rad_s);
     out->slip_residual_rad_s = kin_slip_residual(&cfg->kin, out->wheel_rad_s);
-    }
-    if (!(KO & 2)) {
     odom_update(&s->odom, out->twist_meas, dt);
-    }
     out->pose = s->odom.pose;
 }
 
@@ -842,18 +832,12 @@ void agv_control_step(agv_control_state_t *s, const agv_control_config_t *cfg,
     float current_a[AGV_WHEEL_COUNT];
     measure(s, cfg, in, out, current_a);
     float w_ref[AGV_WHEEL_COUNT];
-    static unsigned ko_n;
-    if ((KO & 1) && s->enabled && ++ko_n > 900u) {
-        memcpy(w_ref, s->ref_w, sizeof s->ref_w);
-    } else {
     reference(s, cfg, in, out, w_ref);
-    }
     speed_loops(s, cfg, in, out, w_ref, current_a);
 
     /* Estimator and body wrench. */
     const float angle_rad[AGV_WHEEL_COUNT] = {s->encoder[0].angle_rad, s->encoder[1].angle_rad,
                                               s->encoder[2].angle_rad, s->encoder[3].angle_rad};
-    if (KO & 4) { return; }
     agv_estimator_step(&s->est, &cfg->estimator, &cfg->kin, cfg->dt_s, out->wheel_rad_s,
                        current_a, out->voltage_v, in->outputs_enabled, angle_rad,
                        out->pose.theta_rad, &out->torques, &out->payload);
