@@ -98,6 +98,10 @@ static int board_config(const sim_options_t *o, sim_fault_schedule_t *faults,
     cfg->plant.body_mass_kg += o->payload_kg;
     cfg->plant.seed = o->seed;
     cfg->plant.integrator = o->integrator;
+    cfg->plant.adc_model = o->adc_model;
+    if (o->adc_rc_s >= 0.0) {
+        cfg->plant.adc_supply_rc_s = o->adc_rc_s;
+    }
     for (int k = 0; k < o->mismatch_count; k++) {
         if (sim_options_apply_mismatch(&cfg->plant, o->mismatch[k]) != 0) {
             fprintf(stderr, "agv_sim: bad --mismatch '%s'\n", o->mismatch[k]);

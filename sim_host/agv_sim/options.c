@@ -38,6 +38,9 @@ void sim_options_usage(FILE *out)
           "  --supply-noise V    sigma of the supply measurement noise\n"
           "  --cmd-loss P        --scenario: each TWIST_CMD lost with probability P\n"
           "  --integrator NAME   fast (default) | reference: the plant's integrator\n"
+          "  --adc end|mean      current and supply readings: a sample at the end of the tick\n"
+          "                      (default) or the tick's mean, as the board's HAL\n"
+          "  --adc-rc S          --adc mean: the supply divider's RC (default 0.9e-3, 0: none)\n"
           "  --summary           print one line of run metrics at the end (sweeps)\n"
           "  --set NAME=VALUE    a controller parameter in the stored image (repeatable)\n"
           "  --seed N            noise seed\n"
@@ -173,6 +176,16 @@ static int take_option(int opt, const char *arg, sim_options_t *o, sim_fault_sch
             return 0;
         }
         return usage_error("unknown integrator '%s' (fast | reference)", arg);
+    case 'A':
+        if (strcmp(arg, "end") == 0 || strcmp(arg, "mean") == 0) {
+            o->adc_model = strcmp(arg, "mean") == 0 ? SIM_ADC_MEAN : SIM_ADC_END;
+            return 0;
+        }
+        return usage_error("unknown ADC model '%s' (end | mean)", arg);
+    case 'C':
+        return parse_number(arg, 0.0, 1.0, &o->adc_rc_s)
+                   ? 0
+                   : usage_error("--adc-rc: '%s' is not a time constant in s (0 .. 1)", arg);
     case 'R':
         if (!parse_number(arg, 1.0, 1000.0, &o->cmd_rate_hz)) {
             return usage_error("--cmd-rate: '%s' is not a rate in Hz (1 .. 1000)", arg);
@@ -214,12 +227,14 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
         {"supply-noise", required_argument, NULL, 'N'},
         {"cmd-loss", required_argument, NULL, 'L'},   {"summary", no_argument, NULL, 'M'},
         {"reverse-motor", required_argument, NULL, 'W'},
+        {"adc", required_argument, NULL, 'A'},        {"adc-rc", required_argument, NULL, 'C'},
         {NULL, 0, NULL, 0}};
     memset(o, 0, sizeof *o);
     o->duration_s = -1.0;
     o->node_id = AGV_CAN_NODE_DEFAULT;
     o->seed = 1;
     o->cmd_rate_hz = SIM_COMMAND_RATE_HZ;
+    o->adc_rc_s = -1.0;
     sim_faults_init(faults, 0);
     bool json = false;
     int opt;

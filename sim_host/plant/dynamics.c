@@ -368,6 +368,35 @@ static void finish_positions(double k[NY], double gh)
     }
 }
 
+/* SIM_ADC_MEAN, the reference integrator: the integrals of the sensors
+ * over one sub-step of length h from the currents i0 at its start to those
+ * at its end: the currents by the trapezoid rule, the supply RC exactly for
+ * a bus voltage linear over the sub-step (the bus is linear in the
+ * currents, V_source - R_s sum u_k i_k, with the modes of the sub-step). */
+static void reference_adc(sim_plant_t *pl, const plant_ctx_t *c, double h,
+                          const double i0[AGV_WHEEL_COUNT])
+{
+    double d0 = 0.0, d1 = 0.0;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        pl->adc_q[k] += 0.5 * h * (i0[k] + pl->i_a[k]);
+        d0 += c->bus_draw[k] * i0[k];
+        d1 += c->bus_draw[k] * pl->i_a[k];
+    }
+    const double rs = pl->p.supply_resistance_ohm;
+    const double ua = c->source_v - rs * d0, ub = c->source_v - rs * d1;
+    const double tau = pl->p.adc_supply_rc_s;
+    if (!(tau > 0.0)) {
+        pl->adc_s += 0.5 * h * (ua + ub);
+        return;
+    }
+    /* v' = (u - v) / tau with u = ua + s t: v(t) = u(t) - tau s + (v0 - ua + tau s) e^(-t/tau). */
+    const double sl = (ub - ua) / h;
+    const double e = exp(-h / tau);
+    const double a0 = pl->adc_rc_v - ua + tau * sl;
+    pl->adc_s += 0.5 * h * (ua + ub) - tau * sl * h + a0 * tau * (1.0 - e);
+    pl->adc_rc_v = ub - tau * sl + a0 * e;
+}
+
 /* One ROS2 sub-step of length h with the source voltage of that interval
  * (the reference integrator). */
 static void plant_substep_reference(sim_plant_t *pl, double h, double source_v)
@@ -378,6 +407,8 @@ static void plant_substep_reference(sim_plant_t *pl, double h, double source_v)
     double y[NY], f1[NY], f2[NY], k1[NY], k2[NY], y2[NY];
     double wm[NV][NV];
     int piv[NV];
+    double i0[AGV_WHEEL_COUNT];
+    memcpy(i0, pl->i_a, sizeof i0);
     pack(pl, y);
     plant_rhs(pl, &c, y, f1, wm, NULL);
 
@@ -410,6 +441,9 @@ static void plant_substep_reference(sim_plant_t *pl, double h, double source_v)
     }
     unpack(pl, y);
     plant_apply_constraints(pl, &c);
+    if (pl->p.adc_model == SIM_ADC_MEAN) {
+        reference_adc(pl, &c, h, i0);
+    }
 }
 
 void plant_apply_constraints(sim_plant_t *pl, const plant_ctx_t *c)
@@ -502,6 +536,7 @@ static bool diode_conducting(const plant_ctx_t *c)
 typedef struct {
     double w[AGV_WHEEL_COUNT], i[AGV_WHEEL_COUNT], phi[AGV_WHEEL_COUNT];
     double pose[3], qdot[3];
+    double adc_q[AGV_WHEEL_COUNT], adc_rc_v, adc_s;
     double trig_theta, trig_cos, trig_sin;
     bool trig_valid;
 } fast_saved_t;
@@ -515,6 +550,9 @@ static void fast_save(const sim_plant_t *pl, fast_saved_t *s)
     memcpy(s->phi, pl->phi_rad, sizeof s->phi);
     memcpy(s->pose, pl->pose, sizeof s->pose);
     memcpy(s->qdot, pl->qdot, sizeof s->qdot);
+    memcpy(s->adc_q, pl->adc_q, sizeof s->adc_q);
+    s->adc_rc_v = pl->adc_rc_v;
+    s->adc_s = pl->adc_s;
     s->trig_theta = pl->trig_theta;
     s->trig_cos = pl->trig_cos;
     s->trig_sin = pl->trig_sin;
@@ -528,6 +566,9 @@ static void fast_restore(sim_plant_t *pl, const fast_saved_t *s)
     memcpy(pl->phi_rad, s->phi, sizeof s->phi);
     memcpy(pl->pose, s->pose, sizeof s->pose);
     memcpy(pl->qdot, s->qdot, sizeof s->qdot);
+    memcpy(pl->adc_q, s->adc_q, sizeof s->adc_q);
+    pl->adc_rc_v = s->adc_rc_v;
+    pl->adc_s = s->adc_s;
     pl->trig_theta = s->trig_theta;
     pl->trig_cos = s->trig_cos;
     pl->trig_sin = s->trig_sin;
@@ -599,6 +640,12 @@ int sim_plant_step(sim_plant_t *plant, double dt_s)
     }
     const int64_t t0 = plant->time_ns;
     const int64_t dt_ns = (int64_t)llround(dt_s * 1e9);
+    if (plant->p.adc_model == SIM_ADC_MEAN) {
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            plant->adc_q[k] = 0.0; /* the integrals of this tick */
+        }
+        plant->adc_s = 0.0;
+    }
     if (plant->p.integrator == SIM_INTEGRATOR_REFERENCE) {
         const double h = dt_s / (double)n;
         for (unsigned s = 0; s < n; s++) {
@@ -615,7 +662,7 @@ int sim_plant_step(sim_plant_t *plant, double dt_s)
         }
     }
     plant->time_ns = t0 + dt_ns;
-    sim_plant_sample_sensors(plant);
+    plant_latch_sensors(plant, t0);
     return 0;
 }
 

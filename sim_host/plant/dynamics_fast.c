@@ -46,7 +46,13 @@ enum {
     FP = 12, /* phi_0..phi_3 */
     FX = 16, /* X, Y (world) */
     FY = 17,
-    NF = 18
+    NF = 18,
+    /* SIM_ADC_MEAN only (plant.h, "ADC model"): the sensors' integrals,
+     * downstream of everything else like phi. */
+    FQ = 18, /* Q_0..Q_3, Q_k' = i_k */
+    FR = 22, /* the supply RC's output v, v' = (V_bus - v) / tau */
+    FS = 23, /* S' = v (tau = 0: S' = V_bus) */
+    NA = 24
 };
 
 /* ROS4 in the form G K_i = f(y0 + sum_j a_ij K_j) + sum_j c_ij / h K_j,
@@ -75,6 +81,9 @@ static const double R4_E[4] = {-0.2815431932141155, -0.07276199124938920, -0.108
 #define TOL_W_RAD_S 1e-3
 #define TOL_I_A 2e-3
 #define TOL_NU 1e-4 /* m/s, rad/s */
+/* SIM_ADC_MEAN: the supply RC's output (a 12 V step into 0.9 ms is split
+ * to 250 us at its edge and ends within 5e-4 V of the analytic response). */
+#define TOL_RC_V 5e-3
 
 /* tanh to within 4e-16 relative of the C library's, about twice as fast: a
  * rational minimax form below 0.625 (Cephes' coefficients), the exponential
@@ -135,7 +144,7 @@ typedef struct {
     double binv[AGV_WHEEL_COUNT][2][2];
     double sinv[3][3];
     bool supply;                       /* rank-1 supply term present */
-    double smw[NF];                    /* G0^-1 rho */
+    double smw[NA];                    /* G0^-1 rho */
     double smden;                      /* 1 + u . (G0^-1 rho) */
 } ffact_t;
 
@@ -180,8 +189,8 @@ static inline wheel_force_t wheel_forces(const sim_plant_t *pl, const plant_ctx_
 
 /* f(y) in the body frame; with jac != NULL also the Jacobian pieces. cs, sn
  * are cos and sin of y[FT]. */
-static void fast_rhs(const sim_plant_t *pl, const plant_ctx_t *c, const double y[NF], double cs,
-                     double sn, double f[NF], fjac_t *jac)
+static void fast_rhs(const sim_plant_t *pl, const plant_ctx_t *c, const double y[NA], double cs,
+                     double sn, double f[NA], fjac_t *jac)
 {
     const sim_plant_params_t *p = &pl->p;
     const sim_plant_fast_consts_t *fk = &pl->fk;
@@ -250,6 +259,18 @@ static void fast_rhs(const sim_plant_t *pl, const plant_ctx_t *c, const double y
     f[FX] = cs * nu[0] - sn * nu[1];
     f[FY] = sn * nu[0] + cs * nu[1];
     f[FT] = nu[2];
+    if (p->adc_model == SIM_ADC_MEAN) {
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            f[FQ + k] = y[FI + k];
+        }
+        if (p->adc_supply_rc_s > 0.0) {
+            f[FR] = (bus_v - y[FR]) / p->adc_supply_rc_s;
+            f[FS] = y[FR];
+        } else {
+            f[FR] = 0.0;
+            f[FS] = bus_v;
+        }
+    }
     if (jac == NULL) {
         return;
     }
@@ -284,7 +305,7 @@ static void fast_rhs(const sim_plant_t *pl, const plant_ctx_t *c, const double y
 }
 
 /* x = G0^-1 r for the structured G0 (without the supply term). */
-static void solve_g0(const fjac_t *j, const ffact_t *g, const double r[NF], double x[NF])
+static void solve_g0(const fjac_t *j, const ffact_t *g, const double r[NA], double x[NA])
 {
     /* Per wheel: [W; i] = B^-1 [rW + e . Knu; ri] = p + B^-1[:,0] (e . Knu). */
     double pw[AGV_WHEEL_COUNT], pi[AGV_WHEEL_COUNT];
@@ -309,7 +330,7 @@ static void solve_g0(const fjac_t *j, const ffact_t *g, const double r[NF], doub
 
 /* The position rows, downstream of the velocities: G K = r with the exact
  * rows dphi' = dW, dtheta' = dwz, d[X, Y]' = R^T d[vx, vy] + d/dtheta. */
-static void solve_positions(const fjac_t *j, const ffact_t *g, const double r[NF], double x[NF])
+static void solve_positions(const fjac_t *j, const ffact_t *g, const double r[NA], double x[NA])
 {
     const double inv_d = 1.0 / g->d;
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
@@ -320,9 +341,33 @@ static void solve_positions(const fjac_t *j, const ffact_t *g, const double r[NF
     x[FY] = (r[FY] + j->s0 * x[FV + 0] + j->c0 * x[FV + 1] + j->jyt * x[FT]) * inv_d;
 }
 
-/* x = G^-1 r (velocities, then positions). */
-static void solve_g(const fjac_t *j, const ffact_t *g, const plant_ctx_t *c, const double r[NF],
-                    double x[NF])
+/* SIM_ADC_MEAN: the sensors' rows, downstream of the currents, exact:
+ * G K = r with dQ_k' = di_k, dv' = -(dv + R_s sum u_j di_j) / tau and
+ * dS' = dv (tau = 0: dS' = -R_s sum u_j di_j). */
+static void solve_adc(const sim_plant_t *pl, const ffact_t *g, const plant_ctx_t *c,
+                      const double r[NA], double x[NA])
+{
+    const double inv_d = 1.0 / g->d;
+    double du = 0.0;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        x[FQ + k] = (r[FQ + k] + x[FI + k]) * inv_d;
+        du += c->bus_draw[k] * x[FI + k];
+    }
+    const double rs = pl->p.supply_resistance_ohm;
+    const double tau = pl->p.adc_supply_rc_s;
+    if (tau > 0.0) {
+        const double it = 1.0 / tau;
+        x[FR] = (r[FR] - rs * it * du) / (g->d + it);
+        x[FS] = (r[FS] + x[FR]) * inv_d;
+    } else {
+        x[FR] = 0.0;
+        x[FS] = (r[FS] - rs * du) * inv_d;
+    }
+}
+
+/* x = G^-1 r (velocities, then positions, then the sensors' integrals). */
+static void solve_g(const sim_plant_t *pl, const fjac_t *j, const ffact_t *g, const plant_ctx_t *c,
+                    const double r[NA], double x[NA])
 {
     solve_g0(j, g, r, x);
     if (g->supply) {
@@ -337,6 +382,9 @@ static void solve_g(const fjac_t *j, const ffact_t *g, const plant_ctx_t *c, con
         }
     }
     solve_positions(j, g, r, x);
+    if (pl->p.adc_model == SIM_ADC_MEAN) {
+        solve_adc(pl, g, c, r, x);
+    }
 }
 
 static bool invert3(double a[3][3], double inv[3][3])
@@ -399,7 +447,7 @@ static bool factor(const fjac_t *j, const plant_ctx_t *c, double d, ffact_t *g)
         g->supply = g->supply || (j->rho[k] != 0.0 && c->bus_draw[k] != 0.0);
     }
     if (g->supply) {
-        double rho[NF];
+        double rho[NA];
         memset(rho, 0, sizeof rho);
         for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
             rho[FI + k] = j->rho[k];
@@ -418,7 +466,7 @@ static bool factor(const fjac_t *j, const plant_ctx_t *c, double d, ffact_t *g)
 }
 
 /* cos and sin at the stage's theta. */
-static void stage_trig(const fjac_t *j, const double y0[NF], const double ys[NF], double *c,
+static void stage_trig(const fjac_t *j, const double y0[NA], const double ys[NA], double *c,
                        double *s)
 {
     rotate_by(j->c0, j->s0, ys[FT], ys[FT] - y0[FT], c, s);
@@ -426,7 +474,7 @@ static void stage_trig(const fjac_t *j, const double y0[NF], const double ys[NF]
 
 double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
 {
-    double y0[NF];
+    double y0[NA];
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         y0[FW + k] = pl->w_rad_s[k];
         y0[FI + k] = pl->i_a[k];
@@ -449,7 +497,16 @@ double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
 
     fjac_t jac;
     ffact_t g;
-    double f[NF], r[NF], ys[NF], k1[NF], k2[NF], k3[NF], k4[NF];
+    const bool adc = pl->p.adc_model == SIM_ADC_MEAN;
+    const int nx = adc ? NA : NF; /* the states integrated */
+    if (adc) {
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            y0[FQ + k] = pl->adc_q[k];
+        }
+        y0[FR] = pl->adc_rc_v;
+        y0[FS] = pl->adc_s;
+    }
+    double f[NA], r[NA], ys[NA], k1[NA], k2[NA], k3[NA], k4[NA];
     fast_rhs(pl, c, y0, c0, s0, f, &jac);
     if (!factor(&jac, c, 1.0 / (R4_GAMMA * h), &g)) {
         return 0.0; /* unreachable for valid parameters; leave the state as is */
@@ -459,36 +516,38 @@ double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
     const double c41 = R4_C41 * ih, c42 = R4_C42 * ih, c43 = R4_C43 * ih;
     double cs, sn;
 
-    solve_g(&jac, &g, c, f, k1);
+    solve_g(pl, &jac, &g, c, f, k1);
 
     /* Stage 2 (f needs only the first NS states). */
     for (int a = 0; a < NS; a++) {
         ys[a] = y0[a] + R4_A21 * k1[a];
     }
+    ys[FR] = adc ? y0[FR] + R4_A21 * k1[FR] : 0.0; /* the RC's row depends on v */
     stage_trig(&jac, y0, ys, &cs, &sn);
     fast_rhs(pl, c, ys, cs, sn, f, NULL);
-    for (int a = 0; a < NF; a++) {
+    for (int a = 0; a < nx; a++) {
         r[a] = f[a] + c21 * k1[a];
     }
-    solve_g(&jac, &g, c, r, k2);
+    solve_g(pl, &jac, &g, c, r, k2);
 
     /* Stage 3, and stage 4 at the same point. */
     for (int a = 0; a < NS; a++) {
         ys[a] = y0[a] + R4_A31 * k1[a] + R4_A32 * k2[a];
     }
+    ys[FR] = adc ? y0[FR] + R4_A31 * k1[FR] + R4_A32 * k2[FR] : 0.0;
     stage_trig(&jac, y0, ys, &cs, &sn);
     fast_rhs(pl, c, ys, cs, sn, f, NULL);
-    for (int a = 0; a < NF; a++) {
+    for (int a = 0; a < nx; a++) {
         r[a] = f[a] + c31 * k1[a] + c32 * k2[a];
     }
-    solve_g(&jac, &g, c, r, k3);
-    for (int a = 0; a < NF; a++) {
+    solve_g(pl, &jac, &g, c, r, k3);
+    for (int a = 0; a < nx; a++) {
         r[a] = f[a] + c41 * k1[a] + c42 * k2[a] + c43 * k3[a];
     }
-    solve_g(&jac, &g, c, r, k4);
+    solve_g(pl, &jac, &g, c, r, k4);
 
-    double y1[NF];
-    for (int a = 0; a < NF; a++) {
+    double y1[NA];
+    for (int a = 0; a < nx; a++) {
         y1[a] = y0[a] + R4_M[0] * k1[a] + R4_M[1] * k2[a] + R4_M[2] * k3[a] + R4_M[3] * k4[a];
     }
     double err = 0.0;
@@ -497,6 +556,16 @@ double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
         const double inv_tol = a < FI ? 1.0 / TOL_W_RAD_S : a < FV ? 1.0 / TOL_I_A : 1.0 / TOL_NU;
         const double ea = fabs(e) * inv_tol;
         err = ea > err ? ea : err;
+    }
+    if (adc) {
+        const double e = R4_E[0] * k1[FR] + R4_E[1] * k2[FR] + R4_E[2] * k3[FR] + R4_E[3] * k4[FR];
+        const double ea = fabs(e) * (1.0 / TOL_RC_V);
+        err = ea > err ? ea : err;
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            pl->adc_q[k] = y1[FQ + k];
+        }
+        pl->adc_rc_v = y1[FR];
+        pl->adc_s = y1[FS];
     }
 
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {

@@ -77,6 +77,8 @@ int sim_plant_params_from_preset(sim_plant_params_t *p, sim_plant_preset_t prese
     p->counts_per_motor_rev = (uint32_t)c.enc_counts_per_rev;
     p->gear_ratio = (double)c.gear_ratio;
     p->counter_bits = (uint8_t)c.enc_counter_bits;
+    p->adc_model = SIM_ADC_END;
+    p->adc_supply_rc_s = SIM_ADC_SUPPLY_RC_S;
     p->integrator = SIM_INTEGRATOR_FAST;
     p->max_substep_s = 0.0; /* the integrator's own */
     p->seed = 1;
@@ -118,7 +120,8 @@ int sim_plant_params_check(const sim_plant_params_t *p)
         !plant_nonneg(p->current_noise_sigma_a) || !plant_nonneg(p->current_lsb_a) ||
         !plant_nonneg(p->current_full_scale_a) || !plant_nonneg(p->supply_noise_sigma_v) ||
         !plant_nonneg(p->supply_lsb_v) || !plant_nonneg(p->max_substep_s) ||
-        p->max_substep_s > 1e-3 ||
+        p->max_substep_s > 1e-3 || !plant_nonneg(p->adc_supply_rc_s) || p->adc_supply_rc_s > 1.0 ||
+        (p->adc_model != SIM_ADC_END && p->adc_model != SIM_ADC_MEAN) ||
         (p->integrator != SIM_INTEGRATOR_FAST && p->integrator != SIM_INTEGRATOR_REFERENCE)) {
         return -EINVAL;
     }

@@ -41,6 +41,11 @@ void sim_plant_reset(sim_plant_t *plant)
         plant->qdot[a] = 0.0;
     }
     plant->time_ns = 0;
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        plant->adc_q[k] = 0.0;
+    }
+    plant->adc_s = 0.0;
+    plant->adc_rc_v = plant->p.supply_v; /* at rest, charged to the source */
     plant->support = SIM_ON_GROUND;
     if (plant->payload_kg != 0.0) {
         plant->payload_kg = 0.0;

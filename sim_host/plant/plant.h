@@ -92,6 +92,18 @@
  * them does not change the plant. Noise comes from a seeded generator owned
  * by the plant (sim_host/common/rng.h): the same seed and the same calls
  * give bit-identical results.
+ * ADC model (params.adc_model): SIM_ADC_END latches the currents and V_bus
+ * at the end of the step. SIM_ADC_MEAN, as the board's HAL
+ * (hal/stm32f405/analog.c), reads each current as its mean over the step
+ * and the supply as the mean of V_bus through a first-order RC
+ * (v' = (V_bus - v) / adc_supply_rc_s; 0: V_bus itself). The fast
+ * integrator carries the integrals as extra states (Q_k' = i_k, v, S' = v,
+ * downstream of the others like phi, their Jacobian rows exact), the RC's
+ * output in its error estimate; the reference accumulates them per
+ * sub-step (the currents by the trapezoid rule, the RC exactly for a bus
+ * voltage linear over the sub-step). Noise and quantisation apply to the
+ * mean, a current spike by the fraction of the step it covers. With
+ * SIM_ADC_END nothing of this is computed (bit-identical to before).
  */
 #ifndef SIM_PLANT_H
 #define SIM_PLANT_H
@@ -112,6 +124,13 @@ typedef enum {
     SIM_INTEGRATOR_FAST = 0,      /* body-frame ROS4, 1 ms sub-steps, structured solve */
     SIM_INTEGRATOR_REFERENCE = 1  /* world-frame ROS2, 50 us sub-steps, general LU */
 } sim_integrator_t;
+
+/* What a current or supply reading is (docs/simulation.md, "The plant"). */
+typedef enum {
+    SIM_ADC_END = 0,  /* a point sample at the end of the tick (the default) */
+    SIM_ADC_MEAN = 1  /* the board's: the mean over the tick (the HAL averages the
+                         samples at every PWM peak); the supply through an RC first */
+} sim_adc_model_t;
 
 typedef enum {
     SIM_ON_GROUND = 0,  /* wheels on the floor: contact and rolling resistance */
@@ -165,6 +184,9 @@ typedef struct {
     double current_full_scale_a;    /* ADC clips at +-this (0 = none) */
     double supply_noise_sigma_v;
     double supply_lsb_v;
+    sim_adc_model_t adc_model;      /* default SIM_ADC_END */
+    double adc_supply_rc_s;         /* SIM_ADC_MEAN: the supply divider's RC [s], [0, 1]
+                                       (0 = none); the presets: SIM_ADC_SUPPLY_RC_S */
 
     /* integration and noise */
     sim_integrator_t integrator;    /* default SIM_INTEGRATOR_FAST */
@@ -175,6 +197,7 @@ typedef struct {
 
 #define SIM_DEFAULT_SUBSTEP_S 50e-6 /* the reference integrator's sub-step */
 #define SIM_FAST_SUBSTEP_S 1e-3     /* the fast integrator's sub-step */
+#define SIM_ADC_SUPPLY_RC_S 0.9e-3  /* about 9 kOhm x 100 nF (docs/board.md) */
 
 /* Faults; set through the sim_plant_fault_* functions at any time. */
 typedef struct {
@@ -262,6 +285,11 @@ typedef struct {
     double pose[3];     /* X, Y, theta (unwrapped) */
     double qdot[3];     /* Xdot, Ydot, thetadot */
     int64_t time_ns;
+    /* SIM_ADC_MEAN: integrals since the start of the present tick (reset by
+     * sim_plant_step) and the supply RC's output (a state across ticks). */
+    double adc_q[AGV_WHEEL_COUNT];  /* integral of i_k [A s] */
+    double adc_rc_v;                /* the RC's output (adc_supply_rc_s > 0) */
+    double adc_s;                   /* integral of the RC's output (or of V_bus) [V s] */
 
     /* inputs */
     agv_bridge_mode_t mode[AGV_WHEEL_COUNT];

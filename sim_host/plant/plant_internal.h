@@ -82,6 +82,11 @@ bool plant_in_window(int64_t t_ns, int64_t start_ns, int64_t end_ns);
 /* The source voltage at t, supply sag included. */
 double plant_source_at(const sim_plant_t *pl, int64_t t_ns);
 
+/* sensors.c: latches the sensors at the present time; with SIM_ADC_MEAN
+ * and t0_ns before it, the currents and the supply as the means over the
+ * tick (t0_ns, time_ns] of the integrals in adc_q and adc_s. */
+void plant_latch_sensors(sim_plant_t *pl, int64_t t0_ns);
+
 /* dynamics.c: the outputs of the present state (no integration). */
 void plant_present_outputs(const sim_plant_t *pl, plant_outputs_t *out);
 

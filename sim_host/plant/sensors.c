@@ -24,14 +24,24 @@ static double quantise(double x, double lsb, double full_scale)
 }
 
 
-void sim_plant_sample_sensors(sim_plant_t *plant)
+/* The fraction of the tick (t0, t1] that the window (start, end] covers. */
+static double window_fraction(int64_t t0, int64_t t1, int64_t start, int64_t end)
 {
-    if (plant == NULL) {
-        return;
-    }
+    const int64_t lo = start > t0 ? start : t0;
+    const int64_t hi = end < t1 ? end : t1;
+    return hi > lo ? (double)(hi - lo) / (double)(t1 - t0) : 0.0;
+}
+
+void plant_latch_sensors(sim_plant_t *plant, int64_t t0_ns)
+{
     const sim_plant_params_t *p = &plant->p;
     sim_plant_faults_t *fl = &plant->faults;
     const uint64_t mask = p->counter_bits == 16 ? 0xFFFFull : 0xFFFFFFFFull;
+    /* SIM_ADC_MEAN over a tick: the means of its integrals; else (and for
+     * a latch outside a step) the values at this instant. */
+    const int64_t t1_ns = plant->time_ns;
+    const bool mean = p->adc_model == SIM_ADC_MEAN && t1_ns > t0_ns;
+    const double inv_dt = mean ? 1.0 / ((double)(t1_ns - t0_ns) * 1e-9) : 0.0;
 
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         if (!fl->encoder_dead[k]) {
@@ -47,20 +57,39 @@ void sim_plant_sample_sensors(sim_plant_t *plant)
             }
             plant->sensors.encoder_counts[k] = (uint32_t)((uint64_t)n & mask);
         }
-        double i = p->motor_reversed[k] ? -plant->i_a[k] : plant->i_a[k]; /* at the bridge */
+        const double ik = mean ? plant->adc_q[k] * inv_dt : plant->i_a[k];
+        double i = p->motor_reversed[k] ? -ik : ik; /* at the bridge */
         if (p->current_noise_sigma_a > 0.0) {
             i += p->current_noise_sigma_a * sim_rng_gauss(&plant->rng);
         }
-        if (plant_in_window(plant->time_ns, fl->current_spike_start_ns[k], fl->current_spike_end_ns[k])) {
+        if (mean) {
+            /* The samples the spike covers, of the tick's (its duty in the mean). */
+            i += fl->current_spike_a[k] * window_fraction(t0_ns, t1_ns, fl->current_spike_start_ns[k],
+                                                          fl->current_spike_end_ns[k]);
+        } else if (plant_in_window(plant->time_ns, fl->current_spike_start_ns[k], fl->current_spike_end_ns[k])) {
             i += fl->current_spike_a[k];
         }
         plant->sensors.current_a[k] = quantise(i, p->current_lsb_a, p->current_full_scale_a);
     }
-    double vs = plant_bus_voltage(plant);
+    double vs;
+    if (mean) {
+        vs = plant->adc_s * inv_dt;
+    } else if (p->adc_model == SIM_ADC_MEAN && p->adc_supply_rc_s > 0.0) {
+        vs = plant->adc_rc_v; /* the RC's output now */
+    } else {
+        vs = plant_bus_voltage(plant);
+    }
     if (p->supply_noise_sigma_v > 0.0) {
         vs += p->supply_noise_sigma_v * sim_rng_gauss(&plant->rng);
     }
     plant->sensors.supply_v = quantise(vs, p->supply_lsb_v, 0.0);
+}
+
+void sim_plant_sample_sensors(sim_plant_t *plant)
+{
+    if (plant != NULL) {
+        plant_latch_sensors(plant, plant->time_ns);
+    }
 }
 
 
