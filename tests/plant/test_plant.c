@@ -1286,6 +1286,230 @@ static void test_fault_supply_sag(void **state)
     assert_near(sim_plant_read_supply(&pl), 24.0, 1e-12);
 }
 
+/* ---- ADC model: tick means (plant.h, "ADC model") ----------------------------------- */
+
+/* int_0^t x = x_ss t + A^-1 (exp(At) - I)(x0 - x_ss), both components. */
+static void lin_integral(const lin_motor_t *s, const double x0[2], double t, double out[2])
+{
+    double e[2][2];
+    expm2(s->a, t, e);
+    const double d0 = x0[0] - s->xss[0], d1 = x0[1] - s->xss[1];
+    const double m0 = (e[0][0] - 1.0) * d0 + e[0][1] * d1;
+    const double m1 = e[1][0] * d0 + (e[1][1] - 1.0) * d1;
+    const double det = s->a[0][0] * s->a[1][1] - s->a[0][1] * s->a[1][0];
+    out[0] = s->xss[0] * t + (s->a[1][1] * m0 - s->a[0][1] * m1) / det;
+    out[1] = s->xss[1] * t + (-s->a[1][0] * m0 + s->a[0][0] * m1) / det;
+}
+
+/* Wheel 0 on the jack stand at a constant duty from rest, SIM_ADC_MEAN:
+ * each tick's current reading against the closed-form mean of i over the
+ * tick, (int_0^t1 i - int_0^t0 i) / dt; also the largest gap between the
+ * closed-form mean and the closed-form end value (what the end model
+ * reads), so that the check can tell one from the other. */
+static void jack_mean_errors(sim_plant_params_t p, double duty, double t_end, double *err,
+                             double *gap, double *peak)
+{
+    p.adc_model = SIM_ADC_MEAN;
+    sim_plant_t pl;
+    make(&pl, &p);
+    sim_plant_set_support(&pl, SIM_JACK_STAND);
+    sim_plant_set_bridge(&pl, 0, AGV_BRIDGE_DRIVE, duty);
+    const double j = p.motor[0].inertia_kg_m2 + p.wheel_inertia_kg_m2;
+    const lin_motor_t lm = lin_motor(&p.motor[0], j, p.jack_bearing_nm_s_rad, duty * p.supply_v, 0.0);
+    const double x0[2] = {0.0, 0.0};
+    double prev[2] = {0.0, 0.0};
+    *err = *gap = *peak = 0.0;
+    const long n = lround(t_end / 1e-3);
+    for (long s = 1; s <= n; s++) {
+        assert_int_equal(sim_plant_step(&pl, 1e-3), 0);
+        double in[2], x[2];
+        lin_integral(&lm, x0, (double)s * 1e-3, in);
+        lin_eval(&lm, x0, (double)s * 1e-3, x, NULL);
+        const double mean_i = (in[1] - prev[1]) / 1e-3;
+        prev[0] = in[0];
+        prev[1] = in[1];
+        double i[4];
+        sim_plant_read_currents(&pl, i);
+        *err = fmax(*err, fabs(i[0] - mean_i));
+        *gap = fmax(*gap, fabs(x[1] - mean_i));
+        *peak = fmax(*peak, fabs(x[1]));
+        assert_near(i[1], 0.0, 0.0); /* the open bridges carry nothing */
+    }
+}
+
+static void test_adc_mean_jack_closed_form(void **state)
+{
+    (void)state;
+    double err, gap, peak;
+    /* Default motor, 12 V step from rest, 0.3 s. The end value leads the
+     * tick mean by up to `gap` (half a tick of di/dt at the start). */
+    jack_mean_errors(preset(SIM_PRESET_DEFAULT), 0.5, 0.3, &err, &gap, &peak);
+    print_message("adc mean, jack default 12 V: max |mean - closed form| = %.3g A "
+                  "(end vs mean up to %.3g A, peak %.4g A)\n",
+                  err, gap, peak);
+    /* The means are as close as the point values of the same run
+     * (test_jack_step_matches_analytic): measured 7.8e-4 A (fast, 1.8e-5 of
+     * the peak) and 0.016 A (reference: ROS2 at 50 us and the trapezoid
+     * rule's h^2/12 i'' on that grid, 3.8e-4); bounds 3e-5 and 6e-4 of the
+     * peak, against a gap of 9.35 A to the end value. */
+    assert_true(gap > 5.0);
+    assert_true(err < (fast_mode() ? 3e-5 : 6e-4) * peak);
+
+    /* Paper motor (real, slow poles), 24 V, 3 s: 1e-6 relative (measured
+     * 2e-11 A fast, 1.3e-7 A reference). */
+    jack_mean_errors(preset(SIM_PRESET_PAPER), 1.0, 3.0, &err, &gap, &peak);
+    print_message("adc mean, jack paper 24 V: max |mean - closed form| = %.3g A (end vs mean "
+                  "up to %.3g A, peak %.4g A)\n",
+                  err, gap, peak);
+    assert_true(gap > 0.02);
+    assert_true(err < 1e-6 * peak);
+}
+
+/* The extra states are downstream of the others: with an ideal source the
+ * physics is the same bit for bit with either ADC model; the end model's
+ * readings are the state at the end of the tick exactly. */
+static void test_adc_mean_leaves_physics(void **state)
+{
+    (void)state;
+    sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    sim_plant_t a, b;
+    make(&a, &p);
+    p.adc_model = SIM_ADC_MEAN;
+    make(&b, &p);
+    drive(&a, FORWARD, 0.6);
+    drive(&b, FORWARD, 0.6);
+    double dmax = 0.0;
+    for (int s = 0; s < 1500; s++) {
+        if (s == 700) {
+            drive(&a, ROTATE, -0.3);
+            drive(&b, ROTATE, -0.3);
+        }
+        sim_plant_step(&a, 1e-3);
+        sim_plant_step(&b, 1e-3);
+        sim_plant_truth_t ta = truth(&a), tb = truth(&b);
+        double ia[4], ib[4];
+        sim_plant_read_currents(&a, ia);
+        sim_plant_read_currents(&b, ib);
+        for (int k = 0; k < 4; k++) {
+            assert_true(ta.wheel_rad_s[k] == tb.wheel_rad_s[k]);
+            assert_true(ta.current_a[k] == tb.current_a[k]);
+            assert_true(ia[k] == ta.current_a[k]); /* end: the state itself */
+            dmax = fmax(dmax, fabs(ib[k] - ia[k]));
+        }
+        assert_true(ta.x_m == tb.x_m && ta.theta_rad == tb.theta_rad);
+        assert_true(sim_plant_read_supply(&a) == 24.0);
+        assert_near(sim_plant_read_supply(&b), 24.0, 1e-12);
+    }
+    print_message("adc: end and mean readings differ by up to %.3g A on the ground\n", dmax);
+    assert_true(dmax > 1.0); /* the means are not the end values */
+}
+
+/* The supply RC against its step response. At rest (no current) V_bus is
+ * the source; a sag to Vs from V0 at t = 0 gives v(t) = Vs + (V0 - Vs)
+ * e^(-t / tau), and the reading of tick n is its mean over
+ * ((n - 1) dt, n dt]: Vs + (V0 - Vs) tau / dt (e^(-(n-1) dt / tau) -
+ * e^(-n dt / tau)); after the sag ends at T the same towards V0 from v(T). */
+static double rc_mean(double v_from, double v_to, double tau, double t0, double t1)
+{
+    return v_to + (v_from - v_to) * tau / (t1 - t0) * (exp(-t0 / tau) - exp(-t1 / tau));
+}
+
+static void test_adc_supply_rc_step(void **state)
+{
+    (void)state;
+    sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    p.adc_model = SIM_ADC_MEAN;
+    assert_near(p.adc_supply_rc_s, 0.9e-3, 0.0);
+    sim_plant_t pl;
+    make(&pl, &p);
+    assert_near(sim_plant_read_supply(&pl), 24.0, 0.0); /* charged at rest */
+    run(&pl, 0.1, 1e-3);
+    const double tau = p.adc_supply_rc_s, dt = 1e-3;
+    /* 12 V for 4.5 ms (the edge inside a tick), then back to 24 V. */
+    const double T = 4.5e-3;
+    sim_plant_fault_supply_sag(&pl, 12.0, T);
+    const double v_T = 12.0 + 12.0 * exp(-T / tau);
+    double err = 0.0;
+    for (int n = 1; n <= 12; n++) {
+        sim_plant_step(&pl, dt);
+        const double t0 = (n - 1) * dt, t1 = n * dt;
+        double expect;
+        if (t1 <= T) {
+            expect = rc_mean(24.0, 12.0, tau, t0, t1);
+        } else if (t0 >= T) {
+            expect = rc_mean(v_T, 24.0, tau, t0 - T, t1 - T);
+        } else { /* the tick with the edge: the two pieces, weighted */
+            expect = ((T - t0) * rc_mean(24.0, 12.0, tau, t0, T) +
+                      (t1 - T) * rc_mean(v_T, 24.0, tau, 0.0, t1 - T)) / dt;
+        }
+        err = fmax(err, fabs(sim_plant_read_supply(&pl) - expect));
+        if (n == 1) {
+            /* The point value would read 12 V; the RC's mean is far above. */
+            assert_true(sim_plant_read_supply(&pl) > 12.0 + 7.0);
+        }
+    }
+    print_message("adc supply RC 0.9 ms, 24 -> 12 -> 24 V: max |reading - analytic| = %.3g V\n",
+                  err);
+    /* Fast: ROS4 with the RC in its error estimate (TOL_RC_V 5e-3 V),
+     * measured 7.4e-4 V; the reference integrates it exactly per sub-step
+     * (rounding only, 7e-15 V). */
+    assert_true(err < (fast_mode() ? 1e-3 : 1e-9));
+
+    /* Without the RC the reading is the tick's mean of V_bus: a 0.5 ms sag
+     * to 12 V reads 18 V, then 24 V. */
+    p.adc_supply_rc_s = 0.0;
+    make(&pl, &p);
+    run(&pl, 0.1, 1e-3);
+    sim_plant_fault_supply_sag(&pl, 12.0, 0.5e-3);
+    sim_plant_step(&pl, dt);
+    assert_near(sim_plant_read_supply(&pl), 18.0, 1e-9);
+    sim_plant_step(&pl, dt);
+    assert_near(sim_plant_read_supply(&pl), 24.0, 1e-9);
+    /* The end model does not see it at all. */
+    p.adc_model = SIM_ADC_END;
+    make(&pl, &p);
+    run(&pl, 0.1, 1e-3);
+    sim_plant_fault_supply_sag(&pl, 12.0, 0.5e-3);
+    sim_plant_step(&pl, dt);
+    assert_near(sim_plant_read_supply(&pl), 24.0, 0.0);
+
+    /* Validation of the new parameters. */
+    sim_plant_params_t q = preset(SIM_PRESET_DEFAULT);
+    q.adc_supply_rc_s = -1e-3;
+    assert_int_equal(sim_plant_params_check(&q), -EINVAL);
+    q.adc_supply_rc_s = 2.0;
+    assert_int_equal(sim_plant_params_check(&q), -EINVAL);
+    q = preset(SIM_PRESET_DEFAULT);
+    q.adc_model = (sim_adc_model_t)2;
+    assert_int_equal(sim_plant_params_check(&q), -EINVAL);
+}
+
+/* A current spike in the mean: its duty within the tick (as the board's
+ * HAL averaging the samples it covers); in the end model all or nothing. */
+static void test_adc_mean_current_spike(void **state)
+{
+    (void)state;
+    for (int model = 0; model < 2; model++) {
+        sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+        p.adc_model = model == 0 ? SIM_ADC_END : SIM_ADC_MEAN;
+        sim_plant_t pl;
+        make(&pl, &p);
+        sim_plant_set_support(&pl, SIM_JACK_STAND);
+        sim_plant_set_bridge(&pl, 2, AGV_BRIDGE_DRIVE, 0.2);
+        run(&pl, 1.0, 1e-3); /* steady: the mean is the constant current */
+        sim_plant_fault_current_spike(&pl, 2, 80.0, 2.5e-3);
+        const double mean_expect[4] = {80.0, 80.0, 40.0, 0.0};
+        const double end_expect[4] = {80.0, 80.0, 0.0, 0.0};
+        for (int s = 0; s < 4; s++) {
+            sim_plant_step(&pl, 1e-3);
+            double i[4];
+            sim_plant_read_currents(&pl, i);
+            const double extra = i[2] - truth(&pl).current_a[2];
+            assert_near(extra, model == 0 ? end_expect[s] : mean_expect[s], 1e-6);
+        }
+    }
+}
+
 static void test_inputs_clamped_and_jack_switch(void **state)
 {
     (void)state;
@@ -1445,6 +1669,10 @@ int main(void)
         cmocka_unit_test(test_fault_stall_and_supply_resistance),
         cmocka_unit_test(test_fault_current_spike),
         cmocka_unit_test(test_fault_supply_sag),
+        cmocka_unit_test(test_adc_mean_jack_closed_form),
+        cmocka_unit_test(test_adc_mean_leaves_physics),
+        cmocka_unit_test(test_adc_supply_rc_step),
+        cmocka_unit_test(test_adc_mean_current_spike),
         cmocka_unit_test(test_inputs_clamped_and_jack_switch),
         cmocka_unit_test(test_sim_speed),
     };
