@@ -46,6 +46,8 @@ void sim_plant_reset(sim_plant_t *plant)
     }
     plant->adc_s = 0.0;
     plant->adc_rc_v = plant->p.supply_v; /* at rest, charged to the source */
+    plant->adc_t0_ns = 0;
+    plant->adc_marked = false;
     plant->support = SIM_ON_GROUND;
     if (plant->payload_kg != 0.0) {
         plant->payload_kg = 0.0;

@@ -290,6 +290,8 @@ typedef struct {
     double adc_q[AGV_WHEEL_COUNT];  /* integral of i_k [A s] */
     double adc_rc_v;                /* the RC's output (adc_supply_rc_s > 0) */
     double adc_s;                   /* integral of the RC's output (or of V_bus) [V s] */
+    int64_t adc_t0_ns;              /* the start of the averaging window */
+    bool adc_marked;                /* the caller marks the windows (sim_plant_adc_mark) */
 
     /* inputs */
     agv_bridge_mode_t mode[AGV_WHEEL_COUNT];
@@ -362,11 +364,18 @@ void sim_plant_match_wheels_to_body(sim_plant_t *plant);
 void sim_plant_set_wheel_angle(sim_plant_t *plant, unsigned wheel, double angle_rad);
 /* Re-latches the sensors from the present state (draws noise). */
 void sim_plant_sample_sensors(sim_plant_t *plant);
+/* SIM_ADC_MEAN: starts the averaging window now. By default each
+ * sim_plant_step() averages over its own dt (one step per control tick, as
+ * agv_sim); once this is called, the window runs from the last mark to the
+ * latch, for a caller that steps a control tick in several pieces and
+ * marks once per tick, after reading. Nothing with SIM_ADC_END. */
+void sim_plant_adc_mark(sim_plant_t *plant);
 
 /* ---- simulation ------------------------------------------------------------ */
 /* Advances by dt_s (0 < dt_s <= 1 s) in ceil(dt_s / h) equal sub-steps (h
  * the integrator's sub-step; the fast one may split further, see
- * "Integration"), then latches the sensors. Returns 0 or -EINVAL (nothing
+ * "Integration"), then latches the sensors (SIM_ADC_MEAN: the means over
+ * the step, or since the last sim_plant_adc_mark()). Returns 0 or -EINVAL (nothing
  * done). */
 int sim_plant_step(sim_plant_t *plant, double dt_s);
 double sim_plant_time_s(const sim_plant_t *plant);

@@ -1306,8 +1306,8 @@ static void lin_integral(const lin_motor_t *s, const double x0[2], double t, dou
  * tick, (int_0^t1 i - int_0^t0 i) / dt; also the largest gap between the
  * closed-form mean and the closed-form end value (what the end model
  * reads), so that the check can tell one from the other. */
-static void jack_mean_errors(sim_plant_params_t p, double duty, double t_end, double *err,
-                             double *gap, double *peak)
+static void jack_mean_errors(sim_plant_params_t p, double duty, double t_end, int pieces,
+                             double *err, double *gap, double *peak)
 {
     p.adc_model = SIM_ADC_MEAN;
     sim_plant_t pl;
@@ -1321,7 +1321,15 @@ static void jack_mean_errors(sim_plant_params_t p, double duty, double t_end, do
     *err = *gap = *peak = 0.0;
     const long n = lround(t_end / 1e-3);
     for (long s = 1; s <= n; s++) {
-        assert_int_equal(sim_plant_step(&pl, 1e-3), 0);
+        if (pieces > 1) {
+            /* A tick stepped in pieces, the window marked at its start. */
+            sim_plant_adc_mark(&pl);
+            for (int q = 0; q < pieces; q++) {
+                assert_int_equal(sim_plant_step(&pl, 1e-3 / pieces), 0);
+            }
+        } else {
+            assert_int_equal(sim_plant_step(&pl, 1e-3), 0);
+        }
         double in[2], x[2];
         lin_integral(&lm, x0, (double)s * 1e-3, in);
         lin_eval(&lm, x0, (double)s * 1e-3, x, NULL);
@@ -1343,7 +1351,7 @@ static void test_adc_mean_jack_closed_form(void **state)
     double err, gap, peak;
     /* Default motor, 12 V step from rest, 0.3 s. The end value leads the
      * tick mean by up to `gap` (half a tick of di/dt at the start). */
-    jack_mean_errors(preset(SIM_PRESET_DEFAULT), 0.5, 0.3, &err, &gap, &peak);
+    jack_mean_errors(preset(SIM_PRESET_DEFAULT), 0.5, 0.3, 1, &err, &gap, &peak);
     print_message("adc mean, jack default 12 V: max |mean - closed form| = %.3g A "
                   "(end vs mean up to %.3g A, peak %.4g A)\n",
                   err, gap, peak);
@@ -1357,12 +1365,20 @@ static void test_adc_mean_jack_closed_form(void **state)
 
     /* Paper motor (real, slow poles), 24 V, 3 s: 1e-6 relative (measured
      * 2e-11 A fast, 1.3e-7 A reference). */
-    jack_mean_errors(preset(SIM_PRESET_PAPER), 1.0, 3.0, &err, &gap, &peak);
+    jack_mean_errors(preset(SIM_PRESET_PAPER), 1.0, 3.0, 1, &err, &gap, &peak);
     print_message("adc mean, jack paper 24 V: max |mean - closed form| = %.3g A (end vs mean "
                   "up to %.3g A, peak %.4g A)\n",
                   err, gap, peak);
     assert_true(gap > 0.02);
     assert_true(err < 1e-6 * peak);
+
+    /* The default motor again, each tick in 4 steps of 250 us with the
+     * window marked at the tick's start (sim_plant_adc_mark): the mean is
+     * still the tick's (the 250 us steps are closer: the same bounds). */
+    jack_mean_errors(preset(SIM_PRESET_DEFAULT), 0.5, 0.3, 4, &err, &gap, &peak);
+    print_message("adc mean, jack default 12 V, ticks in 4 steps: max |mean - closed form| = "
+                  "%.3g A\n", err);
+    assert_true(err < (fast_mode() ? 3e-5 : 6e-4) * peak);
 }
 
 /* The extra states are downstream of the others: with an ideal source the

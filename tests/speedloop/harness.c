@@ -8,9 +8,12 @@
 
 #include "speedloop.h"
 
+sim_adc_model_t speedloop_adc_model = SIM_ADC_END;
+
 void opts_default(opts_t *o, agv_preset_t preset)
 {
     memset(o, 0, sizeof *o);
+    o->adc_model = speedloop_adc_model;
     o->preset = preset;
     o->rate_hz = 1000.0;
     o->noise_a = 0.05;
@@ -108,6 +111,7 @@ int make_plant(const opts_t *o, sim_plant_t *plant, sim_support_t support)
         pp.motor[k].resistance_ohm *= o->plant_r_scale;
     }
     pp.current_noise_sigma_a = o->noise_a;
+    pp.adc_model = o->adc_model;
     if (sim_plant_init(plant, &pp) != 0) {
         return -EINVAL;
     }

@@ -57,6 +57,7 @@ static void usage(void)
             "  --cmd-period S           turning: host command period (default 0.02)\n"
             "  --scenario SPEC          turning spec (default turning)\n"
             "  --plant-j-scale X --plant-r-scale X   plant mismatch study\n"
+            "  --adc end|mean           the plant's ADC model (also: check --adc mean)\n"
             "  --trace FILE --summary FILE --label NAME\n");
 }
 
@@ -115,6 +116,8 @@ static int parse_option(opts_t *o, const char *a, const char *v, const char **sp
         o->summary = v;
     } else if (strcmp(a, "--label") == 0) {
         o->label = v;
+    } else if (strcmp(a, "--adc") == 0 && (strcmp(v, "end") == 0 || strcmp(v, "mean") == 0)) {
+        o->adc_model = strcmp(v, "mean") == 0 ? SIM_ADC_MEAN : SIM_ADC_END;
     } else {
         return -EINVAL;
     }
@@ -158,6 +161,12 @@ int main(int argc, char **argv)
     }
     const char *name = argv[1];
     if (strcmp(name, "check") == 0) {
+        if (argc == 4 && strcmp(argv[2], "--adc") == 0 && strcmp(argv[3], "mean") == 0) {
+            speedloop_adc_model = SIM_ADC_MEAN;
+        } else if (argc != 2) {
+            usage();
+            return 2;
+        }
         return check_suite();
     }
     opts_t o;

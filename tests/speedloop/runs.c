@@ -74,6 +74,7 @@ static int simulate_step(const opts_t *o, const agv_control_config_t *cfg, sim_p
     for (long k = -PREROLL_TICKS; k < n_ticks; k++) {
         set_step_inputs(o, k, plant, r.k_load, &in);
         read_inputs(plant, &in);
+        sim_plant_adc_mark(plant); /* the tick is stepped in `fine` pieces */
         /* The reference model's speed at t_k (dynamic mode), for the trace. */
         const double w_model = (double)st.speed_ff[0].w_rad_s;
         agv_control_step(&st, cfg, &in, &out);

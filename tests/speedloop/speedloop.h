@@ -44,6 +44,7 @@ typedef struct {
     double plant_j_scale;    /* robustness study: plant inertia x this */
     double plant_r_scale;
     bool paper_wheel_j;      /* paper preset: add the wheel inertia (default off) */
+    sim_adc_model_t adc_model; /* --adc: the plant's ADC model (default speedloop_adc_model) */
     const char *trace;
     const char *summary;
     const char *label;
@@ -60,6 +61,9 @@ typedef struct {
 } summary_t;
 
 /* ---- harness.c ---------------------------------------------------------------------- */
+/* The ADC model opts_default() gives (SIM_ADC_END; `speedloop check --adc
+ * mean` sets it for the whole suite). */
+extern sim_adc_model_t speedloop_adc_model;
 void opts_default(opts_t *o, agv_preset_t preset);
 int add_override(opts_t *o, const char *name, float value);
 int make_controller(const opts_t *o, agv_control_config_t *cfg);
