@@ -546,8 +546,8 @@ double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
     }
     solve_g(pl, &jac, &g, c, r, k4);
 
-    double y1[NA];
-    for (int a = 0; a < nx; a++) {
+    double y1[NF];
+    for (int a = 0; a < NF; a++) {
         y1[a] = y0[a] + R4_M[0] * k1[a] + R4_M[1] * k2[a] + R4_M[2] * k3[a] + R4_M[3] * k4[a];
     }
     double err = 0.0;
@@ -561,11 +561,16 @@ double plant_substep_fast(sim_plant_t *pl, double h, const plant_ctx_t *c)
         const double e = R4_E[0] * k1[FR] + R4_E[1] * k2[FR] + R4_E[2] * k3[FR] + R4_E[3] * k4[FR];
         const double ea = fabs(e) * (1.0 / TOL_RC_V);
         err = ea > err ? ea : err;
-        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-            pl->adc_q[k] = y1[FQ + k];
+        double ya[NA - NF];
+        for (int a = 0; a < NA - NF; a++) {
+            const int x = NF + a;
+            ya[a] = y0[x] + R4_M[0] * k1[x] + R4_M[1] * k2[x] + R4_M[2] * k3[x] + R4_M[3] * k4[x];
         }
-        pl->adc_rc_v = y1[FR];
-        pl->adc_s = y1[FS];
+        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+            pl->adc_q[k] = ya[FQ - NF + k];
+        }
+        pl->adc_rc_v = ya[FR - NF];
+        pl->adc_s = ya[FS - NF];
     }
 
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
