@@ -75,7 +75,10 @@ void hal_motor_output(agv_bridge_mode_t mode, const float duty[AGV_WHEEL_COUNT])
 void hal_encoder_read(uint32_t counts[AGV_WHEEL_COUNT]);
 
 /* Motor currents [A] (signed, positive drives W_i positive) and supply [V],
- * sampled synchronously to the PWM. Returns 0 or -EIO (conversion did not
+ * sampled synchronously to the PWM: each the MEAN of the samples since the
+ * previous call (one control period). The controller relies on this: its
+ * plant following compares the current with its model's mean over the
+ * same period (agv/speed_ff.h). Returns 0 or -EIO (conversion did not
  * complete: values are NaN). */
 int hal_analog_read(float current_a[AGV_WHEEL_COUNT], float *supply_v);
 

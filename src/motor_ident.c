@@ -284,6 +284,8 @@ static void ident_measure(agv_ident_state_t *s, const agv_ident_config_t *c,
             /* still for a minute: stays at the maximum */
         }
         const int32_t dc = m->count - m->count_prev;
+        m->w_tick_prev_rad_s = m->w_tick_rad_s;
+        m->v_applied_prev_v = m->v_applied_v;
         m->w_tick_rad_s = (float)dc * c->rad_per_count / c->dt_s;
         m->i_prev_a = m->i_a;
         m->i_a = (float)c->motor_polarity[k] * m->flip * in->current_a[k];
@@ -514,19 +516,19 @@ static void phase_brake(agv_ident_state_t *s, const agv_ident_config_t *c, float
     }
 }
 
-/* Welford update of the centred co-moments with one sample x[4]. */
-static void moments_add(agv_ident_moments_t *mo, const float x[4])
+/* Welford update of the centred co-moments with one sample x. */
+static void moments_add(agv_ident_moments_t *mo, const float x[AGV_IDENT_MOMENT_VARS])
 {
     mo->n++;
     const float inv_n = 1.0f / (float)mo->n;
-    float d[4];
-    for (int a = 0; a < 4; a++) {
+    float d[AGV_IDENT_MOMENT_VARS];
+    for (int a = 0; a < AGV_IDENT_MOMENT_VARS; a++) {
         d[a] = x[a] - mo->mean[a];
         mo->mean[a] += d[a] * inv_n;
     }
-    for (int a = 0; a < 4; a++) {
+    for (int a = 0; a < AGV_IDENT_MOMENT_VARS; a++) {
         const float da = x[a] - mo->mean[a]; /* after the update */
-        for (int b = a; b < 4; b++) {
+        for (int b = a; b < AGV_IDENT_MOMENT_VARS; b++) {
             mo->c[a][b] += d[b] * da;
         }
     }
@@ -544,8 +546,10 @@ static void phase_locked(agv_ident_state_t *s, const agv_ident_config_t *c, floa
         if (!m->active) {
             continue;
         }
-        if (t >= 1u) { /* the sample of the last tick: (i_k, V_k, w_k, i_k+1) */
-            const float x[4] = {m->i_prev_a, m->v_applied_v, m->w_tick_rad_s, m->i_a};
+        if (t >= 1u) { /* the sample of the last tick (agv_ident_moments_t) */
+            const float x[AGV_IDENT_MOMENT_VARS] = {m->i_prev_a,         m->v_applied_v,
+                                                    m->w_tick_rad_s,     m->v_applied_prev_v,
+                                                    m->w_tick_prev_rad_s, m->i_a};
             moments_add(&m->mom, x);
         }
         const int32_t turned = m->count - m->count_mark;
@@ -876,24 +880,44 @@ static void elec_estimate(agv_ident_motor_t *m, float ke, float kt_over_j, float
     if (mo->n < 8u) {
         return;
     }
-    const float s11 = mo->c[0][0];
-    const float s12 = mo->c[0][1] - ke * mo->c[0][2];
-    const float s22 = mo->c[1][1] - 2.0f * ke * mo->c[1][2] + ke * ke * mo->c[2][2];
-    const float s1y = mo->c[0][3];
-    const float s2y = mo->c[1][3] - ke * mo->c[2][3];
-    const float det = s11 * s22 - s12 * s12;
+    /* Regressors i_k, u_k = V_k - Ke w_k and u_k-1; the response i_k+1. */
+    const float (*cm)[AGV_IDENT_MOMENT_VARS] = mo->c;
+    const float kk = ke * ke;
+    const float s11 = cm[0][0];
+    const float s12 = cm[0][1] - ke * cm[0][2];
+    const float s13 = cm[0][3] - ke * cm[0][4];
+    const float s22 = cm[1][1] - 2.0f * ke * cm[1][2] + kk * cm[2][2];
+    const float s23 = cm[1][3] - ke * cm[1][4] - ke * cm[2][3] + kk * cm[2][4];
+    const float s33 = cm[3][3] - 2.0f * ke * cm[3][4] + kk * cm[4][4];
+    const float s1y = cm[0][5];
+    const float s2y = cm[1][5] - ke * cm[2][5];
+    const float s3y = cm[3][5] - ke * cm[4][5];
+    /* The symmetric 3x3 inverse by cofactors. */
+    const float c11 = s22 * s33 - s23 * s23;
+    const float c12 = s13 * s23 - s12 * s33;
+    const float c13 = s12 * s23 - s13 * s22;
+    const float det = s11 * c11 + s12 * c12 + s13 * c13;
     if (!(det > 0.0f)) {
         return;
     }
-    const float af = (s22 * s1y - s12 * s2y) / det;
-    const float bf = (s11 * s2y - s12 * s1y) / det;
-    float rss = mo->c[3][3] - af * s1y - bf * s2y;
+    const float c22 = s11 * s33 - s13 * s13;
+    const float c23 = s12 * s13 - s11 * s23;
+    const float c33 = s11 * s22 - s12 * s12;
+    const float th1 = (c11 * s1y + c12 * s2y + c13 * s3y) / det;
+    const float th2 = (c12 * s1y + c22 * s2y + c23 * s3y) / det;
+    const float th3 = (c13 * s1y + c23 * s2y + c33 * s3y) / det;
+    /* A point sample of the current (the value at t_k+1) has th3 = 0; the
+     * board's mean over the tick has th3 != 0, and both have
+     * th2 + th3 = (1 - a) / R (docs/identification.md). */
+    const float af = th1;
+    const float bf = th2 + th3;
+    float rss = cm[5][5] - th1 * s1y - th2 * s2y - th3 * s3y;
     rss = rss > 0.0f ? rss : 0.0f;
-    const uint32_t dof = (uint32_t)mo->n - 3u;
+    const uint32_t dof = (uint32_t)mo->n - 4u;
     const float var = rss / (float)dof;
-    const float var_a = var * s22 / det;
-    const float var_b = var * s11 / det;
-    const float cov_ab = -var * s12 / det;
+    const float var_a = var * c11 / det;
+    const float var_b = var * (c22 + c33 + 2.0f * c23) / det;
+    const float cov_ab = var * (c12 + c13) / det;
     float a = af;
     float b = bf;
     for (int it = 0; it < 3 && kt_over_j > 0.0f; it++) {

@@ -18,16 +18,23 @@
 
 typedef agv_mat4_t ff_mat_t;
 
+/* What the augmented model's first state integrates (ff_expm). */
+typedef enum { FF_INTEGRATE_SPEED = 1, FF_INTEGRATE_CURRENT = 2 } ff_integrand_t;
+
 /*
- * exp(M h) for the augmented wheel model z = [theta, w, i, V] with V held:
- * M = [[0, 1, 0, 0], [0, A, b_voltage], [0, 0, 0, 0]] with the motor's state
- * matrices (agv_motor_state_matrix; the load torque is not modelled).
+ * exp(M h) for the augmented wheel model z = [q, w, i, V] with V held:
+ * M = [[0, e_w, e_i, 0], [0, A, b_voltage], [0, 0, 0, 0]] with the motor's
+ * state matrices (agv_motor_state_matrix; the load torque is not modelled)
+ * and q the integral of w (the angle, FF_INTEGRATE_SPEED) or of i.
  * Returns 0 or -EINVAL (non-finite).
  */
-static int ff_expm(ff_mat_t *e, const agv_motor_state_matrix_t *s, float h_s)
+static int ff_expm(ff_mat_t *e, const agv_motor_state_matrix_t *s, float h_s,
+                   ff_integrand_t integrand)
 {
+    const float e_w = integrand == FF_INTEGRATE_SPEED ? 1.0f : 0.0f;
+    const float e_i = integrand == FF_INTEGRATE_CURRENT ? 1.0f : 0.0f;
     const ff_mat_t m = {{
-        {0.0f, 1.0f, 0.0f, 0.0f},
+        {0.0f, e_w, e_i, 0.0f},
         {0.0f, s->a[0][0], s->a[0][1], s->b_voltage[0]},
         {0.0f, s->a[1][0], s->a[1][1], s->b_voltage[1]},
         {0.0f, 0.0f, 0.0f, 0.0f},
@@ -35,13 +42,19 @@ static int ff_expm(ff_mat_t *e, const agv_motor_state_matrix_t *s, float h_s)
     return agv_mat4_exp(&m, h_s, e);
 }
 
-/* The model's step over one control period and its exact angle increment. */
+/* The model's step over one control period, its exact angle increment and
+ * its current's exact mean. */
 static int period_step(agv_speed_ff_config_t *k, const agv_motor_state_matrix_t *s, float dt_s)
 {
     ff_mat_t e;
-    if (ff_expm(&e, s, dt_s) != 0) {
+    ff_mat_t q;
+    if (ff_expm(&e, s, dt_s, FF_INTEGRATE_SPEED) != 0 ||
+        ff_expm(&q, s, dt_s, FF_INTEGRATE_CURRENT) != 0) {
         return -EINVAL;
     }
+    k->im_w = q.m[0][1] / dt_s;
+    k->im_i = q.m[0][2] / dt_s;
+    k->im_v = q.m[0][3] / dt_s;
     k->ad[0][0] = e.m[1][1];
     k->ad[0][1] = e.m[1][2];
     k->ad[1][0] = e.m[2][1];
@@ -64,7 +77,7 @@ static int model_gains(agv_speed_ff_config_t *k, const agv_motor_params_t *motor
                                   : (n_f > (float)FF_MAX_MODEL_TICKS ? (uint16_t)FF_MAX_MODEL_TICKS
                                                                     : (uint16_t)n_f);
     ff_mat_t em;
-    if (ff_expm(&em, s, (float)n * dt_s) != 0) {
+    if (ff_expm(&em, s, (float)n * dt_s, FF_INTEGRATE_SPEED) != 0) {
         return -EINVAL;
     }
     const float a11 = em.m[1][1];
@@ -129,7 +142,8 @@ int agv_speed_ff_config_init(agv_speed_ff_config_t *c, const agv_motor_params_t 
     k.horizon_s = horizon_s;
 
     if (!isfinite(k.g_target) || !isfinite(k.g_w) || !isfinite(k.g_i) ||
-        !isfinite(k.th_v_s) || !isfinite(k.obs_beta_per_s)) {
+        !isfinite(k.th_v_s) || !isfinite(k.obs_beta_per_s) || !isfinite(k.im_w) ||
+        !isfinite(k.im_i) || !isfinite(k.im_v)) {
         return -EINVAL;
     }
     *c = k;

@@ -78,7 +78,9 @@ AGV_ALWAYS_INLINE void agv_speed_ff_follow_inline(agv_speed_ff_state_t *s,
     }
     if (s->follow_ticks > 0u) {
         s->w_rad_s += c->follow_w * off_plant;
-        s->i_a += c->follow_i * (i_a - s->i_a);
+        /* i_a is the tick's mean (the board's ADC): against the model's
+         * mean over the same tick, not its value at the tick's end */
+        s->i_a += c->follow_i * (i_a - s->i_mean_a);
     }
 }
 
@@ -97,6 +99,7 @@ AGV_ALWAYS_INLINE void agv_speed_ff_reset_inline(agv_speed_ff_state_t *s, float 
     s->obs_speed_rad_s = s->w_rad_s;
     s->follow_ticks = 0u;
     s->dtheta_rad = 0.0f;
+    s->i_mean_a = s->i_a;
     s->match_lo_counts = -0.5f;
     s->match_hi_counts = 0.5f;
     s->match_count = 0;
@@ -242,9 +245,13 @@ AGV_ALWAYS_INLINE agv_speed_ff_out_t ff_step(agv_speed_ff_state_t *s,
     const float dtheta = c->th_w_s * s->w_rad_s + c->th_i_s * s->i_a + c->th_v_s * v;
     const float w = c->ad[0][0] * s->w_rad_s + c->ad[0][1] * s->i_a + c->bd[0] * v;
     const float i = c->ad[1][0] * s->w_rad_s + c->ad[1][1] * s->i_a + c->bd[1] * v;
+    /* finite when w and i are (the same finite state and v, finite
+     * coefficients): the check below covers it */
+    const float i_mean = c->im_w * s->w_rad_s + c->im_i * s->i_a + c->im_v * v;
     s->w_rad_s = w;
     s->i_a = i;
     s->dtheta_rad = dtheta;
+    s->i_mean_a = i_mean;
 
     const ff_obs_t o = (obs != NULL) ? *obs : ff_obs_of(c);
     const float obs_speed = ff_observer_step(&o, &s->obs_err_rad, &s->obs_speed_rad_s, dtheta);

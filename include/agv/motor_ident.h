@@ -200,10 +200,14 @@ typedef struct {
     uint16_t n;                       /* ticks */
 } agv_ident_transition_t;
 
+/* The locked-rotor sample: i_k, V_k, w_k (mean over the tick), the tick
+ * before's V_k-1 and w_k-1, and i_k+1. */
+#define AGV_IDENT_MOMENT_VARS 6
 typedef struct {
     uint16_t n;
-    float mean[4];                    /* i_k, V_k, w_k (mean over the tick), i_k+1 */
-    float c[4][4];                    /* centred co-moments, upper triangle used */
+    float mean[AGV_IDENT_MOMENT_VARS];
+    float c[AGV_IDENT_MOMENT_VARS][AGV_IDENT_MOMENT_VARS]; /* centred co-moments, upper
+                                                              triangle used */
 } agv_ident_moments_t;
 
 typedef struct {
@@ -222,6 +226,8 @@ typedef struct {
     float v_applied_v;                /* ... as applied: its duty times the mean of the
                                          supply measured at both ends of the tick */
     float w_tick_rad_s;               /* count difference of the last tick */
+    float v_applied_prev_v;           /* v_applied_v and w_tick_rad_s a tick before */
+    float w_tick_prev_rad_s;
     /* wiring pulse */
     float wire_i_end;
     float wire_i_peak;

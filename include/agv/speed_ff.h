@@ -64,6 +64,13 @@ typedef struct {
     float th_w_s;
     float th_i_s;
     float th_v_s;
+    /* The model current's mean over the period, im_w w + im_i i + im_v V
+     * (exact): the board's ADC reports each current as the mean of its
+     * samples over the last tick, so plant following compares like with
+     * like. */
+    float im_w;
+    float im_i;
+    float im_v;
     /* Two-step deadbeat over the model step: V_m = g_t w* - g_w w - g_i i. */
     float g_target;
     float g_w;
@@ -101,6 +108,7 @@ typedef struct {
     float obs_speed_rad_s;     /* observer copy: filtered model speed */
     uint16_t follow_ticks;     /* following the plant for this many more ticks */
     float dtheta_rad;          /* model angle advanced over the last tick */
+    float i_mean_a;            /* model current's mean over the last tick */
     /* Count matching: the positions within the count [counts, in
      * [-0.5, 0.5] about its centre] at which a wheel on the model could be,
      * the count they are for, and the observer copy on the proven
@@ -148,7 +156,9 @@ int agv_speed_ff_set_counts(agv_speed_ff_config_t *c, float counts_per_rad);
  * target (a step, not a ramp the model keeps up with) is pulled towards the
  * measured drive each tick, by follow_w of the speed difference (the
  * encoder observer's estimate against the model's observer copy: like for
- * like) and follow_i of the current difference. The deadbeat then plans
+ * like) and follow_i of the current difference (i_a is the measured mean
+ * over the last tick, as the board's ADC reports it, against the model's
+ * mean over the same tick: like for like too). The deadbeat then plans
  * from where the real wheel is, so a wrong inertia or resistance does not
  * leave it braking at the wrong time. It goes on until the wheel has stayed
  * near the model for a few ticks, and never acts while the model tracks

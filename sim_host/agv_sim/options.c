@@ -235,6 +235,7 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
     o->seed = 1;
     o->cmd_rate_hz = SIM_COMMAND_RATE_HZ;
     o->adc_rc_s = -1.0;
+    o->adc_model = SIM_ADC_MEAN; /* the board's ADC */
     sim_faults_init(faults, 0);
     bool json = false;
     int opt;

@@ -77,7 +77,7 @@ int sim_plant_params_from_preset(sim_plant_params_t *p, sim_plant_preset_t prese
     p->counts_per_motor_rev = (uint32_t)c.enc_counts_per_rev;
     p->gear_ratio = (double)c.gear_ratio;
     p->counter_bits = (uint8_t)c.enc_counter_bits;
-    p->adc_model = SIM_ADC_END;
+    p->adc_model = SIM_ADC_MEAN;
     p->adc_supply_rc_s = SIM_ADC_SUPPLY_RC_S;
     p->integrator = SIM_INTEGRATOR_FAST;
     p->max_substep_s = 0.0; /* the integrator's own */

@@ -60,6 +60,7 @@ int run_identification(sim_plant_t *pl, const agv_params_t *p, uint8_t motor_mas
     for (; tick < limit; tick++) {
         agv_ident_input_t in;
         read_ident_inputs(pl, &in);
+        sim_plant_adc_mark(pl); /* the next readings: the means over this tick */
         bool coast[AGV_WHEEL_COUNT] = {false, false, false, false};
         if (hook != NULL) {
             hook(ctx, tick, &out->st, pl, &in, coast);
@@ -182,6 +183,7 @@ int run_step_wheel(const plant_spec_t *ps, const agv_params_t *p, int k, double 
     for (long t = -20; t < n_ticks; t++) {
         in.wheel_rad_s[k] = t >= 0 ? (float)w_target : 0.0f;
         read_inputs(&pl, &in);
+        sim_plant_adc_mark(&pl); /* the next readings: the means over this tick */
         agv_control_step(&st, &cfg, &in, &out);
         drive(&pl, &out, true);
         for (int j = 0; j < FINE; j++) {

@@ -1018,6 +1018,7 @@ static void test_current_noise_statistics(void **state)
 {
     (void)state;
     sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    p.adc_model = SIM_ADC_END; /* the point sample (the mean's: test_adc_*) */
     p.current_noise_sigma_a = 0.05;
     p.supply_noise_sigma_v = 0.1;
     p.seed = 12345;
@@ -1063,6 +1064,7 @@ static void test_current_noise_statistics(void **state)
     /* ADC quantisation and clipping: every sample a multiple of the lsb,
      * within lsb/2 of the truth (noise off), clipped at full scale. */
     p = preset(SIM_PRESET_DEFAULT);
+    p.adc_model = SIM_ADC_END;
     p.current_lsb_a = 0.02;
     p.current_full_scale_a = 50.0;
     make(&pl, &p);
@@ -1224,6 +1226,7 @@ static void test_fault_current_spike(void **state)
 {
     (void)state;
     sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    p.adc_model = SIM_ADC_END; /* the point sample (the mean's: test_adc_*) */
     sim_plant_t pl;
     make(&pl, &p);
     sim_plant_set_support(&pl, SIM_JACK_STAND);
@@ -1256,6 +1259,7 @@ static void test_fault_supply_sag(void **state)
     /* Jack stand, duty 1: sag to 12 V for 1 s; the speed settles at the DC
      * gain times 12 V, then returns to 24 V's. */
     sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
+    p.adc_model = SIM_ADC_END; /* the point sample (the mean's: test_adc_*) */
     sim_plant_t pl;
     make(&pl, &p);
     sim_plant_set_support(&pl, SIM_JACK_STAND);
@@ -1389,6 +1393,7 @@ static void test_adc_mean_leaves_physics(void **state)
     (void)state;
     sim_plant_params_t p = preset(SIM_PRESET_DEFAULT);
     sim_plant_t a, b;
+    p.adc_model = SIM_ADC_END;
     make(&a, &p);
     p.adc_model = SIM_ADC_MEAN;
     make(&b, &p);

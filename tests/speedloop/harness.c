@@ -8,7 +8,7 @@
 
 #include "speedloop.h"
 
-sim_adc_model_t speedloop_adc_model = SIM_ADC_END;
+sim_adc_model_t speedloop_adc_model = SIM_ADC_MEAN;
 
 void opts_default(opts_t *o, agv_preset_t preset)
 {

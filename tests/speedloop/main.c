@@ -57,7 +57,7 @@ static void usage(void)
             "  --cmd-period S           turning: host command period (default 0.02)\n"
             "  --scenario SPEC          turning spec (default turning)\n"
             "  --plant-j-scale X --plant-r-scale X   plant mismatch study\n"
-            "  --adc end|mean           the plant's ADC model (also: check --adc mean)\n"
+            "  --adc end|mean           the plant's ADC model (default mean; also: check --adc end|mean)\n"
             "  --trace FILE --summary FILE --label NAME\n");
 }
 
@@ -161,8 +161,9 @@ int main(int argc, char **argv)
     }
     const char *name = argv[1];
     if (strcmp(name, "check") == 0) {
-        if (argc == 4 && strcmp(argv[2], "--adc") == 0 && strcmp(argv[3], "mean") == 0) {
-            speedloop_adc_model = SIM_ADC_MEAN;
+        if (argc == 4 && strcmp(argv[2], "--adc") == 0 &&
+            (strcmp(argv[3], "mean") == 0 || strcmp(argv[3], "end") == 0)) {
+            speedloop_adc_model = strcmp(argv[3], "mean") == 0 ? SIM_ADC_MEAN : SIM_ADC_END;
         } else if (argc != 2) {
             usage();
             return 2;
