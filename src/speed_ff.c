@@ -46,15 +46,16 @@ static int ff_expm(ff_mat_t *e, const agv_motor_state_matrix_t *s, float h_s,
  * its current's exact mean. */
 static int period_step(agv_speed_ff_config_t *k, const agv_motor_state_matrix_t *s, float dt_s)
 {
-    ff_mat_t e;
-    ff_mat_t q;
-    if (ff_expm(&e, s, dt_s, FF_INTEGRATE_SPEED) != 0 ||
-        ff_expm(&q, s, dt_s, FF_INTEGRATE_CURRENT) != 0) {
+    ff_mat_t e; /* one matrix for both (the configuration's stack is the deepest) */
+    if (ff_expm(&e, s, dt_s, FF_INTEGRATE_CURRENT) != 0) {
         return -EINVAL;
     }
-    k->im_w = q.m[0][1] / dt_s;
-    k->im_i = q.m[0][2] / dt_s;
-    k->im_v = q.m[0][3] / dt_s;
+    k->im_w = e.m[0][1] / dt_s;
+    k->im_i = e.m[0][2] / dt_s;
+    k->im_v = e.m[0][3] / dt_s;
+    if (ff_expm(&e, s, dt_s, FF_INTEGRATE_SPEED) != 0) {
+        return -EINVAL;
+    }
     k->ad[0][0] = e.m[1][1];
     k->ad[0][1] = e.m[1][2];
     k->ad[1][0] = e.m[2][1];

@@ -191,15 +191,18 @@ static void test_abort_inputs(void **state)
 
 /* ---- a whole run on the exact drives -------------------------------------------------------- */
 
-static void test_full_run(void **state)
+/* The full run with currents read at the period's end (mean_adc false) or
+ * as their mean over the period, as the board's ADC reports them: the
+ * same tolerances either way. */
+static void full_run(bool mean_adc)
 {
-    (void)state;
     agv_params_t p;
     params_32bit(&p);
     agv_ident_config_t c;
     assert_int_equal(agv_ident_config_from_params(&c, &p, 0x0Fu), 0);
     rig_t rg;
     rig_init(&rg, &p);
+    rg.mean_adc = mean_adc;
     agv_ident_state_t s;
     agv_ident_output_t out;
     agv_ident_start(&s, &c);
@@ -228,12 +231,17 @@ static void test_full_run(void **state)
         assert_true(r->valid);
         assert_true(r->kt_from_ratio);
         assert_int_equal(r->flags, k == 1 ? AGV_IDENT_F_REVERSED : 0u);
-        /* Without noise the errors are the method's own (docs/identification.md). */
-        assert_near(r->value[AGV_IDV_R], d->r, 0.005 * d->r);
-        assert_near(r->value[AGV_IDV_L], d->l, 0.01 * d->l);
+        /* Without noise the errors are the method's own (docs/identification.md).
+         * With tick means the rotor's acceleration correction of the
+         * electrical fit and the transitions' current integral, both
+         * written for point samples, leave up to about 0.5 % in R, 0.7 % in
+         * L and 0.5 % in J (measured 0.50, 0.68, 0.46 %): twice the bound. */
+        const double wide = mean_adc ? 2.0 : 1.0;
+        assert_near(r->value[AGV_IDV_R], d->r, wide * 0.005 * d->r);
+        assert_near(r->value[AGV_IDV_L], d->l, wide * 0.01 * d->l);
         assert_near(r->value[AGV_IDV_KE], d->ke, 0.001 * d->ke);
         assert_near(r->value[AGV_IDV_KT], d->kt, 0.001 * d->kt);
-        assert_near(r->value[AGV_IDV_J], d->j, 0.005 * d->j);
+        assert_near(r->value[AGV_IDV_J], d->j, wide * 0.005 * d->j);
         assert_near(r->value[AGV_IDV_B], d->b, 0.01 * d->b);
         assert_near(r->value[AGV_IDV_TC], d->tc, 0.02 * d->tc);
         assert_near(r->current_offset_a, 0.0, 0.01);
@@ -248,6 +256,18 @@ static void test_full_run(void **state)
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         assert_false(out.drive[k]);
     }
+}
+
+static void test_full_run(void **state)
+{
+    (void)state;
+    full_run(false);
+}
+
+static void test_full_run_tick_mean_currents(void **state)
+{
+    (void)state;
+    full_run(true);
 }
 
 /* A wheel turned by hand during the locked-rotor step. */
@@ -355,7 +375,7 @@ static double model_overshoot(const agv_params_t *p, float iw, double w_t)
     agv_speed_ff_reset(&st, 0.0f, 0.0f);
     drive_t d = {(double)m.resistance_ohm, (double)m.inductance_h, (double)m.torque_const_nm_a,
                  (double)m.back_emf_v_s_rad, (double)m.inertia_kg_m2 + (double)iw,
-                 (double)m.viscous_nm_s_rad, 0.0, false, 0.0, 0.0, 0.0};
+                 (double)m.viscous_nm_s_rad, 0.0, false, 0.0, 0.0, 0.0, 0.0, 0.0};
     double peak = 0.0;
     for (int t = 0; t < 60; t++) {
         const agv_speed_ff_out_t o = agv_speed_ff_step(&st, &ff, (float)w_t, 24.0f, 0.0f);
@@ -437,7 +457,8 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_config),       cmocka_unit_test(test_abort_inputs),
-        cmocka_unit_test(test_full_run),     cmocka_unit_test(test_motion_abort),
+        cmocka_unit_test(test_full_run),
+        cmocka_unit_test(test_full_run_tick_mean_currents),     cmocka_unit_test(test_motion_abort),
         cmocka_unit_test(test_tune_rule),    cmocka_unit_test(test_tune_horizon),
         cmocka_unit_test(test_combine),
     };

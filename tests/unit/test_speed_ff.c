@@ -205,6 +205,47 @@ static void test_model_matches_rk4(void **state)
 }
 
 /*
+ * The model current's mean over a tick (what plant following compares with
+ * the board's tick-mean ADC reading): im_w w + im_i i + im_v V against the
+ * integral of i over the tick by Simpson's rule on 2000 RK4 sub-steps of
+ * the continuous motor equations, from several states and voltages; and
+ * the state's i_mean_a after a step is that mean. Tolerance 1e-4 A
+ * relative to a few amperes (float coefficients).
+ */
+static void test_mean_current_is_the_tick_integral(void **state)
+{
+    (void)state;
+    const agv_speed_ff_config_t c = make_cfg(0.0f, 1.0f, 2e-3f, DT_F);
+    const agv_motor_params_t m = default_motor();
+    const drive_t dr = drive_of(&m, (double)WHEEL_J);
+    const double cases[][3] = {{0.0, 0.0, 12.0}, {2.0, 5.0, 0.0}, {-3.0, 1.0, 6.0},
+                               {5.0, -8.0, -24.0}};
+    for (size_t n = 0; n < sizeof cases / sizeof cases[0]; n++) {
+        const int steps = 2000; /* even, for Simpson */
+        const double h = DT / steps;
+        xs_t x = {0.0, cases[n][0], cases[n][1]};
+        double sum = x.i;
+        for (int k = 1; k <= steps; k++) {
+            x = rk4_n(&dr, x, cases[n][2], h, 1);
+            sum += (k == steps ? 1.0 : (k % 2 == 1 ? 4.0 : 2.0)) * x.i;
+        }
+        const double mean = sum * h / 3.0 / DT;
+        const double model = (double)c.im_w * cases[n][0] + (double)c.im_i * cases[n][1] +
+                             (double)c.im_v * cases[n][2];
+        assert_near(model, mean, 1e-4);
+    }
+    /* After a step from rest the state holds the same mean (the model's
+     * own input; the first tick's model input is the one the step chose). */
+    agv_speed_ff_state_t st;
+    agv_speed_ff_reset(&st, 0.0f, 0.0f);
+    assert_true(st.i_mean_a == 0.0f);
+    const agv_speed_ff_out_t o = agv_speed_ff_step(&st, &c, 4.0f, 24.0f, 0.0f);
+    const double model = (double)c.im_v * (double)o.ff_v;
+    assert_near((double)st.i_mean_a, model, 1e-6);
+    assert_true(fabsf(st.i_mean_a) > 0.1f); /* a step: the current rose */
+}
+
+/*
  * Unclamped, the two-step deadbeat lands exactly on the equilibrium of the
  * target after two model steps and then holds it with the hand-computed
  * holding voltage: 0 -> 0.05 rad/s (small enough that no clamp acts).
@@ -756,6 +797,7 @@ int main(void)
         cmocka_unit_test(test_config_rejects_bad_input),
         cmocka_unit_test(test_model_ticks_and_set_dt),
         cmocka_unit_test(test_model_matches_rk4),
+        cmocka_unit_test(test_mean_current_is_the_tick_integral),
         cmocka_unit_test(test_deadbeat_lands_on_equilibrium),
         cmocka_unit_test(test_large_step_respects_limits),
         cmocka_unit_test(test_margin_never_blocks_holding),

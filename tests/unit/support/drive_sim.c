@@ -16,6 +16,8 @@ void drive_deriv(const drive_t *d, double w, double i, double v, double *dw, dou
 void drive_step(drive_t *d, double v, double dt_s)
 {
     const double h = dt_s / RK_STEPS;
+    d->q_as = 0.0;
+    d->q_dt_s = dt_s;
     for (int s = 0; s < RK_STEPS; s++) {
         double w1, i1, w2, i2, w3, i3, w4, i4;
         drive_deriv(d, d->w, d->i, v, &w1, &i1);
@@ -24,6 +26,8 @@ void drive_step(drive_t *d, double v, double dt_s)
         drive_deriv(d, d->w + h * w3, d->i + h * i3, v, &w4, &i4);
         d->th += h / 6.0 * (d->w + 2.0 * (d->w + 0.5 * h * w1) + 2.0 * (d->w + 0.5 * h * w2) +
                             (d->w + h * w3));
+        d->q_as += h / 6.0 * (d->i + 2.0 * (d->i + 0.5 * h * i1) + 2.0 * (d->i + 0.5 * h * i2) +
+                              (d->i + h * i3));
         d->w += h / 6.0 * (w1 + 2.0 * w2 + 2.0 * w3 + w4);
         d->i += h / 6.0 * (i1 + 2.0 * i2 + 2.0 * i3 + i4);
     }
@@ -62,7 +66,8 @@ void drive_rig_read(const drive_rig_t *rg, uint32_t counts[AGV_WHEEL_COUNT],
     for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
         const drive_t *d = &rg->d[k];
         counts[k] = (uint32_t)(int64_t)floor(d->th / rg->rad_per_count) & rg->counter_mask;
-        current_a[k] = (float)(d->swapped ? -d->i : d->i);
+        const double i = rg->mean_adc && d->q_dt_s > 0.0 ? d->q_as / d->q_dt_s : d->i;
+        current_a[k] = (float)(d->swapped ? -i : i);
     }
 }
 
@@ -76,5 +81,6 @@ void drive_rig_apply(drive_rig_t *rg, int k, bool drive, float duty, double dt_s
         d->i = 0.0;
         drive_step(d, d->ke * d->w, dt_s); /* i stays 0: the rotor spins down */
         d->i = 0.0;
+        d->q_as = 0.0;
     }
 }

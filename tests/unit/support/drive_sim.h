@@ -6,7 +6,9 @@
  * fastest mode of these drives is about 1 ms). Ideal bridges on a 24 V
  * source; an open bridge holds i = 0 (the back-EMF stays below the
  * supply); encoder counters floor(theta / rad_per_count); no noise. A drive
- * may have its leads swapped (it sees -V, its current reads -i).
+ * may have its leads swapped (it sees -V, its current reads -i). The
+ * current readings are the value at the end of the period, or (mean_adc)
+ * its mean over the period, as the board's ADC reports it.
  */
 #ifndef AGV_TEST_DRIVE_SIM_H
 #define AGV_TEST_DRIVE_SIM_H
@@ -21,6 +23,7 @@ typedef struct {
     double r, l, kt, ke, j, b, tc; /* j: motor + wheel */
     bool swapped;
     double w, i, th;
+    double q_as, q_dt_s; /* the integral of i over the last step, and its length */
 } drive_t;
 
 typedef struct {
@@ -28,6 +31,7 @@ typedef struct {
     double rad_per_count;
     double supply_v;
     uint32_t counter_mask;
+    bool mean_adc; /* currents read as the mean over the last period */
 } drive_rig_t;
 
 /* Four different drives around the motor of p (factors up to +-20 %, the
