@@ -858,8 +858,10 @@ void agv_ident_step(agv_ident_state_t *s, const agv_ident_config_t *c,
 /* ---- the fits --------------------------------------------------------------------------------- */
 
 /*
- * Electrical fit from the co-moments: i_k+1 = a i_k + beta (V_k - Ke w_k)
- * (centred, so a sensor offset drops out), then the correction for the
+ * Electrical fit from the co-moments: i_k+1 = a i_k + b0 u_k + b1 u_k-1,
+ * u = V - Ke w (centred, so a sensor offset drops out), beta = b0 + b1: a
+ * point sample of the current has b1 = 0, the board's tick mean b1 != 0
+ * (docs/identification.md). Then the correction for the
  * rotor's acceleration within a tick: the exact recursion weighs the
  * back-EMF by exp(-(dt - s)/tau), the mean speed w_k weighs it evenly;
  * with w' = (Kt/J) i the difference is -c (i_k + i_k+1) with
