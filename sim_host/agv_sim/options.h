@@ -37,7 +37,7 @@ typedef struct {
     double cmd_jitter;           /* its period jitter, fraction */
     double cmd_loss;             /* --cmd-loss: each TWIST_CMD lost with this probability */
     sim_integrator_t integrator; /* --integrator (default fast) */
-    sim_adc_model_t adc_model;   /* --adc (default end) */
+    sim_adc_model_t adc_model;   /* --adc (default mean, the board's) */
     double adc_rc_s;             /* --adc-rc: the supply RC (< 0: the preset's) */
     /* plant conditions beyond --mismatch */
     double payload_kg;           /* --payload: unknown to the controller */

@@ -127,9 +127,10 @@ typedef enum {
 
 /* What a current or supply reading is (docs/simulation.md, "The plant"). */
 typedef enum {
-    SIM_ADC_END = 0,  /* a point sample at the end of the tick (the default) */
-    SIM_ADC_MEAN = 1  /* the board's: the mean over the tick (the HAL averages the
-                         samples at every PWM peak); the supply through an RC first */
+    SIM_ADC_END = 0,  /* a point sample at the end of the tick */
+    SIM_ADC_MEAN = 1  /* the board's (the default): the mean over the tick (the HAL
+                         averages the samples at every PWM peak); the supply through an
+                         RC first */
 } sim_adc_model_t;
 
 typedef enum {
@@ -184,7 +185,7 @@ typedef struct {
     double current_full_scale_a;    /* ADC clips at +-this (0 = none) */
     double supply_noise_sigma_v;
     double supply_lsb_v;
-    sim_adc_model_t adc_model;      /* default SIM_ADC_END */
+    sim_adc_model_t adc_model;      /* default SIM_ADC_MEAN */
     double adc_supply_rc_s;         /* SIM_ADC_MEAN: the supply divider's RC [s], [0, 1]
                                        (0 = none); the presets: SIM_ADC_SUPPLY_RC_S */
 
