@@ -38,8 +38,8 @@ void sim_options_usage(FILE *out)
           "  --supply-noise V    sigma of the supply measurement noise\n"
           "  --cmd-loss P        --scenario: each TWIST_CMD lost with probability P\n"
           "  --integrator NAME   fast (default) | reference: the plant's integrator\n"
-          "  --adc end|mean      current and supply readings: a sample at the end of the tick\n"
-          "                      (default) or the tick's mean, as the board's HAL\n"
+          "  --adc end|mean      current and supply readings: a sample at the end of the tick,\n"
+          "                      or the tick's mean (default), as the board's HAL\n"
           "  --adc-rc S          --adc mean: the supply divider's RC (default 0.9e-3, 0: none)\n"
           "  --summary           print one line of run metrics at the end (sweeps)\n"
           "  --set NAME=VALUE    a controller parameter in the stored image (repeatable)\n"
@@ -235,6 +235,7 @@ int sim_options_parse(int argc, char **argv, sim_options_t *o, sim_fault_schedul
     o->seed = 1;
     o->cmd_rate_hz = SIM_COMMAND_RATE_HZ;
     o->adc_rc_s = -1.0;
+    o->adc_model = SIM_ADC_MEAN; /* the board's ADC */
     sim_faults_init(faults, 0);
     bool json = false;
     int opt;
