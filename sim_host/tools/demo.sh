@@ -65,10 +65,19 @@ tail -n 1 "$OUT/agv_sim.log"
 sim_rx=$(tail -n 1 "$OUT/agv_sim.log" | sed -n 's/.* rx \([0-9]*\), tx [0-9]* frames.*/\1/p')
 sim_tx=$(tail -n 1 "$OUT/agv_sim.log" | sed -n 's/.* rx [0-9]*, tx \([0-9]*\) frames.*/\1/p')
 n_dump=$(wc -l < "$OUT/candump.log")
+# agvctl monitor's kernel filter takes protocol v1 frames of node 1 only
+# (id & 0x077 == 0x071, docs/can-protocol.md); the CANopen heartbeats of
+# the drives (0x700 + their node-ids) reach candump but not the monitor.
+n_v1=$(awk '
+    function hex(s,   i, n) { n = 0; s = toupper(s)
+        for (i = 1; i <= length(s); i++) n = n * 16 + index("0123456789ABCDEF", substr(s, i, 1)) - 1
+        return n }
+    { id = hex(substr($3, 1, index($3, "#") - 1)); if (id % 8 == 1 && int(id / 16) % 8 == 7) n++ }
+    END { print n + 0 }' "$OUT/candump.log")
 n_mon=$(sed -n 's/^monitor: \([0-9]*\) frames.*/\1/p' "$OUT/monitor.log")
-echo "demo: frames: agv_sim sent ${sim_tx:-?} + received ${sim_rx:-?}; candump.log ${n_dump}," \
-    "agvctl monitor ${n_mon:-?}"
+echo "demo: frames: agv_sim sent ${sim_tx:-?} + received ${sim_rx:-?}; candump.log ${n_dump}" \
+    "(${n_v1} of protocol v1, node 1), agvctl monitor ${n_mon:-?}"
 if [ -z "$sim_tx" ] || [ -z "$sim_rx" ] || [ "$n_dump" != $((sim_tx + sim_rx)) ] ||
-    [ "${n_mon:-0}" != $((sim_tx + sim_rx)) ]; then
+    [ "${n_mon:-0}" != "$n_v1" ]; then
     echo "demo: warning: a recorder did not get every frame of the bus"
 fi
