@@ -61,7 +61,7 @@ void sim_dump_params_json(FILE *out, sim_plant_preset_t preset)
     dump_json_number(out, "motor_b_nm_s_rad", pp.motor[0].viscous_nm_s_rad, true);
     dump_json_number(out, "counts_per_motor_rev", (double)pp.counts_per_motor_rev, true);
     dump_json_number(out, "gear_ratio", pp.gear_ratio, true);
-    fprintf(out, "    \"adc_model\": \"%s\",\n", pp.adc_model == SIM_ADC_MEAN ? "mean" : "end");
+    fprintf(out, "    \"adc_model\": \"%s\",\n", sim_adc_model_name(pp.adc_model));
     dump_json_number(out, "adc_supply_rc_s", pp.adc_supply_rc_s, true);
     dump_json_number(out, "mass_kg", sim_plant_mass_kg(&plant), true);
     dump_json_number(out, "yaw_inertia_kg_m2", sim_plant_yaw_inertia_kg_m2(&plant), true);

@@ -177,11 +177,9 @@ static int take_option(int opt, const char *arg, sim_options_t *o, sim_fault_sch
         }
         return usage_error("unknown integrator '%s' (fast | reference)", arg);
     case 'A':
-        if (strcmp(arg, "end") == 0 || strcmp(arg, "mean") == 0) {
-            o->adc_model = strcmp(arg, "mean") == 0 ? SIM_ADC_MEAN : SIM_ADC_END;
-            return 0;
-        }
-        return usage_error("unknown ADC model '%s' (end | mean)", arg);
+        return sim_adc_model_parse(arg, &o->adc_model) == 0
+                   ? 0
+                   : usage_error("unknown ADC model '%s' (end | mean)", arg);
     case 'C':
         return parse_number(arg, 0.0, 1.0, &o->adc_rc_s)
                    ? 0

@@ -641,11 +641,7 @@ int sim_plant_step(sim_plant_t *plant, double dt_s)
     const int64_t t0 = plant->time_ns;
     const int64_t dt_ns = (int64_t)llround(dt_s * 1e9);
     if (plant->p.adc_model == SIM_ADC_MEAN && !plant->adc_marked) {
-        for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-            plant->adc_q[k] = 0.0; /* the integrals of this tick */
-        }
-        plant->adc_s = 0.0;
-        plant->adc_t0_ns = t0;
+        plant_adc_window_start(plant); /* the integrals of this tick */
     }
     if (plant->p.integrator == SIM_INTEGRATOR_REFERENCE) {
         const double h = dt_s / (double)n;
@@ -672,11 +668,7 @@ void sim_plant_adc_mark(sim_plant_t *plant)
     if (plant == NULL || plant->p.adc_model != SIM_ADC_MEAN) {
         return;
     }
-    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        plant->adc_q[k] = 0.0;
-    }
-    plant->adc_s = 0.0;
-    plant->adc_t0_ns = plant->time_ns;
+    plant_adc_window_start(plant);
     plant->adc_marked = true;
 }
 

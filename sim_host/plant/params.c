@@ -87,6 +87,23 @@ int sim_plant_params_from_preset(sim_plant_params_t *p, sim_plant_preset_t prese
 
 static bool unit(int v) { return v == 1 || v == -1; }
 
+int sim_adc_model_parse(const char *name, sim_adc_model_t *m)
+{
+    if (name != NULL && strcmp(name, "mean") == 0) {
+        *m = SIM_ADC_MEAN;
+    } else if (name != NULL && strcmp(name, "end") == 0) {
+        *m = SIM_ADC_END;
+    } else {
+        return -EINVAL;
+    }
+    return 0;
+}
+
+const char *sim_adc_model_name(sim_adc_model_t m)
+{
+    return m == SIM_ADC_MEAN ? "mean" : "end";
+}
+
 int sim_plant_params_check(const sim_plant_params_t *p)
 {
     if (p == NULL) {

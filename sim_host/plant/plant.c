@@ -41,12 +41,8 @@ void sim_plant_reset(sim_plant_t *plant)
         plant->qdot[a] = 0.0;
     }
     plant->time_ns = 0;
-    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
-        plant->adc_q[k] = 0.0;
-    }
-    plant->adc_s = 0.0;
+    plant_adc_window_start(plant);
     plant->adc_rc_v = plant->p.supply_v; /* at rest, charged to the source */
-    plant->adc_t0_ns = 0;
     plant->adc_marked = false;
     plant->support = SIM_ON_GROUND;
     if (plant->payload_kg != 0.0) {

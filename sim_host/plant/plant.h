@@ -132,6 +132,9 @@ typedef enum {
                          averages the samples at every PWM peak); the supply through an
                          RC first */
 } sim_adc_model_t;
+/* "end" or "mean" (the option and dump spelling): 0, or -EINVAL (*m untouched). */
+int sim_adc_model_parse(const char *name, sim_adc_model_t *m);
+const char *sim_adc_model_name(sim_adc_model_t m);
 
 typedef enum {
     SIM_ON_GROUND = 0,  /* wheels on the floor: contact and rolling resistance */

@@ -86,6 +86,9 @@ double plant_source_at(const sim_plant_t *pl, int64_t t_ns);
  * and t0_ns before it, the currents and the supply as the means over the
  * tick (t0_ns, time_ns] of the integrals in adc_q and adc_s. */
 void plant_latch_sensors(sim_plant_t *pl, int64_t t0_ns);
+/* sensors.c: starts the ADC's averaging window at the present time (the
+ * integrals back to 0). */
+void plant_adc_window_start(sim_plant_t *pl);
 
 /* dynamics.c: the outputs of the present state (no integration). */
 void plant_present_outputs(const sim_plant_t *pl, plant_outputs_t *out);

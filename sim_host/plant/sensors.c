@@ -85,6 +85,15 @@ void plant_latch_sensors(sim_plant_t *plant, int64_t t0_ns)
     plant->sensors.supply_v = quantise(vs, p->supply_lsb_v, 0.0);
 }
 
+void plant_adc_window_start(sim_plant_t *pl)
+{
+    for (int k = 0; k < AGV_WHEEL_COUNT; k++) {
+        pl->adc_q[k] = 0.0;
+    }
+    pl->adc_s = 0.0;
+    pl->adc_t0_ns = pl->time_ns;
+}
+
 void sim_plant_sample_sensors(sim_plant_t *plant)
 {
     if (plant != NULL) {

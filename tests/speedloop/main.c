@@ -116,8 +116,8 @@ static int parse_option(opts_t *o, const char *a, const char *v, const char **sp
         o->summary = v;
     } else if (strcmp(a, "--label") == 0) {
         o->label = v;
-    } else if (strcmp(a, "--adc") == 0 && (strcmp(v, "end") == 0 || strcmp(v, "mean") == 0)) {
-        o->adc_model = strcmp(v, "mean") == 0 ? SIM_ADC_MEAN : SIM_ADC_END;
+    } else if (strcmp(a, "--adc") == 0) {
+        return sim_adc_model_parse(v, &o->adc_model);
     } else {
         return -EINVAL;
     }
@@ -161,10 +161,9 @@ int main(int argc, char **argv)
     }
     const char *name = argv[1];
     if (strcmp(name, "check") == 0) {
-        if (argc == 4 && strcmp(argv[2], "--adc") == 0 &&
-            (strcmp(argv[3], "mean") == 0 || strcmp(argv[3], "end") == 0)) {
-            speedloop_adc_model = strcmp(argv[3], "mean") == 0 ? SIM_ADC_MEAN : SIM_ADC_END;
-        } else if (argc != 2) {
+        const bool adc = argc == 4 && strcmp(argv[2], "--adc") == 0;
+        if ((adc && sim_adc_model_parse(argv[3], &speedloop_adc_model) != 0) ||
+            (!adc && argc != 2)) {
             usage();
             return 2;
         }
